@@ -1,0 +1,24 @@
+// handscan — the offline tool. Subcommands: sim (simulated clips with ground truth).
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <iostream>
+
+#include "clients/handscan/sim_command.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"handscan: offline tool for the handscan hand-measurement rig"};
+  app.require_subcommand(1);
+  handscan::cli::addSimCommand(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "handscan: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,123 @@
+#include "clients/handscan/sim_command.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "drivers/sim/clip.h"
+#include "drivers/sim/motion.h"
+
+namespace handscan::cli {
+namespace {
+
+struct GenerateArgs {
+  sim::ClipOptions clip;
+  std::string format = "bayer";
+  std::vector<std::string> disable;
+};
+
+void setEffect(sim::RenderEffects& e, const std::string& name) {
+  static const std::map<std::string, bool sim::RenderEffects::*> effects = {
+      {"projector", &sim::RenderEffects::projector},
+      {"shadows", &sim::RenderEffects::shadows},
+      {"foreshortening", &sim::RenderEffects::foreshortening},
+      {"ambient", &sim::RenderEffects::ambient},
+      {"markers", &sim::RenderEffects::markers},
+      {"albedo", &sim::RenderEffects::albedo_variation},
+      {"subsurface", &sim::RenderEffects::subsurface},
+      {"defocus", &sim::RenderEffects::defocus},
+      {"noise", &sim::RenderEffects::noise}};
+  auto it = effects.find(name);
+  if (it == effects.end()) {
+    std::string all;
+    for (const auto& [k, v] : effects) all += (all.empty() ? "" : ", ") + k;
+    throw CLI::ValidationError("--disable", "unknown effect '" + name + "' (one of: " + all + ")");
+  }
+  e.*(it->second) = false;
+}
+
+void runGenerate(GenerateArgs& a) {
+  if (a.format == "bayer")
+    a.clip.format = sim::PixelFormat::kBayerRG8;
+  else if (a.format == "rgb")
+    a.clip.format = sim::PixelFormat::kRGB8;
+  else
+    throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
+  for (const auto& d : a.disable) setEffect(a.clip.effects, d);
+  const bool tty = ::isatty(STDERR_FILENO);
+  auto progress = [tty](const sim::ClipProgress& p) {
+    if (p.stage == "mesh") {
+      if (p.done == 0) std::fprintf(stderr, "sim: meshing and skinning the hand...\n");
+      return;
+    }
+    const double per = p.seconds / std::max(p.done, 1);
+    std::fprintf(stderr, "%ssim: rendered pose %d/%d  %.1f s elapsed, ~%.0f s left%s", tty ? "\r" : "",
+                 p.done, p.total, p.seconds, per * (p.total - p.done), tty ? "   " : "\n");
+    if (tty && p.done == p.total) std::fprintf(stderr, "\n");
+  };
+  const sim::ClipSummary s = sim::generateClip(a.clip, progress);
+  std::printf("clip: %s\n", s.dir.c_str());
+  std::printf("  %d poses (motion %s, seed %llu), %d cameras %dx%d (%d scanners), %d markers\n",
+              s.poses, a.clip.motion.c_str(), static_cast<unsigned long long>(a.clip.seed),
+              s.cameras, a.clip.width, a.clip.height, s.scanners, s.markers);
+  std::printf("  skin mesh %zu triangles, true deformation up to %.2f mm\n", s.triangles,
+              s.max_deform_mm);
+  std::printf("  %zu files, %.1f Mrays in %.1f s\n", s.files, s.rays / 1e6, s.seconds);
+  std::printf("  rig.yaml hand.yaml clip.yaml pattern.png frames/ truth/{segments,markers,joints}.csv "
+              "truth/surface/ truth/depth/ truth/lit/\n");
+}
+
+}  // namespace
+
+void addSimCommand(CLI::App& app) {
+  CLI::App* sim = app.add_subcommand("sim", "Simulated clips with ground truth");
+  sim->require_subcommand(1);
+
+  auto args = std::make_shared<GenerateArgs>();
+  CLI::App* gen = sim->add_subcommand("generate", "Render a simulated clip of the rig");
+  gen->add_option("--out", args->clip.out, "Output folder (must not exist unless --force)")->required();
+  gen->add_option("--poses", args->clip.poses, "Number of poses; pose 0 is the reference pose")
+      ->capture_default_str();
+  gen->add_option("--width", args->clip.width, "Camera width (px)")->capture_default_str();
+  gen->add_option("--height", args->clip.height, "Camera height (px)")->capture_default_str();
+  gen->add_option("--cameras", args->clip.cameras, "Number of cameras")->capture_default_str();
+  gen->add_option("--seed", args->clip.seed, "Seed of the motion, rig jitter and noise")
+      ->capture_default_str();
+  std::string motions;
+  for (const auto& m : sim::motionNames()) motions += (motions.empty() ? "" : ", ") + m;
+  gen->add_option("--motion", args->clip.motion, "Motion script: " + motions)->capture_default_str();
+  gen->add_option("--detail", args->clip.detail, "Skin mesh detail 1..4 (2: >100k triangles)")
+      ->capture_default_str();
+  gen->add_option("--marker-radius", args->clip.marker_radius_mm, "Marker disk radius (mm)")
+      ->capture_default_str();
+  gen->add_option("--format", args->format, "Pixel format: bayer (BayerRG8) or rgb (RGB8)")
+      ->capture_default_str();
+  gen->add_option("--disable", args->disable,
+                  "Switch effects off: projector shadows foreshortening ambient markers albedo "
+                  "subsurface defocus noise")
+      ->delimiter(',');
+  gen->add_flag("--no-surface", [args](int64_t) { args->clip.surface_truth = false; },
+                "Skip the per-pose truth surface PLY files");
+  gen->add_flag("--force", args->clip.force, "Replace an existing clip at --out");
+  gen->callback([args] { runGenerate(*args); });
+
+  struct SheetArgs {
+    std::string clip, out;
+    int pose = 0, tile = 400;
+  };
+  auto sheet = std::make_shared<SheetArgs>();
+  CLI::App* cs = sim->add_subcommand("contact-sheet", "All views of one pose in one picture");
+  cs->add_option("clip", sheet->clip, "Clip folder")->required()->check(CLI::ExistingDirectory);
+  cs->add_option("--pose", sheet->pose, "Pose index")->capture_default_str();
+  cs->add_option("--out", sheet->out, "Output PNG")->required();
+  cs->add_option("--tile", sheet->tile, "Width of one view (px)")->capture_default_str();
+  cs->callback([sheet] {
+    const int n = sim::writeContactSheet(sheet->clip, sheet->pose, sheet->out, sheet->tile);
+    std::printf("contact sheet: %s (%d views of pose %d)\n", sheet->out.c_str(), n, sheet->pose);
+  });
+}
+
+}  // namespace handscan::cli

@@ -1,0 +1,144 @@
+#include "processing/core/mesh.h"
+
+#include <algorithm>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <unordered_map>
+
+namespace handscan {
+
+void writePly(const std::filesystem::path& path, const TriangleMesh& mesh,
+              const std::vector<VertexScalar>& scalars, const std::vector<VertexLabel>& labels) {
+  for (const auto& s : scalars)
+    if (s.values.size() != mesh.vertices.size())
+      throw std::invalid_argument("writePly: scalar '" + s.name + "' has wrong length");
+  for (const auto& s : labels)
+    if (s.values.size() != mesh.vertices.size())
+      throw std::invalid_argument("writePly: label '" + s.name + "' has wrong length");
+  std::ofstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+  f << "ply\nformat binary_little_endian 1.0\ncomment handscan, units mm\n";
+  f << "element vertex " << mesh.vertices.size() << "\n";
+  f << "property float x\nproperty float y\nproperty float z\n";
+  for (const auto& s : scalars) f << "property float " << s.name << "\n";
+  for (const auto& s : labels) f << "property int " << s.name << "\n";
+  f << "element face " << mesh.triangles.size() << "\n";
+  f << "property list uchar int vertex_indices\nend_header\n";
+  std::vector<char> buf;
+  const size_t stride = 12 + 4 * (scalars.size() + labels.size());
+  buf.resize(stride * mesh.vertices.size());
+  char* p = buf.data();
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    std::memcpy(p, mesh.vertices[i].data(), 12);
+    p += 12;
+    for (const auto& s : scalars) std::memcpy(p, &s.values[i], 4), p += 4;
+    for (const auto& s : labels) std::memcpy(p, &s.values[i], 4), p += 4;
+  }
+  f.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+  buf.resize(13 * mesh.triangles.size());
+  p = buf.data();
+  for (const auto& t : mesh.triangles) {
+    *p++ = 3;
+    std::memcpy(p, t.data(), 12);
+    p += 12;
+  }
+  f.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+  if (!f) throw std::runtime_error(path.string() + ": write failed");
+}
+
+TriangleMesh readPly(const std::filesystem::path& path) {
+  const std::string file = path.string();
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(file + ": cannot open");
+  auto fail = [&](const std::string& what) { throw std::runtime_error(file + ": " + what); };
+  std::string line;
+  std::getline(f, line);
+  if (line != "ply") fail("not a PLY file");
+  bool binary = false;
+  size_t nv = 0, nf = 0;
+  std::vector<std::string> vprops;  // type of each vertex property
+  std::string element;
+  while (std::getline(f, line)) {
+    std::istringstream s(line);
+    std::string w;
+    s >> w;
+    if (w == "format") {
+      std::string fmt;
+      s >> fmt;
+      if (fmt == "binary_little_endian")
+        binary = true;
+      else if (fmt != "ascii")
+        fail("unsupported format '" + fmt + "'");
+    } else if (w == "element") {
+      size_t n;
+      s >> element >> n;
+      if (element == "vertex") nv = n;
+      if (element == "face") nf = n;
+    } else if (w == "property" && element == "vertex") {
+      std::string type;
+      s >> type;
+      vprops.push_back(type);
+    } else if (w == "end_header") {
+      break;
+    }
+  }
+  if (vprops.size() < 3) fail("vertex element needs x, y, z");
+  auto size = [&](const std::string& t) -> size_t {
+    if (t == "float" || t == "int" || t == "float32" || t == "int32" || t == "uint") return 4;
+    if (t == "double" || t == "float64") return 8;
+    if (t == "uchar" || t == "char" || t == "uint8") return 1;
+    if (t == "short" || t == "ushort") return 2;
+    fail("unsupported property type '" + t + "'");
+    return 0;
+  };
+  TriangleMesh mesh;
+  mesh.vertices.resize(nv);
+  mesh.triangles.resize(nf);
+  if (binary) {
+    size_t stride = 0;
+    for (const auto& t : vprops) stride += size(t);
+    std::vector<char> row(stride);
+    for (size_t i = 0; i < nv; ++i) {
+      if (!f.read(row.data(), static_cast<std::streamsize>(stride))) fail("truncated vertices");
+      std::memcpy(mesh.vertices[i].data(), row.data(), 12);
+    }
+    for (size_t i = 0; i < nf; ++i) {
+      unsigned char n = 0;
+      f.read(reinterpret_cast<char*>(&n), 1);
+      if (n != 3) fail("face " + std::to_string(i) + " is not a triangle");
+      if (!f.read(reinterpret_cast<char*>(mesh.triangles[i].data()), 12)) fail("truncated faces");
+    }
+  } else {
+    for (size_t i = 0; i < nv; ++i) {
+      std::getline(f, line);
+      std::istringstream s(line);
+      s >> mesh.vertices[i].x() >> mesh.vertices[i].y() >> mesh.vertices[i].z();
+    }
+    for (size_t i = 0; i < nf; ++i) {
+      int n;
+      f >> n >> mesh.triangles[i].x() >> mesh.triangles[i].y() >> mesh.triangles[i].z();
+      if (n != 3) fail("face " + std::to_string(i) + " is not a triangle");
+    }
+  }
+  for (const auto& t : mesh.triangles)
+    for (int k = 0; k < 3; ++k)
+      if (t[k] < 0 || t[k] >= static_cast<int>(nv)) fail("face index out of range");
+  return mesh;
+}
+
+size_t countBoundaryOrNonManifoldEdges(const TriangleMesh& mesh) {
+  std::unordered_map<uint64_t, int> uses;
+  uses.reserve(mesh.triangles.size() * 2);
+  for (const auto& t : mesh.triangles)
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = static_cast<uint32_t>(t[k]), b = static_cast<uint32_t>(t[(k + 1) % 3]);
+      if (a > b) std::swap(a, b);
+      ++uses[(static_cast<uint64_t>(a) << 32) | b];
+    }
+  return static_cast<size_t>(
+      std::count_if(uses.begin(), uses.end(), [](const auto& e) { return e.second != 2; }));
+}
+
+}  // namespace handscan

@@ -1,0 +1,54 @@
+#include "processing/core/npy.h"
+
+#include <cstdint>
+#include <fstream>
+#include <regex>
+#include <stdexcept>
+#include <string>
+
+namespace handscan {
+
+void writeNpy(const std::filesystem::path& path, const FloatImage& image) {
+  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (" +
+                       std::to_string(image.rows) + ", " + std::to_string(image.cols) + "), }";
+  // Magic (6) + version (2) + length (2) + header, padded with spaces to 64 bytes, ending '\n'.
+  const size_t total = 10 + header.size() + 1;
+  header.append((64 - total % 64) % 64, ' ');
+  header.push_back('\n');
+  std::ofstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+  f.write("\x93NUMPY\x01\x00", 8);
+  const uint16_t len = static_cast<uint16_t>(header.size());
+  f.put(static_cast<char>(len & 0xff)).put(static_cast<char>(len >> 8));
+  f << header;
+  f.write(reinterpret_cast<const char*>(image.data.data()),
+          static_cast<std::streamsize>(image.data.size() * sizeof(float)));
+  if (!f) throw std::runtime_error(path.string() + ": write failed");
+}
+
+FloatImage readNpy(const std::filesystem::path& path) {
+  const std::string file = path.string();
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(file + ": cannot open");
+  char magic[8];
+  if (!f.read(magic, 8) || std::string(magic, 6) != "\x93NUMPY" || magic[6] != 1)
+    throw std::runtime_error(file + ": not a version-1 .npy file");
+  unsigned char l[2];
+  f.read(reinterpret_cast<char*>(l), 2);
+  std::string header(l[0] | (l[1] << 8), '\0');
+  f.read(header.data(), static_cast<std::streamsize>(header.size()));
+  std::smatch m;
+  if (header.find("'<f4'") == std::string::npos || header.find("False") == std::string::npos ||
+      !std::regex_search(header, m, std::regex(R"(\((\d+), (\d+)\))")))
+    throw std::runtime_error(file + ": expected a 2-D little-endian float32 C-order array");
+  FloatImage img;
+  img.rows = std::stoi(m[1]);
+  img.cols = std::stoi(m[2]);
+  img.data.resize(static_cast<size_t>(img.rows) * img.cols);
+  if (!f.read(reinterpret_cast<char*>(img.data.data()),
+              static_cast<std::streamsize>(img.data.size() * sizeof(float))))
+    throw std::runtime_error(file + ": truncated data");
+  return img;
+}
+
+}  // namespace handscan

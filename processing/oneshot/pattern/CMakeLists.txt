@@ -1,0 +1,4 @@
+add_library(handscan_pattern stripe_pattern.cpp)
+target_include_directories(handscan_pattern PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(handscan_pattern SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(handscan_pattern PUBLIC opencv_core PRIVATE handscan_warnings)

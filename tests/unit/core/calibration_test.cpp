@@ -1,0 +1,227 @@
+#include "processing/core/calibration.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <functional>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <fstream>
+#include <random>
+#include <unistd.h>
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+PinholeModel exampleCamera() {
+  PinholeModel p;
+  p.width = 1600;
+  p.height = 1200;
+  p.K << 2650, 0, 801.3, 0, 2652, 597.8, 0, 0, 1;
+  p.dist << -0.09, 0.06, 2e-4, -1e-4, 0.001;
+  p.R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized()).toRotationMatrix();
+  p.t = Eigen::Vector3d(12, -30, 510);
+  return p;
+}
+
+RigCalibration exampleRig() {
+  RigCalibration rig;
+  for (int i = 0; i < 3; ++i) {
+    CameraCalibration c;
+    static_cast<PinholeModel&>(c) = exampleCamera();
+    c.name = "cam_0" + std::to_string(i);
+    c.role = i == 0 ? CameraRole::kScanner : CameraRole::kMarker;
+    c.t.x() += i;
+    rig.cameras.push_back(c);
+  }
+  rig.projector = exampleCamera();
+  rig.projector.width = 1280;
+  rig.projector.height = 800;
+  return rig;
+}
+
+fs::path tempFile(const std::string& name) {
+  return fs::temp_directory_path() / ("handscan_test_" + std::to_string(::getpid()) + "_" + name);
+}
+
+// Writes rig.yaml with cv::FileStorage directly, letting a test break one field.
+using Mutator = std::function<bool(int camera, const std::string& key, cv::FileStorage&)>;
+fs::path writeRigWith(const std::string& name, const Mutator& mutate) {
+  const fs::path path = tempFile(name);
+  const RigCalibration rig = exampleRig();
+  cv::FileStorage f(path.string(), cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
+  auto writeDevice = [&](int cam, const PinholeModel& p) {
+    cv::Mat K, R, t;
+    cv::eigen2cv(p.K, K);
+    cv::eigen2cv(p.R, R);
+    cv::eigen2cv(p.t, t);
+    Eigen::Matrix<double, 1, 5> d = p.dist.transpose();
+    cv::Mat dist;
+    cv::eigen2cv(d, dist);
+    auto put = [&](const std::string& key, auto value) {
+      if (!mutate(cam, key, f)) f << key << value;
+    };
+    put("width", p.width);
+    put("height", p.height);
+    put("K", K);
+    put("dist", dist);
+    put("R", R);
+    put("t", t);
+  };
+  f << "cameras" << "[";
+  for (int i = 0; i < 3; ++i) {
+    f << "{";
+    if (!mutate(i, "name", f)) f << "name" << rig.cameras[i].name;
+    if (!mutate(i, "role", f)) f << "role" << toString(rig.cameras[i].role);
+    writeDevice(i, rig.cameras[i]);
+    f << "}";
+  }
+  f << "]" << "projector" << "{";
+  writeDevice(-1, rig.projector);
+  f << "}";
+  return path;
+}
+
+std::string loadError(const fs::path& path) {
+  try {
+    loadRig(path);
+  } catch (const CalibrationError& e) {
+    fs::remove(path);
+    return e.what();
+  }
+  fs::remove(path);
+  return "";
+}
+
+TEST(Calibration, RoundTripKeepsEveryField) {
+  const RigCalibration rig = exampleRig();
+  const fs::path path = tempFile("rig.yaml");
+  saveRig(rig, path);
+  const RigCalibration back = loadRig(path);
+  fs::remove(path);
+  ASSERT_EQ(back.cameras.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(back.cameras[i].name, rig.cameras[i].name);
+    EXPECT_EQ(back.cameras[i].role, rig.cameras[i].role);
+    EXPECT_EQ(back.cameras[i].width, 1600);
+    EXPECT_LT((back.cameras[i].K - rig.cameras[i].K).norm(), 1e-9);
+    EXPECT_LT((back.cameras[i].dist - rig.cameras[i].dist).norm(), 1e-12);
+    EXPECT_LT((back.cameras[i].R - rig.cameras[i].R).norm(), 1e-12);
+    EXPECT_LT((back.cameras[i].t - rig.cameras[i].t).norm(), 1e-9);
+  }
+  EXPECT_EQ(back.projector.width, 1280);
+}
+
+TEST(Calibration, RejectsMissingField) {
+  const auto path = writeRigWith("missing.yaml", [](int cam, const std::string& key, auto&) {
+    return cam == 1 && key == "t";
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[1].t: missing field"));
+}
+
+TEST(Calibration, RejectsWrongShape) {
+  const auto path = writeRigWith("shape.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != 2 || key != "K") return false;
+    f << "K" << cv::Mat(cv::Mat::eye(2, 3, CV_64F));
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[2].K: wrong shape 2x3, expected 3x3"));
+}
+
+TEST(Calibration, RejectsDistortionOfWrongLength) {
+  const auto path = writeRigWith("dist.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != 0 || key != "dist") return false;
+    f << "dist" << cv::Mat(cv::Mat::zeros(1, 4, CV_64F));
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[0].dist: wrong shape 1x4"));
+}
+
+TEST(Calibration, RejectsNonRotation) {
+  const auto path = writeRigWith("rot.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != 1 || key != "R") return false;
+    f << "R" << cv::Mat(cv::Mat::eye(3, 3, CV_64F) * 1.1);
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[1].R: not a rotation"));
+}
+
+TEST(Calibration, RejectsReflection) {
+  const auto path = writeRigWith("refl.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != -1 || key != "R") return false;
+    cv::Mat R = cv::Mat::eye(3, 3, CV_64F);
+    R.at<double>(2, 2) = -1;
+    f << "R" << R;
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("projector.R: not a rotation"));
+}
+
+TEST(Calibration, RejectsBadRoleAndSize) {
+  auto path = writeRigWith("role.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != 0 || key != "role") return false;
+    f << "role" << "camera";
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[0].role: expected scanner or marker, got 'camera'"));
+  path = writeRigWith("width.yaml", [](int cam, const std::string& key, auto& f) {
+    if (cam != 2 || key != "width") return false;
+    f << "width" << -5;
+    return true;
+  });
+  EXPECT_THAT(loadError(path), HasSubstr("cameras[2].width: must be positive, got -5"));
+}
+
+TEST(Calibration, RejectsUnreadableFile) {
+  const fs::path path = tempFile("garbage.yaml");
+  {
+    std::ofstream f(path);
+    f << "%YAML:1.0\ncameras: [ {name: a, \n";
+  }
+  EXPECT_THAT(loadError(path), HasSubstr(path.string()));
+  EXPECT_THAT(loadError("/nonexistent/rig.yaml"), HasSubstr("/nonexistent/rig.yaml"));
+}
+
+// The independent reference: OpenCV's own projectPoints on the same calibration.
+TEST(Calibration, ProjectionAgreesWithOpenCv) {
+  const PinholeModel cam = exampleCamera();
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-120, 120);
+  std::vector<cv::Point3d> pts;
+  for (int i = 0; i < 500; ++i) pts.emplace_back(u(rng), u(rng), u(rng));
+  cv::Mat K, R, rvec, t, dist;
+  cv::eigen2cv(cam.K, K);
+  cv::eigen2cv(cam.R, R);
+  cv::Rodrigues(R, rvec);
+  cv::eigen2cv(cam.t, t);
+  Eigen::Matrix<double, 1, 5> d = cam.dist.transpose();
+  cv::eigen2cv(d, dist);
+  std::vector<cv::Point2d> ref;
+  cv::projectPoints(pts, rvec, t, K, dist, ref);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const auto p = cam.project({pts[i].x, pts[i].y, pts[i].z});
+    ASSERT_TRUE(p);
+    EXPECT_NEAR(p->x(), ref[i].x, 1e-6);
+    EXPECT_NEAR(p->y(), ref[i].y, 1e-6);
+  }
+}
+
+TEST(Calibration, PixelRayInvertsProjection) {
+  const PinholeModel cam = exampleCamera();
+  for (double v = 0; v < cam.height; v += 97)
+    for (double u = 0; u < cam.width; u += 113) {
+      const Eigen::Vector3d x = cam.center() + 480 * cam.pixelRay(u, v);
+      const auto p = cam.project(x);
+      ASSERT_TRUE(p);
+      EXPECT_NEAR(p->x(), u, 1e-6);
+      EXPECT_NEAR(p->y(), v, 1e-6);
+    }
+}
+
+}  // namespace
+}  // namespace handscan

@@ -1,0 +1,73 @@
+#include "processing/core/hand_model.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+fs::path writeText(const std::string& name, const std::string& text) {
+  const fs::path p = fs::temp_directory_path() / ("handscan_hm_" + std::to_string(::getpid()) + name);
+  std::ofstream(p) << text;
+  return p;
+}
+
+std::string loadError(const std::string& text) {
+  const fs::path p = writeText("bad.yaml", text);
+  try {
+    HandModel::load(p);
+  } catch (const HandModelError& e) {
+    fs::remove(p);
+    return e.what();
+  }
+  fs::remove(p);
+  return "";
+}
+
+TEST(HandModel, RoundTripKeepsTreeAndMarkers) {
+  std::vector<SegmentSpec> segs = {{"W", -1, {{"W_1", {1, 2, 3}}}},
+                                   {"P1", 0, {{"P1_1", {4, 5, 6}}, {"P1_2", {-1, 0.5, 2}}}},
+                                   {"I3", 1, {}}};
+  const HandModel hand(segs);
+  const fs::path p = writeText("hand.yaml", "");
+  hand.save(p);
+  const HandModel back = HandModel::load(p);
+  fs::remove(p);
+  ASSERT_EQ(back.segments().size(), 3u);
+  EXPECT_EQ(back.segments()[2].parent, 1);
+  EXPECT_EQ(back.segments()[0].parent, -1);
+  EXPECT_EQ(back.children(1), std::vector<int>{2});
+  ASSERT_EQ(back.segments()[1].markers.size(), 2u);
+  EXPECT_EQ(back.segments()[1].markers[1].name, "P1_2");
+  EXPECT_DOUBLE_EQ(back.segments()[1].markers[1].position.y(), 0.5);
+  EXPECT_EQ(back.markerCount(), 3u);
+}
+
+TEST(HandModel, RejectsUnknownParentNamingTheField) {
+  EXPECT_THAT(loadError("segments:\n  - {name: W, parent: null}\n  - {name: P1, parent: X}\n"),
+              HasSubstr("segments[1].parent: unknown or later segment 'X'"));
+}
+
+TEST(HandModel, RejectsBadMarkerPosition) {
+  EXPECT_THAT(loadError("segments:\n  - {name: W, markers: [{name: a, position: [1, 2]}]}\n"),
+              HasSubstr("segments[0].markers[0].position"));
+}
+
+TEST(HandModel, RejectsTwoRoots) {
+  EXPECT_THAT(loadError("segments:\n  - {name: W}\n  - {name: X}\n"),
+              HasSubstr("exactly one root"));
+}
+
+TEST(HandModel, StandardNamesAreTheEighteenSegments) {
+  EXPECT_EQ(standardSegmentNames().size(), 18u);
+}
+
+}  // namespace
+}  // namespace handscan

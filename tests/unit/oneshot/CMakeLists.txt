@@ -1,0 +1,3 @@
+add_executable(pattern_test pattern_test.cpp)
+target_link_libraries(pattern_test PRIVATE handscan_pattern GTest::gtest_main handscan_warnings)
+gtest_discover_tests(pattern_test DISCOVERY_TIMEOUT 60)
