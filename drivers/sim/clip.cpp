@@ -146,10 +146,6 @@ ClipSummary generateClip(const ClipOptions& o,
     mk_csv.precision(9);
     jt_csv.precision(6);
 
-    std::vector<MarkerDisk> disks;
-    for (const auto& m : skin.markers())
-      disks.push_back({m.segment, m.reference_position.cast<float>(),
-                       static_cast<float>(o.marker_radius_mm)});
     SceneRenderer renderer;
     renderer.setProjector(rig.projector, &pattern);
     RenderOptions ropt;
@@ -176,8 +172,8 @@ ClipSummary generateClip(const ClipOptions& o,
         mk_csv << k << ',' << segs[m.segment].name << ',' << m.name << ',' << p.x() << ',' << p.y()
                << ',' << p.z() << '\n';
       }
-      renderer.setScene(posed.mesh, posed.normals, skin.reference().vertices, skin.triangleSegment(),
-                        disks);
+      renderer.setScene(posed.mesh, posed.normals, skin.reference().vertices,
+                        o.effects.markers ? skin.markerDisks(pose) : std::vector<MarkerDisk>{});
       const fs::path frames = tmp / "frames" / poseDir(k);
       fs::create_directories(frames);
       if (o.surface_truth) {

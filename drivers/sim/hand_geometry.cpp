@@ -153,11 +153,11 @@ HandGeometry HandGeometry::load(const std::filesystem::path& path) {
     }
     g.segments_.push_back(seg);
   }
-  // The deformation support: a third of the shorter of the two bones, 4..9 mm.
+  // The deformation support: a quarter of the shorter of the two bones, 3.5..9 mm.
   for (auto& seg : g.segments_) {
     if (seg.parent < 0) continue;
     const double shorter = std::min(seg.length, g.segments_[seg.parent].length);
-    seg.joint_support = std::clamp(0.3 * shorter, 4.0, 9.0);
+    seg.joint_support = std::clamp(0.25 * shorter, 3.5, 9.0);
   }
   g.partners_.resize(g.segments_.size());
   std::vector<bool> blended(g.segments_.size(), false);
@@ -166,6 +166,14 @@ HandGeometry HandGeometry::load(const std::filesystem::path& path) {
                 b["k"].as<double>()};
     if (p.a < 0 || p.b < 0 || p.k <= 0)
       throw std::runtime_error(path.string() + ": blends: bad pair");
+    if (g.segments_[p.a].parent == p.b) std::swap(p.a, p.b);  // a = parent, b = child
+    const bool related = g.segments_[p.b].parent == p.a;
+    const std::string skin = b["skin"].as<std::string>(related ? "axial" : "distance");
+    if (skin != "axial" && skin != "distance")
+      throw std::runtime_error(path.string() + ": blends: skin must be axial or distance");
+    if (skin == "axial" && !related)
+      throw std::runtime_error(path.string() + ": blends: axial skinning needs a parent and child");
+    p.axial = skin == "axial";
     g.blends_.push_back(p);
     g.partners_[p.a].push_back(p.b);
     g.partners_[p.b].push_back(p.a);
@@ -182,10 +190,15 @@ int HandGeometry::segmentIndex(const std::string& name) const {
   return -1;
 }
 
-double HandGeometry::blendRadius(int a, int b) const {
+const BlendPair* HandGeometry::blend(int a, int b) const {
   for (const auto& p : blends_)
-    if ((p.a == a && p.b == b) || (p.a == b && p.b == a)) return p.k;
-  return 0;
+    if ((p.a == a && p.b == b) || (p.a == b && p.b == a)) return &p;
+  return nullptr;
+}
+
+double HandGeometry::blendRadius(int a, int b) const {
+  const BlendPair* p = blend(a, b);
+  return p ? p->k : 0;
 }
 
 double HandGeometry::primitiveDistance(int i, const Eigen::Vector3d& x) const {

@@ -38,6 +38,9 @@ struct SegmentGeometry {
 struct BlendPair {
   int a = -1, b = -1;
   double k = 0;  // blend radius (mm)
+  // Skinning across the pair: `axial` blends within a band across the child's joint plane
+  // (parent–child pairs by default); otherwise by the difference of the primitive distances.
+  bool axial = false;
 };
 
 // Immutable after load; safe to share read-only between threads.
@@ -52,6 +55,7 @@ class HandGeometry {
   // Segments whose skin blends with `segment` (its blend partners).
   const std::vector<int>& partners(int segment) const { return partners_[segment]; }
   double blendRadius(int a, int b) const;
+  const BlendPair* blend(int a, int b) const;
 
   // Distance (mm, negative inside) from reference-pose point x to segment i's primitive.
   double primitiveDistance(int i, const Eigen::Vector3d& x) const;

@@ -57,8 +57,9 @@ struct SceneRenderer::Impl {
   std::vector<uint32_t> indices;
   std::vector<Eigen::Vector3f> normals;
   std::vector<Eigen::Vector3f> reference;
-  std::vector<int> triangle_segment;
-  std::vector<std::vector<MarkerDisk>> markers_by_segment;
+  std::vector<float> disk_vertices;  // padded like `vertices`
+  std::vector<uint32_t> disk_indices;
+  std::vector<Eigen::Vector3f> disk_normals;  // per disk triangle
   PinholeModel projector;
   const StripePattern* pattern = nullptr;
   Eigen::Vector3d projector_center = Eigen::Vector3d::Zero();
@@ -115,9 +116,25 @@ SceneRenderer::~SceneRenderer() {
   rtcReleaseDevice(impl_->device);
 }
 
+namespace {
+constexpr int kDiskSides = 48;  // a regular polygon: its centroid is the disk centre
+constexpr unsigned kSkinGeometry = 0;
+
+void attachTriangles(RTCDevice device, RTCScene scene, const std::vector<float>& vertices,
+                     const std::vector<uint32_t>& indices) {
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices.data(),
+                             0, 3 * sizeof(float), (vertices.size() - 1) / 3);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices.data(), 0,
+                             3 * sizeof(uint32_t), indices.size() / 3);
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(scene, geom);
+  rtcReleaseGeometry(geom);
+}
+}  // namespace
+
 void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& normals,
                              const std::vector<Eigen::Vector3f>& reference_positions,
-                             const std::vector<int>& triangle_segment,
                              const std::vector<MarkerDisk>& markers) {
   Impl& m = *impl_;
   if (m.scene) rtcReleaseScene(m.scene);
@@ -129,24 +146,35 @@ void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::
     for (int k = 0; k < 3; ++k) m.indices[3 * i + k] = static_cast<uint32_t>(mesh.triangles[i][k]);
   m.normals = normals;
   m.reference = reference_positions;
-  m.triangle_segment = triangle_segment;
-  if (m.triangle_segment.empty()) m.triangle_segment.assign(mesh.triangles.size(), 0);
-  int max_segment = 0;
-  for (int s : m.triangle_segment) max_segment = std::max(max_segment, s);
-  for (const auto& d : markers) max_segment = std::max(max_segment, d.segment);
-  m.markers_by_segment.assign(static_cast<size_t>(max_segment) + 1, {});
-  for (const auto& d : markers) m.markers_by_segment[d.segment].push_back(d);
+  m.disk_vertices.clear();
+  m.disk_indices.clear();
+  m.disk_normals.clear();
+  for (const auto& d : markers) {
+    const Eigen::Vector3f u = d.normal.unitOrthogonal(), v = d.normal.cross(u);
+    const uint32_t base = static_cast<uint32_t>(m.disk_vertices.size() / 3);
+    auto push = [&](const Eigen::Vector3f& p) {
+      m.disk_vertices.insert(m.disk_vertices.end(), {p.x(), p.y(), p.z()});
+    };
+    push(d.center);
+    // Circumscribed polygon of the same area as the disk.
+    const float R = d.radius * std::sqrt(static_cast<float>(2 * M_PI / kDiskSides /
+                                                            std::sin(2 * M_PI / kDiskSides)));
+    for (int k = 0; k < kDiskSides; ++k) {
+      const float a = static_cast<float>(2 * M_PI * k / kDiskSides);
+      push(d.center + R * (std::cos(a) * u + std::sin(a) * v));
+    }
+    for (int k = 0; k < kDiskSides; ++k) {
+      m.disk_indices.insert(m.disk_indices.end(),
+                            {base, base + 1 + k, base + 1 + (k + 1) % kDiskSides});
+      m.disk_normals.push_back(d.normal);
+    }
+  }
+  m.disk_vertices.push_back(0.f);
 
   m.scene = rtcNewScene(m.device);
   rtcSetSceneBuildQuality(m.scene, RTC_BUILD_QUALITY_MEDIUM);
-  RTCGeometry geom = rtcNewGeometry(m.device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, m.vertices.data(),
-                             0, 3 * sizeof(float), mesh.vertices.size());
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, m.indices.data(), 0,
-                             3 * sizeof(uint32_t), mesh.triangles.size());
-  rtcCommitGeometry(geom);
-  rtcAttachGeometry(m.scene, geom);
-  rtcReleaseGeometry(geom);
+  attachTriangles(m.device, m.scene, m.vertices, m.indices);  // geometry 0: skin
+  if (!markers.empty()) attachTriangles(m.device, m.scene, m.disk_vertices, m.disk_indices);
   rtcCommitScene(m.scene);
 }
 
@@ -201,28 +229,25 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       RTCRayHit rh{};
       ++row_rays;
       if (!m.intersect(org, dir, rh, ctx)) continue;
-      const uint32_t* tri = &m.indices[3 * rh.hit.primID];
-      const float bu = rh.hit.u, bv = rh.hit.v, bw = 1.f - bu - bv;
       const Eigen::Vector3d p = org + static_cast<double>(rh.ray.tfar) * dir;
-      Eigen::Vector3f n =
-          (bw * m.normals[tri[0]] + bu * m.normals[tri[1]] + bv * m.normals[tri[2]]).normalized();
+      const bool on_marker = rh.hit.geomID != kSkinGeometry;
+      Eigen::Vector3f n, albedo = kSkin;
+      if (on_marker) {
+        n = m.disk_normals[rh.hit.primID];
+      } else {
+        const uint32_t* tri = &m.indices[3 * rh.hit.primID];
+        const float bu = rh.hit.u, bv = rh.hit.v, bw = 1.f - bu - bv;
+        n = (bw * m.normals[tri[0]] + bu * m.normals[tri[1]] + bv * m.normals[tri[2]]).normalized();
+        if (fx.albedo_variation) {
+          const Eigen::Vector3f ref =
+              bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
+          const float v = 0.65f * valueNoise(ref / 7.f) +
+                          0.35f * valueNoise(ref / 2.3f + Eigen::Vector3f::Constant(17.f));
+          albedo *= 0.82f + 0.36f * v;
+        }
+      }
       if (n.cast<double>().dot(dir) > 0) n = -n;
-      const Eigen::Vector3f ref =
-          bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
       if (with_truth) out.depth.at<float>(y, x) = static_cast<float>(camera.toCamera(p).z());
-
-      Eigen::Vector3f albedo = kSkin;
-      if (fx.albedo_variation) {
-        const float v = 0.65f * valueNoise(ref / 7.f) + 0.35f * valueNoise(ref / 2.3f + Eigen::Vector3f::Constant(17.f));
-        albedo *= 0.82f + 0.36f * v;
-      }
-      bool on_marker = false;
-      if (fx.markers) {
-        const int seg = m.triangle_segment[rh.hit.primID];
-        if (seg < static_cast<int>(m.markers_by_segment.size()))
-          for (const auto& d : m.markers_by_segment[seg])
-            if ((ref - d.reference_center).squaredNorm() < d.radius * d.radius) on_marker = true;
-      }
       Eigen::Vector3f reflect = on_marker ? Eigen::Vector3f::Constant(kMarkerReflect) : albedo;
       Eigen::Vector3f b = Eigen::Vector3f::Zero();
       if (fx.ambient) b += reflect.cwiseProduct(kAmbient);

@@ -39,11 +39,10 @@ struct RenderOptions {
   uint64_t noise_seed = 0;
 };
 
-// A marker disk, glued to the surface: pixels whose reference position is within radius of
-// the centre, on a triangle of the same segment, glow green.
+// A marker: a flat fluorescent disk (world coordinates, mm) that glows green.
 struct MarkerDisk {
-  int segment = 0;
-  Eigen::Vector3f reference_center;
+  Eigen::Vector3f center;
+  Eigen::Vector3f normal;  // unit, outwards
   float radius = 2.f;
 };
 
@@ -64,11 +63,11 @@ class SceneRenderer {
   SceneRenderer(const SceneRenderer&) = delete;
   SceneRenderer& operator=(const SceneRenderer&) = delete;
 
-  // `reference_positions` (per vertex, for albedo and markers) may equal mesh.vertices;
-  // `triangle_segment` may be empty (all segment 0).
+  // `reference_positions` (per vertex, where the albedo texture is looked up, so that it moves
+  // with the skin) may equal mesh.vertices. Marker disks are added as geometry of their own.
   void setScene(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& normals,
                 const std::vector<Eigen::Vector3f>& reference_positions,
-                const std::vector<int>& triangle_segment, const std::vector<MarkerDisk>& markers);
+                const std::vector<MarkerDisk>& markers);
   // The projector and its pattern (borrowed: must outlive the renderer's use of it).
   void setProjector(const PinholeModel& projector, const StripePattern* pattern);
 

@@ -9,6 +9,7 @@
 
 #include "drivers/sim/hand_geometry.h"
 #include "drivers/sim/motion.h"
+#include "drivers/sim/renderer.h"
 #include "processing/core/mesh.h"
 
 namespace handscan::sim {
@@ -16,6 +17,7 @@ namespace handscan::sim {
 struct SkinOptions {
   double voxel_mm = 1.0;  // meshing resolution; detail level 2 (default)
   double marker_radius = 2.0;  // mm
+  double marker_lift = 0.2;    // mm: the marker film's thickness above the skin
 };
 // Detail levels 1..4 → voxel size (mm): 1.5, 1.0, 0.7, 0.5.
 double voxelForDetail(int level);
@@ -23,7 +25,7 @@ double voxelForDetail(int level);
 struct SimMarker {
   int segment = -1;
   std::string name;                    // e.g. "M2_3"
-  Eigen::Vector3d reference_position;  // world, pose 0, on the skin (mm)
+  Eigen::Vector3d reference_position;  // world, pose 0: the disk centre, on the skin (mm)
   Eigen::Vector3d reference_normal;
   Eigen::Vector3d local_position;  // in the segment frame (mm)
 };
@@ -53,6 +55,8 @@ class SkinModel {
   PosedSkin pose(const HandPose& pose) const;
   // The HandModel with marker layouts, as written to hand.yaml.
   HandModel handModel() const;
+  // The marker disks where `pose` puts them (world, mm), for the renderer.
+  std::vector<MarkerDisk> markerDisks(const HandPose& pose) const;
 
  private:
   struct Influence {
@@ -64,6 +68,11 @@ class SkinModel {
     int joint;  // the child segment of the joint
     float bulge_mm;  // displacement at full flexion (positive outwards)
   };
+  Influence influenceAt(const Eigen::Vector3d& x) const;
+  void jointTermsAt(const Eigen::Vector3d& x, int primary, int vertex,
+                    std::vector<JointTerm>& out) const;
+  // True when a skin point at x (reference pose) would move rigidly with `segment`.
+  bool rigidAt(const Eigen::Vector3d& x, int segment) const;
   void placeMarkers();
 
   HandGeometry hand_;

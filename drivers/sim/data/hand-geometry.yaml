@@ -11,7 +11,9 @@
 #              cylinder: elliptic cylinder along the segment x from `x0` to `x1`, radii `ry`, `rz`,
 #                        rounded ends of radius `rounding`
 # blends: pairs of segments whose surfaces melt together smoothly (k = blend radius, mm);
-# every other pair meets with a hard union, so neighbouring fingers never fuse.
+# every other pair meets with a hard union, so neighbouring fingers never fuse. Their skin is
+# blended between the two segments' motions across the joint plane (skin: axial, the default
+# for parent and child) or by nearness to each primitive (skin: distance).
 segments:
   - {name: W,  parent: null, origin: [-62, 0, 0], x: [1, 0, 0], dorsal: [0, 0, 1],
      shape: {type: cylinder, x0: -60, x1: 10, ry: 27, rz: 19, rounding: 12},
@@ -21,7 +23,7 @@ segments:
      flex_max: 60, abd_max: 20, bulge: 3.5, fold: 1.2}
   - {name: P2, parent: P1, origin: [-56, -12, 0], x: [1, 0, 0], dorsal: [0, 0, 1],
      shape: {type: box, min: [4, -30, -12], max: [80, 11, 12], rounding: 10},
-     flex_max: 15, abd_max: 5, bulge: 1.0, fold: 0.6}
+     flex_max: 15, abd_max: 5, bulge: 0, fold: 0}
   - {name: T3, parent: P1, origin: [-50, 22, -5], to: [-13, 48, -11], dorsal: [0, 0.55, 0.85],
      shape: {type: cone, r0: 13, r1: 10.5},
      flex_max: 40, abd_max: 30, bulge: 3.0, fold: 1.0}
@@ -49,17 +51,17 @@ segments:
      shape: {type: cone, r0: 8.1, r1: 7.2}, flex_max: 100, bulge: 2.5, fold: 1.0}
   - {name: R1, parent: R2, length: 17, tip: true, dorsal: [0, 0, 1],
      shape: {type: cone, r0: 7.2, r1: 6.4}, flex_max: 70, bulge: 1.8, fold: 0.8}
-  - {name: L3, parent: P2, origin: [21, -31, 0], length: 30, angle: -10, dorsal: [0, 0, 1],
+  - {name: L3, parent: P2, origin: [21, -31, 0], length: 32, angle: -10, dorsal: [0, 0, 1],
      shape: {type: cone, r0: 8.0, r1: 7.2}, flex_max: 90, abd_max: 20, bulge: 2.5, fold: 1.0}
-  - {name: L2, parent: L3, length: 17, dorsal: [0, 0, 1],
+  - {name: L2, parent: L3, length: 19, dorsal: [0, 0, 1],
      shape: {type: cone, r0: 7.2, r1: 6.5}, flex_max: 100, bulge: 2.0, fold: 0.8}
-  - {name: L1, parent: L2, length: 15, tip: true, dorsal: [0, 0, 1],
+  - {name: L1, parent: L2, length: 17, tip: true, dorsal: [0, 0, 1],
      shape: {type: cone, r0: 6.5, r1: 5.8}, flex_max: 70, bulge: 1.5, fold: 0.6}
 blends:
   - {a: W, b: P1, k: 16}
   - {a: W, b: P2, k: 16}
-  - {a: P1, b: P2, k: 8}
-  - {a: P1, b: T3, k: 14}
+  - {a: P1, b: P2, k: 8, skin: distance}   # side by side, not across a joint plane
+  - {a: P1, b: T3, k: 14, skin: distance}  # the thumb web stretches, no joint plane
   - {a: T3, b: T2, k: 3}
   - {a: T2, b: T1, k: 3}
   - {a: P1, b: I3, k: 5}

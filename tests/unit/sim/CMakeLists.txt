@@ -1,1 +1,7 @@
-
+add_executable(sim_test hand_test.cpp render_test.cpp clip_test.cpp)
+target_link_libraries(sim_test PRIVATE handscan_sim ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
+target_include_directories(sim_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+# Unit tests one process each; the clip tests share one rendered clip in a single process.
+gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60 TEST_FILTER "-SimClip.*")
+add_test(NAME sim_clip COMMAND sim_test --gtest_filter=SimClip.*)
+set_tests_properties(sim_clip PROPERTIES TIMEOUT 900)
