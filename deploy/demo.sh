@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# `make demo`: renders a small clip on the built-in simulated rig and says what is in it.
+set -euo pipefail
+build=${1:-build}
+out=${2:-/tmp/handscan-demo}
+handscan="$build/clients/handscan/handscan"
+mkdir -p "$out"
+echo "== handscan demo: simulated 39-camera rig, 4 poses at 800x600 =="
+"$handscan" sim generate --out "$out/clip" --poses 4 --width 800 --height 600 --force
+"$handscan" sim contact-sheet "$out/clip" --pose 0 --out "$out/contact-sheet-pose0.png"
+echo
+echo "Clip:          $out/clip"
+echo "  frames:      $(find "$out/clip/frames" -name '*.png' | wc -l) camera images (BayerRG8 PNG)"
+echo "  truth:       $(($(wc -l < "$out/clip/truth/markers.csv") - 1)) marker positions," \
+     "$(($(wc -l < "$out/clip/truth/segments.csv") - 1)) segment poses," \
+     "$(find "$out/clip/truth/depth" -name '*.npy' | wc -l) depth maps," \
+     "$(find "$out/clip/truth/surface" -name '*.ply' | wc -l) deformed skin meshes"
+echo "Contact sheet: $out/contact-sheet-pose0.png (all 39 views of the reference pose)"
