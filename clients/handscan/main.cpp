@@ -1,8 +1,8 @@
 // handscan — the offline tool. Subcommands: sim (simulated clips with ground truth).
-#include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
 

@@ -33,7 +33,8 @@ void setEffect(sim::RenderEffects& e, const std::string& name) {
   auto it = effects.find(name);
   if (it == effects.end()) {
     std::string all;
-    for (const auto& [k, v] : effects) all += (all.empty() ? "" : ", ") + k;
+    for (const auto& [k, v] : effects)
+      all += (all.empty() ? "" : ", ") + k;
     throw CLI::ValidationError("--disable", "unknown effect '" + name + "' (one of: " + all + ")");
   }
   e.*(it->second) = false;
@@ -46,7 +47,8 @@ void runGenerate(GenerateArgs& a) {
     a.clip.format = sim::PixelFormat::kRGB8;
   else
     throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
-  for (const auto& d : a.disable) setEffect(a.clip.effects, d);
+  for (const auto& d : a.disable)
+    setEffect(a.clip.effects, d);
   const bool tty = ::isatty(STDERR_FILENO);
   auto progress = [tty](const sim::ClipProgress& p) {
     if (p.stage == "mesh") {
@@ -54,8 +56,9 @@ void runGenerate(GenerateArgs& a) {
       return;
     }
     const double per = p.seconds / std::max(p.done, 1);
-    std::fprintf(stderr, "%ssim: rendered pose %d/%d  %.1f s elapsed, ~%.0f s left%s", tty ? "\r" : "",
-                 p.done, p.total, p.seconds, per * (p.total - p.done), tty ? "   " : "\n");
+    std::fprintf(stderr, "%ssim: rendered pose %d/%d  %.1f s elapsed, ~%.0f s left%s",
+                 tty ? "\r" : "", p.done, p.total, p.seconds, per * (p.total - p.done),
+                 tty ? "   " : "\n");
     if (tty && p.done == p.total) std::fprintf(stderr, "\n");
   };
   const sim::ClipSummary s = sim::generateClip(a.clip, progress);
@@ -66,8 +69,9 @@ void runGenerate(GenerateArgs& a) {
   std::printf("  skin mesh %zu triangles, true deformation up to %.2f mm\n", s.triangles,
               s.max_deform_mm);
   std::printf("  %zu files, %.1f Mrays in %.1f s\n", s.files, s.rays / 1e6, s.seconds);
-  std::printf("  rig.yaml hand.yaml clip.yaml pattern.png frames/ truth/{segments,markers,joints}.csv "
-              "truth/surface/ truth/depth/ truth/lit/\n");
+  std::printf(
+      "  rig.yaml hand.yaml clip.yaml pattern.png frames/ truth/{segments,markers,joints}.csv "
+      "truth/surface/ truth/depth/ truth/lit/\n");
 }
 
 }  // namespace
@@ -78,7 +82,8 @@ void addSimCommand(CLI::App& app) {
 
   auto args = std::make_shared<GenerateArgs>();
   CLI::App* gen = sim->add_subcommand("generate", "Render a simulated clip of the rig");
-  gen->add_option("--out", args->clip.out, "Output folder (must not exist unless --force)")->required();
+  gen->add_option("--out", args->clip.out, "Output folder (must not exist unless --force)")
+      ->required();
   gen->add_option("--poses", args->clip.poses, "Number of poses; pose 0 is the reference pose")
       ->capture_default_str();
   gen->add_option("--width", args->clip.width, "Camera width (px)")->capture_default_str();
@@ -87,8 +92,10 @@ void addSimCommand(CLI::App& app) {
   gen->add_option("--seed", args->clip.seed, "Seed of the motion, rig jitter and noise")
       ->capture_default_str();
   std::string motions;
-  for (const auto& m : sim::motionNames()) motions += (motions.empty() ? "" : ", ") + m;
-  gen->add_option("--motion", args->clip.motion, "Motion script: " + motions)->capture_default_str();
+  for (const auto& m : sim::motionNames())
+    motions += (motions.empty() ? "" : ", ") + m;
+  gen->add_option("--motion", args->clip.motion, "Motion script: " + motions)
+      ->capture_default_str();
   gen->add_option("--detail", args->clip.detail, "Skin mesh detail 1..4 (2: >100k triangles)")
       ->capture_default_str();
   gen->add_option("--marker-radius", args->clip.marker_radius_mm, "Marker disk radius (mm)")
@@ -99,8 +106,9 @@ void addSimCommand(CLI::App& app) {
                   "Switch effects off: projector shadows foreshortening ambient markers albedo "
                   "subsurface defocus noise")
       ->delimiter(',');
-  gen->add_flag("--no-surface", [args](int64_t) { args->clip.surface_truth = false; },
-                "Skip the per-pose truth surface PLY files");
+  gen->add_flag(
+      "--no-surface", [args](int64_t) { args->clip.surface_truth = false; },
+      "Skip the per-pose truth surface PLY files");
   gen->add_flag("--force", args->clip.force, "Replace an existing clip at --out");
   gen->callback([args] { runGenerate(*args); });
 

@@ -37,12 +37,14 @@ void writeImage(const fs::path& path, const cv::Mat& image) {
 void validate(const ClipOptions& o) {
   auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
   if (o.out.empty()) bad("--out: an output folder is required");
-  if (o.poses < 1 || o.poses > 100000) bad("--poses: must be 1..100000, got " + std::to_string(o.poses));
+  if (o.poses < 1 || o.poses > 100000)
+    bad("--poses: must be 1..100000, got " + std::to_string(o.poses));
   if (o.width < 64 || o.width > 8192 || o.width % 2)
     bad("--width: must be even, 64..8192, got " + std::to_string(o.width));
   if (o.height < 48 || o.height > 8192 || o.height % 2)
     bad("--height: must be even, 48..8192, got " + std::to_string(o.height));
-  if (o.cameras < 2 || o.cameras > 200) bad("--cameras: must be 2..200, got " + std::to_string(o.cameras));
+  if (o.cameras < 2 || o.cameras > 200)
+    bad("--cameras: must be 2..200, got " + std::to_string(o.cameras));
   if (!isMotionName(o.motion)) bad("--motion: unknown '" + o.motion + "'");
   if (o.detail < 1 || o.detail > 4) bad("--detail: must be 1..4, got " + std::to_string(o.detail));
   if (!(o.marker_radius_mm >= 0.5 && o.marker_radius_mm <= 5))
@@ -77,11 +79,12 @@ void writeClipYaml(const fs::path& path, const ClipOptions& o, const StripePatte
   y << YAML::EndMap;
   y << YAML::Key << "pattern" << YAML::Value << YAML::BeginMap;
   y << YAML::Key << "type" << YAML::Value << "de Bruijn stripes" << YAML::Key << "alphabet"
-    << YAML::Value << ps.alphabet << YAML::Key << "window" << YAML::Value << ps.window
-    << YAML::Key << "period_px" << YAML::Value << ps.period << YAML::Key << "duty" << YAML::Value
-    << ps.duty << YAML::EndMap;
+    << YAML::Value << ps.alphabet << YAML::Key << "window" << YAML::Value << ps.window << YAML::Key
+    << "period_px" << YAML::Value << ps.period << YAML::Key << "duty" << YAML::Value << ps.duty
+    << YAML::EndMap;
   y << YAML::Key << "depth_maps" << YAML::Value
-    << "truth/depth/pose_NNNN/<camera>.npy: float32 HxW, z in the camera frame (mm), NaN = no surface";
+    << "truth/depth/pose_NNNN/<camera>.npy: float32 HxW, z in the camera frame (mm), NaN = no "
+       "surface";
   y << YAML::EndMap;
   std::ofstream f(path);
   f << y.c_str() << "\n";
@@ -133,7 +136,8 @@ ClipSummary generateClip(const ClipOptions& o,
     writeImage(tmp / "pattern.png", pattern.render());
     skin.handModel().save(tmp / "hand.yaml");
     int scanners = 0;
-    for (const auto& c : rig.cameras) scanners += c.role == CameraRole::kScanner;
+    for (const auto& c : rig.cameras)
+      scanners += c.role == CameraRole::kScanner;
     writeClipYaml(tmp / "clip.yaml", o, pattern.spec(), scanners);
 
     std::ofstream seg_csv(tmp / "truth" / "segments.csv");
@@ -155,7 +159,8 @@ ClipSummary generateClip(const ClipOptions& o,
     for (int k = 0; k < o.poses; ++k) {
       const HandPose pose = scriptedPose(hand, o.motion, k, o.poses, o.seed);
       const PosedSkin posed = skin.pose(pose);
-      for (float d : posed.deform_mm) sum.max_deform_mm = std::max(sum.max_deform_mm, std::abs(double(d)));
+      for (float d : posed.deform_mm)
+        sum.max_deform_mm = std::max(sum.max_deform_mm, std::abs(double(d)));
       const auto& segs = hand.segments();
       for (size_t s = 0; s < segs.size(); ++s) {
         const Eigen::Isometry3d& T = pose.world_from_segment[s];

@@ -90,7 +90,8 @@ HandGeometry HandGeometry::load(const std::filesystem::path& path) {
     seg.name = s["name"].as<std::string>();
     if (s["parent"] && !s["parent"].IsNull()) {
       seg.parent = g.segmentIndex(s["parent"].as<std::string>());
-      if (seg.parent < 0) throw std::runtime_error(path.string() + ": " + field + ".parent unknown");
+      if (seg.parent < 0)
+        throw std::runtime_error(path.string() + ": " + field + ".parent unknown");
     }
     const YAML::Node shape = s["shape"];
     const std::string type = shape["type"].as<std::string>();
@@ -149,7 +150,8 @@ HandGeometry HandGeometry::load(const std::filesystem::path& path) {
         seg.half_thickness = seg.rz;
       }
     } else {
-      throw std::runtime_error(path.string() + ": " + field + ".shape.type: unknown '" + type + "'");
+      throw std::runtime_error(path.string() + ": " + field + ".shape.type: unknown '" + type +
+                               "'");
     }
     g.segments_.push_back(seg);
   }
@@ -226,7 +228,8 @@ double HandGeometry::field(const Eigen::Vector3d& x) const {
   double d = 1e9;
   for (const auto& b : blends_)
     d = std::min(d, smin(primitiveDistance(b.a, x), primitiveDistance(b.b, x), b.k));
-  for (int i : unblended_) d = std::min(d, primitiveDistance(i, x));
+  for (int i : unblended_)
+    d = std::min(d, primitiveDistance(i, x));
   return d;
 }
 
@@ -274,7 +277,8 @@ Eigen::AlignedBox3d HandGeometry::bounds(double pad) const {
 
 HandModel HandGeometry::handModel() const {
   std::vector<SegmentSpec> specs;
-  for (const auto& s : segments_) specs.push_back({s.name, s.parent, {}});
+  for (const auto& s : segments_)
+    specs.push_back({s.name, s.parent, {}});
   return HandModel(std::move(specs));
 }
 

@@ -44,13 +44,17 @@ TriangleMesh meshLevelSet(const std::function<double(const Eigen::Vector3d&)>& s
 
   TriangleMesh mesh;
   mesh.vertices.reserve(points.size());
-  for (const auto& p : points) mesh.vertices.emplace_back(p.x(), p.y(), p.z());
+  for (const auto& p : points)
+    mesh.vertices.emplace_back(p.x(), p.y(), p.z());
   mesh.triangles.reserve(tris.size() + 2 * quads.size());
   for (const auto& t : tris)
-    mesh.triangles.emplace_back(static_cast<int>(t[0]), static_cast<int>(t[1]), static_cast<int>(t[2]));
+    mesh.triangles.emplace_back(static_cast<int>(t[0]), static_cast<int>(t[1]),
+                                static_cast<int>(t[2]));
   for (const auto& q : quads) {
-    mesh.triangles.emplace_back(static_cast<int>(q[0]), static_cast<int>(q[1]), static_cast<int>(q[2]));
-    mesh.triangles.emplace_back(static_cast<int>(q[0]), static_cast<int>(q[2]), static_cast<int>(q[3]));
+    mesh.triangles.emplace_back(static_cast<int>(q[0]), static_cast<int>(q[1]),
+                                static_cast<int>(q[2]));
+    mesh.triangles.emplace_back(static_cast<int>(q[0]), static_cast<int>(q[2]),
+                                static_cast<int>(q[3]));
   }
   // Orient outwards: the signed volume of a closed outward mesh is positive.
   double volume = 0;
@@ -58,7 +62,8 @@ TriangleMesh meshLevelSet(const std::function<double(const Eigen::Vector3d&)>& s
     volume += mesh.vertices[t[0]].cast<double>().dot(
         mesh.vertices[t[1]].cast<double>().cross(mesh.vertices[t[2]].cast<double>()));
   if (volume < 0)
-    for (auto& t : mesh.triangles) std::swap(t[1], t[2]);
+    for (auto& t : mesh.triangles)
+      std::swap(t[1], t[2]);
   return mesh;
 }
 

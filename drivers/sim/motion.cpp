@@ -99,7 +99,8 @@ HandPose scriptedPose(const HandGeometry& hand, const std::string& motion, int i
   if (motion == "spread" || mixed) {
     double u = std::sin(2 * M_PI * t * (mixed ? 1.5 : 1.0));
     if (u < 0) u *= 0.3;  // closing is limited: neighbouring fingers touch
-    for (const Digit& d : kFingers) angle(d.proximal)[1] = d.spread * u * seg(d.proximal).abd_max;
+    for (const Digit& d : kFingers)
+      angle(d.proximal)[1] = d.spread * u * seg(d.proximal).abd_max;
     angle("T3")[1] += 0.6 * u * seg("T3").abd_max;
   }
   if (motion == "opposition" || mixed) {

@@ -14,9 +14,9 @@
 namespace handscan::sim {
 namespace {
 
-const Eigen::Vector3f kSkin(0.78f, 0.52f, 0.43f);          // linear RGB albedo
-const Eigen::Vector3f kMarkerGlow(0.08f, 0.92f, 0.06f);    // emitted under black light
-const Eigen::Vector3f kAmbient(0.05f, 0.05f, 0.07f);       // black light, slightly violet
+const Eigen::Vector3f kSkin(0.78f, 0.52f, 0.43f);        // linear RGB albedo
+const Eigen::Vector3f kMarkerGlow(0.08f, 0.92f, 0.06f);  // emitted under black light
+const Eigen::Vector3f kAmbient(0.05f, 0.05f, 0.07f);     // black light, slightly violet
 constexpr float kMarkerReflect = 0.25f;   // marker film reflects some projector light
 constexpr float kProjectorPower = 0.95f;  // irradiance at the reference distance
 constexpr double kShadowBias = 0.02;      // mm off the surface along the normal
@@ -123,8 +123,8 @@ constexpr unsigned kSkinGeometry = 0;
 void attachTriangles(RTCDevice device, RTCScene scene, const std::vector<float>& vertices,
                      const std::vector<uint32_t>& indices) {
   RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices.data(),
-                             0, 3 * sizeof(float), (vertices.size() - 1) / 3);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices.data(), 0,
+                             3 * sizeof(float), (vertices.size() - 1) / 3);
   rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices.data(), 0,
                              3 * sizeof(uint32_t), indices.size() / 3);
   rtcCommitGeometry(geom);
@@ -140,10 +140,12 @@ void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::
   if (m.scene) rtcReleaseScene(m.scene);
   m.vertices.assign(mesh.vertices.size() * 3 + 1, 0.f);
   for (size_t i = 0; i < mesh.vertices.size(); ++i)
-    for (int k = 0; k < 3; ++k) m.vertices[3 * i + k] = mesh.vertices[i][k];
+    for (int k = 0; k < 3; ++k)
+      m.vertices[3 * i + k] = mesh.vertices[i][k];
   m.indices.resize(mesh.triangles.size() * 3);
   for (size_t i = 0; i < mesh.triangles.size(); ++i)
-    for (int k = 0; k < 3; ++k) m.indices[3 * i + k] = static_cast<uint32_t>(mesh.triangles[i][k]);
+    for (int k = 0; k < 3; ++k)
+      m.indices[3 * i + k] = static_cast<uint32_t>(mesh.triangles[i][k]);
   m.normals = normals;
   m.reference = reference_positions;
   m.disk_vertices.clear();
@@ -157,8 +159,9 @@ void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::
     };
     push(d.center);
     // Circumscribed polygon of the same area as the disk.
-    const float R = d.radius * std::sqrt(static_cast<float>(2 * M_PI / kDiskSides /
-                                                            std::sin(2 * M_PI / kDiskSides)));
+    const float R =
+        d.radius *
+        std::sqrt(static_cast<float>(2 * M_PI / kDiskSides / std::sin(2 * M_PI / kDiskSides)));
     for (int k = 0; k < kDiskSides; ++k) {
       const float a = static_cast<float>(2 * M_PI * k / kDiskSides);
       push(d.center + R * (std::cos(a) * u + std::sin(a) * v));

@@ -14,15 +14,15 @@
 namespace handscan::sim {
 
 struct RenderEffects {
-  bool projector = true;          // the stripe pattern
-  bool shadows = true;            // projector shadows (a ray to the projector per lit point)
-  bool foreshortening = true;     // Lambert falloff of projector light with incidence angle
-  bool ambient = true;            // dim black-light ambient term
-  bool markers = true;            // green fluorescent marker disks
-  bool albedo_variation = true;   // skin albedo varies smoothly over the surface
-  bool subsurface = true;         // stripe blur from light travelling under the skin
-  bool defocus = true;            // lens blur of the whole image
-  bool noise = true;              // shot and read noise
+  bool projector = true;         // the stripe pattern
+  bool shadows = true;           // projector shadows (a ray to the projector per lit point)
+  bool foreshortening = true;    // Lambert falloff of projector light with incidence angle
+  bool ambient = true;           // dim black-light ambient term
+  bool markers = true;           // green fluorescent marker disks
+  bool albedo_variation = true;  // skin albedo varies smoothly over the surface
+  bool subsurface = true;        // stripe blur from light travelling under the skin
+  bool defocus = true;           // lens blur of the whole image
+  bool noise = true;             // shot and read noise
 };
 
 enum class PixelFormat { kBayerRG8, kRGB8 };
@@ -30,12 +30,12 @@ enum class PixelFormat { kBayerRG8, kRGB8 };
 struct RenderOptions {
   RenderEffects effects;
   PixelFormat format = PixelFormat::kBayerRG8;
-  bool projector_on = true;        // whether the projector was lit for this exposure
-  double exposure = 1.0;           // gain from linear radiance to DN/255
+  bool projector_on = true;  // whether the projector was lit for this exposure
+  double exposure = 1.0;     // gain from linear radiance to DN/255
   double subsurface_sigma_px = 0.9;
   double defocus_sigma_px = 0.5;
   double read_noise_dn = 1.5;
-  double shot_noise = 0.1;         // DN variance per DN of signal
+  double shot_noise = 0.1;  // DN variance per DN of signal
   uint64_t noise_seed = 0;
 };
 
@@ -47,10 +47,10 @@ struct MarkerDisk {
 };
 
 struct RenderedView {
-  cv::Mat image;  // CV_8UC1 BayerRG8 (R at (0,0)), or CV_8UC3 in BGR order for RGB8
-  cv::Mat depth;  // CV_32F: z in the camera frame (mm), NaN where no surface; when asked
-  cv::Mat lit;    // CV_8U: 255 where the visible surface is inside the projector's light
-                  // and not in its shadow; when asked
+  cv::Mat image;      // CV_8UC1 BayerRG8 (R at (0,0)), or CV_8UC3 in BGR order for RGB8
+  cv::Mat depth;      // CV_32F: z in the camera frame (mm), NaN where no surface; when asked
+  cv::Mat lit;        // CV_8U: 255 where the visible surface is inside the projector's light
+                      // and not in its shadow; when asked
   uint64_t rays = 0;  // primary + shadow rays cast
 };
 

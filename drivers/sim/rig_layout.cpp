@@ -49,8 +49,8 @@ RigCalibration makeRig(const RigOptions& o) {
   rig.projector.width = o.projector_width;
   rig.projector.height = o.projector_height;
   const double fp = 2000.0 * o.projector_width / 1280.0;
-  rig.projector.K << fp, 0, (o.projector_width - 1) / 2.0, 0, fp, (o.projector_height - 1) / 2.0,
-      0, 0, 1;
+  rig.projector.K << fp, 0, (o.projector_width - 1) / 2.0, 0, fp, (o.projector_height - 1) / 2.0, 0,
+      0, 1;
   if (o.distortion) rig.projector.dist << -0.02, 0.005, 0, 0, 0;
 
   // A Fibonacci dome, minus the cone where the forearm leaves the volume (-x).
@@ -72,10 +72,10 @@ RigCalibration makeRig(const RigOptions& o) {
     char name[32];
     std::snprintf(name, sizeof name, "cam_%02zu", i);
     cam.name = name;
-    const Eigen::Vector3d target = kVolumeCenter + 5 * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
-    static_cast<PinholeModel&>(cam) =
-        lookAt(kVolumeCenter + o.distance_mm * dirs[i], target, Eigen::Vector3d::UnitZ(),
-               8 * kDeg * uni(rng));
+    const Eigen::Vector3d target =
+        kVolumeCenter + 5 * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
+    static_cast<PinholeModel&>(cam) = lookAt(kVolumeCenter + o.distance_mm * dirs[i], target,
+                                             Eigen::Vector3d::UnitZ(), 8 * kDeg * uni(rng));
     cam.width = o.width;
     cam.height = o.height;
     const double fx = f * (1 + 0.01 * uni(rng));

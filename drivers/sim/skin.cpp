@@ -1,10 +1,10 @@
 #include "drivers/sim/skin.h"
 
+#include <spdlog/spdlog.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
-#include <spdlog/spdlog.h>
 
 #include "drivers/sim/level_set_mesh.h"
 
@@ -12,9 +12,9 @@ namespace handscan::sim {
 namespace {
 
 constexpr double kWrinkleWavelength = 4.0;  // mm, folds on the extensor side
-constexpr double kMaxDeform = 5.0;           // mm, clamp of the summed displacement
-constexpr double kSkinBlend = 4.0;           // mm, widest distance-rule skinning blend
-constexpr double kJointBand = 3.0;           // mm, half width of the axial skinning band
+constexpr double kMaxDeform = 5.0;          // mm, clamp of the summed displacement
+constexpr double kSkinBlend = 4.0;          // mm, widest distance-rule skinning blend
+constexpr double kJointBand = 3.0;          // mm, half width of the axial skinning band
 
 double smoothstep(double e0, double e1, double x) {
   const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
@@ -25,11 +25,16 @@ double smoothstep(double e0, double e1, double x) {
 
 double voxelForDetail(int level) {
   switch (level) {
-    case 1: return 1.5;
-    case 2: return 1.0;
-    case 3: return 0.7;
-    case 4: return 0.5;
-    default: throw std::invalid_argument("detail: must be 1..4, got " + std::to_string(level));
+    case 1:
+      return 1.5;
+    case 2:
+      return 1.0;
+    case 3:
+      return 0.7;
+    case 4:
+      return 0.5;
+    default:
+      throw std::invalid_argument("detail: must be 1..4, got " + std::to_string(level));
   }
 }
 
@@ -42,7 +47,8 @@ std::vector<Eigen::Vector3f> vertexNormals(const TriangleMesh& mesh) {
     n[t[1]] += fn;
     n[t[2]] += fn;
   }
-  for (auto& v : n) v.normalize();
+  for (auto& v : n)
+    v.normalize();
   return n;
 }
 
@@ -83,7 +89,8 @@ SkinModel::Influence SkinModel::influenceAt(const Eigen::Vector3d& x) const {
     inf.weight[k + 1] = cand[k].first;
     sum += cand[k].first;
   }
-  for (auto& w : inf.weight) w /= sum;
+  for (auto& w : inf.weight)
+    w /= sum;
   return inf;
 }
 
@@ -108,8 +115,8 @@ void SkinModel::jointTermsAt(const Eigen::Vector3d& x, int primary, int vertex,
       side = std::clamp(l.z() / child.half_thickness, -1.0, 1.0);
     }
     const double flexor = smoothstep(0.1, 0.7, -side);
-    const double extensor = smoothstep(0.1, 0.7, side) *
-                            (0.6 + 0.4 * std::cos(2 * M_PI * l.x() / kWrinkleWavelength));
+    const double extensor =
+        smoothstep(0.1, 0.7, side) * (0.6 + 0.4 * std::cos(2 * M_PI * l.x() / kWrinkleWavelength));
     const double b = g * lateral * (child.bulge * flexor - child.fold * extensor);
     if (std::abs(b) > 1e-6) out.push_back({vertex, static_cast<int>(c), static_cast<float>(b)});
   }
@@ -139,7 +146,8 @@ SkinModel::SkinModel(const HandGeometry& hand, const SkinOptions& options)
     vertex_segment_[v] = influence_[v].segment[0];
     jointTermsAt(x, vertex_segment_[v], static_cast<int>(v), terms[v]);
   });
-  for (auto& t : terms) joint_terms_.insert(joint_terms_.end(), t.begin(), t.end());
+  for (auto& t : terms)
+    joint_terms_.insert(joint_terms_.end(), t.begin(), t.end());
   triangle_segment_.resize(reference_.triangles.size());
   for (size_t i = 0; i < reference_.triangles.size(); ++i) {
     const auto& t = reference_.triangles[i];
@@ -189,24 +197,28 @@ void SkinModel::placeMarkers() {
       auto at = [&](double f) { return Eigen::Vector3d(f * end, 0, 0); };
       wanted = {{at(0.3), 0.0}, {at(0.8), 0.0}, {at(0.45), 70.0}, {at(0.6), -70.0}};
       for (double a = 0; a <= end; a += 0.5)
-        for (double ang = -120; ang <= 120; ang += 10) candidates.push_back({{a, 0, 0}, ang});
+        for (double ang = -120; ang <= 120; ang += 10)
+          candidates.push_back({{a, 0, 0}, ang});
     } else if (seg.shape == ShapeType::kBox) {
       auto at = [&](double fx, double fy) {
         return Eigen::Vector3d(seg.box_min.x() + fx * (seg.box_max.x() - seg.box_min.x()),
                                seg.box_min.y() + fy * (seg.box_max.y() - seg.box_min.y()), 0);
       };
-      wanted = {{at(0.25, 0.3), 0.0}, {at(0.75, 0.25), 0.0}, {at(0.5, 0.75), 0.0},
-                {at(0.78, 0.7), 0.0}};
+      wanted = {
+          {at(0.25, 0.3), 0.0}, {at(0.75, 0.25), 0.0}, {at(0.5, 0.75), 0.0}, {at(0.78, 0.7), 0.0}};
       for (double fx = 0.05; fx <= 0.95; fx += 0.025)
-        for (double fy = 0.05; fy <= 0.95; fy += 0.05) candidates.push_back({at(fx, fy), 0.0});
+        for (double fy = 0.05; fy <= 0.95; fy += 0.05)
+          candidates.push_back({at(fx, fy), 0.0});
     } else {
       wanted = {{{-18, 0, 0}, 0.0}, {{-42, 0, 0}, 0.0}, {{-28, 0, 0}, 60.0}, {{-35, 0, 0}, -60.0}};
       for (double x = seg.x0; x <= seg.x1; x += 1)
-        for (double ang = -90; ang <= 90; ang += 10) candidates.push_back({{x, 0, 0}, ang});
+        for (double ang = -90; ang <= 90; ang += 10)
+          candidates.push_back({{x, 0, 0}, ang});
     }
     auto surface = [&](const Spot& p) {
       const double ang = p.angle_deg * M_PI / 180.0;
-      const Eigen::Vector3d dir = seg.reference.linear() * Eigen::Vector3d(0, std::sin(ang), std::cos(ang));
+      const Eigen::Vector3d dir =
+          seg.reference.linear() * Eigen::Vector3d(0, std::sin(ang), std::cos(ang));
       return toSkin(seg.reference * p.start, dir);
     };
     std::vector<Eigen::Vector3d> good;
@@ -288,8 +300,10 @@ std::vector<MarkerDisk> SkinModel::markerDisks(const HandPose& pose) const {
 
 HandModel SkinModel::handModel() const {
   std::vector<SegmentSpec> specs;
-  for (const auto& s : hand_.segments()) specs.push_back({s.name, s.parent, {}});
-  for (const auto& m : markers_) specs[m.segment].markers.push_back({m.name, m.local_position});
+  for (const auto& s : hand_.segments())
+    specs.push_back({s.name, s.parent, {}});
+  for (const auto& m : markers_)
+    specs[m.segment].markers.push_back({m.name, m.local_position});
   return HandModel(std::move(specs));
 }
 

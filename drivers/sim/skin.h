@@ -15,7 +15,7 @@
 namespace handscan::sim {
 
 struct SkinOptions {
-  double voxel_mm = 1.0;  // meshing resolution; detail level 2 (default)
+  double voxel_mm = 1.0;       // meshing resolution; detail level 2 (default)
   double marker_radius = 2.0;  // mm
   double marker_lift = 0.2;    // mm: the marker film's thickness above the skin
 };
@@ -33,9 +33,9 @@ struct SimMarker {
 struct PosedSkin {
   TriangleMesh mesh;                     // world coordinates (mm)
   std::vector<Eigen::Vector3f> normals;  // per vertex, outward unit
-  std::vector<float> deform_mm;  // the formula's displacement along the normal (signed)
-  std::vector<float> nonrigid_mm;  // distance from where the vertex's own segment's rigid
-                                   // motion alone would put it
+  std::vector<float> deform_mm;          // the formula's displacement along the normal (signed)
+  std::vector<float> nonrigid_mm;        // distance from where the vertex's own segment's rigid
+                                         // motion alone would put it
 };
 
 // Immutable after build; pose() is thread-safe.
@@ -65,7 +65,7 @@ class SkinModel {
   };
   struct JointTerm {
     int vertex;
-    int joint;  // the child segment of the joint
+    int joint;       // the child segment of the joint
     float bulge_mm;  // displacement at full flexion (positive outwards)
   };
   Influence influenceAt(const Eigen::Vector3d& x) const;

@@ -93,8 +93,8 @@ class RigReader {
       fail(field, "not an opencv-matrix");
     }
     if (m.empty()) fail(field, "not an opencv-matrix");
-    const bool ok = (m.rows == rows && m.cols == cols) ||
-                    (allowTransposed && m.rows == cols && m.cols == rows);
+    const bool ok =
+        (m.rows == rows && m.cols == cols) || (allowTransposed && m.rows == cols && m.cols == rows);
     if (!ok) {
       std::ostringstream s;
       s << "wrong shape " << m.rows << "x" << m.cols << ", expected " << rows << "x" << cols;
@@ -118,7 +118,8 @@ class RigReader {
     if (p.K(1, 0) != 0 || p.K(2, 0) != 0 || p.K(2, 1) != 0 || p.K(2, 2) != 1)
       fail(prefix + "K", "bottom-left must be zero and K[2][2] must be 1");
     cv::Mat d = matrix(node, "dist", prefix + "dist", 1, 5, true);
-    for (int i = 0; i < 5; ++i) p.dist[i] = d.at<double>(0, i);
+    for (int i = 0; i < 5; ++i)
+      p.dist[i] = d.at<double>(0, i);
     cv::cv2eigen(matrix(node, "R", prefix + "R", 3, 3), p.R);
     const double orth = (p.R.transpose() * p.R - Eigen::Matrix3d::Identity()).norm();
     const double det = p.R.determinant();
@@ -128,7 +129,8 @@ class RigReader {
       fail(prefix + "R", s.str());
     }
     cv::Mat t = matrix(node, "t", prefix + "t", 3, 1, true);
-    for (int i = 0; i < 3; ++i) p.t[i] = t.at<double>(i, 0);
+    for (int i = 0; i < 3; ++i)
+      p.t[i] = t.at<double>(i, 0);
     return p;
   }
 
@@ -143,8 +145,8 @@ void writePinhole(cv::FileStorage& fs, const PinholeModel& p) {
   cv::eigen2cv(p.t, t);
   Eigen::Matrix<double, 1, 5> d = p.dist.transpose();
   cv::eigen2cv(d, dist);
-  fs << "width" << p.width << "height" << p.height << "K" << K << "dist" << dist << "R" << R
-     << "t" << t;
+  fs << "width" << p.width << "height" << p.height << "K" << K << "dist" << dist << "R" << R << "t"
+     << t;
 }
 
 }  // namespace
@@ -169,7 +171,8 @@ RigCalibration loadRig(const std::filesystem::path& path) {
     cv::FileNode name = reader.require(node, "name", prefix + "name");
     if (!name.isString() || name.string().empty()) reader.fail(prefix + "name", "expected a name");
     cam.name = name.string();
-    if (rig.cameraIndex(cam.name) >= 0) reader.fail(prefix + "name", "duplicate '" + cam.name + "'");
+    if (rig.cameraIndex(cam.name) >= 0)
+      reader.fail(prefix + "name", "duplicate '" + cam.name + "'");
     const std::string role = reader.require(node, "role", prefix + "role").string();
     if (role == "scanner")
       cam.role = CameraRole::kScanner;
@@ -187,14 +190,17 @@ RigCalibration loadRig(const std::filesystem::path& path) {
 void saveRig(const RigCalibration& rig, const std::filesystem::path& path) {
   cv::FileStorage fs(path.string(), cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
   if (!fs.isOpened()) throw CalibrationError(path.string() + ": cannot write rig calibration");
-  fs << "cameras" << "[";
+  fs << "cameras"
+     << "[";
   for (const auto& cam : rig.cameras) {
-    fs << "{" << "name" << cam.name << "role" << toString(cam.role);
+    fs << "{"
+       << "name" << cam.name << "role" << toString(cam.role);
     writePinhole(fs, cam);
     fs << "}";
   }
   fs << "]";
-  fs << "projector" << "{";
+  fs << "projector"
+     << "{";
   writePinhole(fs, rig.projector);
   fs << "}";
 }

@@ -46,7 +46,8 @@ std::vector<int> HandModel::children(int segment) const {
 
 size_t HandModel::markerCount() const {
   size_t n = 0;
-  for (const auto& s : segments_) n += s.markers.size();
+  for (const auto& s : segments_)
+    n += s.markers.size();
   return n;
 }
 
@@ -90,7 +91,8 @@ HandModel HandModel::load(const std::filesystem::path& path) {
         if (!pos || !pos.IsSequence() || pos.size() != 3)
           fail(mp + "position", "expected [x, y, z] in mm");
         try {
-          for (int k = 0; k < 3; ++k) marker.position[k] = pos[k].as<double>();
+          for (int k = 0; k < 3; ++k)
+            marker.position[k] = pos[k].as<double>();
         } catch (const YAML::Exception&) {
           fail(mp + "position", "expected numbers");
         }
@@ -124,7 +126,8 @@ void HandModel::save(const std::filesystem::path& path) const {
     for (const auto& m : s.markers) {
       y << YAML::Flow << YAML::BeginMap << YAML::Key << "name" << YAML::Value << m.name;
       y << YAML::Key << "position" << YAML::Value << YAML::Flow << YAML::BeginSeq;
-      for (int k = 0; k < 3; ++k) y << m.position[k];
+      for (int k = 0; k < 3; ++k)
+        y << m.position[k];
       y << YAML::EndSeq << YAML::EndMap;
     }
     y << YAML::EndSeq << YAML::EndMap;

@@ -22,8 +22,10 @@ void writePly(const std::filesystem::path& path, const TriangleMesh& mesh,
   f << "ply\nformat binary_little_endian 1.0\ncomment handscan, units mm\n";
   f << "element vertex " << mesh.vertices.size() << "\n";
   f << "property float x\nproperty float y\nproperty float z\n";
-  for (const auto& s : scalars) f << "property float " << s.name << "\n";
-  for (const auto& s : labels) f << "property int " << s.name << "\n";
+  for (const auto& s : scalars)
+    f << "property float " << s.name << "\n";
+  for (const auto& s : labels)
+    f << "property int " << s.name << "\n";
   f << "element face " << mesh.triangles.size() << "\n";
   f << "property list uchar int vertex_indices\nend_header\n";
   std::vector<char> buf;
@@ -33,8 +35,10 @@ void writePly(const std::filesystem::path& path, const TriangleMesh& mesh,
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     std::memcpy(p, mesh.vertices[i].data(), 12);
     p += 12;
-    for (const auto& s : scalars) std::memcpy(p, &s.values[i], 4), p += 4;
-    for (const auto& s : labels) std::memcpy(p, &s.values[i], 4), p += 4;
+    for (const auto& s : scalars)
+      std::memcpy(p, &s.values[i], 4), p += 4;
+    for (const auto& s : labels)
+      std::memcpy(p, &s.values[i], 4), p += 4;
   }
   f.write(buf.data(), static_cast<std::streamsize>(buf.size()));
   buf.resize(13 * mesh.triangles.size());
@@ -98,7 +102,8 @@ TriangleMesh readPly(const std::filesystem::path& path) {
   mesh.triangles.resize(nf);
   if (binary) {
     size_t stride = 0;
-    for (const auto& t : vprops) stride += size(t);
+    for (const auto& t : vprops)
+      stride += size(t);
     std::vector<char> row(stride);
     for (size_t i = 0; i < nv; ++i) {
       if (!f.read(row.data(), static_cast<std::streamsize>(stride))) fail("truncated vertices");

@@ -10,7 +10,7 @@
 namespace handscan {
 
 struct TriangleMesh {
-  std::vector<Eigen::Vector3f> vertices;  // mm
+  std::vector<Eigen::Vector3f> vertices;   // mm
   std::vector<Eigen::Vector3i> triangles;  // counter-clockwise seen from outside
 };
 

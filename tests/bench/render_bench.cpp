@@ -48,8 +48,8 @@ void BM_RenderView1600x1200(benchmark::State& state) {
     rays += v.rays;
     benchmark::DoNotOptimize(v.image.data);
   }
-  state.counters["Mrays"] = benchmark::Counter(static_cast<double>(rays) / 1e6,
-                                                 benchmark::Counter::kIsRate);
+  state.counters["Mrays"] =
+      benchmark::Counter(static_cast<double>(rays) / 1e6, benchmark::Counter::kIsRate);
   state.counters["rays/view"] = static_cast<double>(rays) / static_cast<double>(state.iterations());
 }
 BENCHMARK(BM_RenderView1600x1200)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -29,7 +29,8 @@ std::vector<int> deBruijnSequence(int k, int n) {
 namespace {
 long long windowKey(std::span<const int> code, int k) {
   long long key = 0;
-  for (int s : code) key = key * k + s;
+  for (int s : code)
+    key = key * k + s;
   return key;
 }
 }  // namespace
@@ -39,27 +40,33 @@ StripePattern::StripePattern(const StripePatternSpec& spec) : spec_(spec) {
     throw std::invalid_argument("pattern.alphabet: must be 2 or 3, got " +
                                 std::to_string(spec.alphabet));
   if (spec.window < 2 || spec.window > 12)
-    throw std::invalid_argument("pattern.window: must be 2..12, got " + std::to_string(spec.window));
+    throw std::invalid_argument("pattern.window: must be 2..12, got " +
+                                std::to_string(spec.window));
   if (!(spec.period >= 2)) throw std::invalid_argument("pattern.period: must be >= 2 px");
-  if (!(spec.duty > 0 && spec.duty <= 1)) throw std::invalid_argument("pattern.duty: must be in (0, 1]");
+  if (!(spec.duty > 0 && spec.duty <= 1))
+    throw std::invalid_argument("pattern.duty: must be in (0, 1]");
   symbols_ = deBruijnSequence(spec.alphabet, spec.window);
   // Linearise: append the first n-1 symbols so every cyclic window appears once, in order.
   symbols_.insert(symbols_.end(), symbols_.begin(), symbols_.begin() + spec.window - 1);
   const double span = (stripeCount() - 1) * spec.period;
   if (span + spec.period > spec.width)
-    throw std::invalid_argument("pattern: " + std::to_string(stripeCount()) + " stripes of period " +
-                                std::to_string(spec.period) + " px do not fit " +
-                                std::to_string(spec.width) + " px");
+    throw std::invalid_argument("pattern: " + std::to_string(stripeCount()) +
+                                " stripes of period " + std::to_string(spec.period) +
+                                " px do not fit " + std::to_string(spec.width) + " px");
   first_center_ = (spec.width - 1 - span) / 2.0;
   for (int i = 0; i + spec.window <= stripeCount(); ++i)
-    window_start_[windowKey(std::span<const int>(symbols_).subspan(i, spec.window), spec.alphabet)] = i;
+    window_start_[windowKey(std::span<const int>(symbols_).subspan(i, spec.window),
+                            spec.alphabet)] = i;
 }
 
 std::array<float, 3> StripePattern::symbolRgb(int symbol) {
   switch (symbol) {
-    case 0: return {1.f, 0.f, 0.f};
-    case 1: return {0.f, 0.f, 1.f};
-    default: return {1.f, 0.f, 1.f};
+    case 0:
+      return {1.f, 0.f, 0.f};
+    case 1:
+      return {0.f, 0.f, 1.f};
+    default:
+      return {1.f, 0.f, 1.f};
   }
 }
 

@@ -3,8 +3,8 @@
 // Shared by the simulator (what the projector casts) and the decoder (what to look for).
 #pragma once
 
-#include <opencv2/core.hpp>
 #include <array>
+#include <opencv2/core.hpp>
 #include <span>
 #include <unordered_map>
 #include <vector>

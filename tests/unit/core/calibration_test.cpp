@@ -2,15 +2,15 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
-#include <fstream>
 #include <random>
-#include <unistd.h>
 
 namespace handscan {
 namespace {
@@ -73,7 +73,8 @@ fs::path writeRigWith(const std::string& name, const Mutator& mutate) {
     put("R", R);
     put("t", t);
   };
-  f << "cameras" << "[";
+  f << "cameras"
+    << "[";
   for (int i = 0; i < 3; ++i) {
     f << "{";
     if (!mutate(i, "name", f)) f << "name" << rig.cameras[i].name;
@@ -81,7 +82,9 @@ fs::path writeRigWith(const std::string& name, const Mutator& mutate) {
     writeDevice(i, rig.cameras[i]);
     f << "}";
   }
-  f << "]" << "projector" << "{";
+  f << "]"
+    << "projector"
+    << "{";
   writeDevice(-1, rig.projector);
   f << "}";
   return path;
@@ -165,10 +168,12 @@ TEST(Calibration, RejectsReflection) {
 TEST(Calibration, RejectsBadRoleAndSize) {
   auto path = writeRigWith("role.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 0 || key != "role") return false;
-    f << "role" << "camera";
+    f << "role"
+      << "camera";
     return true;
   });
-  EXPECT_THAT(loadError(path), HasSubstr("cameras[0].role: expected scanner or marker, got 'camera'"));
+  EXPECT_THAT(loadError(path),
+              HasSubstr("cameras[0].role: expected scanner or marker, got 'camera'"));
   path = writeRigWith("width.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 2 || key != "width") return false;
     f << "width" << -5;
@@ -193,7 +198,8 @@ TEST(Calibration, ProjectionAgreesWithOpenCv) {
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(-120, 120);
   std::vector<cv::Point3d> pts;
-  for (int i = 0; i < 500; ++i) pts.emplace_back(u(rng), u(rng), u(rng));
+  for (int i = 0; i < 500; ++i)
+    pts.emplace_back(u(rng), u(rng), u(rng));
   cv::Mat K, R, rvec, t, dist;
   cv::eigen2cv(cam.K, K);
   cv::eigen2cv(cam.R, R);

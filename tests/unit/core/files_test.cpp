@@ -2,8 +2,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <filesystem>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 
@@ -21,7 +21,8 @@ fs::path temp(const std::string& name) {
 
 TEST(Npy, RoundTripAndNumpyHeader) {
   FloatImage img{3, 5, {}};
-  for (int i = 0; i < 15; ++i) img.data.push_back(i * 0.25f);
+  for (int i = 0; i < 15; ++i)
+    img.data.push_back(i * 0.25f);
   img.data[7] = std::numeric_limits<float>::quiet_NaN();
   const fs::path p = temp("a.npy");
   writeNpy(p, img);
@@ -31,7 +32,8 @@ TEST(Npy, RoundTripAndNumpyHeader) {
   EXPECT_EQ(head.substr(1, 5), "NUMPY");
   EXPECT_NE(head.find("'shape': (3, 5)"), std::string::npos);
   // numpy requires the data to start on a 64-byte boundary.
-  const size_t header_len = static_cast<unsigned char>(head[8]) | (static_cast<unsigned char>(head[9]) << 8);
+  const size_t header_len =
+      static_cast<unsigned char>(head[8]) | (static_cast<unsigned char>(head[9]) << 8);
   EXPECT_EQ((10 + header_len) % 64, 0u);
   const FloatImage back = readNpy(p);
   fs::remove(p);

@@ -14,7 +14,8 @@ namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
 fs::path writeText(const std::string& name, const std::string& text) {
-  const fs::path p = fs::temp_directory_path() / ("handscan_hm_" + std::to_string(::getpid()) + name);
+  const fs::path p =
+      fs::temp_directory_path() / ("handscan_hm_" + std::to_string(::getpid()) + name);
   std::ofstream(p) << text;
   return p;
 }

@@ -1,9 +1,9 @@
-#include "processing/oneshot/pattern/stripe_pattern.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <set>
+
+#include "processing/oneshot/pattern/stripe_pattern.h"
 
 namespace handscan {
 namespace {
@@ -15,7 +15,8 @@ TEST(DeBruijn, EveryCyclicWindowAppearsExactlyOnce) {
     std::set<std::vector<int>> windows;
     for (size_t i = 0; i < seq.size(); ++i) {
       std::vector<int> w;
-      for (int j = 0; j < n; ++j) w.push_back(seq[(i + j) % seq.size()]);
+      for (int j = 0; j < n; ++j)
+        w.push_back(seq[(i + j) % seq.size()]);
       windows.insert(w);
     }
     EXPECT_EQ(windows.size(), seq.size()) << "k=" << k << " n=" << n;
@@ -30,8 +31,8 @@ TEST(StripePattern, LocateFindsEveryWindowOfTheLinearPattern) {
     std::vector<int> code(p.symbols().begin() + i, p.symbols().begin() + i + n);
     EXPECT_EQ(p.locate(code), i);
   }
-  EXPECT_EQ(p.locate(std::vector<int>{0, 1}), -1);      // wrong length
-  EXPECT_EQ(p.locate(std::vector<int>(n, 5)), -1);      // not a symbol
+  EXPECT_EQ(p.locate(std::vector<int>{0, 1}), -1);  // wrong length
+  EXPECT_EQ(p.locate(std::vector<int>(n, 5)), -1);  // not a symbol
 }
 
 TEST(StripePattern, ProfilePeaksAtStripeCentresWithTheirColour) {
@@ -39,7 +40,8 @@ TEST(StripePattern, ProfilePeaksAtStripeCentresWithTheirColour) {
   for (int i = 0; i < p.stripeCount(); ++i) {
     const auto c = p.rgb(p.stripeCenter(i));
     const auto want = StripePattern::symbolRgb(p.symbol(i));
-    for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(c[k], want[k]);
+    for (int k = 0; k < 3; ++k)
+      EXPECT_FLOAT_EQ(c[k], want[k]);
     // Dark between stripes (duty < 1).
     const auto gap = p.rgb(p.stripeCenter(i) + 0.5 * p.spec().period);
     EXPECT_FLOAT_EQ(gap[0] + gap[1] + gap[2], 0.f);

@@ -1,5 +1,7 @@
 // End-to-end checks of a generated clip, run in one process (ctest: sim_clip) so the clip is
 // rendered once. The independent references: OpenCV's own FileStorage and projectPoints.
+#include "drivers/sim/clip.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -15,7 +17,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "drivers/sim/clip.h"
 #include "drivers/sim/motion.h"
 #include "processing/core/hand_model.h"
 #include "processing/core/npy.h"
@@ -61,8 +62,8 @@ double distanceToMesh(const TriangleMesh& m, const Eigen::Vector3d& p, double re
   for (const auto& t : m.triangles) {
     const Eigen::Vector3d a = m.vertices[t[0]].cast<double>();
     if ((a - p).squaredNorm() > reach * reach) continue;
-    const Eigen::Vector3d q = closestOnTriangle(p, a, m.vertices[t[1]].cast<double>(),
-                                                m.vertices[t[2]].cast<double>());
+    const Eigen::Vector3d q =
+        closestOnTriangle(p, a, m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>());
     best = std::min(best, (q - p).norm());
   }
   return best;
@@ -77,7 +78,8 @@ std::vector<std::vector<std::string>> readCsv(const fs::path& path, std::string*
     std::vector<std::string> cells;
     std::stringstream s(line);
     std::string c;
-    while (std::getline(s, c, ',')) cells.push_back(c);
+    while (std::getline(s, c, ','))
+      cells.push_back(c);
     rows.push_back(cells);
   }
   return rows;
@@ -159,7 +161,8 @@ TEST_F(SimClip, HandYamlMarkersCarriedByTruthSegmentsGiveTruthMarkers) {
                                  [&](const MarkerSpec& m) { return m.name == r[2]; });
     ASSERT_NE(it, seg.markers.end()) << r[2];
     const Eigen::Vector3d p = T[{std::stoi(r[0]), r[1]}] * it->position;
-    worst = std::max(worst, (p - Eigen::Vector3d(std::stod(r[3]), std::stod(r[4]), std::stod(r[5]))).norm());
+    worst = std::max(
+        worst, (p - Eigen::Vector3d(std::stod(r[3]), std::stod(r[4]), std::stod(r[5]))).norm());
   }
   EXPECT_LT(worst, 1e-5) << "mm";
 }
@@ -205,31 +208,36 @@ TEST_F(SimClip, RenderedMarkerDotsSitWhereOpenCvProjectsTheTruthMarkers) {
       cv::projectPoints(pts, rvec, t, K, dist, proj);
       char pose_dir[16];
       std::snprintf(pose_dir, sizeof pose_dir, "pose_%04d", k);
-      const cv::Mat img = cv::imread((dir_ / "frames" / pose_dir / (name + ".png")).string(),
-                                     cv::IMREAD_UNCHANGED);
+      const cv::Mat img =
+          cv::imread((dir_ / "frames" / pose_dir / (name + ".png")).string(), cv::IMREAD_UNCHANGED);
       ASSERT_FALSE(img.empty());
-      const Eigen::Matrix3d Re = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.ptr<double>());
+      const Eigen::Matrix3d Re =
+          Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.ptr<double>());
       const Eigen::Vector3d te(t.at<double>(0), t.at<double>(1), t.at<double>(2));
       const Eigen::Vector3d center = -Re.transpose() * te;
       const double radius_px = 2.0 * K.at<double>(0, 0) / (center.norm());
       for (size_t i = 0; i < pts.size(); ++i) {
         const SimMarker& m = *sims[i];
         const Eigen::Vector3d p(pts[i].x, pts[i].y, pts[i].z);
-        const Eigen::Matrix3d rot = pose.world_from_segment[m.segment].linear() *
-                                    skin.hand().segments()[m.segment].reference.linear().transpose();
+        const Eigen::Matrix3d rot =
+            pose.world_from_segment[m.segment].linear() *
+            skin.hand().segments()[m.segment].reference.linear().transpose();
         const Eigen::Vector3d n = rot * m.reference_normal;
         const Eigen::Vector3d to_cam = (center - p).normalized();
-        const bool in_image = proj[i].x > 0 && proj[i].y > 0 && proj[i].x < W - 1 && proj[i].y < H - 1;
+        const bool in_image =
+            proj[i].x > 0 && proj[i].y > 0 && proj[i].x < W - 1 && proj[i].y < H - 1;
         if (k == 0 && in_image && n.dot(to_cam) > 0.2 && renderer.visible(p + 0.05 * n, center))
           ++views_pose0[m.name];
         if (n.dot(to_cam) < 0.4) continue;
         const double margin = 3 * radius_px;
-        if (proj[i].x < margin || proj[i].y < margin || proj[i].x > W - margin || proj[i].y > H - margin)
+        if (proj[i].x < margin || proj[i].y < margin || proj[i].x > W - margin ||
+            proj[i].y > H - margin)
           continue;
         bool clear = renderer.visible(p + 0.05 * n, center);
         const Eigen::Vector3d u = n.unitOrthogonal(), v = n.cross(u);
         for (int a = 0; a < 12 && clear; ++a) {
-          const Eigen::Vector3d rim = p + 2.2 * (std::cos(a * M_PI / 6) * u + std::sin(a * M_PI / 6) * v);
+          const Eigen::Vector3d rim =
+              p + 2.2 * (std::cos(a * M_PI / 6) * u + std::sin(a * M_PI / 6) * v);
           clear = renderer.visible(rim + 0.05 * n, center);
         }
         if (!clear) continue;
@@ -241,7 +249,8 @@ TEST_F(SimClip, RenderedMarkerDotsSitWhereOpenCvProjectsTheTruthMarkers) {
         // Centroid of the green samples of the RGGB mosaic in a disk around the projection.
         const double reach = 1.5 * radius_px;
         const int win = static_cast<int>(std::ceil(reach));
-        const int cx = static_cast<int>(std::lround(proj[i].x)), cy = static_cast<int>(std::lround(proj[i].y));
+        const int cx = static_cast<int>(std::lround(proj[i].x)),
+                  cy = static_cast<int>(std::lround(proj[i].y));
         double peak = 0;
         for (int y = cy - win; y <= cy + win; ++y)
           for (int x = cx - win; x <= cx + win; ++x)
@@ -267,9 +276,11 @@ TEST_F(SimClip, RenderedMarkerDotsSitWhereOpenCvProjectsTheTruthMarkers) {
   std::sort(errors.begin(), errors.end());
   ASSERT_GT(errors.size(), 500u);
   std::printf("marker dots checked: %zu; centroid error median %.3f px, p95 %.3f px, max %.3f px\n",
-              errors.size(), errors[errors.size() / 2], errors[errors.size() * 95 / 100], errors.back());
+              errors.size(), errors[errors.size() / 2], errors[errors.size() * 95 / 100],
+              errors.back());
   int seen_twice = 0;
-  for (const auto& [name, n] : views_pose0) seen_twice += n >= 2;
+  for (const auto& [name, n] : views_pose0)
+    seen_twice += n >= 2;
   EXPECT_EQ(seen_twice, 72) << "every marker is seen by at least two cameras in pose 0";
 }
 
@@ -292,7 +303,8 @@ TEST_F(SimClip, DepthMapsLieOnTheTruthSurface) {
         const Eigen::Vector3d ray_c = cam.R * cam.pixelRay(x, y);
         const Eigen::Vector3d p = cam.R.transpose() * (ray_c * (z / ray_c.z()) - cam.t);
         bool on_marker = false;
-        for (const auto& m : markers) on_marker = on_marker || (m - p).norm() < 2.6;
+        for (const auto& m : markers)
+          on_marker = on_marker || (m - p).norm() < 2.6;
         if (on_marker) continue;
         worst = std::max(worst, distanceToMesh(surface, p, 4.0));
         ++checked;
@@ -303,7 +315,8 @@ TEST_F(SimClip, DepthMapsLieOnTheTruthSurface) {
 }
 
 TEST(SimClipOptions, RefusesToOverwriteAndNamesBadOptions) {
-  const fs::path dir = fs::temp_directory_path() / ("handscan_exists_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_exists_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   std::ofstream(dir / "keep.txt") << "recorded";
   ClipOptions o;

@@ -92,7 +92,8 @@ TEST(SimHand, DeformationGrowsWithJointAngleAndStaysWithinFiveMillimetres) {
     EXPECT_GT(p.deform_mm[argmax], previous + 0.1) << "bulge must grow with flexion " << f;
     previous = p.deform_mm[argmax];
     // Bulge on the flexor (palmar, -z) side, folds on the extensor (dorsal, +z) side of the PIP.
-    const Eigen::Vector3d bulge = frame.inverse() * skin.reference().vertices[argmax].cast<double>();
+    const Eigen::Vector3d bulge =
+        frame.inverse() * skin.reference().vertices[argmax].cast<double>();
     const Eigen::Vector3d fold = frame.inverse() * skin.reference().vertices[argmin].cast<double>();
     EXPECT_LT(bulge.z(), 0);
     EXPECT_GT(fold.z(), 0);
@@ -136,7 +137,8 @@ TEST(SimMotion, PoseZeroIsReferenceAndScriptsAreDeterministic) {
     for (size_t s = 0; s < hand.segments().size(); ++s) {
       EXPECT_TRUE(a.world_from_segment[s].isApprox(b.world_from_segment[s], 0));
       moved = std::max(moved, (a.world_from_segment[s].translation() -
-                               hand.segments()[s].reference.translation()).norm());
+                               hand.segments()[s].reference.translation())
+                                  .norm());
     }
     EXPECT_GT(moved, 5.0) << motion << " must move the hand";
   }

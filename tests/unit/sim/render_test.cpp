@@ -23,7 +23,8 @@ TriangleMesh square(const Eigen::Vector3f& c, const Eigen::Vector3f& a, const Ei
 }
 
 void setPlainScene(SceneRenderer& r, const TriangleMesh& m) {
-  const Eigen::Vector3f n = (m.vertices[1] - m.vertices[0]).cross(m.vertices[2] - m.vertices[0]).normalized();
+  const Eigen::Vector3f n =
+      (m.vertices[1] - m.vertices[0]).cross(m.vertices[2] - m.vertices[0]).normalized();
   r.setScene(m, std::vector<Eigen::Vector3f>(m.vertices.size(), n), m.vertices, {});
 }
 
@@ -34,10 +35,10 @@ TEST(SimRender, DepthOfATiltedPlaneMatchesTheAnalyticPlaneToAHundredthOfAMillime
   const RigCalibration rig = makeRig(ro);
   const CameraCalibration& cam = rig.cameras[1];
   // Plane through the volume centre, tilted 35° and 20°, facing the camera roughly.
-  const Eigen::Vector3d n = (Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitX()) *
-                             Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitY()) *
-                             (cam.center().normalized()))
-                                .normalized();
+  const Eigen::Vector3d n =
+      (Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitX()) *
+       Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitY()) * (cam.center().normalized()))
+          .normalized();
   const Eigen::Vector3d c(-10, 5, 3);
   const Eigen::Vector3d a = n.unitOrthogonal(), b = n.cross(a);
   SceneRenderer renderer;
@@ -53,9 +54,11 @@ TEST(SimRender, DepthOfATiltedPlaneMatchesTheAnalyticPlaneToAHundredthOfAMillime
   cv::eigen2cv(d, D);
   std::vector<cv::Point2d> px, norm;
   for (int y = 0; y < cam.height; y += 7)
-    for (int x = 0; x < cam.width; x += 7) px.emplace_back(x, y);
-  cv::undistortPoints(px, norm, K, D, cv::noArray(), cv::noArray(),
-                      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
+    for (int x = 0; x < cam.width; x += 7)
+      px.emplace_back(x, y);
+  cv::undistortPoints(
+      px, norm, K, D, cv::noArray(), cv::noArray(),
+      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
   double worst = 0;
   for (size_t i = 0; i < px.size(); ++i) {
     const float z = view.depth.at<float>(static_cast<int>(px[i].y), static_cast<int>(px[i].x));
@@ -112,9 +115,10 @@ TEST(SimRender, AnOccluderCastsAProjectorShadow) {
   const Eigen::Vector3d floor_c(-15, 0, -40), up = (pc - floor_c).normalized();
   const Eigen::Vector3d a = up.unitOrthogonal(), b = up.cross(a);
   TriangleMesh m = square(floor_c.cast<float>(), a.cast<float>(), b.cast<float>(), 600.f);
-  const TriangleMesh occ = square((floor_c + 150 * up).cast<float>(), a.cast<float>(),
-                                  b.cast<float>(), 20.f);
-  for (const auto& t : occ.triangles) m.triangles.push_back(t + Eigen::Vector3i::Constant(4));
+  const TriangleMesh occ =
+      square((floor_c + 150 * up).cast<float>(), a.cast<float>(), b.cast<float>(), 20.f);
+  for (const auto& t : occ.triangles)
+    m.triangles.push_back(t + Eigen::Vector3i::Constant(4));
   m.vertices.insert(m.vertices.end(), occ.vertices.begin(), occ.vertices.end());
   SceneRenderer renderer;
   renderer.setScene(m, std::vector<Eigen::Vector3f>(8, up.cast<float>()), m.vertices, {});
@@ -139,9 +143,13 @@ TEST(SimRender, AnOccluderCastsAProjectorShadow) {
     RenderOptions opt;
     const RenderedView v = renderer.render(cam, opt, true);
     EXPECT_EQ(v.lit.at<uint8_t>(static_cast<int>(std::lround(p_shadow->y())),
-                                static_cast<int>(std::lround(p_shadow->x()))), 0) << cam.name;
+                                static_cast<int>(std::lround(p_shadow->x()))),
+              0)
+        << cam.name;
     EXPECT_EQ(v.lit.at<uint8_t>(static_cast<int>(std::lround(p_lit->y())),
-                                static_cast<int>(std::lround(p_lit->x()))), 255) << cam.name;
+                                static_cast<int>(std::lround(p_lit->x()))),
+              255)
+        << cam.name;
     if (++checked == 3) break;
   }
   EXPECT_GT(checked, 0);
