@@ -41,6 +41,7 @@ set(HANDSCAN_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/drivers/sim/data)
 
 add_subdirectory(processing)
 add_subdirectory(drivers)
+add_subdirectory(daemon)
 add_subdirectory(clients)
 
 if(HANDSCAN_BUILD_TESTS)

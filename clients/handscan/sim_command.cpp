@@ -42,9 +42,9 @@ void setEffect(sim::RenderEffects& e, const std::string& name) {
 
 void runGenerate(GenerateArgs& a) {
   if (a.format == "bayer")
-    a.clip.format = sim::PixelFormat::kBayerRG8;
+    a.clip.format = PixelFormat::kBayerRG8;
   else if (a.format == "rgb")
-    a.clip.format = sim::PixelFormat::kRGB8;
+    a.clip.format = PixelFormat::kRGB8;
   else
     throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
   for (const auto& d : a.disable)

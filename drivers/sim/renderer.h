@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "processing/core/calibration.h"
+#include "processing/core/frame.h"
 #include "processing/core/mesh.h"
 #include "processing/oneshot/pattern/stripe_pattern.h"
 
@@ -25,7 +26,6 @@ struct RenderEffects {
   bool noise = true;             // shot and read noise
 };
 
-enum class PixelFormat { kBayerRG8, kRGB8 };
 
 struct RenderOptions {
   RenderEffects effects;

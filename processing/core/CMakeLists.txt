@@ -1,4 +1,4 @@
-add_library(handscan_core calibration.cpp hand_model.cpp mesh.cpp npy.cpp)
+add_library(handscan_core calibration.cpp hand_model.cpp mesh.cpp npy.cpp frame.cpp)
 target_include_directories(handscan_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handscan_core
   PUBLIC Eigen3::Eigen

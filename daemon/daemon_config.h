@@ -1,0 +1,62 @@
+// handscand's configuration (YAML). Every error names the key and the value.
+#pragma once
+
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "daemon/trigger_scheduler.h"
+#include "drivers/camera/camera_device.h"
+#include "drivers/camera/sim/sim_camera.h"
+#include "drivers/trigger/gpiod/gpiod_options.h"
+#include "processing/core/calibration.h"
+
+namespace handscan {
+
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct CameraEntry {
+  CameraConfig config;
+  std::string driver = "sim";  // sim | aravis
+  CameraRole role = CameraRole::kMarker;
+  SimFaults faults;            // sim driver only
+};
+
+struct DaemonConfig {
+  std::filesystem::path source;  // the file it came from
+  std::filesystem::path storage_root = "/var/lib/handscan";
+  std::filesystem::path calibration;  // rig.yaml copied into each session (optional)
+  // Trigger: sim (in-process to the sim cameras), wire (Unix datagram socket to a simrig),
+  // gpiod (real GPIO lines), software (TriggerSoftware to each camera over the network).
+  std::string trigger_driver = "sim";
+  std::string wire_socket = "/run/handscan/trigger.sock";
+  GpiodOptions gpiod;
+  ProjectorMode projector = ProjectorMode::kStrobed;
+  int projector_every = 1;
+  // The simulated rig (sim cameras).
+  std::filesystem::path sim_clip;  // empty: synthetic frames
+  int sim_poses = 4;
+  SimLink sim_link = SimLink::kGigE;
+  double sim_readout_us = 1000;
+  int sim_width = 640, sim_height = 480;  // synthetic frames only
+  // Pipeline.
+  size_t threads = 2;
+  size_t max_in_flight = 4;
+  int set_timeout_ms = 250;
+  size_t ring_capacity = 64;
+  bool realtime = true;
+  std::vector<CameraEntry> cameras;
+  bool cameras_from_clip = false;  // one sim camera per camera of the clip's rig.yaml
+  CameraEntry camera_prototype;    // their settings
+};
+
+// Throws ConfigError("FILE: key: what (got VALUE)").
+DaemonConfig loadDaemonConfig(const std::filesystem::path& path);
+// Fills `cameras` from the clip's rig.yaml when the config says `cameras: {from_clip: true}`.
+void camerasFromClip(DaemonConfig& config);
+
+}  // namespace handscan

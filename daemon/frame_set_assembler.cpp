@@ -1,0 +1,194 @@
+#include "daemon/frame_set_assembler.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <cstdlib>
+
+namespace handscan {
+namespace {
+constexpr size_t kLogKeep = 4096;  // trigger records kept for matching late frames
+int64_t threadCpuNs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+}  // namespace
+
+FrameSetAssembler::FrameSetAssembler(AssemblerOptions options, Emit emit,
+                                     CameraCounters* const* camera_counters)
+    : options_(std::move(options)),
+      emit_(std::move(emit)),
+      states_(new std::atomic<CameraState>[static_cast<size_t>(options_.cameras)]),
+      matched_(new std::atomic<uint64_t>[static_cast<size_t>(options_.cameras)]) {
+  const auto n = static_cast<size_t>(options_.cameras);
+  options_.expected_latency_ns.resize(n, 20'000'000);
+  camera_counters_.assign(camera_counters, camera_counters + n);
+  tracks_.resize(n);
+  for (size_t c = 0; c < n; ++c) {
+    rings_.push_back(std::make_unique<moodycamel::ReaderWriterQueue<FrameRef>>(options_.ring_capacity));
+    states_[c] = CameraState::kStreaming;
+    matched_[c] = 0;
+    tracks_[c].latency_ns = options_.expected_latency_ns[c];
+  }
+}
+
+FrameSetAssembler::~FrameSetAssembler() { stop(); }
+
+void FrameSetAssembler::start() {
+  stop_ = false;
+  thread_ = std::thread([this] { run(); });
+}
+
+void FrameSetAssembler::stop() {
+  if (!thread_.joinable()) return;
+  stop_ = true;
+  wake_.signal();
+  thread_.join();
+}
+
+void FrameSetAssembler::onFrame(FrameRef&& f) {
+  // Capture edge: never blocks, never allocates; a full ring drops the frame (counted).
+  if (!rings_[static_cast<size_t>(f.camera)]->try_enqueue(std::move(f))) {
+    camera_counters_[static_cast<size_t>(f.camera)]->dropped.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
+  wake_.signal();
+}
+
+void FrameSetAssembler::onStateChange(int camera, CameraState state) {
+  states_[camera].store(state);
+  wake_.signal();
+}
+
+void FrameSetAssembler::onTrigger(const TriggerRecord& r) {
+  triggers_.try_enqueue(r);
+  wake_.signal();
+}
+
+void FrameSetAssembler::run() {
+  const int64_t cpu0 = threadCpuNs();
+  while (!stop_.load(std::memory_order_acquire)) {
+    wake_.wait(2000);  // µs: also wakes for deadlines
+    drain(false);
+  }
+  drain(true);
+  counters_.busy_ns = static_cast<uint64_t>(threadCpuNs() - cpu0);
+}
+
+void FrameSetAssembler::drain(bool final) {
+  TriggerRecord r;
+  while (triggers_.try_dequeue(r)) {
+    any_trigger_ = true;
+    log_.push_back(r);
+    if (log_.size() > kLogKeep) log_.pop_front();
+    Pending p;
+    p.trigger = r;
+    p.set.seq = r.seq;
+    p.set.trigger_ns = r.actual_ns;
+    p.set.planned_ns = r.planned_ns;
+    p.set.projector_lit = r.projector;
+    p.set.frames.resize(static_cast<size_t>(options_.cameras));
+    p.set.missing.assign(static_cast<size_t>(options_.cameras), true);
+    for (int c = 0; c < options_.cameras; ++c) p.expected += states_[c].load() != CameraState::kLost;
+    pending_.push_back(std::move(p));
+  }
+  for (auto& ring : rings_) {
+    FrameRef f;
+    while (ring->try_dequeue(f)) place(std::move(f));
+  }
+  emitReady(monotonicNowNs(), final);
+}
+
+int64_t FrameSetAssembler::triggerTime(uint64_t seq) const {
+  if (log_.empty() || seq < log_.front().seq || seq > log_.back().seq) return -1;
+  return log_[seq - log_.front().seq].actual_ns;
+}
+
+FrameSetAssembler::Pending* FrameSetAssembler::pending(uint64_t seq) {
+  if (pending_.empty() || seq < pending_.front().set.seq) return nullptr;
+  const uint64_t i = seq - pending_.front().set.seq;
+  return i < pending_.size() ? &pending_[i] : nullptr;
+}
+
+void FrameSetAssembler::place(FrameRef&& f) {
+  const auto c = static_cast<size_t>(f.camera);
+  if (!any_trigger_ || f.host_timestamp_ns < log_.front().actual_ns) {
+    counters_.frames_before_start++;
+    return;
+  }
+  CameraTrack& t = tracks_[c];
+  if (f.discontinuity) t.anchored = false;
+  // The trigger whose time is nearest `target` (the log is in time order).
+  auto nearest = [&](int64_t target, int64_t* error) -> int64_t {
+    auto it = std::lower_bound(log_.begin(), log_.end(), target,
+                               [](const TriggerRecord& a, int64_t v) { return a.actual_ns < v; });
+    int64_t best = -1;
+    *error = INT64_MAX;
+    for (auto j : {it, it == log_.begin() ? it : it - 1}) {
+      if (j == log_.end()) continue;
+      if (j->actual_ns > f.host_timestamp_ns) continue;  // a frame cannot precede its trigger
+      const int64_t e = std::llabs(j->actual_ns - target);
+      if (e < *error) *error = e, best = static_cast<int64_t>(j->seq);
+    }
+    return best;
+  };
+  int64_t err = 0, seq = -1;
+  bool by_clock = false;
+  if (t.anchored) {
+    const int64_t last = triggerTime(t.last_seq);
+    if (last >= 0) {
+      seq = nearest(last + (f.camera_timestamp_ns - t.last_camera_ns), &err);
+      by_clock = seq >= 0 && err <= options_.match_tolerance_ns;
+    }
+  }
+  if (!by_clock) {
+    // Anchor by arrival time: the trigger one latency before the frame was complete.
+    seq = nearest(f.host_timestamp_ns - t.latency_ns, &err);
+    if (seq < 0) {
+      counters_.frames_orphan++;
+      return;
+    }
+  }
+  if (static_cast<uint64_t>(seq) < next_emit_) {
+    counters_.frames_late++;
+    camera_counters_[c]->late.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
+  Pending* p = pending(static_cast<uint64_t>(seq));
+  if (!p) {
+    counters_.frames_orphan++;
+    return;
+  }
+  if (!p->set.missing[c]) {
+    counters_.frames_duplicate++;
+    return;
+  }
+  const int64_t latency = f.host_timestamp_ns - p->trigger.actual_ns;
+  t.latency_ns = t.anchored ? (7 * t.latency_ns + latency) / 8 : latency;
+  t.anchored = true;
+  t.last_seq = static_cast<uint64_t>(seq);
+  t.last_camera_ns = f.camera_timestamp_ns;
+  f.trigger_seq = static_cast<uint64_t>(seq);
+  p->set.frames[c] = std::move(f);
+  p->set.missing[c] = false;
+  p->arrived++;
+  matched_[c]++;
+  counters_.frames_matched++;
+}
+
+void FrameSetAssembler::emitReady(int64_t now, bool flush) {
+  while (!pending_.empty()) {
+    Pending& p = pending_.front();
+    const bool all = p.arrived >= p.expected && p.expected > 0;
+    const bool due = now - p.trigger.actual_ns > options_.set_timeout_ns;
+    if (!(all || due || flush)) break;
+    p.set.emitted_ns = now;
+    (p.set.complete() ? counters_.sets_complete : counters_.sets_partial)++;
+    emit_(std::move(p.set));
+    next_emit_ = p.trigger.seq + 1;
+    pending_.pop_front();
+  }
+}
+
+}  // namespace handscan

@@ -1,0 +1,112 @@
+// Matches frames to triggers and assembles one FrameSet per trigger.
+//
+// Driver threads hand frames over through per-camera single-producer rings (moodycamel
+// ReaderWriterQueue, try_enqueue only: a full ring drops the frame and counts it); the trigger
+// thread hands over trigger records the same way. One assembler thread matches each frame to
+// its trigger by the camera's own timestamp (the interval since the camera's previous matched
+// frame against the trigger log, so drops, wrapping frame ids and irregular rates do not
+// matter), anchoring a camera's first frame — and its first frame after a reconnection — by
+// arrival time minus the camera's expected latency. Frames from before the first pulse are
+// discarded. Sets leave strictly in trigger order: complete as soon as every expected camera
+// has delivered, partial (with a missing mask) when their deadline passes.
+#pragma once
+
+#include <concurrentqueue/concurrentqueue.h>
+#include <concurrentqueue/lightweightsemaphore.h>
+#include <readerwriterqueue/readerwriterqueue.h>
+
+#include <atomic>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <thread>
+#include <vector>
+
+#include "daemon/trigger_scheduler.h"
+#include "drivers/camera/camera_device.h"
+
+namespace handscan {
+
+struct AssemblerOptions {
+  int cameras = 0;
+  int64_t set_timeout_ns = 250'000'000;  // after the trigger
+  size_t ring_capacity = 64;             // frames per camera
+  // Per camera: expected trigger → frame-complete latency, used to anchor first frames.
+  std::vector<int64_t> expected_latency_ns;
+  int64_t match_tolerance_ns = 3'000'000;  // camera-clock interval vs trigger-log interval
+};
+
+struct AssemblerCounters {
+  std::atomic<uint64_t> sets_complete{0};
+  std::atomic<uint64_t> sets_partial{0};
+  std::atomic<uint64_t> frames_matched{0};
+  std::atomic<uint64_t> frames_late{0};     // their set had already left
+  std::atomic<uint64_t> frames_orphan{0};   // no trigger fits
+  std::atomic<uint64_t> frames_before_start{0};
+  std::atomic<uint64_t> frames_duplicate{0};
+  std::atomic<uint64_t> busy_ns{0};         // assembler thread CPU time
+};
+
+// \context onFrame: driver threads, one producer per camera; onTrigger: the trigger thread;
+// onStateChange: driver threads; start/stop and the counters: a control thread. `emit` runs
+// on the assembler thread.
+class FrameSetAssembler : public FrameSink, public TriggerListener {
+ public:
+  using Emit = std::function<void(FrameSet&&)>;
+  FrameSetAssembler(AssemblerOptions options, Emit emit, CameraCounters* const* camera_counters);
+  ~FrameSetAssembler() override;
+
+  void start();
+  // Emits what is pending (partial sets for what never arrived) and stops the thread.
+  void stop();
+
+  void onFrame(FrameRef&& frame) override;
+  void onStateChange(int camera, CameraState state) override;
+  void onTrigger(const TriggerRecord& record) override;
+
+  const AssemblerCounters& counters() const { return counters_; }
+  // Frames each camera delivered that were matched to a trigger.
+  uint64_t framesMatched(int camera) const { return matched_[camera].load(); }
+  CameraState cameraState(int camera) const { return states_[camera].load(); }
+
+ private:
+  struct CameraTrack {
+    bool anchored = false;
+    uint64_t last_seq = 0;
+    int64_t last_camera_ns = 0;
+    int64_t latency_ns = 0;  // learnt, or the expected one
+  };
+  struct Pending {
+    TriggerRecord trigger;
+    FrameSet set;
+    size_t expected = 0;
+    size_t arrived = 0;
+  };
+
+  void run();
+  void drain(bool final);
+  void place(FrameRef&& f);
+  void emitReady(int64_t now, bool flush);
+  Pending* pending(uint64_t seq);
+  int64_t triggerTime(uint64_t seq) const;
+
+  AssemblerOptions options_;
+  Emit emit_;
+  std::vector<CameraCounters*> camera_counters_;
+  std::vector<std::unique_ptr<moodycamel::ReaderWriterQueue<FrameRef>>> rings_;
+  moodycamel::ReaderWriterQueue<TriggerRecord> triggers_{4096};
+  moodycamel::LightweightSemaphore wake_;
+  std::unique_ptr<std::atomic<CameraState>[]> states_;
+  std::unique_ptr<std::atomic<uint64_t>[]> matched_;
+  AssemblerCounters counters_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+  // Assembler-thread state.
+  std::vector<CameraTrack> tracks_;
+  std::deque<Pending> pending_;      // by seq, oldest first
+  std::deque<TriggerRecord> log_;    // recent triggers, by seq
+  uint64_t next_emit_ = 0;
+  bool any_trigger_ = false;
+};
+
+}  // namespace handscan

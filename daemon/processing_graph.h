@@ -1,0 +1,77 @@
+// The processing of frame sets as a oneTBB flow graph: a worker node (concurrency-limited,
+// the stages run inside it, themselves parallel over cameras), a sequencer so that results
+// leave in trigger order, and a serial output node. At most `max_in_flight` sets are being
+// processed; when full, the newest set is dropped and counted: the capture edge never waits.
+#pragma once
+
+#include <tbb/flow_graph.h>
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "daemon/frame_set_result.h"
+
+namespace handscan {
+
+// A pluggable stage. \context process() runs on oneTBB workers, several sets at a time.
+class FrameSetStage {
+ public:
+  virtual ~FrameSetStage() = default;
+  virtual std::string name() const = 0;
+  virtual void process(const FrameSet& set, FrameSetResult& result) = 0;
+};
+
+// Mean level and bright-dot count per image, parallel over cameras: proves the plumbing until
+// the marker and one-shot stages land.
+class FrameStatsStage : public FrameSetStage {
+ public:
+  std::string name() const override { return "frame-stats"; }
+  void process(const FrameSet& set, FrameSetResult& result) override;
+};
+FrameStats computeFrameStats(const PooledBuffer& image);
+
+struct GraphCounters {
+  std::atomic<uint64_t> submitted{0};
+  std::atomic<uint64_t> processed{0};
+  std::atomic<uint64_t> dropped_full{0};
+};
+
+// \context submit() from the assembler thread only; `sink` runs serially on a oneTBB worker.
+class ProcessingGraph {
+ public:
+  using Sink = std::function<void(FrameSetResult&&)>;
+  ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> stages, size_t max_in_flight,
+                  size_t concurrency, bool keep_pixels, Sink sink);
+  ~ProcessingGraph();
+
+  void submit(FrameSet&& set);
+  void drain();  // waits until every submitted set has left the sink
+  const GraphCounters& counters() const { return counters_; }
+  size_t inFlight() const { return in_flight_.load(); }
+
+ private:
+  struct Job {
+    size_t index = 0;  // sequencer order: every set, dropped or not
+    FrameSet set;
+    bool dropped = false;
+    FrameSetResult result;
+  };
+  using JobPtr = std::shared_ptr<Job>;
+
+  std::vector<std::unique_ptr<FrameSetStage>> stages_;
+  size_t max_in_flight_;
+  bool keep_pixels_;
+  Sink sink_;
+  tbb::flow::graph graph_;
+  std::unique_ptr<tbb::flow::function_node<JobPtr, JobPtr>> work_;
+  std::unique_ptr<tbb::flow::sequencer_node<JobPtr>> order_;
+  std::unique_ptr<tbb::flow::function_node<JobPtr>> out_;
+  std::atomic<size_t> in_flight_{0};
+  size_t next_index_ = 0;
+  GraphCounters counters_;
+};
+
+}  // namespace handscan

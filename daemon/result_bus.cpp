@@ -1,0 +1,78 @@
+#include "daemon/result_bus.h"
+
+#include <algorithm>
+
+namespace handscan {
+
+void Subscription::push(const ResultPtr& r) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (closed_) return;
+    if (queue_.size() >= capacity_) {
+      queue_.pop_front();
+      ++dropped_;
+    }
+    queue_.push_back(r);
+  }
+  ready_.notify_one();
+}
+
+bool Subscription::pop(ResultPtr* out, std::chrono::milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!ready_.wait_for(lock, timeout, [this] { return !queue_.empty() || closed_; })) return false;
+  if (queue_.empty()) return false;
+  *out = std::move(queue_.front());
+  queue_.pop_front();
+  return true;
+}
+
+void Subscription::close() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    closed_ = true;
+  }
+  ready_.notify_all();
+}
+
+uint64_t Subscription::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return dropped_;
+}
+
+bool Subscription::closed() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return closed_;
+}
+
+std::shared_ptr<Subscription> ResultBus::subscribe(size_t capacity) {
+  auto s = std::make_shared<Subscription>(capacity);
+  std::lock_guard<std::mutex> lock(mutex_);
+  subs_.push_back(s);
+  return s;
+}
+
+void ResultBus::unsubscribe(const std::shared_ptr<Subscription>& s) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  subs_.erase(std::remove(subs_.begin(), subs_.end(), s), subs_.end());
+}
+
+void ResultBus::publish(const ResultPtr& r) {
+  std::vector<std::shared_ptr<Subscription>> subs;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    subs = subs_;
+  }
+  for (auto& s : subs) s->push(r);
+}
+
+void ResultBus::closeAll() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& s : subs_) s->close();
+}
+
+size_t ResultBus::subscribers() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return subs_.size();
+}
+
+}  // namespace handscan

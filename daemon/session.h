@@ -1,0 +1,99 @@
+// A capture session: Idle → Starting → Running → Stopping → Finished | Failed. It owns the
+// trigger schedule, the assembler, the processing graph and the recorder, and borrows the
+// rig's devices for its lifetime.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+
+#include "daemon/daemon_config.h"
+#include "daemon/frame_set_assembler.h"
+#include "daemon/processing_graph.h"
+#include "daemon/result_bus.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session_recorder.h"
+#include "daemon/trigger_scheduler.h"
+
+namespace handscan {
+
+enum class SessionState { kIdle, kStarting, kRunning, kStopping, kFinished, kFailed };
+const char* toString(SessionState s);
+
+class SessionError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct SessionSpec {
+  std::string name;       // folder name under <storage>/sessions; must not exist yet
+  uint64_t frames = 0;    // trigger count, 0: until stopped
+  double rate_hz = 0;     // 0: manual triggers only
+  bool raw_frames = false;
+  bool record = true;     // false: no session folder (benches)
+};
+
+struct SessionCounts {
+  uint64_t pulses = 0;
+  uint64_t complete = 0, partial = 0, dropped = 0;
+  uint64_t results = 0;
+};
+
+// \context All public functions from one control thread, except state(), counts() and
+// trigger(), which are thread-safe.
+class Session {
+ public:
+  Session(const DaemonConfig& config, RigDevices* rig);
+  ~Session();
+
+  // Throws SessionError (naming the camera or file) and ends in Failed; nothing recorded is
+  // lost.
+  void start(const SessionSpec& spec);
+  // Waits until the planned triggers have gone out (or `timeout_ms`); true when they have.
+  bool waitTriggers(int64_t timeout_ms);
+  void trigger();
+  // Stops triggering, waits for the last frame sets, stops the cameras, finalises the
+  // manifest. Idempotent.
+  void stop();
+
+  SessionState state() const { return state_.load(); }
+  SessionCounts counts() const;
+  const std::filesystem::path& dir() const { return dir_; }
+  ResultBus& bus() { return bus_; }
+  const FrameSetAssembler* assembler() const { return assembler_.get(); }
+  const TriggerScheduler* scheduler() const { return scheduler_.get(); }
+  nlohmann::json manifest() const;
+  // Latency trigger → result, per frame set (ms), for benches.
+  std::vector<double> latenciesMs() const;
+
+ private:
+  void onResult(FrameSetResult&& r);
+  void fail(const std::string& why);
+  void monitor();
+
+  DaemonConfig config_;
+  RigDevices* rig_;
+  SessionSpec spec_;
+  std::atomic<SessionState> state_{SessionState::kIdle};
+  std::string error_;
+  std::filesystem::path dir_;
+  std::unique_ptr<FrameSetAssembler> assembler_;
+  std::unique_ptr<ProcessingGraph> graph_;
+  std::unique_ptr<SessionRecorder> recorder_;
+  std::unique_ptr<TriggerScheduler> scheduler_;
+  ResultBus bus_;
+  std::atomic<uint64_t> complete_{0}, partial_{0}, dropped_{0}, results_{0};
+  mutable std::mutex latency_mutex_;
+  std::vector<double> latencies_ms_;
+  std::vector<CameraCounters*> camera_counters_;
+  std::chrono::system_clock::time_point started_wall_;
+  int64_t started_ns_ = 0, stopped_ns_ = 0;
+  std::thread monitor_;
+  std::atomic<bool> monitor_quit_{false};
+};
+
+}  // namespace handscan

@@ -1,0 +1,146 @@
+#include "daemon/session_recorder.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <stdexcept>
+
+namespace handscan {
+namespace fs = std::filesystem;
+
+SessionRecorder::SessionRecorder(RecorderOptions options) : options_(std::move(options)) {
+  fs::create_directories(options_.dir / "results");
+  auto open = [&](const fs::path& p, const char* header) {
+    FILE* f = std::fopen(p.c_str(), "w");
+    if (!f) throw std::runtime_error(p.string() + ": cannot create");
+    std::fputs(header, f);
+    std::fflush(f);
+    return f;
+  };
+  triggers_ = open(options_.dir / "triggers.csv", "seq,planned_ns,actual_ns,lateness_us,projector\n");
+  sets_ = open(options_.dir / "framesets.csv",
+               "seq,outcome,cameras_present,missing,trigger_ns,emitted_ns,processed_ns,latency_ms\n");
+  stats_ = open(options_.dir / "results" / "frame_stats.csv", "seq,camera,status,mean_level,green_dots\n");
+  thread_ = std::thread([this] { run(); });
+}
+
+SessionRecorder::~SessionRecorder() { finish(); }
+
+void SessionRecorder::record(const ResultPtr& r) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (r->set) {
+      if (raw_pending_ >= options_.raw_queue) {
+        // The disk is behind: keep the status, skip these pixels (counted).
+        auto copy = std::make_shared<FrameSetResult>(*r);
+        copy->set.reset();
+        queue_.push_back(copy);
+        raw_skipped_++;
+      } else {
+        ++raw_pending_;
+        queue_.push_back(r);
+      }
+    } else {
+      queue_.push_back(r);
+    }
+  }
+  ready_.notify_one();
+}
+
+void SessionRecorder::run() {
+  for (;;) {
+    ResultPtr r;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      ready_.wait(lock, [this] { return !queue_.empty() || closing_; });
+      if (queue_.empty()) return;
+      r = std::move(queue_.front());
+      queue_.pop_front();
+    }
+    write(*r);
+    if (r->set) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      --raw_pending_;
+    }
+    written_++;
+  }
+}
+
+void SessionRecorder::write(const FrameSetResult& r) {
+  const auto& names = options_.camera_names;
+  std::fprintf(triggers_, "%llu,%lld,%lld,%.1f,%d\n", static_cast<unsigned long long>(r.seq),
+               static_cast<long long>(r.planned_ns), static_cast<long long>(r.trigger_ns),
+               (r.trigger_ns - r.planned_ns) / 1e3, r.projector_lit ? 1 : 0);
+  std::string missing;
+  size_t present = 0;
+  for (size_t c = 0; c < r.missing.size(); ++c) {
+    if (r.missing[c])
+      missing += (missing.empty() ? "" : ";") + (c < names.size() ? names[c] : std::to_string(c));
+    else
+      ++present;
+  }
+  std::fprintf(sets_, "%llu,%s,%zu,%s,%lld,%lld,%lld,%.3f\n", static_cast<unsigned long long>(r.seq),
+               toString(r.outcome), present, missing.c_str(), static_cast<long long>(r.trigger_ns),
+               static_cast<long long>(r.emitted_ns), static_cast<long long>(r.processed_ns),
+               (r.processed_ns - r.trigger_ns) / 1e6);
+  if (r.outcome != SetOutcome::kDropped)
+    for (size_t c = 0; c < r.stats.size(); ++c) {
+      if (r.missing[c]) continue;
+      std::fprintf(stats_, "%llu,%s,%s,%.2f,%d\n", static_cast<unsigned long long>(r.seq),
+                   c < names.size() ? names[c].c_str() : "?", toString(r.status[c]),
+                   r.stats[c].mean_level, r.stats[c].green_dots);
+    }
+  if (r.set) {
+    char dir[32];
+    std::snprintf(dir, sizeof dir, "set_%06llu", static_cast<unsigned long long>(r.seq));
+    const fs::path d = options_.dir / "frames" / dir;
+    fs::create_directories(d);
+    for (size_t c = 0; c < r.set->frames.size(); ++c) {
+      const auto& f = r.set->frames[c];
+      if (!f.buffer) continue;
+      const PooledBuffer& b = *f.buffer.get();
+      const cv::Mat img(b.height, b.width, b.format == PixelFormat::kRGB8 ? CV_8UC3 : CV_8UC1,
+                        const_cast<uint8_t*>(b.data));
+      cv::imwrite((d / ((c < names.size() ? names[c] : std::to_string(c)) + ".png")).string(), img,
+                  {cv::IMWRITE_PNG_COMPRESSION, 1});
+    }
+    raw_written_++;
+  }
+  // Flushed per frame set: a killed session stays readable up to here.
+  std::fflush(triggers_);
+  std::fflush(sets_);
+  std::fflush(stats_);
+}
+
+void SessionRecorder::finish() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    closing_ = true;
+  }
+  ready_.notify_all();
+  if (thread_.joinable()) thread_.join();
+  for (FILE** f : {&triggers_, &sets_, &stats_})
+    if (*f) {
+      std::fclose(*f);
+      *f = nullptr;
+    }
+}
+
+void SessionRecorder::writeManifest(const nlohmann::json& manifest) {
+  const fs::path tmp = options_.dir / "manifest.json.tmp";
+  {
+    std::ofstream f(tmp);
+    f << manifest.dump(2) << "\n";
+    if (!f) throw std::runtime_error(tmp.string() + ": cannot write");
+  }
+  const int fd = ::open(tmp.c_str(), O_RDONLY);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+  fs::rename(tmp, options_.dir / "manifest.json");
+}
+
+}  // namespace handscan

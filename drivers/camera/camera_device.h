@@ -1,0 +1,81 @@
+// The camera interface the capture pipeline sees. Backends: aravis/ (GigE Vision), sim/.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+#include "processing/core/frame.h"
+
+namespace handscan {
+
+enum class CameraState { kClosed, kOpen, kStreaming, kLost };
+const char* toString(CameraState state);
+
+enum class TriggerSource { kLine, kSoftware, kFreeRun };
+const char* toString(TriggerSource source);
+
+struct CameraConfig {
+  std::string name;  // rig position, the same in every output (e.g. cam_07)
+  std::string id;    // serial, user id or address the backend opens
+  int width = 1600;
+  int height = 1200;
+  int offset_x = 0;
+  int offset_y = 0;
+  PixelFormat pixel_format = PixelFormat::kBayerRG8;
+  double exposure_us = 4000;
+  double gain_db = 0;
+  TriggerSource trigger = TriggerSource::kLine;
+  std::string trigger_line = "Line0";
+  int buffers = 16;
+  // GigE Vision stream options (Aravis).
+  bool packet_socket = true;  // off on loopback, where it receives nothing
+  bool packet_resend = true;
+  int packet_size = 0;   // 0: negotiate
+  int packet_delay = 0;  // ns between packets, 0: none
+};
+
+// Per-camera counters, as Aravis's stream statistics plus the pipeline's own.
+// \context Written by the driver thread, read from anywhere.
+struct CameraCounters {
+  std::atomic<uint64_t> completed{0};
+  std::atomic<uint64_t> missing_packets{0};
+  std::atomic<uint64_t> resends{0};
+  std::atomic<uint64_t> timeouts{0};
+  std::atomic<uint64_t> underruns{0};  // no free buffer: the frame was dropped
+  std::atomic<uint64_t> late{0};       // arrived after its frame set was emitted
+  std::atomic<uint64_t> dropped{0};    // queue to the assembler full
+  std::atomic<uint64_t> reconnects{0};
+};
+
+// Receives frames on the driver's thread. Must return quickly and never block.
+class FrameSink {
+ public:
+  virtual ~FrameSink() = default;
+  virtual void onFrame(FrameRef&& frame) = 0;
+  virtual void onStateChange(int camera, CameraState state) = 0;
+};
+
+// One camera. State machine: Closed → Open → Streaming ⇄ Lost; stop() → Open; close() →
+// Closed. Illegal transitions throw std::logic_error.
+// \context open/configure/start/stop/close from one control thread; softwareTrigger() from
+// the trigger thread; state() and counters() from any thread.
+class CameraDevice {
+ public:
+  virtual ~CameraDevice() = default;
+  virtual void open() = 0;
+  // Throws std::invalid_argument naming the setting the camera refuses.
+  virtual void configure(const CameraConfig& config) = 0;
+  // Frames go to sink->onFrame with FrameRef::camera = `index`. The sink must outlive stop().
+  virtual void start(FrameSink* sink, int index) = 0;
+  virtual void stop() = 0;
+  virtual void close() = 0;
+  virtual void softwareTrigger() {}
+
+  virtual CameraState state() const = 0;
+  virtual const CameraCounters& counters() const = 0;
+  virtual std::string serial() const = 0;
+  virtual const CameraConfig& config() const = 0;
+};
+
+}  // namespace handscan

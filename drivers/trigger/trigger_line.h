@@ -1,0 +1,26 @@
+// The trigger interface: one pulse per frame set, to every camera and (when lit) the projector.
+// Backends: gpiod/ (libgpiod), sim/ (in-process fan-out, or a wire to `handscan simrig`),
+// and a software fan-out for cameras triggered over the network.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace handscan {
+
+struct TriggerPulse {
+  uint64_t seq = 0;        // 0 for the first pulse of a session
+  int64_t time_ns = 0;     // CLOCK_MONOTONIC when the edge was raised
+  bool projector = false;  // whether the projector line was strobed with this exposure
+};
+
+// \context pulse() is called from the trigger thread only; it must not block for longer
+// than the pulse itself.
+class TriggerLine {
+ public:
+  virtual ~TriggerLine() = default;
+  virtual void pulse(const TriggerPulse& p) = 0;
+  virtual std::string describe() const = 0;
+};
+
+}  // namespace handscan
