@@ -45,8 +45,8 @@ struct DaemonConfig {
   int sim_width = 640, sim_height = 480;  // synthetic frames only
   // Pipeline.
   size_t threads = 2;
-  size_t max_in_flight = 4;
-  int set_timeout_ms = 250;
+  size_t max_in_flight = 16;
+  int set_timeout_ms = 200;
   size_t ring_capacity = 64;
   bool realtime = true;
   std::vector<CameraEntry> cameras;

@@ -90,7 +90,8 @@ void FrameSetAssembler::drain(bool final) {
     p.set.projector_lit = r.projector;
     p.set.frames.resize(static_cast<size_t>(options_.cameras));
     p.set.missing.assign(static_cast<size_t>(options_.cameras), true);
-    for (int c = 0; c < options_.cameras; ++c) p.expected += states_[c].load() != CameraState::kLost;
+    p.awaited.resize(static_cast<size_t>(options_.cameras));
+    for (int c = 0; c < options_.cameras; ++c) p.awaited[c] = states_[c].load() != CameraState::kLost;
     pending_.push_back(std::move(p));
   }
   for (auto& ring : rings_) {
@@ -172,7 +173,6 @@ void FrameSetAssembler::place(FrameRef&& f) {
   f.trigger_seq = static_cast<uint64_t>(seq);
   p->set.frames[c] = std::move(f);
   p->set.missing[c] = false;
-  p->arrived++;
   matched_[c]++;
   counters_.frames_matched++;
 }
@@ -180,7 +180,16 @@ void FrameSetAssembler::place(FrameRef&& f) {
 void FrameSetAssembler::emitReady(int64_t now, bool flush) {
   while (!pending_.empty()) {
     Pending& p = pending_.front();
-    const bool all = p.arrived >= p.expected && p.expected > 0;
+    // Every camera is accounted for when it delivered this set's frame, was lost when the
+    // trigger went out, or already delivered a later frame (a camera's frames come in order,
+    // so this one is not coming).
+    bool all = true, any = false;
+    for (size_t c = 0; c < p.awaited.size() && all; ++c) {
+      const bool later = tracks_[c].anchored && tracks_[c].last_seq > p.trigger.seq;
+      all = !p.set.missing[c] || !p.awaited[c] || later;
+      any = any || p.awaited[c];
+    }
+    all = all && any;
     const bool due = now - p.trigger.actual_ns > options_.set_timeout_ns;
     if (!(all || due || flush)) break;
     p.set.emitted_ns = now;

@@ -7,8 +7,9 @@
 // frame against the trigger log, so drops, wrapping frame ids and irregular rates do not
 // matter), anchoring a camera's first frame — and its first frame after a reconnection — by
 // arrival time minus the camera's expected latency. Frames from before the first pulse are
-// discarded. Sets leave strictly in trigger order: complete as soon as every expected camera
-// has delivered, partial (with a missing mask) when their deadline passes.
+// discarded. Sets leave strictly in trigger order, as soon as every camera is accounted for
+// (its frame arrived, it was lost at the trigger, or it has already delivered a later frame),
+// else when their deadline passes: partial sets carry a missing mask.
 #pragma once
 
 #include <concurrentqueue/concurrentqueue.h>
@@ -79,8 +80,7 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   struct Pending {
     TriggerRecord trigger;
     FrameSet set;
-    size_t expected = 0;
-    size_t arrived = 0;
+    std::vector<bool> awaited;  // cameras not lost when the trigger went out
   };
 
   void run();

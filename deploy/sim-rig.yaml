@@ -14,12 +14,12 @@ projector:
   mode: strobed
 pipeline:
   threads: 2
-  max_in_flight: 4
-  set_timeout_ms: 250
+  max_in_flight: 16
+  set_timeout_ms: 200
   ring: 64
 cameras:
   from_clip: true
   driver: sim
   pixel_format: BayerRG8
   exposure_us: 4000
-  buffers: 16
+  buffers: 32

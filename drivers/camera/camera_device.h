@@ -27,7 +27,7 @@ struct CameraConfig {
   double gain_db = 0;
   TriggerSource trigger = TriggerSource::kLine;
   std::string trigger_line = "Line0";
-  int buffers = 16;
+  int buffers = 32;  // enough for the frame sets awaiting a deadline plus those in flight
   // GigE Vision stream options (Aravis).
   bool packet_socket = true;  // off on loopback, where it receives nothing
   bool packet_resend = true;

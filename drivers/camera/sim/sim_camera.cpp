@@ -71,6 +71,7 @@ void SimCamera::start(FrameSink* sink, int index) {
   index_ = index;
   triggers_seen_ = 0;
   link_free_ns_ = 0;
+  dropped_seqs_.clear();
   state_ = CameraState::kStreaming;
 }
 
@@ -125,6 +126,7 @@ void SimCamera::deliver(const TriggerPulse& p, int64_t arrival_ns) {
   std::uniform_real_distribution<double> u(0, 1);
   if (faults_.drop_probability > 0 && u(rng_) < faults_.drop_probability) {
     injected_.injected_drops++;
+    dropped_seqs_.push_back(p.seq);
     return;
   }
   BufferRef buf = pool_->acquire();

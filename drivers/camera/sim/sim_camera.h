@@ -58,6 +58,8 @@ class SimCamera : public CameraDevice {
   std::string serial() const override { return serial_; }
   const CameraConfig& config() const override { return config_; }
   const SimCameraCounters& injected() const { return injected_; }
+  // Trigger seqs whose frame was dropped on purpose. Read only after the session stopped.
+  const std::vector<uint64_t>& droppedSeqs() const { return dropped_seqs_; }
   SimFaults& faults() { return faults_; }
 
  private:
@@ -83,6 +85,7 @@ class SimCamera : public CameraDevice {
   int64_t link_free_ns_ = 0;
   int64_t clock_offset_ns_ = 0;  // camera clock = host clock + offset
   bool reconnected_ = false;
+  std::vector<uint64_t> dropped_seqs_;
 };
 
 // \context pulse() from the trigger thread (single producer); cameras register before the

@@ -1,0 +1,178 @@
+// The live data path on 39 in-process simulated cameras: real threads, real timing, real files.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "daemon/daemon_config.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+
+DaemonConfig simRig(int cameras, const fs::path& storage) {
+  DaemonConfig c;
+  c.source = "capture_test";
+  c.storage_root = storage;
+  c.sim_width = 640;
+  c.sim_height = 480;
+  c.sim_link = SimLink::kGigE;
+  c.realtime = true;
+  for (int i = 0; i < cameras; ++i) {
+    CameraEntry e;
+    e.config.name = "cam_" + std::string(i < 10 ? "0" : "") + std::to_string(i);
+    e.config.id = "SIM" + std::to_string(i);
+    e.config.width = 640;
+    e.config.height = 480;
+    e.faults.seed = 100 + static_cast<uint64_t>(i);
+    c.cameras.push_back(e);
+  }
+  return c;
+}
+
+struct CaptureRun {
+  std::unique_ptr<RigDevices> rig;
+  std::unique_ptr<Session> session;
+  std::vector<std::shared_ptr<const FrameSetResult>> results;
+};
+
+class Capture : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    storage_ = fs::temp_directory_path() / ("handscan_capture_" + std::to_string(::getpid()));
+    fs::remove_all(storage_);
+  }
+  void TearDown() override { fs::remove_all(storage_); }
+
+  // Runs `frames` triggers at `rate` Hz and collects every result from the bus.
+  CaptureRun run(DaemonConfig cfg, const std::string& name, uint64_t frames, double rate) {
+    CaptureRun r;
+    r.rig = buildRig(cfg);
+    r.session = std::make_unique<Session>(cfg, r.rig.get());
+    SessionSpec spec;
+    spec.name = name;
+    spec.frames = frames;
+    spec.rate_hz = rate;
+    auto sub = r.session->bus().subscribe(100000);
+    r.session->start(spec);
+    EXPECT_TRUE(r.session->waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 5000));
+    r.session->stop();
+    std::shared_ptr<const FrameSetResult> res;
+    while (sub->pop(&res, std::chrono::milliseconds(0))) r.results.push_back(res);
+    return r;
+  }
+  fs::path storage_;
+};
+
+TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
+  CaptureRun r = run(simRig(39, storage_), "clean", 600, 60);
+  ASSERT_EQ(r.results.size(), 600u);
+  for (size_t i = 0; i < r.results.size(); ++i) {
+    EXPECT_EQ(r.results[i]->seq, i) << "results leave in trigger order";
+    EXPECT_EQ(r.results[i]->outcome, SetOutcome::kComplete) << "set " << i;
+  }
+  const SessionCounts c = r.session->counts();
+  EXPECT_EQ(c.complete, 600u);
+  EXPECT_EQ(c.partial + c.dropped, 0u);
+  for (const auto& cam : r.rig->cameras) {
+    EXPECT_EQ(cam->counters().underruns.load(), 0u);
+    EXPECT_EQ(cam->counters().dropped.load(), 0u);
+  }
+  // The session folder: manifest, trigger log and one status line per set.
+  const auto m = nlohmann::json::parse(std::ifstream(r.session->dir() / "manifest.json"));
+  EXPECT_EQ(m["state"], "finished");
+  EXPECT_EQ(m["frame_sets"]["complete"], 600);
+  EXPECT_EQ(m["cameras"].size(), 39u);
+  EXPECT_EQ(m["cameras"][7]["frames_received"], 600);
+  EXPECT_EQ(m["cameras"][7]["pulses_sent"], 600);
+  std::ifstream sets(r.session->dir() / "framesets.csv");
+  std::string line;
+  int lines = -1;
+  while (std::getline(sets, line)) ++lines;
+  EXPECT_EQ(lines, 600);
+}
+
+TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
+  DaemonConfig cfg = simRig(39, storage_);
+  for (auto& e : cfg.cameras) e.faults.drop_probability = 0.01;
+  CaptureRun r = run(cfg, "lossy", 600, 60);
+  std::set<uint64_t> injected;
+  uint64_t drops = 0;
+  for (const auto& cam : r.rig->cameras) {
+    const auto& sim = dynamic_cast<const SimCamera&>(*cam);
+    injected.insert(sim.droppedSeqs().begin(), sim.droppedSeqs().end());
+    drops += sim.injected().injected_drops;
+  }
+  ASSERT_GT(drops, 100u) << "1% of 23400 frames";
+  std::set<uint64_t> partial;
+  size_t missing_frames = 0;
+  for (const auto& res : r.results) {
+    if (res->outcome == SetOutcome::kPartial) partial.insert(res->seq);
+    for (bool m : res->missing) missing_frames += m;
+  }
+  EXPECT_EQ(partial, injected);
+  EXPECT_EQ(missing_frames, drops);
+  EXPECT_EQ(r.session->counts().dropped, 0u);
+  EXPECT_EQ(r.session->assembler()->counters().frames_orphan.load(), 0u);
+}
+
+TEST_F(Capture, ADisconnectedCameraGoesLostAndComesBack) {
+  DaemonConfig cfg = simRig(39, storage_);
+  cfg.cameras[5].faults.lost_from = 200;
+  cfg.cameras[5].faults.lost_until = 300;
+  CaptureRun r = run(cfg, "disconnect", 600, 60);
+  ASSERT_EQ(r.results.size(), 600u);
+  for (const auto& res : r.results) {
+    const bool gone = res->seq >= 200 && res->seq < 300;
+    EXPECT_EQ(res->outcome, gone ? SetOutcome::kPartial : SetOutcome::kComplete) << "set " << res->seq;
+    EXPECT_EQ(res->missing[5], gone) << "set " << res->seq;
+  }
+  EXPECT_EQ(r.rig->cameras[5]->counters().reconnects.load(), 1u);
+  EXPECT_EQ(r.rig->cameras[5]->state(), CameraState::kOpen) << "stopped cleanly after coming back";
+}
+
+TEST_F(Capture, ALowIrregularRateIsNormal) {
+  // An armed session with no trigger for a while, then single manual triggers.
+  DaemonConfig cfg = simRig(4, storage_);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "manual";
+  auto sub = s.bus().subscribe(16);
+  s.start(spec);
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  for (int i = 0; i < 3; ++i) {
+    s.trigger();
+    std::this_thread::sleep_for(std::chrono::milliseconds(150 + 100 * i));
+  }
+  s.stop();
+  EXPECT_EQ(s.state(), SessionState::kFinished);
+  const SessionCounts c = s.counts();
+  EXPECT_EQ(c.pulses, 3u);
+  EXPECT_EQ(c.complete, 3u);
+}
+
+TEST_F(Capture, ASessionNeverOverwritesAnother) {
+  DaemonConfig cfg = simRig(2, storage_);
+  run(cfg, "same", 5, 50);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "same";
+  spec.frames = 5;
+  spec.rate_hz = 50;
+  EXPECT_THROW(s.start(spec), SessionError);
+  EXPECT_EQ(s.state(), SessionState::kFailed);
+  const auto m = nlohmann::json::parse(std::ifstream(storage_ / "sessions" / "same" / "manifest.json"));
+  EXPECT_EQ(m["frame_sets"]["complete"], 5) << "the first session's record is untouched";
+}
+
+}  // namespace
+}  // namespace handscan
