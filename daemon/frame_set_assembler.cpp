@@ -8,6 +8,7 @@
 namespace handscan {
 namespace {
 constexpr size_t kLogKeep = 4096;  // trigger records kept for matching late frames
+constexpr int64_t kPollUs = 1000;
 int64_t threadCpuNs() {
   timespec ts;
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -51,9 +52,9 @@ void FrameSetAssembler::onFrame(FrameRef&& f) {
   // Capture edge: never blocks, never allocates; a full ring drops the frame (counted).
   if (!rings_[static_cast<size_t>(f.camera)]->try_enqueue(std::move(f))) {
     camera_counters_[static_cast<size_t>(f.camera)]->dropped.fetch_add(1, std::memory_order_relaxed);
-    return;
   }
-  wake_.signal();
+  // No wake-up per frame: the assembler polls the rings every kPollUs, which batches the
+  // frames of a set into one pass at a cost of at most kPollUs latency.
 }
 
 void FrameSetAssembler::onStateChange(int camera, CameraState state) {
@@ -69,7 +70,7 @@ void FrameSetAssembler::onTrigger(const TriggerRecord& r) {
 void FrameSetAssembler::run() {
   const int64_t cpu0 = threadCpuNs();
   while (!stop_.load(std::memory_order_acquire)) {
-    wake_.wait(2000);  // µs: also wakes for deadlines
+    wake_.wait(kPollUs);  // woken early by triggers and state changes
     drain(false);
   }
   drain(true);

@@ -61,6 +61,10 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   // Emits what is pending (partial sets for what never arrived) and stops the thread.
   void stop();
 
+  // Matches what has arrived and emits what is ready. The assembler thread calls it; a
+  // benchmark or test may call it instead of start(), from one thread.
+  void poll() { drain(false); }
+
   void onFrame(FrameRef&& frame) override;
   void onStateChange(int camera, CameraState state) override;
   void onTrigger(const TriggerRecord& record) override;
@@ -95,7 +99,7 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   std::vector<CameraCounters*> camera_counters_;
   std::vector<std::unique_ptr<moodycamel::ReaderWriterQueue<FrameRef>>> rings_;
   moodycamel::ReaderWriterQueue<TriggerRecord> triggers_{4096};
-  moodycamel::LightweightSemaphore wake_;
+  moodycamel::LightweightSemaphore wake_{0, 1};  // no spinning: it would burn a core
   std::unique_ptr<std::atomic<CameraState>[]> states_;
   std::unique_ptr<std::atomic<uint64_t>[]> matched_;
   AssemblerCounters counters_;

@@ -2,6 +2,12 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <cstring>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
+
 namespace handscan {
 
 const char* toString(SetOutcome o) {
@@ -13,45 +19,74 @@ const char* toString(SetOutcome o) {
   return "?";
 }
 
+namespace {
+
+// Sum of a row's bytes and, on request, the bitmask of its odd columns >= 128 into `bright`
+// (one byte per column, 1 = bright). One pass over memory: the stage is bandwidth-bound.
+uint64_t scanRow(const uint8_t* row, int w, uint8_t* bright, bool* any) {
+  uint64_t sum = 0;
+  int x = 0;
+#ifdef __SSE2__
+  const __m128i zero = _mm_setzero_si128();
+  __m128i acc = zero;
+  for (; x + 16 <= w; x += 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(row + x));
+    acc = _mm_add_epi64(acc, _mm_sad_epu8(v, zero));
+    if (bright) {
+      const int mask = _mm_movemask_epi8(v) & 0xAAAA;  // odd columns: green sites of RGGB
+      if (mask) {
+        *any = true;
+        for (int b = 1; b < 16; b += 2)
+          if (mask & (1 << b)) bright[x + b] = 1;
+      }
+    }
+  }
+  sum = static_cast<uint64_t>(_mm_cvtsi128_si64(acc)) +
+        static_cast<uint64_t>(_mm_cvtsi128_si64(_mm_unpackhi_epi64(acc, acc)));
+#endif
+  for (; x < w; ++x) {
+    sum += row[x];
+    if (bright && (x & 1) && row[x] >= 128) bright[x] = 1, *any = true;
+  }
+  return sum;
+}
+
+}  // namespace
+
 FrameStats computeFrameStats(const PooledBuffer& img) {
   FrameStats s;
   const int W = img.width * bytesPerPixel(img.format), H = img.height;
+  const bool dots = img.format == PixelFormat::kBayerRG8;  // green sites need the mosaic
+  // Every kRowStep-th row (an even one): the stage proves the plumbing and must cost little
+  // of the memory bandwidth the real stages need. Blobs on the green sites of those rows: a run
+  // of bright pixels starts a blob unless a run of the previous sampled row overlaps it, so
+  // dots at least kRowStep rows tall are counted once.
+  constexpr int kRowStep = 4;
+  std::vector<uint8_t> prev(static_cast<size_t>(W) + 2, 0), cur(static_cast<size_t>(W) + 2, 0);
+  bool prev_any = false;
   uint64_t sum = 0;
-  for (int y = 0; y < H; ++y) {
+  size_t rows = 0;
+  for (int y = 0; y < H; y += kRowStep, ++rows) {
     const uint8_t* row = img.data + static_cast<size_t>(y) * W;
-    uint32_t acc = 0;
-    for (int x = 0; x < W; ++x) acc += row[x];
-    sum += acc;
-  }
-  s.mean_level = static_cast<float>(static_cast<double>(sum) / (static_cast<double>(W) * H));
-  // Bright blobs on the green sites of even rows (odd columns of RGGB; every pixel otherwise):
-  // a run above the threshold starts a blob unless a run of the previous even row overlaps it.
-  constexpr uint8_t kThreshold = 128;
-  const int step = img.format == PixelFormat::kBayerRG8 ? 2 : 1;
-  const int first = img.format == PixelFormat::kBayerRG8 ? 1 : 0;
-  std::vector<uint8_t> prev(static_cast<size_t>(W), 0), cur(static_cast<size_t>(W), 0);
-  if (img.format == PixelFormat::kRGB8) return s;  // green dots need the mosaic's layout
-  for (int y = 0; y < H; y += 2) {
-    const uint8_t* row = img.data + static_cast<size_t>(y) * W;
-    std::fill(cur.begin(), cur.end(), 0);
-    int x = first;
-    while (x < W) {
-      if (row[x] < kThreshold) {
-        x += step;
-        continue;
+    const bool even = dots;
+    bool any = false;
+    sum += scanRow(row, W, even ? cur.data() + 1 : nullptr, &any);
+    if (!even) continue;
+    if (any) {
+      for (int i = 1; i < W; i += 2) {
+        if (!cur[static_cast<size_t>(i) + 1] || (i >= 2 && cur[static_cast<size_t>(i) - 1])) continue;
+        bool touches = false;
+        for (int j = i; j < W && cur[static_cast<size_t>(j) + 1]; j += 2)
+          touches = touches || (prev_any && (prev[static_cast<size_t>(j) + 1] || prev[static_cast<size_t>(j) - 1] ||
+                                             (j + 2 < W && prev[static_cast<size_t>(j) + 3])));
+        if (!touches) ++s.green_dots;
       }
-      const int x0 = x;
-      bool touches = false;
-      while (x < W && row[x] >= kThreshold) {
-        cur[x] = 1;
-        touches = touches || prev[x] || (x >= step && prev[x - step]) || (x + step < W && prev[x + step]);
-        x += step;
-      }
-      (void)x0;
-      if (!touches) ++s.green_dots;
     }
+    if (prev_any) std::fill(prev.begin(), prev.end(), 0);
     std::swap(prev, cur);
+    prev_any = any;
   }
+  s.mean_level = static_cast<float>(static_cast<double>(sum) / (static_cast<double>(W) * rows));
   return s;
 }
 

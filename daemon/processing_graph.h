@@ -24,8 +24,8 @@ class FrameSetStage {
   virtual void process(const FrameSet& set, FrameSetResult& result) = 0;
 };
 
-// Mean level and bright-dot count per image, parallel over cameras: proves the plumbing until
-// the marker and one-shot stages land.
+// Mean level and bright-dot count per image (sampled every 4th row), parallel over cameras:
+// proves the plumbing until the marker and one-shot stages land.
 class FrameStatsStage : public FrameSetStage {
  public:
   std::string name() const override { return "frame-stats"; }

@@ -16,3 +16,9 @@ echo "  truth:       $(($(wc -l < "$out/clip/truth/markers.csv") - 1)) marker po
      "$(find "$out/clip/truth/depth" -name '*.npy' | wc -l) depth maps," \
      "$(find "$out/clip/truth/surface" -name '*.ply' | wc -l) deformed skin meshes"
 echo "Contact sheet: $out/contact-sheet-pose0.png (all 39 views of the reference pose)"
+echo
+echo "== headless capture session on the simulated rig (deploy/sim-rig.yaml): 120 triggers at 30 Hz =="
+rm -rf "$out/data/sessions/demo"
+"$build/daemon/handscand" --config deploy/sim-rig.yaml --clip "$out/clip" --data "$out/data" \
+  --session demo --frames 120 --rate 30
+echo "Session files: $(ls "$out/data/sessions/demo" | tr '\n' ' ')"

@@ -1,4 +1,4 @@
-// handscan — the offline tool. Subcommands: sim (simulated clips with ground truth).
+// handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), bench.
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -6,12 +6,14 @@
 #include <cstdio>
 #include <iostream>
 
+#include "clients/handscan/bench_command.h"
 #include "clients/handscan/sim_command.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"handscan: offline tool for the handscan hand-measurement rig"};
   app.require_subcommand(1);
   handscan::cli::addSimCommand(app);
+  handscan::cli::addBenchCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,169 @@
+// `handscan bench capture`: the daemon's capture pipeline on in-process simulated cameras at a
+// given trigger rate, with the frame-statistics stage; prints what a rate test needs.
+#include "clients/handscan/bench_command.h"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+
+namespace handscan::cli {
+namespace {
+
+struct CaptureArgs {
+  int cameras = 39, width = 1600, height = 1200;
+  double rate = 30, seconds = 10;
+  std::string link = "gige", clip;
+  std::vector<double> sweep;
+  bool json = false;
+};
+
+double cpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_utime.tv_usec / 1e6 + u.ru_stime.tv_sec + u.ru_stime.tv_usec / 1e6;
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+}
+
+nlohmann::json runOnce(const CaptureArgs& a, double rate) {
+  DaemonConfig cfg;
+  cfg.source = "handscan bench capture";
+  if (!parseSimLink(a.link, &cfg.sim_link))
+    throw CLI::ValidationError("--link", "expected gige, 10gige or none, got '" + a.link + "'");
+  cfg.sim_clip = a.clip;
+  cfg.sim_width = a.width;
+  cfg.sim_height = a.height;
+  if (!a.clip.empty()) {
+    cfg.cameras_from_clip = true;
+    cfg.camera_prototype.config.pixel_format = PixelFormat::kBayerRG8;
+  } else {
+    for (int i = 0; i < a.cameras; ++i) {
+      CameraEntry e;
+      e.config.name = "cam_" + std::string(i < 10 ? "0" : "") + std::to_string(i);
+      e.config.id = "SIM" + std::to_string(i);
+      e.config.width = a.width;
+      e.config.height = a.height;
+      cfg.cameras.push_back(e);
+    }
+  }
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "bench";
+  spec.frames = static_cast<uint64_t>(std::llround(rate * a.seconds));
+  spec.rate_hz = rate;
+  spec.record = false;
+  const double cpu0 = cpuSeconds();
+  s.start(spec);
+  s.waitTriggers(static_cast<int64_t>(a.seconds * 1000) + 10000);
+  s.stop();
+  const double cpu = cpuSeconds() - cpu0;
+  const SessionCounts c = s.counts();
+  const auto& asm_counters = s.assembler()->counters();
+  uint64_t underruns = 0, ring_drops = 0;
+  for (const auto& cam : rig->cameras) {
+    underruns += cam->counters().underruns;
+    ring_drops += cam->counters().dropped;
+  }
+  const uint64_t frames = asm_counters.frames_matched;
+  const auto lat = s.latenciesMs();
+  const LatenessStats l = s.scheduler()->lateness();
+  const double link_limit =
+      linkBitsPerSecond(cfg.sim_link) > 0
+          ? linkBitsPerSecond(cfg.sim_link) / (8.0 * a.width * a.height)
+          : 0;
+  nlohmann::json j = {
+      {"rate_hz", rate},
+      {"seconds", a.seconds},
+      {"cameras", rig->cameras.size()},
+      {"width", a.width},
+      {"height", a.height},
+      {"link", a.link},
+      {"link_limit_hz", link_limit},
+      {"triggers", c.pulses},
+      {"sets", {{"complete", c.complete}, {"partial", c.partial}, {"dropped", c.dropped}}},
+      {"zero_drop", c.partial == 0 && c.dropped == 0 && c.complete == c.pulses && underruns == 0},
+      {"frames_per_s", static_cast<double>(frames) / a.seconds},
+      {"frames", {{"matched", frames}, {"late", asm_counters.frames_late.load()},
+                  {"orphan", asm_counters.frames_orphan.load()}, {"underruns", underruns},
+                  {"ring_drops", ring_drops}}},
+      {"trigger_lateness_us", {{"p50", l.p50_us}, {"p99", l.p99_us}, {"max", l.max_us}}},
+      {"trigger_realtime", s.scheduler()->realtime()},
+      {"set_latency_ms", {{"p50", percentile(lat, 0.5)}, {"p99", percentile(lat, 0.99)}}},
+      {"cpu_us_per_frame", frames ? cpu * 1e6 / static_cast<double>(frames) : 0},
+      {"assembler_us_per_frame",
+       frames ? static_cast<double>(asm_counters.busy_ns.load()) / 1e3 / static_cast<double>(frames) : 0},
+  };
+  return j;
+}
+
+void print(const nlohmann::json& j) {
+  std::printf("capture %s cameras %dx%d at %.1f Hz for %.0f s, link %s (limit %.1f Hz)\n",
+              j["cameras"].dump().c_str(), j["width"].get<int>(), j["height"].get<int>(),
+              j["rate_hz"].get<double>(), j["seconds"].get<double>(), j["link"].get<std::string>().c_str(),
+              j["link_limit_hz"].get<double>());
+  std::printf("  sets: %s complete, %s partial, %s dropped of %s triggers%s\n",
+              j["sets"]["complete"].dump().c_str(), j["sets"]["partial"].dump().c_str(),
+              j["sets"]["dropped"].dump().c_str(), j["triggers"].dump().c_str(),
+              j["zero_drop"].get<bool>() ? "  (zero drop)" : "");
+  std::printf("  frames/s %.0f; trigger lateness p50 %.0f us, p99 %.0f us, max %.0f us (%s)\n",
+              j["frames_per_s"].get<double>(), j["trigger_lateness_us"]["p50"].get<double>(),
+              j["trigger_lateness_us"]["p99"].get<double>(), j["trigger_lateness_us"]["max"].get<double>(),
+              j["trigger_realtime"].get<bool>() ? "SCHED_FIFO" : "SCHED_OTHER");
+  std::printf("  trigger -> frame set latency p50 %.1f ms, p99 %.1f ms\n",
+              j["set_latency_ms"]["p50"].get<double>(), j["set_latency_ms"]["p99"].get<double>());
+  std::printf("  CPU %.1f us per frame (process); assembler %.2f us per frame\n",
+              j["cpu_us_per_frame"].get<double>(), j["assembler_us_per_frame"].get<double>());
+}
+
+}  // namespace
+
+void addBenchCommand(CLI::App& app) {
+  CLI::App* bench = app.add_subcommand("bench", "Benchmarks of the live pipeline");
+  bench->require_subcommand(1);
+  auto a = std::make_shared<CaptureArgs>();
+  CLI::App* cap = bench->add_subcommand("capture", "Capture pipeline on simulated cameras at a trigger rate");
+  cap->add_option("--cameras", a->cameras, "Simulated cameras")->capture_default_str()->check(CLI::Range(1, 256));
+  cap->add_option("--width", a->width, "Frame width (px)")->capture_default_str()->check(CLI::Range(16, 8192));
+  cap->add_option("--height", a->height, "Frame height (px)")->capture_default_str()->check(CLI::Range(16, 8192));
+  cap->add_option("--rate", a->rate, "Trigger rate (Hz)")->capture_default_str()->check(CLI::PositiveNumber);
+  cap->add_option("--seconds", a->seconds, "Duration (s)")->capture_default_str()->check(CLI::PositiveNumber);
+  cap->add_option("--link", a->link, "Each camera's link: gige, 10gige, none")->capture_default_str();
+  cap->add_option("--clip", a->clip, "Serve this clip's frames (default: synthetic frames)");
+  cap->add_option("--sweep", a->sweep, "Run at each of these rates and report the highest zero-drop one")
+      ->delimiter(',');
+  cap->add_flag("--json", a->json, "Machine-readable output");
+  cap->callback([a] {
+    std::vector<double> rates = a->sweep.empty() ? std::vector<double>{a->rate} : a->sweep;
+    nlohmann::json runs = nlohmann::json::array();
+    double best = 0;
+    for (double r : rates) {
+      nlohmann::json j = runOnce(*a, r);
+      if (j["zero_drop"].get<bool>()) best = std::max(best, r);
+      if (!a->json) print(j);
+      runs.push_back(j);
+    }
+    if (a->json) {
+      nlohmann::json out = a->sweep.empty() ? runs[0] : nlohmann::json{{"runs", runs}, {"highest_zero_drop_hz", best}};
+      std::printf("%s\n", out.dump(2).c_str());
+    } else if (!a->sweep.empty()) {
+      std::printf("highest zero-drop rate: %.1f Hz\n", best);
+    }
+  });
+}
+
+}  // namespace handscan::cli

@@ -1,0 +1,8 @@
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace handscan::cli {
+// Registers `handscan bench capture`.
+void addBenchCommand(CLI::App& app);
+}  // namespace handscan::cli

@@ -1,0 +1,169 @@
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgproc.hpp>
+#include <unistd.h>
+
+#include "daemon/daemon_config.h"
+#include "daemon/frame_set_assembler.h"
+#include "daemon/processing_graph.h"
+#include "daemon/result_bus.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+TEST(BufferPool, LendsEachBufferOnceAndTakesItBackFromTheLastBorrower) {
+  BufferPool pool(3, 64);
+  int returned = 0;
+  pool.setReleaseHook([&](PooledBuffer&) { ++returned; });
+  BufferRef a = pool.acquire(), b = pool.acquire(), c = pool.acquire();
+  ASSERT_TRUE(a && b && c);
+  EXPECT_FALSE(pool.acquire()) << "all three are borrowed: an underrun, not an allocation";
+  BufferRef a2 = a;  // shared
+  a.reset();
+  EXPECT_EQ(returned, 0);
+  EXPECT_FALSE(pool.acquire());
+  a2.reset();
+  EXPECT_EQ(returned, 1);
+  BufferRef d = pool.acquire();
+  EXPECT_TRUE(d);
+  EXPECT_EQ(pool.inUse(), 3u);
+}
+
+TEST(ResultBus, ASlowSubscriberLosesItsOldestResultsAndCountsThem) {
+  ResultBus bus;
+  auto slow = bus.subscribe(3), fast = bus.subscribe(100);
+  for (uint64_t i = 0; i < 5; ++i) {
+    auto r = std::make_shared<FrameSetResult>();
+    r->seq = i;
+    bus.publish(r);
+  }
+  ResultPtr got;
+  std::vector<uint64_t> seen;
+  while (slow->pop(&got, std::chrono::milliseconds(0))) seen.push_back(got->seq);
+  EXPECT_EQ(seen, (std::vector<uint64_t>{2, 3, 4}));
+  EXPECT_EQ(slow->dropped(), 2u);
+  EXPECT_EQ(fast->dropped(), 0u);
+}
+
+TEST(FrameStats, CountsGreenDotsOfABayerImageAndItsMeanLevel) {
+  cv::Mat img(480, 640, CV_8UC1, cv::Scalar(10));
+  const std::vector<cv::Point> centres = {{50, 40}, {300, 200}, {600, 450}, {320, 60}, {100, 400}};
+  for (const auto& c : centres) cv::circle(img, c, 5, cv::Scalar(220), cv::FILLED);
+  BufferPool pool(1, 0);
+  BufferRef b = pool.acquire();
+  b.get()->data = img.data;
+  b.get()->width = 640;
+  b.get()->height = 480;
+  b.get()->format = PixelFormat::kBayerRG8;
+  const FrameStats s = computeFrameStats(*b.get());
+  EXPECT_EQ(s.green_dots, 5);
+  EXPECT_NEAR(s.mean_level, cv::mean(img)[0], 1.0);
+}
+
+// The assembler's matching, driven by hand: wrapping 16-bit frame ids, a lost first frame,
+// irregular trigger intervals, a frame from before the first pulse.
+TEST(FrameSetAssembler, MatchesFramesByCameraClockThroughWrapAndLoss) {
+  constexpr int kCams = 2;
+  std::vector<CameraCounters> counters(kCams);
+  std::vector<CameraCounters*> ptrs = {&counters[0], &counters[1]};
+  AssemblerOptions o;
+  o.cameras = kCams;
+  o.expected_latency_ns = {5'000'000, 5'000'000};
+  BufferPool pool(64, 16);  // outlives every frame below
+  std::vector<FrameSet> sets;
+  FrameSetAssembler a(o, [&](FrameSet&& s) { sets.push_back(std::move(s)); }, ptrs.data());
+  const int64_t t0 = monotonicNowNs() - 10'000'000'000;  // in the past: deadlines are long gone
+  const std::vector<int64_t> gaps = {0, 40, 7, 100, 13, 61, 9, 30};  // ms: irregular
+  std::vector<int64_t> times;
+  int64_t t = t0;
+  for (int64_t g : gaps) times.push_back(t += g * 1'000'000);
+  auto frame = [&](int cam, uint64_t id, size_t k, int64_t extra) {
+    FrameRef f;
+    f.camera = cam;
+    f.frame_id = id;
+    f.camera_timestamp_ns = times[k] + 777'000'000 * (cam + 1);  // unrelated camera epochs
+    f.host_timestamp_ns = times[k] + 5'200'000 + extra;
+    f.buffer = pool.acquire();
+    a.onFrame(std::move(f));
+  };
+  FrameRef early;  // completes before the first pulse: not kept
+  early.camera = 0;
+  early.host_timestamp_ns = t0 - 1'000'000;
+  early.buffer = pool.acquire();
+  for (size_t k = 0; k < times.size(); ++k) a.onTrigger({k, times[k], times[k], false});
+  a.onFrame(std::move(early));
+  // Camera 0: all frames, ids wrapping past 65535 → 1. Camera 1: first frame lost.
+  uint64_t id = 65532;
+  for (size_t k = 0; k < times.size(); ++k) {
+    frame(0, id, k, static_cast<int64_t>(k % 3) * 1'500'000);  // jittery arrival
+    id = id >= 65535 ? 1 : id + 1;
+    if (k > 0) frame(1, 100 + k, k, 0);
+  }
+  a.poll();
+  ASSERT_EQ(sets.size(), times.size());
+  for (size_t k = 0; k < sets.size(); ++k) {
+    EXPECT_EQ(sets[k].seq, k);
+    EXPECT_FALSE(sets[k].missing[0]) << k;
+    EXPECT_EQ(sets[k].missing[1], k == 0) << k;
+    if (!sets[k].missing[0]) {
+      EXPECT_EQ(sets[k].frames[0].trigger_seq, k);
+    }
+  }
+  EXPECT_EQ(a.counters().frames_before_start.load(), 1u);
+  EXPECT_EQ(a.counters().frames_orphan.load(), 0u);
+}
+
+fs::path writeConfig(const std::string& text) {
+  const fs::path p = fs::temp_directory_path() / ("handscan_cfg_" + std::to_string(::getpid()) + ".yaml");
+  std::ofstream(p) << text;
+  return p;
+}
+
+std::string configError(const std::string& text) {
+  const fs::path p = writeConfig(text);
+  try {
+    loadDaemonConfig(p);
+  } catch (const ConfigError& e) {
+    fs::remove(p);
+    return e.what();
+  }
+  fs::remove(p);
+  return "";
+}
+
+TEST(DaemonConfig, ErrorsNameTheKeyAndTheValue) {
+  const std::string cams = "cameras:\n  - {name: a, driver: sim}\n";
+  EXPECT_THAT(configError("trigger: {driver: usb}\n" + cams), HasSubstr("trigger.driver: expected sim, wire, gpiod or software (got 'usb')"));
+  EXPECT_THAT(configError("pipeline: {threds: 2}\n" + cams), HasSubstr("pipeline.threds: unknown key"));
+  EXPECT_THAT(configError("cameras:\n  - {name: a}\n  - {name: b, pixel_format: YUV}\n"),
+              HasSubstr("cameras[1].pixel_format: expected Mono8, BayerRG8 or RGB8 (got 'YUV')"));
+  EXPECT_THAT(configError("cameras:\n  - {name: a}\n  - {name: a}\n"), HasSubstr("cameras[1].name: duplicate 'a'"));
+  EXPECT_THAT(configError("cameras:\n  - {name: a, driver: aravis}\n"), HasSubstr("cameras[0].id: required"));
+  EXPECT_THAT(configError("pipeline: {max_in_flight: lots}\n" + cams), HasSubstr("pipeline.max_in_flight: wrong type (got 'lots')"));
+  EXPECT_THAT(configError("storage: {root: /x}\n"), HasSubstr("cameras: missing"));
+  EXPECT_THAT(configError("[1, 2"), HasSubstr("not valid YAML"));
+}
+
+TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
+  const fs::path p = writeConfig("cameras:\n  - {name: a, exposure_us: -3}\n");
+  const std::string cmd = std::string(HANDSCAND_PATH) + " --config " + p.string() + " --session x 2>&1";
+  FILE* f = popen(cmd.c_str(), "r");
+  ASSERT_NE(f, nullptr);
+  char buf[512] = {0};
+  std::string out;
+  while (fgets(buf, sizeof buf, f)) out += buf;
+  const int status = pclose(f);
+  fs::remove(p);
+  EXPECT_EQ(WEXITSTATUS(status), 2);
+  EXPECT_THAT(out, HasSubstr("cameras[0].exposure_us: must be positive"));
+}
+
+}  // namespace
+}  // namespace handscan
