@@ -3,10 +3,10 @@
 // Driver threads hand frames over through per-camera single-producer rings (moodycamel
 // ReaderWriterQueue, try_enqueue only: a full ring drops the frame and counts it); the trigger
 // thread hands over trigger records the same way. One assembler thread matches each frame to
-// its trigger by the camera's own timestamp (the interval since the camera's previous matched
-// frame against the trigger log, so drops, wrapping frame ids and irregular rates do not
-// matter), anchoring a camera's first frame — and its first frame after a reconnection — by
-// arrival time minus the camera's expected latency. Frames from before the first pulse are
+// its trigger by the camera's own timestamp (mapped to the host clock by the camera's learnt
+// clock offset, so drops, wrapping frame ids and irregular rates do not matter), anchoring a
+// camera's first frame — and its first frame after a reconnection — by arrival time minus the
+// camera's expected latency. Frames from before the first pulse are
 // discarded. Sets leave strictly in trigger order, as soon as every camera is accounted for
 // (its frame arrived, it was lost at the trigger, or it has already delivered a later frame),
 // else when their deadline passes: partial sets carry a missing mask.
@@ -78,7 +78,7 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   struct CameraTrack {
     bool anchored = false;
     uint64_t last_seq = 0;
-    int64_t last_camera_ns = 0;
+    int64_t clock_offset_ns = 0;  // camera clock − host clock at the trigger
     int64_t latency_ns = 0;  // learnt, or the expected one
   };
   struct Pending {

@@ -1,5 +1,3 @@
-add_subdirectory(sim)
-
 # Cameras and trigger lines: the interfaces, the in-process simulated backends, the wire and
 # software trigger lines. Real hardware backends are optional targets below.
 add_library(handscan_devices
@@ -18,3 +16,13 @@ if(GPIOD_FOUND)
   target_link_libraries(handscan_gpiod PUBLIC PkgConfig::GPIOD PRIVATE handscan_warnings)
   target_compile_definitions(handscan_gpiod PUBLIC HANDSCAN_HAVE_GPIOD)
 endif()
+
+pkg_check_modules(ARAVIS IMPORTED_TARGET aravis-0.8)
+if(ARAVIS_FOUND)
+  add_library(handscan_aravis camera/aravis/aravis_camera.cpp)
+  target_include_directories(handscan_aravis PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(handscan_aravis PUBLIC handscan_devices PRIVATE PkgConfig::ARAVIS spdlog::spdlog handscan_warnings)
+  target_compile_definitions(handscan_aravis PUBLIC HANDSCAN_HAVE_ARAVIS)
+endif()
+
+add_subdirectory(sim)

@@ -3,3 +3,8 @@ target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_war
 if(TARGET CLI11::CLI11)
   target_link_libraries(handscan PRIVATE CLI11::CLI11)
 endif()
+if(TARGET handscan_simrig)
+  target_sources(handscan PRIVATE simrig_command.cpp)
+  target_link_libraries(handscan PRIVATE handscan_simrig)
+  target_compile_definitions(handscan PRIVATE HANDSCAN_HAVE_SIMRIG)
+endif()

@@ -8,12 +8,18 @@
 
 #include "clients/handscan/bench_command.h"
 #include "clients/handscan/sim_command.h"
+#ifdef HANDSCAN_HAVE_SIMRIG
+#include "clients/handscan/simrig_command.h"
+#endif
 
 int main(int argc, char** argv) {
   CLI::App app{"handscan: offline tool for the handscan hand-measurement rig"};
   app.require_subcommand(1);
   handscan::cli::addSimCommand(app);
   handscan::cli::addBenchCommand(app);
+#ifdef HANDSCAN_HAVE_SIMRIG
+  handscan::cli::addSimrigCommand(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

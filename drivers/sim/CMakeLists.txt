@@ -6,3 +6,10 @@ target_compile_definitions(handscan_sim PRIVATE HANDSCAN_DATA_DIR="${HANDSCAN_DA
 target_link_libraries(handscan_sim
   PUBLIC handscan_core handscan_pattern ${OpenCV_LIBS}
   PRIVATE handscan_warnings handscan_openvdb embree TBB::tbb yaml-cpp spdlog::spdlog)
+
+# The fake GigE Vision host behind `handscan simrig` (needs Aravis).
+if(ARAVIS_FOUND)
+  add_library(handscan_simrig fake_gige_host.cpp)
+  target_include_directories(handscan_simrig PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(handscan_simrig PUBLIC handscan_devices PRIVATE PkgConfig::ARAVIS handscan_warnings)
+endif()

@@ -80,6 +80,14 @@ BufferRef BufferPool::acquire() {
   return {};
 }
 
+BufferRef BufferPool::adopt(size_t i) {
+  bool expected = false;
+  if (i >= count_ || !busy_[i].compare_exchange_strong(expected, true, std::memory_order_acquire))
+    return {};
+  in_use_.fetch_add(1, std::memory_order_relaxed);
+  return BufferRef(&buffers_[i]);
+}
+
 void BufferPool::giveBack(PooledBuffer* b) {
   if (hook_) hook_(*b);
   in_use_.fetch_sub(1, std::memory_order_relaxed);

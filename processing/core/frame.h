@@ -80,7 +80,11 @@ class BufferPool {
   BufferPool& operator=(const BufferPool&) = delete;
 
   BufferRef acquire();
+  // Lends buffer `index` specifically (a driver that knows which buffer was filled); empty
+  // when that buffer is already lent.
+  BufferRef adopt(size_t index);
   size_t size() const { return count_; }
+  bool lent(size_t index) const { return busy_[index].load(std::memory_order_acquire); }
   size_t inUse() const { return in_use_.load(std::memory_order_relaxed); }
   PooledBuffer& buffer(size_t i) { return buffers_[i]; }
   void setReleaseHook(ReleaseHook hook) { hook_ = std::move(hook); }

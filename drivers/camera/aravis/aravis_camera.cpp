@@ -1,0 +1,261 @@
+#include "drivers/camera/aravis/aravis_camera.h"
+
+#include <arv.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <stdexcept>
+
+namespace handscan {
+namespace {
+
+std::string takeError(GError* e) {
+  std::string s = e && e->message ? e->message : "unknown error";
+  if (e) g_error_free(e);
+  return s;
+}
+
+// Runs an Aravis setter; throws std::invalid_argument naming the setting on error.
+template <typename F>
+void set(const std::string& what, F&& f) {
+  GError* e = nullptr;
+  f(&e);
+  if (e) throw std::invalid_argument(what + ": " + takeError(e));
+}
+
+}  // namespace
+
+AravisCamera::AravisCamera(std::string id) : id_(std::move(id)) {}
+
+AravisCamera::~AravisCamera() { close(); }
+
+void AravisCamera::open() {
+  if (state_ != CameraState::kClosed) throw std::logic_error("AravisCamera::open: not closed");
+  GError* e = nullptr;
+  camera_ = arv_camera_new(id_.c_str(), &e);
+  if (!camera_) throw std::runtime_error("cannot open camera '" + id_ + "': " + takeError(e));
+  const char* serial = arv_camera_get_device_serial_number(camera_, nullptr);
+  serial_ = serial ? serial : id_;
+  g_signal_connect(arv_camera_get_device(camera_), "control-lost",
+                   G_CALLBACK(+[](ArvDevice* d, gpointer self) { controlLost(d, self); }), this);
+  state_ = CameraState::kOpen;
+}
+
+void AravisCamera::configure(const CameraConfig& c) {
+  if (state_ != CameraState::kOpen) throw std::logic_error("AravisCamera::configure: not open");
+  const std::string p = "cameras." + c.name + ".";
+  set(p + "width/height/offset", [&](GError** e) {
+    arv_camera_set_region(camera_, c.offset_x, c.offset_y, c.width, c.height, e);
+  });
+  set(p + "pixel_format", [&](GError** e) {
+    arv_camera_set_pixel_format_from_string(camera_, toString(c.pixel_format), e);
+  });
+  set(p + "exposure_us", [&](GError** e) { arv_camera_set_exposure_time(camera_, c.exposure_us, e); });
+  GError* gain_error = nullptr;
+  arv_camera_set_gain(camera_, c.gain_db, &gain_error);
+  if (gain_error) spdlog::warn("camera {}: gain not set: {}", c.name, takeError(gain_error));
+  set(p + "trigger", [&](GError** e) {
+    arv_camera_set_acquisition_mode(camera_, ARV_ACQUISITION_MODE_CONTINUOUS, e);
+  });
+  if (c.trigger == TriggerSource::kLine)
+    set(p + "trigger_line", [&](GError** e) { arv_camera_set_trigger(camera_, c.trigger_line.c_str(), e); });
+  else if (c.trigger == TriggerSource::kSoftware)
+    set(p + "trigger", [&](GError** e) { arv_camera_set_trigger(camera_, "Software", e); });
+  if (arv_camera_is_gv_device(camera_)) {
+    if (c.packet_size > 0)
+      set(p + "packet_size", [&](GError** e) { arv_camera_gv_set_packet_size(camera_, c.packet_size, e); });
+    else
+      arv_camera_gv_auto_packet_size(camera_, nullptr);
+    if (c.packet_delay > 0)
+      set(p + "packet_delay", [&](GError** e) { arv_camera_gv_set_packet_delay(camera_, c.packet_delay, e); });
+    if (!c.packet_socket)
+      arv_camera_gv_set_stream_options(camera_, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
+  }
+  GError* e = nullptr;
+  payload_ = arv_camera_get_payload(camera_, &e);
+  if (e) throw std::invalid_argument(p + "payload: " + takeError(e));
+  if (!pool_ || pool_->size() != static_cast<size_t>(c.buffers) || pool_->buffer(0).capacity != payload_)
+    pool_ = std::make_unique<BufferPool>(static_cast<size_t>(c.buffers), payload_);
+  config_ = c;
+  pool_->setReleaseHook([this](PooledBuffer& b) {
+    // Back to the stream (any thread: arv_stream_push_buffer is thread-safe).
+    std::lock_guard<std::mutex> lock(stream_mutex_);
+    if (stream_ && b.driver_cookie) arv_stream_push_buffer(stream_, static_cast<ArvBuffer*>(b.driver_cookie));
+  });
+}
+
+void AravisCamera::startStream() {
+  GError* e = nullptr;
+  ArvStream* s = arv_camera_create_stream(
+      camera_, reinterpret_cast<ArvStreamCallback>(&AravisCamera::streamCallback), this, &e);
+  if (!s) throw std::runtime_error("camera " + config_.name + ": cannot create stream: " + takeError(e));
+  if (ARV_IS_GV_STREAM(s))
+    g_object_set(s, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, "packet-resend",
+                 config_.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
+                 nullptr);
+  {
+    std::lock_guard<std::mutex> lock(stream_mutex_);
+    stream_ = s;
+    for (size_t i = 0; i < pool_->size(); ++i) {
+      PooledBuffer& b = pool_->buffer(i);
+      if (b.driver_cookie) g_object_unref(static_cast<ArvBuffer*>(b.driver_cookie));
+      // user data: the pool index, so the callback can lend exactly this buffer.
+      ArvBuffer* ab = arv_buffer_new_full(payload_, b.data, reinterpret_cast<void*>(i), nullptr);
+      b.driver_cookie = ab;
+      g_object_ref(ab);  // one reference stays ours, the stream takes the other
+      // A buffer the pipeline still reads (after a reconnect) joins when it is let go.
+      if (!pool_->lent(i)) arv_stream_push_buffer(s, ab);
+    }
+  }
+  arv_camera_start_acquisition(camera_, &e);
+  if (e) throw std::runtime_error("camera " + config_.name + ": cannot start acquisition: " + takeError(e));
+}
+
+void AravisCamera::start(FrameSink* sink, int index) {
+  if (state_ != CameraState::kOpen || !pool_) throw std::logic_error("AravisCamera::start: not configured");
+  sink_ = sink;
+  index_ = index;
+  startStream();
+  state_ = CameraState::kStreaming;
+}
+
+void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
+  if (type != ARV_STREAM_CALLBACK_TYPE_BUFFER_DONE) return;
+  auto* self = static_cast<AravisCamera*>(self_ptr);
+  // Capture edge: stamp, wrap, enqueue; nothing else on Aravis's stream thread.
+  const int64_t host = monotonicNowNs();
+  ArvBuffer* b = arv_stream_pop_buffer(self->stream_);
+  if (!b) return;
+  (void)buffer;
+  const size_t index = reinterpret_cast<size_t>(arv_buffer_get_user_data(b));
+  const ArvBufferStatus status = arv_buffer_get_status(b);
+  if (status != ARV_BUFFER_STATUS_SUCCESS) {
+    if (status == ARV_BUFFER_STATUS_MISSING_PACKETS) self->counters_.missing_packets++;
+    else if (status == ARV_BUFFER_STATUS_TIMEOUT) self->counters_.timeouts++;
+    else self->counters_.dropped++;
+    arv_stream_push_buffer(self->stream_, b);
+    return;
+  }
+  BufferRef ref = self->pool_->adopt(index);
+  if (!ref) {  // cannot happen: the stream only holds buffers nobody borrows
+    arv_stream_push_buffer(self->stream_, b);
+    self->counters_.underruns++;
+    return;
+  }
+  PooledBuffer* pb = ref.get();
+  pb->width = static_cast<int>(arv_buffer_get_image_width(b));
+  pb->height = static_cast<int>(arv_buffer_get_image_height(b));
+  pb->format = self->config_.pixel_format;
+  pb->size = static_cast<size_t>(pb->width) * pb->height * bytesPerPixel(pb->format);
+  FrameRef f;
+  f.camera = self->index_;
+  f.frame_id = arv_buffer_get_frame_id(b);
+  f.camera_timestamp_ns = static_cast<int64_t>(arv_buffer_get_timestamp(b));
+  f.host_timestamp_ns = host;
+  f.discontinuity = self->discontinuity_.exchange(false);
+  f.buffer = std::move(ref);
+  self->counters_.completed++;
+  self->sink_->onFrame(std::move(f));
+  if (++self->frames_since_stats_ >= 64) {
+    self->frames_since_stats_ = 0;
+    self->updateStatistics();
+  }
+}
+
+void AravisCamera::updateStatistics() {
+  if (stream_ && ARV_IS_GV_STREAM(stream_)) {
+    guint64 resent = 0, missing = 0;
+    arv_gv_stream_get_statistics(ARV_GV_STREAM(stream_), &resent, &missing);
+    counters_.resends = resent;
+  }
+  if (stream_) {
+    guint64 completed = 0, failures = 0, underruns = 0;
+    arv_stream_get_statistics(stream_, &completed, &failures, &underruns);
+    counters_.underruns = underruns;
+  }
+}
+
+void AravisCamera::controlLost(void*, void* self_ptr) {
+  auto* self = static_cast<AravisCamera*>(self_ptr);
+  if (self->state_ != CameraState::kStreaming || self->reconnecting_.exchange(true)) return;
+  spdlog::warn("camera {}: control lost; the session goes on without it", self->config_.name);
+  self->state_ = CameraState::kLost;
+  if (self->sink_) self->sink_->onStateChange(self->index_, CameraState::kLost);
+  if (self->reconnect_.joinable()) self->reconnect_.detach();
+  self->reconnect_ = std::thread([self] { self->reconnectLoop(); });
+}
+
+void AravisCamera::stopStream() {
+  if (camera_) arv_camera_stop_acquisition(camera_, nullptr);
+  ArvStream* s;
+  {
+    std::lock_guard<std::mutex> lock(stream_mutex_);
+    s = stream_;
+    stream_ = nullptr;
+  }
+  if (s) g_object_unref(s);
+}
+
+void AravisCamera::reconnectLoop() {
+  while (!quit_ && state_ == CameraState::kLost) {
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+    try {
+      stopStream();
+      if (camera_) g_object_unref(camera_);
+      camera_ = nullptr;
+      GError* e = nullptr;
+      camera_ = arv_camera_new(id_.c_str(), &e);
+      if (!camera_) {
+        takeError(e);
+        continue;
+      }
+      g_signal_connect(arv_camera_get_device(camera_), "control-lost",
+                       G_CALLBACK(+[](ArvDevice* d, gpointer self) { controlLost(d, self); }), this);
+      state_ = CameraState::kOpen;
+      configure(config_);
+      discontinuity_ = true;
+      startStream();
+      state_ = CameraState::kStreaming;
+      counters_.reconnects++;
+      if (sink_) sink_->onStateChange(index_, CameraState::kStreaming);
+      spdlog::info("camera {}: reconnected", config_.name);
+    } catch (const std::exception& ex) {
+      spdlog::warn("camera {}: reconnect failed: {}", config_.name, ex.what());
+      state_ = CameraState::kLost;
+    }
+  }
+  reconnecting_ = false;
+}
+
+void AravisCamera::softwareTrigger() {
+  if (camera_ && state_ == CameraState::kStreaming) arv_camera_software_trigger(camera_, nullptr);
+}
+
+void AravisCamera::stop() {
+  quit_ = true;
+  if (reconnect_.joinable()) reconnect_.join();
+  quit_ = false;
+  if (state_ == CameraState::kStreaming || state_ == CameraState::kLost) {
+    updateStatistics();
+    stopStream();
+    state_ = CameraState::kOpen;
+  }
+}
+
+void AravisCamera::close() {
+  stop();
+  if (camera_) {
+    g_object_unref(camera_);
+    camera_ = nullptr;
+  }
+  if (pool_) {
+    for (size_t i = 0; i < pool_->size(); ++i)
+      if (pool_->buffer(i).driver_cookie) {
+        g_object_unref(static_cast<ArvBuffer*>(pool_->buffer(i).driver_cookie));
+        pool_->buffer(i).driver_cookie = nullptr;
+      }
+  }
+  state_ = CameraState::kClosed;
+}
+
+}  // namespace handscan

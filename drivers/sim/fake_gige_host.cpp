@@ -1,0 +1,164 @@
+#include "drivers/sim/fake_gige_host.h"
+
+#include <arpa/inet.h>
+#include <arv.h>
+#include <ifaddrs.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <cstring>
+#include <deque>
+#include <mutex>
+#include <opencv2/core.hpp>
+#include <stdexcept>
+
+#include "drivers/camera/sim/sim_frame_source.h"
+#include "drivers/trigger/wire_trigger_line.h"
+#include "processing/core/calibration.h"
+
+namespace handscan::sim {
+
+std::vector<std::string> loopbackAddresses(const std::string& base, int count) {
+  in_addr a{};
+  if (inet_pton(AF_INET, base.c_str(), &a) != 1)
+    throw std::invalid_argument("--base-address: not an IPv4 address: '" + base + "'");
+  const uint32_t h = ntohl(a.s_addr);
+  if ((h >> 24) != 127 || (h & 0xff) == 0 || (h & 0xff) + static_cast<uint32_t>(count) - 1 > 254)
+    throw std::invalid_argument("--base-address: " + base + " + " + std::to_string(count) +
+                                " cameras must stay inside 127.0.0.0/8 (last octet 1..254)");
+  std::vector<std::string> out;
+  for (int i = 0; i < count; ++i) {
+    in_addr x{htonl(h + static_cast<uint32_t>(i))};
+    char buf[INET_ADDRSTRLEN];
+    inet_ntop(AF_INET, &x, buf, sizeof buf);
+    out.emplace_back(buf);
+  }
+  return out;
+}
+
+bool addressOnInterface(const std::string& address) {
+  ifaddrs* list = nullptr;
+  if (getifaddrs(&list) != 0) return false;
+  bool found = false;
+  for (ifaddrs* i = list; i && !found; i = i->ifa_next) {
+    if (!i->ifa_addr || i->ifa_addr->sa_family != AF_INET) continue;
+    char buf[INET_ADDRSTRLEN];
+    inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(i->ifa_addr)->sin_addr, buf, sizeof buf);
+    found = address == buf;
+  }
+  freeifaddrs(list);
+  return found;
+}
+
+std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>& addresses) {
+  std::vector<std::string> missing;
+  for (const auto& a : addresses) {
+    if (addressOnInterface(a)) continue;
+    const std::string cmd = "ip addr add " + a + "/8 dev lo";
+    if (geteuid() != 0 || std::system((cmd + " 2>/dev/null").c_str()) != 0 || !addressOnInterface(a))
+      missing.push_back(cmd);
+  }
+  return missing;
+}
+
+
+struct FakeGigeHost::Camera {
+  ArvGvFakeCamera* gv = nullptr;
+  ArvFakeCamera* fake = nullptr;
+  std::vector<cv::Mat> frames;  // per pose
+  std::mutex mutex;
+  std::deque<uint64_t> pending;  // trigger seqs answered in order
+  uint64_t last = 0;
+
+  static void fill(ArvBuffer* buffer, void* data, guint32, guint32, ArvPixelFormat) {
+    auto* self = static_cast<Camera*>(data);
+    uint64_t seq;
+    {
+      std::lock_guard<std::mutex> lock(self->mutex);
+      if (self->pending.empty()) {
+        seq = self->last + 1;
+      } else {
+        seq = self->pending.front();
+        self->pending.pop_front();
+      }
+      self->last = seq;
+    }
+    // The size the buffer reports is 0 before anything was received: use the image size.
+    size_t size = 0;
+    auto* dst = static_cast<uint8_t*>(const_cast<void*>(arv_buffer_get_data(buffer, &size)));
+    const size_t w = arv_buffer_get_image_width(buffer), h = arv_buffer_get_image_height(buffer);
+    const cv::Mat& src = self->frames[seq % self->frames.size()];
+    const size_t bytes = std::min(w * h * src.elemSize(), src.total() * src.elemSize());
+    if (dst) std::memcpy(dst, src.data, bytes);
+  }
+};
+
+FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
+  addresses_ = loopbackAddresses(o.base_address, o.cameras);
+  const RigCalibration rig = loadRig(o.clip / "rig.yaml");
+  if (static_cast<int>(rig.cameras.size()) < o.cameras)
+    throw std::invalid_argument("--cameras: the clip has only " + std::to_string(rig.cameras.size()) + " cameras");
+  std::vector<std::string> names;
+  for (int i = 0; i < o.cameras; ++i) names.push_back(rig.cameras[static_cast<size_t>(i)].name);
+  const SimFrameSource source(o.clip, names, o.poses);
+  for (int i = 0; i < o.cameras; ++i) {
+    auto cam = std::make_unique<Camera>();
+    for (int k = 0; k < source.poses(); ++k) cam->frames.push_back(source.frame(i, static_cast<uint64_t>(k)));
+    const std::string serial = "SIMRIG" + std::to_string(i);
+    cam->gv = arv_gv_fake_camera_new(addresses_[static_cast<size_t>(i)].c_str(), serial.c_str());
+    if (!cam->gv || !arv_gv_fake_camera_is_running(cam->gv))
+      throw std::runtime_error("fake camera at " + addresses_[static_cast<size_t>(i)] +
+                               ": cannot start (is the address on an interface, port 3956 free?)");
+    cam->fake = arv_gv_fake_camera_get_fake_camera(cam->gv);
+    // The fake camera looks for a software trigger once per slot of this frequency (25 Hz by
+    // default) and spins through the last millisecond of each slot: fast slots cost a core
+    // per camera, slow ones delay (and merge) triggers.
+    arv_fake_camera_set_trigger_frequency(cam->fake, o.poll_hz);
+    arv_fake_camera_set_fill_pattern(cam->fake, &Camera::fill, cam.get());
+    serials_.push_back(serial);
+    cameras_.push_back(std::move(cam));
+  }
+  socket_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  if (o.socket_path.size() >= sizeof addr.sun_path) throw std::invalid_argument("--socket: path too long");
+  std::memcpy(addr.sun_path, o.socket_path.c_str(), o.socket_path.size() + 1);
+  ::unlink(o.socket_path.c_str());
+  if (::bind(socket_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0)
+    throw std::runtime_error("--socket: cannot bind " + o.socket_path + ": " + std::strerror(errno));
+  int big = 1 << 20;
+  setsockopt(socket_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+}
+
+FakeGigeHost::~FakeGigeHost() {
+  if (socket_ >= 0) {
+    ::close(socket_);
+    ::unlink(options_.socket_path.c_str());
+  }
+  for (auto& c : cameras_)
+    if (c->gv) g_object_unref(c->gv);
+}
+
+void FakeGigeHost::run(const std::atomic<bool>& quit) {
+  while (!quit.load()) {
+    pollfd p{socket_, POLLIN, 0};
+    if (::poll(&p, 1, 100) <= 0) continue;
+    WirePulse w;
+    if (::recv(socket_, &w, sizeof w, 0) != static_cast<ssize_t>(sizeof w) || w.magic != WirePulse{}.magic)
+      continue;
+    ++pulses_;
+    for (auto& c : cameras_) {
+      {
+        std::lock_guard<std::mutex> lock(c->mutex);
+        c->pending.push_back(w.seq);
+      }
+      arv_fake_camera_write_register(
+          c->fake, ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE, 1);
+    }
+  }
+}
+
+}  // namespace handscan::sim

@@ -1,0 +1,54 @@
+// Hosts simulated cameras as real GigE Vision devices: one Aravis ArvGvFakeCamera per
+// loopback address, each frame filled from a clip for the trigger it answers, triggered when
+// the trigger wire (a Unix datagram socket) pulses. The daemon's Aravis backend then runs the
+// real GVCP/GVSP protocol against it.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace handscan::sim {
+
+struct FakeGigeOptions {
+  std::filesystem::path clip;
+  int cameras = 8;
+  std::string base_address = "127.0.0.2";
+  std::string socket_path = "/tmp/handscan-simrig.sock";
+  int poses = 4;  // poses of the clip held in memory
+  double poll_hz = 100;  // how often each fake camera looks for a trigger (Aravis's slots)
+};
+
+// The loopback addresses base, base+1, … (last octet), or std::invalid_argument naming the
+// option when they leave 127.0.0.0/8.
+std::vector<std::string> loopbackAddresses(const std::string& base, int count);
+bool addressOnInterface(const std::string& address);
+// Adds the missing addresses to `lo` (needs root). Returns the commands that were needed but
+// could not run (empty when all are present).
+std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>& addresses);
+
+class FakeGigeHost {
+ public:
+  // Throws std::runtime_error naming the clip file or address that is wrong.
+  explicit FakeGigeHost(const FakeGigeOptions& options);
+  ~FakeGigeHost();
+  // Serves triggers from the wire until `quit` is set.
+  void run(const std::atomic<bool>& quit);
+  const std::vector<std::string>& addresses() const { return addresses_; }
+  const std::vector<std::string>& serials() const { return serials_; }
+  uint64_t pulses() const { return pulses_; }
+
+ public:
+  struct Camera;
+
+ private:
+  FakeGigeOptions options_;
+  std::vector<std::string> addresses_, serials_;
+  std::vector<std::unique_ptr<Camera>> cameras_;
+  int socket_ = -1;
+  uint64_t pulses_ = 0;
+};
+
+}  // namespace handscan::sim
