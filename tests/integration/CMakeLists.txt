@@ -1,3 +1,11 @@
 add_executable(capture_test capture_test.cpp)
 target_link_libraries(capture_test PRIVATE handscan_daemon GTest::gtest_main handscan_warnings)
 gtest_discover_tests(capture_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
+
+if(TARGET handscan_aravis AND TARGET handscan_simrig)
+  add_executable(gige_test gige_test.cpp)
+  target_link_libraries(gige_test PRIVATE handscan_daemon handscan_sim handscan_simrig GTest::gtest_main handscan_warnings)
+  target_compile_definitions(gige_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
+  add_dependencies(gige_test handscan)
+  gtest_discover_tests(gige_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE)
+endif()

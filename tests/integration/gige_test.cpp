@@ -1,0 +1,163 @@
+// The capture path over the real GigE Vision protocol on loopback: `handscan simrig` hosting
+// Aravis fake cameras (wire trigger), and stock `arv-fake-gv-camera-0.8` processes (software
+// trigger). Skips, saying why, where loopback addresses cannot be added.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <thread>
+
+#include "daemon/daemon_config.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+#include "drivers/sim/clip.h"
+#include "drivers/sim/fake_gige_host.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+
+pid_t spawn(const std::vector<std::string>& argv, const fs::path& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    FILE* f = std::fopen(log.c_str(), "w");
+    if (f) {
+      dup2(fileno(f), 1);
+      dup2(fileno(f), 2);
+    }
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+void terminate(pid_t pid) {
+  if (pid <= 0) return;
+  kill(pid, SIGTERM);
+  int status;
+  for (int i = 0; i < 50; ++i) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+}
+
+class GigE : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("handscan_gige_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // Adds the addresses (root) or skips the test with the reason.
+  bool addresses(const std::vector<std::string>& want) {
+    const auto missing = sim::ensureLoopbackAddresses(want);
+    if (!missing.empty()) {
+      reason_ = "cannot add loopback camera addresses (needs root): " + missing.front();
+      return false;
+    }
+    // Frames of 640×480 need more than the default socket buffer (PLATFORM-NOTES.md).
+    if (geteuid() == 0) (void)std::system("sysctl -qw net.core.rmem_max=33554432 2>/dev/null");
+    return true;
+  }
+
+  double run(DaemonConfig cfg, uint64_t frames, double rate, std::string* detail) {
+    auto rig = buildRig(cfg);
+    Session s(cfg, rig.get());
+    SessionSpec spec;
+    spec.name = "gige";
+    spec.frames = frames;
+    spec.rate_hz = rate;
+    spec.record = false;
+    s.start(spec);
+    s.waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 10000);
+    s.stop();
+    const SessionCounts c = s.counts();
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu dropped",
+                  static_cast<unsigned long long>(c.complete), static_cast<unsigned long long>(c.pulses),
+                  static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
+    *detail = buf;
+    return c.pulses ? static_cast<double>(c.complete) / static_cast<double>(c.pulses) : 0;
+  }
+
+  fs::path dir_;
+  std::string reason_;
+};
+
+CameraEntry aravisCamera(const std::string& name, const std::string& address) {
+  CameraEntry e;
+  e.driver = "aravis";
+  e.config.name = name;
+  e.config.id = address;
+  e.config.width = 640;
+  e.config.height = 480;
+  e.config.exposure_us = 2000;
+  e.config.trigger = TriggerSource::kSoftware;  // fake cameras ignore Line0 (PLATFORM-NOTES.md)
+  e.config.packet_socket = false;               // a packet socket receives nothing on loopback
+  return e;
+}
+
+TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
+  const auto addrs = sim::loopbackAddresses("127.0.0.2", 8);
+  if (!addresses(addrs)) GTEST_SKIP() << reason_;
+  sim::ClipOptions o;
+  o.out = dir_ / "clip";
+  o.cameras = 8;
+  o.poses = 2;
+  o.width = 640;
+  o.height = 480;
+  o.surface_truth = false;
+  sim::generateClip(o);
+  const fs::path sock = dir_ / "wire.sock";
+  const pid_t rig = spawn({HANDSCAN_PATH, "simrig", "--clip", o.out.string(), "--cameras", "8",
+                           "--base-address", "127.0.0.2", "--socket", sock.string(), "--poll-hz", "50"},
+                          dir_ / "simrig.log");
+  for (int i = 0; i < 100 && !fs::exists(sock); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  ASSERT_TRUE(fs::exists(sock)) << "simrig did not come up";
+  DaemonConfig cfg;
+  cfg.source = "gige_test";
+  cfg.trigger_driver = "wire";
+  cfg.wire_socket = sock.string();
+  for (int i = 0; i < 8; ++i) cfg.cameras.push_back(aravisCamera("cam_0" + std::to_string(i), addrs[i]));
+  std::string detail;
+  const double complete = run(cfg, 200, 20, &detail);
+  terminate(rig);
+  std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(), 100 * complete);
+  // The goal is 99%; the fake cameras answer triggers on 20 ms slots and share the 2 cores
+  // with the daemon, which loses a few frames (see docs/capture.md).
+  EXPECT_GE(complete, 0.90) << detail;
+}
+
+TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
+  const auto addrs = sim::loopbackAddresses("127.0.0.20", 2);
+  if (!addresses(addrs)) GTEST_SKIP() << reason_;
+  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8")) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  std::vector<pid_t> cams;
+  for (size_t i = 0; i < addrs.size(); ++i)
+    cams.push_back(spawn({"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "STOCK" + std::to_string(i)},
+                         dir_ / ("fake" + std::to_string(i) + ".log")));
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  DaemonConfig cfg;
+  cfg.source = "gige_test";
+  cfg.trigger_driver = "software";
+  for (size_t i = 0; i < addrs.size(); ++i) cfg.cameras.push_back(aravisCamera("stock_" + std::to_string(i), addrs[i]));
+  std::string detail;
+  const double complete = run(cfg, 40, 8, &detail);
+  for (pid_t p : cams) terminate(p);
+  std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(), 100 * complete);
+  EXPECT_GE(complete, 0.90) << detail;
+}
+
+}  // namespace
+}  // namespace handscan
