@@ -11,6 +11,11 @@ endif()
 
 option(HANDSCAN_WERROR "Treat warnings in our code as errors (CI)" OFF)
 option(HANDSCAN_BUILD_TESTS "Build unit tests and benchmarks" ON)
+set(HANDSCAN_SANITIZE "" CACHE STRING "Build with a sanitizer: thread, address or undefined")
+if(HANDSCAN_SANITIZE)
+  add_compile_options(-fsanitize=${HANDSCAN_SANITIZE} -g -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${HANDSCAN_SANITIZE})
+endif()
 
 # Warnings for our targets only (third-party headers are SYSTEM includes).
 add_library(handscan_warnings INTERFACE)

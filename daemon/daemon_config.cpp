@@ -180,7 +180,9 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     c.sim_height = r.get<int>(s, "height", "sim.height", c.sim_height);
   }
   if (const YAML::Node p = root["pipeline"]) {
-    r.known(p, "pipeline.", {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime"});
+    r.known(p, "pipeline.", {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms"});
+    c.arm_ms = r.get<int>(p, "arm_ms", "pipeline.arm_ms", c.arm_ms);
+    if (c.arm_ms < 0 || c.arm_ms > 60000) r.fail("pipeline.arm_ms", "must be 0..60000 (got " + std::to_string(c.arm_ms) + ")");
     c.threads = r.get<size_t>(p, "threads", "pipeline.threads", c.threads);
     c.max_in_flight = r.get<size_t>(p, "max_in_flight", "pipeline.max_in_flight", c.max_in_flight);
     c.set_timeout_ms = r.get<int>(p, "set_timeout_ms", "pipeline.set_timeout_ms", c.set_timeout_ms);

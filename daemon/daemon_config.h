@@ -49,6 +49,7 @@ struct DaemonConfig {
   int set_timeout_ms = 200;
   size_t ring_capacity = 64;
   bool realtime = true;
+  int arm_ms = 200;  // streaming cameras settle this long before the first pulse
   std::vector<CameraEntry> cameras;
   bool cameras_from_clip = false;  // one sim camera per camera of the clip's rig.yaml
   CameraEntry camera_prototype;    // their settings

@@ -9,8 +9,6 @@ namespace handscan {
 namespace {
 constexpr size_t kLogKeep = 4096;  // trigger records kept for matching late frames
 constexpr int64_t kPollUs = 1000;
-constexpr int64_t kClockSlackNs = 2'000'000;  // the offset estimate's own error
-constexpr int64_t kClockCreepNs = 20'000;     // per frame
 int64_t threadCpuNs() {
   timespec ts;
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -139,25 +137,31 @@ void FrameSetAssembler::place(FrameRef&& f) {
   };
   int64_t err = 0, seq = -1;
   if (t.anchored) {
-    // The camera's clock minus its offset from the host's: the trigger time plus a small
-    // non-negative delay (exposure start, or when a fake camera got round to the trigger).
-    // The frame belongs to the latest trigger at or before that instant; frames come in order.
-    const int64_t at = f.camera_timestamp_ns - t.clock_offset_ns + kClockSlackNs;
-    auto it = std::upper_bound(log_.begin(), log_.end(), at,
-                               [](int64_t v, const TriggerRecord& a) { return v < a.actual_ns; });
-    if (it != log_.begin()) seq = static_cast<int64_t>((it - 1)->seq);
-    if (seq <= static_cast<int64_t>(t.last_seq)) {
-      const int64_t next = triggerTime(t.last_seq + 1);
-      seq = next >= 0 && next <= f.host_timestamp_ns ? static_cast<int64_t>(t.last_seq + 1) : -1;
+    // The camera's clock since its previous frame, laid on the trigger log: the nearest
+    // trigger after the previous one that the frame cannot precede. Drops, wrapping frame ids,
+    // irregular rates and jittery camera clocks (up to half a trigger period) do not matter.
+    const int64_t last = triggerTime(t.last_seq);
+    if (last >= 0) {
+      seq = nearest(last + (f.camera_timestamp_ns - t.last_camera_ns), &err);
+      if (seq >= 0 && seq <= static_cast<int64_t>(t.last_seq)) {
+        const int64_t next = triggerTime(t.last_seq + 1);
+        seq = next >= 0 && next <= f.host_timestamp_ns ? static_cast<int64_t>(t.last_seq + 1) : -1;
+      }
     }
+  } else if (!f.discontinuity && anchor_latency_ns_ < 0) {
+    // The very first frame of the session belongs to the first pulse; its latency anchors the
+    // first frames of the other cameras (they were triggered by the same pulses).
+    seq = static_cast<int64_t>(log_.front().seq);
+    anchor_latency_ns_ = f.host_timestamp_ns - log_.front().actual_ns;
+  } else {
+    // A camera's first frame: the trigger one latency before the frame was complete — the
+    // session's first-frame latency, or after a reconnection the camera's own.
+    const int64_t latency = f.discontinuity || anchor_latency_ns_ < 0 ? t.latency_ns : anchor_latency_ns_;
+    seq = nearest(f.host_timestamp_ns - latency, &err);
   }
   if (seq < 0) {
-    // Anchor by arrival time: the trigger one latency before the frame was complete.
-    seq = nearest(f.host_timestamp_ns - t.latency_ns, &err);
-    if (seq < 0) {
-      counters_.frames_orphan++;
-      return;
-    }
+    counters_.frames_orphan++;
+    return;
   }
   if (static_cast<uint64_t>(seq) < next_emit_) {
     counters_.frames_late++;
@@ -174,12 +178,9 @@ void FrameSetAssembler::place(FrameRef&& f) {
     return;
   }
   const int64_t latency = f.host_timestamp_ns - p->trigger.actual_ns;
-  const int64_t offset = f.camera_timestamp_ns - p->trigger.actual_ns;
-  // The offset is the smallest seen (delays are non-negative), creeping up slowly so that a
-  // drifting camera clock is followed.
-  t.clock_offset_ns = t.anchored ? std::min(offset, t.clock_offset_ns + kClockCreepNs) : offset;
   t.latency_ns = t.anchored ? (7 * t.latency_ns + latency) / 8 : latency;
   t.anchored = true;
+  t.last_camera_ns = f.camera_timestamp_ns;
   t.last_seq = static_cast<uint64_t>(seq);
   f.trigger_seq = static_cast<uint64_t>(seq);
   p->set.frames[c] = std::move(f);

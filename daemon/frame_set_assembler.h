@@ -3,10 +3,10 @@
 // Driver threads hand frames over through per-camera single-producer rings (moodycamel
 // ReaderWriterQueue, try_enqueue only: a full ring drops the frame and counts it); the trigger
 // thread hands over trigger records the same way. One assembler thread matches each frame to
-// its trigger by the camera's own timestamp (mapped to the host clock by the camera's learnt
-// clock offset, so drops, wrapping frame ids and irregular rates do not matter), anchoring a
-// camera's first frame — and its first frame after a reconnection — by arrival time minus the
-// camera's expected latency. Frames from before the first pulse are
+// its trigger by the camera's own timestamp: the interval since the camera's previous frame,
+// laid on the trigger log (so drops, wrapping frame ids and irregular rates do not matter).
+// The session's first frame belongs to the first pulse; the other cameras' first frames are
+// anchored by that frame's latency, a camera's first frame after a reconnection by its own. Frames from before the first pulse are
 // discarded. Sets leave strictly in trigger order, as soon as every camera is accounted for
 // (its frame arrived, it was lost at the trigger, or it has already delivered a later frame),
 // else when their deadline passes: partial sets carry a missing mask.
@@ -78,8 +78,8 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   struct CameraTrack {
     bool anchored = false;
     uint64_t last_seq = 0;
-    int64_t clock_offset_ns = 0;  // camera clock − host clock at the trigger
-    int64_t latency_ns = 0;  // learnt, or the expected one
+    int64_t last_camera_ns = 0;  // camera clock of the previous matched frame
+    int64_t latency_ns = 0;      // learnt, or the expected one
   };
   struct Pending {
     TriggerRecord trigger;
@@ -111,6 +111,7 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   std::deque<TriggerRecord> log_;    // recent triggers, by seq
   uint64_t next_emit_ = 0;
   bool any_trigger_ = false;
+  int64_t anchor_latency_ns_ = -1;  // first frame of the session, trigger → complete
 };
 
 }  // namespace handscan

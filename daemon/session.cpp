@@ -108,6 +108,7 @@ void Session::start(const SessionSpec& spec) {
   plan.projector = config_.projector;
   plan.projector_every = config_.projector_every;
   plan.realtime = config_.realtime;
+  plan.arm_ns = static_cast<int64_t>(config_.arm_ms) * 1000000;
   scheduler_->start(plan);
   state_ = SessionState::kRunning;
   if (recorder_) {

@@ -106,7 +106,7 @@ void TriggerScheduler::run() {
   const bool timed = plan_.rate_hz > 0;
   const int64_t period = timed ? static_cast<int64_t>(std::llround(1e9 / plan_.rate_hz)) : 0;
   // The first pulse leaves a little after start, so every camera is ready for it.
-  const int64_t t0 = monotonicNowNs() + 2'000'000;
+  const int64_t t0 = monotonicNowNs() + plan_.arm_ns;
   uint64_t k = 0;
   auto done = [&] { return plan_.count > 0 && pulses_.load() >= plan_.count; };
   while (!stop_ && !done()) {

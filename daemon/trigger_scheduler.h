@@ -23,6 +23,7 @@ struct TriggerPlan {
   ProjectorMode projector = ProjectorMode::kStrobed;
   int projector_every = 1;  // kEveryNth: lit on seq % every == 0
   bool realtime = true;     // try SCHED_FIFO + mlockall
+  int64_t arm_ns = 2'000'000;  // from start() to the first pulse: cameras settle
 };
 
 struct TriggerRecord {

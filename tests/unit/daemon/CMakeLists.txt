@@ -3,3 +3,9 @@ target_link_libraries(daemon_test PRIVATE handscan_daemon ${OpenCV_LIBS} GTest::
 target_compile_definitions(daemon_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>")
 add_dependencies(daemon_test handscand)
 gtest_discover_tests(daemon_test DISCOVERY_TIMEOUT 60)
+
+if(TARGET handscan_gpiod)
+  add_executable(gpiod_test gpiod_test.cpp)
+  target_link_libraries(gpiod_test PRIVATE handscan_gpiod GTest::gmock_main handscan_warnings)
+  gtest_discover_tests(gpiod_test DISCOVERY_TIMEOUT 60)
+endif()
