@@ -21,10 +21,12 @@ class Reader {
     try {
       return v.as<T>();
     } catch (const YAML::Exception&) {
-      fail(field, "wrong type (got '" + (v.IsScalar() ? v.Scalar() : std::string("a map or list")) + "')");
+      fail(field,
+           "wrong type (got '" + (v.IsScalar() ? v.Scalar() : std::string("a map or list")) + "')");
     }
   }
-  void known(const YAML::Node& n, const std::string& prefix, const std::set<std::string>& keys) const {
+  void known(const YAML::Node& n, const std::string& prefix,
+             const std::set<std::string>& keys) const {
     if (!n || !n.IsMap()) return;
     for (const auto& kv : n) {
       const std::string k = kv.first.as<std::string>();
@@ -37,10 +39,10 @@ class Reader {
 };
 
 void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, CameraEntry& e) {
-  r.known(n, p, {"name", "driver", "id", "role", "width", "height", "offset_x", "offset_y",
-                 "pixel_format", "exposure_us", "gain_db", "trigger", "trigger_line", "buffers",
-                 "packet_socket", "packet_resend", "packet_size", "packet_delay", "faults",
-                 "from_clip"});
+  r.known(n, p, {"name",          "driver",      "id",           "role",         "width",
+                 "height",        "offset_x",    "offset_y",     "pixel_format", "exposure_us",
+                 "gain_db",       "trigger",     "trigger_line", "buffers",      "packet_socket",
+                 "packet_resend", "packet_size", "packet_delay", "faults",       "from_clip"});
   CameraConfig& c = e.config;
   c.name = r.get<std::string>(n, "name", p + "name", c.name);
   e.driver = r.get<std::string>(n, "driver", p + "driver", e.driver);
@@ -57,14 +59,17 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
   c.width = r.get<int>(n, "width", p + "width", c.width);
   c.height = r.get<int>(n, "height", p + "height", c.height);
   if (c.width <= 0 || c.height <= 0)
-    r.fail(p + "width", "size must be positive (got " + std::to_string(c.width) + "x" + std::to_string(c.height) + ")");
+    r.fail(p + "width", "size must be positive (got " + std::to_string(c.width) + "x" +
+                            std::to_string(c.height) + ")");
   c.offset_x = r.get<int>(n, "offset_x", p + "offset_x", c.offset_x);
   c.offset_y = r.get<int>(n, "offset_y", p + "offset_y", c.offset_y);
-  const std::string pf = r.get<std::string>(n, "pixel_format", p + "pixel_format", toString(c.pixel_format));
+  const std::string pf =
+      r.get<std::string>(n, "pixel_format", p + "pixel_format", toString(c.pixel_format));
   if (!parsePixelFormat(pf, &c.pixel_format))
     r.fail(p + "pixel_format", "expected Mono8, BayerRG8 or RGB8 (got '" + pf + "')");
   c.exposure_us = r.get<double>(n, "exposure_us", p + "exposure_us", c.exposure_us);
-  if (!(c.exposure_us > 0)) r.fail(p + "exposure_us", "must be positive (got " + std::to_string(c.exposure_us) + ")");
+  if (!(c.exposure_us > 0))
+    r.fail(p + "exposure_us", "must be positive (got " + std::to_string(c.exposure_us) + ")");
   c.gain_db = r.get<double>(n, "gain_db", p + "gain_db", c.gain_db);
   const std::string trig = r.get<std::string>(n, "trigger", p + "trigger", toString(c.trigger));
   if (trig == "line")
@@ -75,14 +80,17 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
     r.fail(p + "trigger", "expected line or software (got '" + trig + "')");
   c.trigger_line = r.get<std::string>(n, "trigger_line", p + "trigger_line", c.trigger_line);
   c.buffers = r.get<int>(n, "buffers", p + "buffers", c.buffers);
-  if (c.buffers < 2 || c.buffers > 256) r.fail(p + "buffers", "must be 2..256 (got " + std::to_string(c.buffers) + ")");
+  if (c.buffers < 2 || c.buffers > 256)
+    r.fail(p + "buffers", "must be 2..256 (got " + std::to_string(c.buffers) + ")");
   c.packet_socket = r.get<bool>(n, "packet_socket", p + "packet_socket", c.packet_socket);
   c.packet_resend = r.get<bool>(n, "packet_resend", p + "packet_resend", c.packet_resend);
   c.packet_size = r.get<int>(n, "packet_size", p + "packet_size", c.packet_size);
   c.packet_delay = r.get<int>(n, "packet_delay", p + "packet_delay", c.packet_delay);
   if (const YAML::Node f = n["faults"]) {
     const std::string fp = p + "faults.";
-    r.known(f, fp, {"drop", "corrupt", "seed", "lost_from", "lost_until", "stall_from", "stall_until", "stall_ms"});
+    r.known(f, fp,
+            {"drop", "corrupt", "seed", "lost_from", "lost_until", "stall_from", "stall_until",
+             "stall_ms"});
     SimFaults& s = e.faults;
     s.drop_probability = r.get<double>(f, "drop", fp + "drop", s.drop_probability);
     if (s.drop_probability < 0 || s.drop_probability > 1) r.fail(fp + "drop", "must be 0..1");
@@ -133,29 +141,38 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   }
   const Reader r(file);
   if (!root.IsMap()) r.fail("(top level)", "expected a map of settings");
-  r.known(root, "", {"storage", "calibration", "trigger", "projector", "sim", "pipeline", "cameras"});
+  r.known(root, "",
+          {"storage", "calibration", "trigger", "projector", "sim", "pipeline", "cameras"});
   DaemonConfig c;
   c.source = path;
   const fs::path base = path.parent_path();
-  auto resolve = [&](const std::string& p) { return p.empty() || fs::path(p).is_absolute() ? fs::path(p) : base / p; };
+  auto resolve = [&](const std::string& p) {
+    return p.empty() || fs::path(p).is_absolute() ? fs::path(p) : base / p;
+  };
   if (const YAML::Node s = root["storage"]) {
     r.known(s, "storage.", {"root"});
-    c.storage_root = resolve(r.get<std::string>(s, "root", "storage.root", c.storage_root.string()));
+    c.storage_root =
+        resolve(r.get<std::string>(s, "root", "storage.root", c.storage_root.string()));
   }
   c.calibration = resolve(r.get<std::string>(root, "calibration", "calibration", ""));
   if (const YAML::Node t = root["trigger"]) {
-    r.known(t, "trigger.", {"driver", "socket", "chip", "camera_line", "projector_line", "pulse_us", "active_low"});
+    r.known(
+        t, "trigger.",
+        {"driver", "socket", "chip", "camera_line", "projector_line", "pulse_us", "active_low"});
     c.trigger_driver = r.get<std::string>(t, "driver", "trigger.driver", c.trigger_driver);
     if (c.trigger_driver != "sim" && c.trigger_driver != "wire" && c.trigger_driver != "gpiod" &&
         c.trigger_driver != "software")
-      r.fail("trigger.driver", "expected sim, wire, gpiod or software (got '" + c.trigger_driver + "')");
+      r.fail("trigger.driver",
+             "expected sim, wire, gpiod or software (got '" + c.trigger_driver + "')");
     c.wire_socket = r.get<std::string>(t, "socket", "trigger.socket", c.wire_socket);
     c.gpiod.chip = r.get<std::string>(t, "chip", "trigger.chip", c.gpiod.chip);
     c.gpiod.camera_line = r.get<int>(t, "camera_line", "trigger.camera_line", c.gpiod.camera_line);
-    c.gpiod.projector_line = r.get<int>(t, "projector_line", "trigger.projector_line", c.gpiod.projector_line);
+    c.gpiod.projector_line =
+        r.get<int>(t, "projector_line", "trigger.projector_line", c.gpiod.projector_line);
     c.gpiod.pulse_us = r.get<int>(t, "pulse_us", "trigger.pulse_us", c.gpiod.pulse_us);
     if (c.gpiod.pulse_us < 1 || c.gpiod.pulse_us > 100000)
-      r.fail("trigger.pulse_us", "must be 1..100000 (got " + std::to_string(c.gpiod.pulse_us) + ")");
+      r.fail("trigger.pulse_us",
+             "must be 1..100000 (got " + std::to_string(c.gpiod.pulse_us) + ")");
     c.gpiod.active_low = r.get<bool>(t, "active_low", "trigger.active_low", c.gpiod.active_low);
     if (c.trigger_driver == "gpiod" && c.gpiod.camera_line < 0)
       r.fail("trigger.camera_line", "required for the gpiod driver");
@@ -174,15 +191,18 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     c.sim_poses = r.get<int>(s, "poses", "sim.poses", c.sim_poses);
     if (c.sim_poses < 1) r.fail("sim.poses", "must be >= 1");
     const std::string link = r.get<std::string>(s, "link", "sim.link", toString(c.sim_link));
-    if (!parseSimLink(link, &c.sim_link)) r.fail("sim.link", "expected gige, 10gige or none (got '" + link + "')");
+    if (!parseSimLink(link, &c.sim_link))
+      r.fail("sim.link", "expected gige, 10gige or none (got '" + link + "')");
     c.sim_readout_us = r.get<double>(s, "readout_us", "sim.readout_us", c.sim_readout_us);
     c.sim_width = r.get<int>(s, "width", "sim.width", c.sim_width);
     c.sim_height = r.get<int>(s, "height", "sim.height", c.sim_height);
   }
   if (const YAML::Node p = root["pipeline"]) {
-    r.known(p, "pipeline.", {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms"});
+    r.known(p, "pipeline.",
+            {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms"});
     c.arm_ms = r.get<int>(p, "arm_ms", "pipeline.arm_ms", c.arm_ms);
-    if (c.arm_ms < 0 || c.arm_ms > 60000) r.fail("pipeline.arm_ms", "must be 0..60000 (got " + std::to_string(c.arm_ms) + ")");
+    if (c.arm_ms < 0 || c.arm_ms > 60000)
+      r.fail("pipeline.arm_ms", "must be 0..60000 (got " + std::to_string(c.arm_ms) + ")");
     c.threads = r.get<size_t>(p, "threads", "pipeline.threads", c.threads);
     c.max_in_flight = r.get<size_t>(p, "max_in_flight", "pipeline.max_in_flight", c.max_in_flight);
     c.set_timeout_ms = r.get<int>(p, "set_timeout_ms", "pipeline.set_timeout_ms", c.set_timeout_ms);
@@ -194,7 +214,8 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     if (c.ring_capacity < 2) r.fail("pipeline.ring", "must be >= 2");
   }
   const YAML::Node cams = root["cameras"];
-  if (!cams) r.fail("cameras", "missing: list the cameras, or {from_clip: true} for the simulated rig");
+  if (!cams)
+    r.fail("cameras", "missing: list the cameras, or {from_clip: true} for the simulated rig");
   if (cams.IsMap()) {
     CameraEntry proto;
     readCamera(r, cams, "cameras.", proto);
@@ -211,7 +232,8 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
       if (!names.insert(e.config.name).second)
         r.fail("cameras[" + std::to_string(i) + "].name", "duplicate '" + e.config.name + "'");
       if (e.driver == "aravis" && e.config.id.empty())
-        r.fail("cameras[" + std::to_string(i) + "].id", "required for aravis (serial, user id or address)");
+        r.fail("cameras[" + std::to_string(i) + "].id",
+               "required for aravis (serial, user id or address)");
       c.cameras.push_back(e);
     }
   } else {

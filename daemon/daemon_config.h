@@ -23,7 +23,7 @@ struct CameraEntry {
   CameraConfig config;
   std::string driver = "sim";  // sim | aravis
   CameraRole role = CameraRole::kMarker;
-  SimFaults faults;            // sim driver only
+  SimFaults faults;  // sim driver only
 };
 
 struct DaemonConfig {

@@ -27,14 +27,17 @@ FrameSetAssembler::FrameSetAssembler(AssemblerOptions options, Emit emit,
   camera_counters_.assign(camera_counters, camera_counters + n);
   tracks_.resize(n);
   for (size_t c = 0; c < n; ++c) {
-    rings_.push_back(std::make_unique<moodycamel::ReaderWriterQueue<FrameRef>>(options_.ring_capacity));
+    rings_.push_back(
+        std::make_unique<moodycamel::ReaderWriterQueue<FrameRef>>(options_.ring_capacity));
     states_[c] = CameraState::kStreaming;
     matched_[c] = 0;
     tracks_[c].latency_ns = options_.expected_latency_ns[c];
   }
 }
 
-FrameSetAssembler::~FrameSetAssembler() { stop(); }
+FrameSetAssembler::~FrameSetAssembler() {
+  stop();
+}
 
 void FrameSetAssembler::start() {
   stop_ = false;
@@ -51,7 +54,8 @@ void FrameSetAssembler::stop() {
 void FrameSetAssembler::onFrame(FrameRef&& f) {
   // Capture edge: never blocks, never allocates; a full ring drops the frame (counted).
   if (!rings_[static_cast<size_t>(f.camera)]->try_enqueue(std::move(f))) {
-    camera_counters_[static_cast<size_t>(f.camera)]->dropped.fetch_add(1, std::memory_order_relaxed);
+    camera_counters_[static_cast<size_t>(f.camera)]->dropped.fetch_add(1,
+                                                                       std::memory_order_relaxed);
   }
   // No wake-up per frame: the assembler polls the rings every kPollUs, which batches the
   // frames of a set into one pass at a cost of at most kPollUs latency.
@@ -92,12 +96,14 @@ void FrameSetAssembler::drain(bool final) {
     p.set.frames.resize(static_cast<size_t>(options_.cameras));
     p.set.missing.assign(static_cast<size_t>(options_.cameras), true);
     p.awaited.resize(static_cast<size_t>(options_.cameras));
-    for (int c = 0; c < options_.cameras; ++c) p.awaited[c] = states_[c].load() != CameraState::kLost;
+    for (int c = 0; c < options_.cameras; ++c)
+      p.awaited[c] = states_[c].load() != CameraState::kLost;
     pending_.push_back(std::move(p));
   }
   for (auto& ring : rings_) {
     FrameRef f;
-    while (ring->try_dequeue(f)) place(std::move(f));
+    while (ring->try_dequeue(f))
+      place(std::move(f));
   }
   emitReady(monotonicNowNs(), final);
 }
@@ -156,7 +162,8 @@ void FrameSetAssembler::place(FrameRef&& f) {
   } else {
     // A camera's first frame: the trigger one latency before the frame was complete — the
     // session's first-frame latency, or after a reconnection the camera's own.
-    const int64_t latency = f.discontinuity || anchor_latency_ns_ < 0 ? t.latency_ns : anchor_latency_ns_;
+    const int64_t latency =
+        f.discontinuity || anchor_latency_ns_ < 0 ? t.latency_ns : anchor_latency_ns_;
     seq = nearest(f.host_timestamp_ns - latency, &err);
   }
   if (seq < 0) {

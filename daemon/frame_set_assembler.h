@@ -6,10 +6,10 @@
 // its trigger by the camera's own timestamp: the interval since the camera's previous frame,
 // laid on the trigger log (so drops, wrapping frame ids and irregular rates do not matter).
 // The session's first frame belongs to the first pulse; the other cameras' first frames are
-// anchored by that frame's latency, a camera's first frame after a reconnection by its own. Frames from before the first pulse are
-// discarded. Sets leave strictly in trigger order, as soon as every camera is accounted for
-// (its frame arrived, it was lost at the trigger, or it has already delivered a later frame),
-// else when their deadline passes: partial sets carry a missing mask.
+// anchored by that frame's latency, a camera's first frame after a reconnection by its own. Frames
+// from before the first pulse are discarded. Sets leave strictly in trigger order, as soon as every
+// camera is accounted for (its frame arrived, it was lost at the trigger, or it has already
+// delivered a later frame), else when their deadline passes: partial sets carry a missing mask.
 #pragma once
 
 #include <concurrentqueue/concurrentqueue.h>
@@ -41,11 +41,11 @@ struct AssemblerCounters {
   std::atomic<uint64_t> sets_complete{0};
   std::atomic<uint64_t> sets_partial{0};
   std::atomic<uint64_t> frames_matched{0};
-  std::atomic<uint64_t> frames_late{0};     // their set had already left
-  std::atomic<uint64_t> frames_orphan{0};   // no trigger fits
+  std::atomic<uint64_t> frames_late{0};    // their set had already left
+  std::atomic<uint64_t> frames_orphan{0};  // no trigger fits
   std::atomic<uint64_t> frames_before_start{0};
   std::atomic<uint64_t> frames_duplicate{0};
-  std::atomic<uint64_t> busy_ns{0};         // assembler thread CPU time
+  std::atomic<uint64_t> busy_ns{0};  // assembler thread CPU time
 };
 
 // \context onFrame: driver threads, one producer per camera; onTrigger: the trigger thread;
@@ -107,8 +107,8 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   std::thread thread_;
   // Assembler-thread state.
   std::vector<CameraTrack> tracks_;
-  std::deque<Pending> pending_;      // by seq, oldest first
-  std::deque<TriggerRecord> log_;    // recent triggers, by seq
+  std::deque<Pending> pending_;    // by seq, oldest first
+  std::deque<TriggerRecord> log_;  // recent triggers, by seq
   uint64_t next_emit_ = 0;
   bool any_trigger_ = false;
   int64_t anchor_latency_ns_ = -1;  // first frame of the session, trigger → complete

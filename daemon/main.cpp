@@ -1,9 +1,9 @@
 // handscand — the capture daemon. Until the gRPC service lands, `--session NAME --frames N
 // --rate HZ` runs one session headless and exits.
-#include <CLI/CLI.hpp>
 #include <signal.h>
 #include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
 #include <atomic>
 #include <cstdio>
 #include <thread>
@@ -14,7 +14,9 @@
 
 namespace {
 std::atomic<int> g_signal{0};
-void onSignal(int sig) { g_signal = sig; }
+void onSignal(int sig) {
+  g_signal = sig;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -44,8 +46,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (session.empty()) {
-    std::fprintf(stderr, "handscand: nothing to do: the gRPC service is not built yet; "
-                         "run a headless session with --session NAME --frames N --rate HZ\n");
+    std::fprintf(stderr,
+                 "handscand: nothing to do: the gRPC service is not built yet; "
+                 "run a headless session with --session NAME --frames N --rate HZ\n");
     return 2;
   }
   if (rate < 0 || (rate == 0 && frames > 0)) {
@@ -75,9 +78,10 @@ int main(int argc, char** argv) {
   s.stop();
   const auto c = s.counts();
   std::printf("session %s: %s\n", session.c_str(), toString(s.state()));
-  std::printf("  %llu triggers: %llu complete, %llu partial, %llu dropped frame sets\n",
-              static_cast<unsigned long long>(c.pulses), static_cast<unsigned long long>(c.complete),
-              static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
+  std::printf(
+      "  %llu triggers: %llu complete, %llu partial, %llu dropped frame sets\n",
+      static_cast<unsigned long long>(c.pulses), static_cast<unsigned long long>(c.complete),
+      static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
   std::printf("  written to %s\n", s.dir().c_str());
   return s.state() == handscan::SessionState::kFinished ? 0 : 1;
 }

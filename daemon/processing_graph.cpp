@@ -12,9 +12,12 @@ namespace handscan {
 
 const char* toString(SetOutcome o) {
   switch (o) {
-    case SetOutcome::kComplete: return "complete";
-    case SetOutcome::kPartial: return "partial";
-    case SetOutcome::kDropped: return "dropped";
+    case SetOutcome::kComplete:
+      return "complete";
+    case SetOutcome::kPartial:
+      return "partial";
+    case SetOutcome::kDropped:
+      return "dropped";
   }
   return "?";
 }
@@ -74,10 +77,12 @@ FrameStats computeFrameStats(const PooledBuffer& img) {
     if (!even) continue;
     if (any) {
       for (int i = 1; i < W; i += 2) {
-        if (!cur[static_cast<size_t>(i) + 1] || (i >= 2 && cur[static_cast<size_t>(i) - 1])) continue;
+        if (!cur[static_cast<size_t>(i) + 1] || (i >= 2 && cur[static_cast<size_t>(i) - 1]))
+          continue;
         bool touches = false;
         for (int j = i; j < W && cur[static_cast<size_t>(j) + 1]; j += 2)
-          touches = touches || (prev_any && (prev[static_cast<size_t>(j) + 1] || prev[static_cast<size_t>(j) - 1] ||
+          touches = touches || (prev_any && (prev[static_cast<size_t>(j) + 1] ||
+                                             prev[static_cast<size_t>(j) - 1] ||
                                              (j + 2 < W && prev[static_cast<size_t>(j) + 3])));
         if (!touches) ++s.green_dots;
       }
@@ -112,13 +117,14 @@ ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> sta
     for (size_t c = 0; c < n; ++c)
       if (j->set.frames[c].buffer) r.status[c] = j->set.frames[c].status;
     if (!j->dropped)
-      for (auto& stage : stages_) stage->process(j->set, r);
-    if (keep_pixels_ && !j->dropped)
-      r.set = std::make_shared<const FrameSet>(std::move(j->set));
+      for (auto& stage : stages_)
+        stage->process(j->set, r);
+    if (keep_pixels_ && !j->dropped) r.set = std::make_shared<const FrameSet>(std::move(j->set));
     j->set = FrameSet();  // buffers go back to their pools now
     return j;
   });
-  order_ = std::make_unique<sequencer_node<JobPtr>>(graph_, [](const JobPtr& j) { return j->index; });
+  order_ =
+      std::make_unique<sequencer_node<JobPtr>>(graph_, [](const JobPtr& j) { return j->index; });
   out_ = std::make_unique<function_node<JobPtr>>(graph_, serial, [this](JobPtr j) {
     j->result.processed_ns = monotonicNowNs();
     const bool dropped = j->dropped;
@@ -132,7 +138,9 @@ ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> sta
   make_edge(*order_, *out_);
 }
 
-ProcessingGraph::~ProcessingGraph() { drain(); }
+ProcessingGraph::~ProcessingGraph() {
+  drain();
+}
 
 void ProcessingGraph::submit(FrameSet&& set) {
   auto j = std::make_shared<Job>();
@@ -164,6 +172,8 @@ void ProcessingGraph::submit(FrameSet&& set) {
   work_->try_put(j);
 }
 
-void ProcessingGraph::drain() { graph_.wait_for_all(); }
+void ProcessingGraph::drain() {
+  graph_.wait_for_all();
+}
 
 }  // namespace handscan

@@ -62,12 +62,14 @@ void ResultBus::publish(const ResultPtr& r) {
     std::lock_guard<std::mutex> lock(mutex_);
     subs = subs_;
   }
-  for (auto& s : subs) s->push(r);
+  for (auto& s : subs)
+    s->push(r);
 }
 
 void ResultBus::closeAll() {
   std::lock_guard<std::mutex> lock(mutex_);
-  for (auto& s : subs_) s->close();
+  for (auto& s : subs_)
+    s->close();
 }
 
 size_t ResultBus::subscribers() const {

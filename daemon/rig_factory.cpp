@@ -15,37 +15,44 @@ std::unique_ptr<RigDevices> buildRig(DaemonConfig& cfg) {
   auto rig = std::make_unique<RigDevices>();
   const std::string file = cfg.source.string();
   if (cfg.cameras_from_clip) {
-    if (cfg.sim_clip.empty()) throw ConfigError(file + ": sim.clip: required when cameras come from_clip");
+    if (cfg.sim_clip.empty())
+      throw ConfigError(file + ": sim.clip: required when cameras come from_clip");
     camerasFromClip(cfg);
   }
   if (cfg.cameras.empty()) throw ConfigError(file + ": cameras: none configured");
   bool any_sim = false;
-  for (const auto& e : cfg.cameras) any_sim = any_sim || e.driver == "sim";
+  for (const auto& e : cfg.cameras)
+    any_sim = any_sim || e.driver == "sim";
   if (any_sim) {
     std::vector<std::string> names;
-    for (const auto& e : cfg.cameras) names.push_back(e.config.name);
+    for (const auto& e : cfg.cameras)
+      names.push_back(e.config.name);
     try {
       if (cfg.sim_clip.empty())
-        rig->sim_source = std::make_shared<SimFrameSource>(
-            static_cast<int>(cfg.cameras.size()), cfg.sim_width, cfg.sim_height, PixelFormat::kBayerRG8);
+        rig->sim_source =
+            std::make_shared<SimFrameSource>(static_cast<int>(cfg.cameras.size()), cfg.sim_width,
+                                             cfg.sim_height, PixelFormat::kBayerRG8);
       else
         rig->sim_source = std::make_shared<SimFrameSource>(cfg.sim_clip, names, cfg.sim_poses);
     } catch (const std::runtime_error& e) {
       throw ConfigError(file + ": sim.clip: " + e.what());
     }
-    rig->sim_host = std::make_unique<SimCameraHost>(rig->sim_source, cfg.sim_link, cfg.sim_readout_us);
+    rig->sim_host =
+        std::make_unique<SimCameraHost>(rig->sim_source, cfg.sim_link, cfg.sim_readout_us);
   }
   for (size_t i = 0; i < cfg.cameras.size(); ++i) {
     const CameraEntry& e = cfg.cameras[i];
     if (e.driver == "sim") {
-      auto cam = std::make_unique<SimCamera>(rig->sim_host.get(), static_cast<int>(i), e.config.id, e.faults);
+      auto cam = std::make_unique<SimCamera>(rig->sim_host.get(), static_cast<int>(i), e.config.id,
+                                             e.faults);
       rig->sim_host->add(cam.get());
       rig->cameras.push_back(std::move(cam));
     } else {
 #ifdef HANDSCAN_HAVE_ARAVIS
       rig->cameras.push_back(std::make_unique<AravisCamera>(e.config.id));
 #else
-      throw ConfigError(file + ": cameras[" + std::to_string(i) + "].driver: aravis is not built in");
+      throw ConfigError(file + ": cameras[" + std::to_string(i) +
+                        "].driver: aravis is not built in");
 #endif
     }
   }
@@ -56,7 +63,8 @@ std::unique_ptr<RigDevices> buildRig(DaemonConfig& cfg) {
     rig->trigger = std::make_unique<WireTriggerLine>(cfg.wire_socket);
   } else if (cfg.trigger_driver == "software") {
     std::vector<CameraDevice*> cams;
-    for (auto& c : rig->cameras) cams.push_back(c.get());
+    for (auto& c : rig->cameras)
+      cams.push_back(c.get());
     rig->trigger = std::make_unique<SoftwareTriggerLine>(cams);
   } else {
 #ifdef HANDSCAN_HAVE_GPIOD

@@ -11,19 +11,27 @@ namespace fs = std::filesystem;
 
 const char* toString(SessionState s) {
   switch (s) {
-    case SessionState::kIdle: return "idle";
-    case SessionState::kStarting: return "starting";
-    case SessionState::kRunning: return "running";
-    case SessionState::kStopping: return "stopping";
-    case SessionState::kFinished: return "finished";
-    case SessionState::kFailed: return "failed";
+    case SessionState::kIdle:
+      return "idle";
+    case SessionState::kStarting:
+      return "starting";
+    case SessionState::kRunning:
+      return "running";
+    case SessionState::kStopping:
+      return "stopping";
+    case SessionState::kFinished:
+      return "finished";
+    case SessionState::kFailed:
+      return "failed";
   }
   return "?";
 }
 
 Session::Session(const DaemonConfig& config, RigDevices* rig) : config_(config), rig_(rig) {}
 
-Session::~Session() { stop(); }
+Session::~Session() {
+  stop();
+}
 
 void Session::fail(const std::string& why) {
   error_ = why;
@@ -52,7 +60,8 @@ void Session::start(const SessionSpec& spec) {
     camera_counters_.push_back(const_cast<CameraCounters*>(&cam.counters()));
   }
   if (spec.record) {
-    if (spec.name.empty() || spec.name.find('/') != std::string::npos || spec.name == "." || spec.name == "..") {
+    if (spec.name.empty() || spec.name.find('/') != std::string::npos || spec.name == "." ||
+        spec.name == "..") {
       fail("name: '" + spec.name + "' is not a valid session name");
       throw SessionError(error_);
     }
@@ -62,9 +71,11 @@ void Session::start(const SessionSpec& spec) {
       throw SessionError(error_);
     }
     std::vector<std::string> names;
-    for (const auto& e : config_.cameras) names.push_back(e.config.name);
+    for (const auto& e : config_.cameras)
+      names.push_back(e.config.name);
     try {
-      recorder_ = std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, spec.raw_frames, 8});
+      recorder_ =
+          std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, spec.raw_frames, 8});
       if (!config_.calibration.empty() && fs::exists(config_.calibration))
         fs::copy_file(config_.calibration, dir_ / "calibration.yaml");
     } catch (const std::exception& ex) {
@@ -78,15 +89,18 @@ void Session::start(const SessionSpec& spec) {
   ao.ring_capacity = config_.ring_capacity;
   for (const auto& e : config_.cameras) {
     // Exposure + readout + one frame over a 1 Gb/s link: where the first frame is expected.
-    const double bytes = static_cast<double>(e.config.width) * e.config.height * bytesPerPixel(e.config.pixel_format);
+    const double bytes = static_cast<double>(e.config.width) * e.config.height *
+                         bytesPerPixel(e.config.pixel_format);
     const double link = e.driver == "sim" ? linkBitsPerSecond(config_.sim_link) : 1e9;
-    ao.expected_latency_ns.push_back(static_cast<int64_t>(
-        (e.config.exposure_us + config_.sim_readout_us) * 1e3 + (link > 0 ? bytes * 8 / link * 1e9 : 0)));
+    ao.expected_latency_ns.push_back(
+        static_cast<int64_t>((e.config.exposure_us + config_.sim_readout_us) * 1e3 +
+                             (link > 0 ? bytes * 8 / link * 1e9 : 0)));
   }
   std::vector<std::unique_ptr<FrameSetStage>> stages;
   stages.push_back(std::make_unique<FrameStatsStage>());
-  graph_ = std::make_unique<ProcessingGraph>(std::move(stages), config_.max_in_flight, config_.threads,
-                                             spec.raw_frames, [this](FrameSetResult&& r) { onResult(std::move(r)); });
+  graph_ = std::make_unique<ProcessingGraph>(
+      std::move(stages), config_.max_in_flight, config_.threads, spec.raw_frames,
+      [this](FrameSetResult&& r) { onResult(std::move(r)); });
   assembler_ = std::make_unique<FrameSetAssembler>(
       ao, [this](FrameSet&& s) { graph_->submit(std::move(s)); }, camera_counters_.data());
   scheduler_ = std::make_unique<TriggerScheduler>(rig_->trigger.get(), assembler_.get());
@@ -121,7 +135,8 @@ void Session::start(const SessionSpec& spec) {
 
 void Session::monitor() {
   while (!monitor_quit_) {
-    for (int i = 0; i < 10 && !monitor_quit_; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    for (int i = 0; i < 10 && !monitor_quit_; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     if (monitor_quit_) break;
     try {
       recorder_->writeManifest(manifest());
@@ -151,7 +166,8 @@ void Session::stop() {
   if (scheduler_) scheduler_->stop();
   // The last frame sets: every pulse has its set once its deadline has passed.
   const uint64_t pulses = scheduler_ ? scheduler_->pulses() : 0;
-  const int64_t until = monotonicNowNs() + static_cast<int64_t>(config_.set_timeout_ms + 200) * 1000000;
+  const int64_t until =
+      monotonicNowNs() + static_cast<int64_t>(config_.set_timeout_ms + 200) * 1000000;
   const auto& a = assembler_->counters();
   while (a.sets_complete + a.sets_partial < pulses && monotonicNowNs() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -174,9 +190,15 @@ void Session::stop() {
 
 void Session::onResult(FrameSetResult&& r) {
   switch (r.outcome) {
-    case SetOutcome::kComplete: complete_++; break;
-    case SetOutcome::kPartial: partial_++; break;
-    case SetOutcome::kDropped: dropped_++; break;
+    case SetOutcome::kComplete:
+      complete_++;
+      break;
+    case SetOutcome::kPartial:
+      partial_++;
+      break;
+    case SetOutcome::kDropped:
+      dropped_++;
+      break;
   }
   {
     std::lock_guard<std::mutex> lock(latency_mutex_);
@@ -217,7 +239,8 @@ nlohmann::json Session::manifest() const {
   m["clocks"] = {{"host", "CLOCK_MONOTONIC, ns"}, {"camera", "the camera's timestamp, ns"}};
   m["started_host_ns"] = started_ns_;
   if (stopped_ns_) m["stopped_host_ns"] = stopped_ns_;
-  m["spec"] = {{"frames", spec_.frames}, {"rate_hz", spec_.rate_hz}, {"raw_frames", spec_.raw_frames}};
+  m["spec"] = {
+      {"frames", spec_.frames}, {"rate_hz", spec_.rate_hz}, {"raw_frames", spec_.raw_frames}};
   m["config"] = config_.source.string();
   m["calibration"] = config_.calibration.empty() ? "" : "calibration.yaml";
   m["trigger"] = {{"line", rig_->trigger ? rig_->trigger->describe() : ""},
@@ -232,8 +255,10 @@ nlohmann::json Session::manifest() const {
   m["frame_sets"] = {{"complete", c.complete}, {"partial", c.partial}, {"dropped", c.dropped}};
   if (assembler_) {
     const auto& a = assembler_->counters();
-    m["frames"] = {{"matched", a.frames_matched.load()},        {"late", a.frames_late.load()},
-                   {"orphan", a.frames_orphan.load()},          {"before_first_pulse", a.frames_before_start.load()},
+    m["frames"] = {{"matched", a.frames_matched.load()},
+                   {"late", a.frames_late.load()},
+                   {"orphan", a.frames_orphan.load()},
+                   {"before_first_pulse", a.frames_before_start.load()},
                    {"duplicate", a.frames_duplicate.load()}};
   }
   json cams = json::array();
@@ -241,22 +266,29 @@ nlohmann::json Session::manifest() const {
     const CameraDevice& cam = *rig_->cameras[i];
     const CameraCounters& k = cam.counters();
     const CameraEntry& e = config_.cameras[i];
-    cams.push_back({{"name", e.config.name},
-                    {"serial", cam.serial()},
-                    {"driver", e.driver},
-                    {"role", toString(e.role)},
-                    {"state", toString(cam.state())},
-                    {"pulses_sent", c.pulses},
-                    {"frames_received", assembler_ ? assembler_->framesMatched(static_cast<int>(i)) : 0},
-                    {"counters",
-                     {{"completed", k.completed.load()}, {"missing_packets", k.missing_packets.load()},
-                      {"resends", k.resends.load()}, {"timeouts", k.timeouts.load()},
-                      {"underruns", k.underruns.load()}, {"late", k.late.load()},
-                      {"dropped", k.dropped.load()}, {"reconnects", k.reconnects.load()}}}});
+    cams.push_back(
+        {{"name", e.config.name},
+         {"serial", cam.serial()},
+         {"driver", e.driver},
+         {"role", toString(e.role)},
+         {"state", toString(cam.state())},
+         {"pulses_sent", c.pulses},
+         {"frames_received", assembler_ ? assembler_->framesMatched(static_cast<int>(i)) : 0},
+         {"counters",
+          {{"completed", k.completed.load()},
+           {"missing_packets", k.missing_packets.load()},
+           {"resends", k.resends.load()},
+           {"timeouts", k.timeouts.load()},
+           {"underruns", k.underruns.load()},
+           {"late", k.late.load()},
+           {"dropped", k.dropped.load()},
+           {"reconnects", k.reconnects.load()}}}});
   }
   m["cameras"] = cams;
-  m["files"] = {{"triggers", "triggers.csv"}, {"frame_sets", "framesets.csv"},
-                {"frame_stats", "results/frame_stats.csv"}, {"raw_frames", spec_.raw_frames ? "frames/set_NNNNNN/<camera>.png" : ""}};
+  m["files"] = {{"triggers", "triggers.csv"},
+                {"frame_sets", "framesets.csv"},
+                {"frame_stats", "results/frame_stats.csv"},
+                {"raw_frames", spec_.raw_frames ? "frames/set_NNNNNN/<camera>.png" : ""}};
   return m;
 }
 

@@ -30,11 +30,11 @@ class SessionError : public std::runtime_error {
 };
 
 struct SessionSpec {
-  std::string name;       // folder name under <storage>/sessions; must not exist yet
-  uint64_t frames = 0;    // trigger count, 0: until stopped
-  double rate_hz = 0;     // 0: manual triggers only
+  std::string name;     // folder name under <storage>/sessions; must not exist yet
+  uint64_t frames = 0;  // trigger count, 0: until stopped
+  double rate_hz = 0;   // 0: manual triggers only
   bool raw_frames = false;
-  bool record = true;     // false: no session folder (benches)
+  bool record = true;  // false: no session folder (benches)
 };
 
 struct SessionCounts {

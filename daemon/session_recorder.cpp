@@ -19,14 +19,19 @@ SessionRecorder::SessionRecorder(RecorderOptions options) : options_(std::move(o
     std::fflush(f);
     return f;
   };
-  triggers_ = open(options_.dir / "triggers.csv", "seq,planned_ns,actual_ns,lateness_us,projector\n");
-  sets_ = open(options_.dir / "framesets.csv",
-               "seq,outcome,cameras_present,missing,trigger_ns,emitted_ns,processed_ns,latency_ms\n");
-  stats_ = open(options_.dir / "results" / "frame_stats.csv", "seq,camera,status,mean_level,green_dots\n");
+  triggers_ =
+      open(options_.dir / "triggers.csv", "seq,planned_ns,actual_ns,lateness_us,projector\n");
+  sets_ =
+      open(options_.dir / "framesets.csv",
+           "seq,outcome,cameras_present,missing,trigger_ns,emitted_ns,processed_ns,latency_ms\n");
+  stats_ = open(options_.dir / "results" / "frame_stats.csv",
+                "seq,camera,status,mean_level,green_dots\n");
   thread_ = std::thread([this] { run(); });
 }
 
-SessionRecorder::~SessionRecorder() { finish(); }
+SessionRecorder::~SessionRecorder() {
+  finish();
+}
 
 void SessionRecorder::record(const ResultPtr& r) {
   {
@@ -81,8 +86,9 @@ void SessionRecorder::write(const FrameSetResult& r) {
     else
       ++present;
   }
-  std::fprintf(sets_, "%llu,%s,%zu,%s,%lld,%lld,%lld,%.3f\n", static_cast<unsigned long long>(r.seq),
-               toString(r.outcome), present, missing.c_str(), static_cast<long long>(r.trigger_ns),
+  std::fprintf(sets_, "%llu,%s,%zu,%s,%lld,%lld,%lld,%.3f\n",
+               static_cast<unsigned long long>(r.seq), toString(r.outcome), present,
+               missing.c_str(), static_cast<long long>(r.trigger_ns),
                static_cast<long long>(r.emitted_ns), static_cast<long long>(r.processed_ns),
                (r.processed_ns - r.trigger_ns) / 1e6);
   if (r.outcome != SetOutcome::kDropped)

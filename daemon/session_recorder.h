@@ -22,7 +22,8 @@ struct RecorderOptions {
   std::filesystem::path dir;
   std::vector<std::string> camera_names;
   bool raw_frames = false;
-  size_t raw_queue = 8;  // frame sets with pixels waiting for the disk; beyond it pixels are skipped
+  size_t raw_queue =
+      8;  // frame sets with pixels waiting for the disk; beyond it pixels are skipped
 };
 
 // \context record() from the graph's output node; writeManifest() from the control thread.

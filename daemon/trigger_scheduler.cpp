@@ -15,16 +15,20 @@
 
 namespace handscan {
 namespace {
-constexpr size_t kHistogramBins = 100000;       // 1 µs each
-constexpr int64_t kSleepSliceNs = 20'000'000;   // stop and manual triggers are seen within this
+constexpr size_t kHistogramBins = 100000;      // 1 µs each
+constexpr int64_t kSleepSliceNs = 20'000'000;  // stop and manual triggers are seen within this
 }  // namespace
 
 const char* toString(ProjectorMode m) {
   switch (m) {
-    case ProjectorMode::kOff: return "off";
-    case ProjectorMode::kAlways: return "always";
-    case ProjectorMode::kStrobed: return "strobed";
-    case ProjectorMode::kEveryNth: return "every_nth";
+    case ProjectorMode::kOff:
+      return "off";
+    case ProjectorMode::kAlways:
+      return "always";
+    case ProjectorMode::kStrobed:
+      return "strobed";
+    case ProjectorMode::kEveryNth:
+      return "every_nth";
   }
   return "?";
 }
@@ -42,7 +46,9 @@ bool parseProjectorMode(const std::string& name, ProjectorMode* m) {
 TriggerScheduler::TriggerScheduler(TriggerLine* line, TriggerListener* listener)
     : line_(line), listener_(listener), histogram_(kHistogramBins + 1) {}
 
-TriggerScheduler::~TriggerScheduler() { stop(); }
+TriggerScheduler::~TriggerScheduler() {
+  stop();
+}
 
 void TriggerScheduler::start(const TriggerPlan& plan) {
   if (thread_.joinable()) throw std::logic_error("TriggerScheduler::start: already running");
@@ -67,17 +73,24 @@ void TriggerScheduler::stop() {
 
 void TriggerScheduler::waitFinished() {
   std::unique_lock<std::mutex> lock(mutex_);
-  while (!finished_.load()) wake_.wait_for(lock, std::chrono::milliseconds(50));
+  while (!finished_.load())
+    wake_.wait_for(lock, std::chrono::milliseconds(50));
 }
 
 void TriggerScheduler::fire(int64_t planned) {
   const uint64_t seq = pulses_.load(std::memory_order_relaxed);
   bool lit = false;
   switch (plan_.projector) {
-    case ProjectorMode::kOff: lit = false; break;
+    case ProjectorMode::kOff:
+      lit = false;
+      break;
     case ProjectorMode::kAlways:
-    case ProjectorMode::kStrobed: lit = true; break;
-    case ProjectorMode::kEveryNth: lit = seq % static_cast<uint64_t>(std::max(plan_.projector_every, 1)) == 0; break;
+    case ProjectorMode::kStrobed:
+      lit = true;
+      break;
+    case ProjectorMode::kEveryNth:
+      lit = seq % static_cast<uint64_t>(std::max(plan_.projector_every, 1)) == 0;
+      break;
   }
   const int64_t actual = monotonicNowNs();
   const TriggerRecord rec{seq, planned ? planned : actual, actual, lit};
@@ -100,7 +113,8 @@ void TriggerScheduler::run() {
     const int ml = mlockall(MCL_CURRENT | MCL_FUTURE);
     realtime_ = rc == 0;
     if (rc != 0)
-      spdlog::info("trigger: SCHED_FIFO not permitted ({}); timing with SCHED_OTHER", std::strerror(rc));
+      spdlog::info("trigger: SCHED_FIFO not permitted ({}); timing with SCHED_OTHER",
+                   std::strerror(rc));
     if (ml != 0) spdlog::info("trigger: mlockall not permitted ({})", std::strerror(errno));
   }
   const bool timed = plan_.rate_hz > 0;
@@ -143,7 +157,8 @@ void TriggerScheduler::run() {
 LatenessStats TriggerScheduler::lateness() const {
   LatenessStats s;
   std::vector<uint64_t> h(histogram_.size());
-  for (size_t i = 0; i < h.size(); ++i) s.count += h[i] = histogram_[i].load();
+  for (size_t i = 0; i < h.size(); ++i)
+    s.count += h[i] = histogram_[i].load();
   if (s.count == 0) return s;
   auto pct = [&](double q) {
     const uint64_t want = static_cast<uint64_t>(std::ceil(q * static_cast<double>(s.count)));

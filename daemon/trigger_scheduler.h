@@ -18,11 +18,11 @@ const char* toString(ProjectorMode mode);
 bool parseProjectorMode(const std::string& name, ProjectorMode* mode);
 
 struct TriggerPlan {
-  double rate_hz = 0;   // 0: manual triggers only
-  uint64_t count = 0;   // pulses to send, 0: until stopped
+  double rate_hz = 0;  // 0: manual triggers only
+  uint64_t count = 0;  // pulses to send, 0: until stopped
   ProjectorMode projector = ProjectorMode::kStrobed;
-  int projector_every = 1;  // kEveryNth: lit on seq % every == 0
-  bool realtime = true;     // try SCHED_FIFO + mlockall
+  int projector_every = 1;     // kEveryNth: lit on seq % every == 0
+  bool realtime = true;        // try SCHED_FIFO + mlockall
   int64_t arm_ns = 2'000'000;  // from start() to the first pulse: cameras settle
 };
 

@@ -30,7 +30,8 @@ struct CaptureArgs {
 double cpuSeconds() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_utime.tv_usec / 1e6 + u.ru_stime.tv_sec + u.ru_stime.tv_usec / 1e6;
+  return u.ru_utime.tv_sec + u.ru_utime.tv_usec / 1e6 + u.ru_stime.tv_sec +
+         u.ru_stime.tv_usec / 1e6;
 }
 
 double percentile(std::vector<double> v, double q) {
@@ -82,10 +83,9 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   const uint64_t frames = asm_counters.frames_matched;
   const auto lat = s.latenciesMs();
   const LatenessStats l = s.scheduler()->lateness();
-  const double link_limit =
-      linkBitsPerSecond(cfg.sim_link) > 0
-          ? linkBitsPerSecond(cfg.sim_link) / (8.0 * a.width * a.height)
-          : 0;
+  const double link_limit = linkBitsPerSecond(cfg.sim_link) > 0
+                                ? linkBitsPerSecond(cfg.sim_link) / (8.0 * a.width * a.height)
+                                : 0;
   nlohmann::json j = {
       {"rate_hz", rate},
       {"seconds", a.seconds},
@@ -98,15 +98,19 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
       {"sets", {{"complete", c.complete}, {"partial", c.partial}, {"dropped", c.dropped}}},
       {"zero_drop", c.partial == 0 && c.dropped == 0 && c.complete == c.pulses && underruns == 0},
       {"frames_per_s", static_cast<double>(frames) / a.seconds},
-      {"frames", {{"matched", frames}, {"late", asm_counters.frames_late.load()},
-                  {"orphan", asm_counters.frames_orphan.load()}, {"underruns", underruns},
-                  {"ring_drops", ring_drops}}},
+      {"frames",
+       {{"matched", frames},
+        {"late", asm_counters.frames_late.load()},
+        {"orphan", asm_counters.frames_orphan.load()},
+        {"underruns", underruns},
+        {"ring_drops", ring_drops}}},
       {"trigger_lateness_us", {{"p50", l.p50_us}, {"p99", l.p99_us}, {"max", l.max_us}}},
       {"trigger_realtime", s.scheduler()->realtime()},
       {"set_latency_ms", {{"p50", percentile(lat, 0.5)}, {"p99", percentile(lat, 0.99)}}},
       {"cpu_us_per_frame", frames ? cpu * 1e6 / static_cast<double>(frames) : 0},
       {"assembler_us_per_frame",
-       frames ? static_cast<double>(asm_counters.busy_ns.load()) / 1e3 / static_cast<double>(frames) : 0},
+       frames ? static_cast<double>(asm_counters.busy_ns.load()) / 1e3 / static_cast<double>(frames)
+              : 0},
   };
   return j;
 }
@@ -114,15 +118,16 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
 void print(const nlohmann::json& j) {
   std::printf("capture %s cameras %dx%d at %.1f Hz for %.0f s, link %s (limit %.1f Hz)\n",
               j["cameras"].dump().c_str(), j["width"].get<int>(), j["height"].get<int>(),
-              j["rate_hz"].get<double>(), j["seconds"].get<double>(), j["link"].get<std::string>().c_str(),
-              j["link_limit_hz"].get<double>());
+              j["rate_hz"].get<double>(), j["seconds"].get<double>(),
+              j["link"].get<std::string>().c_str(), j["link_limit_hz"].get<double>());
   std::printf("  sets: %s complete, %s partial, %s dropped of %s triggers%s\n",
               j["sets"]["complete"].dump().c_str(), j["sets"]["partial"].dump().c_str(),
               j["sets"]["dropped"].dump().c_str(), j["triggers"].dump().c_str(),
               j["zero_drop"].get<bool>() ? "  (zero drop)" : "");
   std::printf("  frames/s %.0f; trigger lateness p50 %.0f us, p99 %.0f us, max %.0f us (%s)\n",
               j["frames_per_s"].get<double>(), j["trigger_lateness_us"]["p50"].get<double>(),
-              j["trigger_lateness_us"]["p99"].get<double>(), j["trigger_lateness_us"]["max"].get<double>(),
+              j["trigger_lateness_us"]["p99"].get<double>(),
+              j["trigger_lateness_us"]["max"].get<double>(),
               j["trigger_realtime"].get<bool>() ? "SCHED_FIFO" : "SCHED_OTHER");
   std::printf("  trigger -> frame set latency p50 %.1f ms, p99 %.1f ms\n",
               j["set_latency_ms"]["p50"].get<double>(), j["set_latency_ms"]["p99"].get<double>());
@@ -136,15 +141,28 @@ void addBenchCommand(CLI::App& app) {
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks of the live pipeline");
   bench->require_subcommand(1);
   auto a = std::make_shared<CaptureArgs>();
-  CLI::App* cap = bench->add_subcommand("capture", "Capture pipeline on simulated cameras at a trigger rate");
-  cap->add_option("--cameras", a->cameras, "Simulated cameras")->capture_default_str()->check(CLI::Range(1, 256));
-  cap->add_option("--width", a->width, "Frame width (px)")->capture_default_str()->check(CLI::Range(16, 8192));
-  cap->add_option("--height", a->height, "Frame height (px)")->capture_default_str()->check(CLI::Range(16, 8192));
-  cap->add_option("--rate", a->rate, "Trigger rate (Hz)")->capture_default_str()->check(CLI::PositiveNumber);
-  cap->add_option("--seconds", a->seconds, "Duration (s)")->capture_default_str()->check(CLI::PositiveNumber);
-  cap->add_option("--link", a->link, "Each camera's link: gige, 10gige, none")->capture_default_str();
+  CLI::App* cap =
+      bench->add_subcommand("capture", "Capture pipeline on simulated cameras at a trigger rate");
+  cap->add_option("--cameras", a->cameras, "Simulated cameras")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
+  cap->add_option("--width", a->width, "Frame width (px)")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 8192));
+  cap->add_option("--height", a->height, "Frame height (px)")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 8192));
+  cap->add_option("--rate", a->rate, "Trigger rate (Hz)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cap->add_option("--seconds", a->seconds, "Duration (s)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cap->add_option("--link", a->link, "Each camera's link: gige, 10gige, none")
+      ->capture_default_str();
   cap->add_option("--clip", a->clip, "Serve this clip's frames (default: synthetic frames)");
-  cap->add_option("--sweep", a->sweep, "Run at each of these rates and report the highest zero-drop one")
+  cap->add_option("--sweep", a->sweep,
+                  "Run at each of these rates and report the highest zero-drop one")
       ->delimiter(',');
   cap->add_flag("--json", a->json, "Machine-readable output");
   cap->callback([a] {
@@ -158,7 +176,9 @@ void addBenchCommand(CLI::App& app) {
       runs.push_back(j);
     }
     if (a->json) {
-      nlohmann::json out = a->sweep.empty() ? runs[0] : nlohmann::json{{"runs", runs}, {"highest_zero_drop_hz", best}};
+      nlohmann::json out = a->sweep.empty()
+                               ? runs[0]
+                               : nlohmann::json{{"runs", runs}, {"highest_zero_drop_hz", best}};
       std::printf("%s\n", out.dump(2).c_str());
     } else if (!a->sweep.empty()) {
       std::printf("highest zero-drop rate: %.1f Hz\n", best);

@@ -12,29 +12,42 @@
 namespace handscan::cli {
 namespace {
 std::atomic<bool> g_quit{false};
-void onSignal(int) { g_quit = true; }
+void onSignal(int) {
+  g_quit = true;
+}
 }  // namespace
 
 void addSimrigCommand(CLI::App& app) {
   auto o = std::make_shared<sim::FakeGigeOptions>();
   CLI::App* cmd = app.add_subcommand(
       "simrig", "Host fake GigE Vision cameras on loopback addresses, serving a clip's frames");
-  cmd->add_option("--clip", o->clip, "Clip folder (handscan sim generate)")->required()->check(CLI::ExistingDirectory);
-  cmd->add_option("--cameras", o->cameras, "Number of cameras (the clip's first N)")->capture_default_str()->check(CLI::Range(1, 200));
-  cmd->add_option("--base-address", o->base_address, "Address of the first camera; the others follow")->capture_default_str();
-  cmd->add_option("--socket", o->socket_path, "Trigger wire: Unix datagram socket to listen on")->capture_default_str();
+  cmd->add_option("--clip", o->clip, "Clip folder (handscan sim generate)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--cameras", o->cameras, "Number of cameras (the clip's first N)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 200));
+  cmd->add_option("--base-address", o->base_address,
+                  "Address of the first camera; the others follow")
+      ->capture_default_str();
+  cmd->add_option("--socket", o->socket_path, "Trigger wire: Unix datagram socket to listen on")
+      ->capture_default_str();
   cmd->add_option("--poses", o->poses, "Poses of the clip held in memory")->capture_default_str();
   cmd->add_option("--poll-hz", o->poll_hz,
                   "How often each fake camera looks for a trigger: above the trigger rate, and "
                   "low enough not to spin (each slot's last ms is a busy wait)")
-      ->capture_default_str()->check(CLI::Range(1.0, 2000.0));
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 2000.0));
   cmd->callback([o] {
     const auto addresses = sim::loopbackAddresses(o->base_address, o->cameras);
     const auto missing = sim::ensureLoopbackAddresses(addresses);
     if (!missing.empty()) {
-      std::fprintf(stderr, "simrig: %zu camera addresses are not on an interface and cannot be added "
-                           "without root. Run as root:\n", missing.size());
-      for (const auto& m : missing) std::fprintf(stderr, "  sudo %s\n", m.c_str());
+      std::fprintf(stderr,
+                   "simrig: %zu camera addresses are not on an interface and cannot be added "
+                   "without root. Run as root:\n",
+                   missing.size());
+      for (const auto& m : missing)
+        std::fprintf(stderr, "  sudo %s\n", m.c_str());
       std::exit(2);
     }
     sim::FakeGigeHost host(*o);
@@ -43,12 +56,14 @@ void addSimrigCommand(CLI::App& app) {
     sigaction(SIGINT, &sa, nullptr);
     sigaction(SIGTERM, &sa, nullptr);
     std::printf("simrig: %d fake GigE cameras %s..%s (serials %s..%s), trigger wire %s, clip %s\n",
-                o->cameras, addresses.front().c_str(), addresses.back().c_str(), host.serials().front().c_str(),
-                host.serials().back().c_str(), o->socket_path.c_str(), o->clip.c_str());
+                o->cameras, addresses.front().c_str(), addresses.back().c_str(),
+                host.serials().front().c_str(), host.serials().back().c_str(),
+                o->socket_path.c_str(), o->clip.c_str());
     std::printf("simrig: ready\n");
     std::fflush(stdout);
     host.run(g_quit);
-    std::printf("simrig: stopped after %llu pulses\n", static_cast<unsigned long long>(host.pulses()));
+    std::printf("simrig: stopped after %llu pulses\n",
+                static_cast<unsigned long long>(host.pulses()));
   });
 }
 

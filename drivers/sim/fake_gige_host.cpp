@@ -58,12 +58,12 @@ std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>&
   for (const auto& a : addresses) {
     if (addressOnInterface(a)) continue;
     const std::string cmd = "ip addr add " + a + "/8 dev lo";
-    if (geteuid() != 0 || std::system((cmd + " 2>/dev/null").c_str()) != 0 || !addressOnInterface(a))
+    if (geteuid() != 0 || std::system((cmd + " 2>/dev/null").c_str()) != 0 ||
+        !addressOnInterface(a))
       missing.push_back(cmd);
   }
   return missing;
 }
-
 
 struct FakeGigeHost::Camera {
   ArvGvFakeCamera* gv = nullptr;
@@ -100,13 +100,16 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   addresses_ = loopbackAddresses(o.base_address, o.cameras);
   const RigCalibration rig = loadRig(o.clip / "rig.yaml");
   if (static_cast<int>(rig.cameras.size()) < o.cameras)
-    throw std::invalid_argument("--cameras: the clip has only " + std::to_string(rig.cameras.size()) + " cameras");
+    throw std::invalid_argument("--cameras: the clip has only " +
+                                std::to_string(rig.cameras.size()) + " cameras");
   std::vector<std::string> names;
-  for (int i = 0; i < o.cameras; ++i) names.push_back(rig.cameras[static_cast<size_t>(i)].name);
+  for (int i = 0; i < o.cameras; ++i)
+    names.push_back(rig.cameras[static_cast<size_t>(i)].name);
   const SimFrameSource source(o.clip, names, o.poses);
   for (int i = 0; i < o.cameras; ++i) {
     auto cam = std::make_unique<Camera>();
-    for (int k = 0; k < source.poses(); ++k) cam->frames.push_back(source.frame(i, static_cast<uint64_t>(k)));
+    for (int k = 0; k < source.poses(); ++k)
+      cam->frames.push_back(source.frame(i, static_cast<uint64_t>(k)));
     const std::string serial = "SIMRIG" + std::to_string(i);
     cam->gv = arv_gv_fake_camera_new(addresses_[static_cast<size_t>(i)].c_str(), serial.c_str());
     if (!cam->gv || !arv_gv_fake_camera_is_running(cam->gv))
@@ -124,11 +127,13 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   socket_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
-  if (o.socket_path.size() >= sizeof addr.sun_path) throw std::invalid_argument("--socket: path too long");
+  if (o.socket_path.size() >= sizeof addr.sun_path)
+    throw std::invalid_argument("--socket: path too long");
   std::memcpy(addr.sun_path, o.socket_path.c_str(), o.socket_path.size() + 1);
   ::unlink(o.socket_path.c_str());
   if (::bind(socket_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0)
-    throw std::runtime_error("--socket: cannot bind " + o.socket_path + ": " + std::strerror(errno));
+    throw std::runtime_error("--socket: cannot bind " + o.socket_path + ": " +
+                             std::strerror(errno));
   int big = 1 << 20;
   setsockopt(socket_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
 }
@@ -147,7 +152,8 @@ void FakeGigeHost::run(const std::atomic<bool>& quit) {
     pollfd p{socket_, POLLIN, 0};
     if (::poll(&p, 1, 100) <= 0) continue;
     WirePulse w;
-    if (::recv(socket_, &w, sizeof w, 0) != static_cast<ssize_t>(sizeof w) || w.magic != WirePulse{}.magic)
+    if (::recv(socket_, &w, sizeof w, 0) != static_cast<ssize_t>(sizeof w) ||
+        w.magic != WirePulse{}.magic)
       continue;
     ++pulses_;
     for (auto& c : cameras_) {
@@ -156,7 +162,9 @@ void FakeGigeHost::run(const std::atomic<bool>& quit) {
         c->pending.push_back(w.seq);
       }
       arv_fake_camera_write_register(
-          c->fake, ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE, 1);
+          c->fake,
+          ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE,
+          1);
     }
   }
 }

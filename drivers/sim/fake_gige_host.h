@@ -17,7 +17,7 @@ struct FakeGigeOptions {
   int cameras = 8;
   std::string base_address = "127.0.0.2";
   std::string socket_path = "/tmp/handscan-simrig.sock";
-  int poses = 4;  // poses of the clip held in memory
+  int poses = 4;         // poses of the clip held in memory
   double poll_hz = 100;  // how often each fake camera looks for a trigger (Aravis's slots)
 };
 

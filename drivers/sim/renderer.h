@@ -26,7 +26,6 @@ struct RenderEffects {
   bool noise = true;             // shot and read noise
 };
 
-
 struct RenderOptions {
   RenderEffects effects;
   PixelFormat format = PixelFormat::kBayerRG8;

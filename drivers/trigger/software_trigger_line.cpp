@@ -21,6 +21,8 @@ SoftwareTriggerLine::~SoftwareTriggerLine() {
   thread_.join();
 }
 
-void SoftwareTriggerLine::pulse(const TriggerPulse& p) { queue_.try_enqueue(p); }
+void SoftwareTriggerLine::pulse(const TriggerPulse& p) {
+  queue_.try_enqueue(p);
+}
 
 }  // namespace handscan

@@ -14,7 +14,8 @@ WireTriggerLine::WireTriggerLine(std::string path) : path_(std::move(path)) {
   if (path_.size() >= sizeof(sockaddr_un::sun_path))
     throw std::runtime_error("trigger.socket: path too long: " + path_);
   fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd_ < 0) throw std::runtime_error(std::string("trigger wire: socket: ") + std::strerror(errno));
+  if (fd_ < 0)
+    throw std::runtime_error(std::string("trigger wire: socket: ") + std::strerror(errno));
 }
 
 WireTriggerLine::~WireTriggerLine() {

@@ -9,14 +9,19 @@ namespace handscan {
 
 const char* toString(PixelFormat f) {
   switch (f) {
-    case PixelFormat::kMono8: return "Mono8";
-    case PixelFormat::kBayerRG8: return "BayerRG8";
-    case PixelFormat::kRGB8: return "RGB8";
+    case PixelFormat::kMono8:
+      return "Mono8";
+    case PixelFormat::kBayerRG8:
+      return "BayerRG8";
+    case PixelFormat::kRGB8:
+      return "RGB8";
   }
   return "?";
 }
 
-int bytesPerPixel(PixelFormat f) { return f == PixelFormat::kRGB8 ? 3 : 1; }
+int bytesPerPixel(PixelFormat f) {
+  return f == PixelFormat::kRGB8 ? 3 : 1;
+}
 
 bool parsePixelFormat(const std::string& name, PixelFormat* f) {
   for (PixelFormat c : {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kRGB8})
@@ -29,12 +34,18 @@ bool parsePixelFormat(const std::string& name, PixelFormat* f) {
 
 const char* toString(FrameStatus s) {
   switch (s) {
-    case FrameStatus::kOk: return "ok";
-    case FrameStatus::kMissingPackets: return "missing_packets";
-    case FrameStatus::kTimeout: return "timeout";
-    case FrameStatus::kCorrupt: return "corrupt";
-    case FrameStatus::kLate: return "late";
-    case FrameStatus::kDropped: return "dropped";
+    case FrameStatus::kOk:
+      return "ok";
+    case FrameStatus::kMissingPackets:
+      return "missing_packets";
+    case FrameStatus::kTimeout:
+      return "timeout";
+    case FrameStatus::kCorrupt:
+      return "corrupt";
+    case FrameStatus::kLate:
+      return "late";
+    case FrameStatus::kDropped:
+      return "dropped";
   }
   return "?";
 }
@@ -52,9 +63,7 @@ BufferRef::~BufferRef() {
 }
 
 BufferPool::BufferPool(size_t count, size_t bytes)
-    : count_(count),
-      buffers_(new PooledBuffer[count]),
-      busy_(new std::atomic<bool>[count]) {
+    : count_(count), buffers_(new PooledBuffer[count]), busy_(new std::atomic<bool>[count]) {
   if (bytes > 0) memory_.reset(new uint8_t[count * bytes]);
   for (size_t i = 0; i < count; ++i) {
     busy_[i].store(false, std::memory_order_relaxed);
@@ -64,7 +73,9 @@ BufferPool::BufferPool(size_t count, size_t bytes)
   }
 }
 
-BufferPool::~BufferPool() { assert(inUse() == 0 && "a BufferRef outlived its pool"); }
+BufferPool::~BufferPool() {
+  assert(inUse() == 0 && "a BufferRef outlived its pool");
+}
 
 BufferRef BufferPool::acquire() {
   for (size_t k = 0; k < count_; ++k) {

@@ -106,9 +106,9 @@ class BufferPool {
 enum class ClockDomain : uint8_t { kHostMonotonic, kCamera };
 
 struct FrameRef {
-  int camera = -1;            // index of the camera in the rig
-  uint64_t trigger_seq = 0;   // set by the FrameSetAssembler
-  uint64_t frame_id = 0;      // the camera's own frame (GigE block) id; may wrap
+  int camera = -1;                  // index of the camera in the rig
+  uint64_t trigger_seq = 0;         // set by the FrameSetAssembler
+  uint64_t frame_id = 0;            // the camera's own frame (GigE block) id; may wrap
   int64_t camera_timestamp_ns = 0;  // the camera's clock, converted to ns
   int64_t host_timestamp_ns = 0;    // CLOCK_MONOTONIC when the frame was complete on the host
   FrameStatus status = FrameStatus::kOk;

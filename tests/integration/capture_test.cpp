@@ -65,7 +65,8 @@ class Capture : public ::testing::Test {
     EXPECT_TRUE(r.session->waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 5000));
     r.session->stop();
     std::shared_ptr<const FrameSetResult> res;
-    while (sub->pop(&res, std::chrono::milliseconds(0))) r.results.push_back(res);
+    while (sub->pop(&res, std::chrono::milliseconds(0)))
+      r.results.push_back(res);
     return r;
   }
   fs::path storage_;
@@ -95,13 +96,15 @@ TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
   std::ifstream sets(r.session->dir() / "framesets.csv");
   std::string line;
   int lines = -1;
-  while (std::getline(sets, line)) ++lines;
+  while (std::getline(sets, line))
+    ++lines;
   EXPECT_EQ(lines, 600);
 }
 
 TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   DaemonConfig cfg = simRig(39, storage_);
-  for (auto& e : cfg.cameras) e.faults.drop_probability = 0.01;
+  for (auto& e : cfg.cameras)
+    e.faults.drop_probability = 0.01;
   CaptureRun r = run(cfg, "lossy", 600, 60);
   std::set<uint64_t> injected;
   uint64_t drops = 0;
@@ -115,7 +118,8 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   size_t missing_frames = 0;
   for (const auto& res : r.results) {
     if (res->outcome == SetOutcome::kPartial) partial.insert(res->seq);
-    for (bool m : res->missing) missing_frames += m;
+    for (bool m : res->missing)
+      missing_frames += m;
   }
   EXPECT_EQ(partial, injected);
   EXPECT_EQ(missing_frames, drops);
@@ -131,7 +135,8 @@ TEST_F(Capture, ADisconnectedCameraGoesLostAndComesBack) {
   ASSERT_EQ(r.results.size(), 600u);
   for (const auto& res : r.results) {
     const bool gone = res->seq >= 200 && res->seq < 300;
-    EXPECT_EQ(res->outcome, gone ? SetOutcome::kPartial : SetOutcome::kComplete) << "set " << res->seq;
+    EXPECT_EQ(res->outcome, gone ? SetOutcome::kPartial : SetOutcome::kComplete)
+        << "set " << res->seq;
     EXPECT_EQ(res->missing[5], gone) << "set " << res->seq;
   }
   EXPECT_EQ(r.rig->cameras[5]->counters().reconnects.load(), 1u);
@@ -170,7 +175,8 @@ TEST_F(Capture, ASessionNeverOverwritesAnother) {
   spec.rate_hz = 50;
   EXPECT_THROW(s.start(spec), SessionError);
   EXPECT_EQ(s.state(), SessionState::kFailed);
-  const auto m = nlohmann::json::parse(std::ifstream(storage_ / "sessions" / "same" / "manifest.json"));
+  const auto m =
+      nlohmann::json::parse(std::ifstream(storage_ / "sessions" / "same" / "manifest.json"));
   EXPECT_EQ(m["frame_sets"]["complete"], 5) << "the first session's record is untouched";
 }
 

@@ -31,7 +31,8 @@ pid_t spawn(const std::vector<std::string>& argv, const fs::path& log) {
       dup2(fileno(f), 2);
     }
     std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    for (const auto& a : argv)
+      args.push_back(const_cast<char*>(a.c_str()));
     args.push_back(nullptr);
     execv(args[0], args.data());
     _exit(127);
@@ -84,9 +85,10 @@ class GigE : public ::testing::Test {
     s.stop();
     const SessionCounts c = s.counts();
     char buf[256];
-    std::snprintf(buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu dropped",
-                  static_cast<unsigned long long>(c.complete), static_cast<unsigned long long>(c.pulses),
-                  static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
+    std::snprintf(
+        buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu dropped",
+        static_cast<unsigned long long>(c.complete), static_cast<unsigned long long>(c.pulses),
+        static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
     *detail = buf;
     return c.pulses ? static_cast<double>(c.complete) / static_cast<double>(c.pulses) : 0;
   }
@@ -120,20 +122,24 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   o.surface_truth = false;
   sim::generateClip(o);
   const fs::path sock = dir_ / "wire.sock";
-  const pid_t rig = spawn({HANDSCAN_PATH, "simrig", "--clip", o.out.string(), "--cameras", "8",
-                           "--base-address", "127.0.0.2", "--socket", sock.string(), "--poll-hz", "50"},
-                          dir_ / "simrig.log");
-  for (int i = 0; i < 100 && !fs::exists(sock); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  const pid_t rig =
+      spawn({HANDSCAN_PATH, "simrig", "--clip", o.out.string(), "--cameras", "8", "--base-address",
+             "127.0.0.2", "--socket", sock.string(), "--poll-hz", "50"},
+            dir_ / "simrig.log");
+  for (int i = 0; i < 100 && !fs::exists(sock); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   ASSERT_TRUE(fs::exists(sock)) << "simrig did not come up";
   DaemonConfig cfg;
   cfg.source = "gige_test";
   cfg.trigger_driver = "wire";
   cfg.wire_socket = sock.string();
-  for (int i = 0; i < 8; ++i) cfg.cameras.push_back(aravisCamera("cam_0" + std::to_string(i), addrs[i]));
+  for (int i = 0; i < 8; ++i)
+    cfg.cameras.push_back(aravisCamera("cam_0" + std::to_string(i), addrs[i]));
   std::string detail;
   const double complete = run(cfg, 200, 20, &detail);
   terminate(rig);
-  std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(), 100 * complete);
+  std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(),
+              100 * complete);
   // The goal is 99%; the fake cameras answer triggers on 20 ms slots and share the 2 cores
   // with the daemon, which loses a few frames (see docs/capture.md).
   EXPECT_GE(complete, 0.90) << detail;
@@ -142,20 +148,25 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
 TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   const auto addrs = sim::loopbackAddresses("127.0.0.20", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
-  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8")) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8"))
+    GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
   std::vector<pid_t> cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.push_back(spawn({"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "STOCK" + std::to_string(i)},
-                         dir_ / ("fake" + std::to_string(i) + ".log")));
+    cams.push_back(spawn(
+        {"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "STOCK" + std::to_string(i)},
+        dir_ / ("fake" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg;
   cfg.source = "gige_test";
   cfg.trigger_driver = "software";
-  for (size_t i = 0; i < addrs.size(); ++i) cfg.cameras.push_back(aravisCamera("stock_" + std::to_string(i), addrs[i]));
+  for (size_t i = 0; i < addrs.size(); ++i)
+    cfg.cameras.push_back(aravisCamera("stock_" + std::to_string(i), addrs[i]));
   std::string detail;
   const double complete = run(cfg, 40, 8, &detail);
-  for (pid_t p : cams) terminate(p);
-  std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(), 100 * complete);
+  for (pid_t p : cams)
+    terminate(p);
+  std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(),
+              100 * complete);
   EXPECT_GE(complete, 0.90) << detail;
 }
 

@@ -27,7 +27,9 @@ void set(const std::string& what, F&& f) {
 
 AravisCamera::AravisCamera(std::string id) : id_(std::move(id)) {}
 
-AravisCamera::~AravisCamera() { close(); }
+AravisCamera::~AravisCamera() {
+  close();
+}
 
 void AravisCamera::open() {
   if (state_ != CameraState::kClosed) throw std::logic_error("AravisCamera::open: not closed");
@@ -50,7 +52,8 @@ void AravisCamera::configure(const CameraConfig& c) {
   set(p + "pixel_format", [&](GError** e) {
     arv_camera_set_pixel_format_from_string(camera_, toString(c.pixel_format), e);
   });
-  set(p + "exposure_us", [&](GError** e) { arv_camera_set_exposure_time(camera_, c.exposure_us, e); });
+  set(p + "exposure_us",
+      [&](GError** e) { arv_camera_set_exposure_time(camera_, c.exposure_us, e); });
   GError* gain_error = nullptr;
   arv_camera_set_gain(camera_, c.gain_db, &gain_error);
   if (gain_error) spdlog::warn("camera {}: gain not set: {}", c.name, takeError(gain_error));
@@ -58,29 +61,34 @@ void AravisCamera::configure(const CameraConfig& c) {
     arv_camera_set_acquisition_mode(camera_, ARV_ACQUISITION_MODE_CONTINUOUS, e);
   });
   if (c.trigger == TriggerSource::kLine)
-    set(p + "trigger_line", [&](GError** e) { arv_camera_set_trigger(camera_, c.trigger_line.c_str(), e); });
+    set(p + "trigger_line",
+        [&](GError** e) { arv_camera_set_trigger(camera_, c.trigger_line.c_str(), e); });
   else if (c.trigger == TriggerSource::kSoftware)
     set(p + "trigger", [&](GError** e) { arv_camera_set_trigger(camera_, "Software", e); });
   if (arv_camera_is_gv_device(camera_)) {
     if (c.packet_size > 0)
-      set(p + "packet_size", [&](GError** e) { arv_camera_gv_set_packet_size(camera_, c.packet_size, e); });
+      set(p + "packet_size",
+          [&](GError** e) { arv_camera_gv_set_packet_size(camera_, c.packet_size, e); });
     else
       arv_camera_gv_auto_packet_size(camera_, nullptr);
     if (c.packet_delay > 0)
-      set(p + "packet_delay", [&](GError** e) { arv_camera_gv_set_packet_delay(camera_, c.packet_delay, e); });
+      set(p + "packet_delay",
+          [&](GError** e) { arv_camera_gv_set_packet_delay(camera_, c.packet_delay, e); });
     if (!c.packet_socket)
       arv_camera_gv_set_stream_options(camera_, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
   }
   GError* e = nullptr;
   payload_ = arv_camera_get_payload(camera_, &e);
   if (e) throw std::invalid_argument(p + "payload: " + takeError(e));
-  if (!pool_ || pool_->size() != static_cast<size_t>(c.buffers) || pool_->buffer(0).capacity != payload_)
+  if (!pool_ || pool_->size() != static_cast<size_t>(c.buffers) ||
+      pool_->buffer(0).capacity != payload_)
     pool_ = std::make_unique<BufferPool>(static_cast<size_t>(c.buffers), payload_);
   config_ = c;
   pool_->setReleaseHook([this](PooledBuffer& b) {
     // Back to the stream (any thread: arv_stream_push_buffer is thread-safe).
     std::lock_guard<std::mutex> lock(stream_mutex_);
-    if (stream_ && b.driver_cookie) arv_stream_push_buffer(stream_, static_cast<ArvBuffer*>(b.driver_cookie));
+    if (stream_ && b.driver_cookie)
+      arv_stream_push_buffer(stream_, static_cast<ArvBuffer*>(b.driver_cookie));
   });
 }
 
@@ -88,10 +96,12 @@ void AravisCamera::startStream() {
   GError* e = nullptr;
   ArvStream* s = arv_camera_create_stream(
       camera_, reinterpret_cast<ArvStreamCallback>(&AravisCamera::streamCallback), this, &e);
-  if (!s) throw std::runtime_error("camera " + config_.name + ": cannot create stream: " + takeError(e));
+  if (!s)
+    throw std::runtime_error("camera " + config_.name + ": cannot create stream: " + takeError(e));
   if (ARV_IS_GV_STREAM(s))
     g_object_set(s, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, "packet-resend",
-                 config_.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
+                 config_.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS
+                                       : ARV_GV_STREAM_PACKET_RESEND_NEVER,
                  nullptr);
   {
     std::lock_guard<std::mutex> lock(stream_mutex_);
@@ -108,11 +118,14 @@ void AravisCamera::startStream() {
     }
   }
   arv_camera_start_acquisition(camera_, &e);
-  if (e) throw std::runtime_error("camera " + config_.name + ": cannot start acquisition: " + takeError(e));
+  if (e)
+    throw std::runtime_error("camera " + config_.name +
+                             ": cannot start acquisition: " + takeError(e));
 }
 
 void AravisCamera::start(FrameSink* sink, int index) {
-  if (state_ != CameraState::kOpen || !pool_) throw std::logic_error("AravisCamera::start: not configured");
+  if (state_ != CameraState::kOpen || !pool_)
+    throw std::logic_error("AravisCamera::start: not configured");
   sink_ = sink;
   index_ = index;
   startStream();
@@ -130,9 +143,12 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
   const size_t index = reinterpret_cast<size_t>(arv_buffer_get_user_data(b));
   const ArvBufferStatus status = arv_buffer_get_status(b);
   if (status != ARV_BUFFER_STATUS_SUCCESS) {
-    if (status == ARV_BUFFER_STATUS_MISSING_PACKETS) self->counters_.missing_packets++;
-    else if (status == ARV_BUFFER_STATUS_TIMEOUT) self->counters_.timeouts++;
-    else self->counters_.dropped++;
+    if (status == ARV_BUFFER_STATUS_MISSING_PACKETS)
+      self->counters_.missing_packets++;
+    else if (status == ARV_BUFFER_STATUS_TIMEOUT)
+      self->counters_.timeouts++;
+    else
+      self->counters_.dropped++;
     arv_stream_push_buffer(self->stream_, b);
     return;
   }
@@ -210,7 +226,8 @@ void AravisCamera::reconnectLoop() {
         continue;
       }
       g_signal_connect(arv_camera_get_device(camera_), "control-lost",
-                       G_CALLBACK(+[](ArvDevice* d, gpointer self) { controlLost(d, self); }), this);
+                       G_CALLBACK(+[](ArvDevice* d, gpointer self) { controlLost(d, self); }),
+                       this);
       state_ = CameraState::kOpen;
       configure(config_);
       discontinuity_ = true;

@@ -10,9 +10,12 @@ namespace handscan {
 
 const char* toString(SimLink l) {
   switch (l) {
-    case SimLink::kGigE: return "gige";
-    case SimLink::k10GigE: return "10gige";
-    case SimLink::kNone: return "none";
+    case SimLink::kGigE:
+      return "gige";
+    case SimLink::k10GigE:
+      return "10gige";
+    case SimLink::kNone:
+      return "none";
   }
   return "?";
 }
@@ -28,9 +31,12 @@ bool parseSimLink(const std::string& name, SimLink* l) {
 
 double linkBitsPerSecond(SimLink l) {
   switch (l) {
-    case SimLink::kGigE: return 1e9;
-    case SimLink::k10GigE: return 1e10;
-    case SimLink::kNone: return 0;
+    case SimLink::kGigE:
+      return 1e9;
+    case SimLink::k10GigE:
+      return 1e10;
+    case SimLink::kNone:
+      return 0;
   }
   return 0;
 }
@@ -55,7 +61,8 @@ void SimCamera::configure(const CameraConfig& c) {
   if (c.width != src.width() || c.height != src.height())
     throw std::invalid_argument("cameras." + c.name + ": size " + std::to_string(c.width) + "x" +
                                 std::to_string(c.height) + " differs from the simulated frames (" +
-                                std::to_string(src.width()) + "x" + std::to_string(src.height()) + ")");
+                                std::to_string(src.width()) + "x" + std::to_string(src.height()) +
+                                ")");
   if (c.pixel_format != src.format())
     throw std::invalid_argument("cameras." + c.name + ".pixel_format: " + toString(c.pixel_format) +
                                 " but the simulated frames are " + toString(src.format()));
@@ -76,7 +83,8 @@ void SimCamera::start(FrameSink* sink, int index) {
 }
 
 void SimCamera::stop() {
-  if (state_ == CameraState::kStreaming || state_ == CameraState::kLost) state_ = CameraState::kOpen;
+  if (state_ == CameraState::kStreaming || state_ == CameraState::kLost)
+    state_ = CameraState::kOpen;
 }
 
 void SimCamera::close() {
@@ -106,11 +114,12 @@ void SimCamera::expose(const TriggerPulse& p, int64_t* arrival_ns, bool* deliver
     next_frame_id_ = 1 + rng_() % 60000;
     reconnected_ = true;
   }
-  const double bytes = static_cast<double>(config_.width) * config_.height *
-                       bytesPerPixel(config_.pixel_format);
+  const double bytes =
+      static_cast<double>(config_.width) * config_.height * bytesPerPixel(config_.pixel_format);
   const double bps = linkBitsPerSecond(host_->link());
   const int64_t transfer = bps > 0 ? static_cast<int64_t>(bytes * 8 / bps * 1e9) : 0;
-  const int64_t ready = p.time_ns + static_cast<int64_t>((config_.exposure_us + host_->readoutUs()) * 1e3);
+  const int64_t ready =
+      p.time_ns + static_cast<int64_t>((config_.exposure_us + host_->readoutUs()) * 1e3);
   const int64_t start = std::max(ready, link_free_ns_);
   link_free_ns_ = start + transfer;
   *arrival_ns = link_free_ns_;
@@ -171,9 +180,13 @@ SimCameraHost::~SimCameraHost() {
   thread_.join();
 }
 
-void SimCameraHost::add(SimCamera* camera) { cameras_.push_back(camera); }
+void SimCameraHost::add(SimCamera* camera) {
+  cameras_.push_back(camera);
+}
 
-void SimCameraHost::pulse(const TriggerPulse& p) { pulses_.try_enqueue(p); }
+void SimCameraHost::pulse(const TriggerPulse& p) {
+  pulses_.try_enqueue(p);
+}
 
 void SimCameraHost::run() {
   struct Event {

@@ -11,8 +11,10 @@ namespace fs = std::filesystem;
 SimFrameSource::SimFrameSource(const fs::path& clip, const std::vector<std::string>& cameras,
                                int max_poses) {
   if (!fs::is_directory(clip / "frames"))
-    throw std::runtime_error(clip.string() + ": not a clip (no frames/ folder); make one with "
-                             "'handscan sim generate --out " + clip.string() + "'");
+    throw std::runtime_error(clip.string() +
+                             ": not a clip (no frames/ folder); make one with "
+                             "'handscan sim generate --out " +
+                             clip.string() + "'");
   for (int k = 0; k < max_poses; ++k) {
     char pose[32];
     std::snprintf(pose, sizeof pose, "pose_%04d", k);

@@ -21,15 +21,19 @@ void sleepUs(int us) {
 
 GpiodTriggerLine::GpiodTriggerLine(const GpiodOptions& o) : options_(o) {
   chip_ = o.chip.find('/') != std::string::npos ? gpiod_chip_open(o.chip.c_str())
-                                                 : gpiod_chip_open_by_name(o.chip.c_str());
-  if (!chip_) throw std::runtime_error("chip: cannot open '" + o.chip + "': " + std::strerror(errno));
+                                                : gpiod_chip_open_by_name(o.chip.c_str());
+  if (!chip_)
+    throw std::runtime_error("chip: cannot open '" + o.chip + "': " + std::strerror(errno));
   const int flags = o.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
   auto request = [&](int offset, const char* what) -> gpiod_line* {
     gpiod_line* l = gpiod_chip_get_line(chip_, static_cast<unsigned>(offset));
-    if (!l) throw std::runtime_error(std::string(what) + ": no line " + std::to_string(offset) + " on " + o.chip);
+    if (!l)
+      throw std::runtime_error(std::string(what) + ": no line " + std::to_string(offset) + " on " +
+                               o.chip);
     if (gpiod_line_request_output_flags(l, "handscand", flags, 0) != 0)
-      throw std::runtime_error(std::string(what) + ": cannot request line " + std::to_string(offset) +
-                               " of " + o.chip + ": " + std::strerror(errno));
+      throw std::runtime_error(std::string(what) + ": cannot request line " +
+                               std::to_string(offset) + " of " + o.chip + ": " +
+                               std::strerror(errno));
     return l;
   };
   try {
@@ -54,7 +58,8 @@ void GpiodTriggerLine::pulse(const TriggerPulse& p) {
   sleepUs(options_.pulse_us);
   gpiod_line_set_value(camera_, 0);
   if (projector_ && p.projector) {
-    if (options_.projector_us > options_.pulse_us) sleepUs(options_.projector_us - options_.pulse_us);
+    if (options_.projector_us > options_.pulse_us)
+      sleepUs(options_.projector_us - options_.pulse_us);
     gpiod_line_set_value(projector_, 0);
   }
 }

@@ -1,11 +1,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgproc.hpp>
-#include <unistd.h>
 
 #include "daemon/daemon_config.h"
 #include "daemon/frame_set_assembler.h"
@@ -46,7 +46,8 @@ TEST(ResultBus, ASlowSubscriberLosesItsOldestResultsAndCountsThem) {
   }
   ResultPtr got;
   std::vector<uint64_t> seen;
-  while (slow->pop(&got, std::chrono::milliseconds(0))) seen.push_back(got->seq);
+  while (slow->pop(&got, std::chrono::milliseconds(0)))
+    seen.push_back(got->seq);
   EXPECT_EQ(seen, (std::vector<uint64_t>{2, 3, 4}));
   EXPECT_EQ(slow->dropped(), 2u);
   EXPECT_EQ(fast->dropped(), 0u);
@@ -55,7 +56,8 @@ TEST(ResultBus, ASlowSubscriberLosesItsOldestResultsAndCountsThem) {
 TEST(FrameStats, CountsGreenDotsOfABayerImageAndItsMeanLevel) {
   cv::Mat img(480, 640, CV_8UC1, cv::Scalar(10));
   const std::vector<cv::Point> centres = {{50, 40}, {300, 200}, {600, 450}, {320, 60}, {100, 400}};
-  for (const auto& c : centres) cv::circle(img, c, 5, cv::Scalar(220), cv::FILLED);
+  for (const auto& c : centres)
+    cv::circle(img, c, 5, cv::Scalar(220), cv::FILLED);
   BufferPool pool(1, 0);
   BufferRef b = pool.acquire();
   b.get()->data = img.data;
@@ -78,12 +80,14 @@ TEST(FrameSetAssembler, MatchesFramesByCameraClockThroughWrapAndLoss) {
   o.expected_latency_ns = {5'000'000, 5'000'000};
   BufferPool pool(64, 16);  // outlives every frame below
   std::vector<FrameSet> sets;
-  FrameSetAssembler a(o, [&](FrameSet&& s) { sets.push_back(std::move(s)); }, ptrs.data());
+  FrameSetAssembler a(
+      o, [&](FrameSet&& s) { sets.push_back(std::move(s)); }, ptrs.data());
   const int64_t t0 = monotonicNowNs() - 10'000'000'000;  // in the past: deadlines are long gone
   const std::vector<int64_t> gaps = {0, 40, 7, 100, 13, 61, 9, 30};  // ms: irregular
   std::vector<int64_t> times;
   int64_t t = t0;
-  for (int64_t g : gaps) times.push_back(t += g * 1'000'000);
+  for (int64_t g : gaps)
+    times.push_back(t += g * 1'000'000);
   auto frame = [&](int cam, uint64_t id, size_t k, int64_t extra) {
     FrameRef f;
     f.camera = cam;
@@ -97,7 +101,8 @@ TEST(FrameSetAssembler, MatchesFramesByCameraClockThroughWrapAndLoss) {
   early.camera = 0;
   early.host_timestamp_ns = t0 - 1'000'000;
   early.buffer = pool.acquire();
-  for (size_t k = 0; k < times.size(); ++k) a.onTrigger({k, times[k], times[k], false});
+  for (size_t k = 0; k < times.size(); ++k)
+    a.onTrigger({k, times[k], times[k], false});
   a.onFrame(std::move(early));
   // Camera 0: all frames, ids wrapping past 65535 → 1. Camera 1: first frame lost.
   uint64_t id = 65532;
@@ -121,7 +126,8 @@ TEST(FrameSetAssembler, MatchesFramesByCameraClockThroughWrapAndLoss) {
 }
 
 fs::path writeConfig(const std::string& text) {
-  const fs::path p = fs::temp_directory_path() / ("handscan_cfg_" + std::to_string(::getpid()) + ".yaml");
+  const fs::path p =
+      fs::temp_directory_path() / ("handscan_cfg_" + std::to_string(::getpid()) + ".yaml");
   std::ofstream(p) << text;
   return p;
 }
@@ -140,25 +146,32 @@ std::string configError(const std::string& text) {
 
 TEST(DaemonConfig, ErrorsNameTheKeyAndTheValue) {
   const std::string cams = "cameras:\n  - {name: a, driver: sim}\n";
-  EXPECT_THAT(configError("trigger: {driver: usb}\n" + cams), HasSubstr("trigger.driver: expected sim, wire, gpiod or software (got 'usb')"));
-  EXPECT_THAT(configError("pipeline: {threds: 2}\n" + cams), HasSubstr("pipeline.threds: unknown key"));
+  EXPECT_THAT(configError("trigger: {driver: usb}\n" + cams),
+              HasSubstr("trigger.driver: expected sim, wire, gpiod or software (got 'usb')"));
+  EXPECT_THAT(configError("pipeline: {threds: 2}\n" + cams),
+              HasSubstr("pipeline.threds: unknown key"));
   EXPECT_THAT(configError("cameras:\n  - {name: a}\n  - {name: b, pixel_format: YUV}\n"),
               HasSubstr("cameras[1].pixel_format: expected Mono8, BayerRG8 or RGB8 (got 'YUV')"));
-  EXPECT_THAT(configError("cameras:\n  - {name: a}\n  - {name: a}\n"), HasSubstr("cameras[1].name: duplicate 'a'"));
-  EXPECT_THAT(configError("cameras:\n  - {name: a, driver: aravis}\n"), HasSubstr("cameras[0].id: required"));
-  EXPECT_THAT(configError("pipeline: {max_in_flight: lots}\n" + cams), HasSubstr("pipeline.max_in_flight: wrong type (got 'lots')"));
+  EXPECT_THAT(configError("cameras:\n  - {name: a}\n  - {name: a}\n"),
+              HasSubstr("cameras[1].name: duplicate 'a'"));
+  EXPECT_THAT(configError("cameras:\n  - {name: a, driver: aravis}\n"),
+              HasSubstr("cameras[0].id: required"));
+  EXPECT_THAT(configError("pipeline: {max_in_flight: lots}\n" + cams),
+              HasSubstr("pipeline.max_in_flight: wrong type (got 'lots')"));
   EXPECT_THAT(configError("storage: {root: /x}\n"), HasSubstr("cameras: missing"));
   EXPECT_THAT(configError("[1, 2"), HasSubstr("not valid YAML"));
 }
 
 TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
   const fs::path p = writeConfig("cameras:\n  - {name: a, exposure_us: -3}\n");
-  const std::string cmd = std::string(HANDSCAND_PATH) + " --config " + p.string() + " --session x 2>&1";
+  const std::string cmd =
+      std::string(HANDSCAND_PATH) + " --config " + p.string() + " --session x 2>&1";
   FILE* f = popen(cmd.c_str(), "r");
   ASSERT_NE(f, nullptr);
   char buf[512] = {0};
   std::string out;
-  while (fgets(buf, sizeof buf, f)) out += buf;
+  while (fgets(buf, sizeof buf, f))
+    out += buf;
   const int status = pclose(f);
   fs::remove(p);
   EXPECT_EQ(WEXITSTATUS(status), 2);
