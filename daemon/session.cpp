@@ -238,7 +238,7 @@ nlohmann::json Session::manifest() const {
   m["started_utc"] = buf;
   m["clocks"] = {{"host", "CLOCK_MONOTONIC, ns"}, {"camera", "the camera's timestamp, ns"}};
   m["started_host_ns"] = started_ns_;
-  if (stopped_ns_) m["stopped_host_ns"] = stopped_ns_;
+  if (const int64_t stopped = stopped_ns_.load()) m["stopped_host_ns"] = stopped;
   m["spec"] = {
       {"frames", spec_.frames}, {"rate_hz", spec_.rate_hz}, {"raw_frames", spec_.raw_frames}};
   m["config"] = config_.source.string();

@@ -91,7 +91,8 @@ class Session {
   std::vector<double> latencies_ms_;
   std::vector<CameraCounters*> camera_counters_;
   std::chrono::system_clock::time_point started_wall_;
-  int64_t started_ns_ = 0, stopped_ns_ = 0;
+  int64_t started_ns_ = 0;
+  std::atomic<int64_t> stopped_ns_{0};  // read by the monitor thread
   std::thread monitor_;
   std::atomic<bool> monitor_quit_{false};
 };

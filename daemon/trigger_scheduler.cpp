@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "processing/core/enum_names.h"
 #include "processing/core/frame.h"
 
 namespace handscan {
@@ -34,13 +35,10 @@ const char* toString(ProjectorMode m) {
 }
 
 bool parseProjectorMode(const std::string& name, ProjectorMode* m) {
-  for (ProjectorMode c : {ProjectorMode::kOff, ProjectorMode::kAlways, ProjectorMode::kStrobed,
-                          ProjectorMode::kEveryNth})
-    if (name == toString(c)) {
-      *m = c;
-      return true;
-    }
-  return false;
+  return parseByName(name,
+                     {ProjectorMode::kOff, ProjectorMode::kAlways, ProjectorMode::kStrobed,
+                      ProjectorMode::kEveryNth},
+                     m);
 }
 
 TriggerScheduler::TriggerScheduler(TriggerLine* line, TriggerListener* listener)

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cassert>
 
+#include "processing/core/enum_names.h"
+
 namespace handscan {
 
 const char* toString(PixelFormat f) {
@@ -24,12 +26,7 @@ int bytesPerPixel(PixelFormat f) {
 }
 
 bool parsePixelFormat(const std::string& name, PixelFormat* f) {
-  for (PixelFormat c : {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kRGB8})
-    if (name == toString(c)) {
-      *f = c;
-      return true;
-    }
-  return false;
+  return parseByName(name, {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kRGB8}, f);
 }
 
 const char* toString(FrameStatus s) {

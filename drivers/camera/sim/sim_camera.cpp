@@ -6,6 +6,8 @@
 #include <queue>
 #include <stdexcept>
 
+#include "processing/core/enum_names.h"
+
 namespace handscan {
 
 const char* toString(SimLink l) {
@@ -21,12 +23,7 @@ const char* toString(SimLink l) {
 }
 
 bool parseSimLink(const std::string& name, SimLink* l) {
-  for (SimLink c : {SimLink::kGigE, SimLink::k10GigE, SimLink::kNone})
-    if (name == toString(c)) {
-      *l = c;
-      return true;
-    }
-  return false;
+  return parseByName(name, {SimLink::kGigE, SimLink::k10GigE, SimLink::kNone}, l);
 }
 
 double linkBitsPerSecond(SimLink l) {
@@ -85,6 +82,7 @@ void SimCamera::start(FrameSink* sink, int index) {
 void SimCamera::stop() {
   if (state_ == CameraState::kStreaming || state_ == CameraState::kLost)
     state_ = CameraState::kOpen;
+  host_->quiesce();  // no delivery to our sink is still under way
 }
 
 void SimCamera::close() {
@@ -208,6 +206,7 @@ void SimCameraHost::run() {
                      : pulses_.try_dequeue(p);
     }
     if (quit_) break;
+    std::lock_guard<std::mutex> lock(delivering_);
     if (got) {
       for (size_t c = 0; c < cameras_.size(); ++c) {
         int64_t at;

@@ -98,6 +98,9 @@ class SimCameraHost {
 
   void add(SimCamera* camera);
   void pulse(const TriggerPulse& p);
+  // Returns once the host thread is not delivering a frame: after a camera left the
+  // Streaming state, none of its frames reach its sink any more.
+  void quiesce() { std::lock_guard<std::mutex> lock(delivering_); }
   const SimFrameSource& source() const { return *source_; }
   SimLink link() const { return link_; }
   double readoutUs() const { return readout_us_; }
@@ -111,6 +114,7 @@ class SimCameraHost {
   std::vector<SimCamera*> cameras_;
   moodycamel::BlockingReaderWriterQueue<TriggerPulse> pulses_{4096};
   std::atomic<bool> quit_{false};
+  std::mutex delivering_;  // held by the host thread while it hands frames to sinks
   std::thread thread_;
 };
 
