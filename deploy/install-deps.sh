@@ -11,7 +11,8 @@ PACKAGES=(
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libreaderwriterqueue-dev libconcurrentqueue-dev  # lock-free rings
-X
+  libaravis-dev libusb-1.0-0-dev aravis-tools-cli  # GigE Vision (aravis-0.8.pc needs libusb's)
+  aravis-tools                                     # arv-fake-gv-camera-0.8 for the GigE tests
   libgpiod-dev                                     # GPIO trigger lines (libgpiod 1.6)
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
 )
