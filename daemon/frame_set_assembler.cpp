@@ -128,27 +128,26 @@ void FrameSetAssembler::place(FrameRef&& f) {
   CameraTrack& t = tracks_[c];
   if (f.discontinuity) t.anchored = false;
   // The trigger whose time is nearest `target` (the log is in time order).
-  auto nearest = [&](int64_t target, int64_t* error) -> int64_t {
+  auto nearest = [&](int64_t target) -> int64_t {
     auto it = std::lower_bound(log_.begin(), log_.end(), target,
                                [](const TriggerRecord& a, int64_t v) { return a.actual_ns < v; });
-    int64_t best = -1;
-    *error = INT64_MAX;
+    int64_t best = -1, best_error = INT64_MAX;
     for (auto j : {it, it == log_.begin() ? it : it - 1}) {
       if (j == log_.end()) continue;
       if (j->actual_ns > f.host_timestamp_ns) continue;  // a frame cannot precede its trigger
       const int64_t e = std::llabs(j->actual_ns - target);
-      if (e < *error) *error = e, best = static_cast<int64_t>(j->seq);
+      if (e < best_error) best_error = e, best = static_cast<int64_t>(j->seq);
     }
     return best;
   };
-  int64_t err = 0, seq = -1;
+  int64_t seq = -1;
   if (t.anchored) {
     // The camera's clock since its previous frame, laid on the trigger log: the nearest
     // trigger after the previous one that the frame cannot precede. Drops, wrapping frame ids,
     // irregular rates and jittery camera clocks (up to half a trigger period) do not matter.
     const int64_t last = triggerTime(t.last_seq);
     if (last >= 0) {
-      seq = nearest(last + (f.camera_timestamp_ns - t.last_camera_ns), &err);
+      seq = nearest(last + (f.camera_timestamp_ns - t.last_camera_ns));
       if (seq >= 0 && seq <= static_cast<int64_t>(t.last_seq)) {
         const int64_t next = triggerTime(t.last_seq + 1);
         seq = next >= 0 && next <= f.host_timestamp_ns ? static_cast<int64_t>(t.last_seq + 1) : -1;
@@ -164,7 +163,7 @@ void FrameSetAssembler::place(FrameRef&& f) {
     // session's first-frame latency, or after a reconnection the camera's own.
     const int64_t latency =
         f.discontinuity || anchor_latency_ns_ < 0 ? t.latency_ns : anchor_latency_ns_;
-    seq = nearest(f.host_timestamp_ns - latency, &err);
+    seq = nearest(f.host_timestamp_ns - latency);
   }
   if (seq < 0) {
     counters_.frames_orphan++;

@@ -34,7 +34,6 @@ struct AssemblerOptions {
   size_t ring_capacity = 64;             // frames per camera
   // Per camera: expected trigger → frame-complete latency, used to anchor first frames.
   std::vector<int64_t> expected_latency_ns;
-  int64_t match_tolerance_ns = 3'000'000;  // camera-clock interval vs trigger-log interval
 };
 
 struct AssemblerCounters {

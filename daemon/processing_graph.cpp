@@ -159,12 +159,7 @@ void ProcessingGraph::submit(FrameSet&& set) {
     j->dropped = true;
     r.outcome = SetOutcome::kDropped;
     counters_.dropped_full++;
-    j->set.frames.resize(set.frames.size());  // statuses only, no pixels
-    for (size_t c = 0; c < set.frames.size(); ++c) {
-      j->set.frames[c].status = set.frames[c].status;
-      if (set.frames[c].buffer) j->set.frames[c].buffer = BufferRef();
-    }
-    set = FrameSet();
+    set = FrameSet();  // its buffers go back to their pools now
   } else {
     in_flight_++;
     j->set = std::move(set);

@@ -275,11 +275,4 @@ Eigen::AlignedBox3d HandGeometry::bounds(double pad) const {
   return box;
 }
 
-HandModel HandGeometry::handModel() const {
-  std::vector<SegmentSpec> specs;
-  for (const auto& s : segments_)
-    specs.push_back({s.name, s.parent, {}});
-  return HandModel(std::move(specs));
-}
-
 }  // namespace handscan::sim

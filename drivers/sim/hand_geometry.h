@@ -8,8 +8,6 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/hand_model.h"
-
 namespace handscan::sim {
 
 enum class ShapeType { kCone, kBox, kCylinder };
@@ -64,9 +62,6 @@ class HandGeometry {
   Eigen::Vector3d fieldGradient(const Eigen::Vector3d& x) const;
   // Bounds of the reference-pose skin (mm), padded.
   Eigen::AlignedBox3d bounds(double pad) const;
-
-  // The segments and tree as the rest of the system sees them (markers added by the caller).
-  HandModel handModel() const;
 
  private:
   std::vector<SegmentGeometry> segments_;

@@ -192,17 +192,6 @@ bool SceneRenderer::visible(const Eigen::Vector3d& from, const Eigen::Vector3d& 
   return !impl_->occluded(from, to);
 }
 
-bool SceneRenderer::castPixel(const PinholeModel& camera, double u, double v,
-                              Eigen::Vector3d* hit) const {
-  RTCRayHit rh{};
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  const Eigen::Vector3d org = camera.center(), dir = camera.pixelRay(u, v);
-  if (!impl_->intersect(org, dir, rh, ctx)) return false;
-  if (hit) *hit = org + static_cast<double>(rh.ray.tfar) * dir;
-  return true;
-}
-
 RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptions& o,
                                    bool with_truth) const {
   const Impl& m = *impl_;

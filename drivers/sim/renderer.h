@@ -74,8 +74,6 @@ class SceneRenderer {
                       bool with_truth) const;
   // True when the segment from `from` to `to` (world, mm) crosses no surface.
   bool visible(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
-  // Nearest surface along the pixel's ray: world point, or nothing.
-  bool castPixel(const PinholeModel& camera, double u, double v, Eigen::Vector3d* hit) const;
 
  private:
   struct Impl;

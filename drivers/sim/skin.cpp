@@ -148,12 +148,6 @@ SkinModel::SkinModel(const HandGeometry& hand, const SkinOptions& options)
   });
   for (auto& t : terms)
     joint_terms_.insert(joint_terms_.end(), t.begin(), t.end());
-  triangle_segment_.resize(reference_.triangles.size());
-  for (size_t i = 0; i < reference_.triangles.size(); ++i) {
-    const auto& t = reference_.triangles[i];
-    const int a = vertex_segment_[t[0]], b = vertex_segment_[t[1]], c = vertex_segment_[t[2]];
-    triangle_segment_[i] = (b == c) ? b : a;
-  }
   placeMarkers();
 }
 

@@ -10,6 +10,7 @@
 #include "drivers/sim/hand_geometry.h"
 #include "drivers/sim/motion.h"
 #include "drivers/sim/renderer.h"
+#include "processing/core/hand_model.h"
 #include "processing/core/mesh.h"
 
 namespace handscan::sim {
@@ -47,7 +48,6 @@ class SkinModel {
   const SkinOptions& options() const { return options_; }
   const TriangleMesh& reference() const { return reference_; }
   const std::vector<int>& vertexSegment() const { return vertex_segment_; }
-  const std::vector<int>& triangleSegment() const { return triangle_segment_; }
   const std::vector<SimMarker>& markers() const { return markers_; }
   // Indices into markers() of segment s's markers.
   const std::vector<int>& segmentMarkers(int s) const { return segment_markers_[s]; }
@@ -80,7 +80,6 @@ class SkinModel {
   TriangleMesh reference_;
   std::vector<Eigen::Vector3f> reference_normals_;
   std::vector<int> vertex_segment_;
-  std::vector<int> triangle_segment_;
   std::vector<Influence> influence_;
   std::vector<JointTerm> joint_terms_;
   std::vector<SimMarker> markers_;

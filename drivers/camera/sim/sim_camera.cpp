@@ -126,7 +126,7 @@ void SimCamera::expose(const TriggerPulse& p, int64_t* arrival_ns, bool* deliver
   *deliver = true;
 }
 
-void SimCamera::deliver(const TriggerPulse& p, int64_t arrival_ns) {
+void SimCamera::deliver(const TriggerPulse& p) {
   if (state_.load() != CameraState::kStreaming) return;
   const uint64_t id = next_frame_id_;
   next_frame_id_ = next_frame_id_ >= 65535 ? 1 : next_frame_id_ + 1;  // block id 0 is invalid
@@ -153,7 +153,6 @@ void SimCamera::deliver(const TriggerPulse& p, int64_t arrival_ns) {
   f.frame_id = id;
   f.camera_timestamp_ns = p.time_ns + clock_offset_ns_;
   f.host_timestamp_ns = monotonicNowNs();
-  (void)arrival_ns;
   f.status = FrameStatus::kOk;
   if (faults_.corrupt_probability > 0 && u(rng_) < faults_.corrupt_probability) {
     f.status = FrameStatus::kCorrupt;
@@ -219,7 +218,7 @@ void SimCameraHost::run() {
     while (!due.empty() && due.top().at <= now) {
       const Event e = due.top();
       due.pop();
-      cameras_[e.camera]->deliver(e.pulse, e.at);
+      cameras_[e.camera]->deliver(e.pulse);
     }
   }
 }

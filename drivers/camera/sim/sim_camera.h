@@ -65,7 +65,7 @@ class SimCamera : public CameraDevice {
  private:
   friend class SimCameraHost;
   void expose(const TriggerPulse& p, int64_t* arrival_ns, bool* deliver);  // host thread
-  void deliver(const TriggerPulse& p, int64_t arrival_ns);                 // host thread
+  void deliver(const TriggerPulse& p);  // host thread, when the frame is due
 
   SimCameraHost* host_;
   int source_camera_;
