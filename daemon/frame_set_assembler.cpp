@@ -9,6 +9,9 @@ namespace handscan {
 namespace {
 constexpr size_t kLogKeep = 4096;  // trigger records kept for matching late frames
 constexpr int64_t kPollUs = 1000;
+// How long a camera's first frame waits for its second: together they show how late the first
+// was delivered (GigE stacks hold frames back behind an incomplete one).
+constexpr int64_t kHoldNs = 150'000'000;
 int64_t threadCpuNs() {
   timespec ts;
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -105,7 +108,11 @@ void FrameSetAssembler::drain(bool final) {
     while (ring->try_dequeue(f))
       place(std::move(f));
   }
-  emitReady(monotonicNowNs(), final);
+  const int64_t now = monotonicNowNs();
+  const int64_t hold = std::min(kHoldNs, options_.set_timeout_ns / 2);
+  for (auto& t : tracks_)
+    if (t.holding && (final || now - t.held.host_timestamp_ns > hold)) placeHeld(t, INT64_MAX);
+  emitReady(now, final);
 }
 
 int64_t FrameSetAssembler::triggerTime(uint64_t seq) const {
@@ -120,13 +127,46 @@ FrameSetAssembler::Pending* FrameSetAssembler::pending(uint64_t seq) {
 }
 
 void FrameSetAssembler::place(FrameRef&& f) {
-  const auto c = static_cast<size_t>(f.camera);
   if (!any_trigger_ || f.host_timestamp_ns < log_.front().actual_ns) {
     counters_.frames_before_start++;
     return;
   }
+  CameraTrack& t = tracks_[static_cast<size_t>(f.camera)];
+  if (f.discontinuity) {
+    if (t.holding) placeHeld(t, INT64_MAX);
+    t.anchored = false;
+  }
+  if (t.anchored) {
+    match(std::move(f), f.host_timestamp_ns);
+    return;
+  }
+  if (!t.holding) {
+    // A first frame: wait for the next one, or a little while.
+    t.held = std::move(f);
+    t.holding = true;
+    return;
+  }
+  // Delivery only ever adds delay, so the smaller host-minus-camera offset of the two frames is
+  // the closer to when the first one was really complete.
+  placeHeld(t, f.host_timestamp_ns - f.camera_timestamp_ns);
+  place(std::move(f));
+}
+
+void FrameSetAssembler::placeHeld(CameraTrack& t, int64_t other_offset_ns) {
+  t.holding = false;
+  FrameRef f = std::move(t.held);
+  const int64_t offset = std::min(f.host_timestamp_ns - f.camera_timestamp_ns, other_offset_ns);
+  const int64_t complete = f.camera_timestamp_ns + offset;
+  if (complete < log_.front().actual_ns) {  // delivered late, but from before the first pulse
+    counters_.frames_before_start++;
+    return;
+  }
+  match(std::move(f), complete);
+}
+
+void FrameSetAssembler::match(FrameRef&& f, int64_t complete_ns) {
+  const auto c = static_cast<size_t>(f.camera);
   CameraTrack& t = tracks_[c];
-  if (f.discontinuity) t.anchored = false;
   // The trigger whose time is nearest `target` (the log is in time order).
   auto nearest = [&](int64_t target) -> int64_t {
     auto it = std::lower_bound(log_.begin(), log_.end(), target,
@@ -134,7 +174,7 @@ void FrameSetAssembler::place(FrameRef&& f) {
     int64_t best = -1, best_error = INT64_MAX;
     for (auto j : {it, it == log_.begin() ? it : it - 1}) {
       if (j == log_.end()) continue;
-      if (j->actual_ns > f.host_timestamp_ns) continue;  // a frame cannot precede its trigger
+      if (j->actual_ns > complete_ns) continue;  // a frame cannot precede its trigger
       const int64_t e = std::llabs(j->actual_ns - target);
       if (e < best_error) best_error = e, best = static_cast<int64_t>(j->seq);
     }
@@ -150,20 +190,22 @@ void FrameSetAssembler::place(FrameRef&& f) {
       seq = nearest(last + (f.camera_timestamp_ns - t.last_camera_ns));
       if (seq >= 0 && seq <= static_cast<int64_t>(t.last_seq)) {
         const int64_t next = triggerTime(t.last_seq + 1);
-        seq = next >= 0 && next <= f.host_timestamp_ns ? static_cast<int64_t>(t.last_seq + 1) : -1;
+        seq = next >= 0 && next <= complete_ns ? static_cast<int64_t>(t.last_seq + 1) : -1;
       }
     }
   } else if (!f.discontinuity && anchor_latency_ns_ < 0) {
-    // The very first frame of the session belongs to the first pulse; its latency anchors the
-    // first frames of the other cameras (they were triggered by the same pulses).
-    seq = static_cast<int64_t>(log_.front().seq);
-    anchor_latency_ns_ = f.host_timestamp_ns - log_.front().actual_ns;
+    // The session's first frame: the pulse one expected latency before it was complete — the
+    // first pulse, unless the camera lost that frame (a GigE camera's first frame can be). Its
+    // latency anchors the first frames of the other cameras (the same pulses triggered them).
+    seq = nearest(complete_ns - options_.expected_latency_ns[c]);
+    if (seq < 0) seq = static_cast<int64_t>(log_.front().seq);
+    anchor_latency_ns_ = complete_ns - triggerTime(static_cast<uint64_t>(seq));
   } else {
     // A camera's first frame: the trigger one latency before the frame was complete — the
     // session's first-frame latency, or after a reconnection the camera's own.
     const int64_t latency =
         f.discontinuity || anchor_latency_ns_ < 0 ? t.latency_ns : anchor_latency_ns_;
-    seq = nearest(f.host_timestamp_ns - latency);
+    seq = nearest(complete_ns - latency);
   }
   if (seq < 0) {
     counters_.frames_orphan++;
@@ -183,7 +225,7 @@ void FrameSetAssembler::place(FrameRef&& f) {
     counters_.frames_duplicate++;
     return;
   }
-  const int64_t latency = f.host_timestamp_ns - p->trigger.actual_ns;
+  const int64_t latency = complete_ns - p->trigger.actual_ns;
   t.latency_ns = t.anchored ? (7 * t.latency_ns + latency) / 8 : latency;
   t.anchored = true;
   t.last_camera_ns = f.camera_timestamp_ns;

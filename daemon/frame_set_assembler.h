@@ -5,11 +5,15 @@
 // thread hands over trigger records the same way. One assembler thread matches each frame to
 // its trigger by the camera's own timestamp: the interval since the camera's previous frame,
 // laid on the trigger log (so drops, wrapping frame ids and irregular rates do not matter).
-// The session's first frame belongs to the first pulse; the other cameras' first frames are
-// anchored by that frame's latency, a camera's first frame after a reconnection by its own. Frames
-// from before the first pulse are discarded. Sets leave strictly in trigger order, as soon as every
-// camera is accounted for (its frame arrived, it was lost at the trigger, or it has already
-// delivered a later frame), else when their deadline passes: partial sets carry a missing mask.
+// The session's first frame belongs to the pulse one expected latency before it (the first pulse,
+// unless that frame was lost); the other cameras' first frames are anchored by that frame's
+// latency, a camera's first frame after a reconnection by its own. A
+// first frame waits (up to 150 ms) for the camera's second: the smaller host-minus-camera clock
+// offset of the two undoes a late first delivery (a GigE stream holds frames back behind an
+// incomplete one). Frames from before the first pulse are discarded. Sets leave strictly in trigger
+// order, as soon as every camera is accounted for (its frame arrived, it was lost at the trigger,
+// or it has already delivered a later frame), else when their deadline passes: partial sets carry a
+// missing mask.
 #pragma once
 
 #include <concurrentqueue/concurrentqueue.h>
@@ -79,6 +83,8 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
     uint64_t last_seq = 0;
     int64_t last_camera_ns = 0;  // camera clock of the previous matched frame
     int64_t latency_ns = 0;      // learnt, or the expected one
+    bool holding = false;        // `held` is a first frame waiting for the camera's next one
+    FrameRef held;
   };
   struct Pending {
     TriggerRecord trigger;
@@ -89,6 +95,11 @@ class FrameSetAssembler : public FrameSink, public TriggerListener {
   void run();
   void drain(bool final);
   void place(FrameRef&& f);
+  // Places a held first frame by the smaller of its own and `other_offset_ns` host-minus-camera
+  // clock offsets.
+  void placeHeld(CameraTrack& t, int64_t other_offset_ns);
+  // Finds the frame's trigger; `complete_ns` is when the frame was complete on the host clock.
+  void match(FrameRef&& f, int64_t complete_ns);
   void emitReady(int64_t now, bool flush);
   Pending* pending(uint64_t seq);
   int64_t triggerTime(uint64_t seq) const;

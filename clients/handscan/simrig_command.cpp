@@ -38,6 +38,8 @@ void addSimrigCommand(CLI::App& app) {
                   "low enough not to spin (each slot's last ms is a busy wait)")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 2000.0));
+  cmd->add_flag("!--no-realtime", o->realtime,
+                "Leave the camera threads at normal priority (default: SCHED_FIFO when permitted)");
   cmd->callback([o] {
     const auto addresses = sim::loopbackAddresses(o->base_address, o->cameras);
     const auto missing = sim::ensureLoopbackAddresses(addresses);
@@ -55,15 +57,17 @@ void addSimrigCommand(CLI::App& app) {
     sa.sa_handler = onSignal;
     sigaction(SIGINT, &sa, nullptr);
     sigaction(SIGTERM, &sa, nullptr);
-    std::printf("simrig: %d fake GigE cameras %s..%s (serials %s..%s), trigger wire %s, clip %s\n",
-                o->cameras, addresses.front().c_str(), addresses.back().c_str(),
-                host.serials().front().c_str(), host.serials().back().c_str(),
-                o->socket_path.c_str(), o->clip.c_str());
+    std::printf(
+        "simrig: %d fake GigE cameras %s..%s (serials %s..%s), trigger wire %s, clip %s, %s\n",
+        o->cameras, addresses.front().c_str(), addresses.back().c_str(),
+        host.serials().front().c_str(), host.serials().back().c_str(), o->socket_path.c_str(),
+        o->clip.c_str(), host.realtime() ? "SCHED_FIFO" : "SCHED_OTHER");
     std::printf("simrig: ready\n");
     std::fflush(stdout);
     host.run(g_quit);
-    std::printf("simrig: stopped after %llu pulses\n",
-                static_cast<unsigned long long>(host.pulses()));
+    std::printf("simrig: stopped after %llu pulses; %llu camera-pulses merged into a later one\n",
+                static_cast<unsigned long long>(host.pulses()),
+                static_cast<unsigned long long>(host.mergedPulses()));
   });
 }
 

@@ -5,10 +5,14 @@
 #include <ifaddrs.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <pthread.h>
+#include <sched.h>
+#include <sys/mman.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -69,19 +73,33 @@ struct FakeGigeHost::Camera {
   ArvGvFakeCamera* gv = nullptr;
   ArvFakeCamera* fake = nullptr;
   std::vector<cv::Mat> frames;  // per pose
+  struct Pulse {
+    uint64_t seq;
+    int64_t real_us;  // g_get_real_time() when the wire pulsed
+  };
   std::mutex mutex;
-  std::deque<uint64_t> pending;  // trigger seqs answered in order
+  std::deque<Pulse> pending;  // pulses not answered yet, oldest first
   uint64_t last = 0;
+  uint64_t merged = 0;  // pulses that fell into a slot with a later one: no frame of their own
+  bool primed = false;  // sent its priming frame since acquisition started
 
   static void fill(ArvBuffer* buffer, void* data, guint32, guint32, ArvPixelFormat) {
     auto* self = static_cast<Camera*>(data);
     uint64_t seq;
     {
+      // The trigger register holds one bit: pulses that arrived before this slot all became
+      // this one frame, which shows the latest of them. A pulse of the last millisecond may
+      // have come after the register was read; it stays for the next slot.
+      const int64_t now = g_get_real_time();
       std::lock_guard<std::mutex> lock(self->mutex);
+      while (self->pending.size() > 1 && self->pending[1].real_us + 1000 < now) {
+        self->pending.pop_front();
+        self->merged++;
+      }
       if (self->pending.empty()) {
         seq = self->last + 1;
       } else {
-        seq = self->pending.front();
+        seq = self->pending.front().seq;
         self->pending.pop_front();
       }
       self->last = seq;
@@ -106,6 +124,21 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   for (int i = 0; i < o.cameras; ++i)
     names.push_back(rig.cameras[static_cast<size_t>(i)].name);
   const SimFrameSource source(o.clip, names, o.poses);
+  if (o.realtime) {
+    // Real cameras have their own hardware; these share the host's cores with the daemon. The
+    // camera threads Aravis starts inherit this thread's SCHED_FIFO, so a busy daemon does not
+    // make them miss (and merge) triggers.
+    sched_param sp{};
+    sp.sched_priority = 70;
+    const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+    realtime_ = rc == 0;
+    if (rc != 0)
+      std::fprintf(stderr, "simrig: SCHED_FIFO not permitted (%s); cameras run SCHED_OTHER\n",
+                   std::strerror(rc));
+    // Paged-out code or frames stall a camera thread for tens of ms (pulses merge).
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+      std::fprintf(stderr, "simrig: mlockall not permitted (%s)\n", std::strerror(errno));
+  }
   for (int i = 0; i < o.cameras; ++i) {
     auto cam = std::make_unique<Camera>();
     for (int k = 0; k < source.poses(); ++k)
@@ -138,6 +171,14 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   setsockopt(socket_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
 }
 
+namespace {
+void softwareTrigger(ArvFakeCamera* fake) {
+  arv_fake_camera_write_register(
+      fake, ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE,
+      1);
+}
+}  // namespace
+
 FakeGigeHost::~FakeGigeHost() {
   if (socket_ >= 0) {
     ::close(socket_);
@@ -147,10 +188,20 @@ FakeGigeHost::~FakeGigeHost() {
     if (c->gv) g_object_unref(c->gv);
 }
 
+uint64_t FakeGigeHost::mergedPulses() const {
+  uint64_t n = 0;
+  for (const auto& c : cameras_) {
+    std::lock_guard<std::mutex> lock(c->mutex);
+    n += c->merged;
+  }
+  return n;
+}
+
 void FakeGigeHost::run(const std::atomic<bool>& quit) {
   while (!quit.load()) {
+    prime();
     pollfd p{socket_, POLLIN, 0};
-    if (::poll(&p, 1, 100) <= 0) continue;
+    if (::poll(&p, 1, 10) <= 0) continue;
     WirePulse w;
     if (::recv(socket_, &w, sizeof w, 0) != static_cast<ssize_t>(sizeof w) ||
         w.magic != WirePulse{}.magic)
@@ -159,13 +210,22 @@ void FakeGigeHost::run(const std::atomic<bool>& quit) {
     for (auto& c : cameras_) {
       {
         std::lock_guard<std::mutex> lock(c->mutex);
-        c->pending.push_back(w.seq);
+        c->pending.push_back({w.seq, g_get_real_time()});
       }
-      arv_fake_camera_write_register(
-          c->fake,
-          ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE,
-          1);
+      softwareTrigger(c->fake);
     }
+  }
+}
+
+void FakeGigeHost::prime() {
+  // Until an ArvGvFakeCamera has sent its first frame it looks at its registers only every
+  // 100 ms, so the first pulses of a session would merge. One trigger as soon as acquisition
+  // starts puts it on its trigger slots; the daemon drops that frame (it precedes the first
+  // pulse), as it drops anything a camera sends while armed.
+  for (auto& c : cameras_) {
+    const bool acquiring = arv_fake_camera_get_acquisition_status(c->fake) != 0;
+    if (acquiring && !c->primed) softwareTrigger(c->fake);
+    c->primed = acquiring;
   }
 }
 

@@ -19,6 +19,7 @@ struct FakeGigeOptions {
   std::string socket_path = "/tmp/handscan-simrig.sock";
   int poses = 4;         // poses of the clip held in memory
   double poll_hz = 100;  // how often each fake camera looks for a trigger (Aravis's slots)
+  bool realtime = true;  // camera threads SCHED_FIFO when permitted
 };
 
 // The loopback addresses base, base+1, … (last octet), or std::invalid_argument naming the
@@ -39,16 +40,23 @@ class FakeGigeHost {
   const std::vector<std::string>& addresses() const { return addresses_; }
   const std::vector<std::string>& serials() const { return serials_; }
   uint64_t pulses() const { return pulses_; }
+  // Pulses, summed over cameras, that reached a camera in the same slot as a later pulse and so
+  // got no frame of their own (the camera thread was late).
+  uint64_t mergedPulses() const;
+  bool realtime() const { return realtime_; }
 
  public:
   struct Camera;
 
  private:
+  void prime();
+
   FakeGigeOptions options_;
   std::vector<std::string> addresses_, serials_;
   std::vector<std::unique_ptr<Camera>> cameras_;
   int socket_ = -1;
   uint64_t pulses_ = 0;
+  bool realtime_ = false;
 };
 
 }  // namespace handscan::sim

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 
 #include "daemon/daemon_config.h"
@@ -58,7 +59,31 @@ class GigE : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("handscan_gige_" + std::to_string(::getpid()));
     fs::create_directories(dir_);
   }
-  void TearDown() override { fs::remove_all(dir_); }
+  void TearDown() override {
+    for (const auto& [path, value] : restore_)
+      writeSysctl(path, value);
+    if (!std::getenv("HANDSCAN_KEEP")) fs::remove_all(dir_);
+  }
+
+  static long readSysctl(const fs::path& p) {
+    std::ifstream in(p);
+    long v = -1;
+    in >> v;
+    return v;
+  }
+  static bool writeSysctl(const fs::path& p, long v) {
+    std::ofstream out(p);
+    out << v << "\n";
+    out.close();
+    return static_cast<bool>(out);
+  }
+  // Raises a sysctl to at least `want` for this test (root), restoring it afterwards.
+  void atLeast(const std::string& name, long want) {
+    const fs::path p = "/proc/sys/net/core/" + name;
+    const long old = readSysctl(p);
+    if (old >= want || geteuid() != 0) return;
+    if (writeSysctl(p, want)) restore_.emplace_back(p, old);
+  }
 
   // Adds the addresses (root) or skips the test with the reason.
   bool addresses(const std::vector<std::string>& want) {
@@ -67,21 +92,27 @@ class GigE : public ::testing::Test {
       reason_ = "cannot add loopback camera addresses (needs root): " + missing.front();
       return false;
     }
-    // Frames of 640×480 need more than the default socket buffer (PLATFORM-NOTES.md).
-    if (geteuid() == 0) (void)std::system("sysctl -qw net.core.rmem_max=33554432 2>/dev/null");
+    // Frames of 640×480 need more than the default socket buffers (PLATFORM-NOTES.md,
+    // docs/capture.md): the receiver's, before Aravis enlarges it at the first packet, and the
+    // fake camera's sender, which otherwise blocks mid-frame when loopback falls behind.
+    atLeast("rmem_max", 33554432);
+    atLeast("rmem_default", 4194304);
+    atLeast("wmem_max", 8388608);
+    atLeast("wmem_default", 4194304);
     return true;
   }
 
   // Runs a session; returns the fraction of complete sets. The frames the cameras completed must
   // reach their sets: what is lost, the cameras lost.
   double run(DaemonConfig cfg, uint64_t frames, double rate, std::string* detail) {
+    cfg.storage_root = dir_ / "sessions";
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
     SessionSpec spec;
     spec.name = "gige";
     spec.frames = frames;
     spec.rate_hz = rate;
-    spec.record = false;
+    spec.record = std::getenv("HANDSCAN_KEEP") != nullptr;  // keep the session to look at
     s.start(spec);
     s.waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 10000);
     s.stop();
@@ -90,8 +121,10 @@ class GigE : public ::testing::Test {
       delivered += rig->cameras[i]->counters().completed.load();
       matched += s.assembler()->framesMatched(static_cast<int>(i));
     }
+    // simrig primes each camera with one frame before the first pulse, which the daemon drops.
     // Fake cameras stamp frames when they get round to a trigger (up to a slot late), so a
     // rare frame can still be misplaced; at most 1 in 200.
+    delivered -= std::min(delivered, s.assembler()->counters().frames_before_start.load());
     EXPECT_LE(delivered - matched, delivered / 200)
         << "frames the cameras delivered but the daemon did not place";
     const SessionCounts c = s.counts();
@@ -106,6 +139,7 @@ class GigE : public ::testing::Test {
 
   fs::path dir_;
   std::string reason_;
+  std::vector<std::pair<fs::path, long>> restore_;
 };
 
 CameraEntry aravisCamera(const std::string& name, const std::string& address) {
@@ -135,7 +169,7 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   const fs::path sock = dir_ / "wire.sock";
   const pid_t rig =
       spawn({HANDSCAN_PATH, "simrig", "--clip", o.out.string(), "--cameras", "8", "--base-address",
-             "127.0.0.2", "--socket", sock.string(), "--poll-hz", "50"},
+             "127.0.0.2", "--socket", sock.string(), "--poll-hz", "40"},
             dir_ / "simrig.log");
   for (int i = 0; i < 100 && !fs::exists(sock); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -155,10 +189,13 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   terminate(rig);
   std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(),
               100 * complete);
-  // The goal is 99%. The fake cameras answer triggers on 20 ms slots, busy-wait, and share the
-  // 2 cores with the daemon: they lose a few triggers, more when the machine is loaded (80-98 %
-  // measured here; docs/capture.md). The daemon's own share is checked exactly in run().
-  EXPECT_GE(complete, 0.75) << detail;
+  std::ifstream log(dir_ / "simrig.log");
+  for (std::string line; std::getline(log, line);)
+    if (line.find("stopped") != std::string::npos) std::printf("%s\n", line.c_str());
+  // The fake cameras look for a trigger on 25 ms slots and share the 2 cores with the daemon: a
+  // camera thread that is late merges two pulses into one frame (simrig counts them), which is
+  // what the remaining partial sets are. The daemon's own share is checked exactly in run().
+  EXPECT_GE(complete, 0.99) << detail;
 }
 
 TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {

@@ -3,7 +3,9 @@
 #include <arv.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
+#include <fstream>
 #include <stdexcept>
 
 namespace handscan {
@@ -80,6 +82,7 @@ void AravisCamera::configure(const CameraConfig& c) {
   GError* e = nullptr;
   payload_ = arv_camera_get_payload(camera_, &e);
   if (e) throw std::invalid_argument(p + "payload: " + takeError(e));
+  if (!c.packet_socket) warnSocketBuffers(c.name, payload_);
   if (!pool_ || pool_->size() != static_cast<size_t>(c.buffers) ||
       pool_->buffer(0).capacity != payload_)
     pool_ = std::make_unique<BufferPool>(static_cast<size_t>(c.buffers), payload_);
@@ -90,6 +93,30 @@ void AravisCamera::configure(const CameraConfig& c) {
     if (stream_ && b.driver_cookie)
       arv_stream_push_buffer(stream_, static_cast<ArvBuffer*>(b.driver_cookie));
   });
+}
+
+void AravisCamera::warnSocketBuffers(const std::string& name, size_t payload) {
+  // Aravis sizes a stream's socket buffer (up to rmem_max) when a frame's first packet arrives;
+  // until then the socket has rmem_default, and a first frame larger than that loses packets.
+  auto read = [](const char* path) {
+    std::ifstream in(path);
+    long v = -1;
+    in >> v;
+    return v;
+  };
+  const long max = read("/proc/sys/net/core/rmem_max");
+  const long def = read("/proc/sys/net/core/rmem_default");
+  const auto want = static_cast<long>(2 * payload);
+  if (max >= 0 && max < want)
+    spdlog::warn(
+        "camera {}: net.core.rmem_max is {} bytes, below two frames ({}); frames will "
+        "lose packets. Run: sysctl -w net.core.rmem_max={}",
+        name, max, want, std::max(want, 33554432L));
+  if (def >= 0 && def < static_cast<long>(payload))
+    spdlog::warn(
+        "camera {}: net.core.rmem_default is {} bytes, below one frame ({}); the first "
+        "frame of a session may lose packets. Run: sysctl -w net.core.rmem_default={}",
+        name, def, payload, want);
 }
 
 void AravisCamera::startStream() {

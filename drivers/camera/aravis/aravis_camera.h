@@ -41,7 +41,8 @@ class AravisCamera : public CameraDevice {
  private:
   static void streamCallback(void* self, int type, ArvBuffer* buffer);
   static void controlLost(void* device, void* self);
-  void connect();      // open + apply config_ (throws)
+  void connect();  // open + apply config_ (throws)
+  static void warnSocketBuffers(const std::string& name, size_t payload);
   void startStream();  // create the stream, queue the buffers, start acquisition (throws)
   void stopStream();
   void reconnectLoop();
