@@ -125,6 +125,60 @@ TEST(FrameSetAssembler, MatchesFramesByCameraClockThroughWrapAndLoss) {
   EXPECT_EQ(a.counters().frames_orphan.load(), 0u);
 }
 
+// How a GigE session starts: the session's very first frame answers the second pulse (the
+// camera lost its first frame), and another camera's first two frames come late in one burst
+// (its stream held them behind an incomplete frame). Both must land on their own pulses.
+TEST(FrameSetAssembler, PlacesLostAndLateFirstFramesOnTheirOwnPulses) {
+  constexpr int kCams = 3;
+  constexpr int64_t kPeriod = 50'000'000, kLatency = 5'000'000;
+  std::vector<CameraCounters> counters(kCams);
+  std::vector<CameraCounters*> ptrs = {&counters[0], &counters[1], &counters[2]};
+  AssemblerOptions o;
+  o.cameras = kCams;
+  o.expected_latency_ns.assign(kCams, kLatency);
+  BufferPool pool(64, 16);
+  std::vector<FrameSet> sets;
+  FrameSetAssembler a(
+      o, [&](FrameSet&& s) { sets.push_back(std::move(s)); }, ptrs.data());
+  const int64_t t0 = monotonicNowNs() - 10'000'000'000;
+  constexpr size_t kPulses = 5;
+  for (size_t k = 0; k < kPulses; ++k)
+    a.onTrigger(
+        {k, t0 + static_cast<int64_t>(k) * kPeriod, t0 + static_cast<int64_t>(k) * kPeriod, false});
+  auto frame = [&](int cam, size_t k, int64_t delivered) {
+    FrameRef f;
+    f.camera = cam;
+    f.frame_id = k;
+    const int64_t complete = t0 + static_cast<int64_t>(k) * kPeriod + kLatency;
+    f.camera_timestamp_ns = complete - 3'000'000'000LL * (cam + 1);  // its own epoch
+    f.host_timestamp_ns = delivered ? delivered : complete + 300'000;
+    f.buffer = pool.acquire();
+    a.onFrame(std::move(f));
+  };
+  for (size_t k = 1; k < kPulses; ++k)
+    frame(0, k, 0);  // lost pulse 0; its first frame is the session's first
+  const int64_t burst = t0 + 2 * kPeriod + kLatency + 1'000'000;
+  frame(1, 1, burst);  // lost pulse 0, then pulses 1 and 2 together
+  frame(1, 2, burst);
+  for (size_t k = 3; k < kPulses; ++k)
+    frame(1, k, 0);
+  for (size_t k = 0; k < kPulses; ++k)
+    frame(2, k, 0);
+  a.poll();
+  ASSERT_EQ(sets.size(), kPulses);
+  for (size_t k = 0; k < kPulses; ++k) {
+    EXPECT_EQ(sets[k].missing[0], k == 0) << k;
+    EXPECT_EQ(sets[k].missing[1], k == 0) << k;
+    EXPECT_FALSE(sets[k].missing[2]) << k;
+    for (int c = 0; c < kCams; ++c)
+      if (!sets[k].missing[c]) {
+        EXPECT_EQ(sets[k].frames[c].frame_id, k) << "camera " << c;
+      }
+  }
+  EXPECT_EQ(a.counters().frames_orphan.load(), 0u);
+  EXPECT_EQ(a.counters().frames_matched.load(), 3 * kPulses - 2);
+}
+
 fs::path writeConfig(const std::string& text) {
   const fs::path p =
       fs::temp_directory_path() / ("handscan_cfg_" + std::to_string(::getpid()) + ".yaml");
