@@ -8,7 +8,10 @@ ifeq ($(CI),true)
 endif
 DEMO_DIR ?= /tmp/handscan-demo
 
-.PHONY: all deps configure build test demo bench clean format
+TSAN_DIR ?= build-tsan
+TSAN_TESTS = tests/unit/daemon/daemon_test tests/integration/capture_test
+
+.PHONY: all deps configure build test tsan demo bench clean format
 
 all: build
 
@@ -23,6 +26,19 @@ build: configure
 
 test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for
+# it; Debian's uninstrumented libtbb is suppressed). Any report fails the run.
+tsan:
+	@./deploy/install-deps.sh --tsan
+	@CC=clang CXX=clang++ cmake -S . -B $(TSAN_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DHANDSCAN_SANITIZE=thread $(CMAKE_FLAGS) >/dev/null
+	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test
+	@for t in $(TSAN_TESTS); do \
+	  echo "tsan: $$t"; \
+	  TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp exitcode=66 $(TSAN_OPTIONS)" \
+	    $(TSAN_DIR)/$$t --gtest_brief=1 || exit 1; \
+	done
 
 demo: build
 	@./deploy/demo.sh $(BUILD_DIR) $(DEMO_DIR)

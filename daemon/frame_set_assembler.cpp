@@ -245,8 +245,11 @@ void FrameSetAssembler::emitReady(int64_t now, bool flush) {
     // so this one is not coming).
     bool all = true, any = false;
     for (size_t c = 0; c < p.awaited.size() && all; ++c) {
-      const bool later = tracks_[c].anchored && tracks_[c].last_seq > p.trigger.seq;
-      all = !p.set.missing[c] || !p.awaited[c] || later;
+      const CameraTrack& t = tracks_[c];
+      const bool later = t.anchored && t.last_seq > p.trigger.seq;
+      // A held first frame may be this set's, even from a camera that was Lost at the trigger.
+      const bool held = t.holding && t.held.host_timestamp_ns >= p.trigger.actual_ns;
+      all = (!p.set.missing[c] || !p.awaited[c] || later) && !held;
       any = any || p.awaited[c];
     }
     all = all && any;

@@ -1,5 +1,7 @@
 #include "daemon/rig_factory.h"
 
+#include <spdlog/spdlog.h>
+
 #include "drivers/trigger/software_trigger_line.h"
 #include "drivers/trigger/wire_trigger_line.h"
 #ifdef HANDSCAN_HAVE_GPIOD
@@ -37,6 +39,14 @@ std::unique_ptr<RigDevices> buildRig(DaemonConfig& cfg) {
     } catch (const std::runtime_error& e) {
       throw ConfigError(file + ": sim.clip: " + e.what());
     }
+    const bool dark_triggers =
+        cfg.projector == ProjectorMode::kOff ||
+        (cfg.projector == ProjectorMode::kEveryNth && cfg.projector_every > 1);
+    if (!cfg.sim_clip.empty() && !rig->sim_source->hasUnlit() && dark_triggers)
+      spdlog::warn(
+          "{}: sim.clip {} has no unlit frames (handscan sim generate --unlit): the sim "
+          "cameras show the pattern even when the projector was not lit",
+          file, cfg.sim_clip.string());
     rig->sim_host =
         std::make_unique<SimCameraHost>(rig->sim_source, cfg.sim_link, cfg.sim_readout_us);
   }

@@ -2,6 +2,7 @@
 # Installs the Debian 12 packages that handscan's build, tests and demo need.
 # Idempotent: when every package is present it only checks (well under a second).
 # Works as root or through sudo. HANDSCAN_SKIP_DEPS=1 skips it entirely.
+# --tsan also installs clang and its ThreadSanitizer runtime (make tsan).
 set -euo pipefail
 
 PACKAGES=(
@@ -16,6 +17,13 @@ PACKAGES=(
   libgpiod-dev                                     # GPIO trigger lines (libgpiod 1.6)
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
 )
+
+for arg in "$@"; do
+  case "$arg" in
+    --tsan) PACKAGES+=(clang libclang-rt-14-dev) ;;
+    *) echo "install-deps: unknown option '$arg' (known: --tsan)" >&2; exit 2 ;;
+  esac
+done
 
 if [[ "${HANDSCAN_SKIP_DEPS:-0}" == 1 ]]; then exit 0; fi
 

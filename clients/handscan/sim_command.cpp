@@ -109,6 +109,9 @@ void addSimCommand(CLI::App& app) {
   gen->add_flag(
       "--no-surface", [args](int64_t) { args->clip.surface_truth = false; },
       "Skip the per-pose truth surface PLY files");
+  gen->add_flag("--unlit", args->clip.unlit,
+                "Also render every view with the projector off (cam_NN_unlit.png), which the sim "
+                "cameras serve for triggers that did not light it");
   gen->add_flag("--force", args->clip.force, "Replace an existing clip at --out");
   gen->callback([args] { runGenerate(*args); });
 

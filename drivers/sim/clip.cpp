@@ -68,6 +68,7 @@ void writeClipYaml(const fs::path& path, const ClipOptions& o, const StripePatte
   y << YAML::Key << "marker_radius_mm" << YAML::Value << o.marker_radius_mm;
   y << YAML::Key << "pixel_format" << YAML::Value
     << (o.format == PixelFormat::kBayerRG8 ? "BayerRG8" : "RGB8");
+  y << YAML::Key << "unlit_frames" << YAML::Value << o.unlit;
   const auto& e = o.effects;
   y << YAML::Key << "effects" << YAML::Value << YAML::BeginMap;
   y << YAML::Key << "projector" << YAML::Value << e.projector << YAML::Key << "shadows"
@@ -208,6 +209,17 @@ ClipSummary generateClip(const ClipOptions& o,
           }
         });
         sum.files += truth ? 3 : 1;
+        if (o.unlit) {
+          // The same exposure with the projector dark: ambient light and the markers only.
+          RenderOptions dark = ropt;
+          dark.projector_on = false;
+          auto unlit = std::make_shared<RenderedView>(renderer.render(cam, dark, false));
+          sum.rays += unlit->rays;
+          writers.run([unlit, frames, name = cam.name] {
+            writeImage(frames / (name + "_unlit.png"), unlit->image);
+          });
+          ++sum.files;
+        }
       }
       writers.wait();
       if (progress) progress({"render", k + 1, o.poses, elapsed()});

@@ -24,6 +24,7 @@ struct ClipOptions {
   PixelFormat format = PixelFormat::kBayerRG8;
   RenderEffects effects;
   bool surface_truth = true;  // truth/surface/pose_NNNN.ply
+  bool unlit = false;         // also frames with the projector off (cam_NN_unlit.png)
   bool force = false;         // replace an existing clip at `out`
 };
 

@@ -72,10 +72,11 @@ std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>&
 struct FakeGigeHost::Camera {
   ArvGvFakeCamera* gv = nullptr;
   ArvFakeCamera* fake = nullptr;
-  std::vector<cv::Mat> frames;  // per pose
+  std::vector<cv::Mat> frames, unlit;  // per pose: projector lit, projector off
   struct Pulse {
     uint64_t seq;
     int64_t real_us;  // g_get_real_time() when the wire pulsed
+    bool lit;
   };
   std::mutex mutex;
   std::deque<Pulse> pending;  // pulses not answered yet, oldest first
@@ -86,6 +87,7 @@ struct FakeGigeHost::Camera {
   static void fill(ArvBuffer* buffer, void* data, guint32, guint32, ArvPixelFormat) {
     auto* self = static_cast<Camera*>(data);
     uint64_t seq;
+    bool lit = true;
     {
       // The trigger register holds one bit: pulses that arrived before this slot all became
       // this one frame, which shows the latest of them. A pulse of the last millisecond may
@@ -100,6 +102,7 @@ struct FakeGigeHost::Camera {
         seq = self->last + 1;
       } else {
         seq = self->pending.front().seq;
+        lit = self->pending.front().lit;
         self->pending.pop_front();
       }
       self->last = seq;
@@ -108,7 +111,8 @@ struct FakeGigeHost::Camera {
     size_t size = 0;
     auto* dst = static_cast<uint8_t*>(const_cast<void*>(arv_buffer_get_data(buffer, &size)));
     const size_t w = arv_buffer_get_image_width(buffer), h = arv_buffer_get_image_height(buffer);
-    const cv::Mat& src = self->frames[seq % self->frames.size()];
+    const auto& set = lit ? self->frames : self->unlit;
+    const cv::Mat& src = set[seq % set.size()];
     const size_t bytes = std::min(w * h * src.elemSize(), src.total() * src.elemSize());
     if (dst) std::memcpy(dst, src.data, bytes);
   }
@@ -141,8 +145,10 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   }
   for (int i = 0; i < o.cameras; ++i) {
     auto cam = std::make_unique<Camera>();
-    for (int k = 0; k < source.poses(); ++k)
-      cam->frames.push_back(source.frame(i, static_cast<uint64_t>(k)));
+    for (int k = 0; k < source.poses(); ++k) {
+      cam->frames.push_back(source.frame(i, static_cast<uint64_t>(k), true));
+      cam->unlit.push_back(source.frame(i, static_cast<uint64_t>(k), false));
+    }
     const std::string serial = "SIMRIG" + std::to_string(i);
     cam->gv = arv_gv_fake_camera_new(addresses_[static_cast<size_t>(i)].c_str(), serial.c_str());
     if (!cam->gv || !arv_gv_fake_camera_is_running(cam->gv))
@@ -210,7 +216,7 @@ void FakeGigeHost::run(const std::atomic<bool>& quit) {
     for (auto& c : cameras_) {
       {
         std::lock_guard<std::mutex> lock(c->mutex);
-        c->pending.push_back({w.seq, g_get_real_time()});
+        c->pending.push_back({w.seq, g_get_real_time(), w.projector != 0});
       }
       softwareTrigger(c->fake);
     }

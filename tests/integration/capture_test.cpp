@@ -17,6 +17,21 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Under ThreadSanitizer everything runs 5-15x slower: the rate tests keep their frame counts
+// and run at a quarter of the rate (docs/capture.md, "Thread sanitizer").
+#if defined(__SANITIZE_THREAD__)
+constexpr double kRateScale = 0.25;
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+constexpr double kRateScale = 0.25;
+#else
+constexpr double kRateScale = 1.0;
+#endif
+#else
+constexpr double kRateScale = 1.0;
+#endif
+constexpr double kRate = 60 * kRateScale;
+
 DaemonConfig simRig(int cameras, const fs::path& storage) {
   DaemonConfig c;
   c.source = "capture_test";
@@ -73,7 +88,7 @@ class Capture : public ::testing::Test {
 };
 
 TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
-  CaptureRun r = run(simRig(39, storage_), "clean", 600, 60);
+  CaptureRun r = run(simRig(39, storage_), "clean", 600, kRate);
   ASSERT_EQ(r.results.size(), 600u);
   for (size_t i = 0; i < r.results.size(); ++i) {
     EXPECT_EQ(r.results[i]->seq, i) << "results leave in trigger order";
@@ -105,7 +120,7 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   DaemonConfig cfg = simRig(39, storage_);
   for (auto& e : cfg.cameras)
     e.faults.drop_probability = 0.01;
-  CaptureRun r = run(cfg, "lossy", 600, 60);
+  CaptureRun r = run(cfg, "lossy", 600, kRate);
   std::set<uint64_t> injected;
   uint64_t drops = 0;
   for (const auto& cam : r.rig->cameras) {
@@ -131,7 +146,7 @@ TEST_F(Capture, ADisconnectedCameraGoesLostAndComesBack) {
   DaemonConfig cfg = simRig(39, storage_);
   cfg.cameras[5].faults.lost_from = 200;
   cfg.cameras[5].faults.lost_until = 300;
-  CaptureRun r = run(cfg, "disconnect", 600, 60);
+  CaptureRun r = run(cfg, "disconnect", 600, kRate);
   ASSERT_EQ(r.results.size(), 600u);
   for (const auto& res : r.results) {
     const bool gone = res->seq >= 200 && res->seq < 300;

@@ -141,7 +141,7 @@ void SimCamera::deliver(const TriggerPulse& p) {
     counters_.underruns++;
     return;
   }
-  const cv::Mat& img = host_->source().frame(source_camera_, p.seq);
+  const cv::Mat& img = host_->source().frame(source_camera_, p.seq, p.projector);
   PooledBuffer* b = buf.get();
   b->data = const_cast<uint8_t*>(img.data);  // zero-copy view; consumers only read pixels
   b->size = img.total() * img.elemSize();

@@ -8,6 +8,20 @@
 namespace handscan {
 namespace fs = std::filesystem;
 
+cv::Mat SimFrameSource::load(const fs::path& f, bool first) {
+  cv::Mat img = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
+  if (img.empty()) throw std::runtime_error(f.string() + ": missing or unreadable frame");
+  if (first) {
+    width_ = img.cols;
+    height_ = img.rows;
+    format_ = img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8;
+  }
+  if (img.cols != width_ || img.rows != height_)
+    throw std::runtime_error(f.string() + ": size differs from the clip's other frames");
+  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2RGB);  // RGB8 byte order
+  return img;
+}
+
 SimFrameSource::SimFrameSource(const fs::path& clip, const std::vector<std::string>& cameras,
                                int max_poses) {
   if (!fs::is_directory(clip / "frames"))
@@ -20,22 +34,16 @@ SimFrameSource::SimFrameSource(const fs::path& clip, const std::vector<std::stri
     std::snprintf(pose, sizeof pose, "pose_%04d", k);
     const fs::path dir = clip / "frames" / pose;
     if (!fs::is_directory(dir)) break;
-    std::vector<cv::Mat> row;
+    // Unlit frames are all there or not at all: pose 0's first camera decides.
+    const bool unlit =
+        frames_.empty() ? fs::exists(dir / (cameras.at(0) + "_unlit.png")) : !unlit_.empty();
+    std::vector<cv::Mat> row, unlit_row;
     for (const auto& name : cameras) {
-      const fs::path f = dir / (name + ".png");
-      cv::Mat img = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
-      if (img.empty()) throw std::runtime_error(f.string() + ": missing or unreadable frame");
-      if (row.empty() && frames_.empty()) {
-        width_ = img.cols;
-        height_ = img.rows;
-        format_ = img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8;
-      }
-      if (img.cols != width_ || img.rows != height_)
-        throw std::runtime_error(f.string() + ": size differs from the clip's other frames");
-      if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2RGB);  // RGB8 byte order
-      row.push_back(img);
+      row.push_back(load(dir / (name + ".png"), row.empty() && frames_.empty()));
+      if (unlit) unlit_row.push_back(load(dir / (name + "_unlit.png"), false));
     }
     frames_.push_back(std::move(row));
+    if (unlit) unlit_.push_back(std::move(unlit_row));
   }
   if (frames_.empty()) throw std::runtime_error(clip.string() + ": clip has no poses");
 }

@@ -25,13 +25,20 @@ class SimFrameSource {
   int width() const { return width_; }
   int height() const { return height_; }
   PixelFormat format() const { return format_; }
-  // The image camera `camera` records for trigger `seq` (poses cycle).
-  const cv::Mat& frame(int camera, uint64_t seq) const {
-    return frames_[seq % frames_.size()][camera];
+  // Whether the clip has frames rendered with the projector off (sim generate --unlit).
+  bool hasUnlit() const { return !unlit_.empty(); }
+  // The image camera `camera` records for trigger `seq` (poses cycle), with the projector lit
+  // or not; a clip without unlit frames serves its lit ones.
+  const cv::Mat& frame(int camera, uint64_t seq, bool lit = true) const {
+    const auto& set = lit || unlit_.empty() ? frames_ : unlit_;
+    return set[seq % set.size()][camera];
   }
 
  private:
+  cv::Mat load(const std::filesystem::path& f, bool first);
+
   std::vector<std::vector<cv::Mat>> frames_;  // [pose][camera]
+  std::vector<std::vector<cv::Mat>> unlit_;   // [pose][camera], or empty
   int width_ = 0, height_ = 0;
   PixelFormat format_ = PixelFormat::kBayerRG8;
 };

@@ -5,3 +5,9 @@ target_include_directories(sim_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60 TEST_FILTER "-SimClip.*")
 add_test(NAME sim_clip COMMAND sim_test --gtest_filter=SimClip.*)
 set_tests_properties(sim_clip PROPERTIES TIMEOUT 900)
+
+# The projector strobe end to end: an --unlit clip through sim cameras and a session.
+add_executable(unlit_test unlit_test.cpp)
+target_link_libraries(unlit_test PRIVATE handscan_sim handscan_daemon ${OpenCV_LIBS} GTest::gtest_main handscan_warnings)
+target_include_directories(unlit_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+gtest_discover_tests(unlit_test DISCOVERY_TIMEOUT 60)
