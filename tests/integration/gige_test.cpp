@@ -223,5 +223,56 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   EXPECT_GE(complete, 0.90) << detail;
 }
 
+TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {
+  const auto addrs = sim::loopbackAddresses("127.0.0.30", 2);
+  if (!addresses(addrs)) GTEST_SKIP() << reason_;
+  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8"))
+    GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  auto camera = [&](size_t i, const char* log) {
+    return spawn(
+        {"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "DIES" + std::to_string(i)},
+        dir_ / log);
+  };
+  pid_t keep = camera(0, "keep.log"), dies = camera(1, "dies.log");
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  DaemonConfig cfg;
+  cfg.source = "gige_test";
+  cfg.trigger_driver = "software";
+  cfg.storage_root = dir_ / "sessions";
+  for (size_t i = 0; i < addrs.size(); ++i)
+    cfg.cameras.push_back(aravisCamera("cam_" + std::to_string(i), addrs[i]));
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "dies";
+  spec.frames = 0;  // until stopped
+  spec.rate_hz = 8;
+  spec.record = false;
+  s.start(spec);
+  auto waitFor = [&](CameraState want, int seconds) {
+    for (int i = 0; i < seconds * 10 && rig->cameras[1]->state() != want; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    return rig->cameras[1]->state() == want;
+  };
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  terminate(dies);
+  EXPECT_TRUE(waitFor(CameraState::kLost, 15)) << "the daemon did not notice the camera died";
+  const uint64_t partial_while_lost = s.counts().partial;
+  dies = camera(1, "back.log");
+  EXPECT_TRUE(waitFor(CameraState::kStreaming, 20)) << "not reconnected";
+  const uint64_t complete_before = s.counts().complete;
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  const SessionCounts end = s.counts();
+  s.stop();
+  terminate(dies);
+  terminate(keep);
+  std::printf("camera died and came back: %llu reconnects; %llu sets complete after it\n",
+              static_cast<unsigned long long>(rig->cameras[1]->counters().reconnects.load()),
+              static_cast<unsigned long long>(end.complete - complete_before));
+  EXPECT_GE(rig->cameras[1]->counters().reconnects.load(), 1u);
+  EXPECT_GT(partial_while_lost + end.partial, 0u) << "sets without the dead camera are partial";
+  EXPECT_GE(end.complete - complete_before, 16u) << "complete again once back (8 Hz, 3 s)";
+}
+
 }  // namespace
 }  // namespace handscan

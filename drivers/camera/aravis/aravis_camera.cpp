@@ -88,10 +88,15 @@ void AravisCamera::configure(const CameraConfig& c) {
     pool_ = std::make_unique<BufferPool>(static_cast<size_t>(c.buffers), payload_);
   config_ = c;
   pool_->setReleaseHook([this](PooledBuffer& b) {
-    // Back to the stream (any thread: arv_stream_push_buffer is thread-safe).
+    // Back to the stream (any thread: arv_stream_push_buffer is thread-safe). Popping it took
+    // the stream's reference; with no stream (between a loss and the reconnection) that
+    // reference is dropped here, and startStream() gives the buffer a new ArvBuffer.
     std::lock_guard<std::mutex> lock(stream_mutex_);
-    if (stream_ && b.driver_cookie)
+    if (!b.driver_cookie) return;
+    if (stream_)
       arv_stream_push_buffer(stream_, static_cast<ArvBuffer*>(b.driver_cookie));
+    else
+      g_object_unref(static_cast<ArvBuffer*>(b.driver_cookie));
   });
 }
 
@@ -135,7 +140,13 @@ void AravisCamera::startStream() {
     stream_ = s;
     for (size_t i = 0; i < pool_->size(); ++i) {
       PooledBuffer& b = pool_->buffer(i);
-      if (b.driver_cookie) g_object_unref(static_cast<ArvBuffer*>(b.driver_cookie));
+      if (b.driver_cookie) {
+        auto* old = static_cast<ArvBuffer*>(b.driver_cookie);
+        // A buffer the pipeline still reads was popped from the old stream, which handed us
+        // its reference: drop that one too, it will never go back to that stream.
+        if (pool_->lent(i)) g_object_unref(old);
+        g_object_unref(old);
+      }
       // user data: the pool index, so the callback can lend exactly this buffer.
       ArvBuffer* ab = arv_buffer_new_full(payload_, b.data, reinterpret_cast<void*>(i), nullptr);
       b.driver_cookie = ab;
