@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "clients/handscan/bench_command.h"
+#include "clients/handscan/process_command.h"
 #include "clients/handscan/sim_command.h"
 #ifdef HANDSCAN_HAVE_SIMRIG
 #include "clients/handscan/simrig_command.h"
@@ -17,6 +18,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   handscan::cli::addSimCommand(app);
   handscan::cli::addBenchCommand(app);
+  handscan::cli::addProcessCommand(app);
 #ifdef HANDSCAN_HAVE_SIMRIG
   handscan::cli::addSimrigCommand(app);
 #endif

@@ -295,7 +295,7 @@ std::vector<MarkerDisk> SkinModel::markerDisks(const HandPose& pose) const {
 HandModel SkinModel::handModel() const {
   std::vector<SegmentSpec> specs;
   for (const auto& s : hand_.segments())
-    specs.push_back({s.name, s.parent, {}});
+    specs.push_back({s.name, s.parent, {}, true, s.reference});
   for (const auto& m : markers_)
     specs[m.segment].markers.push_back({m.name, m.local_position});
   return HandModel(std::move(specs));

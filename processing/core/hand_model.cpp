@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <fstream>
 #include <set>
 
@@ -99,6 +100,26 @@ HandModel HandModel::load(const std::filesystem::path& path) {
         spec.markers.push_back(std::move(marker));
       }
     }
+    if (const YAML::Node ref = s["reference"]) {
+      const YAML::Node q = ref["rotation"], t = ref["translation"];
+      if (!q || !q.IsSequence() || q.size() != 4)
+        fail(prefix + "reference.rotation", "expected a quaternion [w, x, y, z]");
+      if (!t || !t.IsSequence() || t.size() != 3)
+        fail(prefix + "reference.translation", "expected [x, y, z] in mm");
+      try {
+        Eigen::Quaterniond quat(q[0].as<double>(), q[1].as<double>(), q[2].as<double>(),
+                                q[3].as<double>());
+        if (std::abs(quat.norm() - 1) > 1e-3)
+          fail(prefix + "reference.rotation",
+               "not a unit quaternion (norm " + std::to_string(quat.norm()) + ")");
+        spec.reference.linear() = quat.normalized().toRotationMatrix();
+        spec.reference.translation() =
+            Eigen::Vector3d(t[0].as<double>(), t[1].as<double>(), t[2].as<double>());
+        spec.has_reference = true;
+      } catch (const YAML::Exception&) {
+        fail(prefix + "reference", "expected numbers");
+      }
+    }
     out.push_back(std::move(spec));
   }
   try {
@@ -130,7 +151,17 @@ void HandModel::save(const std::filesystem::path& path) const {
         y << m.position[k];
       y << YAML::EndSeq << YAML::EndMap;
     }
-    y << YAML::EndSeq << YAML::EndMap;
+    y << YAML::EndSeq;
+    if (s.has_reference) {
+      const Eigen::Quaterniond q(s.reference.linear());
+      const Eigen::Vector3d& t = s.reference.translation();
+      y << YAML::Key << "reference" << YAML::Value << YAML::BeginMap;
+      y << YAML::Key << "rotation" << YAML::Value << YAML::Flow << YAML::BeginSeq << q.w() << q.x()
+        << q.y() << q.z() << YAML::EndSeq;
+      y << YAML::Key << "translation" << YAML::Value << YAML::Flow << YAML::BeginSeq << t.x()
+        << t.y() << t.z() << YAML::EndSeq << YAML::EndMap;
+    }
+    y << YAML::EndMap;
   }
   y << YAML::EndSeq << YAML::EndMap;
   std::ofstream f(path);

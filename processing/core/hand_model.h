@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -25,6 +26,10 @@ struct SegmentSpec {
   std::string name;
   int parent = -1;  // index into HandModel::segments(), -1 for the root
   std::vector<MarkerSpec> markers;
+  // World ← segment in the reference pose, when the model has one (the labeller needs it: the
+  // joint offsets between segments and the starting layout of the first frame).
+  bool has_reference = false;
+  Eigen::Isometry3d reference = Eigen::Isometry3d::Identity();
 };
 
 // Immutable after load; safe to share read-only between threads.

@@ -1,0 +1,318 @@
+// `handscan process CLIP --out DIR`: the marker pipeline over a recorded clip: markers.csv,
+// segments.csv (and markers.c3d), plus the accuracy against the clip's ground truth.
+#include "clients/handscan/process_command.h"
+
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "processing/core/rigid.h"
+#include "processing/markers/marker_pipeline.h"
+#ifdef HANDSCAN_HAVE_C3D
+#include "processing/markers/c3d.h"
+#endif
+
+namespace handscan::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ProcessArgs {
+  fs::path input;
+  fs::path out;
+  int poses = 0;  // 0: all
+  bool json = false;
+  bool truth = true;
+};
+
+std::string poseDir(int k) {
+  char b[32];
+  std::snprintf(b, sizeof b, "pose_%04d", k);
+  return b;
+}
+
+std::vector<std::vector<std::string>> readCsv(const fs::path& p) {
+  std::ifstream f(p);
+  if (!f) throw std::runtime_error(p.string() + ": cannot read");
+  std::vector<std::vector<std::string>> rows;
+  std::string line;
+  std::getline(f, line);  // header
+  while (std::getline(f, line)) {
+    std::vector<std::string> cells;
+    std::stringstream s(line);
+    std::string c;
+    while (std::getline(s, c, ','))
+      cells.push_back(c);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// Ground truth of one clip, keyed by (pose, segment, marker).
+struct Truth {
+  std::map<std::tuple<int, std::string, std::string>, Eigen::Vector3d> markers;
+  std::map<std::pair<int, std::string>, Eigen::Isometry3d> segments;
+};
+
+Truth loadTruth(const fs::path& clip) {
+  Truth t;
+  for (const auto& r : readCsv(clip / "truth" / "markers.csv"))
+    if (r.size() >= 6)
+      t.markers[{std::stoi(r[0]), r[1], r[2]}] =
+          Eigen::Vector3d(std::stod(r[3]), std::stod(r[4]), std::stod(r[5]));
+  for (const auto& r : readCsv(clip / "truth" / "segments.csv"))
+    if (r.size() >= 9) {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() =
+          Eigen::Quaterniond(std::stod(r[2]), std::stod(r[3]), std::stod(r[4]), std::stod(r[5]))
+              .normalized()
+              .toRotationMatrix();
+      T.translation() = Eigen::Vector3d(std::stod(r[6]), std::stod(r[7]), std::stod(r[8]));
+      t.segments[{std::stoi(r[0]), r[1]}] = T;
+    }
+  return t;
+}
+
+// Whether camera `cam` shows the marker at `x`: it projects inside the image onto a green-dominant
+// cell. Judged on the image itself, independently of the detector's filters.
+bool shows(const CameraCalibration& cam, const cv::Mat& img, const Eigen::Vector3d& x,
+           float threshold) {
+  const auto p = cam.project(x);
+  if (!p || p->x() < 1 || p->y() < 1 || p->x() > img.cols - 3 || p->y() > img.rows - 3)
+    return false;
+  if (img.channels() != 1) return false;
+  const int cx = static_cast<int>(p->x()) / 2 * 2, cy = static_cast<int>(p->y()) / 2 * 2;
+  const int g = img.at<uint8_t>(cy, cx + 1) + img.at<uint8_t>(cy + 1, cx);
+  const int rb = std::max(img.at<uint8_t>(cy, cx), img.at<uint8_t>(cy + 1, cx + 1));
+  return g / 2.0 - rb > threshold;
+}
+
+void runProcess(const ProcessArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!fs::exists(a.input / "clip.yaml"))
+    throw std::runtime_error(a.input.string() +
+                             ": not a clip (no clip.yaml); processing recorded sessions is not "
+                             "supported yet");
+  const RigCalibration rig = loadRig(a.input / "rig.yaml");
+  HandModel model = HandModel::load(a.input / "hand.yaml");
+  MarkerPipeline pipeline(rig, model);
+  int poses = 0;
+  while (fs::is_directory(a.input / "frames" / poseDir(poses)))
+    ++poses;
+  if (a.poses > 0) poses = std::min(poses, a.poses);
+  if (poses == 0) throw std::runtime_error(a.input.string() + ": clip has no frames");
+  const bool with_truth = a.truth && fs::exists(a.input / "truth" / "markers.csv");
+  const Truth truth = with_truth ? loadTruth(a.input) : Truth{};
+
+  fs::create_directories(a.out);
+  const fs::path mk_tmp = a.out / "markers.csv.partial", sg_tmp = a.out / "segments.csv.partial";
+  std::ofstream mk(mk_tmp), sg(sg_tmp);
+  if (!mk || !sg) throw std::runtime_error(a.out.string() + ": cannot write");
+  mk << "pose,segment,marker,x,y,z,residual_px,n_views\n";
+  sg << "pose,segment,qw,qx,qy,qz,tx,ty,tz,rms_mm,valid\n";
+  mk.precision(6);
+  sg.precision(9);
+  const auto& segs = model.segments();
+
+  std::vector<double> err_mm, rot_deg, trans_mm;
+  size_t labelled = 0, correct = 0, unlabelled = 0, seen2 = 0, seen2_found = 0, valid_segs = 0;
+  double detect_ms = 0;
+  for (int k = 0; k < poses; ++k) {
+    std::vector<cv::Mat> imgs(rig.cameras.size());
+    tbb::parallel_for(size_t{0}, rig.cameras.size(), [&](size_t c) {
+      const fs::path f = a.input / "frames" / poseDir(k) / (rig.cameras[c].name + ".png");
+      imgs[c] = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
+    });
+    std::vector<MarkerImage> in(rig.cameras.size());
+    for (size_t c = 0; c < imgs.size(); ++c)
+      if (!imgs[c].empty())
+        in[c] = {imgs[c].data, imgs[c].cols, imgs[c].rows,
+                 imgs[c].channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8};
+    const auto p0 = std::chrono::steady_clock::now();
+    const MarkerFrame r = pipeline.process(in);
+    detect_ms +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p0).count();
+    // markers.csv: every model marker (missing ones with empty cells), then the unlabelled.
+    std::vector<std::vector<int>> found(segs.size());
+    for (size_t s = 0; s < segs.size(); ++s)
+      found[s].assign(segs[s].markers.size(), -1);
+    for (size_t i = 0; i < r.markers.size(); ++i)
+      if (r.labels.segment[i] >= 0)
+        found[static_cast<size_t>(r.labels.segment[i])][static_cast<size_t>(r.labels.marker[i])] =
+            static_cast<int>(i);
+    for (size_t s = 0; s < segs.size(); ++s)
+      for (size_t m = 0; m < segs[s].markers.size(); ++m) {
+        mk << k << ',' << segs[s].name << ',' << segs[s].markers[m].name;
+        const int i = found[s][m];
+        if (i >= 0) {
+          const Marker3D& x = r.markers[static_cast<size_t>(i)];
+          mk << ',' << x.position.x() << ',' << x.position.y() << ',' << x.position.z() << ','
+             << x.residual_px << ',' << x.views.size() << '\n';
+        } else {
+          mk << ",,,,,0\n";
+        }
+      }
+    for (size_t i = 0; i < r.markers.size(); ++i)
+      if (r.labels.segment[i] < 0) {
+        const Marker3D& x = r.markers[i];
+        mk << k << ",-,-," << x.position.x() << ',' << x.position.y() << ',' << x.position.z()
+           << ',' << x.residual_px << ',' << x.views.size() << '\n';
+        ++unlabelled;
+      }
+    for (size_t s = 0; s < segs.size(); ++s) {
+      const SegmentMotion& m = r.labels.segments[s];
+      sg << k << ',' << segs[s].name;
+      if (m.valid) {
+        const Eigen::Quaterniond q = canonical(Eigen::Quaterniond(m.world_from_segment.linear()));
+        const Eigen::Vector3d& t = m.world_from_segment.translation();
+        sg << ',' << q.w() << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << t.x() << ','
+           << t.y() << ',' << t.z() << ',' << m.rms_mm << ",1\n";
+      } else {
+        sg << ",,,,,,,,,0\n";
+      }
+    }
+    mk.flush();
+    sg.flush();
+    if (with_truth) {
+      for (size_t i = 0; i < r.markers.size(); ++i) {
+        const Eigen::Vector3d& x = r.markers[i].position;
+        // The nearest truth marker of this pose names what the point really is.
+        double best = 1e18;
+        std::tuple<int, std::string, std::string> who;
+        for (size_t s = 0; s < segs.size(); ++s)
+          for (const auto& mm : segs[s].markers) {
+            const auto key = std::make_tuple(k, segs[s].name, mm.name);
+            const auto it = truth.markers.find(key);
+            if (it == truth.markers.end()) continue;
+            const double d = (it->second - x).norm();
+            if (d < best) best = d, who = key;
+          }
+        if (r.labels.segment[i] < 0) continue;
+        ++labelled;
+        const auto& seg = segs[static_cast<size_t>(r.labels.segment[i])];
+        const auto key =
+            std::make_tuple(k, seg.name, seg.markers[static_cast<size_t>(r.labels.marker[i])].name);
+        if (key == who) ++correct;
+        const auto it = truth.markers.find(key);
+        if (it != truth.markers.end()) err_mm.push_back((it->second - x).norm());
+      }
+      for (size_t s = 0; s < segs.size(); ++s)
+        for (const auto& mm : segs[s].markers) {
+          const auto it = truth.markers.find({k, segs[s].name, mm.name});
+          if (it == truth.markers.end()) continue;
+          int views = 0;
+          for (size_t c = 0; c < rig.cameras.size(); ++c)
+            views += !imgs[c].empty() &&
+                     shows(rig.cameras[c], imgs[c], it->second, r.detections[c].threshold);
+          if (views < 2) continue;
+          ++seen2;
+          for (const auto& x : r.markers)
+            if ((x.position - it->second).norm() < 2.0) {
+              ++seen2_found;
+              break;
+            }
+        }
+      for (size_t s = 0; s < segs.size(); ++s) {
+        const SegmentMotion& m = r.labels.segments[s];
+        const auto it = truth.segments.find({k, segs[s].name});
+        if (!m.valid || it == truth.segments.end()) continue;
+        ++valid_segs;
+        rot_deg.push_back(rotationAngleDeg(it->second.linear(), m.world_from_segment.linear()));
+        trans_mm.push_back((it->second.translation() - m.world_from_segment.translation()).norm());
+      }
+    }
+    if (!a.json)
+      std::fprintf(
+          stderr, "\rprocess: pose %d/%d: %zu markers, %zu labelled", k + 1, poses,
+          r.markers.size(),
+          static_cast<size_t>(std::count_if(r.labels.segment.begin(), r.labels.segment.end(),
+                                            [](int s) { return s >= 0; })));
+  }
+  if (!a.json) std::fprintf(stderr, "\n");
+  mk.close();
+  sg.close();
+  if (!mk || !sg) throw std::runtime_error(a.out.string() + ": write failed");
+  fs::rename(mk_tmp, a.out / "markers.csv");
+  fs::rename(sg_tmp, a.out / "segments.csv");
+
+  nlohmann::json j;
+  j["poses"] = poses;
+  j["output"] = a.out.string();
+  j["marker_stage_ms_per_set"] = detect_ms / poses;
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (with_truth) {
+    double sum2 = 0;
+    for (double e : err_mm)
+      sum2 += e * e;
+    j["truth"] = {
+        {"marker_rms_mm", err_mm.empty() ? NAN : std::sqrt(sum2 / err_mm.size())},
+        {"marker_max_mm", err_mm.empty() ? NAN : *std::max_element(err_mm.begin(), err_mm.end())},
+        {"labelled", labelled},
+        {"labels_correct", correct},
+        {"unlabelled", unlabelled},
+        {"seen_by_2_cameras", seen2},
+        {"seen_by_2_reconstructed", seen2_found},
+        {"valid_segments", valid_segs},
+        {"segments_expected", segs.size() * static_cast<size_t>(poses)},
+        {"rotation_median_deg", median(rot_deg)},
+        {"translation_median_mm", median(trans_mm)},
+        {"rotation_max_deg",
+         rot_deg.empty() ? NAN : *std::max_element(rot_deg.begin(), rot_deg.end())},
+    };
+  }
+  std::ofstream(a.out / "accuracy.json") << j.dump(2) << "\n";
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("process: %d poses -> %s (markers.csv, segments.csv); marker stage %.1f ms per set\n",
+              poses, a.out.c_str(), detect_ms / poses);
+  if (with_truth) {
+    const auto& t = j["truth"];
+    std::printf("  3-D markers: RMS error %.3f mm (max %.3f) over %zu labelled\n",
+                t["marker_rms_mm"].get<double>(), t["marker_max_mm"].get<double>(), labelled);
+    std::printf("  labels: %zu of %zu correct (%.2f%%), %zu points unlabelled\n", correct, labelled,
+                labelled ? 100.0 * correct / labelled : 0.0, unlabelled);
+    std::printf("  reconstructed: %zu of %zu markers seen by >= 2 cameras (%.2f%%)\n", seen2_found,
+                seen2, seen2 ? 100.0 * seen2_found / seen2 : 0.0);
+    std::printf(
+        "  segments: %zu of %zu valid; rotation error median %.3f deg (max %.3f), "
+        "translation error median %.3f mm\n",
+        valid_segs, segs.size() * static_cast<size_t>(poses),
+        t["rotation_median_deg"].get<double>(), t["rotation_max_deg"].get<double>(),
+        t["translation_median_mm"].get<double>());
+  }
+}
+
+}  // namespace
+
+void addProcessCommand(CLI::App& app) {
+  auto a = std::make_shared<ProcessArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "process", "Run the marker pipeline over a clip: labelled 3-D markers and segment motions");
+  cmd->add_option("input", a->input, "Clip folder (handscan sim generate)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--out", a->out, "Output folder")->required();
+  cmd->add_option("--poses", a->poses, "Process only the first N poses (0: all)")
+      ->capture_default_str();
+  cmd->add_flag("!--no-truth", a->truth, "Do not compare with the clip's ground truth");
+  cmd->add_flag("--json", a->json, "Print the summary as JSON");
+  cmd->callback([a] { runProcess(*a); });
+}
+
+}  // namespace handscan::cli

@@ -1,0 +1,8 @@
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace handscan::cli {
+// Registers `handscan process`: the marker pipeline over a clip.
+void addProcessCommand(CLI::App& app);
+}  // namespace handscan::cli
