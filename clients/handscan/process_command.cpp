@@ -15,10 +15,8 @@
 #include <sstream>
 
 #include "processing/core/rigid.h"
-#include "processing/markers/marker_pipeline.h"
-#ifdef HANDSCAN_HAVE_C3D
 #include "processing/markers/c3d.h"
-#endif
+#include "processing/markers/marker_pipeline.h"
 
 namespace handscan::cli {
 namespace {
@@ -31,6 +29,7 @@ struct ProcessArgs {
   int poses = 0;  // 0: all
   bool json = false;
   bool truth = true;
+  double rate_hz = 60;  // C3D frame rate for a clip, whose poses carry no time
 };
 
 std::string poseDir(int k) {
@@ -127,6 +126,13 @@ void runProcess(const ProcessArgs& a) {
   mk.precision(6);
   sg.precision(9);
   const auto& segs = model.segments();
+  C3dTrajectories c3d;
+  c3d.frame_rate_hz = a.rate_hz;
+  for (const auto& sg_ : segs)
+    for (const auto& m : sg_.markers) {
+      c3d.labels.push_back(m.name);
+      c3d.descriptions.push_back(sg_.name);
+    }
 
   std::vector<double> err_mm, rot_deg, trans_mm;
   size_t labelled = 0, correct = 0, unlabelled = 0, seen2 = 0, seen2_found = 0, valid_segs = 0;
@@ -154,12 +160,17 @@ void runProcess(const ProcessArgs& a) {
       if (r.labels.segment[i] >= 0)
         found[static_cast<size_t>(r.labels.segment[i])][static_cast<size_t>(r.labels.marker[i])] =
             static_cast<int>(i);
+    auto& frame = c3d.frames.emplace_back();
     for (size_t s = 0; s < segs.size(); ++s)
       for (size_t m = 0; m < segs[s].markers.size(); ++m) {
         mk << k << ',' << segs[s].name << ',' << segs[s].markers[m].name;
         const int i = found[s][m];
+        auto& point = frame.emplace_back();
         if (i >= 0) {
           const Marker3D& x = r.markers[static_cast<size_t>(i)];
+          point = {x.position.x(), x.position.y(),
+                   x.position.z(), std::sqrt(x.covariance.trace() / 3),
+                   true,           0};
           mk << ',' << x.position.x() << ',' << x.position.y() << ',' << x.position.z() << ','
              << x.residual_px << ',' << x.views.size() << '\n';
         } else {
@@ -248,6 +259,7 @@ void runProcess(const ProcessArgs& a) {
   if (!mk || !sg) throw std::runtime_error(a.out.string() + ": write failed");
   fs::rename(mk_tmp, a.out / "markers.csv");
   fs::rename(sg_tmp, a.out / "segments.csv");
+  writeC3d(a.out / "markers.c3d", c3d);
 
   nlohmann::json j;
   j["poses"] = poses;
@@ -279,8 +291,10 @@ void runProcess(const ProcessArgs& a) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
   }
-  std::printf("process: %d poses -> %s (markers.csv, segments.csv); marker stage %.1f ms per set\n",
-              poses, a.out.c_str(), detect_ms / poses);
+  std::printf(
+      "process: %d poses -> %s (markers.csv, segments.csv, markers.c3d); marker stage %.1f ms "
+      "per set\n",
+      poses, a.out.c_str(), detect_ms / poses);
   if (with_truth) {
     const auto& t = j["truth"];
     std::printf("  3-D markers: RMS error %.3f mm (max %.3f) over %zu labelled\n",
@@ -312,6 +326,10 @@ void addProcessCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("!--no-truth", a->truth, "Do not compare with the clip's ground truth");
   cmd->add_flag("--json", a->json, "Print the summary as JSON");
+  cmd->add_option("--rate", a->rate_hz,
+                  "Frame rate written to markers.c3d (a clip's poses carry no time)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->callback([a] { runProcess(*a); });
 }
 

@@ -4,6 +4,7 @@ add_library(handscan_markers
   rigid_fit.cpp
   labeller.cpp
   marker_pipeline.cpp
+  c3d.cpp
 )
 target_include_directories(handscan_markers PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handscan_markers PUBLIC handscan_core TBB::tbb PRIVATE handscan_warnings)

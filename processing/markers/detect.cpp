@@ -44,6 +44,14 @@ struct Mosaic {
     const uint8_t* p = data + static_cast<size_t>(cy) * stride + 3 * cx;
     return 2 * p[1] - 2 * std::max(p[0], p[2]);
   }
+  // Green level ×2 of a cell.
+  int g2(int cx, int cy) const {
+    if (bayer) {
+      const uint8_t* r0 = data + static_cast<size_t>(2 * cy) * stride + 2 * cx;
+      return r0[1] + r0[stride];
+    }
+    return 2 * data[static_cast<size_t>(cy) * stride + 3 * cx + 1];
+  }
   bool clipped(int cx, int cy) const {
     if (bayer) {
       const uint8_t* r0 = data + static_cast<size_t>(2 * cy) * stride + 2 * cx;
@@ -137,7 +145,50 @@ int find(std::vector<int>& parent, int i) {
 struct Accum {
   double w = 0, wx = 0, wy = 0, wxx = 0, wyy = 0, wxy = 0;
   int cells = 0, clipped = 0, peak2 = 0;
+  int x0 = 1 << 30, x1 = -1, y0 = 1 << 30, y1 = -1;  // cell bounds, inclusive
 };
+
+// The centroid from the green level above the blob's surroundings (the mean of the ring just
+// outside its bounds), over the bounds grown by two cells. The greenness that found the blob
+// subtracts the red and blue sites, which the stripes modulate across a dot: weighting by it
+// would pull the centre towards the dark stripe.
+bool greenCentroid(const Mosaic& m, const Accum& a, double* cx, double* cy) {
+  // Two cells of margin: on a bright stripe a dot's rim is not green-dominant, so the cells that
+  // found the blob can stop short of the dot's edge on that side.
+  const int x0 = std::max(0, a.x0 - 2), x1 = std::min(m.cells_x - 1, a.x1 + 2);
+  const int y0 = std::max(0, a.y0 - 2), y1 = std::min(m.cells_y - 1, a.y1 + 2);
+  double ring = 0;
+  int nring = 0;
+  for (int y = y0; y <= y1; ++y)
+    for (int x = x0; x <= x1; ++x)
+      if (y == y0 || y == y1 || x == x0 || x == x1) ring += m.g2(x, y), ++nring;
+  if (nring == 0) return false;
+  const double bg = ring / nring / 2;  // per green site
+  // Each green site at its own position: the quincunx samples the dot twice as densely as the
+  // cells do, which halves the pull of the sampling grid on a small dot.
+  double w = 0, wx = 0, wy = 0;
+  auto add = [&](double level, double px, double py) {
+    const double v = level - bg;
+    if (v <= 0) return;
+    w += v;
+    wx += v * px;
+    wy += v * py;
+  };
+  for (int y = y0 + 1; y < y1; ++y)
+    for (int x = x0 + 1; x < x1; ++x) {
+      if (m.bayer) {
+        const uint8_t* r0 = m.data + static_cast<size_t>(2 * y) * m.stride + 2 * x;
+        add(r0[1], 2 * x + 1, 2 * y);
+        add(r0[m.stride], 2 * x, 2 * y + 1);
+      } else {
+        add(m.g2(x, y) / 2.0, x, y);
+      }
+    }
+  if (w <= 0) return false;
+  *cx = wx / w;  // pixel coordinates
+  *cy = wy / w;
+  return true;
+}
 
 }  // namespace
 
@@ -215,6 +266,10 @@ Detections detectMarkers(const uint8_t* data, int width, int height, PixelFormat
       a.wyy += w * cy * cy;
       a.wxy += w * cx * cy;
       a.cells++;
+      a.x0 = std::min(a.x0, cx);
+      a.x1 = std::max(a.x1, cx);
+      a.y0 = std::min(a.y0, cy);
+      a.y1 = std::max(a.y1, cy);
       a.clipped += m.clipped(cx, cy);
       a.peak2 = std::max(a.peak2, v);
     }
@@ -222,8 +277,10 @@ Detections detectMarkers(const uint8_t* data, int width, int height, PixelFormat
   for (const Accum& a : acc) {
     Blob2D b;
     const double mx = a.wx / a.w, my = a.wy / a.w;
-    b.u = m.u(mx);
-    b.v = m.v(my);
+    if (!greenCentroid(m, a, &b.u, &b.v)) {
+      b.u = m.u(mx);
+      b.v = m.v(my);
+    }
     b.cells = a.cells;
     b.peak = static_cast<float>(a.peak2) / 2;
     const double sxx = a.wxx / a.w - mx * mx, syy = a.wyy / a.w - my * my,

@@ -264,6 +264,24 @@ std::vector<Marker3D> Triangulator::solve(const std::vector<std::vector<Blob2D>>
       }
     }
   }
+  // One marker found twice (two predictions splitting its views between them, or a track and
+  // a search): merge the views, one detection per camera, and solve again.
+  for (size_t i = 0; i < out.size(); ++i)
+    for (size_t j = i + 1; j < out.size(); ++j) {
+      if ((out[i].position - out[j].position).norm() > options_.merge_mm) continue;
+      std::vector<std::pair<int, int>> views = out[i].views;
+      for (const auto& v : out[j].views)
+        if (std::none_of(views.begin(), views.end(),
+                         [&](const auto& w) { return w.first == v.first; }))
+          views.push_back(v);
+      Marker3D m;
+      if (accept(views, det, &m)) {
+        m.track = out[i].track >= 0 ? out[i].track : out[j].track;
+        out[i] = std::move(m);
+      }
+      out.erase(out.begin() + static_cast<std::ptrdiff_t>(j));
+      j = i;  // compare the merged point with everything again
+    }
   return out;
 }
 

@@ -39,12 +39,13 @@ double refinePoint(const std::vector<const PinholeModel*>& cameras,
 
 struct TriangulateOptions {
   double epipolar_px = 2.0;    // pair search: distance of a detection from the epipolar line
-  double support_px = 2.5;     // a third camera supports a point within this distance
+  double support_px = 1.5;     // a third camera supports a point within this distance
   int min_views = 2;           // views to keep a point
   int search_min_views = 3;    // views a point found by search needs (pairs can be wrong)
-  double outlier_px = 2.0;     // views farther than this after refinement are dropped
+  double outlier_px = 1.5;     // views farther than this after refinement are dropped
   double track_gate_px = 6.0;  // tracking: detection within this of the prediction
   int neighbours = 6;          // cameras paired with each camera in the search
+  double merge_mm = 2.5;       // two points closer than this are one marker (disks are 4 mm)
   double min_depth_mm = 100;   // a point must lie in front of every camera it uses, this far
   double max_depth_mm = 2000;
 };
