@@ -6,6 +6,9 @@
 #ifdef __SSE2__
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 
 namespace handscan {
 
@@ -64,13 +67,13 @@ struct Mosaic {
   double v(double cy) const { return bayer ? 2 * cy + 0.5 : cy; }
 };
 
-// Background level and spread of the greenness from every 16th cell row (every other cell):
+// Background level and spread of the greenness from every 32nd cell row (every other cell):
 // a histogram gives the median and the median absolute deviation without sorting.
 int threshold2(const Mosaic& m, const DetectOptions& o) {
   std::array<uint32_t, 1021> hist{};  // s2 in [-510, 510]
   uint32_t n = 0;
-  for (int cy = 8; cy < m.cells_y; cy += 16)
-    for (int cx = 0; cx < m.cells_x; cx += 2) {
+  for (int cy = 8; cy < m.cells_y; cy += 32)
+    for (int cx = 1; cx < m.cells_x; cx += 2) {
       hist[static_cast<size_t>(m.s2(cx, cy) + 510)]++;
       ++n;
     }
@@ -91,6 +94,42 @@ int threshold2(const Mosaic& m, const DetectOptions& o) {
                   median + static_cast<int>(std::lround(o.noise_sigmas * sigma)));
 }
 
+#if defined(__x86_64__) && defined(__GNUC__)
+// The same test as scanRow's SSE2 loop, 16 cells at a time; returns where it stopped.
+__attribute__((target("avx2"))) int scanRowAvx2(const uint8_t* r0, const uint8_t* r1, int cells,
+                                                int t2, int* start, int cy,
+                                                std::vector<uint32_t>* runs) {
+  const __m256i lo = _mm256_set1_epi16(0x00ff);
+  const __m256i thr = _mm256_set1_epi16(static_cast<int16_t>(t2));
+  int cx = 0;
+  auto close = [&](int end) {
+    runs->push_back(static_cast<uint32_t>(cy) << 16 | static_cast<uint32_t>(*start));
+    runs->push_back(static_cast<uint32_t>(end));
+    *start = -1;
+  };
+  for (; cx + 16 <= cells; cx += 16) {
+    const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(r0 + 2 * cx));
+    const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(r1 + 2 * cx));
+    const __m256i rb = _mm256_max_epi16(_mm256_and_si256(a, lo), _mm256_srli_epi16(b, 8));
+    const __m256i s2 =
+        _mm256_sub_epi16(_mm256_add_epi16(_mm256_srli_epi16(a, 8), _mm256_and_si256(b, lo)),
+                         _mm256_add_epi16(rb, rb));
+    const unsigned mask = static_cast<unsigned>(_mm256_movemask_epi8(_mm256_cmpgt_epi16(s2, thr)));
+    if (mask == 0) {
+      if (*start >= 0) close(cx);
+      continue;
+    }
+    for (int k = 0; k < 16; ++k) {
+      const bool on = mask & (1u << (2 * k));
+      if (on && *start < 0) *start = cx + k;
+      if (!on && *start >= 0) close(cx + k);
+    }
+  }
+  return cx;
+}
+const bool kHaveAvx2 = __builtin_cpu_supports("avx2");
+#endif
+
 // Appends the runs of cells with s2 > t2 in cell row cy as (cy << 16 | x0, x1) pairs.
 void scanRow(const Mosaic& m, int cy, int t2, std::vector<uint32_t>* runs) {
   int start = -1;
@@ -100,6 +139,12 @@ void scanRow(const Mosaic& m, int cy, int t2, std::vector<uint32_t>* runs) {
     start = -1;
   };
   int cx = 0;
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (m.bayer && kHaveAvx2) {
+    const uint8_t* r0 = m.data + static_cast<size_t>(2 * cy) * m.stride;
+    cx = scanRowAvx2(r0, r0 + m.stride, m.cells_x, t2, &start, cy, runs);
+  }
+#endif
 #ifdef __SSE2__
   if (m.bayer) {
     const uint8_t* r0 = m.data + static_cast<size_t>(2 * cy) * m.stride;

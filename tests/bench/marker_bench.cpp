@@ -1,0 +1,165 @@
+// Marker detection on one rendered 1600×1200 BayerRG8 view of the hand (one thread), beside the
+// OpenCV baseline (threshold + connectedComponentsWithStats) and a plain streaming read of the
+// same frame, measured in the same run; and the whole marker stage on a 39-camera frame set.
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <opencv2/imgproc.hpp>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
+
+#include "drivers/sim/hand_geometry.h"
+#include "drivers/sim/motion.h"
+#include "drivers/sim/renderer.h"
+#include "drivers/sim/rig_layout.h"
+#include "drivers/sim/skin.h"
+#include "processing/markers/marker_pipeline.h"
+
+namespace handscan::sim {
+namespace {
+
+struct MarkerScene {
+  HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
+  SkinModel skin{hand, SkinOptions{}};
+  RigCalibration rig = makeRig(RigOptions{});
+  StripePattern pattern;
+  HandPose pose = scriptedPose(hand, "mixed", 0, 20, 1);
+  std::vector<cv::Mat> views;  // rendered on first use
+
+  const std::vector<cv::Mat>& allViews() {
+    if (!views.empty()) return views;
+    const PosedSkin posed = skin.pose(pose);
+    SceneRenderer r;
+    r.setScene(posed.mesh, posed.normals, skin.reference().vertices, skin.markerDisks(pose));
+    r.setProjector(rig.projector, &pattern);
+    views.resize(rig.cameras.size());
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      RenderOptions o;
+      o.noise_seed = c;
+      views[c] = r.render(rig.cameras[c], o, false).image;
+    }
+    return views;
+  }
+  // The marker camera whose view holds the most markers.
+  const cv::Mat& busiest() {
+    const auto& v = allViews();
+    size_t best = 0, most = 0;
+    for (size_t c = 0; c < v.size(); ++c) {
+      const size_t n =
+          detectMarkers(v[c].data, v[c].cols, v[c].rows, PixelFormat::kBayerRG8, {}).blobs.size();
+      if (n > most) most = n, best = c;
+    }
+    return v[best];
+  }
+};
+
+MarkerScene& scene() {
+  static MarkerScene s;
+  return s;
+}
+
+uint64_t streamingRead(const cv::Mat& img) {
+  const auto* p = img.data;
+  const size_t n = img.total();
+  uint64_t sum = 0;
+  size_t i = 0;
+#ifdef __SSE2__
+  __m128i acc = _mm_setzero_si128();
+  for (; i + 16 <= n; i += 16)
+    acc = _mm_add_epi64(acc, _mm_sad_epu8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + i)),
+                                          _mm_setzero_si128()));
+  sum = static_cast<uint64_t>(_mm_cvtsi128_si64(acc)) +
+        static_cast<uint64_t>(_mm_cvtsi128_si64(_mm_unpackhi_epi64(acc, acc)));
+#endif
+  for (; i < n; ++i)
+    sum += p[i];
+  return sum;
+}
+
+int openCvBaseline(const cv::Mat& img, cv::Mat& bin, cv::Mat& labels, cv::Mat& stats,
+                   cv::Mat& centroids) {
+  cv::threshold(img, bin, 128, 255, cv::THRESH_BINARY);
+  return cv::connectedComponentsWithStats(bin, labels, stats, centroids, 8, CV_32S);
+}
+
+template <class F>
+double secondsPerCall(F&& f, int reps) {
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i)
+    f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+}
+
+// The detector; its counters give the ratios to the two anchors, timed in the same run.
+void BM_MarkerDetect1600x1200(benchmark::State& state) {
+  const cv::Mat& img = scene().busiest();
+  DetectScratch scratch;
+  size_t blobs = 0;
+  for (auto _ : state) {
+    const Detections d =
+        detectMarkers(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, {}, &scratch);
+    blobs = d.blobs.size();
+    benchmark::DoNotOptimize(d.blobs.data());
+  }
+  const double ours = secondsPerCall(
+      [&] {
+        benchmark::DoNotOptimize(
+            detectMarkers(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, {}, &scratch));
+      },
+      50);
+  cv::Mat bin, labels, stats, centroids;
+  const double cvs = secondsPerCall(
+      [&] { benchmark::DoNotOptimize(openCvBaseline(img, bin, labels, stats, centroids)); }, 20);
+  const double read = secondsPerCall([&] { benchmark::DoNotOptimize(streamingRead(img)); }, 200);
+  state.counters["markers"] = static_cast<double>(blobs);
+  state.counters["x_faster_than_opencv"] = cvs / ours;
+  state.counters["x_of_streaming_read"] = ours / read;
+  state.counters["opencv_ms"] = cvs * 1e3;
+  state.counters["read_ms"] = read * 1e3;
+}
+BENCHMARK(BM_MarkerDetect1600x1200)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+void BM_OpenCvThresholdConnectedComponents1600x1200(benchmark::State& state) {
+  const cv::Mat& img = scene().busiest();
+  cv::Mat bin, labels, stats, centroids;
+  for (auto _ : state)
+    benchmark::DoNotOptimize(openCvBaseline(img, bin, labels, stats, centroids));
+}
+BENCHMARK(BM_OpenCvThresholdConnectedComponents1600x1200)
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
+
+void BM_StreamingRead1600x1200(benchmark::State& state) {
+  const cv::Mat& img = scene().busiest();
+  for (auto _ : state)
+    benchmark::DoNotOptimize(streamingRead(img));
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * img.total()));
+}
+BENCHMARK(BM_StreamingRead1600x1200)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The whole marker stage (detection on 39 cameras in parallel, triangulation, labelling, fits)
+// per frame set; Arg: worker threads.
+void BM_MarkerStage39Cameras(benchmark::State& state) {
+  MarkerScene& s = scene();
+  const auto& views = s.allViews();
+  tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
+                              static_cast<size_t>(state.range(0)));
+  MarkerPipeline pipeline(s.rig, s.skin.handModel());
+  std::vector<MarkerImage> in;
+  for (const auto& v : views)
+    in.push_back({v.data, v.cols, v.rows, PixelFormat::kBayerRG8});
+  size_t labelled = 0;
+  for (auto _ : state) {
+    const MarkerFrame f = pipeline.process(in);
+    labelled = static_cast<size_t>(std::count_if(f.labels.segment.begin(), f.labels.segment.end(),
+                                                 [](int x) { return x >= 0; }));
+  }
+  state.counters["labelled"] = static_cast<double>(labelled);
+}
+BENCHMARK(BM_MarkerStage39Cameras)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace handscan::sim
