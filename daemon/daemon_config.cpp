@@ -142,7 +142,8 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   const Reader r(file);
   if (!root.IsMap()) r.fail("(top level)", "expected a map of settings");
   r.known(root, "",
-          {"storage", "calibration", "trigger", "projector", "sim", "pipeline", "cameras"});
+          {"storage", "calibration", "trigger", "projector", "sim", "pipeline", "cameras",
+           "hand_model"});
   DaemonConfig c;
   c.source = path;
   const fs::path base = path.parent_path();
@@ -155,6 +156,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
         resolve(r.get<std::string>(s, "root", "storage.root", c.storage_root.string()));
   }
   c.calibration = resolve(r.get<std::string>(root, "calibration", "calibration", ""));
+  c.hand_model = resolve(r.get<std::string>(root, "hand_model", "hand_model", ""));
   if (const YAML::Node t = root["trigger"]) {
     r.known(
         t, "trigger.",
@@ -199,7 +201,19 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   }
   if (const YAML::Node p = root["pipeline"]) {
     r.known(p, "pipeline.",
-            {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms"});
+            {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms", "stages"});
+    if (const YAML::Node st = p["stages"]) {
+      if (!st.IsSequence() || st.size() == 0)
+        r.fail("pipeline.stages", "expected a list of stages: frame-stats, markers");
+      c.stages.clear();
+      for (size_t i = 0; i < st.size(); ++i) {
+        const std::string name = st[i].as<std::string>();
+        if (name != "frame-stats" && name != "markers")
+          r.fail("pipeline.stages[" + std::to_string(i) + "]",
+                 "unknown stage '" + name + "' (known: frame-stats, markers)");
+        c.stages.push_back(name);
+      }
+    }
     c.arm_ms = r.get<int>(p, "arm_ms", "pipeline.arm_ms", c.arm_ms);
     if (c.arm_ms < 0 || c.arm_ms > 60000)
       r.fail("pipeline.arm_ms", "must be 0..60000 (got " + std::to_string(c.arm_ms) + ")");

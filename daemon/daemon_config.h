@@ -50,6 +50,10 @@ struct DaemonConfig {
   size_t ring_capacity = 64;
   bool realtime = true;
   int arm_ms = 200;  // streaming cameras settle this long before the first pulse
+  // Processing stages, in order: frame-stats, markers.
+  std::vector<std::string> stages = {"frame-stats"};
+  // The marker stage's hand model (hand.yaml with the reference pose); empty: the sim clip's.
+  std::filesystem::path hand_model;
   std::vector<CameraEntry> cameras;
   bool cameras_from_clip = false;  // one sim camera per camera of the clip's rig.yaml
   CameraEntry camera_prototype;    // their settings

@@ -3,9 +3,11 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "processing/core/frame.h"
+#include "processing/markers/labeller.h"
 
 namespace handscan {
 
@@ -16,6 +18,21 @@ const char* toString(SetOutcome outcome);
 struct FrameStats {
   float mean_level = 0;  // DN
   int green_dots = 0;    // bright blobs on the green sites
+};
+
+// The marker stage's output for one frame set.
+struct MarkerSetResult {
+  struct Point {
+    int segment = -1;          // -1: unlabelled
+    int marker = -1;           // index in the segment's markers
+    Eigen::Vector3f position;  // world, mm
+    float residual_px = 0;
+    int views = 0;
+  };
+  std::vector<Point> points;
+  std::vector<SegmentMotion> segments;  // per hand segment, `valid` says whether it was solved
+  std::shared_ptr<const std::vector<std::string>> segment_names;
+  float ms = 0;  // time the stage took on this set
 };
 
 struct FrameSetResult {
@@ -30,6 +47,7 @@ struct FrameSetResult {
   std::vector<FrameStatus> status;      // per camera, for present frames
   std::vector<FrameStats> stats;        // per camera (zeros for missing ones)
   std::shared_ptr<const FrameSet> set;  // the pixels, kept only when raw frames are recorded
+  std::shared_ptr<const MarkerSetResult> markers;  // when the marker stage runs
 };
 
 }  // namespace handscan

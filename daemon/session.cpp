@@ -6,6 +6,8 @@
 #include <chrono>
 #include <ctime>
 
+#include "daemon/marker_stage.h"
+
 namespace handscan {
 namespace fs = std::filesystem;
 
@@ -97,7 +99,27 @@ void Session::start(const SessionSpec& spec) {
                              (link > 0 ? bytes * 8 / link * 1e9 : 0)));
   }
   std::vector<std::unique_ptr<FrameSetStage>> stages;
-  stages.push_back(std::make_unique<FrameStatsStage>());
+  for (const auto& name : config_.stages) {
+    if (name == "frame-stats") {
+      stages.push_back(std::make_unique<FrameStatsStage>());
+    } else if (name == "markers") {
+      // The calibration and hand model: configured, or the sim clip's.
+      const fs::path rig =
+          !config_.calibration.empty() ? config_.calibration : config_.sim_clip / "rig.yaml";
+      const fs::path hand =
+          !config_.hand_model.empty() ? config_.hand_model : config_.sim_clip / "hand.yaml";
+      try {
+        RigCalibration calibration = loadRig(rig);  // first: its error names the file
+        HandModel model = HandModel::load(hand);
+        stages.push_back(std::make_unique<MarkerStage>(std::move(calibration), std::move(model)));
+      } catch (const std::exception& e) {
+        for (auto& c : rig_->cameras)
+          if (c->state() != CameraState::kClosed) c->close();
+        fail(std::string("pipeline.stages: markers: ") + e.what());
+        throw SessionError(error_);
+      }
+    }
+  }
   graph_ = std::make_unique<ProcessingGraph>(
       std::move(stages), config_.max_in_flight, config_.threads, spec.raw_frames,
       [this](FrameSetResult&& r) { onResult(std::move(r)); });

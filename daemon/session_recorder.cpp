@@ -7,6 +7,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 
+#include "processing/core/rigid.h"
+
 namespace handscan {
 namespace fs = std::filesystem;
 
@@ -91,6 +93,29 @@ void SessionRecorder::write(const FrameSetResult& r) {
                missing.c_str(), static_cast<long long>(r.trigger_ns),
                static_cast<long long>(r.emitted_ns), static_cast<long long>(r.processed_ns),
                (r.processed_ns - r.trigger_ns) / 1e6);
+  if (r.markers) {
+    if (!segments_) {
+      segments_ = std::fopen((options_.dir / "results" / "segments.csv").c_str(), "w");
+      if (segments_) std::fputs("seq,segment,qw,qx,qy,qz,tx,ty,tz,rms_mm,valid\n", segments_);
+    }
+    const auto& m = *r.markers;
+    for (size_t s = 0; segments_ && s < m.segments.size(); ++s) {
+      const SegmentMotion& sm = m.segments[s];
+      const std::string name = m.segment_names && s < m.segment_names->size()
+                                   ? (*m.segment_names)[s]
+                                   : std::to_string(s);
+      if (!sm.valid) {
+        std::fprintf(segments_, "%llu,%s,,,,,,,,,0\n", static_cast<unsigned long long>(r.seq),
+                     name.c_str());
+        continue;
+      }
+      const Eigen::Quaterniond q = canonical(Eigen::Quaterniond(sm.world_from_segment.linear()));
+      const Eigen::Vector3d& t = sm.world_from_segment.translation();
+      std::fprintf(segments_, "%llu,%s,%.9f,%.9f,%.9f,%.9f,%.4f,%.4f,%.4f,%.4f,1\n",
+                   static_cast<unsigned long long>(r.seq), name.c_str(), q.w(), q.x(), q.y(), q.z(),
+                   t.x(), t.y(), t.z(), sm.rms_mm);
+    }
+  }
   if (r.outcome != SetOutcome::kDropped)
     for (size_t c = 0; c < r.stats.size(); ++c) {
       if (r.missing[c]) continue;
@@ -118,6 +143,7 @@ void SessionRecorder::write(const FrameSetResult& r) {
   std::fflush(triggers_);
   std::fflush(sets_);
   std::fflush(stats_);
+  if (segments_) std::fflush(segments_);
 }
 
 void SessionRecorder::finish() {
@@ -127,7 +153,7 @@ void SessionRecorder::finish() {
   }
   ready_.notify_all();
   if (thread_.joinable()) thread_.join();
-  for (FILE** f : {&triggers_, &sets_, &stats_})
+  for (FILE** f : {&triggers_, &sets_, &stats_, &segments_})
     if (*f) {
       std::fclose(*f);
       *f = nullptr;

@@ -50,6 +50,7 @@ class SessionRecorder {
   FILE* triggers_ = nullptr;
   FILE* sets_ = nullptr;
   FILE* stats_ = nullptr;
+  FILE* segments_ = nullptr;  // results/segments.csv, opened with the first marker result
   std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<ResultPtr> queue_;

@@ -24,6 +24,7 @@ struct CaptureArgs {
   double rate = 30, seconds = 10;
   std::string link = "gige", clip;
   std::vector<double> sweep;
+  std::vector<std::string> stages = {"frame-stats"};
   bool json = false;
 };
 
@@ -46,6 +47,11 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   if (!parseSimLink(a.link, &cfg.sim_link))
     throw CLI::ValidationError("--link", "expected gige, 10gige or none, got '" + a.link + "'");
   cfg.sim_clip = a.clip;
+  cfg.stages = a.stages;
+  const bool markers = std::find(a.stages.begin(), a.stages.end(), "markers") != a.stages.end();
+  if (markers && a.clip.empty())
+    throw CLI::ValidationError("--stages",
+                               "markers needs --clip (calibration, hand model, frames)");
   cfg.sim_width = a.width;
   cfg.sim_height = a.height;
   if (!a.clip.empty()) {
@@ -68,10 +74,20 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   spec.frames = static_cast<uint64_t>(std::llround(rate * a.seconds));
   spec.rate_hz = rate;
   spec.record = false;
+  auto sub = s.bus().subscribe(static_cast<size_t>(spec.frames) + 16);
   const double cpu0 = cpuSeconds();
   s.start(spec);
   s.waitTriggers(static_cast<int64_t>(a.seconds * 1000) + 10000);
   s.stop();
+  std::vector<double> marker_ms, labelled;
+  std::shared_ptr<const FrameSetResult> res;
+  while (sub->pop(&res, std::chrono::milliseconds(0)))
+    if (res->markers) {
+      marker_ms.push_back(res->markers->ms);
+      labelled.push_back(static_cast<double>(
+          std::count_if(res->markers->points.begin(), res->markers->points.end(),
+                        [](const MarkerSetResult::Point& p) { return p.segment >= 0; })));
+    }
   const double cpu = cpuSeconds() - cpu0;
   const SessionCounts c = s.counts();
   const auto& asm_counters = s.assembler()->counters();
@@ -112,6 +128,12 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
        frames ? static_cast<double>(asm_counters.busy_ns.load()) / 1e3 / static_cast<double>(frames)
               : 0},
   };
+  if (markers)
+    j["markers"] = {
+        {"stage_ms", {{"p50", percentile(marker_ms, 0.5)}, {"p99", percentile(marker_ms, 0.99)}}},
+        {"labelled_per_set",
+         {{"p50", percentile(labelled, 0.5)}, {"min", percentile(labelled, 0)}}}};
+  j["stages"] = a.stages;
   return j;
 }
 
@@ -133,6 +155,13 @@ void print(const nlohmann::json& j) {
               j["set_latency_ms"]["p50"].get<double>(), j["set_latency_ms"]["p99"].get<double>());
   std::printf("  CPU %.1f us per frame (process); assembler %.2f us per frame\n",
               j["cpu_us_per_frame"].get<double>(), j["assembler_us_per_frame"].get<double>());
+  if (j.contains("markers"))
+    std::printf(
+        "  marker stage p50 %.1f ms, p99 %.1f ms per set; labelled markers p50 %.0f, min %.0f\n",
+        j["markers"]["stage_ms"]["p50"].get<double>(),
+        j["markers"]["stage_ms"]["p99"].get<double>(),
+        j["markers"]["labelled_per_set"]["p50"].get<double>(),
+        j["markers"]["labelled_per_set"]["min"].get<double>());
 }
 
 }  // namespace
@@ -164,6 +193,9 @@ void addBenchCommand(CLI::App& app) {
   cap->add_option("--sweep", a->sweep,
                   "Run at each of these rates and report the highest zero-drop one")
       ->delimiter(',');
+  cap->add_option("--stages", a->stages, "Processing stages: frame-stats, markers (needs --clip)")
+      ->delimiter(',')
+      ->capture_default_str();
   cap->add_flag("--json", a->json, "Machine-readable output");
   cap->callback([a] {
     std::vector<double> rates = a->sweep.empty() ? std::vector<double>{a->rate} : a->sweep;

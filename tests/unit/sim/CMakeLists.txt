@@ -11,3 +11,8 @@ add_executable(unlit_test unlit_test.cpp)
 target_link_libraries(unlit_test PRIVATE handscan_sim handscan_daemon ${OpenCV_LIBS} GTest::gtest_main handscan_warnings)
 target_include_directories(unlit_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 gtest_discover_tests(unlit_test DISCOVERY_TIMEOUT 60)
+
+# The daemon's marker stage on a rendered clip.
+add_executable(marker_session_test marker_session_test.cpp)
+target_link_libraries(marker_session_test PRIVATE handscan_sim handscan_daemon GTest::gtest_main handscan_warnings)
+gtest_discover_tests(marker_session_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -1,0 +1,128 @@
+// The marker stage in a live session: sim cameras serving a rendered clip, the daemon's graph
+// with `pipeline.stages: [markers]`, and results/segments.csv against the clip's truth.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "daemon/daemon_config.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+#include "drivers/sim/clip.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::vector<std::string>> csv(const fs::path& p) {
+  std::ifstream f(p);
+  std::vector<std::vector<std::string>> rows;
+  std::string line;
+  std::getline(f, line);
+  while (std::getline(f, line)) {
+    std::vector<std::string> cells;
+    std::stringstream s(line);
+    std::string c;
+    while (std::getline(s, c, ','))
+      cells.push_back(c);
+    if (!line.empty() && line.back() == ',') cells.emplace_back();
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_marker_session_" + std::to_string(::getpid()));
+  sim::ClipOptions o;
+  o.out = dir / "clip";
+  o.poses = 1;
+  o.width = 800;
+  o.height = 600;
+  o.surface_truth = false;
+  o.force = true;
+  sim::generateClip(o);
+
+  DaemonConfig cfg;
+  cfg.source = "marker_session_test";
+  cfg.storage_root = dir / "sessions";
+  cfg.sim_clip = o.out;
+  cfg.sim_poses = 1;
+  cfg.cameras_from_clip = true;
+  cfg.realtime = false;
+  cfg.stages = {"markers"};
+  camerasFromClip(cfg);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "markers";
+  spec.frames = 3;
+  spec.rate_hz = 5;
+  s.start(spec);
+  ASSERT_TRUE(s.waitTriggers(10000));
+  s.stop();
+  ASSERT_EQ(s.counts().complete, 3u);
+
+  std::map<std::string, std::vector<double>> truth;  // pose 0
+  for (const auto& r : csv(o.out / "truth" / "segments.csv"))
+    if (r[0] == "0")
+      for (int k = 2; k < 9; ++k)
+        truth[r[1]].push_back(std::stod(r[static_cast<size_t>(k)]));
+  const auto rows = csv(s.dir() / "results" / "segments.csv");
+  ASSERT_EQ(rows.size(), 3 * truth.size()) << "one row per segment per set";
+  for (const auto& r : rows) {
+    ASSERT_EQ(r.size(), 11u);
+    EXPECT_EQ(r[10], "1") << "set " << r[0] << " segment " << r[1] << " not solved";
+    if (r[10] != "1") continue;
+    const auto& t = truth.at(r[1]);
+    double dq = 0, dt = 0;
+    for (int k = 0; k < 4; ++k)
+      dq = std::max(dq,
+                    std::abs(std::stod(r[static_cast<size_t>(2 + k)]) - t[static_cast<size_t>(k)]));
+    for (int k = 0; k < 3; ++k)
+      dt = std::max(
+          dt, std::abs(std::stod(r[static_cast<size_t>(6 + k)]) - t[static_cast<size_t>(4 + k)]));
+    EXPECT_LT(dq, 0.01) << r[1] << ": quaternion";  // ~1 degree
+    EXPECT_LT(dt, 0.5) << r[1] << ": translation (mm)";
+  }
+  fs::remove_all(dir);
+}
+
+TEST(MarkerSession, AMarkerStageWithoutAHandModelFailsTheSessionNamingIt) {
+  DaemonConfig cfg;
+  cfg.source = "marker_session_test";
+  cfg.storage_root = fs::temp_directory_path() / ("handscan_nohand_" + std::to_string(::getpid()));
+  cfg.stages = {"markers"};
+  cfg.hand_model = "/nonexistent/hand.yaml";
+  cfg.calibration = "/nonexistent/rig.yaml";
+  CameraEntry e;
+  e.config.name = "cam_00";
+  e.config.id = "SIM0";
+  e.config.width = 640;  // the synthetic frames' size
+  e.config.height = 480;
+  cfg.cameras.push_back(e);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "nohand";
+  spec.frames = 1;
+  spec.rate_hz = 5;
+  try {
+    s.start(spec);
+    ADD_FAILURE() << "expected a failure";
+  } catch (const SessionError& err) {
+    EXPECT_NE(std::string(err.what()).find("pipeline.stages: markers"), std::string::npos)
+        << err.what();
+    EXPECT_NE(std::string(err.what()).find("/nonexistent/rig.yaml"), std::string::npos)
+        << err.what();
+  }
+  EXPECT_EQ(s.state(), SessionState::kFailed);
+  fs::remove_all(cfg.storage_root);
+}
+
+}  // namespace
+}  // namespace handscan
