@@ -80,6 +80,11 @@ void Session::start(const SessionSpec& spec) {
           std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, spec.raw_frames, 8});
       if (!config_.calibration.empty() && fs::exists(config_.calibration))
         fs::copy_file(config_.calibration, dir_ / "calibration.yaml");
+      // The hand model too, so that `handscan process SESSION` finds what the session used.
+      const fs::path hand =
+          !config_.hand_model.empty() ? config_.hand_model : config_.sim_clip / "hand.yaml";
+      if (!hand.empty() && hand != "hand.yaml" && fs::exists(hand))
+        fs::copy_file(hand, dir_ / "hand.yaml");
     } catch (const std::exception& ex) {
       fail(std::string("storage: ") + ex.what());
       throw SessionError(error_);

@@ -1,5 +1,6 @@
-// `handscan process CLIP --out DIR`: the marker pipeline over a recorded clip: markers.csv,
-// segments.csv (and markers.c3d), plus the accuracy against the clip's ground truth.
+// `handscan process CLIP|SESSION --out DIR`: the marker pipeline over a clip or a session recorded
+// with raw frames: markers.csv, segments.csv, markers.c3d, and for a clip the accuracy against
+// its ground truth.
 #include "clients/handscan/process_command.h"
 
 #include <tbb/parallel_for.h>
@@ -26,6 +27,7 @@ namespace fs = std::filesystem;
 struct ProcessArgs {
   fs::path input;
   fs::path out;
+  fs::path hand;  // default: the input's hand.yaml
   int poses = 0;  // 0: all
   bool json = false;
   bool truth = true;
@@ -102,19 +104,44 @@ bool shows(const CameraCalibration& cam, const cv::Mat& img, const Eigen::Vector
 
 void runProcess(const ProcessArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (!fs::exists(a.input / "clip.yaml"))
+  // A clip (frames/pose_NNNN) or a recorded session (frames/set_NNNNNN, recorded with raw
+  // frames); both carry the calibration, a clip also the hand model and the truth.
+  const bool clip = fs::exists(a.input / "clip.yaml");
+  const bool session = !clip && fs::exists(a.input / "manifest.json");
+  if (!clip && !session)
     throw std::runtime_error(a.input.string() +
-                             ": not a clip (no clip.yaml); processing recorded sessions is not "
-                             "supported yet");
-  const RigCalibration rig = loadRig(a.input / "rig.yaml");
-  HandModel model = HandModel::load(a.input / "hand.yaml");
+                             ": neither a clip (clip.yaml) nor a session (manifest.json)");
+  const fs::path rig_file = a.input / (clip ? "rig.yaml" : "calibration.yaml");
+  if (!fs::exists(rig_file))
+    throw std::runtime_error(rig_file.string() +
+                             ": missing; the session was recorded without a calibration");
+  fs::path hand_file = !a.hand.empty() ? a.hand : a.input / "hand.yaml";
+  if (!fs::exists(hand_file))
+    throw std::runtime_error("--hand: " + hand_file.string() +
+                             " does not exist; give the hand model the session was taken with");
+  const RigCalibration rig = loadRig(rig_file);
+  HandModel model = HandModel::load(hand_file);
   MarkerPipeline pipeline(rig, model);
-  int poses = 0;
-  while (fs::is_directory(a.input / "frames" / poseDir(poses)))
-    ++poses;
-  if (a.poses > 0) poses = std::min(poses, a.poses);
-  if (poses == 0) throw std::runtime_error(a.input.string() + ": clip has no frames");
-  const bool with_truth = a.truth && fs::exists(a.input / "truth" / "markers.csv");
+  std::vector<std::pair<int, fs::path>> sets;  // (pose or trigger seq, folder)
+  if (clip) {
+    for (int k = 0; fs::is_directory(a.input / "frames" / poseDir(k)); ++k)
+      sets.emplace_back(k, a.input / "frames" / poseDir(k));
+  } else if (fs::is_directory(a.input / "frames")) {
+    for (const auto& e : fs::directory_iterator(a.input / "frames")) {
+      const std::string n = e.path().filename().string();
+      if (e.is_directory() && n.rfind("set_", 0) == 0)
+        sets.emplace_back(std::stoi(n.substr(4)), e.path());
+    }
+    std::sort(sets.begin(), sets.end());
+  }
+  if (a.poses > 0 && static_cast<int>(sets.size()) > a.poses)
+    sets.resize(static_cast<size_t>(a.poses));
+  if (sets.empty())
+    throw std::runtime_error(
+        a.input.string() +
+        (clip ? ": clip has no frames" : ": session has no raw frames (record it with --raw)"));
+  const int poses = static_cast<int>(sets.size());
+  const bool with_truth = clip && a.truth && fs::exists(a.input / "truth" / "markers.csv");
   const Truth truth = with_truth ? loadTruth(a.input) : Truth{};
 
   fs::create_directories(a.out);
@@ -137,10 +164,12 @@ void runProcess(const ProcessArgs& a) {
   std::vector<double> err_mm, rot_deg, trans_mm;
   size_t labelled = 0, correct = 0, unlabelled = 0, seen2 = 0, seen2_found = 0, valid_segs = 0;
   double detect_ms = 0;
-  for (int k = 0; k < poses; ++k) {
+  for (int n = 0; n < poses; ++n) {
+    const int k = sets[static_cast<size_t>(n)].first;
+    const fs::path& dir = sets[static_cast<size_t>(n)].second;
     std::vector<cv::Mat> imgs(rig.cameras.size());
     tbb::parallel_for(size_t{0}, rig.cameras.size(), [&](size_t c) {
-      const fs::path f = a.input / "frames" / poseDir(k) / (rig.cameras[c].name + ".png");
+      const fs::path f = dir / (rig.cameras[c].name + ".png");
       imgs[c] = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
     });
     std::vector<MarkerImage> in(rig.cameras.size());
@@ -248,8 +277,8 @@ void runProcess(const ProcessArgs& a) {
     }
     if (!a.json)
       std::fprintf(
-          stderr, "\rprocess: pose %d/%d: %zu markers, %zu labelled", k + 1, poses,
-          r.markers.size(),
+          stderr, "\rprocess: %s %d/%d: %zu markers, %zu labelled", clip ? "pose" : "set", n + 1,
+          poses, r.markers.size(),
           static_cast<size_t>(std::count_if(r.labels.segment.begin(), r.labels.segment.end(),
                                             [](int s) { return s >= 0; })));
   }
@@ -317,12 +346,18 @@ void runProcess(const ProcessArgs& a) {
 void addProcessCommand(CLI::App& app) {
   auto a = std::make_shared<ProcessArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "process", "Run the marker pipeline over a clip: labelled 3-D markers and segment motions");
-  cmd->add_option("input", a->input, "Clip folder (handscan sim generate)")
+      "process",
+      "Run the marker pipeline over a clip or a recorded session: labelled 3-D markers and "
+      "segment motions");
+  cmd->add_option("input", a->input,
+                  "Clip folder (handscan sim generate) or session folder (recorded with --raw)")
       ->required()
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->out, "Output folder")->required();
-  cmd->add_option("--poses", a->poses, "Process only the first N poses (0: all)")
+  cmd->add_option("--hand", a->hand,
+                  "Hand model (hand.yaml with the reference pose); default: the input's")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--poses", a->poses, "Process only the first N poses or sets (0: all)")
       ->capture_default_str();
   cmd->add_flag("!--no-truth", a->truth, "Do not compare with the clip's ground truth");
   cmd->add_flag("--json", a->json, "Print the summary as JSON");

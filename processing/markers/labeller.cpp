@@ -106,15 +106,39 @@ bool Labeller::fitPredicted(int s, const Eigen::Isometry3d& guess,
     if (!f.valid) break;
     T = f.transform;
   }
+  // A point that the others' fit does not explain (a neighbouring finger's marker inside the
+  // gate) is dropped, one at a time, while 3 remain.
+  RigidFit f;
   int n = 0;
-  std::vector<Eigen::Vector3d> from, to;
-  for (size_t k = 0; k < markers.size(); ++k)
-    if (pick[k] >= 0) {
-      ++n;
-      from.push_back(markers[k].position);
-      to.push_back(obs[static_cast<size_t>(pick[k])]);
-    }
-  const RigidFit f = fitRigid(from, to);
+  for (;;) {
+    n = 0;
+    std::vector<Eigen::Vector3d> from, to;
+    for (size_t k = 0; k < markers.size(); ++k)
+      if (pick[k] >= 0) {
+        ++n;
+        from.push_back(markers[k].position);
+        to.push_back(obs[static_cast<size_t>(pick[k])]);
+      }
+    f = fitRigid(from, to);
+    if (!f.valid || n <= 3) break;
+    double worst = 0;
+    size_t worst_k = 0;
+    for (size_t k = 0; k < markers.size(); ++k)
+      if (pick[k] >= 0) {
+        const double e = (f.transform * markers[k].position - obs[static_cast<size_t>(pick[k])]).norm();
+        if (e > worst) worst = e, worst_k = k;
+      }
+    if (worst < options_.marker_tolerance_mm) break;
+    pick[worst_k] = -1;
+  }
+  if (f.valid) {
+    // With 3 left, every one must be explained too.
+    for (size_t k = 0; k < markers.size(); ++k)
+      if (pick[k] >= 0 &&
+          (f.transform * markers[k].position - obs[static_cast<size_t>(pick[k])]).norm() >
+              options_.marker_tolerance_mm)
+        f.valid = false;
+  }
   SegmentMotion& sm = out.segments[static_cast<size_t>(s)];
   const bool ok = f.valid && f.rms_mm <= options_.max_rms_mm;
   if (!ok && !(allow_partial && n > 0 && n < 3)) return false;
@@ -279,8 +303,7 @@ Labelling Labeller::label(const std::vector<Marker3D>& markers) {
                                P->world_from_segment * parent_from_child_[s].translation(), obs,
                                used, out);
     if (!done && !(P && P->valid)) done = searchRigid(static_cast<int>(s), obs, used, out);
-    if (!done && !guesses.empty())  // label what the best guess explains, segment invalid
-      fitPredicted(static_cast<int>(s), guesses.front(), obs, used, out, true);
+    // Otherwise its markers stay unlabelled: one or two points near a guess are not forced.
   }
   // Segments lost this frame keep their last motion to seed the next one.
   for (size_t s = 0; s < segs.size(); ++s)

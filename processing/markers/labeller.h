@@ -23,6 +23,7 @@ struct LabelOptions {
   double gate_mm = 5.0;              // predicted marker to observed point
   double radial_tolerance_mm = 3.0;  // joint search: | |p − J| − |m| |
   double max_rms_mm = 1.5;           // worse segment fits are rejected
+  double marker_tolerance_mm = 1.0;  // each labelled marker within this of its fitted position
   double first_gate_mm = 40.0;       // first frame: the reference layout's initial ICP gate
 };
 

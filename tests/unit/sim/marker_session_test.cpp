@@ -62,6 +62,7 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
   spec.name = "markers";
   spec.frames = 3;
   spec.rate_hz = 5;
+  spec.raw_frames = true;
   s.start(spec);
   ASSERT_TRUE(s.waitTriggers(10000));
   s.stop();
@@ -88,6 +89,24 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
           dt, std::abs(std::stod(r[static_cast<size_t>(6 + k)]) - t[static_cast<size_t>(4 + k)]));
     EXPECT_LT(dq, 0.01) << r[1] << ": quaternion";  // ~1 degree
     EXPECT_LT(dt, 0.5) << r[1] << ": translation (mm)";
+  }
+  // Offline, the recorded session gives the same motions (it carries calibration and hand).
+  const fs::path out = dir / "processed";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " process " + s.dir().string() + " --out " +
+                          out.string() + " --json > " + (dir / "process.json").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const auto offline = csv(out / "segments.csv");
+  ASSERT_EQ(offline.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(offline[i][1], rows[i][1]);
+    EXPECT_EQ(offline[i][10], "1") << offline[i][1];
+    if (offline[i][10] != "1") continue;
+    const auto& t = truth.at(offline[i][1]);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(std::stod(offline[i][static_cast<size_t>(6 + k)]), t[static_cast<size_t>(4 + k)],
+                  0.5)
+          << offline[i][1];
+    }
   }
   fs::remove_all(dir);
 }
