@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# `make demo`: renders a small clip on the built-in simulated rig and says what is in it.
+# `make demo`: renders a small clip on the built-in simulated rig, says what is in it, records a
+# headless capture session on it and runs the marker pipeline over it.
 set -euo pipefail
 build=${1:-build}
 out=${2:-/tmp/handscan-demo}
@@ -22,3 +23,7 @@ rm -rf "$out/data/sessions/demo"
 "$build/daemon/handscand" --config deploy/sim-rig.yaml --clip "$out/clip" --data "$out/data" \
   --session demo --frames 120 --rate 30
 echo "Session files: $(ls "$out/data/sessions/demo" | tr '\n' ' ')"
+echo
+echo "== marker pipeline on the clip: labelled 3-D markers and segment motions against the truth =="
+"$handscan" process "$out/clip" --out "$out/markers"
+echo "Marker files:  $out/markers/ ($(ls "$out/markers" | tr '\n' ' '))"

@@ -40,7 +40,7 @@ double refinePoint(const std::vector<const PinholeModel*>& cameras,
 struct TriangulateOptions {
   double epipolar_px = 2.0;    // pair search: distance of a detection from the epipolar line
   double support_px = 1.5;     // a third camera supports a point within this distance
-  int min_views = 2;           // views to keep a point
+  int min_views = 3;           // views to keep a point: two rays always nearly meet somewhere
   int search_min_views = 3;    // views a point found by search needs (pairs can be wrong)
   double outlier_px = 1.5;     // views farther than this after refinement are dropped
   double track_gate_px = 6.0;  // tracking: detection within this of the prediction
