@@ -199,6 +199,22 @@ TEST(Detection, FindsSubPixelCentresAndRejectsMergedAndSaturatedDots) {
   EXPECT_EQ(s.rejected[0].reject, BlobReject::kSaturated);
 }
 
+TEST(Detection, FindsTheSameDotsInRgb8) {
+  const std::vector<cv::Point2d> dots = {{120.4, 90.6}, {330.2, 250.8}, {520.7, 380.1}};
+  const cv::Mat bayer = bayerWithDots(dots, 7);
+  cv::Mat bgr, rgb;
+  cv::cvtColor(bayer, bgr, cv::COLOR_BayerBG2BGR);  // OpenCV's name for an RGGB mosaic
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  const Detections d = detectMarkers(rgb.data, rgb.cols, rgb.rows, PixelFormat::kRGB8, {});
+  ASSERT_EQ(d.blobs.size(), dots.size()) << "threshold " << d.threshold;
+  for (const auto& c : dots) {
+    double best = 1e9;
+    for (const auto& b : d.blobs)
+      best = std::min(best, std::hypot(b.u - c.x, b.v - c.y));
+    EXPECT_LT(best, 0.15) << "dot at " << c.x << "," << c.y;  // demosaicking blurs the rim
+  }
+}
+
 // Two segments, 4 markers each, and where the rig sees them.
 HandModel twoSegments() {
   SegmentSpec palm{"palm", -1, {}, true, Eigen::Isometry3d::Identity()};
