@@ -1,5 +1,5 @@
 add_executable(handscan main.cpp sim_command.cpp bench_command.cpp process_command.cpp)
-target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_markers handscan_warnings spdlog::spdlog)
+target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_markers handscan_oneshot handscan_warnings spdlog::spdlog)
 if(TARGET CLI11::CLI11)
   target_link_libraries(handscan PRIVATE CLI11::CLI11)
 endif()

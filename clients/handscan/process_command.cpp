@@ -15,9 +15,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
+#include "processing/core/npy.h"
 #include "processing/core/rigid.h"
 #include "processing/markers/c3d.h"
 #include "processing/markers/marker_pipeline.h"
+#include "processing/oneshot/decode.h"
 
 namespace handscan::cli {
 namespace {
@@ -31,7 +33,8 @@ struct ProcessArgs {
   int poses = 0;  // 0: all
   bool json = false;
   bool truth = true;
-  double rate_hz = 60;  // C3D frame rate for a clip, whose poses carry no time
+  double rate_hz = 60;   // C3D frame rate for a clip, whose poses carry no time
+  bool oneshot = false;  // also decode the scanner cameras (in progress)
 };
 
 std::string poseDir(int k) {
@@ -100,6 +103,66 @@ bool shows(const CameraCalibration& cam, const cv::Mat& img, const Eigen::Vector
   const int g = img.at<uint8_t>(cy, cx + 1) + img.at<uint8_t>(cy + 1, cx);
   const int rb = std::max(img.at<uint8_t>(cy, cx), img.at<uint8_t>(cy + 1, cx + 1));
   return g / 2.0 - rb > threshold;
+}
+
+// The one-shot decoder over a clip's scanner cameras: range images (range/pose_NNNN/cam.npy)
+// and, against the truth depth maps, the RMS error over decoded pixels, the share of
+// projector-lit, camera-visible pixels decoded, and the share of decoded pixels more than 2 mm
+// off (wrong stripe labels).
+nlohmann::json runOneshot(const ProcessArgs& a, const RigCalibration& rig,
+                          const std::vector<std::pair<int, fs::path>>& sets) {
+  const StripePattern pattern;
+  size_t lit_visible = 0, decoded_in = 0, decoded = 0, off = 0, compared = 0;
+  double sum2 = 0;
+  double ms = 0;
+  int views = 0;
+  for (const auto& [k, dir] : sets)
+    for (const auto& cam : rig.cameras) {
+      if (cam.role != CameraRole::kScanner) continue;
+      const cv::Mat img = cv::imread((dir / (cam.name + ".png")).string(), cv::IMREAD_UNCHANGED);
+      if (img.empty()) continue;
+      const auto t0 = std::chrono::steady_clock::now();
+      const RangeImage r =
+          decodeStripes(img.data, img.cols, img.rows,
+                        img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8, cam,
+                        rig.projector, pattern);
+      ms +=
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      ++views;
+      FloatImage out{r.depth.rows, r.depth.cols, {}};
+      out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
+      fs::create_directories(a.out / "range" / poseDir(k));
+      writeNpy(a.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
+      const fs::path tdepth = a.input / "truth" / "depth" / poseDir(k) / (cam.name + ".npy");
+      const fs::path tlit = a.input / "truth" / "lit" / poseDir(k) / (cam.name + ".png");
+      if (!a.truth || !fs::exists(tdepth) || !fs::exists(tlit)) continue;
+      const FloatImage truth = readNpy(tdepth);
+      const cv::Mat lit = cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE);
+      for (int y = 0; y < r.depth.rows; ++y)
+        for (int x = 0; x < r.depth.cols; ++x) {
+          const float t = truth.data[static_cast<size_t>(y) * static_cast<size_t>(truth.cols) +
+                                     static_cast<size_t>(x)];
+          const bool lv = lit.at<uint8_t>(y, x) && std::isfinite(t);
+          lit_visible += lv;
+          const float d = r.depth.at<float>(y, x);
+          if (!std::isfinite(d)) continue;
+          ++decoded;
+          decoded_in += lv;
+          const double e = std::isfinite(t) ? d - t : 1e9;
+          if (std::abs(e) > 2) {
+            ++off;
+            continue;
+          }
+          ++compared;
+          sum2 += e * e;
+        }
+    }
+  nlohmann::json j = {{"views", views}, {"decode_ms_per_view", views ? ms / views : 0}};
+  if (decoded > 0 && lit_visible > 0)
+    j["truth"] = {{"depth_rms_mm", compared ? std::sqrt(sum2 / compared) : NAN},
+                  {"lit_visible_decoded", static_cast<double>(decoded_in) / lit_visible},
+                  {"decoded_off_by_2mm", static_cast<double>(off) / decoded}};
+  return j;
 }
 
 void runProcess(const ProcessArgs& a) {
@@ -315,6 +378,7 @@ void runProcess(const ProcessArgs& a) {
          rot_deg.empty() ? NAN : *std::max_element(rot_deg.begin(), rot_deg.end())},
     };
   }
+  if (a.oneshot) j["oneshot"] = runOneshot(a, rig, sets);
   std::ofstream(a.out / "accuracy.json") << j.dump(2) << "\n";
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
@@ -339,6 +403,16 @@ void runProcess(const ProcessArgs& a) {
         t["rotation_median_deg"].get<double>(), t["rotation_max_deg"].get<double>(),
         t["translation_median_mm"].get<double>());
   }
+  if (j.contains("oneshot") && j["oneshot"].contains("truth")) {
+    const auto& o = j["oneshot"];
+    std::printf(
+        "  one-shot (in progress): %d scanner views, %.1f ms each; depth RMS %.3f mm, %.1f%% of "
+        "lit+visible pixels decoded, %.3f%% of decoded pixels > 2 mm off\n",
+        o["views"].get<int>(), o["decode_ms_per_view"].get<double>(),
+        o["truth"]["depth_rms_mm"].get<double>(),
+        100 * o["truth"]["lit_visible_decoded"].get<double>(),
+        100 * o["truth"]["decoded_off_by_2mm"].get<double>());
+  }
 }
 
 }  // namespace
@@ -361,6 +435,8 @@ void addProcessCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("!--no-truth", a->truth, "Do not compare with the clip's ground truth");
   cmd->add_flag("--json", a->json, "Print the summary as JSON");
+  cmd->add_flag("--oneshot", a->oneshot,
+                "Also decode the scanner cameras' stripes into range images (in progress)");
   cmd->add_option("--rate", a->rate_hz,
                   "Frame rate written to markers.c3d (a clip's poses carry no time)")
       ->capture_default_str()

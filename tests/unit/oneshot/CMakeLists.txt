@@ -1,3 +1,7 @@
 add_executable(pattern_test pattern_test.cpp)
 target_link_libraries(pattern_test PRIVATE handscan_pattern GTest::gtest_main handscan_warnings)
 gtest_discover_tests(pattern_test DISCOVERY_TIMEOUT 60)
+
+add_executable(decode_test decode_test.cpp)
+target_link_libraries(decode_test PRIVATE handscan_oneshot GTest::gtest_main handscan_warnings)
+gtest_discover_tests(decode_test DISCOVERY_TIMEOUT 60)
