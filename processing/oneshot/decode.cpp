@@ -26,18 +26,15 @@ struct Cells {
   }
 };
 
-// Whether the stripes run more along the image's rows than its columns: the image of a light
-// plane (the projector's middle column) through two points 100 mm apart near the scene.
-bool stripesAcrossRows(const PinholeModel& camera, const PinholeModel& projector) {
-  const double col = projector.K(0, 2);
-  const auto top = intersectColumn(camera, camera.K(0, 2), camera.K(1, 2), projector, col);
-  if (!top) return false;
-  const Eigen::Vector3d dir = projector.R.transpose() * Eigen::Vector3d(0, 1, 0);
-  const auto a = camera.project(*top - 50 * dir), b = camera.project(*top + 50 * dir);
-  if (!a || !b) return false;
-  const Eigen::Vector2d d = *b - *a;
-  return std::abs(d.x()) > std::abs(d.y());
-}
+// How the stripes lie in this camera: whether they run more along the image's rows than its
+// columns (then the scan goes down the columns), and whether the projector's columns increase
+// along the scan direction. From two light planes (projector columns 10 apart) met by the ray
+// through the image centre, so it is the geometry's answer, not the image's: reading a run in
+// both directions would let a short run match the pattern backwards by chance.
+struct ScanGeometry {
+  bool transposed = false;
+  int direction = 1;  // +1: labels grow along the scan
+};
 
 // Blue stripes come back weaker than red from skin: scale blue so both peak alike (the ratio of
 // the two channels' 95th percentiles where each dominates, on sampled rows).
@@ -58,6 +55,21 @@ double blueBalance(const Cells& c) {
   return std::clamp(p95(rs) / std::max(1.0, p95(bs)), 1.0, 4.0);
 }
 
+ScanGeometry scanGeometry(const PinholeModel& camera, const PinholeModel& projector) {
+  ScanGeometry g;
+  const double col = projector.K(0, 2);
+  const auto mid = intersectColumn(camera, camera.K(0, 2), camera.K(1, 2), projector, col);
+  if (!mid) return g;
+  const Eigen::Vector3d up = projector.R.transpose() * Eigen::Vector3d(0, 1, 0);
+  const Eigen::Vector3d side = projector.R.transpose() * Eigen::Vector3d(1, 0, 0);
+  const auto a = camera.project(*mid - 50 * up), b = camera.project(*mid + 50 * up);
+  const auto c = camera.project(*mid), d = camera.project(*mid + 5 * side);
+  if (!a || !b || !c || !d) return g;
+  const Eigen::Vector2d along_stripe = *b - *a, across = *d - *c;
+  g.transposed = std::abs(along_stripe.x()) > std::abs(along_stripe.y());
+  g.direction = (g.transposed ? across.y() : across.x()) >= 0 ? 1 : -1;
+  return g;
+}
 }  // namespace
 
 std::optional<Eigen::Vector3d> intersectColumn(const PinholeModel& camera, double u, double v,
@@ -91,7 +103,8 @@ RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat
   out.depth = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
   out.projector = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
   const bool bayer = format == PixelFormat::kBayerRG8;
-  const bool transposed = stripesAcrossRows(camera, projector);
+  const ScanGeometry geometry = scanGeometry(camera, projector);
+  const bool transposed = geometry.transposed;
   const int cw = bayer ? width / 2 : width, ch = bayer ? height / 2 : height;
   const Cells c{
       data,      width * bytesPerPixel(format), transposed ? ch : cw, transposed ? cw : ch, bayer,
@@ -99,6 +112,7 @@ RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat
   const double beta = blueBalance(c);
   const int n = pattern.spec().window;
   std::vector<double> level(static_cast<size_t>(c.cells_x));
+  std::vector<std::vector<StripeCentre>> rows(static_cast<size_t>(c.cells_y));
   for (int cy = 0; cy < c.cells_y; ++cy) {
     // Stripe centres of this row: peaks of the stripe light that are not marker green.
     for (int x = 0; x < c.cells_x; ++x)
@@ -129,50 +143,41 @@ RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat
       const int len = static_cast<int>(e - b);
       if (len < n) return;
       ++out.runs;
-      std::map<std::pair<int, int>, int> votes;  // (direction, offset) → windows
+      // Each window the pattern knows names the run's offset there; consecutive windows that
+      // name the same offset form a segment, labelled when it has min_votes windows. A missed
+      // or spurious stripe, or an occlusion edge inside the run, breaks the windows around it:
+      // the segments on either side keep their own labels, the stripes between get none.
+      std::vector<int> offset(static_cast<size_t>(len - n + 1), INT32_MIN);
       std::vector<int> code(static_cast<size_t>(n));
-      int windows = 0;
       for (int j = 0; j + n <= len; ++j) {
-        ++windows;
         for (int k = 0; k < n; ++k)
           code[static_cast<size_t>(k)] = row[b + static_cast<size_t>(j + k)].colour;
+        if (geometry.direction < 0) std::reverse(code.begin(), code.end());
         const int f = pattern.locate(code);
-        if (f >= 0) votes[{1, f - j}]++;
-        std::reverse(code.begin(), code.end());
-        const int r = pattern.locate(code);
-        if (r >= 0) votes[{-1, r + n - 1 + j}]++;
+        if (f >= 0) offset[static_cast<size_t>(j)] = geometry.direction > 0 ? f - j : f + n - 1 + j;
       }
-      auto best = std::max_element(votes.begin(), votes.end(), [](const auto& x, const auto& y) {
-        return x.second < y.second;
-      });
-      if (best == votes.end() || best->second < o.min_votes ||
-          best->second < o.min_agreement * windows)
-        return;
-      const auto [dir, offset] = best->first;
-      for (int j = 0; j < len; ++j) {
-        const int label = offset + dir * j;
-        if (label < 0 || label >= pattern.stripeCount()) return;
-      }
-      ++out.runs_labelled;
-      for (int j = 0; j < len; ++j)
-        row[b + static_cast<size_t>(j)].label = offset + dir * j;
-      // Every pixel between two labelled centres: its projector column by interpolation.
-      for (int j = 0; j + 1 < len; ++j) {
-        const StripeCentre& p = row[b + static_cast<size_t>(j)];
-        const StripeCentre& q = row[b + static_cast<size_t>(j + 1)];
-        const double up = pattern.stripeCenter(p.label), uq = pattern.stripeCenter(q.label);
-        const int along = transposed ? height : width, across = transposed ? width : height;
-        for (int u = static_cast<int>(std::ceil(p.u));
-             u <= static_cast<int>(std::floor(q.u)) && u < along; ++u)
-          for (int v = bayer ? 2 * cy : cy; v <= (bayer ? 2 * cy + 1 : cy) && v < across; ++v) {
-            const double col = up + (uq - up) * (u - p.u) / (q.u - p.u);
-            const int px = transposed ? v : u, py = transposed ? u : v;
-            const auto X = intersectColumn(camera, px, py, projector, col);
-            if (!X) continue;
-            out.projector.at<float>(py, px) = static_cast<float>(col);
-            out.depth.at<float>(py, px) = static_cast<float>(camera.toCamera(*X).z());
+      bool any = false;
+      for (int j = 0; j + n <= len;) {
+        int e = j;
+        while (e + n <= len && offset[static_cast<size_t>(e)] == offset[static_cast<size_t>(j)])
+          ++e;
+        const int off = offset[static_cast<size_t>(j)];
+        if (off != INT32_MIN && e - j >= o.min_votes) {
+          bool inside = true;
+          for (int k = j; k < e + n - 1 && inside; ++k) {
+            const int label = off + geometry.direction * k;
+            inside = label >= 0 && label < pattern.stripeCount();
           }
+          if (inside) {
+            any = true;
+            for (int k = j; k < e + n - 1; ++k)
+              row[b + static_cast<size_t>(k)].label = off + geometry.direction * k;
+          }
+        }
+        j = std::max(e, j + 1);
       }
+      if (!any) return;
+      ++out.runs_labelled;
     };
     for (size_t i = 1; i <= row.size(); ++i) {
       bool split = i == row.size();
@@ -187,10 +192,100 @@ RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat
         begin = i;
       }
     }
-    for (auto& s : row)
-      if (transposed) std::swap(s.u, s.v);
-    out.centres.insert(out.centres.end(), row.begin(), row.end());
+    rows[static_cast<size_t>(cy)] = std::move(row);
   }
+
+  // Stripe curves: a centre continues in the next scan line as the nearest centre of its colour
+  // within a third of a period. Along a curve the label cannot change, so the labels its
+  // decoded centres agree on (9 in 10) spread to the whole curve, into rows whose runs were too
+  // short to decode (across a finger) or broken (by a marker); a curve whose labels disagree
+  // loses them all.
+  std::vector<std::pair<int, int>> id;  // (row, index) of each centre
+  std::vector<std::vector<int>> index(rows.size());
+  for (size_t y = 0; y < rows.size(); ++y)
+    for (size_t k = 0; k < rows[y].size(); ++k) {
+      index[y].push_back(static_cast<int>(id.size()));
+      id.emplace_back(static_cast<int>(y), static_cast<int>(k));
+    }
+  std::vector<int> parent(id.size());
+  for (size_t k = 0; k < parent.size(); ++k)
+    parent[k] = static_cast<int>(k);
+  auto find = [&](int a) {
+    while (parent[static_cast<size_t>(a)] != a)
+      a = parent[static_cast<size_t>(a)] =
+          parent[static_cast<size_t>(parent[static_cast<size_t>(a)])];
+    return a;
+  };
+  const double link = pattern.spec().period;  // camera px, generous: refined by colour + nearest
+  for (size_t y = 0; y + 1 < rows.size(); ++y) {
+    const auto& A = rows[y];
+    const auto& B = rows[y + 1];
+    size_t q = 0;
+    for (size_t k = 0; k < A.size(); ++k) {
+      while (q < B.size() && B[q].u < A[k].u - link / 3)
+        ++q;
+      int best = -1;
+      double best_d = link / 3;
+      for (size_t m = q; m < B.size() && B[m].u < A[k].u + link / 3; ++m)
+        if (B[m].colour == A[k].colour && std::abs(B[m].u - A[k].u) < best_d)
+          best_d = std::abs(B[m].u - A[k].u), best = static_cast<int>(m);
+      if (best >= 0)
+        parent[static_cast<size_t>(find(index[y][k]))] =
+            find(index[y + 1][static_cast<size_t>(best)]);
+    }
+  }
+  std::map<int, std::map<int, int>> curve_labels;
+  for (size_t k = 0; k < id.size(); ++k) {
+    const StripeCentre& c =
+        rows[static_cast<size_t>(id[k].first)][static_cast<size_t>(id[k].second)];
+    if (c.label >= 0) curve_labels[find(static_cast<int>(k))][c.label]++;
+  }
+  std::map<int, int> curve_label;
+  for (const auto& [curve, labels] : curve_labels) {
+    int total = 0, best = -1, best_n = 0;
+    for (const auto& [l, cnt] : labels) {
+      total += cnt;
+      if (cnt > best_n) best_n = cnt, best = l;
+    }
+    curve_label[curve] = 10 * best_n >= 9 * total ? best : -1;
+  }
+  for (size_t k = 0; k < id.size(); ++k) {
+    StripeCentre& c = rows[static_cast<size_t>(id[k].first)][static_cast<size_t>(id[k].second)];
+    const auto it = curve_label.find(find(static_cast<int>(k)));
+    c.label = it == curve_label.end() ? -1 : it->second;
+  }
+
+  // Every pixel between two neighbouring centres of a scan line whose labels follow each other:
+  // its projector column by interpolation, then its 3-D point.
+  const int along = transposed ? height : width, across = transposed ? width : height;
+  for (size_t y = 0; y < rows.size(); ++y) {
+    const auto& row = rows[y];
+    for (size_t j = 0; j + 1 < row.size(); ++j) {
+      const StripeCentre& p = row[j];
+      const StripeCentre& q = row[j + 1];
+      if (p.label < 0 || q.label != p.label + geometry.direction) continue;
+      // Stripes squeezed closer than this (a surface seen at a grazing angle) are not resolved
+      // on the 2×2 cells: their centres, and so the depth, are unreliable.
+      if (q.u - p.u < o.min_spacing_px) continue;
+      const double up = pattern.stripeCenter(p.label), uq = pattern.stripeCenter(q.label);
+      const int cy = static_cast<int>(y);
+      for (int u = static_cast<int>(std::ceil(p.u));
+           u <= static_cast<int>(std::floor(q.u)) && u < along; ++u)
+        for (int v = bayer ? 2 * cy : cy; v <= (bayer ? 2 * cy + 1 : cy) && v < across; ++v) {
+          const double col = up + (uq - up) * (u - p.u) / (q.u - p.u);
+          const int px = transposed ? v : u, py = transposed ? u : v;
+          const auto X = intersectColumn(camera, px, py, projector, col);
+          if (!X) continue;
+          out.projector.at<float>(py, px) = static_cast<float>(col);
+          out.depth.at<float>(py, px) = static_cast<float>(camera.toCamera(*X).z());
+        }
+    }
+  }
+  for (auto& row : rows)
+    for (auto s : row) {
+      if (transposed) std::swap(s.u, s.v);
+      out.centres.push_back(s);
+    }
   return out;
 }
 

@@ -1,19 +1,23 @@
 // One-shot decoding of the red/blue de Bruijn stripe pattern in one camera image, into a range
-// image. *(In progress: issue 5. Colour separation, stripe detection, window decoding with
-// voting, per-pixel projector columns and triangulation against the projector's light planes.)*
+// image. *(In progress: issue 5.)*
 //
-// Along each row of 2×2 RGGB cells, stripe centres are the local maxima of the stripe light
-// (red, and blue scaled to balance the skin's weaker blue reflectance), sub-pixel by a parabola
-// through the peak; green-dominant cells (the markers) are not stripes. Consecutive centres
-// closer than 1.6 local periods form a run; a gap, a shadow or an occlusion boundary ends it.
-// Every window of n stripes of a run that the pattern knows votes for the run's offset (and
-// its direction: a camera may see the stripes mirrored); a run is labelled only when at least
-// two windows and 75 % of its windows agree, so a missed or spurious stripe (which breaks the
-// windows around it) cannot propagate a wrong label: the run is rejected instead. This follows
-// the voting along connected stripes of Pagès & Salvi's De Bruijn stripe decoding, simplified
-// to rows. Between two labelled centres of a run the projector column is interpolated, giving a
-// projector column for every pixel of the run, then a 3-D point by intersecting the pixel's ray
-// with that column's light plane (with the projector's distortion).
+// The scan lines cross the stripes: image rows, or columns when the stripes run along the rows
+// in this camera; which, and whether the projector's columns grow along the scan, follow from
+// the calibration (a run read backwards could match the pattern by chance). Along each line of
+// 2×2 RGGB cells, stripe centres are the local maxima of the stripe light (red, and blue scaled
+// to balance the skin's weaker blue reflectance), sub-pixel by a parabola through the peak;
+// green-dominant cells (the markers) are not stripes. Consecutive centres evenly spaced form a
+// run; a gap (missed stripe, shadow, occlusion edge) or a squeeze (spurious one) ends it. Each
+// window of n stripes of a run that the pattern knows names the run's offset; consecutive
+// windows naming the same offset form a segment, labelled when it has min_votes windows, so a
+// bad stripe breaks the windows around it and the stripes there get no label rather than a
+// wrong one. Centres are then linked from line to line into stripe curves (nearest centre of
+// the same colour); a curve takes the label its decoded centres agree on (9 in 10), which
+// reaches lines too short to decode on their own (across a finger, beside a marker), or loses
+// them all when they disagree — voting along connected stripes, after Pagès & Salvi's De Bruijn
+// stripe decoding. Between neighbouring centres with consecutive labels the projector column is
+// interpolated for every pixel, and the pixel's ray is met with that column's light surface
+// (with the projector's distortion).
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -25,10 +29,10 @@
 namespace handscan {
 
 struct DecodeOptions {
-  double min_level = 24;  // stripe peak (grey levels) at least
-  double max_gap = 1.6;   // consecutive centres farther than this × period: the run ends
-  int min_votes = 2;      // windows that must agree on a run's offset
-  double min_agreement = 0.75;
+  double min_level = 24;      // stripe peak (grey levels) at least
+  double max_gap = 1.6;       // consecutive centres farther than this × period: the run ends
+  int min_votes = 4;          // windows that must agree on a run's offset
+  double min_spacing_px = 6;  // neighbouring stripe centres closer than this are not used
 };
 
 struct StripeCentre {
