@@ -129,6 +129,16 @@ void camerasFromClip(DaemonConfig& cfg) {
   if (cfg.calibration.empty()) cfg.calibration = rig_path;
 }
 
+fs::path calibrationPath(const DaemonConfig& c) {
+  if (!c.calibration.empty()) return c.calibration;
+  return c.sim_clip.empty() ? fs::path() : c.sim_clip / "rig.yaml";
+}
+
+fs::path handModelPath(const DaemonConfig& c) {
+  if (!c.hand_model.empty()) return c.hand_model;
+  return c.sim_clip.empty() ? fs::path() : c.sim_clip / "hand.yaml";
+}
+
 DaemonConfig loadDaemonConfig(const fs::path& path) {
   const std::string file = path.string();
   YAML::Node root;

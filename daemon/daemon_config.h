@@ -59,6 +59,11 @@ struct DaemonConfig {
   CameraEntry camera_prototype;    // their settings
 };
 
+// The calibration and the hand model the processing stages use: configured, or the sim clip's;
+// empty when neither is known.
+std::filesystem::path calibrationPath(const DaemonConfig& config);
+std::filesystem::path handModelPath(const DaemonConfig& config);
+
 // Throws ConfigError("FILE: key: what (got VALUE)").
 DaemonConfig loadDaemonConfig(const std::filesystem::path& path);
 // Fills `cameras` from the clip's rig.yaml when the config says `cameras: {from_clip: true}`.

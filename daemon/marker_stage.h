@@ -23,9 +23,9 @@ class MarkerStage : public FrameSetStage {
 
  private:
   RigCalibration rig_;
-  HandModel model_;
   MarkerOptions options_;
   Triangulator triangulator_;
+  Labeller prototype_;  // never labels: each set labels with a fresh copy
   std::shared_ptr<const std::vector<std::string>> names_;
 };
 

@@ -81,10 +81,8 @@ void Session::start(const SessionSpec& spec) {
       if (!config_.calibration.empty() && fs::exists(config_.calibration))
         fs::copy_file(config_.calibration, dir_ / "calibration.yaml");
       // The hand model too, so that `handscan process SESSION` finds what the session used.
-      const fs::path hand =
-          !config_.hand_model.empty() ? config_.hand_model : config_.sim_clip / "hand.yaml";
-      if (!hand.empty() && hand != "hand.yaml" && fs::exists(hand))
-        fs::copy_file(hand, dir_ / "hand.yaml");
+      const fs::path hand = handModelPath(config_);
+      if (!hand.empty() && fs::exists(hand)) fs::copy_file(hand, dir_ / "hand.yaml");
     } catch (const std::exception& ex) {
       fail(std::string("storage: ") + ex.what());
       throw SessionError(error_);
@@ -108,12 +106,10 @@ void Session::start(const SessionSpec& spec) {
     if (name == "frame-stats") {
       stages.push_back(std::make_unique<FrameStatsStage>());
     } else if (name == "markers") {
-      // The calibration and hand model: configured, or the sim clip's.
-      const fs::path rig =
-          !config_.calibration.empty() ? config_.calibration : config_.sim_clip / "rig.yaml";
-      const fs::path hand =
-          !config_.hand_model.empty() ? config_.hand_model : config_.sim_clip / "hand.yaml";
+      const fs::path rig = calibrationPath(config_), hand = handModelPath(config_);
       try {
+        if (rig.empty()) throw std::runtime_error("no calibration (set calibration: or sim.clip:)");
+        if (hand.empty()) throw std::runtime_error("no hand model (set hand_model: or sim.clip:)");
         RigCalibration calibration = loadRig(rig);  // first: its error names the file
         HandModel model = HandModel::load(hand);
         stages.push_back(std::make_unique<MarkerStage>(std::move(calibration), std::move(model)));

@@ -13,6 +13,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <sstream>
 
 #include "processing/core/npy.h"
@@ -105,65 +106,70 @@ bool shows(const CameraCalibration& cam, const cv::Mat& img, const Eigen::Vector
   return g / 2.0 - rb > threshold;
 }
 
-// The one-shot decoder over a clip's scanner cameras: range images (range/pose_NNNN/cam.npy)
-// and, against the truth depth maps, the RMS error over decoded pixels, the share of
-// projector-lit, camera-visible pixels decoded, and the share of decoded pixels more than 2 mm
-// off (wrong stripe labels).
-nlohmann::json runOneshot(const ProcessArgs& a, const RigCalibration& rig,
-                          const std::vector<std::pair<int, fs::path>>& sets) {
-  const StripePattern pattern;
-  size_t lit_visible = 0, decoded_in = 0, decoded = 0, off = 0, compared = 0;
-  double sum2 = 0;
-  double ms = 0;
-  int views = 0;
-  for (const auto& [k, dir] : sets)
-    for (const auto& cam : rig.cameras) {
-      if (cam.role != CameraRole::kScanner) continue;
-      const cv::Mat img = cv::imread((dir / (cam.name + ".png")).string(), cv::IMREAD_UNCHANGED);
-      if (img.empty()) continue;
-      const auto t0 = std::chrono::steady_clock::now();
-      const RangeImage r =
-          decodeStripes(img.data, img.cols, img.rows,
-                        img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8, cam,
-                        rig.projector, pattern);
-      ms +=
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      ++views;
-      FloatImage out{r.depth.rows, r.depth.cols, {}};
-      out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
-      fs::create_directories(a.out / "range" / poseDir(k));
-      writeNpy(a.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
-      const fs::path tdepth = a.input / "truth" / "depth" / poseDir(k) / (cam.name + ".npy");
-      const fs::path tlit = a.input / "truth" / "lit" / poseDir(k) / (cam.name + ".png");
-      if (!a.truth || !fs::exists(tdepth) || !fs::exists(tlit)) continue;
-      const FloatImage truth = readNpy(tdepth);
-      const cv::Mat lit = cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE);
-      for (int y = 0; y < r.depth.rows; ++y)
-        for (int x = 0; x < r.depth.cols; ++x) {
-          const float t = truth.data[static_cast<size_t>(y) * static_cast<size_t>(truth.cols) +
-                                     static_cast<size_t>(x)];
-          const bool lv = lit.at<uint8_t>(y, x) && std::isfinite(t);
-          lit_visible += lv;
-          const float d = r.depth.at<float>(y, x);
-          if (!std::isfinite(d)) continue;
-          ++decoded;
-          decoded_in += lv;
-          const double e = std::isfinite(t) ? d - t : 1e9;
-          if (std::abs(e) > 2) {
-            ++off;
-            continue;
-          }
-          ++compared;
-          sum2 += e * e;
+// The one-shot decoder over a clip's scanner cameras, fed the images the marker pass loaded:
+// range images (range/pose_NNNN/cam.npy) and, against the truth depth maps, the RMS error over
+// decoded pixels, the share of projector-lit, camera-visible pixels decoded, and the share of
+// decoded pixels more than 2 mm off (wrong stripe labels).
+class OneshotEvaluation {
+ public:
+  OneshotEvaluation(const ProcessArgs& a, const RigCalibration& rig) : a_(a), rig_(rig) {}
+
+  void add(int k, size_t c, const cv::Mat& img) {
+    const auto& cam = rig_.cameras[c];
+    if (cam.role != CameraRole::kScanner || img.empty()) return;
+    const auto t0 = std::chrono::steady_clock::now();
+    const RangeImage r =
+        decodeStripes(img.data, img.cols, img.rows,
+                      img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8, cam,
+                      rig_.projector, pattern_);
+    ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    ++views_;
+    FloatImage out{r.depth.rows, r.depth.cols, {}};
+    out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
+    fs::create_directories(a_.out / "range" / poseDir(k));
+    writeNpy(a_.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
+    const fs::path tdepth = a_.input / "truth" / "depth" / poseDir(k) / (cam.name + ".npy");
+    const fs::path tlit = a_.input / "truth" / "lit" / poseDir(k) / (cam.name + ".png");
+    if (!a_.truth || !fs::exists(tdepth) || !fs::exists(tlit)) return;
+    const FloatImage truth = readNpy(tdepth);
+    const cv::Mat lit = cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE);
+    for (int y = 0; y < r.depth.rows; ++y)
+      for (int x = 0; x < r.depth.cols; ++x) {
+        const float t = truth.data[static_cast<size_t>(y) * static_cast<size_t>(truth.cols) +
+                                   static_cast<size_t>(x)];
+        const bool lv = lit.at<uint8_t>(y, x) && std::isfinite(t);
+        lit_visible_ += lv;
+        const float d = r.depth.at<float>(y, x);
+        if (!std::isfinite(d)) continue;
+        ++decoded_;
+        decoded_in_ += lv;
+        const double e = std::isfinite(t) ? d - t : 1e9;
+        if (std::abs(e) > 2) {
+          ++off_;
+          continue;
         }
-    }
-  nlohmann::json j = {{"views", views}, {"decode_ms_per_view", views ? ms / views : 0}};
-  if (decoded > 0 && lit_visible > 0)
-    j["truth"] = {{"depth_rms_mm", compared ? std::sqrt(sum2 / compared) : NAN},
-                  {"lit_visible_decoded", static_cast<double>(decoded_in) / lit_visible},
-                  {"decoded_off_by_2mm", static_cast<double>(off) / decoded}};
-  return j;
-}
+        ++compared_;
+        sum2_ += e * e;
+      }
+  }
+
+  nlohmann::json summary() const {
+    nlohmann::json j = {{"views", views_}, {"decode_ms_per_view", views_ ? ms_ / views_ : 0}};
+    if (decoded_ > 0 && lit_visible_ > 0)
+      j["truth"] = {{"depth_rms_mm", compared_ ? std::sqrt(sum2_ / compared_) : NAN},
+                    {"lit_visible_decoded", static_cast<double>(decoded_in_) / lit_visible_},
+                    {"decoded_off_by_2mm", static_cast<double>(off_) / decoded_}};
+    return j;
+  }
+
+ private:
+  const ProcessArgs& a_;
+  const RigCalibration& rig_;
+  const StripePattern pattern_;
+  size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
+  double sum2_ = 0, ms_ = 0;
+  int views_ = 0;
+};
 
 void runProcess(const ProcessArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -224,6 +230,8 @@ void runProcess(const ProcessArgs& a) {
       c3d.descriptions.push_back(sg_.name);
     }
 
+  std::optional<OneshotEvaluation> oneshot;
+  if (a.oneshot) oneshot.emplace(a, rig);
   std::vector<double> err_mm, rot_deg, trans_mm;
   size_t labelled = 0, correct = 0, unlabelled = 0, seen2 = 0, seen2_found = 0, valid_segs = 0;
   double detect_ms = 0;
@@ -244,6 +252,9 @@ void runProcess(const ProcessArgs& a) {
     const MarkerFrame r = pipeline.process(in);
     detect_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p0).count();
+    if (oneshot)
+      for (size_t c = 0; c < imgs.size(); ++c)
+        oneshot->add(k, c, imgs[c]);
     // markers.csv: every model marker (missing ones with empty cells), then the unlabelled.
     std::vector<std::vector<int>> found(segs.size());
     for (size_t s = 0; s < segs.size(); ++s)
@@ -378,7 +389,7 @@ void runProcess(const ProcessArgs& a) {
          rot_deg.empty() ? NAN : *std::max_element(rot_deg.begin(), rot_deg.end())},
     };
   }
-  if (a.oneshot) j["oneshot"] = runOneshot(a, rig, sets);
+  if (oneshot) j["oneshot"] = oneshot->summary();
   std::ofstream(a.out / "accuracy.json") << j.dump(2) << "\n";
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());

@@ -74,7 +74,7 @@ Eigen::Isometry3d Labeller::firstFrameLayout(const std::vector<Eigen::Vector3d>&
 
 bool Labeller::fitPredicted(int s, const Eigen::Isometry3d& guess,
                             const std::vector<Eigen::Vector3d>& obs, std::vector<char>& used,
-                            Labelling& out, bool allow_partial) {
+                            Labelling& out) {
   const auto& markers = model_.segments()[static_cast<size_t>(s)].markers;
   Eigen::Isometry3d T = guess;
   std::vector<int> pick(markers.size(), -1);
@@ -125,7 +125,8 @@ bool Labeller::fitPredicted(int s, const Eigen::Isometry3d& guess,
     size_t worst_k = 0;
     for (size_t k = 0; k < markers.size(); ++k)
       if (pick[k] >= 0) {
-        const double e = (f.transform * markers[k].position - obs[static_cast<size_t>(pick[k])]).norm();
+        const double e =
+            (f.transform * markers[k].position - obs[static_cast<size_t>(pick[k])]).norm();
         if (e > worst) worst = e, worst_k = k;
       }
     if (worst < options_.marker_tolerance_mm) break;
@@ -139,22 +140,19 @@ bool Labeller::fitPredicted(int s, const Eigen::Isometry3d& guess,
               options_.marker_tolerance_mm)
         f.valid = false;
   }
-  SegmentMotion& sm = out.segments[static_cast<size_t>(s)];
-  const bool ok = f.valid && f.rms_mm <= options_.max_rms_mm;
-  if (!ok && !(allow_partial && n > 0 && n < 3)) return false;
+  if (!f.valid || f.rms_mm > options_.max_rms_mm) return false;
   for (size_t k = 0; k < markers.size(); ++k)
     if (pick[k] >= 0) {
       used[static_cast<size_t>(pick[k])] = 1;
       out.segment[static_cast<size_t>(pick[k])] = s;
       out.marker[static_cast<size_t>(pick[k])] = static_cast<int>(k);
     }
+  SegmentMotion& sm = out.segments[static_cast<size_t>(s)];
   sm.markers = n;
-  if (ok) {
-    sm.world_from_segment = f.transform;
-    sm.rms_mm = f.rms_mm;
-    sm.valid = true;
-  }
-  return ok;
+  sm.world_from_segment = f.transform;
+  sm.rms_mm = f.rms_mm;
+  sm.valid = true;
+  return true;
 }
 
 bool Labeller::searchAroundJoint(int s, const Eigen::Vector3d& joint,
@@ -211,7 +209,7 @@ bool Labeller::searchAroundJoint(int s, const Eigen::Vector3d& joint,
   if (best.empty()) return false;
   // Refit on the markers alone (the joint centre only chose the assignment), then let the
   // gate pick up what the radial test missed.
-  return fitPredicted(s, best_T, obs, used, out, false);
+  return fitPredicted(s, best_T, obs, used, out);
 }
 
 bool Labeller::searchRigid(int s, const std::vector<Eigen::Vector3d>& obs, std::vector<char>& used,
@@ -251,7 +249,7 @@ bool Labeller::searchRigid(int s, const std::vector<Eigen::Vector3d>& obs, std::
               if (!f.valid || f.rms_mm > options_.max_rms_mm) continue;
               Labelling trial = out;
               std::vector<char> trial_used = used;
-              if (!fitPredicted(s, f.transform, obs, trial_used, trial, false)) continue;
+              if (!fitPredicted(s, f.transform, obs, trial_used, trial)) continue;
               const SegmentMotion& sm = trial.segments[static_cast<size_t>(s)];
               if (sm.markers > best_n || (sm.markers == best_n && sm.rms_mm < best_rms)) {
                 best_n = sm.markers;
@@ -297,7 +295,7 @@ Labelling Labeller::label(const std::vector<Marker3D>& markers) {
     if (first) guesses.push_back(layout * segs[s].reference);
     bool done = false;
     for (const auto& g : guesses)
-      if ((done = fitPredicted(static_cast<int>(s), g, obs, used, out, false))) break;
+      if ((done = fitPredicted(static_cast<int>(s), g, obs, used, out))) break;
     if (!done && P && P->valid)
       done = searchAroundJoint(static_cast<int>(s),
                                P->world_from_segment * parent_from_child_[s].translation(), obs,
@@ -306,11 +304,9 @@ Labelling Labeller::label(const std::vector<Marker3D>& markers) {
     // Otherwise its markers stay unlabelled: one or two points near a guess are not forced.
   }
   // Segments lost this frame keep their last motion to seed the next one.
+  if (first) previous_.assign(segs.size(), {});
   for (size_t s = 0; s < segs.size(); ++s)
-    if (out.segments[s].valid || first) {
-      if (previous_.size() != segs.size()) previous_.assign(segs.size(), {});
-      if (out.segments[s].valid) previous_[s] = out.segments[s];
-    }
+    if (out.segments[s].valid) previous_[s] = out.segments[s];
   have_previous_ = true;
   return out;
 }

@@ -55,7 +55,7 @@ class Labeller {
 
  private:
   bool fitPredicted(int s, const Eigen::Isometry3d& guess, const std::vector<Eigen::Vector3d>& obs,
-                    std::vector<char>& used, Labelling& out, bool allow_partial);
+                    std::vector<char>& used, Labelling& out);
   bool searchAroundJoint(int s, const Eigen::Vector3d& joint,
                          const std::vector<Eigen::Vector3d>& obs, std::vector<char>& used,
                          Labelling& out);

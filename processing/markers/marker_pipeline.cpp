@@ -9,22 +9,26 @@ MarkerPipeline::MarkerPipeline(const RigCalibration& rig, HandModel model, Marke
       triangulator_(rig, options.triangulate),
       labeller_(std::move(model), options.label) {}
 
-MarkerFrame MarkerPipeline::process(const std::vector<MarkerImage>& images) {
-  MarkerFrame out;
-  const size_t n = triangulator_.rig().cameras.size();
-  out.detections.resize(n);
+std::vector<Detections> detectAll(const RigCalibration& rig, const std::vector<MarkerImage>& images,
+                                  const MarkerOptions& options) {
+  const size_t n = rig.cameras.size();
+  std::vector<Detections> out(n);
   tbb::parallel_for(size_t{0}, std::min(n, images.size()), [&](size_t c) {
     const MarkerImage& im = images[c];
     if (!im.data) return;
-    if (!options_.scanners_too && triangulator_.rig().cameras[c].role == CameraRole::kScanner)
-      return;
+    if (!options.scanners_too && rig.cameras[c].role == CameraRole::kScanner) return;
     thread_local DetectScratch scratch;
-    out.detections[c] =
-        detectMarkers(im.data, im.width, im.height, im.format, options_.detect, &scratch);
+    out[c] = detectMarkers(im.data, im.width, im.height, im.format, options.detect, &scratch);
   });
-  std::vector<std::vector<Blob2D>> blobs(n);
-  for (size_t c = 0; c < n; ++c)
-    blobs[c] = out.detections[c].blobs;
+  return out;
+}
+
+MarkerFrame MarkerPipeline::process(const std::vector<MarkerImage>& images) {
+  MarkerFrame out;
+  out.detections = detectAll(triangulator_.rig(), images, options_);
+  std::vector<std::vector<Blob2D>> blobs;
+  for (const auto& d : out.detections)
+    blobs.push_back(d.blobs);
   out.markers = triangulator_.solve(blobs, labeller_.predictedMarkers());
   out.labels = labeller_.label(out.markers);
   return out;

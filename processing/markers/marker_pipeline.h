@@ -32,6 +32,11 @@ struct MarkerFrame {
   Labelling labels;
 };
 
+// Detection on every camera of `rig` in parallel (`images[c]` for camera c; those without data,
+// and scanners unless options.scanners_too, give no detections).
+std::vector<Detections> detectAll(const RigCalibration& rig, const std::vector<MarkerImage>& images,
+                                  const MarkerOptions& options);
+
 class MarkerPipeline {
  public:
   // Throws HandModelError when the model has no reference pose.

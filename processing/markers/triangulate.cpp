@@ -100,7 +100,7 @@ Triangulator::Triangulator(const RigCalibration& rig, TriangulateOptions options
     : rig_(rig), options_(options) {
   const size_t n = rig_.cameras.size();
   neighbours_.resize(n);
-  fundamental_.assign(n, std::vector<Eigen::Matrix3d>(n, Eigen::Matrix3d::Zero()));
+  essential_.assign(n, std::vector<Eigen::Matrix3d>(n, Eigen::Matrix3d::Zero()));
   for (size_t a = 0; a < n; ++a) {
     const auto& A = rig_.cameras[a];
     std::vector<std::pair<double, int>> by_angle;
@@ -109,7 +109,7 @@ Triangulator::Triangulator(const RigCalibration& rig, TriangulateOptions options
       const auto& B = rig_.cameras[b];
       const Eigen::Matrix3d R = B.R * A.R.transpose();
       const Eigen::Vector3d t = B.t - R * A.t;
-      fundamental_[a][b] = skew(t) * R;  // essential matrix on normalised coordinates
+      essential_[a][b] = skew(t) * R;  // essential matrix on normalised coordinates
       const double cosang = A.R.row(2).dot(B.R.row(2));
       // Nearby but not too close: a baseline below ~15° triangulates poorly.
       if (cosang < std::cos(15 * M_PI / 180)) by_angle.emplace_back(-cosang, static_cast<int>(b));
@@ -235,7 +235,7 @@ std::vector<Marker3D> Triangulator::solve(const std::vector<std::vector<Blob2D>>
       for (int bi : neighbours_[a]) {
         const auto b = static_cast<size_t>(bi);
         if (b >= det.size()) continue;
-        const Eigen::Matrix3d& E = fundamental_[a][b];
+        const Eigen::Matrix3d& E = essential_[a][b];
         const double fb = rig_.cameras[b].K(0, 0);
         for (size_t i = 0; i < det[a].size(); ++i) {
           if (used[a][i]) continue;

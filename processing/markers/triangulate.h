@@ -69,7 +69,7 @@ class Triangulator {
   RigCalibration rig_;
   TriangulateOptions options_;
   std::vector<std::vector<int>> neighbours_;  // per camera, nearest cameras by viewing direction
-  std::vector<std::vector<Eigen::Matrix3d>> fundamental_;  // [a][b]: x_b^T F x_a = 0 (normalised)
+  std::vector<std::vector<Eigen::Matrix3d>> essential_;  // [a][b]: x_b^T E x_a = 0 (normalised)
 };
 
 }  // namespace handscan
