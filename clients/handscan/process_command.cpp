@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
@@ -118,10 +119,11 @@ class OneshotEvaluation {
     const auto& cam = rig_.cameras[c];
     if (cam.role != CameraRole::kScanner || img.empty()) return;
     const auto t0 = std::chrono::steady_clock::now();
+    auto& decoder = decoders_[c];
+    if (!decoder) decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_);
     const RangeImage r =
-        decodeStripes(img.data, img.cols, img.rows,
-                      img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8, cam,
-                      rig_.projector, pattern_);
+        decoder->decode(img.data, img.cols, img.rows,
+                        img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8);
     ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ++views_;
     FloatImage out{r.depth.rows, r.depth.cols, {}};
@@ -166,6 +168,7 @@ class OneshotEvaluation {
   const ProcessArgs& a_;
   const RigCalibration& rig_;
   const StripePattern pattern_;
+  std::map<size_t, std::unique_ptr<StripeDecoder>> decoders_;  // per scanner camera
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
   double sum2_ = 0, ms_ = 0;
   int views_ = 0;

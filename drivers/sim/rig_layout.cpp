@@ -41,11 +41,12 @@ RigCalibration makeRig(const RigOptions& o) {
   std::uniform_real_distribution<double> uni(-1, 1);
 
   RigCalibration rig;
-  // Projector above the back of the hand, slightly forward; stripes run along the fingers.
+  // Projector above the back of the hand, slightly forward. The stripes run across the fingers,
+  // so that a scan line along a finger crosses enough of them to decode.
   const Eigen::Vector3d projector_target = kVolumeCenter + Eigen::Vector3d(20, 0, 0);
   const Eigen::Vector3d projector_center =
       projector_target + 560 * Eigen::Vector3d(0.15, -0.2, 1).normalized();
-  rig.projector = lookAt(projector_center, projector_target, Eigen::Vector3d::UnitX());
+  rig.projector = lookAt(projector_center, projector_target, Eigen::Vector3d::UnitY());
   rig.projector.width = o.projector_width;
   rig.projector.height = o.projector_height;
   const double fp = 2000.0 * o.projector_width / 1280.0;
@@ -86,13 +87,20 @@ RigCalibration makeRig(const RigOptions& o) {
           3e-4 * uni(rng), 0;
     rig.cameras.push_back(cam);
   }
-  // Scanner cameras: the ones about 35° from the projector, where stripes are seen well and
-  // the triangulation baseline is good.
+  // Scanner cameras: the ones that triangulate the stripes well. What counts is the angle
+  // between camera and projector across the stripes (in the plane normal to the stripe
+  // direction): a camera displaced along the stripes sees them where the projector casts them
+  // whatever the depth. About 30° across, and within 72° of the projector overall so that the
+  // camera looks at the lit side of the hand.
   const Eigen::Vector3d pdir = (projector_center - kVolumeCenter).normalized();
+  const Eigen::Vector3d along = rig.projector.R.row(1).transpose();  // stripe direction
+  auto across = [&](const Eigen::Vector3d& d) { return (d - along * along.dot(d)).normalized(); };
   std::vector<std::pair<double, size_t>> score;
   for (size_t i = 0; i < dirs.size(); ++i) {
     const double angle = std::acos(std::clamp(dirs[i].dot(pdir), -1.0, 1.0)) / kDeg;
-    score.emplace_back(angle < 10 ? 1e3 + angle : std::abs(angle - 35), i);
+    const double in_plane =
+        std::acos(std::clamp(across(dirs[i]).dot(across(pdir)), -1.0, 1.0)) / kDeg;
+    score.emplace_back(std::abs(in_plane - 30) + (angle > 72 || in_plane < 12 ? 1e3 : 0), i);
   }
   std::sort(score.begin(), score.end());
   for (int k = 0; k < std::min(o.scanners, o.cameras); ++k)

@@ -2,75 +2,524 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 
 namespace handscan {
 namespace {
 
-// Cells of the image scanned along rows, or along columns when `transposed` (stripes that run
-// more across the image than down it): x is the position along the scan line, y the line.
-struct Cells {
-  const uint8_t* data;
-  int stride, cells_x, cells_y;
-  bool bayer, transposed;
-  const uint8_t* cell(int x, int y) const {
-    if (transposed) std::swap(x, y);
-    return bayer ? data + static_cast<size_t>(2 * y) * stride + 2 * x
-                 : data + static_cast<size_t>(y) * stride + 3 * x;
-  }
-  int r(int x, int y) const { return cell(x, y)[0]; }
-  int b(int x, int y) const { return bayer ? cell(x, y)[stride + 1] : cell(x, y)[2]; }
-  int g(int x, int y) const {
-    const uint8_t* p = cell(x, y);
-    return bayer ? (p[1] + p[stride]) / 2 : p[1];
-  }
-};
+constexpr int kNone = -1;
 
-// How the stripes lie in this camera: whether they run more along the image's rows than its
-// columns (then the scan goes down the columns), and whether the projector's columns increase
-// along the scan direction. From two light planes (projector columns 10 apart) met by the ray
-// through the image centre, so it is the geometry's answer, not the image's: reading a run in
-// both directions would let a short run match the pattern backwards by chance.
-struct ScanGeometry {
-  bool transposed = false;
-  int direction = 1;  // +1: labels grow along the scan
+// One stripe centre on a scan line, in scan coordinates: s along the line, t across it (pixels).
+struct Node {
+  float s, t, level;
+  float slope = 0;  // ds/dt along the curve
+  int colour;
+  int label = kNone;
+  int own_label = kNone;  // what this line's windows say
+  float own_w = 0;
+  float agreement = 1;  // share of the curve's votes for its label
+  int next = kNone, prev = kNone;
 };
 
 // Blue stripes come back weaker than red from skin: scale blue so both peak alike (the ratio of
-// the two channels' 95th percentiles where each dominates, on sampled rows).
-double blueBalance(const Cells& c) {
+// the two channels' 95th percentiles where each dominates, on sampled lines).
+double blueBalance(const cv::Mat& R, const cv::Mat& B) {
   std::vector<int> rs, bs;
-  for (int y = 0; y < c.cells_y; y += 8)
-    for (int x = 0; x < c.cells_x; ++x) {
-      const int r = c.r(x, y), b = c.b(x, y);
-      if (r > b + 10) rs.push_back(r);
-      if (b > r + 10) bs.push_back(b);
+  for (int y = 0; y < R.rows; y += 8) {
+    const uint8_t* r = R.ptr<uint8_t>(y);
+    const uint8_t* b = B.ptr<uint8_t>(y);
+    for (int x = 0; x < R.cols; ++x) {
+      if (r[x] > b[x] + 10) rs.push_back(r[x]);
+      if (b[x] > r[x] + 10) bs.push_back(b[x]);
     }
+  }
   if (rs.size() < 50 || bs.size() < 50) return 1;
   auto p95 = [](std::vector<int>& v) {
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() * 95 / 100),
-                     v.end());
-    return static_cast<double>(v[v.size() * 95 / 100]);
+    const auto k = static_cast<std::ptrdiff_t>(v.size() * 95 / 100);
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    return static_cast<double>(v[static_cast<size_t>(k)]);
   };
   return std::clamp(p95(rs) / std::max(1.0, p95(bs)), 1.0, 4.0);
 }
 
-ScanGeometry scanGeometry(const PinholeModel& camera, const PinholeModel& projector) {
-  ScanGeometry g;
-  const double col = projector.K(0, 2);
-  const auto mid = intersectColumn(camera, camera.K(0, 2), camera.K(1, 2), projector, col);
-  if (!mid) return g;
-  const Eigen::Vector3d up = projector.R.transpose() * Eigen::Vector3d(0, 1, 0);
-  const Eigen::Vector3d side = projector.R.transpose() * Eigen::Vector3d(1, 0, 0);
-  const auto a = camera.project(*mid - 50 * up), b = camera.project(*mid + 50 * up);
-  const auto c = camera.project(*mid), d = camera.project(*mid + 5 * side);
-  if (!a || !b || !c || !d) return g;
-  const Eigen::Vector2d along_stripe = *b - *a, across = *d - *c;
-  g.transposed = std::abs(along_stripe.x()) > std::abs(along_stripe.y());
-  g.direction = (g.transposed ? across.y() : across.x()) >= 0 ? 1 : -1;
-  return g;
-}
+// Savitzky–Golay quadratic smoothing weights for half-widths 2..4 (numerators, denominator).
+const int kSg[3][9] = {
+    {-3, 12, 17, 12, -3}, {-2, 3, 6, 7, 6, 3, -2}, {-21, 14, 39, 54, 59, 54, 39, 14, -21}};
+const int kSgDen[3] = {35, 21, 231};
+
 }  // namespace
+
+void StripeDecoder::UndistortGrid::build(const PinholeModel& m, int grid_step) {
+  step = grid_step;
+  nx = (m.width + step - 1) / step + 2;
+  ny = (m.height + step - 1) / step + 2;
+  x.resize(static_cast<size_t>(nx * ny));
+  y.resize(x.size());
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const double yd = (j * step - m.K(1, 2)) / m.K(1, 1);
+      const double xd = (i * step - m.K(0, 2) - m.K(0, 1) * yd) / m.K(0, 0);
+      const Eigen::Vector2d n = m.undistort({xd, yd});
+      x[static_cast<size_t>(j * nx + i)] = static_cast<float>(n.x());
+      y[static_cast<size_t>(j * nx + i)] = static_cast<float>(n.y());
+    }
+}
+
+void StripeDecoder::UndistortGrid::at(float u, float v, float* xn, float* yn) const {
+  const float fu = u / static_cast<float>(step), fv = v / static_cast<float>(step);
+  const int i = std::clamp(static_cast<int>(std::floor(fu)), 0, nx - 2);
+  const int j = std::clamp(static_cast<int>(std::floor(fv)), 0, ny - 2);
+  const float a = fu - static_cast<float>(i), b = fv - static_cast<float>(j);
+  const size_t k = static_cast<size_t>(j * nx + i), kn = k + static_cast<size_t>(nx);
+  *xn = (1 - b) * ((1 - a) * x[k] + a * x[k + 1]) + b * ((1 - a) * x[kn] + a * x[kn + 1]);
+  *yn = (1 - b) * ((1 - a) * y[k] + a * y[k + 1]) + b * ((1 - a) * y[kn] + a * y[kn + 1]);
+}
+
+StripeDecoder::StripeDecoder(const PinholeModel& camera, const PinholeModel& projector,
+                             const StripePattern& pattern, const DecodeOptions& options)
+    : camera_(camera), projector_(projector), pattern_(pattern), o_(options) {
+  // How the stripes lie in this camera: whether they run more along the image's rows than its
+  // columns (then the scan goes down the columns), and whether the projector's columns increase
+  // along the scan. From the light surface met by the ray through the image centre, so it is
+  // the geometry's answer, not the image's.
+  const double col = projector.K(0, 2);
+  if (const auto mid = intersectColumn(camera, camera.K(0, 2), camera.K(1, 2), projector, col)) {
+    const Eigen::Vector3d up = projector.R.row(1).transpose();
+    const Eigen::Vector3d side = projector.R.row(0).transpose();
+    const auto a = camera.project(*mid - 50 * up), b = camera.project(*mid + 50 * up);
+    const auto c = camera.project(*mid), d = camera.project(*mid + 5 * side);
+    if (a && b && c && d) {
+      const Eigen::Vector2d along_stripe = *b - *a, across = *d - *c;
+      transposed_ = std::abs(along_stripe.x()) > std::abs(along_stripe.y());
+      direction_ = (transposed_ ? across.y() : across.x()) >= 0 ? 1 : -1;
+    }
+  }
+  cam_grid_.build(camera, 8);
+  proj_grid_.build(projector, 8);
+  // x_p = R_p (R_c^T (x_c - t_c)) + t_p = A x_c + a
+  const Eigen::Matrix3d A = projector.R * camera.R.transpose();
+  A_ = A.cast<float>();
+  a_ = (projector.t - A * camera.t).cast<float>();
+}
+
+float StripeDecoder::depthAt(float u, float v, float column, float* row) const {
+  float xn, yn;
+  cam_grid_.at(u, v, &xn, &yn);
+  const Eigen::Vector3f b = A_ * Eigen::Vector3f(xn, yn, 1);
+  const float fy = static_cast<float>(projector_.K(1, 1)),
+              cy = static_cast<float>(projector_.K(1, 2));
+  const float k1 = static_cast<float>(projector_.dist[0]),
+              k2 = static_cast<float>(projector_.dist[1]),
+              p1 = static_cast<float>(projector_.dist[2]),
+              p2 = static_cast<float>(projector_.dist[3]),
+              k3 = static_cast<float>(projector_.dist[4]);
+  float z = NAN;
+  for (int iter = 0; iter < 3; ++iter) {
+    float pxn, pyn;
+    proj_grid_.at(column, *row, &pxn, &pyn);
+    const float den = b.x() - pxn * b.z();
+    if (std::abs(den) < 1e-9f) return NAN;
+    z = (pxn * a_.z() - a_.x()) / den;
+    const float pz = a_.z() + z * b.z();
+    if (z <= 0 || pz <= 0) return NAN;
+    // The projector row this point lands on, with the projector's distortion.
+    const float x = (a_.x() + z * b.x()) / pz, y = (a_.y() + z * b.y()) / pz;
+    const float r2 = x * x + y * y;
+    const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+    const float yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+    const float r = fy * yd + cy;
+    const bool settled = std::abs(r - *row) < 0.25f;
+    *row = r;
+    if (settled) break;
+  }
+  return z;
+}
+
+RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
+                                 PixelFormat format) const {
+  RangeImage out;
+  out.depth = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
+  out.confidence = cv::Mat::zeros(height, width, CV_8U);
+  if (o_.projector_map) out.projector = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
+  const bool bayer = format == PixelFormat::kBayerRG8;
+  if (!bayer && format != PixelFormat::kRGB8) return out;
+  const int stride = width * bytesPerPixel(format);
+
+  // 1. Cell planes, then transposed so that a scan line is a row.
+  const int cw = bayer ? width / 2 : width, ch = bayer ? height / 2 : height;
+  cv::Mat R(ch, cw, CV_8U), G(ch, cw, CV_8U), B(ch, cw, CV_8U);
+  for (int y = 0; y < ch; ++y) {
+    uint8_t* r = R.ptr<uint8_t>(y);
+    uint8_t* g = G.ptr<uint8_t>(y);
+    uint8_t* b = B.ptr<uint8_t>(y);
+    if (bayer) {
+      const uint8_t* p0 = data + static_cast<size_t>(2 * y) * static_cast<size_t>(stride);
+      const uint8_t* p1 = p0 + stride;
+      for (int x = 0; x < cw; ++x) {
+        r[x] = p0[2 * x];
+        g[x] = static_cast<uint8_t>((p0[2 * x + 1] + p1[2 * x]) >> 1);
+        b[x] = p1[2 * x + 1];
+      }
+    } else {
+      const uint8_t* p = data + static_cast<size_t>(y) * static_cast<size_t>(stride);
+      for (int x = 0; x < cw; ++x) {
+        r[x] = p[3 * x];
+        g[x] = p[3 * x + 1];
+        b[x] = p[3 * x + 2];
+      }
+    }
+  }
+  if (transposed_) {
+    cv::transpose(R, R);
+    cv::transpose(G, G);
+    cv::transpose(B, B);
+  }
+  const float beta = static_cast<float>(blueBalance(R, B));
+  const int lines = R.rows, along = R.cols;
+  const float line_px = bayer ? 2.f : 1.f;  // pixels between lines
+  const int n = pattern_.spec().window;
+  const int dir = direction_;
+
+  // 2–3. Stripe centres on each line.
+  std::vector<Node> nodes;
+  std::vector<int> first(static_cast<size_t>(lines) + 1, 0);
+  std::vector<float> level(static_cast<size_t>(along));
+  for (int y = 0; y < lines; ++y) {
+    first[static_cast<size_t>(y)] = static_cast<int>(nodes.size());
+    const uint8_t* r = R.ptr<uint8_t>(y);
+    const uint8_t* g = G.ptr<uint8_t>(y);
+    const uint8_t* b = B.ptr<uint8_t>(y);
+    for (int x = 0; x < along; ++x)
+      level[static_cast<size_t>(x)] = std::max<float>(r[x], beta * b[x]);
+    for (int x = 1; x + 1 < along; ++x) {
+      const float l1 = level[static_cast<size_t>(x)];
+      if (l1 < o_.min_level || l1 < level[static_cast<size_t>(x - 1)] ||
+          l1 <= level[static_cast<size_t>(x + 1)])
+        continue;
+      if (g[x] > 0.6f * l1) continue;
+      const bool red = r[x] >= beta * b[x];
+      const float a0 = red ? r[x - 1] : beta * b[x - 1], m = red ? r[x] : beta * b[x],
+                  z0 = red ? r[x + 1] : beta * b[x + 1];
+      const float den = a0 - 2 * m + z0;
+      const float delta = den < 0 ? std::clamp(0.5f * (a0 - z0) / den, -0.5f, 0.5f) : 0.f;
+      Node s{};
+      // Red sites sit at (2x, 2y) of a cell, blue ones at (2x + 1, 2y + 1).
+      s.s = bayer ? 2 * (static_cast<float>(x) + delta) + (red ? 0.f : 1.f)
+                  : static_cast<float>(x) + delta;
+      s.t = bayer ? 2.f * static_cast<float>(y) + (red ? 0.f : 1.f) : static_cast<float>(y);
+      s.colour = red ? 0 : 1;
+      s.level = l1;
+      s.next = s.prev = kNone;
+      s.label = s.own_label = kNone;
+      nodes.push_back(s);
+    }
+  }
+  first[static_cast<size_t>(lines)] = static_cast<int>(nodes.size());
+
+  // 4. Runs: break[i] when node i starts a new run on its line.
+  std::vector<uint8_t> starts(nodes.size(), 0);
+  for (int y = 0; y < lines; ++y) {
+    const int b = first[static_cast<size_t>(y)], e = first[static_cast<size_t>(y) + 1];
+    for (int i = b; i < e; ++i) {
+      if (i == b) {
+        starts[static_cast<size_t>(i)] = 1;
+        continue;
+      }
+      const float d = nodes[static_cast<size_t>(i)].s - nodes[static_cast<size_t>(i - 1)].s;
+      const float dp =
+          i - 2 >= b ? nodes[static_cast<size_t>(i - 1)].s - nodes[static_cast<size_t>(i - 2)].s
+                     : d;
+      const float dn =
+          i + 1 < e ? nodes[static_cast<size_t>(i + 1)].s - nodes[static_cast<size_t>(i)].s : d;
+      starts[static_cast<size_t>(i)] =
+          d > o_.max_gap * std::min(dp, dn) || d * o_.max_gap < std::max(dp, dn);
+    }
+  }
+
+  // 5. Window votes along each run.
+  std::vector<int> offset, code(static_cast<size_t>(n));
+  auto vote = [&](Node& s, int label, float w) {
+    if (s.own_label == kNone) {
+      s.own_label = label, s.own_w = w;
+    } else if (s.own_label == label) {
+      s.own_w += w;
+    } else if (w > s.own_w) {
+      s.own_label = label, s.own_w = w - s.own_w;
+    } else {
+      s.own_w -= w;
+    }
+  };
+  for (int y = 0; y < lines; ++y) {
+    const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
+    for (int b = lb; b < le;) {
+      int e = b + 1;
+      while (e < le && !starts[static_cast<size_t>(e)])
+        ++e;
+      const int len = e - b;
+      if (len >= n) {
+        offset.assign(static_cast<size_t>(len - n + 1), INT32_MIN);
+        for (int j = 0; j + n <= len; ++j) {
+          for (int k = 0; k < n; ++k)
+            code[static_cast<size_t>(k)] = nodes[static_cast<size_t>(b + j + k)].colour;
+          if (dir < 0) std::reverse(code.begin(), code.end());
+          const int f = pattern_.locate(code);
+          if (f >= 0) offset[static_cast<size_t>(j)] = dir > 0 ? f - j : f + n - 1 + j;
+        }
+        for (int j = 0; j + n <= len;) {
+          int k = j;
+          while (k + n <= len && offset[static_cast<size_t>(k)] == offset[static_cast<size_t>(j)])
+            ++k;
+          const int off = offset[static_cast<size_t>(j)];
+          const int m = k - j;
+          if (off != INT32_MIN) {
+            const float w = m >= 2 ? static_cast<float>(m) : 0.25f;
+            for (int q = j; q < k + n - 1; ++q) {
+              const int label = off + dir * q;
+              if (label >= 0 && label < pattern_.stripeCount())
+                vote(nodes[static_cast<size_t>(b + q)], label, w);
+            }
+          }
+          j = std::max(k, j + 1);
+        }
+      }
+      b = e;
+    }
+  }
+
+  // 6. Stripe curves: mutual nearest same-colour centres on neighbouring lines, no kinks.
+  auto spacing = [&](int i, int b, int e) {
+    float d = 1e9f;
+    if (i > b)
+      d = std::min(d, nodes[static_cast<size_t>(i)].s - nodes[static_cast<size_t>(i - 1)].s);
+    if (i + 1 < e)
+      d = std::min(d, nodes[static_cast<size_t>(i + 1)].s - nodes[static_cast<size_t>(i)].s);
+    return d;
+  };
+  auto nearest = [&](const Node& a, int b, int e, float tol) {
+    int best = kNone;
+    float best_d = tol;
+    // Binary search for the first node with s >= a.s - tol.
+    int lo = b, hi = e;
+    while (lo < hi) {
+      const int mid = (lo + hi) / 2;
+      if (nodes[static_cast<size_t>(mid)].s < a.s - tol)
+        lo = mid + 1;
+      else
+        hi = mid;
+    }
+    for (int m = lo; m < e && nodes[static_cast<size_t>(m)].s < a.s + tol; ++m) {
+      const Node& c = nodes[static_cast<size_t>(m)];
+      if (c.colour == a.colour && std::abs(c.s - a.s) < best_d)
+        best_d = std::abs(c.s - a.s), best = m;
+    }
+    return best;
+  };
+  const float kink = 1.0f * line_px;
+  for (int y = 0; y + 1 < lines; ++y) {
+    const int ab = first[static_cast<size_t>(y)], ae = first[static_cast<size_t>(y) + 1];
+    const int bb = ae, be = first[static_cast<size_t>(y) + 2];
+    for (int i = ab; i < ae; ++i) {
+      Node& a = nodes[static_cast<size_t>(i)];
+      const float tol =
+          0.4f * std::min(spacing(i, ab, ae), 3.f * static_cast<float>(o_.min_spacing_px));
+      const int j = nearest(a, bb, be, tol);
+      if (j == kNone) continue;
+      Node& c = nodes[static_cast<size_t>(j)];
+      const float tol_c =
+          0.4f * std::min(spacing(j, bb, be), 3.f * static_cast<float>(o_.min_spacing_px));
+      if (nearest(c, ab, ae, tol_c) != i) continue;
+      if (a.prev != kNone &&
+          std::abs(c.s - (2 * a.s - nodes[static_cast<size_t>(a.prev)].s)) > kink)
+        continue;
+      a.next = j;
+      c.prev = i;
+    }
+  }
+
+  // The curves' labels.
+  std::vector<std::pair<int, float>> votes;
+  for (size_t h = 0; h < nodes.size(); ++h) {
+    if (nodes[h].prev != kNone) continue;  // not a curve's first centre
+    ++out.curves;
+    votes.clear();
+    float total = 0;
+    for (int i = static_cast<int>(h); i != kNone; i = nodes[static_cast<size_t>(i)].next) {
+      const Node& s = nodes[static_cast<size_t>(i)];
+      if (s.own_label == kNone || s.own_w <= 0) continue;
+      total += s.own_w;
+      auto it = std::find_if(votes.begin(), votes.end(),
+                             [&](const auto& v) { return v.first == s.own_label; });
+      if (it == votes.end())
+        votes.emplace_back(s.own_label, s.own_w);
+      else
+        it->second += s.own_w;
+    }
+    int label = kNone;
+    float best = 0;
+    for (const auto& [l, w] : votes)
+      if (w > best) best = w, label = l;
+    const bool accepted = label != kNone && best >= o_.min_curve_votes &&
+                          best >= o_.min_agreement * total &&
+                          pattern_.symbol(label) == nodes[h].colour;
+    out.curves_labelled += accepted;
+    for (int i = static_cast<int>(h); i != kNone; i = nodes[static_cast<size_t>(i)].next) {
+      Node& s = nodes[static_cast<size_t>(i)];
+      if (accepted) {
+        const bool contradicted = s.own_label != kNone && s.own_label != label && s.own_w >= 1;
+        s.label = contradicted ? kNone : label;
+        s.agreement = best / total;
+      } else if (s.own_w >= 4 && pattern_.symbol(s.own_label) == s.colour) {
+        s.label = s.own_label;  // a long segment of its own line
+      }
+    }
+  }
+
+  // 7. Lines check the curves: a short group of consecutive labels next to a disagreeing one
+  // loses its labels.
+  for (int y = 0; y < lines; ++y) {
+    const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
+    std::vector<std::pair<int, int>> groups;  // [b, e) of consecutive labels
+    for (int i = lb; i < le;) {
+      if (nodes[static_cast<size_t>(i)].label == kNone) {
+        ++i;
+        continue;
+      }
+      int e = i + 1;
+      while (e < le && !starts[static_cast<size_t>(e)] &&
+             nodes[static_cast<size_t>(e)].label == nodes[static_cast<size_t>(e - 1)].label + dir)
+        ++e;
+      groups.emplace_back(i, e);
+      i = e;
+    }
+    std::vector<uint8_t> drop(groups.size(), 0);
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const int size = groups[g].second - groups[g].first;
+      if (size >= 3) continue;
+      // Neighbouring group in the same run, touching this one.
+      auto touching = [&](size_t h) {
+        const bool before = h < g;
+        const int edge = before ? groups[h].second : groups[h].first;
+        const int mine = before ? groups[g].first : groups[g].second;
+        if (edge != mine) return false;
+        return !starts[static_cast<size_t>(before ? mine : edge)];
+      };
+      for (size_t h : {g - 1, g + 1})
+        if (h < groups.size() && touching(h) && groups[h].second - groups[h].first >= size)
+          drop[g] = 1;
+    }
+    for (size_t g = 0; g < groups.size(); ++g)
+      if (drop[g])
+        for (int i = groups[g].first; i < groups[g].second; ++i)
+          nodes[static_cast<size_t>(i)].label = kNone;
+  }
+
+  // 8. Smooth positions along the curves; slopes from the same fit.
+  std::vector<float> smooth_s(nodes.size()), slope(nodes.size(), 0.f);
+  std::vector<int> win;
+  for (size_t i = 0; i < nodes.size(); ++i) {
+    const Node& s = nodes[i];
+    smooth_s[i] = s.s;
+    if (s.label == kNone) continue;
+    // Up to smooth_lines same-label neighbours on each side, symmetric.
+    int back = 0, fwd = 0;
+    int p = static_cast<int>(i), q = static_cast<int>(i);
+    const int hmax = std::clamp(o_.smooth_lines, 0, 4);
+    while (back < hmax && nodes[static_cast<size_t>(p)].prev != kNone &&
+           nodes[static_cast<size_t>(nodes[static_cast<size_t>(p)].prev)].label == s.label)
+      p = nodes[static_cast<size_t>(p)].prev, ++back;
+    while (fwd < hmax && nodes[static_cast<size_t>(q)].next != kNone &&
+           nodes[static_cast<size_t>(nodes[static_cast<size_t>(q)].next)].label == s.label)
+      q = nodes[static_cast<size_t>(q)].next, ++fwd;
+    const int h = std::min(back, fwd);
+    if (h == 0) {
+      if (back > 0 || fwd > 0) {
+        const Node& a = nodes[static_cast<size_t>(back > 0 ? nodes[i].prev : static_cast<int>(i))];
+        const Node& c = nodes[static_cast<size_t>(fwd > 0 ? nodes[i].next : static_cast<int>(i))];
+        slope[i] = (c.s - a.s) / (c.t - a.t);
+      }
+      continue;
+    }
+    win.clear();
+    p = static_cast<int>(i);
+    for (int k = 0; k < h; ++k)
+      p = nodes[static_cast<size_t>(p)].prev;
+    for (int k = 0; k <= 2 * h; ++k, p = nodes[static_cast<size_t>(p)].next)
+      win.push_back(p);
+    float d1 = 0, d2 = 0;
+    for (int k = -h; k <= h; ++k) {
+      const float sk = nodes[static_cast<size_t>(win[static_cast<size_t>(k + h)])].s;
+      d1 += static_cast<float>(k) * sk;
+      d2 += static_cast<float>(k * k);
+    }
+    slope[i] = d1 / d2 / line_px;
+    if (h >= 2) {
+      float acc = 0;
+      for (int k = 0; k <= 2 * h; ++k)
+        acc += static_cast<float>(kSg[h - 2][k]) *
+               nodes[static_cast<size_t>(win[static_cast<size_t>(k)])].s;
+      smooth_s[i] = acc / static_cast<float>(kSgDen[h - 2]);
+    }
+  }
+  for (size_t i = 0; i < nodes.size(); ++i) {
+    nodes[i].s = smooth_s[i];
+    nodes[i].slope = slope[i];
+  }
+
+  // 9. Pixels between neighbouring centres with consecutive labels.
+  const int rows_per_line = bayer ? 2 : 1;
+  const int along_px = transposed_ ? height : width, across_px = transposed_ ? width : height;
+  for (int y = 0; y < lines; ++y) {
+    const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
+    float row = static_cast<float>(projector_.K(1, 2));
+    for (int i = lb; i + 1 < le; ++i) {
+      const Node& p = nodes[static_cast<size_t>(i)];
+      const Node& q = nodes[static_cast<size_t>(i + 1)];
+      if (p.label == kNone || q.label != p.label + dir) continue;
+      const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
+                  cq = static_cast<float>(pattern_.stripeCenter(q.label));
+      const float conf_level = std::min(1.f, std::min(p.level, q.level) / 160.f);
+      const uint8_t conf = static_cast<uint8_t>(
+          std::clamp(255.f * conf_level * std::min(p.agreement, q.agreement), 1.f, 255.f));
+      for (int r = 0; r < rows_per_line; ++r) {
+        const int t = rows_per_line * y + r;
+        if (t >= across_px) break;
+        const float sp = p.s + p.slope * (static_cast<float>(t) - p.t);
+        const float sq = q.s + q.slope * (static_cast<float>(t) - q.t);
+        // Stripes squeezed closer than this (a surface seen at a grazing angle) are not
+        // resolved on the 2×2 cells: their centres, and so the depth, are unreliable.
+        if (sq - sp < o_.min_spacing_px) continue;
+        const int s0 = std::max(0, static_cast<int>(std::ceil(sp)));
+        const int s1 = std::min(along_px, static_cast<int>(std::ceil(sq)));
+        for (int s = s0; s < s1; ++s) {
+          const float col = cp + (cq - cp) * (static_cast<float>(s) - sp) / (sq - sp);
+          const int px = transposed_ ? t : s, py = transposed_ ? s : t;
+          const float z = depthAt(static_cast<float>(px), static_cast<float>(py), col, &row);
+          if (!std::isfinite(z)) continue;
+          out.depth.at<float>(py, px) = z;
+          out.confidence.at<uint8_t>(py, px) = conf;
+          if (o_.projector_map) out.projector.at<float>(py, px) = col;
+        }
+      }
+    }
+  }
+  out.centres.reserve(nodes.size());
+  for (const Node& s : nodes) {
+    StripeCentre c;
+    c.u = transposed_ ? s.t : s.s;
+    c.v = transposed_ ? s.s : s.t;
+    c.slope = s.slope;
+    c.colour = s.colour;
+    c.level = s.level;
+    c.label = s.label;
+    out.centres.push_back(c);
+  }
+  return out;
+}
+
+RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat format,
+                         const PinholeModel& camera, const PinholeModel& projector,
+                         const StripePattern& pattern, const DecodeOptions& options) {
+  return StripeDecoder(camera, projector, pattern, options).decode(data, width, height, format);
+}
 
 std::optional<Eigen::Vector3d> intersectColumn(const PinholeModel& camera, double u, double v,
                                                const PinholeModel& projector, double column) {
@@ -79,7 +528,7 @@ std::optional<Eigen::Vector3d> intersectColumn(const PinholeModel& camera, doubl
   const Eigen::Vector3d a = projector.R * C + projector.t, b = projector.R * d;
   double row = projector.K(1, 2);  // the projector row the point lands on, refined below
   std::optional<Eigen::Vector3d> x;
-  for (int iter = 0; iter < 4; ++iter) {
+  for (int iter = 0; iter < 6; ++iter) {
     const double yd = (row - projector.K(1, 2)) / projector.K(1, 1);
     const double xd = (column - projector.K(0, 2) - projector.K(0, 1) * yd) / projector.K(0, 0);
     const double xn = projector.undistort({xd, yd}).x();
@@ -94,199 +543,6 @@ std::optional<Eigen::Vector3d> intersectColumn(const PinholeModel& camera, doubl
     row = p->y();
   }
   return x;
-}
-
-RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat format,
-                         const PinholeModel& camera, const PinholeModel& projector,
-                         const StripePattern& pattern, const DecodeOptions& o) {
-  RangeImage out;
-  out.depth = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
-  out.projector = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
-  const bool bayer = format == PixelFormat::kBayerRG8;
-  const ScanGeometry geometry = scanGeometry(camera, projector);
-  const bool transposed = geometry.transposed;
-  const int cw = bayer ? width / 2 : width, ch = bayer ? height / 2 : height;
-  const Cells c{
-      data,      width * bytesPerPixel(format), transposed ? ch : cw, transposed ? cw : ch, bayer,
-      transposed};
-  const double beta = blueBalance(c);
-  const int n = pattern.spec().window;
-  std::vector<double> level(static_cast<size_t>(c.cells_x));
-  std::vector<std::vector<StripeCentre>> rows(static_cast<size_t>(c.cells_y));
-  for (int cy = 0; cy < c.cells_y; ++cy) {
-    // Stripe centres of this row: peaks of the stripe light that are not marker green.
-    for (int x = 0; x < c.cells_x; ++x)
-      level[static_cast<size_t>(x)] = std::max<double>(c.r(x, cy), beta * c.b(x, cy));
-    std::vector<StripeCentre> row;
-    for (int x = 1; x + 1 < c.cells_x; ++x) {
-      const double l0 = level[static_cast<size_t>(x - 1)], l1 = level[static_cast<size_t>(x)],
-                   l2 = level[static_cast<size_t>(x + 1)];
-      if (l1 < o.min_level || l1 < l0 || l1 <= l2) continue;
-      if (c.g(x, cy) > 0.6 * l1) continue;
-      const bool red = c.r(x, cy) >= beta * c.b(x, cy);
-      auto ch = [&](int xx) { return red ? c.r(xx, cy) : beta * c.b(xx, cy); };
-      const double a = ch(x - 1), m = ch(x), z = ch(x + 1);
-      const double den = a - 2 * m + z;
-      const double delta = den < 0 ? std::clamp(0.5 * (a - z) / den, -0.5, 0.5) : 0;
-      StripeCentre s;
-      // Red sites sit at (2x, 2y) of a cell, blue ones at (2x + 1, 2y + 1). u runs along the
-      // scan line, v across it; swapped into image coordinates when the row is stored.
-      s.u = bayer ? 2 * (x + delta) + (red ? 0 : 1) : x + delta;
-      s.v = bayer ? 2 * cy + (red ? 0 : 1) : cy;
-      s.colour = red ? 0 : 1;
-      s.level = static_cast<float>(l1);
-      row.push_back(s);
-    }
-    // Runs of evenly spaced centres; a gap (missing stripe, shadow, occlusion edge) ends one.
-    size_t begin = 0;
-    auto decodeRun = [&](size_t b, size_t e) {
-      const int len = static_cast<int>(e - b);
-      if (len < n) return;
-      ++out.runs;
-      // Each window the pattern knows names the run's offset there; consecutive windows that
-      // name the same offset form a segment, labelled when it has min_votes windows. A missed
-      // or spurious stripe, or an occlusion edge inside the run, breaks the windows around it:
-      // the segments on either side keep their own labels, the stripes between get none.
-      std::vector<int> offset(static_cast<size_t>(len - n + 1), INT32_MIN);
-      std::vector<int> code(static_cast<size_t>(n));
-      for (int j = 0; j + n <= len; ++j) {
-        for (int k = 0; k < n; ++k)
-          code[static_cast<size_t>(k)] = row[b + static_cast<size_t>(j + k)].colour;
-        if (geometry.direction < 0) std::reverse(code.begin(), code.end());
-        const int f = pattern.locate(code);
-        if (f >= 0) offset[static_cast<size_t>(j)] = geometry.direction > 0 ? f - j : f + n - 1 + j;
-      }
-      bool any = false;
-      for (int j = 0; j + n <= len;) {
-        int e = j;
-        while (e + n <= len && offset[static_cast<size_t>(e)] == offset[static_cast<size_t>(j)])
-          ++e;
-        const int off = offset[static_cast<size_t>(j)];
-        if (off != INT32_MIN && e - j >= o.min_votes) {
-          bool inside = true;
-          for (int k = j; k < e + n - 1 && inside; ++k) {
-            const int label = off + geometry.direction * k;
-            inside = label >= 0 && label < pattern.stripeCount();
-          }
-          if (inside) {
-            any = true;
-            for (int k = j; k < e + n - 1; ++k)
-              row[b + static_cast<size_t>(k)].label = off + geometry.direction * k;
-          }
-        }
-        j = std::max(e, j + 1);
-      }
-      if (!any) return;
-      ++out.runs_labelled;
-    };
-    for (size_t i = 1; i <= row.size(); ++i) {
-      bool split = i == row.size();
-      if (!split) {
-        const double d = row[i].u - row[i - 1].u;
-        const double dp = i >= 2 ? row[i - 1].u - row[i - 2].u : d;
-        const double dn = i + 1 < row.size() ? row[i + 1].u - row[i].u : d;
-        split = d > o.max_gap * std::min(dp, dn) || d * o.max_gap < std::max(dp, dn);
-      }
-      if (split) {
-        decodeRun(begin, i);
-        begin = i;
-      }
-    }
-    rows[static_cast<size_t>(cy)] = std::move(row);
-  }
-
-  // Stripe curves: a centre continues in the next scan line as the nearest centre of its colour
-  // within a third of a period. Along a curve the label cannot change, so the labels its
-  // decoded centres agree on (9 in 10) spread to the whole curve, into rows whose runs were too
-  // short to decode (across a finger) or broken (by a marker); a curve whose labels disagree
-  // loses them all.
-  std::vector<std::pair<int, int>> id;  // (row, index) of each centre
-  std::vector<std::vector<int>> index(rows.size());
-  for (size_t y = 0; y < rows.size(); ++y)
-    for (size_t k = 0; k < rows[y].size(); ++k) {
-      index[y].push_back(static_cast<int>(id.size()));
-      id.emplace_back(static_cast<int>(y), static_cast<int>(k));
-    }
-  std::vector<int> parent(id.size());
-  for (size_t k = 0; k < parent.size(); ++k)
-    parent[k] = static_cast<int>(k);
-  auto find = [&](int a) {
-    while (parent[static_cast<size_t>(a)] != a)
-      a = parent[static_cast<size_t>(a)] =
-          parent[static_cast<size_t>(parent[static_cast<size_t>(a)])];
-    return a;
-  };
-  const double link = pattern.spec().period;  // camera px, generous: refined by colour + nearest
-  for (size_t y = 0; y + 1 < rows.size(); ++y) {
-    const auto& A = rows[y];
-    const auto& B = rows[y + 1];
-    size_t q = 0;
-    for (size_t k = 0; k < A.size(); ++k) {
-      while (q < B.size() && B[q].u < A[k].u - link / 3)
-        ++q;
-      int best = -1;
-      double best_d = link / 3;
-      for (size_t m = q; m < B.size() && B[m].u < A[k].u + link / 3; ++m)
-        if (B[m].colour == A[k].colour && std::abs(B[m].u - A[k].u) < best_d)
-          best_d = std::abs(B[m].u - A[k].u), best = static_cast<int>(m);
-      if (best >= 0)
-        parent[static_cast<size_t>(find(index[y][k]))] =
-            find(index[y + 1][static_cast<size_t>(best)]);
-    }
-  }
-  std::map<int, std::map<int, int>> curve_labels;
-  for (size_t k = 0; k < id.size(); ++k) {
-    const StripeCentre& c =
-        rows[static_cast<size_t>(id[k].first)][static_cast<size_t>(id[k].second)];
-    if (c.label >= 0) curve_labels[find(static_cast<int>(k))][c.label]++;
-  }
-  std::map<int, int> curve_label;
-  for (const auto& [curve, labels] : curve_labels) {
-    int total = 0, best = -1, best_n = 0;
-    for (const auto& [l, cnt] : labels) {
-      total += cnt;
-      if (cnt > best_n) best_n = cnt, best = l;
-    }
-    curve_label[curve] = 10 * best_n >= 9 * total ? best : -1;
-  }
-  for (size_t k = 0; k < id.size(); ++k) {
-    StripeCentre& c = rows[static_cast<size_t>(id[k].first)][static_cast<size_t>(id[k].second)];
-    const auto it = curve_label.find(find(static_cast<int>(k)));
-    c.label = it == curve_label.end() ? -1 : it->second;
-  }
-
-  // Every pixel between two neighbouring centres of a scan line whose labels follow each other:
-  // its projector column by interpolation, then its 3-D point.
-  const int along = transposed ? height : width, across = transposed ? width : height;
-  for (size_t y = 0; y < rows.size(); ++y) {
-    const auto& row = rows[y];
-    for (size_t j = 0; j + 1 < row.size(); ++j) {
-      const StripeCentre& p = row[j];
-      const StripeCentre& q = row[j + 1];
-      if (p.label < 0 || q.label != p.label + geometry.direction) continue;
-      // Stripes squeezed closer than this (a surface seen at a grazing angle) are not resolved
-      // on the 2×2 cells: their centres, and so the depth, are unreliable.
-      if (q.u - p.u < o.min_spacing_px) continue;
-      const double up = pattern.stripeCenter(p.label), uq = pattern.stripeCenter(q.label);
-      const int cy = static_cast<int>(y);
-      for (int u = static_cast<int>(std::ceil(p.u));
-           u <= static_cast<int>(std::floor(q.u)) && u < along; ++u)
-        for (int v = bayer ? 2 * cy : cy; v <= (bayer ? 2 * cy + 1 : cy) && v < across; ++v) {
-          const double col = up + (uq - up) * (u - p.u) / (q.u - p.u);
-          const int px = transposed ? v : u, py = transposed ? u : v;
-          const auto X = intersectColumn(camera, px, py, projector, col);
-          if (!X) continue;
-          out.projector.at<float>(py, px) = static_cast<float>(col);
-          out.depth.at<float>(py, px) = static_cast<float>(camera.toCamera(*X).z());
-        }
-    }
-  }
-  for (auto& row : rows)
-    for (auto s : row) {
-      if (transposed) std::swap(s.u, s.v);
-      out.centres.push_back(s);
-    }
-  return out;
 }
 
 }  // namespace handscan

@@ -1,26 +1,41 @@
 // One-shot decoding of the red/blue de Bruijn stripe pattern in one camera image, into a range
-// image. *(In progress: issue 5.)*
+// image.
 //
-// The scan lines cross the stripes: image rows, or columns when the stripes run along the rows
-// in this camera; which, and whether the projector's columns grow along the scan, follow from
-// the calibration (a run read backwards could match the pattern by chance). Along each line of
-// 2×2 RGGB cells, stripe centres are the local maxima of the stripe light (red, and blue scaled
-// to balance the skin's weaker blue reflectance), sub-pixel by a parabola through the peak;
-// green-dominant cells (the markers) are not stripes. Consecutive centres evenly spaced form a
-// run; a gap (missed stripe, shadow, occlusion edge) or a squeeze (spurious one) ends it. Each
-// window of n stripes of a run that the pattern knows names the run's offset; consecutive
-// windows naming the same offset form a segment, labelled when it has min_votes windows, so a
-// bad stripe breaks the windows around it and the stripes there get no label rather than a
-// wrong one. Centres are then linked from line to line into stripe curves (nearest centre of
-// the same colour); a curve takes the label its decoded centres agree on (9 in 10), which
-// reaches lines too short to decode on their own (across a finger, beside a marker), or loses
-// them all when they disagree — voting along connected stripes, after Pagès & Salvi's De Bruijn
-// stripe decoding. Between neighbouring centres with consecutive labels the projector column is
-// interpolated for every pixel, and the pixel's ray is met with that column's light surface
-// (with the projector's distortion).
+// 1. Cells. Red, green and blue of each 2×2 RGGB cell (each pixel of RGB8), blue scaled to
+//    balance the skin's weaker blue reflectance.
+// 2. Scan lines cross the stripes: cell rows, or cell columns when the stripes run along the
+//    rows in this camera. Which, and whether the projector's columns grow along the scan,
+//    follow from the calibration: a run read backwards could match the pattern by chance.
+// 3. Stripe centres: local maxima of the stripe light (the larger of red and balanced blue)
+//    along each line, sub-pixel by a parabola through the peak in its own channel; cells where
+//    green dominates (the markers) are not stripes.
+// 4. Runs: consecutive centres evenly spaced. A gap (missed stripe, shadow, occlusion edge) or
+//    a squeeze (spurious stripe) ends one.
+// 5. Windows: every n consecutive centres of a run that the pattern knows name the run's
+//    offset. Consecutive windows naming the same offset form a segment; a segment of m windows
+//    votes m for the label of each of its stripes. A missed or spurious stripe breaks the
+//    windows around it, so its neighbours get scattered votes rather than a consistent wrong
+//    one.
+// 6. Stripe curves: each centre continues in the next line as its mutual nearest centre of the
+//    same colour, unless the curve would kink (an occlusion edge, where a stripe jumps). A curve
+//    takes the label that has most of its votes (min_agreement of them, at least
+//    min_curve_votes, and the pattern's colour for that label); a centre whose own line voted
+//    for another label gets none. This is voting along connected stripes (Pagès & Salvi's De
+//    Bruijn stripe decoding; Schmalz & Angelopoulou's region adjacency for robustness): the
+//    many lines crossing a curve outvote the few that a shadow, an occlusion edge or a marker
+//    corrupts, and a curve too short for a window on its own lines (across a finger) gets its
+//    label from the lines where it is long.
+// 7. Lines check the curves: neighbouring labelled centres of a run must have consecutive
+//    labels; a lone centre that disagrees with the stripes around it loses its label.
+// 8. Positions are smoothed along each curve (a quadratic Savitzky–Golay fit over up to 9
+//    lines), which cuts sensor noise without biasing curved stripes.
+// 9. Every pixel between neighbouring centres with consecutive labels gets its projector column
+//    by interpolation (the stripe's position on that pixel row, from the curve's slope), and
+//    its ray meets that column's light surface, with the projector's distortion.
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <optional>
 
 #include "processing/core/calibration.h"
 #include "processing/core/frame.h"
@@ -29,33 +44,74 @@
 namespace handscan {
 
 struct DecodeOptions {
-  double min_level = 24;      // stripe peak (grey levels) at least
-  double max_gap = 1.6;       // consecutive centres farther than this × period: the run ends
-  int min_votes = 4;          // windows that must agree on a run's offset
-  double min_spacing_px = 6;  // neighbouring stripe centres closer than this are not used
+  double min_level = 24;        // stripe peak (grey levels) at least
+  double max_gap = 1.6;         // consecutive centres farther than this × neighbours: run ends
+  double min_spacing_px = 6;    // neighbouring centres closer than this are not used
+  double min_curve_votes = 3;   // window votes a stripe curve needs for a label
+  double min_agreement = 0.75;  // share of its votes the curve's label must have
+  int smooth_lines = 4;         // half-width (lines) of the smoothing along stripe curves
+  bool projector_map = false;   // also return each pixel's projector column
 };
 
 struct StripeCentre {
-  double u = 0, v = 0;  // pixels
-  int colour = 0;       // pattern symbol: 0 red, 1 blue
+  float u = 0, v = 0;  // pixels (after smoothing along the curve)
+  float slope = 0;     // du/dv along the stripe, in scan coordinates
+  int colour = 0;      // pattern symbol: 0 red, 1 blue
   float level = 0;
   int label = -1;  // stripe index in the pattern, -1 when not decoded
 };
 
 struct RangeImage {
-  cv::Mat depth;      // CV_32F, z in the camera frame (mm), NaN where not decoded
-  cv::Mat projector;  // CV_32F, projector column (px), NaN where not decoded
-  std::vector<StripeCentre> centres;
-  int runs = 0, runs_labelled = 0;
+  cv::Mat depth;       // CV_32F, z in the camera frame (mm), NaN where not decoded
+  cv::Mat confidence;  // CV_8U, 0 where not decoded; stripe contrast × label agreement, 1..255
+  cv::Mat projector;   // CV_32F projector column (px), NaN where not decoded; projector_map only
+  std::vector<StripeCentre> centres;  // image coordinates
+  int curves = 0, curves_labelled = 0;
 };
 
-// \context Pure function; safe from any thread.
+// Decodes one scanner camera's images. Construction precomputes what depends only on the
+// calibration (scan direction, undistortion grids); decode() is a pure function of the image.
+// \context decode() is const and safe to call from several threads at once.
+class StripeDecoder {
+ public:
+  StripeDecoder(const PinholeModel& camera, const PinholeModel& projector,
+                const StripePattern& pattern, const DecodeOptions& options = {});
+
+  RangeImage decode(const uint8_t* data, int width, int height, PixelFormat format) const;
+
+  const PinholeModel& camera() const { return camera_; }
+  bool transposed() const { return transposed_; }
+
+ private:
+  // Undistorted normalised coordinates on a grid of pixels, bilinearly interpolated.
+  struct UndistortGrid {
+    int step = 8, nx = 0, ny = 0;
+    std::vector<float> x, y;
+    void build(const PinholeModel& m, int step);
+    void at(float u, float v, float* xn, float* yn) const;
+  };
+  // Depth (camera z) where the ray of pixel (u, v) meets projector column `column`; `row` is
+  // the projector row guess, updated. NaN when they do not meet in front of both.
+  float depthAt(float u, float v, float column, float* row) const;
+
+  PinholeModel camera_, projector_;
+  const StripePattern& pattern_;
+  DecodeOptions o_;
+  bool transposed_ = false;
+  int direction_ = 1;  // +1: labels grow along the scan
+  UndistortGrid cam_grid_, proj_grid_;
+  Eigen::Matrix3f A_;  // camera frame → projector frame rotation
+  Eigen::Vector3f a_;  // camera centre in the projector frame
+};
+
+// Convenience: builds a decoder for one image.
 RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat format,
                          const PinholeModel& camera, const PinholeModel& projector,
                          const StripePattern& pattern, const DecodeOptions& options = {});
 
 // The point where the ray of camera pixel (u, v) meets the light surface of projector column
 // `column` (with the projector's distortion), or nothing when they do not meet in front of both.
+// Exact (iterated to 1e-4 px); the reference the decoder's fast path is tested against.
 std::optional<Eigen::Vector3d> intersectColumn(const PinholeModel& camera, double u, double v,
                                                const PinholeModel& projector, double column);
 
