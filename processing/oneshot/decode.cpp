@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace handscan {
 namespace {
@@ -18,6 +19,14 @@ struct Node {
   float own_w = 0;
   float agreement = 1;  // share of the curve's votes for its label
   int next = kNone, prev = kNone;
+};
+
+struct Scratch {
+  cv::Mat r, g, b, rt, gt, bt;
+  std::vector<Node> nodes;
+  std::vector<int> first;
+  std::vector<float> level, smooth_s, slope;
+  std::vector<uint8_t> starts;
 };
 
 // Blue stripes come back weaker than red from skin: scale blue so both peak alike (the ratio of
@@ -101,7 +110,7 @@ StripeDecoder::StripeDecoder(const PinholeModel& camera, const PinholeModel& pro
   a_ = (projector.t - A * camera.t).cast<float>();
 }
 
-float StripeDecoder::depthAt(float u, float v, float column, float* row) const {
+float StripeDecoder::depthAt(float u, float v, float column, float* row, int iterations) const {
   float xn, yn;
   cam_grid_.at(u, v, &xn, &yn);
   const Eigen::Vector3f b = A_ * Eigen::Vector3f(xn, yn, 1);
@@ -113,7 +122,7 @@ float StripeDecoder::depthAt(float u, float v, float column, float* row) const {
               p2 = static_cast<float>(projector_.dist[3]),
               k3 = static_cast<float>(projector_.dist[4]);
   float z = NAN;
-  for (int iter = 0; iter < 3; ++iter) {
+  for (int iter = 0; iter < iterations; ++iter) {
     float pxn, pyn;
     proj_grid_.at(column, *row, &pxn, &pyn);
     const float den = b.x() - pxn * b.z();
@@ -137,16 +146,42 @@ float StripeDecoder::depthAt(float u, float v, float column, float* row) const {
 RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
                                  PixelFormat format) const {
   RangeImage out;
-  out.depth = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
-  out.confidence = cv::Mat::zeros(height, width, CV_8U);
-  if (o_.projector_map) out.projector = cv::Mat(height, width, CV_32F, cv::Scalar(NAN));
+  decode(data, width, height, format, &out);
+  return out;
+}
+
+void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelFormat format,
+                           RangeImage* result) const {
+  RangeImage& out = *result;
+  auto fill = [&](cv::Mat& m, int type, float value) {
+    m.create(height, width, type);
+    if (type == CV_32F)
+      std::fill_n(m.ptr<float>(), m.total(), value);
+    else
+      std::memset(m.data, 0, m.total());
+  };
+  fill(out.depth, CV_32F, NAN);
+  fill(out.confidence, CV_8U, 0);
+  if (o_.projector_map)
+    fill(out.projector, CV_32F, NAN);
+  else
+    out.projector.release();
+  out.centres.clear();
+  out.curves = out.curves_labelled = 0;
   const bool bayer = format == PixelFormat::kBayerRG8;
-  if (!bayer && format != PixelFormat::kRGB8) return out;
+  if (!bayer && format != PixelFormat::kRGB8) return;
   const int stride = width * bytesPerPixel(format);
 
   // 1. Cell planes, then transposed so that a scan line is a row.
   const int cw = bayer ? width / 2 : width, ch = bayer ? height / 2 : height;
-  cv::Mat R(ch, cw, CV_8U), G(ch, cw, CV_8U), B(ch, cw, CV_8U);
+  // Scratch kept per thread: a streaming caller decodes many images of one size.
+  thread_local Scratch scratch;
+  cv::Mat& R = scratch.r;
+  cv::Mat& G = scratch.g;
+  cv::Mat& B = scratch.b;
+  R.create(ch, cw, CV_8U);
+  G.create(ch, cw, CV_8U);
+  B.create(ch, cw, CV_8U);
   for (int y = 0; y < ch; ++y) {
     uint8_t* r = R.ptr<uint8_t>(y);
     uint8_t* g = G.ptr<uint8_t>(y);
@@ -169,9 +204,12 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
     }
   }
   if (transposed_) {
-    cv::transpose(R, R);
-    cv::transpose(G, G);
-    cv::transpose(B, B);
+    cv::transpose(R, scratch.rt);
+    cv::transpose(G, scratch.gt);
+    cv::transpose(B, scratch.bt);
+    cv::swap(R, scratch.rt);
+    cv::swap(G, scratch.gt);
+    cv::swap(B, scratch.bt);
   }
   const float beta = static_cast<float>(blueBalance(R, B));
   const int lines = R.rows, along = R.cols;
@@ -180,9 +218,12 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
   const int dir = direction_;
 
   // 2–3. Stripe centres on each line.
-  std::vector<Node> nodes;
-  std::vector<int> first(static_cast<size_t>(lines) + 1, 0);
-  std::vector<float> level(static_cast<size_t>(along));
+  std::vector<Node>& nodes = scratch.nodes;
+  nodes.clear();
+  std::vector<int>& first = scratch.first;
+  first.assign(static_cast<size_t>(lines) + 1, 0);
+  std::vector<float>& level = scratch.level;
+  level.resize(static_cast<size_t>(along));
   for (int y = 0; y < lines; ++y) {
     first[static_cast<size_t>(y)] = static_cast<int>(nodes.size());
     const uint8_t* r = R.ptr<uint8_t>(y);
@@ -216,7 +257,8 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
   first[static_cast<size_t>(lines)] = static_cast<int>(nodes.size());
 
   // 4. Runs: break[i] when node i starts a new run on its line.
-  std::vector<uint8_t> starts(nodes.size(), 0);
+  std::vector<uint8_t>& starts = scratch.starts;
+  starts.assign(nodes.size(), 0);
   for (int y = 0; y < lines; ++y) {
     const int b = first[static_cast<size_t>(y)], e = first[static_cast<size_t>(y) + 1];
     for (int i = b; i < e; ++i) {
@@ -413,7 +455,10 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
   }
 
   // 8. Smooth positions along the curves; slopes from the same fit.
-  std::vector<float> smooth_s(nodes.size()), slope(nodes.size(), 0.f);
+  std::vector<float>& smooth_s = scratch.smooth_s;
+  std::vector<float>& slope = scratch.slope;
+  smooth_s.resize(nodes.size());
+  slope.assign(nodes.size(), 0.f);
   std::vector<int> win;
   for (size_t i = 0; i < nodes.size(); ++i) {
     const Node& s = nodes[i];
@@ -464,21 +509,38 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
     nodes[i].slope = slope[i];
   }
 
-  // 9. Pixels between neighbouring centres with consecutive labels.
+  // 9. Pixels between neighbouring centres with consecutive labels, or across up to two
+  // stripes that were not found (under a marker, in noise) when the spacing says so.
   const int rows_per_line = bayer ? 2 : 1;
   const int along_px = transposed_ ? height : width, across_px = transposed_ ? width : height;
+  const float A00 = A_(0, 0), A01 = A_(0, 1), A02 = A_(0, 2), A20 = A_(2, 0), A21 = A_(2, 1),
+              A22 = A_(2, 2);
   for (int y = 0; y < lines; ++y) {
     const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
     float row = static_cast<float>(projector_.K(1, 2));
+    bool row_known = false;  // `row` is a neighbour's, close: one refinement is enough
     for (int i = lb; i + 1 < le; ++i) {
       const Node& p = nodes[static_cast<size_t>(i)];
       const Node& q = nodes[static_cast<size_t>(i + 1)];
-      if (p.label == kNone || q.label != p.label + dir) continue;
+      if (p.label == kNone || q.label == kNone) continue;
+      const int steps = (q.label - p.label) * dir;
+      if (steps < 1 || steps > 2) continue;
+      if (steps > 1) {
+        // Spacing per stripe across the gap must match the neighbours' on both sides.
+        const float per = (q.s - p.s) / static_cast<float>(steps);
+        const bool left = i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir;
+        const bool right = i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir;
+        if (!left || !right) continue;
+        const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s,
+                    dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
+        if (per > 1.25f * std::max(dl, dr) || per < 0.8f * std::min(dl, dr)) continue;
+      }
       const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
                   cq = static_cast<float>(pattern_.stripeCenter(q.label));
       const float conf_level = std::min(1.f, std::min(p.level, q.level) / 160.f);
-      const uint8_t conf = static_cast<uint8_t>(
-          std::clamp(255.f * conf_level * std::min(p.agreement, q.agreement), 1.f, 255.f));
+      const uint8_t conf = static_cast<uint8_t>(std::clamp(
+          255.f * conf_level * std::min(p.agreement, q.agreement) / static_cast<float>(steps), 1.f,
+          255.f));
       for (int r = 0; r < rows_per_line; ++r) {
         const int t = rows_per_line * y + r;
         if (t >= across_px) break;
@@ -486,17 +548,49 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
         const float sq = q.s + q.slope * (static_cast<float>(t) - q.t);
         // Stripes squeezed closer than this (a surface seen at a grazing angle) are not
         // resolved on the 2×2 cells: their centres, and so the depth, are unreliable.
-        if (sq - sp < o_.min_spacing_px) continue;
+        if (sq - sp < static_cast<float>(steps * o_.min_spacing_px)) continue;
         const int s0 = std::max(0, static_cast<int>(std::ceil(sp)));
         const int s1 = std::min(along_px, static_cast<int>(std::ceil(sq)));
-        for (int s = s0; s < s1; ++s) {
-          const float col = cp + (cq - cp) * (static_cast<float>(s) - sp) / (sq - sp);
-          const int px = transposed_ ? t : s, py = transposed_ ? s : t;
-          const float z = depthAt(static_cast<float>(px), static_cast<float>(py), col, &row);
-          if (!std::isfinite(z)) continue;
+        if (s1 <= s0) continue;
+        // Exact at both ends of the span; in between, the camera ray, the projector row and
+        // the column's light surface vary smoothly: interpolated.
+        const float ft = static_cast<float>(t);
+        auto column = [&](int s_) {
+          return cp + (cq - cp) * (static_cast<float>(s_) - sp) / (sq - sp);
+        };
+        const int sa = s0, sb = std::max(s0, s1 - 1);
+        float xa, ya, xb, yb, pa, pb, unused;
+        const float ca = column(sa), cb = column(sb);
+        cam_grid_.at(transposed_ ? ft : static_cast<float>(sa),
+                     transposed_ ? static_cast<float>(sa) : ft, &xa, &ya);
+        cam_grid_.at(transposed_ ? ft : static_cast<float>(sb),
+                     transposed_ ? static_cast<float>(sb) : ft, &xb, &yb);
+        float row_a = row;
+        if (!std::isfinite(depthAt(transposed_ ? ft : static_cast<float>(sa),
+                                   transposed_ ? static_cast<float>(sa) : ft, ca, &row_a,
+                                   row_known ? 1 : 3)))
+          continue;
+        float row_b = row_a;
+        if (!std::isfinite(depthAt(transposed_ ? ft : static_cast<float>(sb),
+                                   transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1)))
+          continue;
+        row = row_b;
+        row_known = true;
+        proj_grid_.at(ca, row_a, &pa, &unused);
+        proj_grid_.at(cb, row_b, &pb, &unused);
+        const float bxa = A00 * xa + A01 * ya + A02, bxb = A00 * xb + A01 * yb + A02;
+        const float bza = A20 * xa + A21 * ya + A22, bzb = A20 * xb + A21 * yb + A22;
+        const float inv = sb > sa ? 1.f / static_cast<float>(sb - sa) : 0.f;
+        for (int s_ = s0; s_ < s1; ++s_) {
+          const float f = static_cast<float>(s_ - sa) * inv;
+          const float bx = bxa + f * (bxb - bxa), bz = bza + f * (bzb - bza),
+                      pxn = pa + f * (pb - pa);
+          const float z = (pxn * a_.z() - a_.x()) / (bx - pxn * bz);
+          if (!(z > 0) || a_.z() + z * bz <= 0) continue;
+          const int px = transposed_ ? t : s_, py = transposed_ ? s_ : t;
           out.depth.at<float>(py, px) = z;
           out.confidence.at<uint8_t>(py, px) = conf;
-          if (o_.projector_map) out.projector.at<float>(py, px) = col;
+          if (o_.projector_map) out.projector.at<float>(py, px) = column(s_);
         }
       }
     }
@@ -512,7 +606,6 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
     c.label = s.label;
     out.centres.push_back(c);
   }
-  return out;
 }
 
 RangeImage decodeStripes(const uint8_t* data, int width, int height, PixelFormat format,

@@ -78,6 +78,9 @@ class StripeDecoder {
                 const StripePattern& pattern, const DecodeOptions& options = {});
 
   RangeImage decode(const uint8_t* data, int width, int height, PixelFormat format) const;
+  // The same into `out`, reusing its buffers (a streaming caller keeps one per camera).
+  void decode(const uint8_t* data, int width, int height, PixelFormat format,
+              RangeImage* out) const;
 
   const PinholeModel& camera() const { return camera_; }
   bool transposed() const { return transposed_; }
@@ -91,8 +94,9 @@ class StripeDecoder {
     void at(float u, float v, float* xn, float* yn) const;
   };
   // Depth (camera z) where the ray of pixel (u, v) meets projector column `column`; `row` is
-  // the projector row guess, updated. NaN when they do not meet in front of both.
-  float depthAt(float u, float v, float column, float* row) const;
+  // the projector row guess, updated (each iteration refines it). NaN when they do not meet in
+  // front of both.
+  float depthAt(float u, float v, float column, float* row, int iterations) const;
 
   PinholeModel camera_, projector_;
   const StripePattern& pattern_;
