@@ -22,6 +22,7 @@
 #include "processing/markers/c3d.h"
 #include "processing/markers/marker_pipeline.h"
 #include "processing/oneshot/decode.h"
+#include "processing/oneshot/range_mesh.h"
 
 namespace handscan::cli {
 namespace {
@@ -35,8 +36,9 @@ struct ProcessArgs {
   int poses = 0;  // 0: all
   bool json = false;
   bool truth = true;
-  double rate_hz = 60;   // C3D frame rate for a clip, whose poses carry no time
-  bool oneshot = false;  // also decode the scanner cameras (in progress)
+  double rate_hz = 60;  // C3D frame rate for a clip, whose poses carry no time
+  bool oneshot = true;  // also decode the scanner cameras into range images and meshes
+  int mesh_step = 4;
 };
 
 std::string poseDir(int k) {
@@ -107,10 +109,11 @@ bool shows(const CameraCalibration& cam, const cv::Mat& img, const Eigen::Vector
   return g / 2.0 - rb > threshold;
 }
 
-// The one-shot decoder over a clip's scanner cameras, fed the images the marker pass loaded:
-// range images (range/pose_NNNN/cam.npy) and, against the truth depth maps, the RMS error over
-// decoded pixels, the share of projector-lit, camera-visible pixels decoded, and the share of
-// decoded pixels more than 2 mm off (wrong stripe labels).
+// The one-shot decoder over a clip's or session's scanner cameras, fed the images the marker
+// pass loaded: range images (range/pose_NNNN/cam_NN.npy), meshes (meshes/pose_NNNN/cam_NN.ply
+// and fused.ply) and, against a clip's truth depth maps, the RMS error over decoded pixels, the
+// share of projector-lit, camera-visible pixels decoded, and the share of decoded pixels more
+// than 2 mm off (wrong stripe labels).
 class OneshotEvaluation {
  public:
   OneshotEvaluation(const ProcessArgs& a, const RigCalibration& rig) : a_(a), rig_(rig) {}
@@ -126,6 +129,12 @@ class OneshotEvaluation {
                         img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8);
     ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ++views_;
+    ranges_.push_back(r);
+    meshes_.push_back(meshRangeImage(ranges_.back(), cam, static_cast<int>(c), mesh_options_));
+    const fs::path mesh_dir = a_.out / "meshes" / poseDir(k);
+    fs::create_directories(mesh_dir);
+    writePly(mesh_dir / (cam.name + ".ply"), meshes_.back().mesh,
+             {{"confidence", meshes_.back().confidence}});
     FloatImage out{r.depth.rows, r.depth.cols, {}};
     out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
     fs::create_directories(a_.out / "range" / poseDir(k));
@@ -155,8 +164,24 @@ class OneshotEvaluation {
       }
   }
 
+  // After the pose's last camera: the fused mesh.
+  void finishPose(int k) {
+    if (meshes_.empty()) return;
+    std::vector<const RangeImage*> ranges;
+    for (const auto& r : ranges_)
+      ranges.push_back(&r);
+    const FusedMesh fused = fuseMeshes(meshes_, ranges, rig_.cameras, mesh_options_);
+    writePly(a_.out / "meshes" / poseDir(k) / "fused.ply", fused.mesh, {},
+             {{"camera", fused.camera}});
+    fused_triangles_ += fused.mesh.triangles.size();
+    ranges_.clear();
+    meshes_.clear();
+  }
+
   nlohmann::json summary() const {
-    nlohmann::json j = {{"views", views_}, {"decode_ms_per_view", views_ ? ms_ / views_ : 0}};
+    nlohmann::json j = {{"views", views_},
+                        {"decode_ms_per_view", views_ ? ms_ / views_ : 0},
+                        {"fused_triangles", fused_triangles_}};
     if (decoded_ > 0 && lit_visible_ > 0)
       j["truth"] = {{"depth_rms_mm", compared_ ? std::sqrt(sum2_ / compared_) : NAN},
                     {"lit_visible_decoded", static_cast<double>(decoded_in_) / lit_visible_},
@@ -169,6 +194,10 @@ class OneshotEvaluation {
   const RigCalibration& rig_;
   const StripePattern pattern_;
   std::map<size_t, std::unique_ptr<StripeDecoder>> decoders_;  // per scanner camera
+  RangeMeshOptions mesh_options_{.step = a_.mesh_step};
+  std::vector<RangeImage> ranges_;  // this pose's
+  std::vector<CameraMesh> meshes_;
+  size_t fused_triangles_ = 0;
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
   double sum2_ = 0, ms_ = 0;
   int views_ = 0;
@@ -255,9 +284,11 @@ void runProcess(const ProcessArgs& a) {
     const MarkerFrame r = pipeline.process(in);
     detect_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p0).count();
-    if (oneshot)
+    if (oneshot) {
       for (size_t c = 0; c < imgs.size(); ++c)
         oneshot->add(k, c, imgs[c]);
+      oneshot->finishPose(k);
+    }
     // markers.csv: every model marker (missing ones with empty cells), then the unlabelled.
     std::vector<std::vector<int>> found(segs.size());
     for (size_t s = 0; s < segs.size(); ++s)
@@ -417,15 +448,19 @@ void runProcess(const ProcessArgs& a) {
         t["rotation_median_deg"].get<double>(), t["rotation_max_deg"].get<double>(),
         t["translation_median_mm"].get<double>());
   }
-  if (j.contains("oneshot") && j["oneshot"].contains("truth")) {
+  if (j.contains("oneshot")) {
     const auto& o = j["oneshot"];
     std::printf(
-        "  one-shot (in progress): %d scanner views, %.1f ms each; depth RMS %.3f mm, %.1f%% of "
-        "lit+visible pixels decoded, %.3f%% of decoded pixels > 2 mm off\n",
+        "  one-shot: %d scanner views, %.1f ms each -> range/, meshes/ (%zu fused triangles)\n",
         o["views"].get<int>(), o["decode_ms_per_view"].get<double>(),
-        o["truth"]["depth_rms_mm"].get<double>(),
-        100 * o["truth"]["lit_visible_decoded"].get<double>(),
-        100 * o["truth"]["decoded_off_by_2mm"].get<double>());
+        o["fused_triangles"].get<size_t>());
+    if (o.contains("truth"))
+      std::printf(
+          "  one-shot depth: RMS %.3f mm, %.1f%% of lit+visible pixels decoded, %.3f%% of decoded "
+          "pixels > 2 mm off\n",
+          o["truth"]["depth_rms_mm"].get<double>(),
+          100 * o["truth"]["lit_visible_decoded"].get<double>(),
+          100 * o["truth"]["decoded_off_by_2mm"].get<double>());
   }
 }
 
@@ -449,8 +484,11 @@ void addProcessCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("!--no-truth", a->truth, "Do not compare with the clip's ground truth");
   cmd->add_flag("--json", a->json, "Print the summary as JSON");
-  cmd->add_flag("--oneshot", a->oneshot,
-                "Also decode the scanner cameras' stripes into range images (in progress)");
+  cmd->add_flag("!--no-oneshot", a->oneshot,
+                "Skip the scanner cameras' one-shot decoding (range/, meshes/)");
+  cmd->add_option("--mesh-step", a->mesh_step, "Pixels between mesh vertices")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
   cmd->add_option("--rate", a->rate_hz,
                   "Frame rate written to markers.c3d (a clip's poses carry no time)")
       ->capture_default_str()

@@ -313,11 +313,15 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
           const int off = offset[static_cast<size_t>(j)];
           const int m = k - j;
           if (off != INT32_MIN) {
-            const float w = m >= 2 ? static_cast<float>(m) : 0.25f;
+            // Each stripe counts the segment's windows that contain it: the stripes at a
+            // segment's ends, which a chance match beyond an occlusion edge may have added,
+            // weigh least.
             for (int q = j; q < k + n - 1; ++q) {
               const int label = off + dir * q;
+              const int c = std::min(q, k - 1) - std::max(q - n + 1, j) + 1;
               if (label >= 0 && label < pattern_.stripeCount())
-                vote(nodes[static_cast<size_t>(b + q)], label, w);
+                vote(nodes[static_cast<size_t>(b + q)], label,
+                     m >= 2 ? static_cast<float>(c) : 0.25f);
             }
           }
           j = std::max(k, j + 1);
@@ -435,7 +439,7 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     std::vector<uint8_t> drop(groups.size(), 0);
     for (size_t g = 0; g < groups.size(); ++g) {
       const int size = groups[g].second - groups[g].first;
-      if (size >= 3) continue;
+      if (size >= n) continue;
       // Neighbouring group in the same run, touching this one.
       auto touching = [&](size_t h) {
         const bool before = h < g;

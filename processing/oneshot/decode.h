@@ -45,7 +45,7 @@ namespace handscan {
 
 struct DecodeOptions {
   double min_level = 24;        // stripe peak (grey levels) at least
-  double max_gap = 1.6;         // consecutive centres farther than this × neighbours: run ends
+  double max_gap = 1.2;         // consecutive centres farther than this × neighbours: run ends
   double min_spacing_px = 6;    // neighbouring centres closer than this are not used
   double min_curve_votes = 3;   // window votes a stripe curve needs for a label
   double min_agreement = 0.75;  // share of its votes the curve's label must have

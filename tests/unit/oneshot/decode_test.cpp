@@ -1,11 +1,14 @@
-// One-shot decoding (in progress): the triangulation of a camera pixel with a projector column
-// against an analytic plane, through both devices' lens distortion.
+// One-shot decoding: the triangulation of a camera pixel with a projector column against an
+// analytic plane, through both devices' lens distortion; and the decoder on synthetic stripe
+// images of planes with known labels, with an occlusion cut, a missing stripe and a spurious
+// one.
 #include "processing/oneshot/decode.h"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 #include <random>
+#include <vector>
 
 namespace handscan {
 namespace {
@@ -45,6 +48,136 @@ TEST(IntersectColumn, PixelAndProjectorColumnGiveThePointOnAnAnalyticPlane) {
   }
   // A ray that runs parallel to the light plane meets nothing.
   EXPECT_FALSE(intersectColumn(camera, -1e7, 600, projector, 640).has_value());
+}
+
+// A scene of planes n·x = d, the nearest in front of the camera wins; `cut` columns and beyond
+// see the second plane (an occlusion edge where the stripes jump).
+struct Scene {
+  PinholeModel camera, projector;
+  StripePattern pattern;
+  Eigen::Vector3d n = Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitY()) * Eigen::Vector3d::UnitZ();
+  double d0 = 0, d1 = 15;  // plane offsets (mm); the second is nearer the camera
+  int cut = 1 << 30;       // image column from which the second plane is seen
+  // Surface point of pixel (u, v).
+  Eigen::Vector3d point(double u, double v) const {
+    const Eigen::Vector3d C = camera.center(), r = camera.pixelRay(u, v);
+    const double d = u >= cut ? d1 : d0;
+    return C + r * ((d - n.dot(C)) / n.dot(r));
+  }
+  double depth(double u, double v) const { return camera.toCamera(point(u, v)).z(); }
+  int trueLabel(double u, double v) const {
+    const auto p = projector.project(point(u, v));
+    return static_cast<int>(
+        std::lround((p->x() - pattern.stripeCenter(0)) / pattern.spec().period));
+  }
+};
+
+// BayerRG8 image of the scene: ambient 20 plus the projector's light, sensor noise ±3; stripe
+// `missing` unlit in rows [missing_rows), a spurious thin red stripe halfway after stripe
+// `spurious` in rows [spurious_rows).
+std::vector<uint8_t> renderScene(const Scene& s, int missing, std::pair<int, int> missing_rows,
+                                 int spurious, std::pair<int, int> spurious_rows) {
+  const int w = s.camera.width, h = s.camera.height;
+  std::vector<uint8_t> img(static_cast<size_t>(w * h));
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> noise(-3, 3);
+  const double period = s.pattern.spec().period;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const auto p = s.projector.project(s.point(x, y));
+      std::array<float, 3> rgb = s.pattern.rgb(p->x());
+      const double k = (p->x() - s.pattern.stripeCenter(0)) / period;
+      if (std::lround(k) == missing && y >= missing_rows.first && y < missing_rows.second)
+        rgb = {0, 0, 0};
+      const double extra = k - (spurious + 0.5);
+      if (std::abs(extra) < 0.12 && y >= spurious_rows.first && y < spurious_rows.second)
+        rgb = {static_cast<float>(0.5 + 0.5 * std::cos(M_PI * extra / 0.12)), 0, 0};
+      const int ch = (y % 2 == 0) ? (x % 2 == 0 ? 0 : 1) : (x % 2 == 0 ? 1 : 2);
+      img[static_cast<size_t>(y * w + x)] = static_cast<uint8_t>(
+          std::clamp(20 + 200 * rgb[static_cast<size_t>(ch)] + noise(rng), 0.f, 255.f));
+    }
+  return img;
+}
+
+TEST(StripeDecoder, DecodesPlanesWithAnOcclusionCutAMissingAndASpuriousStripe) {
+  Scene s;
+  s.camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  s.cut = 520;
+  // The stripes seen at the image centre, to place the disturbances on them.
+  const int mid = s.trueLabel(300, 300);
+  const int missing = mid - 6, spurious = mid + 4;
+  const std::vector<uint8_t> img = renderScene(s, missing, {100, 220}, spurious, {380, 480});
+  StripeDecoder decoder(s.camera, s.projector, s.pattern);
+  const RangeImage r = decoder.decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+
+  // Every labelled centre has its true label: none are guessed across the cut, around the
+  // missing stripe or next to the spurious one.
+  int labelled = 0, wrong = 0;
+  for (const auto& c : r.centres) {
+    if (c.label < 0) continue;
+    ++labelled;
+    if (c.label != s.trueLabel(c.u, c.v)) ++wrong;
+  }
+  EXPECT_GT(labelled, 4000);
+  EXPECT_EQ(wrong, 0) << "of " << labelled;
+
+  // Depth: decoded almost everywhere, each decoded pixel near the analytic planes.
+  int decoded = 0, off = 0, near_cut = 0;
+  double sum2 = 0;
+  for (int y = 0; y < 600; ++y)
+    for (int x = 0; x < 800; ++x) {
+      const float z = r.depth.at<float>(y, x);
+      if (!std::isfinite(z)) continue;
+      ++decoded;
+      EXPECT_GT(r.confidence.at<uint8_t>(y, x), 0);
+      const double e = z - s.depth(x, y);
+      if (std::abs(e) > 1)
+        ++off;
+      else
+        sum2 += e * e;
+      near_cut += std::abs(x - s.cut) < 3;
+    }
+  EXPECT_GT(decoded, 0.85 * 800 * 600);
+  EXPECT_EQ(off, 0);
+  EXPECT_LT(std::sqrt(sum2 / decoded), 0.1);
+  // The cut is not bridged: no span interpolates from one plane to the other.
+  EXPECT_LT(near_cut, 600 * 2);
+
+  // Rows with the missing stripe: the stripes three away on either side are still decoded.
+  auto labelledNear = [&](int label, int y0, int y1) {
+    int k = 0;
+    for (const auto& c : r.centres)
+      k += c.label == label && c.v >= y0 && c.v < y1;
+    return k;
+  };
+  EXPECT_GT(labelledNear(missing - 3, 120, 200), 30);
+  EXPECT_GT(labelledNear(missing + 3, 120, 200), 30);
+  EXPECT_GT(labelledNear(spurious - 2, 400, 460), 25);
+  EXPECT_GT(labelledNear(spurious + 3, 400, 460), 25);
+}
+
+// The fast path (interpolated rays and light surfaces) agrees with the exact intersection.
+TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
+  Scene s;
+  s.camera = device({270, 20, 480}, 3000, 800, 600, -0.08);
+  s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.05);
+  const std::vector<uint8_t> img = renderScene(s, -10, {0, 0}, -10, {0, 0});
+  DecodeOptions o;
+  o.projector_map = true;
+  const RangeImage r = StripeDecoder(s.camera, s.projector, s.pattern, o)
+                           .decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+  int checked = 0;
+  for (int y = 0; y < 600; y += 7)
+    for (int x = 0; x < 800; x += 5) {
+      const float z = r.depth.at<float>(y, x);
+      if (!std::isfinite(z)) continue;
+      const auto X = intersectColumn(s.camera, x, y, s.projector, r.projector.at<float>(y, x));
+      ASSERT_TRUE(X.has_value());
+      EXPECT_NEAR(z, s.camera.toCamera(*X).z(), 0.005) << x << "," << y;
+      ++checked;
+    }
+  EXPECT_GT(checked, 8000);
 }
 
 }  // namespace
