@@ -87,16 +87,26 @@ FusedMesh fuseMeshes(const std::vector<CameraMesh>& meshes,
         const auto& other = cameras[static_cast<size_t>(meshes[q].camera)];
         const Eigen::Vector3f Cq = other.center().cast<float>();
         const float theirs = n.dot((Cq - X).normalized());
-        if (theirs < mine || (theirs == mine && q > k)) continue;
+        // Clearly better, or about as good and first in the rig: one order, whatever the noise
+        // in the two meshes' normals, so that two cameras never leave a point to each other.
+        if (theirs < mine + 0.1f && (theirs < mine - 0.1f || q > k)) continue;
         const auto p = other.project(X.cast<double>());
         if (!p) continue;
-        const int u = static_cast<int>(std::lround(p->x())),
-                  w = static_cast<int>(std::lround(p->y()));
+        // Covered when the four grid vertices around the projection are decoded and agree
+        // with the point, so that camera q's mesh has its triangles there.
         const cv::Mat& d = ranges[q]->depth;
-        if (u < 0 || w < 0 || u >= d.cols || w >= d.rows) continue;
-        const float zq = d.at<float>(w, u);
+        const int step = std::max(1, o.step);
+        const int i0 = static_cast<int>(std::floor(p->x() / step)) * step,
+                  j0 = static_cast<int>(std::floor(p->y() / step)) * step;
+        if (i0 < 0 || j0 < 0 || i0 + step >= d.cols || j0 + step >= d.rows) continue;
         const double z = other.toCamera(X.cast<double>()).z();
-        covered[v] = std::isfinite(zq) && std::abs(zq - z) < o.agree_mm;
+        bool agree = true;
+        for (int jj : {j0, j0 + step})
+          for (int ii : {i0, i0 + step}) {
+            const float zq = d.at<float>(jj, ii);
+            agree = agree && std::isfinite(zq) && std::abs(zq - z) < o.agree_mm;
+          }
+        covered[v] = agree;
       }
     }
     const int base = static_cast<int>(fused.vertices.size());
