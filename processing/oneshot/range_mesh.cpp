@@ -73,23 +73,22 @@ FusedMesh fuseMeshes(const std::vector<CameraMesh>& meshes,
   std::vector<int32_t> from;
   for (size_t k = 0; k < meshes.size(); ++k) {
     const CameraMesh& m = meshes[k];
-    const auto& own = cameras[static_cast<size_t>(m.camera)];
-    const Eigen::Vector3f Ck = own.center().cast<float>();
-    // A vertex is covered when a camera that sees it more squarely decoded the same surface.
-    std::vector<uint8_t> covered(m.mesh.vertices.size(), 0);
+    // A vertex is covered by the cameras that see it more squarely and decoded the same
+    // surface (a bit each); a triangle is left out when one camera covers all its corners.
+    std::vector<uint64_t> covered(m.mesh.vertices.size(), 0);
     for (size_t v = 0; v < m.mesh.vertices.size(); ++v) {
       const Eigen::Vector3f& X = m.mesh.vertices[v];
       const Eigen::Vector3f& n = m.normal[v];
       if (n.squaredNorm() == 0) continue;
-      const float mine = n.dot((Ck - X).normalized());
-      for (size_t q = 0; q < meshes.size() && !covered[v]; ++q) {
+      for (size_t q = 0; q < meshes.size() && q < 64; ++q) {
         if (q == k) continue;
         const auto& other = cameras[static_cast<size_t>(meshes[q].camera)];
         const Eigen::Vector3f Cq = other.center().cast<float>();
         const float theirs = n.dot((Cq - X).normalized());
-        // Clearly better, or about as good and first in the rig: one order, whatever the noise
-        // in the two meshes' normals, so that two cameras never leave a point to each other.
-        if (theirs < mine + 0.1f && (theirs < mine - 0.1f || q > k)) continue;
+        // Cameras earlier in the rig cover later ones unless they see the point at a grazing
+        // angle (beyond 70°). One fixed order, so that two cameras never leave a point to each
+        // other, whatever the noise in their normals.
+        if (q > k || theirs < 0.34f) continue;
         const auto p = other.project(X.cast<double>());
         if (!p) continue;
         // Covered when the four grid vertices around the projection are decoded and agree
@@ -106,15 +105,15 @@ FusedMesh fuseMeshes(const std::vector<CameraMesh>& meshes,
             const float zq = d.at<float>(jj, ii);
             agree = agree && std::isfinite(zq) && std::abs(zq - z) < o.agree_mm;
           }
-        covered[v] = agree;
+        if (agree) covered[v] |= uint64_t{1} << q;
       }
     }
     const int base = static_cast<int>(fused.vertices.size());
     fused.vertices.insert(fused.vertices.end(), m.mesh.vertices.begin(), m.mesh.vertices.end());
     from.insert(from.end(), m.mesh.vertices.size(), m.camera);
     for (const auto& t : m.mesh.triangles)
-      if (!covered[static_cast<size_t>(t[0])] || !covered[static_cast<size_t>(t[1])] ||
-          !covered[static_cast<size_t>(t[2])])
+      if (!(covered[static_cast<size_t>(t[0])] & covered[static_cast<size_t>(t[1])] &
+            covered[static_cast<size_t>(t[2])]))
         fused.triangles.emplace_back(t[0] + base, t[1] + base, t[2] + base);
   }
   // Drop the vertices no triangle uses.

@@ -7,10 +7,11 @@
 // edge, a finger in front of the palm), and the mesh is split there rather than bridging it.
 // Triangles face their camera, which the analysis needs for its pinhole pyramids.
 //
-// The fused mesh is the union of the cameras' meshes without duplicate sheets: where another
-// camera sees the same surface (its depth agrees within `agree_mm`) and sees it more squarely,
-// that camera's triangles cover it and this camera's are left out. Surface that only one camera
-// decoded, or on which the cameras disagree, is kept from each.
+// The fused mesh is the union of the cameras' meshes without duplicate sheets: where a camera
+// earlier in the rig decoded the same surface (its depth agrees within `agree_mm`) and does not
+// see it at a grazing angle, its triangles cover it and the later camera's are left out. One
+// fixed order can never leave a point to two cameras that each defer to the other. Surface that
+// only one camera decoded, or on which the cameras disagree, is kept from each.
 #pragma once
 
 #include <string>

@@ -171,7 +171,7 @@ TEST_F(RangeMeshTest, FusedMeshHasOneSheetWhereViewsOverlap) {
   ASSERT_EQ(overlap, 150);
   EXPECT_EQ(doubled_union, overlap);
   EXPECT_EQ(holes, 0);
-  // Only along the seams, where the last triangles of one sheet overlap the next (about 12 %
+  // Only along the seams, where the last triangles of one sheet overlap the next (a minority
   // of the overlap here, against all of it in the plain union), and within the noise.
   EXPECT_LT(doubled_fused, overlap / 5);
   for (double o : offsets)
