@@ -1,6 +1,8 @@
 // Marker detection on one rendered 1600×1200 BayerRG8 view of the hand (one thread), beside the
 // OpenCV baseline (threshold + connectedComponentsWithStats) and a plain streaming read of the
 // same frame, measured in the same run; and the whole marker stage on a 39-camera frame set.
+// The one-shot decoder on the same rendered frame set: one scanner view on one thread (beside
+// the streaming read of that view), and the 10 scanner views of a set in parallel.
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -17,6 +19,7 @@
 #include "drivers/sim/rig_layout.h"
 #include "drivers/sim/skin.h"
 #include "processing/markers/marker_pipeline.h"
+#include "processing/oneshot/decode.h"
 
 namespace handscan::sim {
 namespace {
@@ -160,6 +163,62 @@ void BM_MarkerStage39Cameras(benchmark::State& state) {
   state.counters["labelled"] = static_cast<double>(labelled);
 }
 BENCHMARK(BM_MarkerStage39Cameras)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+std::vector<size_t> scanners(const RigCalibration& rig) {
+  std::vector<size_t> s;
+  for (size_t c = 0; c < rig.cameras.size(); ++c)
+    if (rig.cameras[c].role == CameraRole::kScanner) s.push_back(c);
+  return s;
+}
+
+void BM_OneshotDecode1600x1200(benchmark::State& state) {
+  MarkerScene& s = scene();
+  const auto& views = s.allViews();
+  // The scanner view with the most decoded pixels.
+  size_t cam = 0, most = 0;
+  for (size_t c : scanners(s.rig)) {
+    const RangeImage r =
+        decodeStripes(views[c].data, views[c].cols, views[c].rows, PixelFormat::kBayerRG8,
+                      s.rig.cameras[c], s.rig.projector, s.pattern);
+    const auto n = static_cast<size_t>(cv::countNonZero(r.confidence));
+    if (n > most) most = n, cam = c;
+  }
+  const cv::Mat& img = views[cam];
+  const StripeDecoder decoder(s.rig.cameras[cam], s.rig.projector, s.pattern);
+  RangeImage out;
+  for (auto _ : state) {
+    decoder.decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out);
+    benchmark::DoNotOptimize(out.depth.data);
+  }
+  const double ours = secondsPerCall(
+      [&] { decoder.decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out); }, 20);
+  const double read = secondsPerCall([&] { benchmark::DoNotOptimize(streamingRead(img)); }, 200);
+  state.counters["decoded_px"] = static_cast<double>(most);
+  state.counters["x_of_streaming_read"] = ours / read;
+  state.counters["read_ms"] = read * 1e3;
+}
+BENCHMARK(BM_OneshotDecode1600x1200)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The 10 scanner views of a frame set, decoded in parallel; Arg: worker threads.
+void BM_OneshotDecode10Scanners(benchmark::State& state) {
+  MarkerScene& s = scene();
+  const auto& views = s.allViews();
+  tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
+                              static_cast<size_t>(state.range(0)));
+  const std::vector<size_t> cams = scanners(s.rig);
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  for (size_t c : cams)
+    decoders.push_back(
+        std::make_unique<StripeDecoder>(s.rig.cameras[c], s.rig.projector, s.pattern));
+  std::vector<RangeImage> out(cams.size());
+  for (auto _ : state)
+    tbb::parallel_for(size_t{0}, cams.size(), [&](size_t k) {
+      const cv::Mat& img = views[cams[k]];
+      decoders[k]->decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out[k]);
+    });
+  state.counters["views"] = static_cast<double>(cams.size());
+}
+BENCHMARK(BM_OneshotDecode10Scanners)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace handscan::sim
