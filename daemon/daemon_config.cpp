@@ -214,13 +214,13 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
             {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms", "stages"});
     if (const YAML::Node st = p["stages"]) {
       if (!st.IsSequence() || st.size() == 0)
-        r.fail("pipeline.stages", "expected a list of stages: frame-stats, markers");
+        r.fail("pipeline.stages", "expected a list of stages: frame-stats, markers, oneshot");
       c.stages.clear();
       for (size_t i = 0; i < st.size(); ++i) {
         const std::string name = st[i].as<std::string>();
-        if (name != "frame-stats" && name != "markers")
+        if (name != "frame-stats" && name != "markers" && name != "oneshot")
           r.fail("pipeline.stages[" + std::to_string(i) + "]",
-                 "unknown stage '" + name + "' (known: frame-stats, markers)");
+                 "unknown stage '" + name + "' (known: frame-stats, markers, oneshot)");
         c.stages.push_back(name);
       }
     }

@@ -8,6 +8,7 @@
 
 #include "processing/core/frame.h"
 #include "processing/markers/labeller.h"
+#include "processing/oneshot/range_mesh.h"
 
 namespace handscan {
 
@@ -35,6 +36,18 @@ struct MarkerSetResult {
   float ms = 0;  // time the stage took on this set
 };
 
+// What the one-shot stage made of a set's scanner frames.
+struct OneshotSetResult {
+  struct View {
+    int camera = -1;   // rig index
+    RangeImage range;  // empty when the camera's frame was missing
+    CameraMesh mesh;   // world coordinates
+    int decoded_px = 0;
+  };
+  std::vector<View> views;  // one per scanner camera
+  float ms = 0;             // time the stage took on this set
+};
+
 struct FrameSetResult {
   uint64_t seq = 0;
   int64_t planned_ns = 0;    // when the trigger was due
@@ -47,7 +60,8 @@ struct FrameSetResult {
   std::vector<FrameStatus> status;      // per camera, for present frames
   std::vector<FrameStats> stats;        // per camera (zeros for missing ones)
   std::shared_ptr<const FrameSet> set;  // the pixels, kept only when raw frames are recorded
-  std::shared_ptr<const MarkerSetResult> markers;  // when the marker stage runs
+  std::shared_ptr<const MarkerSetResult> markers;   // when the marker stage runs
+  std::shared_ptr<const OneshotSetResult> oneshot;  // when the one-shot stage runs
 };
 
 }  // namespace handscan

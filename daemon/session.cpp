@@ -7,6 +7,7 @@
 #include <ctime>
 
 #include "daemon/marker_stage.h"
+#include "daemon/oneshot_stage.h"
 
 namespace handscan {
 namespace fs = std::filesystem;
@@ -117,6 +118,17 @@ void Session::start(const SessionSpec& spec) {
         for (auto& c : rig_->cameras)
           if (c->state() != CameraState::kClosed) c->close();
         fail(std::string("pipeline.stages: markers: ") + e.what());
+        throw SessionError(error_);
+      }
+    } else if (name == "oneshot") {
+      const fs::path rig = calibrationPath(config_);
+      try {
+        if (rig.empty()) throw std::runtime_error("no calibration (set calibration: or sim.clip:)");
+        stages.push_back(std::make_unique<OneshotStage>(loadRig(rig)));
+      } catch (const std::exception& e) {
+        for (auto& c : rig_->cameras)
+          if (c->state() != CameraState::kClosed) c->close();
+        fail(std::string("pipeline.stages: oneshot: ") + e.what());
         throw SessionError(error_);
       }
     }

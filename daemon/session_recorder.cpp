@@ -116,6 +116,19 @@ void SessionRecorder::write(const FrameSetResult& r) {
                    t.x(), t.y(), t.z(), sm.rms_mm);
     }
   }
+  if (r.oneshot) {
+    if (!oneshot_) {
+      oneshot_ = std::fopen((options_.dir / "results" / "oneshot.csv").c_str(), "w");
+      if (oneshot_) std::fputs("seq,camera,decoded_px,triangles\n", oneshot_);
+    }
+    for (const auto& v : r.oneshot->views)
+      if (oneshot_)
+        std::fprintf(oneshot_, "%llu,%s,%d,%zu\n", static_cast<unsigned long long>(r.seq),
+                     v.camera >= 0 && static_cast<size_t>(v.camera) < names.size()
+                         ? names[static_cast<size_t>(v.camera)].c_str()
+                         : "?",
+                     v.decoded_px, v.mesh.mesh.triangles.size());
+  }
   if (r.outcome != SetOutcome::kDropped)
     for (size_t c = 0; c < r.stats.size(); ++c) {
       if (r.missing[c]) continue;
@@ -144,6 +157,7 @@ void SessionRecorder::write(const FrameSetResult& r) {
   std::fflush(sets_);
   std::fflush(stats_);
   if (segments_) std::fflush(segments_);
+  if (oneshot_) std::fflush(oneshot_);
 }
 
 void SessionRecorder::finish() {
@@ -153,7 +167,7 @@ void SessionRecorder::finish() {
   }
   ready_.notify_all();
   if (thread_.joinable()) thread_.join();
-  for (FILE** f : {&triggers_, &sets_, &stats_, &segments_})
+  for (FILE** f : {&triggers_, &sets_, &stats_, &segments_, &oneshot_})
     if (*f) {
       std::fclose(*f);
       *f = nullptr;

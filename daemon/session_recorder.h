@@ -51,6 +51,7 @@ class SessionRecorder {
   FILE* sets_ = nullptr;
   FILE* stats_ = nullptr;
   FILE* segments_ = nullptr;  // results/segments.csv, opened with the first marker result
+  FILE* oneshot_ = nullptr;   // results/oneshot.csv, opened with the first one-shot result
   std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<ResultPtr> queue_;

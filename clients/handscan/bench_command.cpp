@@ -52,6 +52,9 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   if (markers && a.clip.empty())
     throw CLI::ValidationError("--stages",
                                "markers needs --clip (calibration, hand model, frames)");
+  const bool oneshot = std::find(a.stages.begin(), a.stages.end(), "oneshot") != a.stages.end();
+  if (oneshot && a.clip.empty())
+    throw CLI::ValidationError("--stages", "oneshot needs --clip (calibration, frames)");
   cfg.sim_width = a.width;
   cfg.sim_height = a.height;
   if (!a.clip.empty()) {
@@ -79,15 +82,23 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   s.start(spec);
   s.waitTriggers(static_cast<int64_t>(a.seconds * 1000) + 10000);
   s.stop();
-  std::vector<double> marker_ms, labelled;
+  std::vector<double> marker_ms, labelled, oneshot_ms, decoded;
   std::shared_ptr<const FrameSetResult> res;
-  while (sub->pop(&res, std::chrono::milliseconds(0)))
+  while (sub->pop(&res, std::chrono::milliseconds(0))) {
+    if (res->oneshot) {
+      oneshot_ms.push_back(res->oneshot->ms);
+      double px = 0;
+      for (const auto& v : res->oneshot->views)
+        px += v.decoded_px;
+      decoded.push_back(px);
+    }
     if (res->markers) {
       marker_ms.push_back(res->markers->ms);
       labelled.push_back(static_cast<double>(
           std::count_if(res->markers->points.begin(), res->markers->points.end(),
                         [](const MarkerSetResult::Point& p) { return p.segment >= 0; })));
     }
+  }
   const double cpu = cpuSeconds() - cpu0;
   const SessionCounts c = s.counts();
   const auto& asm_counters = s.assembler()->counters();
@@ -133,6 +144,11 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
         {"stage_ms", {{"p50", percentile(marker_ms, 0.5)}, {"p99", percentile(marker_ms, 0.99)}}},
         {"labelled_per_set",
          {{"p50", percentile(labelled, 0.5)}, {"min", percentile(labelled, 0)}}}};
+  if (oneshot)
+    j["oneshot"] = {
+        {"stage_ms", {{"p50", percentile(oneshot_ms, 0.5)}, {"p99", percentile(oneshot_ms, 0.99)}}},
+        {"decoded_px_per_set",
+         {{"p50", percentile(decoded, 0.5)}, {"min", percentile(decoded, 0)}}}};
   j["stages"] = a.stages;
   return j;
 }
@@ -162,6 +178,13 @@ void print(const nlohmann::json& j) {
         j["markers"]["stage_ms"]["p99"].get<double>(),
         j["markers"]["labelled_per_set"]["p50"].get<double>(),
         j["markers"]["labelled_per_set"]["min"].get<double>());
+  if (j.contains("oneshot"))
+    std::printf(
+        "  one-shot stage p50 %.1f ms, p99 %.1f ms per set; decoded pixels p50 %.0f, min %.0f\n",
+        j["oneshot"]["stage_ms"]["p50"].get<double>(),
+        j["oneshot"]["stage_ms"]["p99"].get<double>(),
+        j["oneshot"]["decoded_px_per_set"]["p50"].get<double>(),
+        j["oneshot"]["decoded_px_per_set"]["min"].get<double>());
 }
 
 }  // namespace
@@ -193,7 +216,8 @@ void addBenchCommand(CLI::App& app) {
   cap->add_option("--sweep", a->sweep,
                   "Run at each of these rates and report the highest zero-drop one")
       ->delimiter(',');
-  cap->add_option("--stages", a->stages, "Processing stages: frame-stats, markers (needs --clip)")
+  cap->add_option("--stages", a->stages,
+                  "Processing stages: frame-stats, markers, oneshot (the last two need --clip)")
       ->delimiter(',')
       ->capture_default_str();
   cap->add_flag("--json", a->json, "Machine-readable output");

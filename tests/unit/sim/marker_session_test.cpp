@@ -1,17 +1,21 @@
 // The marker stage in a live session: sim cameras serving a rendered clip, the daemon's graph
-// with `pipeline.stages: [markers]`, and results/segments.csv against the clip's truth.
+// with `pipeline.stages: [markers]`, and results/segments.csv against the clip's truth; and the
+// one-shot stage the same way (results/oneshot.csv against the clip's lit pixels, then the
+// recorded session's meshes offline).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 #include "drivers/sim/clip.h"
+#include "processing/core/mesh.h"
 
 namespace handscan {
 namespace {
@@ -108,6 +112,62 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
           << offline[i][1];
     }
   }
+  fs::remove_all(dir);
+}
+
+TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_oneshot_session_" + std::to_string(::getpid()));
+  sim::ClipOptions o;
+  o.out = dir / "clip";
+  o.poses = 1;
+  o.surface_truth = false;
+  o.force = true;
+  sim::generateClip(o);  // 1600x1200: the stripes need the full resolution
+
+  DaemonConfig cfg;
+  cfg.source = "oneshot_session_test";
+  cfg.storage_root = dir / "sessions";
+  cfg.sim_clip = o.out;
+  cfg.sim_poses = 1;
+  cfg.cameras_from_clip = true;
+  cfg.realtime = false;
+  cfg.stages = {"oneshot"};
+  camerasFromClip(cfg);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "oneshot";
+  spec.frames = 2;
+  spec.rate_hz = 2;
+  spec.raw_frames = true;
+  s.start(spec);
+  ASSERT_TRUE(s.waitTriggers(20000));
+  s.stop();
+  ASSERT_EQ(s.counts().complete, 2u);
+  const auto rows = csv(s.dir() / "results" / "oneshot.csv");
+  ASSERT_EQ(rows.size(), 2u * 10u) << "one row per scanner camera per set";
+  for (const auto& r : rows) {
+    ASSERT_EQ(r.size(), 4u);
+    // Most of what the projector lights in this view is decoded (58-90 % here).
+    const cv::Mat lit = cv::imread(
+        (o.out / "truth" / "lit" / "pose_0000" / (r[1] + ".png")).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(lit.empty()) << r[1];
+    EXPECT_GT(std::stod(r[2]), 0.5 * cv::countNonZero(lit)) << r[1];
+    EXPECT_GT(std::stoi(r[3]), 1000) << r[1] << ": mesh triangles";
+  }
+  // Offline, the recorded session gives a mesh per scanner camera and the fused one.
+  const fs::path out = dir / "processed";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " process " + s.dir().string() + " --out " +
+                          out.string() + " --poses 1 --json > " + (dir / "process.json").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  int meshes = 0;
+  for (const auto& e : fs::directory_iterator(out / "meshes"))
+    for (const auto& f : fs::directory_iterator(e.path()))
+      meshes += f.path().filename() != "fused.ply";
+  EXPECT_EQ(meshes, 10);
+  const fs::path set_dir = fs::directory_iterator(out / "meshes")->path();
+  EXPECT_GT(readPly(set_dir / "fused.ply").triangles.size(), 10000u);
   fs::remove_all(dir);
 }
 

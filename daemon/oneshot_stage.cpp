@@ -1,0 +1,42 @@
+#include "daemon/oneshot_stage.h"
+
+#include <tbb/parallel_for.h>
+
+#include <stdexcept>
+
+namespace handscan {
+
+OneshotStage::OneshotStage(RigCalibration rig, RangeMeshOptions mesh)
+    : rig_(std::move(rig)), mesh_(mesh) {
+  for (size_t c = 0; c < rig_.cameras.size(); ++c)
+    if (rig_.cameras[c].role == CameraRole::kScanner) {
+      scanners_.push_back(c);
+      decoders_.push_back(
+          std::make_unique<StripeDecoder>(rig_.cameras[c], rig_.projector, pattern_));
+    }
+  if (scanners_.empty())
+    throw std::runtime_error("the calibration has no camera with role: scanner");
+}
+
+void OneshotStage::process(const FrameSet& set, FrameSetResult& result) {
+  const int64_t t0 = monotonicNowNs();
+  auto out = std::make_shared<OneshotSetResult>();
+  out->views.resize(scanners_.size());
+  tbb::parallel_for(size_t{0}, scanners_.size(), [&](size_t k) {
+    const size_t c = scanners_[k];
+    auto& v = out->views[k];
+    v.camera = static_cast<int>(c);
+    if (c >= set.frames.size()) return;
+    const auto& f = set.frames[c];
+    if (!f.buffer || f.status != FrameStatus::kOk) return;
+    const PooledBuffer& b = *f.buffer.get();
+    if (b.width != rig_.cameras[c].width || b.height != rig_.cameras[c].height) return;
+    decoders_[k]->decode(b.data, b.width, b.height, b.format, &v.range);
+    v.decoded_px = cv::countNonZero(v.range.confidence);
+    v.mesh = meshRangeImage(v.range, rig_.cameras[c], static_cast<int>(c), mesh_);
+  });
+  out->ms = static_cast<float>((monotonicNowNs() - t0) / 1e6);
+  result.oneshot = std::move(out);
+}
+
+}  // namespace handscan

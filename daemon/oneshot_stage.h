@@ -1,0 +1,31 @@
+// The one-shot stage of the daemon's processing graph: each scanner camera's frame decoded into
+// a range image and meshed (in world coordinates), the scanner cameras in parallel.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "daemon/processing_graph.h"
+#include "processing/core/calibration.h"
+#include "processing/oneshot/decode.h"
+#include "processing/oneshot/range_mesh.h"
+
+namespace handscan {
+
+class OneshotStage : public FrameSetStage {
+ public:
+  // Throws std::runtime_error when the rig has no scanner camera.
+  explicit OneshotStage(RigCalibration rig, RangeMeshOptions mesh = {});
+  std::string name() const override { return "oneshot"; }
+  void process(const FrameSet& set, FrameSetResult& result) override;
+
+ private:
+  RigCalibration rig_;
+  RangeMeshOptions mesh_;
+  StripePattern pattern_;
+  std::vector<size_t> scanners_;  // rig indices
+  std::vector<std::unique_ptr<StripeDecoder>> decoders_;
+};
+
+}  // namespace handscan
