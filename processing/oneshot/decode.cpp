@@ -27,6 +27,10 @@ struct Scratch {
   std::vector<int> first;
   std::vector<float> level, smooth_s, slope;
   std::vector<uint8_t> starts;
+  std::vector<int> curve, succ, pred, out_total, out_best, in_best, in_total, curve_colour;
+  std::vector<uint64_t> edges;
+  std::vector<std::pair<int, float>> seq_votes;
+  std::vector<float> grow_total;
 };
 
 // Blue stripes come back weaker than red from skin: scale blue so both peak alike (the ratio of
@@ -381,14 +385,120 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     }
   }
 
-  // The curves' labels.
+  // Curves, numbered; and the curves side by side: the curve after each one along the scan,
+  // where the lines crossing both agree (at least 3 of them, 4 in 5 of those leaving it), and it
+  // is the one before in return. Chained, these are sequences of stripes across the surface
+  // that no single line need cross in full (along a finger that lies oblique to the lines).
+  std::vector<int>& curve = scratch.curve;
+  curve.assign(nodes.size(), kNone);
+  int curves = 0;
+  for (size_t h = 0; h < nodes.size(); ++h) {
+    if (nodes[h].prev != kNone) continue;
+    for (int i = static_cast<int>(h); i != kNone; i = nodes[static_cast<size_t>(i)].next)
+      curve[static_cast<size_t>(i)] = curves;
+    ++curves;
+  }
+  out.curves = curves;
+  std::vector<uint64_t>& edges = scratch.edges;
+  edges.clear();
+  for (int y = 0; y < lines; ++y)
+    for (int i = first[static_cast<size_t>(y)] + 1; i < first[static_cast<size_t>(y) + 1]; ++i)
+      if (!starts[static_cast<size_t>(i)])
+        edges.push_back(static_cast<uint64_t>(curve[static_cast<size_t>(i - 1)]) << 32 |
+                        static_cast<uint32_t>(curve[static_cast<size_t>(i)]));
+  std::sort(edges.begin(), edges.end());
+  std::vector<int>& succ = scratch.succ;
+  std::vector<int>& pred = scratch.pred;
+  std::vector<int>& out_total = scratch.out_total;
+  std::vector<int>& in_best = scratch.in_best;
+  std::vector<int>& in_total = scratch.in_total;
+  succ.assign(static_cast<size_t>(curves), kNone);
+  pred.assign(static_cast<size_t>(curves), kNone);
+  out_total.assign(static_cast<size_t>(curves), 0);
+  in_best.assign(static_cast<size_t>(curves), 0);
+  in_total.assign(static_cast<size_t>(curves), 0);
+  std::vector<int>& out_best = scratch.out_best;
+  out_best.assign(static_cast<size_t>(curves), 0);
+  for (size_t e = 0; e < edges.size();) {
+    size_t f = e;
+    while (f < edges.size() && edges[f] == edges[e])
+      ++f;
+    const int a = static_cast<int>(edges[e] >> 32), b = static_cast<int>(edges[e] & 0xffffffffu);
+    const int count = static_cast<int>(f - e);
+    out_total[static_cast<size_t>(a)] += count;
+    in_total[static_cast<size_t>(b)] += count;
+    if (count > out_best[static_cast<size_t>(a)])
+      out_best[static_cast<size_t>(a)] = count, succ[static_cast<size_t>(a)] = b;
+    if (count > in_best[static_cast<size_t>(b)])
+      in_best[static_cast<size_t>(b)] = count, pred[static_cast<size_t>(b)] = a;
+    e = f;
+  }
+  auto strong = [](int best, int total) { return best >= 3 && 5 * best >= 4 * total; };
+  for (int a = 0; a < curves; ++a) {
+    const int b = succ[static_cast<size_t>(a)];
+    if (b == kNone || pred[static_cast<size_t>(b)] != a ||
+        !strong(out_best[static_cast<size_t>(a)], out_total[static_cast<size_t>(a)]) ||
+        !strong(in_best[static_cast<size_t>(b)], in_total[static_cast<size_t>(b)]))
+      succ[static_cast<size_t>(a)] = kNone;
+  }
+  for (int a = 0; a < curves; ++a)
+    pred[static_cast<size_t>(a)] = kNone;
+  for (int a = 0; a < curves; ++a)
+    if (succ[static_cast<size_t>(a)] != kNone)
+      pred[static_cast<size_t>(succ[static_cast<size_t>(a)])] = a;
+  // Each curve's colour, from its first centre.
+  std::vector<int>& curve_colour = scratch.curve_colour;
+  curve_colour.assign(static_cast<size_t>(curves), 0);
+  for (size_t i = 0; i < nodes.size(); ++i)
+    curve_colour[static_cast<size_t>(curve[i])] = nodes[i].colour;
+  // Windows along each sequence vote like windows along a line, once per curve (each weighs as
+  // much as the lines that saw the pair on average: the curve's share of them).
+  std::vector<std::pair<int, float>>& seq_votes = scratch.seq_votes;  // per curve
+  seq_votes.assign(static_cast<size_t>(curves), {kNone, 0.f});
+  std::vector<int> seq;
+  for (int h = 0; h < curves; ++h) {
+    if (pred[static_cast<size_t>(h)] != kNone) continue;
+    seq.clear();
+    for (int c = h; c != kNone && seq.size() < 100000; c = succ[static_cast<size_t>(c)])
+      seq.push_back(c);
+    const int len = static_cast<int>(seq.size());
+    if (len < n) continue;
+    offset.assign(static_cast<size_t>(len - n + 1), INT32_MIN);
+    for (int j = 0; j + n <= len; ++j) {
+      for (int k = 0; k < n; ++k)
+        code[static_cast<size_t>(k)] =
+            curve_colour[static_cast<size_t>(seq[static_cast<size_t>(j + k)])];
+      if (dir < 0) std::reverse(code.begin(), code.end());
+      const int f = pattern_.locate(code);
+      if (f >= 0) offset[static_cast<size_t>(j)] = dir > 0 ? f - j : f + n - 1 + j;
+    }
+    for (int j = 0; j + n <= len;) {
+      int k = j;
+      while (k + n <= len && offset[static_cast<size_t>(k)] == offset[static_cast<size_t>(j)])
+        ++k;
+      const int off = offset[static_cast<size_t>(j)];
+      const int m = k - j;
+      if (off != INT32_MIN && m >= 2)
+        for (int q = j; q < k + n - 1; ++q) {
+          const int label = off + dir * q;
+          const int c = std::min(q, k - 1) - std::max(q - n + 1, j) + 1;
+          auto& v = seq_votes[static_cast<size_t>(seq[static_cast<size_t>(q)])];
+          if (label >= 0 && label < pattern_.stripeCount() && c > v.second)
+            v = {label, static_cast<float>(c)};
+        }
+      j = std::max(k, j + 1);
+    }
+  }
+
+  // The curves' labels: the lines' votes and the sequence's.
   std::vector<std::pair<int, float>> votes;
   for (size_t h = 0; h < nodes.size(); ++h) {
     if (nodes[h].prev != kNone) continue;  // not a curve's first centre
-    ++out.curves;
     votes.clear();
     float total = 0;
+    int length = 0;
     for (int i = static_cast<int>(h); i != kNone; i = nodes[static_cast<size_t>(i)].next) {
+      ++length;
       const Node& s = nodes[static_cast<size_t>(i)];
       if (s.own_label == kNone || s.own_w <= 0) continue;
       total += s.own_w;
@@ -398,6 +508,19 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
         votes.emplace_back(s.own_label, s.own_w);
       else
         it->second += s.own_w;
+    }
+    const auto& sv = seq_votes[static_cast<size_t>(curve[h])];
+    if (sv.first != kNone) {
+      // Worth the windows that contain it, on every line of the curve: a sequence stands for
+      // the lines that crossed its curves side by side.
+      const float w = sv.second * static_cast<float>(std::max(1, length / 4));
+      total += w;
+      auto it = std::find_if(votes.begin(), votes.end(),
+                             [&](const auto& v) { return v.first == sv.first; });
+      if (it == votes.end())
+        votes.emplace_back(sv.first, w);
+      else
+        it->second += w;
     }
     int label = kNone;
     float best = 0;
@@ -417,6 +540,62 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
         s.label = s.own_label;  // a long segment of its own line
       }
     }
+  }
+
+  // Growth: an unlabelled curve beside labelled ones takes the label that its neighbours on
+  // the lines crossing both imply, when its colour is that label's and the lines agree (at least
+  // min_curve_votes of them, min_agreement of its votes). A few rounds reach across a surface
+  // whose own windows were too short or broken (a finger's sides, around a marker).
+  std::vector<std::pair<int, float>>& grow = scratch.seq_votes;  // per curve: (label, weight)
+  std::vector<float>& grow_total = scratch.grow_total;
+  for (int round = 0; round < o_.growth_rounds; ++round) {
+    grow.assign(static_cast<size_t>(curves), {kNone, 0.f});
+    grow_total.assign(static_cast<size_t>(curves), 0.f);
+    auto offer = [&](const Node& from, int to_index, int label) {
+      const Node& to = nodes[static_cast<size_t>(to_index)];
+      if (to.label != kNone || label < 0 || label >= pattern_.stripeCount()) return;
+      const size_t c = static_cast<size_t>(curve[static_cast<size_t>(to_index)]);
+      grow_total[c] += 1;
+      if (pattern_.symbol(label) != to.colour) return;
+      auto& g = grow[c];
+      // Two-candidate majority: the label most offered keeps the lead.
+      if (g.first == label)
+        g.second += 1;
+      else if (g.second <= 0)
+        g = {label, 1.f};
+      else
+        g.second -= 1;
+      (void)from;
+    };
+    for (int y = 0; y < lines; ++y)
+      for (int i = first[static_cast<size_t>(y)] + 1; i < first[static_cast<size_t>(y) + 1]; ++i) {
+        if (starts[static_cast<size_t>(i)]) continue;
+        const Node& a = nodes[static_cast<size_t>(i - 1)];
+        const Node& b = nodes[static_cast<size_t>(i)];
+        if (a.label != kNone && b.label == kNone) offer(a, i, a.label + dir);
+        if (b.label != kNone && a.label == kNone) offer(b, i - 1, b.label - dir);
+      }
+    bool grew = false;
+    for (size_t h = 0; h < nodes.size(); ++h) {
+      if (nodes[h].prev != kNone) continue;
+      const size_t c = static_cast<size_t>(curve[h]);
+      const auto& g = grow[c];
+      if (g.first == kNone || g.second < o_.growth_votes ||
+          g.second < o_.growth_agreement * grow_total[c])
+
+        continue;
+      for (int i = static_cast<int>(h); i != kNone; i = nodes[static_cast<size_t>(i)].next) {
+        Node& s = nodes[static_cast<size_t>(i)];
+        const bool contradicted = s.own_label != kNone && s.own_label != g.first && s.own_w >= 1;
+        if (s.label == kNone && !contradicted) {
+          s.label = g.first;
+          s.agreement = g.second / grow_total[c];
+          grew = true;
+        }
+      }
+      ++out.curves_labelled;
+    }
+    if (!grew) break;
   }
 
   // 7. Lines check the curves: a short group of consecutive labels next to a disagreeing one
@@ -517,6 +696,8 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
   // stripes that were not found (under a marker, in noise) when the spacing says so.
   const int rows_per_line = bayer ? 2 : 1;
   const int along_px = transposed_ ? height : width, across_px = transposed_ ? width : height;
+  const float tan_slope = static_cast<float>(std::tan(o_.max_slope_deg * M_PI / 180));
+  const float f_cam = static_cast<float>(camera_.K(0, 0));
   const float A00 = A_(0, 0), A01 = A_(0, 1), A02 = A_(0, 2), A20 = A_(2, 0), A21 = A_(2, 1),
               A22 = A_(2, 2);
   for (int y = 0; y < lines; ++y) {
@@ -570,16 +751,20 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
         cam_grid_.at(transposed_ ? ft : static_cast<float>(sb),
                      transposed_ ? static_cast<float>(sb) : ft, &xb, &yb);
         float row_a = row;
-        if (!std::isfinite(depthAt(transposed_ ? ft : static_cast<float>(sa),
-                                   transposed_ ? static_cast<float>(sa) : ft, ca, &row_a,
-                                   row_known ? 1 : 3)))
-          continue;
+        const float za =
+            depthAt(transposed_ ? ft : static_cast<float>(sa),
+                    transposed_ ? static_cast<float>(sa) : ft, ca, &row_a, row_known ? 1 : 3);
+        if (!std::isfinite(za)) continue;
         float row_b = row_a;
-        if (!std::isfinite(depthAt(transposed_ ? ft : static_cast<float>(sb),
-                                   transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1)))
-          continue;
+        const float zb = depthAt(transposed_ ? ft : static_cast<float>(sb),
+                                 transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1);
+        if (!std::isfinite(zb)) continue;
         row = row_b;
         row_known = true;
+        // A span across a surface steeper than max_slope_deg to the line of sight (grazing, or
+        // an occlusion edge between the two stripes) gives no reliable depth.
+        if (std::abs(za - zb) > tan_slope * static_cast<float>(sq - sp) * std::min(za, zb) / f_cam)
+          continue;
         proj_grid_.at(ca, row_a, &pa, &unused);
         proj_grid_.at(cb, row_b, &pb, &unused);
         const float bxa = A00 * xa + A01 * ya + A02, bxb = A00 * xb + A01 * yb + A02;

@@ -44,13 +44,17 @@
 namespace handscan {
 
 struct DecodeOptions {
-  double min_level = 24;        // stripe peak (grey levels) at least
-  double max_gap = 1.2;         // consecutive centres farther than this × neighbours: run ends
-  double min_spacing_px = 6;    // neighbouring centres closer than this are not used
-  double min_curve_votes = 3;   // window votes a stripe curve needs for a label
-  double min_agreement = 0.75;  // share of its votes the curve's label must have
-  int smooth_lines = 4;         // half-width (lines) of the smoothing along stripe curves
-  bool projector_map = false;   // also return each pixel's projector column
+  double min_level = 24;          // stripe peak (grey levels) at least
+  double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
+  double min_spacing_px = 6;      // neighbouring centres closer than this are not used
+  double min_curve_votes = 3;     // window votes a stripe curve needs for a label
+  double min_agreement = 0.75;    // share of its votes the curve's label must have
+  int smooth_lines = 4;           // half-width (lines) of the smoothing along stripe curves
+  int growth_rounds = 3;          // rounds of labelling curves from their labelled neighbours
+  double growth_votes = 5;        // lines that must imply the same label for a curve
+  double growth_agreement = 0.9;  // share of those lines
+  double max_slope_deg = 75;      // spans on surfaces steeper than this to the view are dropped
+  bool projector_map = false;     // also return each pixel's projector column
 };
 
 struct StripeCentre {
