@@ -4,6 +4,8 @@
 
 #include <stdexcept>
 
+#include "processing/oneshot/cross_check.h"
+
 namespace handscan {
 
 OneshotStage::OneshotStage(RigCalibration rig, RangeMeshOptions mesh)
@@ -11,8 +13,10 @@ OneshotStage::OneshotStage(RigCalibration rig, RangeMeshOptions mesh)
   for (size_t c = 0; c < rig_.cameras.size(); ++c)
     if (rig_.cameras[c].role == CameraRole::kScanner) {
       scanners_.push_back(c);
+      DecodeOptions o;
+      o.curve_map = true;  // for the cross-check
       decoders_.push_back(
-          std::make_unique<StripeDecoder>(rig_.cameras[c], rig_.projector, pattern_));
+          std::make_unique<StripeDecoder>(rig_.cameras[c], rig_.projector, pattern_, o));
     }
   if (scanners_.empty())
     throw std::runtime_error("the calibration has no camera with role: scanner");
@@ -32,8 +36,21 @@ void OneshotStage::process(const FrameSet& set, FrameSetResult& result) {
     const PooledBuffer& b = *f.buffer.get();
     if (b.width != rig_.cameras[c].width || b.height != rig_.cameras[c].height) return;
     decoders_[k]->decode(b.data, b.width, b.height, b.format, &v.range);
+  });
+  // The views check each other's labels, then each is meshed.
+  std::vector<const StripeDecoder*> decoders;
+  std::vector<RangeImage*> ranges;
+  for (size_t k = 0; k < scanners_.size(); ++k)
+    if (!out->views[k].range.depth.empty()) {
+      decoders.push_back(decoders_[k].get());
+      ranges.push_back(&out->views[k].range);
+    }
+  crossCheck(decoders, ranges);
+  tbb::parallel_for(size_t{0}, scanners_.size(), [&](size_t k) {
+    auto& v = out->views[k];
+    if (v.range.depth.empty()) return;
     v.decoded_px = cv::countNonZero(v.range.confidence);
-    v.mesh = meshRangeImage(v.range, rig_.cameras[c], static_cast<int>(c), mesh_);
+    v.mesh = meshRangeImage(v.range, rig_.cameras[scanners_[k]], v.camera, mesh_);
   });
   out->ms = static_cast<float>((monotonicNowNs() - t0) / 1e6);
   result.oneshot = std::move(out);

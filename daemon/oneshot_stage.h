@@ -1,5 +1,6 @@
 // The one-shot stage of the daemon's processing graph: each scanner camera's frame decoded into
-// a range image and meshed (in world coordinates), the scanner cameras in parallel.
+// a range image (the scanner cameras in parallel), the views' labels checked against each other
+// (crossCheck), and each view meshed in world coordinates.
 #pragma once
 
 #include <memory>

@@ -21,6 +21,7 @@
 #include "processing/core/rigid.h"
 #include "processing/markers/c3d.h"
 #include "processing/markers/marker_pipeline.h"
+#include "processing/oneshot/cross_check.h"
 #include "processing/oneshot/decode.h"
 #include "processing/oneshot/range_mesh.h"
 
@@ -118,27 +119,69 @@ class OneshotEvaluation {
  public:
   OneshotEvaluation(const ProcessArgs& a, const RigCalibration& rig) : a_(a), rig_(rig) {}
 
-  void add(int k, size_t c, const cv::Mat& img) {
+  // Decodes one camera's image of pose k; the pose's views are checked against each other and
+  // written by finishPose.
+  void add(size_t c, const cv::Mat& img) {
     const auto& cam = rig_.cameras[c];
     if (cam.role != CameraRole::kScanner || img.empty()) return;
     const auto t0 = std::chrono::steady_clock::now();
     auto& decoder = decoders_[c];
-    if (!decoder) decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_);
-    const RangeImage r =
-        decoder->decode(img.data, img.cols, img.rows,
-                        img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8);
+    if (!decoder) {
+      DecodeOptions o;
+      o.curve_map = true;
+      decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_, o);
+    }
+    ranges_.emplace_back();
+    decoder->decode(img.data, img.cols, img.rows,
+                    img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8,
+                    &ranges_.back());
+    cams_.push_back(c);
     ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ++views_;
-    ranges_.push_back(r);
-    meshes_.push_back(meshRangeImage(ranges_.back(), cam, static_cast<int>(c), mesh_options_));
+  }
+
+  // After the pose's last camera: the cross-check between its views, then range images,
+  // meshes, the fused mesh and the comparison with the truth.
+  void finishPose(int k) {
+    if (ranges_.empty()) return;
+    std::vector<const StripeDecoder*> decoders;
+    std::vector<RangeImage*> ranges;
+    for (size_t i = 0; i < ranges_.size(); ++i) {
+      decoders.push_back(decoders_[cams_[i]].get());
+      ranges.push_back(&ranges_[i]);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const CrossCheckStats x = crossCheck(decoders, ranges);
+    check_ms_ +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    rejected_ += x.rejected;
     const fs::path mesh_dir = a_.out / "meshes" / poseDir(k);
     fs::create_directories(mesh_dir);
-    writePly(mesh_dir / (cam.name + ".ply"), meshes_.back().mesh,
-             {{"confidence", meshes_.back().confidence}});
-    FloatImage out{r.depth.rows, r.depth.cols, {}};
-    out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
     fs::create_directories(a_.out / "range" / poseDir(k));
-    writeNpy(a_.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
+    std::vector<CameraMesh> meshes;
+    std::vector<const RangeImage*> const_ranges;
+    for (size_t i = 0; i < ranges_.size(); ++i) {
+      const auto& cam = rig_.cameras[cams_[i]];
+      const RangeImage& r = ranges_[i];
+      const_ranges.push_back(&r);
+      meshes.push_back(meshRangeImage(r, cam, static_cast<int>(cams_[i]), mesh_options_));
+      writePly(mesh_dir / (cam.name + ".ply"), meshes.back().mesh,
+               {{"confidence", meshes.back().confidence}});
+      FloatImage out{r.depth.rows, r.depth.cols, {}};
+      out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
+      writeNpy(a_.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
+      compare(k, cam, r);
+    }
+    const FusedMesh fused = fuseMeshes(meshes, const_ranges, rig_.cameras, mesh_options_);
+    writePly(mesh_dir / "fused.ply", fused.mesh, {}, {{"camera", fused.camera}});
+    fused_triangles_ += fused.mesh.triangles.size();
+    ++sets_;
+    ranges_.clear();
+    cams_.clear();
+  }
+
+  // Against the clip's truth depth map and lit mask of this view, when there are.
+  void compare(int k, const CameraCalibration& cam, const RangeImage& r) {
     const fs::path tdepth = a_.input / "truth" / "depth" / poseDir(k) / (cam.name + ".npy");
     const fs::path tlit = a_.input / "truth" / "lit" / poseDir(k) / (cam.name + ".png");
     if (!a_.truth || !fs::exists(tdepth) || !fs::exists(tlit)) return;
@@ -164,22 +207,10 @@ class OneshotEvaluation {
       }
   }
 
-  // After the pose's last camera: the fused mesh.
-  void finishPose(int k) {
-    if (meshes_.empty()) return;
-    std::vector<const RangeImage*> ranges;
-    for (const auto& r : ranges_)
-      ranges.push_back(&r);
-    const FusedMesh fused = fuseMeshes(meshes_, ranges, rig_.cameras, mesh_options_);
-    writePly(a_.out / "meshes" / poseDir(k) / "fused.ply", fused.mesh, {},
-             {{"camera", fused.camera}});
-    fused_triangles_ += fused.mesh.triangles.size();
-    ranges_.clear();
-    meshes_.clear();
-  }
-
   nlohmann::json summary() const {
     nlohmann::json j = {{"views", views_},
+                        {"cross_check_ms_per_set", sets_ ? check_ms_ / sets_ : 0},
+                        {"curves_rejected", rejected_},
                         {"decode_ms_per_view", views_ ? ms_ / views_ : 0},
                         {"fused_triangles", fused_triangles_}};
     if (decoded_ > 0 && lit_visible_ > 0)
@@ -195,9 +226,11 @@ class OneshotEvaluation {
   const StripePattern pattern_;
   std::map<size_t, std::unique_ptr<StripeDecoder>> decoders_;  // per scanner camera
   RangeMeshOptions mesh_options_{.step = a_.mesh_step};
-  std::vector<RangeImage> ranges_;  // this pose's
-  std::vector<CameraMesh> meshes_;
+  std::vector<RangeImage> ranges_;  // this pose's, decoded
+  std::vector<size_t> cams_;        // their cameras
   size_t fused_triangles_ = 0;
+  double check_ms_ = 0;
+  int sets_ = 0, rejected_ = 0;
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
   double sum2_ = 0, ms_ = 0;
   int views_ = 0;
@@ -286,7 +319,7 @@ void runProcess(const ProcessArgs& a) {
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p0).count();
     if (oneshot) {
       for (size_t c = 0; c < imgs.size(); ++c)
-        oneshot->add(k, c, imgs[c]);
+        oneshot->add(c, imgs[c]);
       oneshot->finishPose(k);
     }
     // markers.csv: every model marker (missing ones with empty cells), then the unlabelled.
@@ -451,8 +484,10 @@ void runProcess(const ProcessArgs& a) {
   if (j.contains("oneshot")) {
     const auto& o = j["oneshot"];
     std::printf(
-        "  one-shot: %d scanner views, %.1f ms each -> range/, meshes/ (%zu fused triangles)\n",
+        "  one-shot: %d scanner views, decode %.1f ms each, cross-check %.1f ms per set (%d "
+        "curves rejected) -> range/, meshes/ (%zu fused triangles)\n",
         o["views"].get<int>(), o["decode_ms_per_view"].get<double>(),
+        o["cross_check_ms_per_set"].get<double>(), o["curves_rejected"].get<int>(),
         o["fused_triangles"].get<size_t>());
     if (o.contains("truth"))
       std::printf(

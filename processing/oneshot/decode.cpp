@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <opencv2/imgproc.hpp>
 
 namespace handscan {
 namespace {
@@ -19,6 +20,7 @@ struct Node {
   float own_w = 0;
   float agreement = 1;  // share of the curve's votes for its label
   int next = kNone, prev = kNone;
+  int curve = kNone;
 };
 
 struct Scratch {
@@ -157,23 +159,16 @@ RangeImage StripeDecoder::decode(const uint8_t* data, int width, int height,
 void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelFormat format,
                            RangeImage* result) const {
   RangeImage& out = *result;
-  auto fill = [&](cv::Mat& m, int type, float value) {
-    m.create(height, width, type);
-    if (type == CV_32F)
-      std::fill_n(m.ptr<float>(), m.total(), value);
-    else
-      std::memset(m.data, 0, m.total());
-  };
-  fill(out.depth, CV_32F, NAN);
-  fill(out.confidence, CV_8U, 0);
-  if (o_.projector_map)
-    fill(out.projector, CV_32F, NAN);
-  else
-    out.projector.release();
+  out.width = width;
+  out.height = height;
+  out.format = format;
   out.centres.clear();
   out.curves = out.curves_labelled = 0;
   const bool bayer = format == PixelFormat::kBayerRG8;
-  if (!bayer && format != PixelFormat::kRGB8) return;
+  if (!bayer && format != PixelFormat::kRGB8) {
+    fill(&out);
+    return;
+  }
   const int stride = width * bytesPerPixel(format);
 
   // 1. Cell planes, then transposed so that a scan line is a row.
@@ -215,6 +210,16 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     cv::swap(G, scratch.gt);
     cv::swap(B, scratch.bt);
   }
+  // Stripes run across the lines: averaging three neighbouring lines cuts the sensor noise
+  // that would otherwise make spurious maxima on the stripes' flanks, without moving them.
+  if (o_.line_smoothing) {
+    cv::Mat& rs = scratch.rt;
+    cv::Mat& bs = scratch.bt;
+    cv::blur(R, rs, cv::Size(1, 3));
+    cv::blur(B, bs, cv::Size(1, 3));
+    cv::swap(R, rs);
+    cv::swap(B, bs);
+  }
   const float beta = static_cast<float>(blueBalance(R, B));
   const int lines = R.rows, along = R.cols;
   const float line_px = bayer ? 2.f : 1.f;  // pixels between lines
@@ -241,6 +246,13 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
           l1 <= level[static_cast<size_t>(x + 1)])
         continue;
       if (g[x] > 0.6f * l1) continue;
+      // A stripe stands out from the dark on both sides; a bump on a flank does not.
+      float min_l = l1, min_r = l1;
+      for (int k = 1; k <= 3; ++k) {
+        if (x - k >= 0) min_l = std::min(min_l, level[static_cast<size_t>(x - k)]);
+        if (x + k < along) min_r = std::min(min_r, level[static_cast<size_t>(x + k)]);
+      }
+      if (l1 - std::max(min_l, min_r) < o_.min_prominence) continue;
       const bool red = r[x] >= beta * b[x];
       const float a0 = red ? r[x - 1] : beta * b[x - 1], m = red ? r[x] : beta * b[x],
                   z0 = red ? r[x + 1] : beta * b[x + 1];
@@ -380,6 +392,20 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
       if (a.prev != kNone &&
           std::abs(c.s - (2 * a.s - nodes[static_cast<size_t>(a.prev)].s)) > kink)
         continue;
+      // Nor where the gap to a neighbouring stripe jumps: the curve would run off one surface
+      // onto another behind or in front of it (an occlusion edge the stripes cross smoothly).
+      auto gap = [&](int k, int b, int e, int side) {
+        const int m = k + side;
+        if (m < b || m >= e || starts[static_cast<size_t>(side > 0 ? m : k)]) return 0.f;
+        return std::abs(nodes[static_cast<size_t>(m)].s - nodes[static_cast<size_t>(k)].s);
+      };
+      bool jump = false;
+      for (int side : {-1, 1}) {
+        const float ga = gap(i, ab, ae, side), gc = gap(j, bb, be, side);
+        if (ga > 0 && gc > 0 && std::abs(ga - gc) > o_.max_gap_change * std::min(ga, gc))
+          jump = true;
+      }
+      if (jump) continue;
       a.next = j;
       c.prev = i;
     }
@@ -692,6 +718,71 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     nodes[i].slope = slope[i];
   }
 
+  out.centres.reserve(nodes.size());
+  for (const Node& s : nodes) {
+    StripeCentre c;
+    c.u = transposed_ ? s.t : s.s;
+    c.v = transposed_ ? s.s : s.t;
+    c.slope = s.slope;
+    c.colour = s.colour;
+    c.level = s.level;
+    c.label = s.label;
+    c.agreement = s.agreement;
+    c.line = static_cast<int>(s.t / line_px);
+    c.curve = curve[static_cast<size_t>(&s - nodes.data())];
+    out.centres.push_back(c);
+  }
+  fill(&out);
+}
+
+void StripeDecoder::fill(RangeImage* result) const {
+  RangeImage& out = *result;
+  const int width = out.width, height = out.height;
+  auto reset = [&](cv::Mat& m, int type, float value) {
+    m.create(height, width, type);
+    if (type == CV_32F)
+      std::fill_n(m.ptr<float>(), m.total(), value);
+    else
+      std::memset(m.data, 0, m.total());
+  };
+  reset(out.depth, CV_32F, NAN);
+  reset(out.confidence, CV_8U, 0);
+  if (o_.curve_map) {
+    out.curve.create(height, width, CV_16U);
+    out.curve.setTo(0);
+  } else {
+    out.curve.release();
+  }
+  if (o_.projector_map)
+    reset(out.projector, CV_32F, NAN);
+  else
+    out.projector.release();
+  const bool bayer = out.format == PixelFormat::kBayerRG8;
+  const int dir = direction_;
+  // The centres back in scan coordinates, and where each line's begin.
+  thread_local std::vector<Node> nodes;
+  thread_local std::vector<int> first;
+  nodes.clear();
+  int lines = 0;
+  for (const StripeCentre& c : out.centres) {
+    Node s{};
+    s.s = transposed_ ? c.v : c.u;
+    s.t = transposed_ ? c.u : c.v;
+    s.slope = c.slope;
+    s.level = c.level;
+    s.colour = c.colour;
+    s.label = c.label;
+    s.agreement = c.agreement;
+    s.curve = c.curve;
+    nodes.push_back(s);
+    lines = std::max(lines, c.line + 1);
+  }
+  first.assign(static_cast<size_t>(lines) + 1, 0);
+  for (const StripeCentre& c : out.centres)
+    ++first[static_cast<size_t>(c.line) + 1];
+  for (int y = 0; y < lines; ++y)
+    first[static_cast<size_t>(y) + 1] += first[static_cast<size_t>(y)];
+
   // 9. Pixels between neighbouring centres with consecutive labels, or across up to two
   // stripes that were not found (under a marker, in noise) when the spacing says so.
   const int rows_per_line = bayer ? 2 : 1;
@@ -780,20 +871,12 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
           out.depth.at<float>(py, px) = z;
           out.confidence.at<uint8_t>(py, px) = conf;
           if (o_.projector_map) out.projector.at<float>(py, px) = column(s_);
+          if (o_.curve_map)
+            out.curve.at<uint16_t>(py, px) =
+                static_cast<uint16_t>(1 + std::min(65534, 2 * s_ < s0 + s1 ? p.curve : q.curve));
         }
       }
     }
-  }
-  out.centres.reserve(nodes.size());
-  for (const Node& s : nodes) {
-    StripeCentre c;
-    c.u = transposed_ ? s.t : s.s;
-    c.v = transposed_ ? s.s : s.t;
-    c.slope = s.slope;
-    c.colour = s.colour;
-    c.level = s.level;
-    c.label = s.label;
-    out.centres.push_back(c);
   }
 }
 

@@ -45,6 +45,9 @@ namespace handscan {
 
 struct DecodeOptions {
   double min_level = 24;          // stripe peak (grey levels) at least
+  float min_prominence = 4;       // stripe peak above the darker of its two sides (grey levels)
+  bool line_smoothing = false;    // average three neighbouring lines before finding stripes
+  double max_gap_change = 0.2;    // a curve ends where a gap to its neighbour changes more
   double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
   double min_spacing_px = 6;      // neighbouring centres closer than this are not used
   double min_curve_votes = 3;     // window votes a stripe curve needs for a label
@@ -55,6 +58,7 @@ struct DecodeOptions {
   double growth_agreement = 0.9;  // share of those lines
   double max_slope_deg = 75;      // spans on surfaces steeper than this to the view are dropped
   bool projector_map = false;     // also return each pixel's projector column
+  bool curve_map = false;         // also return each pixel's stripe curve (for crossCheck)
 };
 
 struct StripeCentre {
@@ -62,15 +66,21 @@ struct StripeCentre {
   float slope = 0;     // du/dv along the stripe, in scan coordinates
   int colour = 0;      // pattern symbol: 0 red, 1 blue
   float level = 0;
-  int label = -1;  // stripe index in the pattern, -1 when not decoded
+  int label = -1;       // stripe index in the pattern, -1 when not decoded
+  float agreement = 1;  // share of its curve's votes for that label
+  int line = 0;         // scan line (cell row, or column when the scan is transposed)
+  int curve = -1;       // stripe curve it belongs to (numbered per image)
 };
 
 struct RangeImage {
   cv::Mat depth;       // CV_32F, z in the camera frame (mm), NaN where not decoded
   cv::Mat confidence;  // CV_8U, 0 where not decoded; stripe contrast × label agreement, 1..255
   cv::Mat projector;   // CV_32F projector column (px), NaN where not decoded; projector_map only
-  std::vector<StripeCentre> centres;  // image coordinates
+  cv::Mat curve;       // CV_16U: 1 + the nearer centre's curve, 0 where not decoded; curve_map only
+  std::vector<StripeCentre> centres;  // image coordinates, in scan-line order
   int curves = 0, curves_labelled = 0;
+  int width = 0, height = 0;
+  PixelFormat format = PixelFormat::kBayerRG8;
 };
 
 // Decodes one scanner camera's images. Construction precomputes what depends only on the
@@ -86,7 +96,17 @@ class StripeDecoder {
   void decode(const uint8_t* data, int width, int height, PixelFormat format,
               RangeImage* out) const;
 
+  // Fills depth, confidence (and projector) from `out->centres` and their labels again: after a
+  // caller took labels away (the cross-check between views).
+  void fill(RangeImage* out) const;
+
   const PinholeModel& camera() const { return camera_; }
+  // Undistorted normalised coordinates of pixel (u, v), from the precomputed grid.
+  Eigen::Vector2f normalised(float u, float v) const {
+    Eigen::Vector2f n;
+    cam_grid_.at(u, v, &n.x(), &n.y());
+    return n;
+  }
   bool transposed() const { return transposed_; }
 
  private:

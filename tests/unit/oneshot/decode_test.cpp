@@ -7,8 +7,13 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <map>
+#include <memory>
 #include <random>
+#include <set>
 #include <vector>
+
+#include "processing/oneshot/cross_check.h"
 
 namespace handscan {
 namespace {
@@ -178,6 +183,64 @@ TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
       ++checked;
     }
   EXPECT_GT(checked, 8000);
+}
+
+// Three views of a plane; the right part of the first decoded with labels two stripes off (as
+// when a region's labels come from the wrong neighbours). The other views see the plane where
+// that region's surface is not: the cross-check takes those labels away, and leaves the left
+// part alone.
+TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
+  Scene base;
+  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  DecodeOptions o;
+  o.curve_map = true;
+  std::vector<Scene> scenes(3, base);
+  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
+  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  std::vector<RangeImage> ranges(3);
+  for (int k = 0; k < 3; ++k) {
+    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
+    decoders.push_back(
+        std::make_unique<StripeDecoder>(scenes[k].camera, base.projector, base.pattern, o));
+    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
+  }
+  // Curves that reach into the right part, shifted.
+  std::set<int> shifted;
+  for (const auto& c : ranges[0].centres)
+    if (c.label >= 0 && c.u > 480) shifted.insert(c.curve);
+  ASSERT_GT(shifted.size(), 10u);
+  for (auto& c : ranges[0].centres)
+    if (shifted.count(c.curve)) c.label += 2;
+  decoders[0]->fill(&ranges[0]);
+  auto wrongPixels = [&] {
+    int wrong = 0;
+    for (int y = 0; y < 600; ++y)
+      for (int x = 0; x < 800; ++x) {
+        const float z = ranges[0].depth.at<float>(y, x);
+        wrong += std::isfinite(z) && std::abs(z - scenes[0].depth(x, y)) > 1;
+      }
+    return wrong;
+  };
+  ASSERT_GT(wrongPixels(), 1000);
+  const int decoded = cv::countNonZero(ranges[0].confidence);
+
+  const CrossCheckStats stats =
+      crossCheck({decoders[0].get(), decoders[1].get(), decoders[2].get()},
+                 {&ranges[0], &ranges[1], &ranges[2]});
+  EXPECT_EQ(wrongPixels(), 0);
+  int kept = 0, left = 0;
+  for (const auto& c : ranges[0].centres) {
+    if (shifted.count(c.curve)) EXPECT_EQ(c.label, -1) << "curve " << c.curve;
+    if (!shifted.count(c.curve) && c.u < 400) {
+      ++left;
+      kept += c.label >= 0;
+    }
+  }
+  EXPECT_GT(kept, left * 9 / 10) << "the correct curves keep their labels";
+  EXPECT_LE(static_cast<size_t>(stats.rejected), shifted.size() + 2);
+  EXPECT_GT(cv::countNonZero(ranges[0].confidence), decoded / 2);
 }
 
 }  // namespace

@@ -1,0 +1,35 @@
+// The scanner views of one frame set check each other's stripe labels. A wrong label moves a
+// whole stripe curve's surface by a few millimetres: off the surface that other cameras see. A
+// decoded point that floats in front of what another camera sees along the same ray (that
+// camera would see it, and does not) is in conflict with that camera; a point that another
+// camera decoded within `agree_mm` is confirmed. Curves whose sampled points are in conflict
+// and unconfirmed lose their labels, and so do curves that confirmed points of other views
+// contradict (a surface decoded too far, behind the true one); their views are filled again.
+// With two views that disagree and no third, both lose the curve: rejected, not guessed.
+#pragma once
+
+#include <vector>
+
+#include "processing/oneshot/decode.h"
+
+namespace handscan {
+
+struct CrossCheckOptions {
+  int step = 4;              // pixels between the sampled points of each view
+  double agree_mm = 1.5;     // depth along the other camera's ray: the same surface
+  double conflict_mm = 3.0;  // in front of the other camera's surface by this: a conflict
+  double min_share = 0.3;    // share of a curve's samples in conflict that rejects it
+};
+
+struct CrossCheckStats {
+  int curves = 0, rejected = 0;
+  size_t pixels_removed = 0;
+};
+
+// `decoders[k]` decoded `ranges[k]` with DecodeOptions::curve_map; all views of one set.
+// \context Not thread-safe on the same ranges; pure otherwise.
+CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
+                           const std::vector<RangeImage*>& ranges,
+                           const CrossCheckOptions& options = {});
+
+}  // namespace handscan
