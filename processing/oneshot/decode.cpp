@@ -29,7 +29,8 @@ struct Scratch {
   std::vector<int> first;
   std::vector<float> level, smooth_s, slope;
   std::vector<uint8_t> starts;
-  std::vector<int> curve, succ, pred, out_total, out_best, in_best, in_total, curve_colour;
+  std::vector<int> curve_len, curve, succ, pred, out_total, out_best, in_best, in_total,
+      curve_colour;
   std::vector<uint64_t> edges;
   std::vector<std::pair<int, float>> seq_votes;
   std::vector<float> grow_total;
@@ -399,17 +400,62 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
         if (m < b || m >= e || starts[static_cast<size_t>(side > 0 ? m : k)]) return 0.f;
         return std::abs(nodes[static_cast<size_t>(m)].s - nodes[static_cast<size_t>(k)].s);
       };
+      // (Only where the neighbours on that side are one stripe on both lines: a neighbour
+      // missed on one line changes the gap without a jump.)
       bool jump = false;
       for (int side : {-1, 1}) {
         const float ga = gap(i, ab, ae, side), gc = gap(j, bb, be, side);
-        if (ga > 0 && gc > 0 && std::abs(ga - gc) > o_.max_gap_change * std::min(ga, gc))
-          jump = true;
+        if (ga <= 0 || gc <= 0) continue;
+        const Node& na = nodes[static_cast<size_t>(i + side)];
+        const Node& nc = nodes[static_cast<size_t>(j + side)];
+        if (na.colour != nc.colour || std::abs(na.s - nc.s) > tol) continue;
+        if (std::abs(ga - gc) > o_.max_gap_change * std::min(ga, gc)) jump = true;
       }
       if (jump) continue;
       a.next = j;
       c.prev = i;
     }
   }
+
+  // A stripe missed over a few lines (under a marker, in a dim patch) would break its curve.
+  // A curve's end continues to a curve's start up to max_line_gap lines on, of its colour, when
+  // a neighbouring curve runs through the gap beside both: the end's offset from that
+  // neighbour predicts where the stripe comes back, and the start must be next to it there.
+  // Twice: a neighbour's own gap, bridged on the first pass, lets the second see past it.
+  for (int pass = 0; pass < 2; ++pass)
+    for (int y = 0; y + 2 < lines; ++y) {
+      const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
+      for (int i = lb; i < le; ++i) {
+        Node& a = nodes[static_cast<size_t>(i)];
+        if (a.next != kNone) continue;
+        for (int side : {-1, 1})
+          for (int k = 1; k <= 3 && a.next == kNone; ++k) {
+            // The k-th neighbour on this side, within the same run.
+            const int nb = i + side * k;
+            if (nb < lb || nb >= le) break;
+            if (starts[static_cast<size_t>(side > 0 ? nb : nb + 1)]) break;
+            const float offset = a.s - nodes[static_cast<size_t>(nb)].s;
+            const float tol = 0.3f * std::abs(offset) / static_cast<float>(k);
+            int m = nb;
+            for (int d = 1; d <= o_.max_line_gap + 1 && y + d < lines && m != kNone; ++d) {
+              m = nodes[static_cast<size_t>(m)].next;
+              if (m == kNone || d < 2) continue;
+              // The neighbour at line y + d, and the centre k places beside it, towards a.
+              const int j = m - side * k;
+              const int b = first[static_cast<size_t>(y + d)],
+                        e = first[static_cast<size_t>(y + d) + 1];
+              if (j < b || j >= e) continue;
+              Node& c = nodes[static_cast<size_t>(j)];
+              if (c.prev != kNone || c.colour != a.colour ||
+                  std::abs(c.s - (nodes[static_cast<size_t>(m)].s + offset)) > tol)
+                continue;
+              a.next = j;
+              c.prev = i;
+              break;
+            }
+          }
+      }
+    }
 
   // Curves, numbered; and the curves side by side: the curve after each one along the scan,
   // where the lines crossing both agree (at least 3 of them, 4 in 5 of those leaving it), and it
@@ -425,53 +471,99 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     ++curves;
   }
   out.curves = curves;
+  // Fragments (curves of a few centres: noise, a stripe's broken end) are stepped over when
+  // the curves on either side are one stripe apart, so that they do not break the sequence.
+  std::vector<int>& curve_len = scratch.curve_len;
+  curve_len.assign(static_cast<size_t>(curves), 0);
+  for (size_t i = 0; i < nodes.size(); ++i)
+    ++curve_len[static_cast<size_t>(curve[i])];
   std::vector<uint64_t>& edges = scratch.edges;
   edges.clear();
-  for (int y = 0; y < lines; ++y)
-    for (int i = first[static_cast<size_t>(y)] + 1; i < first[static_cast<size_t>(y) + 1]; ++i)
-      if (!starts[static_cast<size_t>(i)])
-        edges.push_back(static_cast<uint64_t>(curve[static_cast<size_t>(i - 1)]) << 32 |
-                        static_cast<uint32_t>(curve[static_cast<size_t>(i)]));
+  std::vector<int> longs;
+  std::vector<float> gaps;
+  for (int y = 0; y < lines; ++y) {
+    longs.clear();
+    for (int i = first[static_cast<size_t>(y)]; i < first[static_cast<size_t>(y) + 1]; ++i)
+      if (curve_len[static_cast<size_t>(curve[static_cast<size_t>(i)])] >= o_.min_curve_length)
+        longs.push_back(i);
+    if (longs.size() < 2) continue;
+    gaps.clear();
+    for (size_t k = 1; k < longs.size(); ++k)
+      gaps.push_back(nodes[static_cast<size_t>(longs[k])].s -
+                     nodes[static_cast<size_t>(longs[k - 1])].s);
+    for (size_t k = 1; k < longs.size(); ++k) {
+      const int a = longs[k - 1], c = longs[k];
+      const float g = gaps[k - 1];
+      // The gaps beside it say what one stripe's gap is here.
+      const float ref = std::min(k >= 2 ? gaps[k - 2] : g, k < gaps.size() ? gaps[k] : g);
+      if (c == a + 1 ? starts[static_cast<size_t>(c)] != 0 : !(g < 1.3f * ref && g > 0.7f * ref))
+        continue;
+      edges.push_back(static_cast<uint64_t>(curve[static_cast<size_t>(a)]) << 32 |
+                      static_cast<uint32_t>(curve[static_cast<size_t>(c)]));
+    }
+  }
   std::sort(edges.begin(), edges.end());
+  // The pairs seen on at least two lines, per curve (edges are sorted by the first curve).
   std::vector<int>& succ = scratch.succ;
   std::vector<int>& pred = scratch.pred;
-  std::vector<int>& out_total = scratch.out_total;
-  std::vector<int>& in_best = scratch.in_best;
-  std::vector<int>& in_total = scratch.in_total;
-  succ.assign(static_cast<size_t>(curves), kNone);
-  pred.assign(static_cast<size_t>(curves), kNone);
-  out_total.assign(static_cast<size_t>(curves), 0);
-  in_best.assign(static_cast<size_t>(curves), 0);
-  in_total.assign(static_cast<size_t>(curves), 0);
-  std::vector<int>& out_best = scratch.out_best;
-  out_best.assign(static_cast<size_t>(curves), 0);
+  std::vector<int>& begin = scratch.out_total;  // CSR: pairs of curve a at [begin[a], begin[a+1])
+  std::vector<int>& to = scratch.out_best;
+  std::vector<int>& count = scratch.in_best;
+  to.clear();
+  count.clear();
+  begin.assign(static_cast<size_t>(curves) + 1, 0);
   for (size_t e = 0; e < edges.size();) {
     size_t f = e;
     while (f < edges.size() && edges[f] == edges[e])
       ++f;
-    const int a = static_cast<int>(edges[e] >> 32), b = static_cast<int>(edges[e] & 0xffffffffu);
-    const int count = static_cast<int>(f - e);
-    out_total[static_cast<size_t>(a)] += count;
-    in_total[static_cast<size_t>(b)] += count;
-    if (count > out_best[static_cast<size_t>(a)])
-      out_best[static_cast<size_t>(a)] = count, succ[static_cast<size_t>(a)] = b;
-    if (count > in_best[static_cast<size_t>(b)])
-      in_best[static_cast<size_t>(b)] = count, pred[static_cast<size_t>(b)] = a;
+    if (f - e >= 2) {
+      ++begin[static_cast<size_t>(edges[e] >> 32) + 1];
+      to.push_back(static_cast<int>(edges[e] & 0xffffffffu));
+      count.push_back(static_cast<int>(f - e));
+    }
     e = f;
   }
-  auto strong = [](int best, int total) { return best >= 3 && 5 * best >= 4 * total; };
-  for (int a = 0; a < curves; ++a) {
-    const int b = succ[static_cast<size_t>(a)];
-    if (b == kNone || pred[static_cast<size_t>(b)] != a ||
-        !strong(out_best[static_cast<size_t>(a)], out_total[static_cast<size_t>(a)]) ||
-        !strong(in_best[static_cast<size_t>(b)], in_total[static_cast<size_t>(b)]))
-      succ[static_cast<size_t>(a)] = kNone;
+  for (int c = 0; c < curves; ++c)
+    begin[static_cast<size_t>(c) + 1] += begin[static_cast<size_t>(c)];
+  auto follows = [&](int x, int y) {  // y among x's successors
+    for (int k = begin[static_cast<size_t>(x)]; k < begin[static_cast<size_t>(x) + 1]; ++k)
+      if (to[static_cast<size_t>(k)] == y) return true;
+    return false;
+  };
+  // A stripe missed on some lines (dim, partly under a marker) leaves both "A, B, C" and "A, C":
+  // A → C is a shortcut past B and does not count. What is left must be one successor, with
+  // most of the lines leaving A, and A the only curve left before it.
+  succ.assign(static_cast<size_t>(curves), kNone);
+  pred.assign(static_cast<size_t>(curves), kNone);
+  std::vector<int>& preds = scratch.in_total;
+  preds.assign(static_cast<size_t>(curves), 0);
+  for (int x = 0; x < curves; ++x) {
+    int only = kNone, n_left = 0, lines_out = 0, lines_only = 0;
+    for (int k = begin[static_cast<size_t>(x)]; k < begin[static_cast<size_t>(x) + 1]; ++k) {
+      const int y = to[static_cast<size_t>(k)];
+      lines_out += count[static_cast<size_t>(k)];
+      bool shortcut = false;
+      for (int q = begin[static_cast<size_t>(x)];
+           q < begin[static_cast<size_t>(x) + 1] && !shortcut; ++q)
+        shortcut = q != k && follows(to[static_cast<size_t>(q)], y);
+      if (shortcut) continue;
+      ++n_left;
+      only = y;
+      lines_only = count[static_cast<size_t>(k)];
+    }
+    if (n_left == 1 && lines_only >= 3 && 2 * lines_only >= lines_out) {
+      succ[static_cast<size_t>(x)] = only;
+      ++preds[static_cast<size_t>(only)];
+    }
   }
-  for (int a = 0; a < curves; ++a)
-    pred[static_cast<size_t>(a)] = kNone;
-  for (int a = 0; a < curves; ++a)
-    if (succ[static_cast<size_t>(a)] != kNone)
-      pred[static_cast<size_t>(succ[static_cast<size_t>(a)])] = a;
+  for (int x = 0; x < curves; ++x) {
+    const int y = succ[static_cast<size_t>(x)];
+    if (y == kNone) continue;
+    if (preds[static_cast<size_t>(y)] != 1)
+      succ[static_cast<size_t>(x)] = kNone;
+    else
+      pred[static_cast<size_t>(y)] = x;
+  }
   // Each curve's colour, from its first centre.
   std::vector<int>& curve_colour = scratch.curve_colour;
   curve_colour.assign(static_cast<size_t>(curves), 0);
@@ -677,11 +769,16 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     int back = 0, fwd = 0;
     int p = static_cast<int>(i), q = static_cast<int>(i);
     const int hmax = std::clamp(o_.smooth_lines, 0, 4);
-    while (back < hmax && nodes[static_cast<size_t>(p)].prev != kNone &&
-           nodes[static_cast<size_t>(nodes[static_cast<size_t>(p)].prev)].label == s.label)
+    // (only along consecutive lines: a bridged gap ends the window)
+    auto adjacent = [&](int from, int to) {
+      return to != kNone && nodes[static_cast<size_t>(to)].label == s.label &&
+             std::abs(
+                 std::abs(nodes[static_cast<size_t>(to)].t - nodes[static_cast<size_t>(from)].t) -
+                 line_px) < 0.5f;
+    };
+    while (back < hmax && adjacent(p, nodes[static_cast<size_t>(p)].prev))
       p = nodes[static_cast<size_t>(p)].prev, ++back;
-    while (fwd < hmax && nodes[static_cast<size_t>(q)].next != kNone &&
-           nodes[static_cast<size_t>(nodes[static_cast<size_t>(q)].next)].label == s.label)
+    while (fwd < hmax && adjacent(q, nodes[static_cast<size_t>(q)].next))
       q = nodes[static_cast<size_t>(q)].next, ++fwd;
     const int h = std::min(back, fwd);
     if (h == 0) {
