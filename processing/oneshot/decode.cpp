@@ -422,24 +422,48 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
   // a neighbouring curve runs through the gap beside both: the end's offset from that
   // neighbour predicts where the stripe comes back, and the start must be next to it there.
   // Twice: a neighbour's own gap, bridged on the first pass, lets the second see past it.
+  auto lineOf = [&](int k) { return static_cast<int>(nodes[static_cast<size_t>(k)].t / line_px); };
   for (int pass = 0; pass < 2; ++pass)
     for (int y = 0; y + 2 < lines; ++y) {
       const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
       for (int i = lb; i < le; ++i) {
         Node& a = nodes[static_cast<size_t>(i)];
         if (a.next != kNone) continue;
+        // Between two neighbours that both run through: where it sat between them.
+        if (i > lb && i + 1 < le) {
+          int l = i - 1, r = i + 1;
+          const float frac = (a.s - nodes[static_cast<size_t>(l)].s) /
+                             (nodes[static_cast<size_t>(r)].s - nodes[static_cast<size_t>(l)].s);
+          for (int d = 1; d <= o_.max_line_gap + 1; ++d) {
+            // Each neighbour steps to line y + d (a chain may skip a line it was bridged over).
+            for (int* x : {&l, &r}) {
+              const int nx = nodes[static_cast<size_t>(*x)].next;
+              if (nx != kNone && lineOf(nx) == y + d) *x = nx;
+            }
+            if (lineOf(l) < y + d - 2 || lineOf(r) < y + d - 2) break;  // a neighbour ended
+            if (d < 2 || lineOf(l) != y + d || lineOf(r) != y + d || r - l != 2) continue;
+            Node& c = nodes[static_cast<size_t>(l + 1)];
+            const float f = (c.s - nodes[static_cast<size_t>(l)].s) /
+                            (nodes[static_cast<size_t>(r)].s - nodes[static_cast<size_t>(l)].s);
+            if (c.prev != kNone || c.colour != a.colour || std::abs(f - frac) > 0.1f) continue;
+            a.next = l + 1;
+            c.prev = i;
+            break;
+          }
+        }
         for (int side : {-1, 1})
           for (int k = 1; k <= 3 && a.next == kNone; ++k) {
             // The k-th neighbour on this side, within the same run.
             const int nb = i + side * k;
             if (nb < lb || nb >= le) break;
-            if (starts[static_cast<size_t>(side > 0 ? nb : nb + 1)]) break;
             const float offset = a.s - nodes[static_cast<size_t>(nb)].s;
-            const float tol = 0.3f * std::abs(offset) / static_cast<float>(k);
+            const float tol = 0.15f * std::abs(offset) / static_cast<float>(k);
             int m = nb;
-            for (int d = 1; d <= o_.max_line_gap + 1 && y + d < lines && m != kNone; ++d) {
-              m = nodes[static_cast<size_t>(m)].next;
-              if (m == kNone || d < 2) continue;
+            for (int d = 1; d <= o_.max_line_gap + 1 && y + d < lines; ++d) {
+              const int nx = nodes[static_cast<size_t>(m)].next;
+              if (nx != kNone && lineOf(nx) == y + d) m = nx;
+              if (lineOf(m) < y + d - 2) break;  // the neighbour ended
+              if (d < 2 || lineOf(m) != y + d) continue;
               // The neighbour at line y + d, and the centre k places beside it, towards a.
               const int j = m - side * k;
               const int b = first[static_cast<size_t>(y + d)],
@@ -494,10 +518,12 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     for (size_t k = 1; k < longs.size(); ++k) {
       const int a = longs[k - 1], c = longs[k];
       const float g = gaps[k - 1];
-      // The gaps beside it say what one stripe's gap is here.
-      const float ref = std::min(k >= 2 ? gaps[k - 2] : g, k < gaps.size() ? gaps[k] : g);
-      if (c == a + 1 ? starts[static_cast<size_t>(c)] != 0 : !(g < 1.3f * ref && g > 0.7f * ref))
-        continue;
+      // The gaps beside it say what one stripe's gap is here: a missed stripe doubles it, a
+      // spurious one halves it. (Looser than the runs' rule: on a finger seen obliquely the
+      // gaps vary fast, and the sequences have their own checks.)
+      const float gp = k >= 2 ? gaps[k - 2] : g, gn = k < gaps.size() ? gaps[k] : g;
+      const float seq_gap = static_cast<float>(o_.max_sequence_gap);
+      if (!(g < seq_gap * std::min(gp, gn) && g * seq_gap > std::max(gp, gn))) continue;
       edges.push_back(static_cast<uint64_t>(curve[static_cast<size_t>(a)]) << 32 |
                       static_cast<uint32_t>(curve[static_cast<size_t>(c)]));
     }
@@ -608,6 +634,17 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     }
   }
 
+  if (getenv("DBG")) {
+    for (size_t i = 0; i < nodes.size(); ++i) {
+      const float u = transposed_ ? nodes[i].t : nodes[i].s,
+                  v = transposed_ ? nodes[i].s : nodes[i].t;
+      if (nodes[i].prev != kNone || u < 300 || u > 480 || v < 300 || v > 480) continue;
+      const int c = curve[i];
+      if (curve_len[c] < 5) continue;
+      fprintf(stderr, "curve %d len %d col %d succ %d pred %d seqvote %d/%.0f\n", c, curve_len[c],
+              curve_colour[c], succ[c], pred[c], seq_votes[c].first, seq_votes[c].second);
+    }
+  }
   // The curves' labels: the lines' votes and the sequence's.
   std::vector<std::pair<int, float>> votes;
   for (size_t h = 0; h < nodes.size(); ++h) {

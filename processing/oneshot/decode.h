@@ -48,9 +48,10 @@ struct DecodeOptions {
   float min_prominence = 4;       // stripe peak above the darker of its two sides (grey levels)
   bool line_smoothing = false;    // average three neighbouring lines before finding stripes
   double max_gap_change = 0.2;    // a curve ends where a gap to its neighbour changes more
+  double max_sequence_gap = 1.6;  // the same for neighbouring curves in a sequence
   double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
   double min_spacing_px = 6;      // neighbouring centres closer than this are not used
-  int max_line_gap = 3;           // lines a stripe curve may skip where the stripe was missed
+  int max_line_gap = 12;          // lines a stripe curve may skip where the stripe was missed
   int min_curve_length = 5;       // centres; shorter curves are fragments, stepped over
   double min_curve_votes = 3;     // window votes a stripe curve needs for a label
   double min_agreement = 0.75;    // share of its votes the curve's label must have
