@@ -376,7 +376,7 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     }
     return best;
   };
-  const float kink = 1.0f * line_px;
+  const float kink = static_cast<float>(o_.max_kink_px);
   for (int y = 0; y + 1 < lines; ++y) {
     const int ab = first[static_cast<size_t>(y)], ae = first[static_cast<size_t>(y) + 1];
     const int bb = ae, be = first[static_cast<size_t>(y) + 2];
@@ -390,9 +390,15 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
       const float tol_c =
           0.4f * std::min(spacing(j, bb, be), 3.f * static_cast<float>(o_.min_spacing_px));
       if (nearest(c, ab, ae, tol_c) != i) continue;
-      if (a.prev != kNone &&
-          std::abs(c.s - (2 * a.s - nodes[static_cast<size_t>(a.prev)].s)) > kink)
-        continue;
+      // The curve's direction over its last (up to) three steps predicts where it goes on.
+      if (a.prev != kNone) {
+        int back = i, steps = 0;
+        while (steps < 3 && nodes[static_cast<size_t>(back)].prev != kNone)
+          back = nodes[static_cast<size_t>(back)].prev, ++steps;
+        const float per_step =
+            (a.s - nodes[static_cast<size_t>(back)].s) / static_cast<float>(steps);
+        if (std::abs(c.s - (a.s + per_step)) > kink) continue;
+      }
       // Nor where the gap to a neighbouring stripe jumps: the curve would run off one surface
       // onto another behind or in front of it (an occlusion edge the stripes cross smoothly).
       auto gap = [&](int k, int b, int e, int side) {
@@ -634,17 +640,6 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     }
   }
 
-  if (getenv("DBG")) {
-    for (size_t i = 0; i < nodes.size(); ++i) {
-      const float u = transposed_ ? nodes[i].t : nodes[i].s,
-                  v = transposed_ ? nodes[i].s : nodes[i].t;
-      if (nodes[i].prev != kNone || u < 300 || u > 480 || v < 300 || v > 480) continue;
-      const int c = curve[i];
-      if (curve_len[c] < 5) continue;
-      fprintf(stderr, "curve %d len %d col %d succ %d pred %d seqvote %d/%.0f\n", c, curve_len[c],
-              curve_colour[c], succ[c], pred[c], seq_votes[c].first, seq_votes[c].second);
-    }
-  }
   // The curves' labels: the lines' votes and the sequence's.
   std::vector<std::pair<int, float>> votes;
   for (size_t h = 0; h < nodes.size(); ++h) {
