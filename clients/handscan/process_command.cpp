@@ -124,29 +124,33 @@ class OneshotEvaluation {
   void add(size_t c, const cv::Mat& img) {
     const auto& cam = rig_.cameras[c];
     if (cam.role != CameraRole::kScanner || img.empty()) return;
-    const auto t0 = std::chrono::steady_clock::now();
     auto& decoder = decoders_[c];
-    if (!decoder) {
+    if (!decoder) {  // once per camera: its scan geometry and undistortion grids
+      const auto s0 = std::chrono::steady_clock::now();
       DecodeOptions o;
       o.curve_map = true;
       decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_, o);
+      setup_ms_ +=
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s0).count();
     }
-    ranges_.emplace_back();
+    // The range images are reused from pose to pose, as the daemon's stage does.
+    if (ranges_.size() <= cams_.size()) ranges_.emplace_back();
+    RangeImage& range = ranges_[cams_.size()];
+    const auto t0 = std::chrono::steady_clock::now();
     decoder->decode(img.data, img.cols, img.rows,
-                    img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8,
-                    &ranges_.back());
-    cams_.push_back(c);
+                    img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8, &range);
     ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    cams_.push_back(c);
     ++views_;
   }
 
   // After the pose's last camera: the cross-check between its views, then range images,
   // meshes, the fused mesh and the comparison with the truth.
   void finishPose(int k) {
-    if (ranges_.empty()) return;
+    if (cams_.empty()) return;
     std::vector<const StripeDecoder*> decoders;
     std::vector<RangeImage*> ranges;
-    for (size_t i = 0; i < ranges_.size(); ++i) {
+    for (size_t i = 0; i < cams_.size(); ++i) {
       decoders.push_back(decoders_[cams_[i]].get());
       ranges.push_back(&ranges_[i]);
     }
@@ -160,7 +164,7 @@ class OneshotEvaluation {
     fs::create_directories(a_.out / "range" / poseDir(k));
     std::vector<CameraMesh> meshes;
     std::vector<const RangeImage*> const_ranges;
-    for (size_t i = 0; i < ranges_.size(); ++i) {
+    for (size_t i = 0; i < cams_.size(); ++i) {
       const auto& cam = rig_.cameras[cams_[i]];
       const RangeImage& r = ranges_[i];
       const_ranges.push_back(&r);
@@ -176,7 +180,6 @@ class OneshotEvaluation {
     writePly(mesh_dir / "fused.ply", fused.mesh, {}, {{"camera", fused.camera}});
     fused_triangles_ += fused.mesh.triangles.size();
     ++sets_;
-    ranges_.clear();
     cams_.clear();
   }
 
@@ -208,11 +211,13 @@ class OneshotEvaluation {
   }
 
   nlohmann::json summary() const {
-    nlohmann::json j = {{"views", views_},
-                        {"cross_check_ms_per_set", sets_ ? check_ms_ / sets_ : 0},
-                        {"curves_rejected", rejected_},
-                        {"decode_ms_per_view", views_ ? ms_ / views_ : 0},
-                        {"fused_triangles", fused_triangles_}};
+    nlohmann::json j = {
+        {"views", views_},
+        {"cross_check_ms_per_set", sets_ ? check_ms_ / sets_ : 0},
+        {"curves_rejected", rejected_},
+        {"decode_ms_per_view", views_ ? ms_ / views_ : 0},
+        {"decoder_setup_ms_per_camera", decoders_.empty() ? 0 : setup_ms_ / decoders_.size()},
+        {"fused_triangles", fused_triangles_}};
     if (decoded_ > 0 && lit_visible_ > 0)
       j["truth"] = {{"depth_rms_mm", compared_ ? std::sqrt(sum2_ / compared_) : NAN},
                     {"lit_visible_decoded", static_cast<double>(decoded_in_) / lit_visible_},
@@ -226,13 +231,13 @@ class OneshotEvaluation {
   const StripePattern pattern_;
   std::map<size_t, std::unique_ptr<StripeDecoder>> decoders_;  // per scanner camera
   RangeMeshOptions mesh_options_{.step = a_.mesh_step};
-  std::vector<RangeImage> ranges_;  // this pose's, decoded
+  std::vector<RangeImage> ranges_;  // this pose's, decoded (the first cams_.size())
   std::vector<size_t> cams_;        // their cameras
   size_t fused_triangles_ = 0;
   double check_ms_ = 0;
   int sets_ = 0, rejected_ = 0;
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
-  double sum2_ = 0, ms_ = 0;
+  double sum2_ = 0, ms_ = 0, setup_ms_ = 0;
   int views_ = 0;
 };
 
@@ -484,11 +489,12 @@ void runProcess(const ProcessArgs& a) {
   if (j.contains("oneshot")) {
     const auto& o = j["oneshot"];
     std::printf(
-        "  one-shot: %d scanner views, decode %.1f ms each, cross-check %.1f ms per set (%d "
-        "curves rejected) -> range/, meshes/ (%zu fused triangles)\n",
+        "  one-shot: %d scanner views, decode %.1f ms each (setup %.0f ms per camera), "
+        "cross-check %.1f ms per set (%d curves rejected) -> range/, meshes/ (%zu fused "
+        "triangles)\n",
         o["views"].get<int>(), o["decode_ms_per_view"].get<double>(),
-        o["cross_check_ms_per_set"].get<double>(), o["curves_rejected"].get<int>(),
-        o["fused_triangles"].get<size_t>());
+        o["decoder_setup_ms_per_camera"].get<double>(), o["cross_check_ms_per_set"].get<double>(),
+        o["curves_rejected"].get<int>(), o["fused_triangles"].get<size_t>());
     if (o.contains("truth"))
       std::printf(
           "  one-shot depth: RMS %.3f mm, %.1f%% of lit+visible pixels decoded, %.3f%% of decoded "
