@@ -1,6 +1,9 @@
 #include "processing/oneshot/cross_check.h"
 
+#include <tbb/parallel_for.h>
+
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
 namespace handscan {
@@ -83,7 +86,113 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
     decoders[a]->fill(&ra);
     stats.pixels_removed += static_cast<size_t>(before - cv::countNonZero(ra.confidence));
   }
+  if (o.pixels) stats.pixels_removed += carveFreeSpace(decoders, ranges, o);
   return stats;
+}
+
+size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
+                      const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o) {
+  const size_t views = ranges.size();
+  // Where each view sees one smooth surface all around a pixel (its 3×3 decoded, within
+  // agree_mm): the nearest depth there; NaN at its edges, where a rounded projection could
+  // land on the surface behind.
+  // Kept from call to call: fresh images of this size cost page faults more than the work.
+  // (A thread_local is not captured: the workers are handed references to the caller's.)
+  thread_local std::vector<cv::Mat> surface_kept, remove_kept;
+  std::vector<cv::Mat>& surface = surface_kept;
+  std::vector<cv::Mat>& remove = remove_kept;
+  surface.resize(views);
+  remove.resize(views);
+  tbb::parallel_for(size_t{0}, views, [&](size_t b) {
+    thread_local cv::Mat d, lo, hi;
+    const RangeImage& rb = *ranges[b];
+    rb.depth.copyTo(d);
+    cv::patchNaNs(d, 1e9);
+    cv::erode(d, lo, cv::Mat());
+    cv::dilate(d, hi, cv::Mat());
+    surface[b].create(d.size(), CV_32F);
+    for (int y = 0; y < d.rows; ++y) {
+      const float *l = lo.ptr<float>(y), *h = hi.ptr<float>(y);
+      float* out = surface[b].ptr<float>(y);
+      for (int x = 0; x < d.cols; ++x)
+        out[x] = l[x] < 1e8f && h[x] - l[x] <= static_cast<float>(o.agree_mm) ? l[x] : NAN;
+    }
+  });
+  tbb::parallel_for(size_t{0}, views, [&](size_t a) {
+    const RangeImage& ra = *ranges[a];
+    remove[a].create(ra.height, ra.width, CV_8U);
+    remove[a].setTo(0);
+    const PinholeModel& ca = decoders[a]->camera();
+    // From a's camera frame into each b's: x_b = M x_a + m.
+    struct Other {
+      Eigen::Matrix3f M;
+      Eigen::Vector3f m;
+      float fx, fy, skew, cx, cy, k1, k2, p1, p2, k3;
+      const cv::Mat* surface;
+    };
+    std::vector<Other> others;
+    for (size_t b = 0; b < views; ++b) {
+      if (b == a) continue;
+      const PinholeModel& cb = decoders[b]->camera();
+      const Eigen::Matrix3d M = cb.R * ca.R.transpose();
+      others.push_back({M.cast<float>(), (cb.t - M * ca.t).cast<float>(),
+                        static_cast<float>(cb.K(0, 0)), static_cast<float>(cb.K(1, 1)),
+                        static_cast<float>(cb.K(0, 1)), static_cast<float>(cb.K(0, 2)),
+                        static_cast<float>(cb.K(1, 2)), static_cast<float>(cb.dist[0]),
+                        static_cast<float>(cb.dist[1]), static_cast<float>(cb.dist[2]),
+                        static_cast<float>(cb.dist[3]), static_cast<float>(cb.dist[4]),
+                        &surface[b]});
+    }
+    const float conflict = static_cast<float>(o.conflict_mm),
+                agree = static_cast<float>(o.agree_mm);
+    auto carved = [&](int x, int y) {
+      const float z = ra.depth.at<float>(y, x);
+      if (!std::isfinite(z)) return false;
+      const Eigen::Vector2f nx =
+          decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
+      const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
+      bool in_front = false;
+      for (const Other& b : others) {
+        const Eigen::Vector3f xb = b.M * xa + b.m;
+        if (xb.z() <= 0) continue;
+        const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
+        const float r2 = px * px + py * py;
+        const float radial = 1 + r2 * (b.k1 + r2 * (b.k2 + r2 * b.k3));
+        const float dx = px * radial + 2 * b.p1 * px * py + b.p2 * (r2 + 2 * px * px);
+        const float dy = py * radial + b.p1 * (r2 + 2 * py * py) + 2 * b.p2 * px * py;
+        const float fu = b.fx * dx + b.skew * dy + b.cx + 0.5f, fv = b.fy * dy + b.cy + 0.5f;
+        if (!(fu >= 0 && fv >= 0 && fu < static_cast<float>(b.surface->cols) &&
+              fv < static_cast<float>(b.surface->rows)))
+          continue;
+        const float zb = b.surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
+        if (!std::isfinite(zb)) continue;
+        if (std::abs(xb.z() - zb) <= agree) return false;  // another view confirms it
+        in_front |= xb.z() < zb - conflict;
+      }
+      return in_front;
+    };
+    // Every other pixel of every other row; around each one carved, all of them (what is in
+    // front comes in patches and strips, wider than the sampling).
+    cv::Mat& out = remove[a];
+    for (int y = 0; y < ra.height; y += 2)
+      for (int x = 0; x < ra.width; x += 2) {
+        if (!carved(x, y)) continue;
+        out.at<uint8_t>(y, x) = 1;
+        for (int j = std::max(0, y - 2); j <= std::min(ra.height - 1, y + 2); ++j)
+          for (int i = std::max(0, x - 2); i <= std::min(ra.width - 1, x + 2); ++i)
+            if (!out.at<uint8_t>(j, i) && ((i | j) & 1) && carved(i, j)) out.at<uint8_t>(j, i) = 1;
+      }
+  });
+  size_t removed = 0;
+  for (size_t a = 0; a < views; ++a) {
+    RangeImage& ra = *ranges[a];
+    removed += static_cast<size_t>(cv::countNonZero(remove[a]));
+    ra.depth.setTo(NAN, remove[a]);
+    ra.confidence.setTo(0, remove[a]);
+    if (!ra.projector.empty()) ra.projector.setTo(NAN, remove[a]);
+    if (!ra.curve.empty()) ra.curve.setTo(0, remove[a]);
+  }
+  return removed;
 }
 
 }  // namespace handscan

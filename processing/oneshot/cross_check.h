@@ -19,6 +19,7 @@ struct CrossCheckOptions {
   double agree_mm = 1.5;     // depth along the other camera's ray: the same surface
   double conflict_mm = 3.0;  // in front of the other camera's surface by this: a conflict
   double min_share = 0.3;    // share of a curve's samples in conflict that rejects it
+  bool pixels = true;        // then every pixel in front of another view's surface goes
 };
 
 struct CrossCheckStats {
@@ -31,5 +32,15 @@ struct CrossCheckStats {
 CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
                            const std::vector<RangeImage*>& ranges,
                            const CrossCheckOptions& options = {});
+
+// Free-space carving, pixel by pixel: a decoded point that lies in front of the surface another
+// view sees along the ray to it (by more than conflict_mm, nearer than all of that view's 3×3
+// neighbourhood) cannot be there — that view would have seen it — unless a third view confirms
+// it (then that view's surface is the one too far). Such pixels are cleared
+// (depth, confidence, projector and curve maps); fill() would bring them back. Returns how many.
+// \context Parallel over the views (oneTBB); not thread-safe on the same ranges.
+size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
+                      const std::vector<RangeImage*>& ranges,
+                      const CrossCheckOptions& options = {});
 
 }  // namespace handscan

@@ -930,6 +930,26 @@ void StripeDecoder::fill(RangeImage* result) const {
       if (p.label == kNone || q.label == kNone) continue;
       const int steps = (q.label - p.label) * dir;
       if (steps < 1 || steps > 2) continue;
+      if (steps == 1 && o_.max_span_change > 0) {
+        // A span much narrower or wider than the spans on both sides of it (or than the one
+        // side there is) runs from one surface onto another: the stripes on either side are
+        // right, the surface between them is not the one they bound (a finger's edge in front
+        // of another). A surface turning away narrows its spans steadily, not in one dip.
+        const float d = q.s - p.s;
+        float lo = INFINITY, hi = 0;
+        int sides = 0;
+        if (i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir) {
+          const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s;
+          lo = std::min(lo, dl), hi = std::max(hi, dl), ++sides;
+        }
+        if (i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir) {
+          const float dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
+          lo = std::min(lo, dr), hi = std::max(hi, dr), ++sides;
+        }
+        const float r = static_cast<float>(sides == 2 ? o_.max_span_change
+                                                      : o_.max_span_change * o_.max_span_change);
+        if (sides > 0 && (d * r < lo || d > r * hi)) continue;
+      }
       if (steps > 1) {
         // Spacing per stripe across the gap must match the neighbours' on both sides.
         const float per = (q.s - p.s) / static_cast<float>(steps);
@@ -939,6 +959,26 @@ void StripeDecoder::fill(RangeImage* result) const {
         const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s,
                     dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
         if (per > 1.25f * std::max(dl, dr) || per < 0.8f * std::min(dl, dr)) continue;
+        // And the stripe between must be there on lines before and after, where this one
+        // lost it (under a marker): a stripe hidden all along an occlusion edge (a finger in
+        // front of another) is not, and the surface does not run on across the gap.
+        const int missing = p.label + dir;
+        auto seen = [&](int from, int step) {
+          for (int k = 1; k <= o_.max_line_gap; ++k) {
+            const int l = from + step * k;
+            if (l < 0 || l >= lines) return false;
+            const float dt = static_cast<float>(rows_per_line * (l - y));
+            for (int j = first[static_cast<size_t>(l)]; j < first[static_cast<size_t>(l) + 1];
+                 ++j) {
+              const Node& m = nodes[static_cast<size_t>(j)];
+              if (m.label != missing) continue;
+              const float at = m.s - m.slope * dt;  // where it would cross this line
+              return at > p.s && at < q.s;
+            }
+          }
+          return false;
+        };
+        if (!seen(y, -1) || !seen(y, 1)) continue;
       }
       const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
                   cq = static_cast<float>(pattern_.stripeCenter(q.label));

@@ -50,11 +50,13 @@ struct DecodeOptions {
   double max_gap_change = 0.2;    // a curve ends where a gap to its neighbour changes more
   double max_sequence_gap = 1.6;  // the same for neighbouring curves in a sequence
   double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
-  double min_spacing_px = 6;      // neighbouring centres closer than this are not used
-  double max_kink_px = 2.5;       // a curve ends where it turns off its direction by more
-  int max_line_gap = 12;          // lines a stripe curve may skip where the stripe was missed
-  int min_curve_length = 5;       // centres; shorter curves are fragments, stepped over
-  double min_curve_votes = 3;     // window votes a stripe curve needs for a label
+  double max_span_change =
+      1.3;                     // a span this much narrower or wider than both beside it: not filled
+  double min_spacing_px = 6;   // neighbouring centres closer than this are not used
+  double max_kink_px = 2.5;    // a curve ends where it turns off its direction by more
+  int max_line_gap = 12;       // lines a stripe curve may skip where the stripe was missed
+  int min_curve_length = 5;    // centres; shorter curves are fragments, stepped over
+  double min_curve_votes = 3;  // window votes a stripe curve needs for a label
   double min_agreement = 0.75;    // share of its votes the curve's label must have
   int smooth_lines = 4;           // half-width (lines) of the smoothing along stripe curves
   int growth_rounds = 3;          // rounds of labelling curves from their labelled neighbours

@@ -232,7 +232,9 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   EXPECT_EQ(wrongPixels(), 0);
   int kept = 0, left = 0;
   for (const auto& c : ranges[0].centres) {
-    if (shifted.count(c.curve)) EXPECT_EQ(c.label, -1) << "curve " << c.curve;
+    if (shifted.count(c.curve)) {
+      EXPECT_EQ(c.label, -1) << "curve " << c.curve;
+    }
     if (!shifted.count(c.curve) && c.u < 400) {
       ++left;
       kept += c.label >= 0;
@@ -241,6 +243,50 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   EXPECT_GT(kept, left * 9 / 10) << "the correct curves keep their labels";
   EXPECT_LE(static_cast<size_t>(stats.rejected), shifted.size() + 2);
   EXPECT_GT(cv::countNonZero(ranges[0].confidence), decoded / 2);
+}
+
+// Pixel by pixel: a patch of the first view's depths moved 6 mm towards its camera (as where a
+// span is filled across two surfaces) floats in front of the plane the other views see, and is
+// cleared; a patch moved away (behind the surface, hidden from the others) cannot be told and
+// stays; every other pixel of every view stays.
+TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
+  Scene base;
+  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  std::vector<Scene> scenes(3, base);
+  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
+  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  std::vector<RangeImage> ranges(3);
+  for (int k = 0; k < 3; ++k) {
+    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
+    decoders.push_back(std::make_unique<StripeDecoder>(scenes[k].camera, base.projector,
+                                                       base.pattern, DecodeOptions{}));
+    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
+  }
+  const cv::Rect front(380, 260, 40, 30), behind(300, 380, 40, 30);
+  std::vector<cv::Mat> before;
+  for (const auto& r : ranges)
+    before.push_back(r.depth.clone());
+  ranges[0].depth(front) -= 6;
+  ranges[0].depth(behind) += 6;
+  const int in_front = cv::countNonZero(ranges[0].confidence(front));
+  ASSERT_GT(in_front, 1000);
+
+  const size_t removed = carveFreeSpace({decoders[0].get(), decoders[1].get(), decoders[2].get()},
+                                        {&ranges[0], &ranges[1], &ranges[2]});
+  EXPECT_EQ(cv::countNonZero(ranges[0].confidence(front)), 0);
+  EXPECT_EQ(cv::countNonZero(ranges[0].confidence(behind)),
+            cv::countNonZero(before[0](behind) == before[0](behind)));  // non-NaN
+  EXPECT_EQ(removed, static_cast<size_t>(in_front));
+  for (int k = 0; k < 3; ++k)
+    for (int y = 0; y < 600; ++y)
+      for (int x = 0; x < 800; ++x) {
+        if (k == 0 && (front.contains({x, y}) || behind.contains({x, y}))) continue;
+        const float a = before[static_cast<size_t>(k)].at<float>(y, x);
+        const float b = ranges[static_cast<size_t>(k)].depth.at<float>(y, x);
+        ASSERT_EQ(std::isfinite(a), std::isfinite(b)) << "view " << k << " " << x << "," << y;
+      }
 }
 
 }  // namespace
