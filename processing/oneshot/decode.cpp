@@ -15,6 +15,7 @@ struct Node {
   float s, t, level;
   float slope = 0;  // ds/dt along the curve
   int colour;
+  bool marker = false;  // marker light between this centre and the one before it on its line
   int label = kNone;
   int own_label = kNone;  // what this line's windows say
   float own_w = 0;
@@ -241,8 +242,10 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     const uint8_t* b = B.ptr<uint8_t>(y);
     for (int x = 0; x < along; ++x)
       level[static_cast<size_t>(x)] = std::max<float>(r[x], beta * b[x]);
+    bool marker = false;
     for (int x = 1; x + 1 < along; ++x) {
       const float l1 = level[static_cast<size_t>(x)];
+      marker |= g[x] > o_.min_level && g[x] > l1;
       if (l1 < o_.min_level || l1 < level[static_cast<size_t>(x - 1)] ||
           l1 <= level[static_cast<size_t>(x + 1)])
         continue;
@@ -266,6 +269,8 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
       s.t = bayer ? 2.f * static_cast<float>(y) + (red ? 0.f : 1.f) : static_cast<float>(y);
       s.colour = red ? 0 : 1;
       s.level = l1;
+      s.marker = marker;
+      marker = false;
       s.next = s.prev = kNone;
       s.label = s.own_label = kNone;
       nodes.push_back(s);
@@ -855,6 +860,7 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     c.slope = s.slope;
     c.colour = s.colour;
     c.level = s.level;
+    c.marker_before = s.marker;
     c.label = s.label;
     c.agreement = s.agreement;
     c.line = static_cast<int>(s.t / line_px);
@@ -900,6 +906,7 @@ void StripeDecoder::fill(RangeImage* result) const {
     s.slope = c.slope;
     s.level = c.level;
     s.colour = c.colour;
+    s.marker = c.marker_before;
     s.label = c.label;
     s.agreement = c.agreement;
     s.curve = c.curve;
@@ -959,6 +966,7 @@ void StripeDecoder::fill(RangeImage* result) const {
         const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s,
                     dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
         if (per > 1.25f * std::max(dl, dr) || per < 0.8f * std::min(dl, dr)) continue;
+        if (!q.marker) continue;  // a marker hides the stripe between; a gap does not
         // And the stripe between must be there on lines before and after, where this one
         // lost it (under a marker): a stripe hidden all along an occlusion edge (a finger in
         // front of another) is not, and the surface does not run on across the gap.
