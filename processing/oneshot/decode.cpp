@@ -927,6 +927,75 @@ void StripeDecoder::fill(RangeImage* result) const {
   const float f_cam = static_cast<float>(camera_.K(0, 0));
   const float A00 = A_(0, 0), A01 = A_(0, 1), A02 = A_(0, 2), A20 = A_(2, 0), A21 = A_(2, 1),
               A22 = A_(2, 2);
+  // The pixels of the span from p to q, `steps` stripes apart, on the rows of line y.
+  auto fillSpan = [&](const Node& p, const Node& q, int steps, float& row, bool& row_known, int y) {
+    const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
+                cq = static_cast<float>(pattern_.stripeCenter(q.label));
+    const float conf_level = std::min(1.f, std::min(p.level, q.level) / 160.f);
+    const uint8_t conf = static_cast<uint8_t>(std::clamp(
+        255.f * conf_level * std::min(p.agreement, q.agreement) / static_cast<float>(steps), 1.f,
+        255.f));
+    for (int r = 0; r < rows_per_line; ++r) {
+      const int t = rows_per_line * y + r;
+      if (t >= across_px) break;
+      const float sp = p.s + p.slope * (static_cast<float>(t) - p.t);
+      const float sq = q.s + q.slope * (static_cast<float>(t) - q.t);
+      // Stripes squeezed closer than this (a surface seen at a grazing angle) are not
+      // resolved on the 2×2 cells: their centres, and so the depth, are unreliable.
+      if (sq - sp < static_cast<float>(steps * o_.min_spacing_px)) continue;
+      const int s0 = std::max(0, static_cast<int>(std::ceil(sp)));
+      const int s1 = std::min(along_px, static_cast<int>(std::ceil(sq)));
+      if (s1 <= s0) continue;
+      // Exact at both ends of the span; in between, the camera ray, the projector row and
+      // the column's light surface vary smoothly: interpolated.
+      const float ft = static_cast<float>(t);
+      auto column = [&](int s_) {
+        return cp + (cq - cp) * (static_cast<float>(s_) - sp) / (sq - sp);
+      };
+      const int sa = s0, sb = std::max(s0, s1 - 1);
+      float xa, ya, xb, yb, pa, pb, unused;
+      const float ca = column(sa), cb = column(sb);
+      cam_grid_.at(transposed_ ? ft : static_cast<float>(sa),
+                   transposed_ ? static_cast<float>(sa) : ft, &xa, &ya);
+      cam_grid_.at(transposed_ ? ft : static_cast<float>(sb),
+                   transposed_ ? static_cast<float>(sb) : ft, &xb, &yb);
+      float row_a = row;
+      const float za =
+          depthAt(transposed_ ? ft : static_cast<float>(sa),
+                  transposed_ ? static_cast<float>(sa) : ft, ca, &row_a, row_known ? 1 : 3);
+      if (!std::isfinite(za)) continue;
+      float row_b = row_a;
+      const float zb = depthAt(transposed_ ? ft : static_cast<float>(sb),
+                               transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1);
+      if (!std::isfinite(zb)) continue;
+      row = row_b;
+      row_known = true;
+      // A span across a surface steeper than max_slope_deg to the line of sight (grazing, or
+      // an occlusion edge between the two stripes) gives no reliable depth.
+      if (std::abs(za - zb) >
+          tan_slope * static_cast<float>(sb - sa + 1) * std::min(za, zb) / f_cam)
+        continue;
+      proj_grid_.at(ca, row_a, &pa, &unused);
+      proj_grid_.at(cb, row_b, &pb, &unused);
+      const float bxa = A00 * xa + A01 * ya + A02, bxb = A00 * xb + A01 * yb + A02;
+      const float bza = A20 * xa + A21 * ya + A22, bzb = A20 * xb + A21 * yb + A22;
+      const float inv = sb > sa ? 1.f / static_cast<float>(sb - sa) : 0.f;
+      for (int s_ = s0; s_ < s1; ++s_) {
+        const float f = static_cast<float>(s_ - sa) * inv;
+        const float bx = bxa + f * (bxb - bxa), bz = bza + f * (bzb - bza),
+                    pxn = pa + f * (pb - pa);
+        const float z = (pxn * a_.z() - a_.x()) / (bx - pxn * bz);
+        if (!(z > 0) || a_.z() + z * bz <= 0) continue;
+        const int px = transposed_ ? t : s_, py = transposed_ ? s_ : t;
+        out.depth.at<float>(py, px) = z;
+        out.confidence.at<uint8_t>(py, px) = conf;
+        if (o_.projector_map) out.projector.at<float>(py, px) = column(s_);
+        if (o_.curve_map)
+          out.curve.at<uint16_t>(py, px) =
+              static_cast<uint16_t>(1 + std::min(65534, 2 * s_ < s0 + s1 ? p.curve : q.curve));
+      }
+    }
+  };
   for (int y = 0; y < lines; ++y) {
     const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
     float row = static_cast<float>(projector_.K(1, 2));
@@ -988,71 +1057,7 @@ void StripeDecoder::fill(RangeImage* result) const {
         };
         if (!seen(y, -1) || !seen(y, 1)) continue;
       }
-      const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
-                  cq = static_cast<float>(pattern_.stripeCenter(q.label));
-      const float conf_level = std::min(1.f, std::min(p.level, q.level) / 160.f);
-      const uint8_t conf = static_cast<uint8_t>(std::clamp(
-          255.f * conf_level * std::min(p.agreement, q.agreement) / static_cast<float>(steps), 1.f,
-          255.f));
-      for (int r = 0; r < rows_per_line; ++r) {
-        const int t = rows_per_line * y + r;
-        if (t >= across_px) break;
-        const float sp = p.s + p.slope * (static_cast<float>(t) - p.t);
-        const float sq = q.s + q.slope * (static_cast<float>(t) - q.t);
-        // Stripes squeezed closer than this (a surface seen at a grazing angle) are not
-        // resolved on the 2×2 cells: their centres, and so the depth, are unreliable.
-        if (sq - sp < static_cast<float>(steps * o_.min_spacing_px)) continue;
-        const int s0 = std::max(0, static_cast<int>(std::ceil(sp)));
-        const int s1 = std::min(along_px, static_cast<int>(std::ceil(sq)));
-        if (s1 <= s0) continue;
-        // Exact at both ends of the span; in between, the camera ray, the projector row and
-        // the column's light surface vary smoothly: interpolated.
-        const float ft = static_cast<float>(t);
-        auto column = [&](int s_) {
-          return cp + (cq - cp) * (static_cast<float>(s_) - sp) / (sq - sp);
-        };
-        const int sa = s0, sb = std::max(s0, s1 - 1);
-        float xa, ya, xb, yb, pa, pb, unused;
-        const float ca = column(sa), cb = column(sb);
-        cam_grid_.at(transposed_ ? ft : static_cast<float>(sa),
-                     transposed_ ? static_cast<float>(sa) : ft, &xa, &ya);
-        cam_grid_.at(transposed_ ? ft : static_cast<float>(sb),
-                     transposed_ ? static_cast<float>(sb) : ft, &xb, &yb);
-        float row_a = row;
-        const float za =
-            depthAt(transposed_ ? ft : static_cast<float>(sa),
-                    transposed_ ? static_cast<float>(sa) : ft, ca, &row_a, row_known ? 1 : 3);
-        if (!std::isfinite(za)) continue;
-        float row_b = row_a;
-        const float zb = depthAt(transposed_ ? ft : static_cast<float>(sb),
-                                 transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1);
-        if (!std::isfinite(zb)) continue;
-        row = row_b;
-        row_known = true;
-        // A span across a surface steeper than max_slope_deg to the line of sight (grazing, or
-        // an occlusion edge between the two stripes) gives no reliable depth.
-        if (std::abs(za - zb) > tan_slope * static_cast<float>(sq - sp) * std::min(za, zb) / f_cam)
-          continue;
-        proj_grid_.at(ca, row_a, &pa, &unused);
-        proj_grid_.at(cb, row_b, &pb, &unused);
-        const float bxa = A00 * xa + A01 * ya + A02, bxb = A00 * xb + A01 * yb + A02;
-        const float bza = A20 * xa + A21 * ya + A22, bzb = A20 * xb + A21 * yb + A22;
-        const float inv = sb > sa ? 1.f / static_cast<float>(sb - sa) : 0.f;
-        for (int s_ = s0; s_ < s1; ++s_) {
-          const float f = static_cast<float>(s_ - sa) * inv;
-          const float bx = bxa + f * (bxb - bxa), bz = bza + f * (bzb - bza),
-                      pxn = pa + f * (pb - pa);
-          const float z = (pxn * a_.z() - a_.x()) / (bx - pxn * bz);
-          if (!(z > 0) || a_.z() + z * bz <= 0) continue;
-          const int px = transposed_ ? t : s_, py = transposed_ ? s_ : t;
-          out.depth.at<float>(py, px) = z;
-          out.confidence.at<uint8_t>(py, px) = conf;
-          if (o_.projector_map) out.projector.at<float>(py, px) = column(s_);
-          if (o_.curve_map)
-            out.curve.at<uint16_t>(py, px) =
-                static_cast<uint16_t>(1 + std::min(65534, 2 * s_ < s0 + s1 ? p.curve : q.curve));
-        }
-      }
+      fillSpan(p, q, steps, row, row_known, y);
     }
   }
 }

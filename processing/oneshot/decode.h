@@ -73,10 +73,10 @@ struct StripeCentre {
   int colour = 0;      // pattern symbol: 0 red, 1 blue
   float level = 0;
   bool marker_before = false;  // marker light on its line since the centre before it
-  int label = -1;       // stripe index in the pattern, -1 when not decoded
-  float agreement = 1;  // share of its curve's votes for that label
-  int line = 0;         // scan line (cell row, or column when the scan is transposed)
-  int curve = -1;       // stripe curve it belongs to (numbered per image)
+  int label = -1;              // stripe index in the pattern, -1 when not decoded
+  float agreement = 1;         // share of its curve's votes for that label
+  int line = 0;                // scan line (cell row, or column when the scan is transposed)
+  int curve = -1;              // stripe curve it belongs to (numbered per image)
 };
 
 struct RangeImage {
