@@ -2,6 +2,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
@@ -13,6 +15,51 @@ struct CurveTally {
   int samples = 0, confirmed = 0, conflicts = 0;
 };
 
+// Where the set's surface is: the box holding all but the outermost share of its points on
+// each axis, widened by a margin. A curve decoded far off (a label dozens of stripes out lands
+// its points hundreds of millimetres along the ray) falls outside it, where no other view's
+// surface need be to contradict it. Unbounded when there are too few points to tell.
+std::pair<Eigen::Vector3d, Eigen::Vector3d> surfaceBox(
+    const std::vector<const StripeDecoder*>& decoders, const std::vector<RangeImage*>& ranges,
+    const CrossCheckOptions& o) {
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(-INFINITY),
+                  hi = Eigen::Vector3d::Constant(INFINITY);
+  if (o.outlier_share <= 0) return {lo, hi};
+  const int step = 2 * std::max(1, o.step);
+  std::array<std::vector<float>, 3> axis;
+  for (size_t a = 0; a < ranges.size(); ++a) {
+    const RangeImage& ra = *ranges[a];
+    const PinholeModel& ca = decoders[a]->camera();
+    const Eigen::Matrix3d Rt = ca.R.transpose();
+    for (int y = step / 2; y < ra.height; y += step)
+      for (int x = step / 2; x < ra.width; x += step) {
+        const float z = ra.depth.at<float>(y, x);
+        if (!std::isfinite(z)) continue;
+        const Eigen::Vector2f nx =
+            decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
+        const Eigen::Vector3d X =
+            Rt * (Eigen::Vector3d(nx.x(), nx.y(), 1) * static_cast<double>(z) - ca.t);
+        for (size_t k = 0; k < 3; ++k)
+          axis[k].push_back(static_cast<float>(X[static_cast<int>(k)]));
+      }
+  }
+  if (axis[0].size() < 1000) return {lo, hi};
+  for (size_t k = 0; k < 3; ++k) {
+    auto& v = axis[k];
+    const auto n = static_cast<std::ptrdiff_t>(v.size());
+    const auto i0 = static_cast<std::ptrdiff_t>(o.outlier_share * static_cast<double>(n));
+    std::nth_element(v.begin(), v.begin() + i0, v.end());
+    lo[static_cast<int>(k)] = v[static_cast<size_t>(i0)] - o.volume_margin_mm;
+    std::nth_element(v.begin(), v.begin() + (n - 1 - i0), v.end());
+    hi[static_cast<int>(k)] = v[static_cast<size_t>(n - 1 - i0)] + o.volume_margin_mm;
+  }
+  return {lo, hi};
+}
+
+bool outside(const Eigen::Vector3d& X, const std::pair<Eigen::Vector3d, Eigen::Vector3d>& box) {
+  return (X.array() < box.first.array()).any() || (X.array() > box.second.array()).any();
+}
+
 }  // namespace
 
 CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
@@ -21,6 +68,7 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
   const size_t views = ranges.size();
   std::vector<std::unordered_map<int, CurveTally>> tally(views);
   const int step = std::max(1, o.step);
+  const auto box = surfaceBox(decoders, ranges, o);
   for (size_t a = 0; a < views; ++a) {
     const RangeImage& ra = *ranges[a];
     if (ra.curve.empty()) continue;
@@ -36,6 +84,12 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
             decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
         const Eigen::Vector3d X =
             Rt * (Eigen::Vector3d(nx.x(), nx.y(), 1) * static_cast<double>(z) - ca.t);
+        if (outside(X, box)) {
+          CurveTally& t = tally[a][curve];
+          ++t.samples;
+          t.conflicts += 2;  // off the set's surface: a conflict that needs no other view
+          continue;
+        }
         bool confirmed = false;
         std::vector<std::pair<size_t, int>> contradicted;  // (view, curve) X lies in front of
         for (size_t b = 0; b < views; ++b) {
@@ -93,6 +147,7 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
 size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
                       const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o) {
   const size_t views = ranges.size();
+  const auto box = surfaceBox(decoders, ranges, o);
   // Where each view sees one smooth surface all around a pixel (its 3×3 decoded, within
   // agree_mm): the nearest depth there; NaN at its edges, where a rounded projection could
   // land on the surface behind.
@@ -143,6 +198,8 @@ size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
                         static_cast<float>(cb.dist[3]), static_cast<float>(cb.dist[4]),
                         &surface[b]});
     }
+    const Eigen::Matrix3f Rt = ca.R.transpose().cast<float>();
+    const Eigen::Vector3f ta = ca.t.cast<float>();
     const float conflict = static_cast<float>(o.conflict_mm),
                 agree = static_cast<float>(o.agree_mm);
     auto carved = [&](int x, int y) {
@@ -151,6 +208,7 @@ size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
       const Eigen::Vector2f nx =
           decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
       const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
+      if (outside((Rt * (xa - ta)).cast<double>(), box)) return true;
       bool in_front = false;
       for (const Other& b : others) {
         const Eigen::Vector3f xb = b.M * xa + b.m;

@@ -6,6 +6,10 @@
 // and unconfirmed lose their labels, and so do curves that confirmed points of other views
 // contradict (a surface decoded too far, behind the true one); their views are filled again.
 // With two views that disagree and no third, both lose the curve: rejected, not guessed.
+// A label dozens of stripes out throws its curve hundreds of millimetres along the ray, often
+// where no other camera sees a surface to contradict it: points outside the set's box (all but
+// the outermost outlier_share of the set's points on each axis, widened by volume_margin_mm)
+// count as conflicts on their own. Last, pixel by pixel, carveFreeSpace (below).
 #pragma once
 
 #include <vector>
@@ -15,11 +19,13 @@
 namespace handscan {
 
 struct CrossCheckOptions {
-  int step = 4;              // pixels between the sampled points of each view
-  double agree_mm = 1.5;     // depth along the other camera's ray: the same surface
-  double conflict_mm = 3.0;  // in front of the other camera's surface by this: a conflict
-  double min_share = 0.3;    // share of a curve's samples in conflict that rejects it
-  bool pixels = true;        // then every pixel in front of another view's surface goes
+  int step = 4;                  // pixels between the sampled points of each view
+  double agree_mm = 1.5;         // depth along the other camera's ray: the same surface
+  double conflict_mm = 3.0;      // in front of the other camera's surface by this: a conflict
+  double min_share = 0.3;        // share of a curve's samples in conflict that rejects it
+  double outlier_share = 0.005;  // the set's box: all but this share of its points per axis end
+  double volume_margin_mm = 30;  // and this much more; curves mostly outside it are rejected
+  bool pixels = true;            // then every pixel in front of another view's surface goes
 };
 
 struct CrossCheckStats {
@@ -36,7 +42,8 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
 // Free-space carving, pixel by pixel: a decoded point that lies in front of the surface another
 // view sees along the ray to it (by more than conflict_mm, nearer than all of that view's 3×3
 // neighbourhood) cannot be there — that view would have seen it — unless a third view confirms
-// it (then that view's surface is the one too far). Such pixels are cleared
+// it (then that view's surface is the one too far); and so do points outside the set's box.
+// Such pixels are cleared
 // (depth, confidence, projector and curve maps); fill() would bring them back. Returns how many.
 // \context Parallel over the views (oneTBB); not thread-safe on the same ranges.
 size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,

@@ -247,8 +247,8 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
 
 // Pixel by pixel: a patch of the first view's depths moved 6 mm towards its camera (as where a
 // span is filled across two surfaces) floats in front of the plane the other views see, and is
-// cleared; a patch moved away (behind the surface, hidden from the others) cannot be told and
-// stays; every other pixel of every view stays.
+// cleared, and so is one moved 200 mm (out of the set's box); a patch moved away (behind the
+// surface, hidden from the others) cannot be told and stays; every other pixel stays.
 TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
   Scene base;
   base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
@@ -264,25 +264,29 @@ TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
                                                        base.pattern, DecodeOptions{}));
     decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
   }
-  const cv::Rect front(380, 260, 40, 30), behind(300, 380, 40, 30);
+  const cv::Rect front(380, 260, 40, 30), behind(300, 380, 40, 30), far_off(200, 200, 30, 30);
   std::vector<cv::Mat> before;
   for (const auto& r : ranges)
     before.push_back(r.depth.clone());
   ranges[0].depth(front) -= 6;
   ranges[0].depth(behind) += 6;
+  ranges[0].depth(far_off) -= 200;  // out of the set's box, whatever the others see there
   const int in_front = cv::countNonZero(ranges[0].confidence(front));
   ASSERT_GT(in_front, 1000);
 
   const size_t removed = carveFreeSpace({decoders[0].get(), decoders[1].get(), decoders[2].get()},
                                         {&ranges[0], &ranges[1], &ranges[2]});
   EXPECT_EQ(cv::countNonZero(ranges[0].confidence(front)), 0);
+  EXPECT_EQ(cv::countNonZero(ranges[0].confidence(far_off)), 0);
   EXPECT_EQ(cv::countNonZero(ranges[0].confidence(behind)),
             cv::countNonZero(before[0](behind) == before[0](behind)));  // non-NaN
-  EXPECT_EQ(removed, static_cast<size_t>(in_front));
+  EXPECT_EQ(removed, static_cast<size_t>(in_front + 30 * 30));
   for (int k = 0; k < 3; ++k)
     for (int y = 0; y < 600; ++y)
       for (int x = 0; x < 800; ++x) {
-        if (k == 0 && (front.contains({x, y}) || behind.contains({x, y}))) continue;
+        if (k == 0 &&
+            (front.contains({x, y}) || behind.contains({x, y}) || far_off.contains({x, y})))
+          continue;
         const float a = before[static_cast<size_t>(k)].at<float>(y, x);
         const float b = ranges[static_cast<size_t>(k)].depth.at<float>(y, x);
         ASSERT_EQ(std::isfinite(a), std::isfinite(b)) << "view " << k << " " << x << "," << y;
