@@ -57,9 +57,9 @@ struct DecodeOptions {
   int max_line_gap = 12;       // lines a stripe curve may skip where the stripe was missed
   int min_curve_length = 5;    // centres; shorter curves are fragments, stepped over
   double min_curve_votes = 3;  // window votes a stripe curve needs for a label
-  double min_agreement = 0.75;    // share of its votes the curve's label must have
+  double min_agreement = 0.66;    // share of its votes the curve's label must have
   int smooth_lines = 4;           // half-width (lines) of the smoothing along stripe curves
-  int growth_rounds = 3;          // rounds of labelling curves from their labelled neighbours
+  int growth_rounds = 6;          // rounds of labelling curves from their labelled neighbours
   double growth_votes = 5;        // lines that must imply the same label for a curve
   double growth_agreement = 0.9;  // share of those lines
   double max_slope_deg = 75;      // spans on surfaces steeper than this to the view are dropped
