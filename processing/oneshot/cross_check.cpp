@@ -60,6 +60,149 @@ bool outside(const Eigen::Vector3d& X, const std::pair<Eigen::Vector3d, Eigen::V
   return (X.array() < box.first.array()).any() || (X.array() > box.second.array()).any();
 }
 
+// Where each view sees one smooth surface all around a pixel (its 3×3 decoded, within
+// agree_mm): the nearest depth there; NaN at its edges, where a rounded projection could land
+// on the surface behind. Into `surface`, reused from call to call (fresh images of this size
+// cost page faults more than the work).
+void smoothSurfaces(const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o,
+                    std::vector<cv::Mat>& surface) {
+  surface.resize(ranges.size());
+  tbb::parallel_for(size_t{0}, ranges.size(), [&](size_t b) {
+    thread_local cv::Mat d, lo, hi;
+    const RangeImage& rb = *ranges[b];
+    rb.depth.copyTo(d);
+    cv::patchNaNs(d, 1e9);
+    cv::erode(d, lo, cv::Mat());
+    cv::dilate(d, hi, cv::Mat());
+    surface[b].create(d.size(), CV_32F);
+    for (int y = 0; y < d.rows; ++y) {
+      const float *l = lo.ptr<float>(y), *h = hi.ptr<float>(y);
+      float* out = surface[b].ptr<float>(y);
+      for (int x = 0; x < d.cols; ++x)
+        out[x] = l[x] < 1e8f && h[x] - l[x] <= static_cast<float>(o.agree_mm) ? l[x] : NAN;
+    }
+  });
+}
+
+// Another view as seen from view a: x_b = M x_a + m (camera frames), its intrinsics, and its
+// smooth surface.
+struct OtherView {
+  Eigen::Matrix3f M;
+  Eigen::Vector3f m;
+  float fx, fy, skew, cx, cy, k1, k2, p1, p2, k3;
+  const cv::Mat* surface;
+
+  // The depth of point xa (a's frame) in this view, and this view's surface there (NaN where
+  // it has none); false when the point is behind it or off its image.
+  bool look(const Eigen::Vector3f& xa, float* z, float* surface_z) const {
+    const Eigen::Vector3f xb = M * xa + m;
+    if (xb.z() <= 0) return false;
+    const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
+    const float r2 = px * px + py * py;
+    const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+    const float dx = px * radial + 2 * p1 * px * py + p2 * (r2 + 2 * px * px);
+    const float dy = py * radial + p1 * (r2 + 2 * py * py) + 2 * p2 * px * py;
+    const float fu = fx * dx + skew * dy + cx + 0.5f, fv = fy * dy + cy + 0.5f;
+    if (!(fu >= 0 && fv >= 0 && fu < static_cast<float>(surface->cols) &&
+          fv < static_cast<float>(surface->rows)))
+      return false;
+    *z = xb.z();
+    *surface_z = surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
+    return true;
+  }
+};
+
+std::vector<OtherView> othersOf(size_t a, const std::vector<const StripeDecoder*>& decoders,
+                                const std::vector<cv::Mat>& surface) {
+  const PinholeModel& ca = decoders[a]->camera();
+  std::vector<OtherView> others;
+  for (size_t b = 0; b < decoders.size(); ++b) {
+    if (b == a) continue;
+    const PinholeModel& cb = decoders[b]->camera();
+    const Eigen::Matrix3d M = cb.R * ca.R.transpose();
+    others.push_back({M.cast<float>(), (cb.t - M * ca.t).cast<float>(),
+                      static_cast<float>(cb.K(0, 0)), static_cast<float>(cb.K(1, 1)),
+                      static_cast<float>(cb.K(0, 1)), static_cast<float>(cb.K(0, 2)),
+                      static_cast<float>(cb.K(1, 2)), static_cast<float>(cb.dist[0]),
+                      static_cast<float>(cb.dist[1]), static_cast<float>(cb.dist[2]),
+                      static_cast<float>(cb.dist[3]), static_cast<float>(cb.dist[4]), &surface[b]});
+  }
+  return others;
+}
+
+// Curves no label was decided for take the label under which the other views confirm their
+// points: every candidate of the curve's colour puts the sampled centres somewhere along their
+// rays, and only the true one lands them on the surface other cameras decoded (Kawasaki,
+// Furukawa et al. use the same multi-view consistency to disambiguate grid patterns). The
+// winner must be confirmed on most samples and stand clear of the runner-up. Returns how many
+// curves were labelled; their views are filled again.
+int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
+                        const std::vector<RangeImage*>& ranges, const StripePattern& pattern,
+                        const CrossCheckOptions& o, const std::vector<cv::Mat>& surface) {
+  std::vector<int> labelled(ranges.size(), 0);
+  tbb::parallel_for(size_t{0}, ranges.size(), [&](size_t a) {
+    RangeImage& ra = *ranges[a];
+    const StripeDecoder& dec = *decoders[a];
+    const std::vector<OtherView> others = othersOf(a, decoders, surface);
+    // The curves with no label, and their centres.
+    std::unordered_map<int, std::vector<int>> curves;
+    for (size_t i = 0; i < ra.centres.size(); ++i) {
+      const StripeCentre& c = ra.centres[i];
+      if (c.curve >= 0) curves[c.curve].push_back(c.label >= 0 ? -1 : static_cast<int>(i));
+    }
+    const float agree = static_cast<float>(o.agree_mm);
+    std::vector<int> score(static_cast<size_t>(pattern.stripeCount()));
+    for (auto& [curve, members] : curves) {
+      if (static_cast<int>(members.size()) < o.transfer_min_centres ||
+          std::find(members.begin(), members.end(), -1) != members.end())
+        continue;  // short, or labelled
+      const int colour = ra.centres[static_cast<size_t>(members[0])].colour;
+      const int samples = std::min<int>(o.transfer_samples, static_cast<int>(members.size()));
+      std::fill(score.begin(), score.end(), 0);
+      for (int k = 0; k < samples; ++k) {
+        const StripeCentre& c = ra.centres[static_cast<size_t>(members[static_cast<size_t>(
+            (2 * k + 1) * members.size() / (2 * static_cast<size_t>(samples)))])];
+        const Eigen::Vector2f n = dec.normalised(c.u, c.v);
+        for (int label = 0; label < pattern.stripeCount(); ++label) {
+          if (pattern.symbol(label) != colour) continue;
+          const float z =
+              dec.depthAtColumn(c.u, c.v, static_cast<float>(pattern.stripeCenter(label)));
+          if (!std::isfinite(z)) continue;
+          const Eigen::Vector3f xa(n.x() * z, n.y() * z, z);
+          for (const OtherView& b : others) {
+            float zb, sb;
+            if (b.look(xa, &zb, &sb) && std::abs(zb - sb) <= agree) {
+              ++score[static_cast<size_t>(label)];
+              break;
+            }
+          }
+        }
+      }
+      int best = -1, first = 0, second = 0;
+      for (int label = 0; label < pattern.stripeCount(); ++label) {
+        const int v = score[static_cast<size_t>(label)];
+        if (v > first)
+          second = first, first = v, best = label;
+        else if (v > second)
+          second = v;
+      }
+      if (best < 0 || first < 3 || first < o.transfer_share * samples ||
+          second > o.transfer_rival * first)
+        continue;
+      for (int i : members) {
+        ra.centres[static_cast<size_t>(i)].label = best;
+        ra.centres[static_cast<size_t>(i)].agreement = static_cast<float>(first) / samples;
+      }
+      ++labelled[a];
+    }
+    if (labelled[a] > 0) dec.fill(&ra);
+  });
+  int total = 0;
+  for (int n : labelled)
+    total += n;
+  return total;
+}
+
 }  // namespace
 
 CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
@@ -140,6 +283,12 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
     decoders[a]->fill(&ra);
     stats.pixels_removed += static_cast<size_t>(before - cv::countNonZero(ra.confidence));
   }
+  if (o.label_transfer && views > 1) {
+    thread_local std::vector<cv::Mat> surface_kept;
+    std::vector<cv::Mat>& surface = surface_kept;
+    smoothSurfaces(ranges, o, surface);
+    stats.transferred = labelFromOtherViews(decoders, ranges, decoders[0]->pattern(), o, surface);
+  }
   if (o.pixels) stats.pixels_removed += carveFreeSpace(decoders, ranges, o);
   return stats;
 }
@@ -148,56 +297,18 @@ size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
                       const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o) {
   const size_t views = ranges.size();
   const auto box = surfaceBox(decoders, ranges, o);
-  // Where each view sees one smooth surface all around a pixel (its 3×3 decoded, within
-  // agree_mm): the nearest depth there; NaN at its edges, where a rounded projection could
-  // land on the surface behind.
-  // Kept from call to call: fresh images of this size cost page faults more than the work.
   // (A thread_local is not captured: the workers are handed references to the caller's.)
   thread_local std::vector<cv::Mat> surface_kept, remove_kept;
   std::vector<cv::Mat>& surface = surface_kept;
   std::vector<cv::Mat>& remove = remove_kept;
-  surface.resize(views);
+  smoothSurfaces(ranges, o, surface);
   remove.resize(views);
-  tbb::parallel_for(size_t{0}, views, [&](size_t b) {
-    thread_local cv::Mat d, lo, hi;
-    const RangeImage& rb = *ranges[b];
-    rb.depth.copyTo(d);
-    cv::patchNaNs(d, 1e9);
-    cv::erode(d, lo, cv::Mat());
-    cv::dilate(d, hi, cv::Mat());
-    surface[b].create(d.size(), CV_32F);
-    for (int y = 0; y < d.rows; ++y) {
-      const float *l = lo.ptr<float>(y), *h = hi.ptr<float>(y);
-      float* out = surface[b].ptr<float>(y);
-      for (int x = 0; x < d.cols; ++x)
-        out[x] = l[x] < 1e8f && h[x] - l[x] <= static_cast<float>(o.agree_mm) ? l[x] : NAN;
-    }
-  });
   tbb::parallel_for(size_t{0}, views, [&](size_t a) {
     const RangeImage& ra = *ranges[a];
     remove[a].create(ra.height, ra.width, CV_8U);
     remove[a].setTo(0);
     const PinholeModel& ca = decoders[a]->camera();
-    // From a's camera frame into each b's: x_b = M x_a + m.
-    struct Other {
-      Eigen::Matrix3f M;
-      Eigen::Vector3f m;
-      float fx, fy, skew, cx, cy, k1, k2, p1, p2, k3;
-      const cv::Mat* surface;
-    };
-    std::vector<Other> others;
-    for (size_t b = 0; b < views; ++b) {
-      if (b == a) continue;
-      const PinholeModel& cb = decoders[b]->camera();
-      const Eigen::Matrix3d M = cb.R * ca.R.transpose();
-      others.push_back({M.cast<float>(), (cb.t - M * ca.t).cast<float>(),
-                        static_cast<float>(cb.K(0, 0)), static_cast<float>(cb.K(1, 1)),
-                        static_cast<float>(cb.K(0, 1)), static_cast<float>(cb.K(0, 2)),
-                        static_cast<float>(cb.K(1, 2)), static_cast<float>(cb.dist[0]),
-                        static_cast<float>(cb.dist[1]), static_cast<float>(cb.dist[2]),
-                        static_cast<float>(cb.dist[3]), static_cast<float>(cb.dist[4]),
-                        &surface[b]});
-    }
+    const std::vector<OtherView> others = othersOf(a, decoders, surface);
     const Eigen::Matrix3f Rt = ca.R.transpose().cast<float>();
     const Eigen::Vector3f ta = ca.t.cast<float>();
     const float conflict = static_cast<float>(o.conflict_mm),
@@ -210,22 +321,12 @@ size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
       const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
       if (outside((Rt * (xa - ta)).cast<double>(), box)) return true;
       bool in_front = false;
-      for (const Other& b : others) {
-        const Eigen::Vector3f xb = b.M * xa + b.m;
-        if (xb.z() <= 0) continue;
-        const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
-        const float r2 = px * px + py * py;
-        const float radial = 1 + r2 * (b.k1 + r2 * (b.k2 + r2 * b.k3));
-        const float dx = px * radial + 2 * b.p1 * px * py + b.p2 * (r2 + 2 * px * px);
-        const float dy = py * radial + b.p1 * (r2 + 2 * py * py) + 2 * b.p2 * px * py;
-        const float fu = b.fx * dx + b.skew * dy + b.cx + 0.5f, fv = b.fy * dy + b.cy + 0.5f;
-        if (!(fu >= 0 && fv >= 0 && fu < static_cast<float>(b.surface->cols) &&
-              fv < static_cast<float>(b.surface->rows)))
-          continue;
-        const float zb = b.surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
+      for (const OtherView& b : others) {
+        float zxb, zb;
+        if (!b.look(xa, &zxb, &zb)) continue;
         if (!std::isfinite(zb)) continue;
-        if (std::abs(xb.z() - zb) <= agree) return false;  // another view confirms it
-        in_front |= xb.z() < zb - conflict;
+        if (std::abs(zxb - zb) <= agree) return false;  // another view confirms it
+        in_front |= zxb < zb - conflict;
       }
       return in_front;
     };

@@ -9,7 +9,11 @@
 // A label dozens of stripes out throws its curve hundreds of millimetres along the ray, often
 // where no other camera sees a surface to contradict it: points outside the set's box (all but
 // the outermost outlier_share of the set's points on each axis, widened by volume_margin_mm)
-// count as conflicts on their own. Last, pixel by pixel, carveFreeSpace (below).
+// count as conflicts on their own. Then curves left without a label (too short across a
+// finger for a window, broken by markers) may take one from the other views: of the labels of
+// their colour, the one under which the other cameras' surfaces confirm most of their sampled
+// centres, when it is clear of the runner-up (multi-view consistency, as Kawasaki, Furukawa
+// et al. use it for grid patterns). Last, pixel by pixel, carveFreeSpace (below).
 #pragma once
 
 #include <vector>
@@ -25,11 +29,16 @@ struct CrossCheckOptions {
   double min_share = 0.3;        // share of a curve's samples in conflict that rejects it
   double outlier_share = 0.005;  // the set's box: all but this share of its points per axis end
   double volume_margin_mm = 30;  // and this much more; curves mostly outside it are rejected
+  bool label_transfer = true;    // curves left without a label take the one the others confirm
+  int transfer_min_centres = 8;  // curves at least this long
+  int transfer_samples = 12;     // centres tried per curve
+  double transfer_share = 0.6;   // share of them the winning label must land on another surface
+  double transfer_rival = 0.34;  // and the runner-up no more than this × the winner's
   bool pixels = true;            // then every pixel in front of another view's surface goes
 };
 
 struct CrossCheckStats {
-  int curves = 0, rejected = 0;
+  int curves = 0, rejected = 0, transferred = 0;
   size_t pixels_removed = 0;
 };
 

@@ -108,6 +108,13 @@ class StripeDecoder {
   void fill(RangeImage* out) const;
 
   const PinholeModel& camera() const { return camera_; }
+  const StripePattern& pattern() const { return pattern_; }
+  // Depth (camera z, mm) where the ray of pixel (u, v) meets the light surface of projector
+  // column `column`, NaN when they do not meet in front of both (the fast path, as decode()).
+  float depthAtColumn(float u, float v, float column) const {
+    float row = static_cast<float>(projector_.K(1, 2));
+    return depthAt(u, v, column, &row, 4);
+  }
   // Undistorted normalised coordinates of pixel (u, v), from the precomputed grid.
   Eigen::Vector2f normalised(float u, float v) const {
     Eigen::Vector2f n;

@@ -187,8 +187,8 @@ TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
 
 // Three views of a plane; the right part of the first decoded with labels two stripes off (as
 // when a region's labels come from the wrong neighbours). The other views see the plane where
-// that region's surface is not: the cross-check takes those labels away, and leaves the left
-// part alone.
+// that region's surface is not: the cross-check takes those labels away (the other views may
+// give the right ones back), and leaves the left part alone.
 TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   Scene base;
   base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
@@ -211,8 +211,9 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   for (const auto& c : ranges[0].centres)
     if (c.label >= 0 && c.u > 480) shifted.insert(c.curve);
   ASSERT_GT(shifted.size(), 10u);
+  std::map<int, int> original;
   for (auto& c : ranges[0].centres)
-    if (shifted.count(c.curve)) c.label += 2;
+    if (shifted.count(c.curve)) original[c.curve] = c.label, c.label += 2;
   decoders[0]->fill(&ranges[0]);
   auto wrongPixels = [&] {
     int wrong = 0;
@@ -232,8 +233,8 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   EXPECT_EQ(wrongPixels(), 0);
   int kept = 0, left = 0;
   for (const auto& c : ranges[0].centres) {
-    if (shifted.count(c.curve)) {
-      EXPECT_EQ(c.label, -1) << "curve " << c.curve;
+    if (shifted.count(c.curve) && c.label != -1) {  // rejected, or given back its own label
+      EXPECT_EQ(c.label, original[c.curve]) << "curve " << c.curve;
     }
     if (!shifted.count(c.curve) && c.u < 400) {
       ++left;
@@ -243,6 +244,47 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   EXPECT_GT(kept, left * 9 / 10) << "the correct curves keep their labels";
   EXPECT_LE(static_cast<size_t>(stats.rejected), shifted.size() + 2);
   EXPECT_GT(cv::countNonZero(ranges[0].confidence), decoded / 2);
+}
+
+// Curves that lost their labels in one view (as a marker or a short run leaves them) get them
+// back from the other views' surfaces, each the label it had, and no curve a wrong one.
+TEST(CrossCheck, LabelsCurvesFromTheOtherViews) {
+  Scene base;
+  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  std::vector<Scene> scenes(3, base);
+  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
+  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
+  DecodeOptions o;
+  o.curve_map = true;
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  std::vector<RangeImage> ranges(3);
+  for (int k = 0; k < 3; ++k) {
+    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
+    decoders.push_back(
+        std::make_unique<StripeDecoder>(scenes[k].camera, base.projector, base.pattern, o));
+    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
+  }
+  std::map<int, int> truth;  // curve -> its label, for the curves in the middle of view 0
+  for (auto& c : ranges[0].centres)
+    if (c.label >= 0 && c.u > 300 && c.u < 500) truth[c.curve] = c.label;
+  for (auto& c : ranges[0].centres)
+    if (truth.count(c.curve)) c.label = -1;
+  ASSERT_GT(truth.size(), 10u);
+  decoders[0]->fill(&ranges[0]);
+  CrossCheckOptions x;
+  x.pixels = false;
+  const CrossCheckStats stats =
+      crossCheck({decoders[0].get(), decoders[1].get(), decoders[2].get()},
+                 {&ranges[0], &ranges[1], &ranges[2]}, x);
+  int back = 0;
+  for (const auto& c : ranges[0].centres) {
+    if (!truth.count(c.curve) || c.label < 0) continue;
+    EXPECT_EQ(c.label, truth[c.curve]) << "curve " << c.curve;
+    ++back;
+  }
+  EXPECT_GE(stats.transferred, static_cast<int>(truth.size()) * 8 / 10);
+  EXPECT_GT(back, 0);
 }
 
 // Pixel by pixel: a patch of the first view's depths moved 6 mm towards its camera (as where a
