@@ -1005,7 +1005,7 @@ void StripeDecoder::fill(RangeImage* result) const {
       const Node& q = nodes[static_cast<size_t>(i + 1)];
       if (p.label == kNone || q.label == kNone) continue;
       const int steps = (q.label - p.label) * dir;
-      if (steps < 1 || steps > 2) continue;
+      if (steps < 1 || steps > 1 + o_.max_hidden_stripes) continue;
       if (steps == 1 && o_.max_span_change > 0) {
         // A span much narrower or wider than the spans on both sides of it (or than the one
         // side there is) runs from one surface onto another: the stripes on either side are
@@ -1039,8 +1039,7 @@ void StripeDecoder::fill(RangeImage* result) const {
         // And the stripe between must be there on lines before and after, where this one
         // lost it (under a marker): a stripe hidden all along an occlusion edge (a finger in
         // front of another) is not, and the surface does not run on across the gap.
-        const int missing = p.label + dir;
-        auto seen = [&](int from, int step) {
+        auto seen = [&](int missing, int from, int step) {
           for (int k = 1; k <= o_.max_line_gap; ++k) {
             const int l = from + step * k;
             if (l < 0 || l >= lines) return false;
@@ -1055,7 +1054,10 @@ void StripeDecoder::fill(RangeImage* result) const {
           }
           return false;
         };
-        if (!seen(y, -1) || !seen(y, 1)) continue;
+        bool all_seen = true;
+        for (int k = 1; k < steps && all_seen; ++k)
+          all_seen = seen(p.label + k * dir, y, -1) && seen(p.label + k * dir, y, 1);
+        if (!all_seen) continue;
       }
       fillSpan(p, q, steps, row, row_known, y);
     }

@@ -54,6 +54,7 @@ struct DecodeOptions {
       1.3;                     // a span this much narrower or wider than both beside it: not filled
   double min_spacing_px = 6;   // neighbouring centres closer than this are not used
   double max_kink_px = 2.5;    // a curve ends where it turns off its direction by more
+  int max_hidden_stripes = 2;  // stripes a marker may hide between two found ones on a line
   int max_line_gap = 12;       // lines a stripe curve may skip where the stripe was missed
   int min_curve_length = 5;    // centres; shorter curves are fragments, stepped over
   double min_curve_votes = 3;  // window votes a stripe curve needs for a label
