@@ -159,6 +159,8 @@ class OneshotEvaluation {
     check_ms_ +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     rejected_ += x.rejected;
+    transferred_ += x.transferred;
+    carved_ += x.pixels_removed;
     const fs::path mesh_dir = a_.out / "meshes" / poseDir(k);
     fs::create_directories(mesh_dir);
     fs::create_directories(a_.out / "range" / poseDir(k));
@@ -215,6 +217,8 @@ class OneshotEvaluation {
         {"views", views_},
         {"cross_check_ms_per_set", sets_ ? check_ms_ / sets_ : 0},
         {"curves_rejected", rejected_},
+        {"curves_labelled_by_other_views", transferred_},
+        {"pixels_removed_by_cross_check", carved_},
         {"decode_ms_per_view", views_ ? ms_ / views_ : 0},
         {"decoder_setup_ms_per_camera", decoders_.empty() ? 0 : setup_ms_ / decoders_.size()},
         {"fused_triangles", fused_triangles_}};
@@ -235,7 +239,8 @@ class OneshotEvaluation {
   std::vector<size_t> cams_;        // their cameras
   size_t fused_triangles_ = 0;
   double check_ms_ = 0;
-  int sets_ = 0, rejected_ = 0;
+  int sets_ = 0, rejected_ = 0, transferred_ = 0;
+  size_t carved_ = 0;
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
   double sum2_ = 0, ms_ = 0, setup_ms_ = 0;
   int views_ = 0;
@@ -490,11 +495,12 @@ void runProcess(const ProcessArgs& a) {
     const auto& o = j["oneshot"];
     std::printf(
         "  one-shot: %d scanner views, decode %.1f ms each (setup %.0f ms per camera), "
-        "cross-check %.1f ms per set (%d curves rejected) -> range/, meshes/ (%zu fused "
-        "triangles)\n",
+        "cross-check %.1f ms per set (%d curves rejected, %d labelled from the other views, "
+        "%zu pixels removed) -> range/, meshes/ (%zu fused triangles)\n",
         o["views"].get<int>(), o["decode_ms_per_view"].get<double>(),
         o["decoder_setup_ms_per_camera"].get<double>(), o["cross_check_ms_per_set"].get<double>(),
-        o["curves_rejected"].get<int>(), o["fused_triangles"].get<size_t>());
+        o["curves_rejected"].get<int>(), o["curves_labelled_by_other_views"].get<int>(),
+        o["pixels_removed_by_cross_check"].get<size_t>(), o["fused_triangles"].get<size_t>());
     if (o.contains("truth"))
       std::printf(
           "  one-shot depth: RMS %.3f mm, %.1f%% of lit+visible pixels decoded, %.3f%% of decoded "
