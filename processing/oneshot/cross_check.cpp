@@ -138,7 +138,8 @@ std::vector<OtherView> othersOf(size_t a, const std::vector<const StripeDecoder*
 // curves were labelled; their views are filled again.
 int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
                         const std::vector<RangeImage*>& ranges, const StripePattern& pattern,
-                        const CrossCheckOptions& o, const std::vector<cv::Mat>& surface) {
+                        const CrossCheckOptions& o, const std::vector<cv::Mat>& surface,
+                        const std::pair<Eigen::Vector3d, Eigen::Vector3d>& box) {
   std::vector<int> labelled(ranges.size(), 0);
   tbb::parallel_for(size_t{0}, ranges.size(), [&](size_t a) {
     RangeImage& ra = *ranges[a];
@@ -151,32 +152,56 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       if (c.curve >= 0) curves[c.curve].push_back(c.label >= 0 ? -1 : static_cast<int>(i));
     }
     const float agree = static_cast<float>(o.agree_mm);
-    std::vector<int> score(static_cast<size_t>(pattern.stripeCount()));
+    const Eigen::Matrix3f Rt = dec.camera().R.transpose().cast<float>();
+    const Eigen::Vector3f ta = dec.camera().t.cast<float>();
+    const Eigen::Vector3f lo = box.first.cast<float>(), hi = box.second.cast<float>();
+    std::vector<int> score(static_cast<size_t>(pattern.stripeCount())), candidates;
+    // Whether centre c under `label` lands on another view's surface (`row`: the projector
+    // row, carried from label to label along the centre's ray).
+    auto confirmed = [&](const StripeCentre& c, const Eigen::Vector2f& n, int label, float* row) {
+      const float z =
+          dec.depthAtColumn(c.u, c.v, static_cast<float>(pattern.stripeCenter(label)), row, 2);
+      if (!std::isfinite(z)) return false;
+      const Eigen::Vector3f xa(n.x() * z, n.y() * z, z);
+      const Eigen::Vector3f X = Rt * (xa - ta);
+      if ((X.array() < lo.array()).any() || (X.array() > hi.array()).any()) return false;
+      for (const OtherView& b : others) {
+        float zb, sb;
+        if (b.look(xa, &zb, &sb) && std::abs(zb - sb) <= agree) return true;
+      }
+      return false;
+    };
     for (auto& [curve, members] : curves) {
       if (static_cast<int>(members.size()) < o.transfer_min_centres ||
           std::find(members.begin(), members.end(), -1) != members.end())
         continue;  // short, or labelled
       const int colour = ra.centres[static_cast<size_t>(members[0])].colour;
+      auto centre = [&](int k, int of) -> const StripeCentre& {
+        return ra.centres[static_cast<size_t>(members[static_cast<size_t>(
+            (2 * k + 1) * members.size() / (2 * static_cast<size_t>(of)))])];
+      };
+      // Candidates: the labels of its colour under which any of four spread centres is
+      // confirmed; then all the samples for those.
+      candidates.clear();
+      std::fill(score.begin(), score.end(), 0);
+      for (int k = 0; k < 4; ++k) {
+        const StripeCentre& c = centre(k, 4);
+        const Eigen::Vector2f n = dec.normalised(c.u, c.v);
+        float row = NAN;
+        for (int label = 0; label < pattern.stripeCount(); ++label)
+          if (pattern.symbol(label) == colour && confirmed(c, n, label, &row) &&
+              score[static_cast<size_t>(label)]++ == 0)
+            candidates.push_back(label);
+      }
+      if (candidates.empty()) continue;
       const int samples = std::min<int>(o.transfer_samples, static_cast<int>(members.size()));
       std::fill(score.begin(), score.end(), 0);
       for (int k = 0; k < samples; ++k) {
-        const StripeCentre& c = ra.centres[static_cast<size_t>(members[static_cast<size_t>(
-            (2 * k + 1) * members.size() / (2 * static_cast<size_t>(samples)))])];
+        const StripeCentre& c = centre(k, samples);
         const Eigen::Vector2f n = dec.normalised(c.u, c.v);
-        for (int label = 0; label < pattern.stripeCount(); ++label) {
-          if (pattern.symbol(label) != colour) continue;
-          const float z =
-              dec.depthAtColumn(c.u, c.v, static_cast<float>(pattern.stripeCenter(label)));
-          if (!std::isfinite(z)) continue;
-          const Eigen::Vector3f xa(n.x() * z, n.y() * z, z);
-          for (const OtherView& b : others) {
-            float zb, sb;
-            if (b.look(xa, &zb, &sb) && std::abs(zb - sb) <= agree) {
-              ++score[static_cast<size_t>(label)];
-              break;
-            }
-          }
-        }
+        float row = NAN;
+        for (int label : candidates)
+          score[static_cast<size_t>(label)] += confirmed(c, n, label, &row);
       }
       int best = -1, first = 0, second = 0;
       for (int label = 0; label < pattern.stripeCount(); ++label) {
@@ -287,7 +312,8 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
     thread_local std::vector<cv::Mat> surface_kept;
     std::vector<cv::Mat>& surface = surface_kept;
     smoothSurfaces(ranges, o, surface);
-    stats.transferred = labelFromOtherViews(decoders, ranges, decoders[0]->pattern(), o, surface);
+    stats.transferred =
+        labelFromOtherViews(decoders, ranges, decoders[0]->pattern(), o, surface, box);
   }
   if (o.pixels) stats.pixels_removed += carveFreeSpace(decoders, ranges, o);
   return stats;

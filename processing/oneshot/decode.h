@@ -34,6 +34,7 @@
 //    its ray meets that column's light surface, with the projector's distortion.
 #pragma once
 
+#include <cmath>
 #include <opencv2/core.hpp>
 #include <optional>
 
@@ -112,9 +113,11 @@ class StripeDecoder {
   const StripePattern& pattern() const { return pattern_; }
   // Depth (camera z, mm) where the ray of pixel (u, v) meets the light surface of projector
   // column `column`, NaN when they do not meet in front of both (the fast path, as decode()).
-  float depthAtColumn(float u, float v, float column) const {
-    float row = static_cast<float>(projector_.K(1, 2));
-    return depthAt(u, v, column, &row, 4);
+  // `row`: the projector row guess (NaN: none), updated; `iterations` refine it.
+  float depthAtColumn(float u, float v, float column, float* row, int iterations) const {
+    const bool guess = std::isfinite(*row);
+    if (!guess) *row = static_cast<float>(projector_.K(1, 2));
+    return depthAt(u, v, column, row, guess ? iterations : iterations + 2);
   }
   // Undistorted normalised coordinates of pixel (u, v), from the precomputed grid.
   Eigen::Vector2f normalised(float u, float v) const {

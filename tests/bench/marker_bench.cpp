@@ -19,6 +19,7 @@
 #include "drivers/sim/rig_layout.h"
 #include "drivers/sim/skin.h"
 #include "processing/markers/marker_pipeline.h"
+#include "processing/oneshot/cross_check.h"
 #include "processing/oneshot/decode.h"
 
 namespace handscan::sim {
@@ -219,6 +220,45 @@ void BM_OneshotDecode10Scanners(benchmark::State& state) {
   state.counters["views"] = static_cast<double>(cams.size());
 }
 BENCHMARK(BM_OneshotDecode10Scanners)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The same with the cross-check between the views (curve rejection, labels from the other
+// views, free-space carving), as the daemon's oneshot stage and `handscan process` run it.
+void BM_OneshotSetWithCrossCheck(benchmark::State& state) {
+  MarkerScene& s = scene();
+  const auto& views = s.allViews();
+  tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
+                              static_cast<size_t>(state.range(0)));
+  const std::vector<size_t> cams = scanners(s.rig);
+  DecodeOptions o;
+  o.curve_map = true;
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  std::vector<const StripeDecoder*> const_decoders;
+  for (size_t c : cams) {
+    decoders.push_back(
+        std::make_unique<StripeDecoder>(s.rig.cameras[c], s.rig.projector, s.pattern, o));
+    const_decoders.push_back(decoders.back().get());
+  }
+  std::vector<RangeImage> out(cams.size());
+  std::vector<RangeImage*> ranges;
+  for (auto& r : out)
+    ranges.push_back(&r);
+  double check_s = 0;
+  for (auto _ : state) {
+    tbb::parallel_for(size_t{0}, cams.size(), [&](size_t k) {
+      const cv::Mat& img = views[cams[k]];
+      decoders[k]->decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out[k]);
+    });
+    const auto t0 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(crossCheck(const_decoders, ranges));
+    check_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  state.counters["cross_check_ms"] = 1e3 * check_s / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_OneshotSetWithCrossCheck)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace handscan::sim
