@@ -39,9 +39,10 @@ struct MarkerSetResult {
 // What the one-shot stage made of a set's scanner frames.
 struct OneshotSetResult {
   struct View {
-    int camera = -1;   // rig index
-    RangeImage range;  // empty when the camera's frame was missing
-    CameraMesh mesh;   // world coordinates
+    int camera = -1;       // rig index
+    bool decoded = false;  // false when the camera's frame was missing
+    RangeImage range;      // valid when decoded (its buffers are reused from set to set)
+    CameraMesh mesh;       // world coordinates
     int decoded_px = 0;
   };
   std::vector<View> views;  // one per scanner camera

@@ -22,10 +22,25 @@ OneshotStage::OneshotStage(RigCalibration rig, RangeMeshOptions mesh)
     throw std::runtime_error("the calibration has no camera with role: scanner");
 }
 
+std::shared_ptr<OneshotSetResult> OneshotStage::reuse() {
+  std::lock_guard lock(pool_mutex_);
+  // Only the pool holds it: no consumer can reach it again, so it is free to fill.
+  for (auto& r : pool_)
+    if (r.use_count() == 1) return r;
+  if (pool_.size() < 8) return pool_.emplace_back(std::make_shared<OneshotSetResult>());
+  return std::make_shared<OneshotSetResult>();  // all in use: a fresh one, not kept
+}
+
 void OneshotStage::process(const FrameSet& set, FrameSetResult& result) {
   const int64_t t0 = monotonicNowNs();
-  auto out = std::make_shared<OneshotSetResult>();
+  std::shared_ptr<OneshotSetResult> out = reuse();
   out->views.resize(scanners_.size());
+  for (auto& v : out->views) {
+    v.camera = -1;
+    v.decoded = false;
+    v.decoded_px = 0;
+    v.mesh = {};
+  }
   tbb::parallel_for(size_t{0}, scanners_.size(), [&](size_t k) {
     const size_t c = scanners_[k];
     auto& v = out->views[k];
@@ -36,24 +51,25 @@ void OneshotStage::process(const FrameSet& set, FrameSetResult& result) {
     const PooledBuffer& b = *f.buffer.get();
     if (b.width != rig_.cameras[c].width || b.height != rig_.cameras[c].height) return;
     decoders_[k]->decode(b.data, b.width, b.height, b.format, &v.range);
+    v.decoded = true;
   });
   // The views check each other's labels, then each is meshed.
   std::vector<const StripeDecoder*> decoders;
   std::vector<RangeImage*> ranges;
   for (size_t k = 0; k < scanners_.size(); ++k)
-    if (!out->views[k].range.depth.empty()) {
+    if (out->views[k].decoded) {
       decoders.push_back(decoders_[k].get());
       ranges.push_back(&out->views[k].range);
     }
   crossCheck(decoders, ranges);
   tbb::parallel_for(size_t{0}, scanners_.size(), [&](size_t k) {
     auto& v = out->views[k];
-    if (v.range.depth.empty()) return;
+    if (!v.decoded) return;
     v.decoded_px = cv::countNonZero(v.range.confidence);
     v.mesh = meshRangeImage(v.range, rig_.cameras[scanners_[k]], v.camera, mesh_);
   });
   out->ms = static_cast<float>((monotonicNowNs() - t0) / 1e6);
-  result.oneshot = std::move(out);
+  result.oneshot = out;
 }
 
 }  // namespace handscan

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,11 @@ class OneshotStage : public FrameSetStage {
   StripePattern pattern_;
   std::vector<size_t> scanners_;  // rig indices
   std::vector<std::unique_ptr<StripeDecoder>> decoders_;
+  // Results no one holds any more are decoded into again: a set's range images are ~130 MB,
+  // and fresh memory of that size costs more in page faults than decoding does.
+  std::mutex pool_mutex_;
+  std::vector<std::shared_ptr<OneshotSetResult>> pool_;
+  std::shared_ptr<OneshotSetResult> reuse();
 };
 
 }  // namespace handscan

@@ -94,7 +94,8 @@ struct OtherView {
 
   // The depth of point xa (a's frame) in this view, and this view's surface there (NaN where
   // it has none); false when the point is behind it or off its image.
-  bool look(const Eigen::Vector3f& xa, float* z, float* surface_z) const {
+  bool look(const Eigen::Vector3f& xa, float* z, float* surface_z, int* pu = nullptr,
+            int* pv = nullptr) const {
     const Eigen::Vector3f xb = M * xa + m;
     if (xb.z() <= 0) return false;
     const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
@@ -108,6 +109,7 @@ struct OtherView {
       return false;
     *z = xb.z();
     *surface_z = surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
+    if (pu) *pu = static_cast<int>(fu), *pv = static_cast<int>(fv);
     return true;
   }
 };
@@ -237,11 +239,19 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
   std::vector<std::unordered_map<int, CurveTally>> tally(views);
   const int step = std::max(1, o.step);
   const auto box = surfaceBox(decoders, ranges, o);
+  std::vector<cv::Mat> depth(views);  // headers: the views' depth as the "surface" they see
+  for (size_t b = 0; b < views; ++b)
+    depth[b] = ranges[b]->depth;
+  std::vector<std::pair<size_t, int>> contradicted;  // (view, curve) a point lies in front of
   for (size_t a = 0; a < views; ++a) {
     const RangeImage& ra = *ranges[a];
     if (ra.curve.empty()) continue;
     const PinholeModel& ca = decoders[a]->camera();
     const Eigen::Matrix3d Rt = ca.R.transpose();
+    std::vector<OtherView> others = othersOf(a, decoders, depth);
+    std::vector<size_t> other_index;
+    for (size_t b = 0; b < views; ++b)
+      if (b != a) other_index.push_back(b);
     for (int y = step / 2; y < ra.height; y += step)
       for (int x = step / 2; x < ra.width; x += step) {
         const float z = ra.depth.at<float>(y, x);
@@ -258,27 +268,20 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
           t.conflicts += 2;  // off the set's surface: a conflict that needs no other view
           continue;
         }
+        const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
         bool confirmed = false;
-        std::vector<std::pair<size_t, int>> contradicted;  // (view, curve) X lies in front of
-        for (size_t b = 0; b < views; ++b) {
-          if (b == a) continue;
-          const RangeImage& rb = *ranges[b];
+        contradicted.clear();
+        for (size_t k = 0; k < others.size(); ++k) {
+          const RangeImage& rb = *ranges[other_index[k]];
           if (rb.curve.empty()) continue;
-          const PinholeModel& cb = decoders[b]->camera();
-          const Eigen::Vector3d Xb = cb.toCamera(X);
-          if (Xb.z() <= 0) continue;
-          const auto p = cb.project(X);
-          if (!p) continue;
-          const int u = static_cast<int>(std::lround(p->x())),
-                    v = static_cast<int>(std::lround(p->y()));
-          if (u < 0 || v < 0 || u >= rb.width || v >= rb.height) continue;
-          const float zb = rb.depth.at<float>(v, u);
-          if (!std::isfinite(zb)) continue;
-          if (std::abs(Xb.z() - zb) <= o.agree_mm) {
+          float zx, zb;
+          int u, v;
+          if (!others[k].look(xa, &zx, &zb, &u, &v) || !std::isfinite(zb)) continue;
+          if (std::abs(zx - zb) <= o.agree_mm) {
             confirmed = true;
-          } else if (Xb.z() < zb - o.conflict_mm) {
-            // X floats in front of what b sees along that ray: one of the two is wrong.
-            contradicted.emplace_back(b, rb.curve.at<uint16_t>(v, u) - 1);
+          } else if (zx < zb - o.conflict_mm) {
+            // The point floats in front of what b sees along that ray: one of them is wrong.
+            contradicted.emplace_back(other_index[k], rb.curve.at<uint16_t>(v, u) - 1);
           }
         }
         CurveTally& t = tally[a][curve];
@@ -293,16 +296,22 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
         }
       }
   }
+  std::vector<uint8_t> rejected;
   for (size_t a = 0; a < views; ++a) {
     RangeImage& ra = *ranges[a];
+    rejected.assign(static_cast<size_t>(ra.curves) + 1, 0);
     bool changed = false;
     for (const auto& [curve, t] : tally[a]) {
       ++stats.curves;
       if (t.conflicts < 2 || t.conflicts < o.min_share * std::max(1, t.samples)) continue;
       ++stats.rejected;
-      for (auto& c : ra.centres)
-        if (c.curve == curve && c.label >= 0) c.label = -1, changed = true;
+      if (curve >= 0 && static_cast<size_t>(curve) < rejected.size())
+        rejected[static_cast<size_t>(curve)] = 1;
     }
+    for (auto& c : ra.centres)
+      if (c.curve >= 0 && static_cast<size_t>(c.curve) < rejected.size() &&
+          rejected[static_cast<size_t>(c.curve)] && c.label >= 0)
+        c.label = -1, changed = true;
     if (!changed) continue;
     const int before = cv::countNonZero(ra.confidence);
     decoders[a]->fill(&ra);

@@ -257,6 +257,7 @@ void BM_OneshotSetWithCrossCheck(benchmark::State& state) {
 BENCHMARK(BM_OneshotSetWithCrossCheck)
     ->Arg(1)
     ->Arg(2)
+    ->Iterations(4)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
