@@ -24,6 +24,7 @@ rm -rf "$out/data/sessions/demo"
   --session demo --frames 120 --rate 30
 echo "Session files: $(ls "$out/data/sessions/demo" | tr '\n' ' ')"
 echo
-echo "== marker pipeline on the clip: labelled 3-D markers and segment motions against the truth =="
+echo "== marker pipeline and one-shot scan on the clip: labelled 3-D markers, segment motions, range images and meshes against the truth =="
 "$handscan" process "$out/clip" --out "$out/markers"
-echo "Marker files:  $out/markers/ ($(ls "$out/markers" | tr '\n' ' '))"
+echo "Output files:  $out/markers/ ($(ls "$out/markers" | tr '\n' ' '))"
+echo "Meshes:        $out/markers/meshes/pose_0000/ ($(ls "$out/markers/meshes/pose_0000" | tr '\n' ' '))"
