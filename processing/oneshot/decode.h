@@ -31,7 +31,12 @@
 //    lines), which cuts sensor noise without biasing curved stripes.
 // 9. Every pixel between neighbouring centres with consecutive labels gets its projector column
 //    by interpolation (the stripe's position on that pixel row, from the curve's slope), and
-//    its ray meets that column's light surface, with the projector's distortion.
+//    its ray meets that column's light surface, with the projector's distortion. Not filled:
+//    a span much narrower or wider than both beside it (it runs from one surface onto another,
+//    a finger's edge in front of another), a span steeper than max_slope_deg to the line of
+//    sight, stripes squeezed closer than min_spacing_px; up to max_hidden_stripes missing
+//    stripes are bridged only where marker light lies between and the missing stripes are
+//    found on lines before and after.
 #pragma once
 
 #include <cmath>
@@ -51,14 +56,13 @@ struct DecodeOptions {
   double max_gap_change = 0.2;    // a curve ends where a gap to its neighbour changes more
   double max_sequence_gap = 1.6;  // the same for neighbouring curves in a sequence
   double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
-  double max_span_change =
-      1.3;                     // a span this much narrower or wider than both beside it: not filled
-  double min_spacing_px = 6;   // neighbouring centres closer than this are not used
-  double max_kink_px = 2.5;    // a curve ends where it turns off its direction by more
-  int max_hidden_stripes = 2;  // stripes a marker may hide between two found ones on a line
-  int max_line_gap = 12;       // lines a stripe curve may skip where the stripe was missed
-  int min_curve_length = 5;    // centres; shorter curves are fragments, stepped over
-  double min_curve_votes = 3;  // window votes a stripe curve needs for a label
+  double max_span_change = 1.3;   // a span narrower or wider by this than both beside it: unfilled
+  double min_spacing_px = 6;      // neighbouring centres closer than this are not used
+  double max_kink_px = 2.5;       // a curve ends where it turns off its direction by more
+  int max_hidden_stripes = 2;     // stripes a marker may hide between two found ones on a line
+  int max_line_gap = 12;          // lines a stripe curve may skip where the stripe was missed
+  int min_curve_length = 5;       // centres; shorter curves are fragments, stepped over
+  double min_curve_votes = 3;     // window votes a stripe curve needs for a label
   double min_agreement = 0.66;    // share of its votes the curve's label must have
   int smooth_lines = 4;           // half-width (lines) of the smoothing along stripe curves
   int growth_rounds = 6;          // rounds of labelling curves from their labelled neighbours
