@@ -212,8 +212,10 @@ TEST(DaemonConfig, ErrorsNameTheKeyAndTheValue) {
               HasSubstr("cameras[0].id: required"));
   EXPECT_THAT(configError("pipeline: {max_in_flight: lots}\n" + cams),
               HasSubstr("pipeline.max_in_flight: wrong type (got 'lots')"));
-  EXPECT_THAT(configError("pipeline: {stages: [frame-stats, blobs]}\n" + cams),
-              HasSubstr("pipeline.stages[1]: unknown stage 'blobs' (known: frame-stats, markers)"));
+  EXPECT_THAT(
+      configError("pipeline: {stages: [frame-stats, blobs]}\n" + cams),
+      HasSubstr(
+          "pipeline.stages[1]: unknown stage 'blobs' (known: frame-stats, markers, oneshot)"));
   EXPECT_THAT(configError("storage: {root: /x}\n"), HasSubstr("cameras: missing"));
   EXPECT_THAT(configError("[1, 2"), HasSubstr("not valid YAML"));
 }
