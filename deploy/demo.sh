@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # `make demo`: renders a small clip on the built-in simulated rig, says what is in it, records a
-# headless capture session on it and runs the marker pipeline over it.
+# headless capture session on it and runs the marker pipeline and the one-shot scan over it.
 set -euo pipefail
 build=${1:-build}
 out=${2:-/tmp/handscan-demo}

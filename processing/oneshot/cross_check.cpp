@@ -173,7 +173,8 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       }
       return false;
     };
-    for (auto& [curve, members] : curves) {
+    for (auto& entry : curves) {
+      const std::vector<int>& members = entry.second;  // (not a binding: the lambdas use it)
       if (static_cast<int>(members.size()) < o.transfer_min_centres ||
           std::find(members.begin(), members.end(), -1) != members.end())
         continue;  // short, or labelled
