@@ -88,7 +88,12 @@ class Capture : public ::testing::Test {
 };
 
 TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
-  CaptureRun r = run(simRig(39, storage_), "clean", 600, kRate);
+  DaemonConfig cfg = simRig(39, storage_);
+  // Nothing may be lost: under ThreadSanitizer a frame can come later than the 200 ms a set
+  // waits for it (a partial set that is the sanitizer's, not the pipeline's), so it waits the
+  // same factor longer as the rate is lower.
+  cfg.set_timeout_ms = static_cast<int>(cfg.set_timeout_ms / kRateScale);
+  CaptureRun r = run(cfg, "clean", 600, kRate);
   ASSERT_EQ(r.results.size(), 600u);
   for (size_t i = 0; i < r.results.size(); ++i) {
     EXPECT_EQ(r.results[i]->seq, i) << "results leave in trigger order";
