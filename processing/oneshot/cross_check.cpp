@@ -15,49 +15,64 @@ struct CurveTally {
   int samples = 0, confirmed = 0, conflicts = 0;
 };
 
+// A decoded pixel of view a: the point in a's camera frame.
+Eigen::Vector3f cameraPoint(const StripeDecoder& dec, int x, int y, float z) {
+  const Eigen::Vector2f n = dec.normalised(static_cast<float>(x), static_cast<float>(y));
+  return {n.x() * z, n.y() * z, z};
+}
+
 // Where the set's surface is: the box holding all but the outermost share of its points on
 // each axis, widened by a margin. A curve decoded far off (a label dozens of stripes out lands
 // its points hundreds of millimetres along the ray) falls outside it, where no other view's
 // surface need be to contradict it. Unbounded when there are too few points to tell.
-std::pair<Eigen::Vector3d, Eigen::Vector3d> surfaceBox(
-    const std::vector<const StripeDecoder*>& decoders, const std::vector<RangeImage*>& ranges,
-    const CrossCheckOptions& o) {
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(-INFINITY),
-                  hi = Eigen::Vector3d::Constant(INFINITY);
-  if (o.outlier_share <= 0) return {lo, hi};
+struct SurfaceBox {
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(-INFINITY),
+                  hi = Eigen::Vector3f::Constant(INFINITY);
+  bool outside(const Eigen::Vector3f& world) const {
+    return (world.array() < lo.array()).any() || (world.array() > hi.array()).any();
+  }
+};
+
+// Camera frame → world, x_w = R^T (x_c - t), in float.
+struct ToWorld {
+  Eigen::Matrix3f Rt;
+  Eigen::Vector3f t;
+  explicit ToWorld(const PinholeModel& cam)
+      : Rt(cam.R.transpose().cast<float>()), t(cam.t.cast<float>()) {}
+  Eigen::Vector3f operator()(const Eigen::Vector3f& xc) const { return Rt * (xc - t); }
+};
+
+SurfaceBox surfaceBox(const std::vector<const StripeDecoder*>& decoders,
+                      const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o) {
+  SurfaceBox box;
+  if (o.outlier_share <= 0) return box;
   const int step = 2 * std::max(1, o.step);
   std::array<std::vector<float>, 3> axis;
   for (size_t a = 0; a < ranges.size(); ++a) {
     const RangeImage& ra = *ranges[a];
-    const PinholeModel& ca = decoders[a]->camera();
-    const Eigen::Matrix3d Rt = ca.R.transpose();
+    const ToWorld world(decoders[a]->camera());
     for (int y = step / 2; y < ra.height; y += step)
       for (int x = step / 2; x < ra.width; x += step) {
         const float z = ra.depth.at<float>(y, x);
         if (!std::isfinite(z)) continue;
-        const Eigen::Vector2f nx =
-            decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
-        const Eigen::Vector3d X =
-            Rt * (Eigen::Vector3d(nx.x(), nx.y(), 1) * static_cast<double>(z) - ca.t);
+        const Eigen::Vector3f X = world(cameraPoint(*decoders[a], x, y, z));
         for (size_t k = 0; k < 3; ++k)
-          axis[k].push_back(static_cast<float>(X[static_cast<int>(k)]));
+          axis[k].push_back(X[static_cast<int>(k)]);
       }
   }
-  if (axis[0].size() < 1000) return {lo, hi};
+  if (axis[0].size() < 1000) return box;
   for (size_t k = 0; k < 3; ++k) {
     auto& v = axis[k];
     const auto n = static_cast<std::ptrdiff_t>(v.size());
     const auto i0 = static_cast<std::ptrdiff_t>(o.outlier_share * static_cast<double>(n));
     std::nth_element(v.begin(), v.begin() + i0, v.end());
-    lo[static_cast<int>(k)] = v[static_cast<size_t>(i0)] - o.volume_margin_mm;
+    box.lo[static_cast<int>(k)] =
+        v[static_cast<size_t>(i0)] - static_cast<float>(o.volume_margin_mm);
     std::nth_element(v.begin(), v.begin() + (n - 1 - i0), v.end());
-    hi[static_cast<int>(k)] = v[static_cast<size_t>(n - 1 - i0)] + o.volume_margin_mm;
+    box.hi[static_cast<int>(k)] =
+        v[static_cast<size_t>(n - 1 - i0)] + static_cast<float>(o.volume_margin_mm);
   }
-  return {lo, hi};
-}
-
-bool outside(const Eigen::Vector3d& X, const std::pair<Eigen::Vector3d, Eigen::Vector3d>& box) {
-  return (X.array() < box.first.array()).any() || (X.array() > box.second.array()).any();
+  return box;
 }
 
 // Where each view sees one smooth surface all around a pixel (its 3×3 decoded, within
@@ -141,22 +156,23 @@ std::vector<OtherView> othersOf(size_t a, const std::vector<const StripeDecoder*
 int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
                         const std::vector<RangeImage*>& ranges, const StripePattern& pattern,
                         const CrossCheckOptions& o, const std::vector<cv::Mat>& surface,
-                        const std::pair<Eigen::Vector3d, Eigen::Vector3d>& box) {
+                        const SurfaceBox& box) {
   std::vector<int> labelled(ranges.size(), 0);
   tbb::parallel_for(size_t{0}, ranges.size(), [&](size_t a) {
     RangeImage& ra = *ranges[a];
     const StripeDecoder& dec = *decoders[a];
     const std::vector<OtherView> others = othersOf(a, decoders, surface);
-    // The curves with no label, and their centres.
-    std::unordered_map<int, std::vector<int>> curves;
+    // Each curve's centres (in line order), and whether it has a label.
+    std::vector<std::vector<int>> curves(static_cast<size_t>(std::max(0, ra.curves)));
+    std::vector<uint8_t> labelled_curve(curves.size(), 0);
     for (size_t i = 0; i < ra.centres.size(); ++i) {
       const StripeCentre& c = ra.centres[i];
-      if (c.curve >= 0) curves[c.curve].push_back(c.label >= 0 ? -1 : static_cast<int>(i));
+      if (c.curve < 0 || static_cast<size_t>(c.curve) >= curves.size()) continue;
+      curves[static_cast<size_t>(c.curve)].push_back(static_cast<int>(i));
+      labelled_curve[static_cast<size_t>(c.curve)] |= c.label >= 0;
     }
     const float agree = static_cast<float>(o.agree_mm);
-    const Eigen::Matrix3f Rt = dec.camera().R.transpose().cast<float>();
-    const Eigen::Vector3f ta = dec.camera().t.cast<float>();
-    const Eigen::Vector3f lo = box.first.cast<float>(), hi = box.second.cast<float>();
+    const ToWorld world(dec.camera());
     std::vector<int> score(static_cast<size_t>(pattern.stripeCount())), candidates;
     // Whether centre c under `label` lands on another view's surface (`row`: the projector
     // row, carried from label to label along the centre's ray).
@@ -165,19 +181,17 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
           dec.depthAtColumn(c.u, c.v, static_cast<float>(pattern.stripeCenter(label)), row, 2);
       if (!std::isfinite(z)) return false;
       const Eigen::Vector3f xa(n.x() * z, n.y() * z, z);
-      const Eigen::Vector3f X = Rt * (xa - ta);
-      if ((X.array() < lo.array()).any() || (X.array() > hi.array()).any()) return false;
+      if (box.outside(world(xa))) return false;
       for (const OtherView& b : others) {
         float zb, sb;
         if (b.look(xa, &zb, &sb) && std::abs(zb - sb) <= agree) return true;
       }
       return false;
     };
-    for (auto& entry : curves) {
-      const std::vector<int>& members = entry.second;  // (not a binding: the lambdas use it)
-      if (static_cast<int>(members.size()) < o.transfer_min_centres ||
-          std::find(members.begin(), members.end(), -1) != members.end())
-        continue;  // short, or labelled
+    for (size_t curve = 0; curve < curves.size(); ++curve) {
+      const std::vector<int>& members = curves[curve];
+      if (labelled_curve[curve] || static_cast<int>(members.size()) < o.transfer_min_centres)
+        continue;
       const int colour = ra.centres[static_cast<size_t>(members[0])].colour;
       auto centre = [&](int k, int of) -> const StripeCentre& {
         return ra.centres[static_cast<size_t>(members[static_cast<size_t>(
@@ -231,6 +245,64 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
   return total;
 }
 
+// carveFreeSpace (cross_check.h) against the set's box.
+size_t carve(const std::vector<const StripeDecoder*>& decoders,
+             const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o,
+             const SurfaceBox& box) {
+  const size_t views = ranges.size();
+  // (A thread_local is not captured: the workers are handed references to the caller's.)
+  thread_local std::vector<cv::Mat> surface_kept, remove_kept;
+  std::vector<cv::Mat>& surface = surface_kept;
+  std::vector<cv::Mat>& remove = remove_kept;
+  smoothSurfaces(ranges, o, surface);
+  remove.resize(views);
+  tbb::parallel_for(size_t{0}, views, [&](size_t a) {
+    const RangeImage& ra = *ranges[a];
+    remove[a].create(ra.height, ra.width, CV_8U);
+    remove[a].setTo(0);
+    const std::vector<OtherView> others = othersOf(a, decoders, surface);
+    const ToWorld world(decoders[a]->camera());
+    const float conflict = static_cast<float>(o.conflict_mm),
+                agree = static_cast<float>(o.agree_mm);
+    auto carved = [&](int x, int y) {
+      const float z = ra.depth.at<float>(y, x);
+      if (!std::isfinite(z)) return false;
+      const Eigen::Vector3f xa = cameraPoint(*decoders[a], x, y, z);
+      if (box.outside(world(xa))) return true;
+      bool in_front = false;
+      for (const OtherView& b : others) {
+        float zxb, zb;
+        if (!b.look(xa, &zxb, &zb)) continue;
+        if (!std::isfinite(zb)) continue;
+        if (std::abs(zxb - zb) <= agree) return false;  // another view confirms it
+        in_front |= zxb < zb - conflict;
+      }
+      return in_front;
+    };
+    // Every other pixel of every other row; around each one carved, all of them (what is in
+    // front comes in patches and strips, wider than the sampling).
+    cv::Mat& out = remove[a];
+    for (int y = 0; y < ra.height; y += 2)
+      for (int x = 0; x < ra.width; x += 2) {
+        if (!carved(x, y)) continue;
+        out.at<uint8_t>(y, x) = 1;
+        for (int j = std::max(0, y - 2); j <= std::min(ra.height - 1, y + 2); ++j)
+          for (int i = std::max(0, x - 2); i <= std::min(ra.width - 1, x + 2); ++i)
+            if (!out.at<uint8_t>(j, i) && ((i | j) & 1) && carved(i, j)) out.at<uint8_t>(j, i) = 1;
+      }
+  });
+  size_t removed = 0;
+  for (size_t a = 0; a < views; ++a) {
+    RangeImage& ra = *ranges[a];
+    removed += static_cast<size_t>(cv::countNonZero(remove[a]));
+    ra.depth.setTo(NAN, remove[a]);
+    ra.confidence.setTo(0, remove[a]);
+    if (!ra.projector.empty()) ra.projector.setTo(NAN, remove[a]);
+    if (!ra.curve.empty()) ra.curve.setTo(0, remove[a]);
+  }
+  return removed;
+}
+
 }  // namespace
 
 CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
@@ -247,8 +319,7 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
   for (size_t a = 0; a < views; ++a) {
     const RangeImage& ra = *ranges[a];
     if (ra.curve.empty()) continue;
-    const PinholeModel& ca = decoders[a]->camera();
-    const Eigen::Matrix3d Rt = ca.R.transpose();
+    const ToWorld world(decoders[a]->camera());
     std::vector<OtherView> others = othersOf(a, decoders, depth);
     std::vector<size_t> other_index;
     for (size_t b = 0; b < views; ++b)
@@ -259,17 +330,13 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
         if (!std::isfinite(z)) continue;
         const int curve = ra.curve.at<uint16_t>(y, x) - 1;
         if (curve < 0) continue;
-        const Eigen::Vector2f nx =
-            decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
-        const Eigen::Vector3d X =
-            Rt * (Eigen::Vector3d(nx.x(), nx.y(), 1) * static_cast<double>(z) - ca.t);
-        if (outside(X, box)) {
+        const Eigen::Vector3f xa = cameraPoint(*decoders[a], x, y, z);
+        if (box.outside(world(xa))) {
           CurveTally& t = tally[a][curve];
           ++t.samples;
           t.conflicts += 2;  // off the set's surface: a conflict that needs no other view
           continue;
         }
-        const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
         bool confirmed = false;
         contradicted.clear();
         for (size_t k = 0; k < others.size(); ++k) {
@@ -325,69 +392,13 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
     stats.transferred =
         labelFromOtherViews(decoders, ranges, decoders[0]->pattern(), o, surface, box);
   }
-  if (o.pixels) stats.pixels_removed += carveFreeSpace(decoders, ranges, o);
+  if (o.pixels) stats.pixels_removed += carve(decoders, ranges, o, box);
   return stats;
 }
 
 size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
                       const std::vector<RangeImage*>& ranges, const CrossCheckOptions& o) {
-  const size_t views = ranges.size();
-  const auto box = surfaceBox(decoders, ranges, o);
-  // (A thread_local is not captured: the workers are handed references to the caller's.)
-  thread_local std::vector<cv::Mat> surface_kept, remove_kept;
-  std::vector<cv::Mat>& surface = surface_kept;
-  std::vector<cv::Mat>& remove = remove_kept;
-  smoothSurfaces(ranges, o, surface);
-  remove.resize(views);
-  tbb::parallel_for(size_t{0}, views, [&](size_t a) {
-    const RangeImage& ra = *ranges[a];
-    remove[a].create(ra.height, ra.width, CV_8U);
-    remove[a].setTo(0);
-    const PinholeModel& ca = decoders[a]->camera();
-    const std::vector<OtherView> others = othersOf(a, decoders, surface);
-    const Eigen::Matrix3f Rt = ca.R.transpose().cast<float>();
-    const Eigen::Vector3f ta = ca.t.cast<float>();
-    const float conflict = static_cast<float>(o.conflict_mm),
-                agree = static_cast<float>(o.agree_mm);
-    auto carved = [&](int x, int y) {
-      const float z = ra.depth.at<float>(y, x);
-      if (!std::isfinite(z)) return false;
-      const Eigen::Vector2f nx =
-          decoders[a]->normalised(static_cast<float>(x), static_cast<float>(y));
-      const Eigen::Vector3f xa(nx.x() * z, nx.y() * z, z);
-      if (outside((Rt * (xa - ta)).cast<double>(), box)) return true;
-      bool in_front = false;
-      for (const OtherView& b : others) {
-        float zxb, zb;
-        if (!b.look(xa, &zxb, &zb)) continue;
-        if (!std::isfinite(zb)) continue;
-        if (std::abs(zxb - zb) <= agree) return false;  // another view confirms it
-        in_front |= zxb < zb - conflict;
-      }
-      return in_front;
-    };
-    // Every other pixel of every other row; around each one carved, all of them (what is in
-    // front comes in patches and strips, wider than the sampling).
-    cv::Mat& out = remove[a];
-    for (int y = 0; y < ra.height; y += 2)
-      for (int x = 0; x < ra.width; x += 2) {
-        if (!carved(x, y)) continue;
-        out.at<uint8_t>(y, x) = 1;
-        for (int j = std::max(0, y - 2); j <= std::min(ra.height - 1, y + 2); ++j)
-          for (int i = std::max(0, x - 2); i <= std::min(ra.width - 1, x + 2); ++i)
-            if (!out.at<uint8_t>(j, i) && ((i | j) & 1) && carved(i, j)) out.at<uint8_t>(j, i) = 1;
-      }
-  });
-  size_t removed = 0;
-  for (size_t a = 0; a < views; ++a) {
-    RangeImage& ra = *ranges[a];
-    removed += static_cast<size_t>(cv::countNonZero(remove[a]));
-    ra.depth.setTo(NAN, remove[a]);
-    ra.confidence.setTo(0, remove[a]);
-    if (!ra.projector.empty()) ra.projector.setTo(NAN, remove[a]);
-    if (!ra.curve.empty()) ra.curve.setTo(0, remove[a]);
-  }
-  return removed;
+  return carve(decoders, ranges, o, surfaceBox(decoders, ranges, o));
 }
 
 }  // namespace handscan

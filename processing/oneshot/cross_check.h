@@ -52,8 +52,8 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
 // view sees along the ray to it (by more than conflict_mm, nearer than all of that view's 3×3
 // neighbourhood) cannot be there — that view would have seen it — unless a third view confirms
 // it (then that view's surface is the one too far); and so do points outside the set's box.
-// Such pixels are cleared
-// (depth, confidence, projector and curve maps); fill() would bring them back. Returns how many.
+// Such pixels are cleared (depth, confidence, projector and curve maps); fill() would bring
+// them back. Returns how many. crossCheck runs it last, with options.pixels.
 // \context Parallel over the views (oneTBB); not thread-safe on the same ranges.
 size_t carveFreeSpace(const std::vector<const StripeDecoder*>& decoders,
                       const std::vector<RangeImage*>& ranges,

@@ -200,37 +200,17 @@ void BM_OneshotDecode1600x1200(benchmark::State& state) {
 }
 BENCHMARK(BM_OneshotDecode1600x1200)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// The 10 scanner views of a frame set, decoded in parallel; Arg: worker threads.
-void BM_OneshotDecode10Scanners(benchmark::State& state) {
-  MarkerScene& s = scene();
-  const auto& views = s.allViews();
-  tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
-                              static_cast<size_t>(state.range(0)));
-  const std::vector<size_t> cams = scanners(s.rig);
-  std::vector<std::unique_ptr<StripeDecoder>> decoders;
-  for (size_t c : cams)
-    decoders.push_back(
-        std::make_unique<StripeDecoder>(s.rig.cameras[c], s.rig.projector, s.pattern));
-  std::vector<RangeImage> out(cams.size());
-  for (auto _ : state)
-    tbb::parallel_for(size_t{0}, cams.size(), [&](size_t k) {
-      const cv::Mat& img = views[cams[k]];
-      decoders[k]->decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out[k]);
-    });
-  state.counters["views"] = static_cast<double>(cams.size());
-}
-BENCHMARK(BM_OneshotDecode10Scanners)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-
-// The same with the cross-check between the views (curve rejection, labels from the other
+// The 10 scanner views of a frame set, decoded in parallel; Arg: worker threads. With
+// `cross_check`, then the cross-check between them (curve rejection, labels from the other
 // views, free-space carving), as the daemon's oneshot stage and `handscan process` run it.
-void BM_OneshotSetWithCrossCheck(benchmark::State& state) {
+void oneshotSet(benchmark::State& state, bool cross_check) {
   MarkerScene& s = scene();
   const auto& views = s.allViews();
   tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                               static_cast<size_t>(state.range(0)));
   const std::vector<size_t> cams = scanners(s.rig);
   DecodeOptions o;
-  o.curve_map = true;
+  o.curve_map = cross_check;
   std::vector<std::unique_ptr<StripeDecoder>> decoders;
   std::vector<const StripeDecoder*> const_decoders;
   for (size_t c : cams) {
@@ -248,11 +228,23 @@ void BM_OneshotSetWithCrossCheck(benchmark::State& state) {
       const cv::Mat& img = views[cams[k]];
       decoders[k]->decode(img.data, img.cols, img.rows, PixelFormat::kBayerRG8, &out[k]);
     });
+    if (!cross_check) continue;
     const auto t0 = std::chrono::steady_clock::now();
     benchmark::DoNotOptimize(crossCheck(const_decoders, ranges));
     check_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
-  state.counters["cross_check_ms"] = 1e3 * check_s / static_cast<double>(state.iterations());
+  state.counters["views"] = static_cast<double>(cams.size());
+  if (cross_check)
+    state.counters["cross_check_ms"] = 1e3 * check_s / static_cast<double>(state.iterations());
+}
+
+void BM_OneshotDecode10Scanners(benchmark::State& state) {
+  oneshotSet(state, false);
+}
+BENCHMARK(BM_OneshotDecode10Scanners)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_OneshotSetWithCrossCheck(benchmark::State& state) {
+  oneshotSet(state, true);
 }
 BENCHMARK(BM_OneshotSetWithCrossCheck)
     ->Arg(1)

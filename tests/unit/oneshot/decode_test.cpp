@@ -185,27 +185,43 @@ TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
   EXPECT_GT(checked, 8000);
 }
 
+// Three views of the same plane, each decoded with its stripe-curve map: a frame set for the
+// cross-check.
+struct ThreeViews {
+  Scene base;  // its pattern outlives the decoders, which keep a reference to it
+  std::vector<Scene> scenes;
+  std::vector<std::unique_ptr<StripeDecoder>> decoders;
+  std::vector<RangeImage> ranges;
+  ThreeViews() : ranges(3) {
+    base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+    scenes.assign(3, base);
+    scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+    scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
+    scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
+    DecodeOptions o;
+    o.curve_map = true;
+    for (int k = 0; k < 3; ++k) {
+      const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
+      decoders.push_back(
+          std::make_unique<StripeDecoder>(scenes[k].camera, base.projector, base.pattern, o));
+      decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
+    }
+  }
+  std::vector<const StripeDecoder*> decoderPointers() const {
+    return {decoders[0].get(), decoders[1].get(), decoders[2].get()};
+  }
+  std::vector<RangeImage*> rangePointers() { return {&ranges[0], &ranges[1], &ranges[2]}; }
+};
+
 // Three views of a plane; the right part of the first decoded with labels two stripes off (as
 // when a region's labels come from the wrong neighbours). The other views see the plane where
 // that region's surface is not: the cross-check takes those labels away (the other views may
 // give the right ones back), and leaves the left part alone.
 TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
-  Scene base;
-  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
-  DecodeOptions o;
-  o.curve_map = true;
-  std::vector<Scene> scenes(3, base);
-  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
-  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
-  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
-  std::vector<std::unique_ptr<StripeDecoder>> decoders;
-  std::vector<RangeImage> ranges(3);
-  for (int k = 0; k < 3; ++k) {
-    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
-    decoders.push_back(
-        std::make_unique<StripeDecoder>(scenes[k].camera, base.projector, base.pattern, o));
-    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
-  }
+  ThreeViews v;
+  const std::vector<Scene>& scenes = v.scenes;
+  std::vector<std::unique_ptr<StripeDecoder>>& decoders = v.decoders;
+  std::vector<RangeImage>& ranges = v.ranges;
   // Curves that reach into the right part, shifted.
   std::set<int> shifted;
   for (const auto& c : ranges[0].centres)
@@ -227,9 +243,7 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
   ASSERT_GT(wrongPixels(), 1000);
   const int decoded = cv::countNonZero(ranges[0].confidence);
 
-  const CrossCheckStats stats =
-      crossCheck({decoders[0].get(), decoders[1].get(), decoders[2].get()},
-                 {&ranges[0], &ranges[1], &ranges[2]});
+  const CrossCheckStats stats = crossCheck(v.decoderPointers(), v.rangePointers());
   EXPECT_EQ(wrongPixels(), 0);
   int kept = 0, left = 0;
   for (const auto& c : ranges[0].centres) {
@@ -249,22 +263,9 @@ TEST(CrossCheck, RejectsCurvesWhoseSurfaceTheOtherViewsContradict) {
 // Curves that lost their labels in one view (as a marker or a short run leaves them) get them
 // back from the other views' surfaces, each the label it had, and no curve a wrong one.
 TEST(CrossCheck, LabelsCurvesFromTheOtherViews) {
-  Scene base;
-  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
-  std::vector<Scene> scenes(3, base);
-  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
-  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
-  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
-  DecodeOptions o;
-  o.curve_map = true;
-  std::vector<std::unique_ptr<StripeDecoder>> decoders;
-  std::vector<RangeImage> ranges(3);
-  for (int k = 0; k < 3; ++k) {
-    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
-    decoders.push_back(
-        std::make_unique<StripeDecoder>(scenes[k].camera, base.projector, base.pattern, o));
-    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
-  }
+  ThreeViews v;
+  std::vector<std::unique_ptr<StripeDecoder>>& decoders = v.decoders;
+  std::vector<RangeImage>& ranges = v.ranges;
   std::map<int, int> truth;  // curve -> its label, for the curves in the middle of view 0
   for (auto& c : ranges[0].centres)
     if (c.label >= 0 && c.u > 300 && c.u < 500) truth[c.curve] = c.label;
@@ -274,9 +275,7 @@ TEST(CrossCheck, LabelsCurvesFromTheOtherViews) {
   decoders[0]->fill(&ranges[0]);
   CrossCheckOptions x;
   x.pixels = false;
-  const CrossCheckStats stats =
-      crossCheck({decoders[0].get(), decoders[1].get(), decoders[2].get()},
-                 {&ranges[0], &ranges[1], &ranges[2]}, x);
+  const CrossCheckStats stats = crossCheck(v.decoderPointers(), v.rangePointers(), x);
   int back = 0;
   for (const auto& c : ranges[0].centres) {
     if (!truth.count(c.curve) || c.label < 0) continue;
@@ -292,20 +291,8 @@ TEST(CrossCheck, LabelsCurvesFromTheOtherViews) {
 // cleared, and so is one moved 200 mm (out of the set's box); a patch moved away (behind the
 // surface, hidden from the others) cannot be told and stays; every other pixel stays.
 TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
-  Scene base;
-  base.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
-  std::vector<Scene> scenes(3, base);
-  scenes[0].camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
-  scenes[1].camera = device({250, -60, 490}, 3000, 800, 600, -0.04);
-  scenes[2].camera = device({-260, 30, 470}, 3000, 800, 600, -0.06);
-  std::vector<std::unique_ptr<StripeDecoder>> decoders;
-  std::vector<RangeImage> ranges(3);
-  for (int k = 0; k < 3; ++k) {
-    const std::vector<uint8_t> img = renderScene(scenes[k], -10, {0, 0}, -10, {0, 0});
-    decoders.push_back(std::make_unique<StripeDecoder>(scenes[k].camera, base.projector,
-                                                       base.pattern, DecodeOptions{}));
-    decoders.back()->decode(img.data(), 800, 600, PixelFormat::kBayerRG8, &ranges[k]);
-  }
+  ThreeViews v;
+  std::vector<RangeImage>& ranges = v.ranges;
   const cv::Rect front(380, 260, 40, 30), behind(300, 380, 40, 30), far_off(200, 200, 30, 30);
   std::vector<cv::Mat> before;
   for (const auto& r : ranges)
@@ -316,8 +303,7 @@ TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
   const int in_front = cv::countNonZero(ranges[0].confidence(front));
   ASSERT_GT(in_front, 1000);
 
-  const size_t removed = carveFreeSpace({decoders[0].get(), decoders[1].get(), decoders[2].get()},
-                                        {&ranges[0], &ranges[1], &ranges[2]});
+  const size_t removed = carveFreeSpace(v.decoderPointers(), v.rangePointers());
   EXPECT_EQ(cv::countNonZero(ranges[0].confidence(front)), 0);
   EXPECT_EQ(cv::countNonZero(ranges[0].confidence(far_off)), 0);
   EXPECT_EQ(cv::countNonZero(ranges[0].confidence(behind)),
