@@ -65,9 +65,12 @@ void addSimrigCommand(CLI::App& app) {
     std::printf("simrig: ready\n");
     std::fflush(stdout);
     host.run(g_quit);
-    std::printf("simrig: stopped after %llu pulses; %llu camera-pulses merged into a later one\n",
-                static_cast<unsigned long long>(host.pulses()),
-                static_cast<unsigned long long>(host.mergedPulses()));
+    std::printf(
+        "simrig: stopped after %llu pulses; camera-pulses answered late %llu, dropped (camera "
+        "overrun) %llu\n",
+        static_cast<unsigned long long>(host.pulses()),
+        static_cast<unsigned long long>(host.latePulses()),
+        static_cast<unsigned long long>(host.mergedPulses()));
   });
 }
 

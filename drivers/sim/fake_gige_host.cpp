@@ -69,6 +69,14 @@ std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>&
   return missing;
 }
 
+namespace {
+void softwareTrigger(ArvFakeCamera* fake) {
+  arv_fake_camera_write_register(
+      fake, ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE,
+      1);
+}
+}  // namespace
+
 struct FakeGigeHost::Camera {
   ArvGvFakeCamera* gv = nullptr;
   ArvFakeCamera* fake = nullptr;
@@ -81,32 +89,50 @@ struct FakeGigeHost::Camera {
   std::mutex mutex;
   std::deque<Pulse> pending;  // pulses not answered yet, oldest first
   uint64_t last = 0;
-  uint64_t merged = 0;  // pulses that fell into a slot with a later one: no frame of their own
+  uint64_t late = 0;    // pulses answered after the next one had come (the thread was late)
+  uint64_t merged = 0;  // pulses dropped because more than kMaxLatched were waiting
   bool primed = false;  // sent its priming frame since acquisition started
+  // A real camera latches its trigger input and stamps the exposure with the time it began;
+  // the fake camera's trigger register holds one bit and is read once per slot. So that a
+  // camera thread that stalls for a slot or two (it shares the host's cores) answers every
+  // pulse, each frame answers the oldest waiting pulse, carries that pulse's time, and sets the
+  // register again while pulses are waiting. Beyond a few waiting pulses the camera is
+  // overrun, as a real one would be: the oldest are dropped.
+  static constexpr size_t kMaxLatched = 4;
 
   static void fill(ArvBuffer* buffer, void* data, guint32, guint32, ArvPixelFormat) {
     auto* self = static_cast<Camera*>(data);
     uint64_t seq;
     bool lit = true;
+    int64_t stamp_us = -1;
+    bool more = false;
     {
-      // The trigger register holds one bit: pulses that arrived before this slot all became
-      // this one frame, which shows the latest of them. A pulse of the last millisecond may
-      // have come after the register was read; it stays for the next slot.
       const int64_t now = g_get_real_time();
       std::lock_guard<std::mutex> lock(self->mutex);
-      while (self->pending.size() > 1 && self->pending[1].real_us + 1000 < now) {
+      while (self->pending.size() > kMaxLatched) {
         self->pending.pop_front();
         self->merged++;
       }
-      if (self->pending.empty()) {
+      if (self->pending.empty()) {  // the priming frame
         seq = self->last + 1;
       } else {
-        seq = self->pending.front().seq;
-        lit = self->pending.front().lit;
+        const Pulse p = self->pending.front();
         self->pending.pop_front();
+        seq = p.seq;
+        lit = p.lit;
+        stamp_us = p.real_us;
+        // The next pulse is waiting too: without the latch the two would have made one frame.
+        if (!self->pending.empty() && self->pending.front().real_us + 1000 < now) self->late++;
+        more = !self->pending.empty();
       }
       self->last = seq;
     }
+    if (stamp_us >= 0) {
+      arv_buffer_set_timestamp(buffer, static_cast<guint64>(stamp_us) * 1000);
+      arv_buffer_set_system_timestamp(buffer, static_cast<guint64>(stamp_us) * 1000);
+    }
+    // The register was cleared before this frame; a waiting pulse needs the next slot.
+    if (more) softwareTrigger(self->fake);
     // The size the buffer reports is 0 before anything was received: use the image size.
     size_t size = 0;
     auto* dst = static_cast<uint8_t*>(const_cast<void*>(arv_buffer_get_data(buffer, &size)));
@@ -177,14 +203,6 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
   setsockopt(socket_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
 }
 
-namespace {
-void softwareTrigger(ArvFakeCamera* fake) {
-  arv_fake_camera_write_register(
-      fake, ARV_FAKE_CAMERA_REGISTER_FRAME_START_OFFSET + ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE,
-      1);
-}
-}  // namespace
-
 FakeGigeHost::~FakeGigeHost() {
   if (socket_ >= 0) {
     ::close(socket_);
@@ -192,6 +210,15 @@ FakeGigeHost::~FakeGigeHost() {
   }
   for (auto& c : cameras_)
     if (c->gv) g_object_unref(c->gv);
+}
+
+uint64_t FakeGigeHost::latePulses() const {
+  uint64_t n = 0;
+  for (const auto& c : cameras_) {
+    std::lock_guard<std::mutex> lock(c->mutex);
+    n += c->late;
+  }
+  return n;
 }
 
 uint64_t FakeGigeHost::mergedPulses() const {

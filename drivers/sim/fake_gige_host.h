@@ -40,8 +40,11 @@ class FakeGigeHost {
   const std::vector<std::string>& addresses() const { return addresses_; }
   const std::vector<std::string>& serials() const { return serials_; }
   uint64_t pulses() const { return pulses_; }
-  // Pulses, summed over cameras, that reached a camera in the same slot as a later pulse and so
-  // got no frame of their own (the camera thread was late).
+  // Pulses, summed over cameras, answered only after the next pulse had come (the camera thread
+  // was late; the frame still carries its own pulse's time).
+  uint64_t latePulses() const;
+  // Pulses, summed over cameras, dropped because the camera was overrun (more than a few
+  // waiting): no frame of their own.
   uint64_t mergedPulses() const;
   bool realtime() const { return realtime_; }
 

@@ -103,8 +103,9 @@ class GigE : public ::testing::Test {
   }
 
   // Runs a session; returns the fraction of complete sets. The frames the cameras completed must
-  // reach their sets: what is lost, the cameras lost.
-  double run(DaemonConfig cfg, uint64_t frames, double rate, std::string* detail) {
+  // reach their sets, all but one in `misplace_per` at most: what is lost, the cameras lost.
+  double run(DaemonConfig cfg, uint64_t frames, double rate, uint64_t misplace_per,
+             std::string* detail) {
     cfg.storage_root = dir_ / "sessions";
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
@@ -122,10 +123,8 @@ class GigE : public ::testing::Test {
       matched += s.assembler()->framesMatched(static_cast<int>(i));
     }
     // simrig primes each camera with one frame before the first pulse, which the daemon drops.
-    // Fake cameras stamp frames when they get round to a trigger (up to a slot late), so a
-    // rare frame can still be misplaced; at most 1 in 200.
     delivered -= std::min(delivered, s.assembler()->counters().frames_before_start.load());
-    EXPECT_LE(delivered - matched, delivered / 200)
+    EXPECT_LE(delivered - matched, misplace_per ? delivered / misplace_per : 0)
         << "frames the cameras delivered but the daemon did not place";
     const SessionCounts c = s.counts();
     char buf[256];
@@ -184,26 +183,19 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   cfg.set_timeout_ms = 1000;
   for (int i = 0; i < 8; ++i)
     cfg.cameras.push_back(aravisCamera("cam_0" + std::to_string(i), addrs[i]));
-  // Up to three 10 s sessions on the same cameras. The fake camera threads share this VM's 2
-  // cores with the daemon, and now and then one stalls for 60-120 ms and merges two pulses
-  // into one frame (simrig counts them): 19 of 20 single runs reached 99 % here, one 97 %; on
-  // a busier host, stretches of several runs at 98-98.5 % were seen. The goal must hold in at
-  // least one of the three, and none may fall below 95 %. The daemon's own share (it places
-  // what the cameras deliver) is checked exactly in run(), every time.
-  double best = 0;
-  for (int attempt = 0; attempt < 3 && best < 0.99; ++attempt) {
-    std::string detail;
-    const double complete = run(cfg, 200, 20, &detail);
-    std::printf("simrig, 8 cameras, wire trigger, 20 Hz, session %d: %s (%.1f%%)\n", attempt + 1,
-                detail.c_str(), 100 * complete);
-    EXPECT_GE(complete, 0.95) << detail;
-    best = std::max(best, complete);
-  }
+  // The fake camera threads share this VM's 2 cores with the daemon and now and then stall for
+  // a slot or two; simrig's latched trigger still answers every pulse with a frame stamped at
+  // its pulse (it prints how many it answered late), as a real camera would. Every frame the
+  // cameras deliver must land in its own set.
+  std::string detail;
+  const double complete = run(cfg, 200, 20, 0, &detail);
+  std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(),
+              100 * complete);
   terminate(rig);
   std::ifstream log(dir_ / "simrig.log");
   for (std::string line; std::getline(log, line);)
     if (line.find("stopped") != std::string::npos) std::printf("%s\n", line.c_str());
-  EXPECT_GE(best, 0.99) << "best of three sessions";
+  EXPECT_GE(complete, 0.99) << detail;
 }
 
 TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
@@ -222,8 +214,10 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   cfg.trigger_driver = "software";
   for (size_t i = 0; i < addrs.size(); ++i)
     cfg.cameras.push_back(aravisCamera("stock_" + std::to_string(i), addrs[i]));
+  // The stock camera stamps a frame when it gets round to a trigger (up to a slot late), so a
+  // rare frame can be misplaced: at most 1 in 200.
   std::string detail;
-  const double complete = run(cfg, 40, 8, &detail);
+  const double complete = run(cfg, 40, 8, 200, &detail);
   for (pid_t p : cams)
     terminate(p);
   std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(),
