@@ -25,7 +25,7 @@ namespace handscan {
 struct CrossCheckOptions {
   int step = 4;                  // pixels between the sampled points of each view
   double agree_mm = 1.5;         // depth along the other camera's ray: the same surface
-  double conflict_mm = 3.0;      // in front of the other camera's surface by this: a conflict
+  double conflict_mm = 2.0;      // in front of the other camera's surface by this: a conflict
   double min_share = 0.3;        // share of a curve's samples in conflict that rejects it
   double outlier_share = 0.005;  // the set's box: all but this share of its points per axis end
   double volume_margin_mm = 30;  // and this much more; curves mostly outside it are rejected

@@ -996,10 +996,39 @@ void StripeDecoder::fill(RangeImage* result) const {
       }
     }
   };
+  // Each labelled centre's depth, computed when a span's turn is checked (negative: not yet).
+  const float max_bend = static_cast<float>(o_.max_bend_deg);
+  std::vector<float> centre_z;
+  if (max_bend > 0) centre_z.assign(nodes.size(), -1.f);
+  float bend_row = NAN;  // the projector row of the line's last centre: a close guess
+  auto zOf = [&](int i) {
+    float& z = centre_z[static_cast<size_t>(i)];
+    if (z < 0) {
+      const Node& m = nodes[static_cast<size_t>(i)];
+      z = depthAtColumn(transposed_ ? m.t : m.s, transposed_ ? m.s : m.t,
+                        static_cast<float>(pattern_.stripeCenter(m.label)), &bend_row, 1);
+    }
+    return z;
+  };
+  // The slope of the surface along the line from centre i to centre j: depth change over
+  // lateral distance (NaN where a ray misses the light surface).
+  auto slopeOf = [&](int i, int j) {
+    const float zi = zOf(i), zj = zOf(j);
+    const float lateral = (nodes[static_cast<size_t>(j)].s - nodes[static_cast<size_t>(i)].s) *
+                          std::min(zi, zj) / f_cam;
+    return (zj - zi) / lateral;
+  };
+  // Whether slopes a and b (lateral distances are positive: angles within ±90°) differ by at
+  // most max_bend: cos(α − β) = (1 + ab) / √((1 + a²)(1 + b²)) ≥ cos(max_bend).
+  const float cos_bend = static_cast<float>(std::cos(o_.max_bend_deg * M_PI / 180));
+  auto within = [&](float a, float b) {
+    return 1 + a * b >= cos_bend * std::sqrt((1 + a * a) * (1 + b * b));
+  };
   for (int y = 0; y < lines; ++y) {
     const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
     float row = static_cast<float>(projector_.K(1, 2));
     bool row_known = false;  // `row` is a neighbour's, close: one refinement is enough
+    bend_row = NAN;
     for (int i = lb; i + 1 < le; ++i) {
       const Node& p = nodes[static_cast<size_t>(i)];
       const Node& q = nodes[static_cast<size_t>(i + 1)];
@@ -1025,6 +1054,19 @@ void StripeDecoder::fill(RangeImage* result) const {
         const float r = static_cast<float>(sides == 2 ? o_.max_span_change
                                                       : o_.max_span_change * o_.max_span_change);
         if (sides > 0 && (d * r < lo || d > r * hi)) continue;
+        if (max_bend > 0 && sides > 0) {
+          // A span that turns sharply from the spans on both sides of it (or the one side there
+          // is) crosses an occlusion edge whose stripes happen to follow on: its middle lies on
+          // neither surface. A surface curving away turns span by span.
+          const float here = slopeOf(i, i + 1);
+          if (!std::isfinite(here)) continue;
+          bool follows = false;
+          if (i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir)
+            follows = within(here, slopeOf(i - 1, i));
+          if (!follows && i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir)
+            follows = within(here, slopeOf(i + 1, i + 2));
+          if (!follows) continue;
+        }
       }
       if (steps > 1) {
         // Spacing per stripe across the gap must match the neighbours' on both sides.

@@ -33,8 +33,10 @@
 //    by interpolation (the stripe's position on that pixel row, from the curve's slope), and
 //    its ray meets that column's light surface, with the projector's distortion. Not filled:
 //    a span much narrower or wider than both beside it (it runs from one surface onto another,
-//    a finger's edge in front of another), a span steeper than max_slope_deg to the line of
-//    sight, stripes squeezed closer than min_spacing_px; up to max_hidden_stripes missing
+//    a finger's edge in front of another), a span whose surface turns by more than
+//    max_bend_deg from the spans beside it on the line (an occlusion edge whose stripes happen
+//    to follow on), a span steeper than max_slope_deg to the line of sight, stripes squeezed
+//    closer than min_spacing_px; up to max_hidden_stripes missing
 //    stripes are bridged only where marker light lies between and the missing stripes are
 //    found on lines before and after.
 #pragma once
@@ -69,6 +71,7 @@ struct DecodeOptions {
   double growth_votes = 5;        // lines that must imply the same label for a curve
   double growth_agreement = 0.9;  // share of those lines
   double max_slope_deg = 75;      // spans on surfaces steeper than this to the view are dropped
+  double max_bend_deg = 45;       // a span turned more than this from the spans beside: dropped
   bool projector_map = false;     // also return each pixel's projector column
   bool curve_map = false;         // also return each pixel's stripe curve (for crossCheck)
 };

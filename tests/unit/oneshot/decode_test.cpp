@@ -162,6 +162,62 @@ TEST(StripeDecoder, DecodesPlanesWithAnOcclusionCutAMissingAndASpuriousStripe) {
   EXPECT_GT(labelledNear(spurious + 3, 400, 460), 25);
 }
 
+// A step between two parallel planes where the stripes on the nearer one happen to follow on
+// from the farther one's (consecutive labels, a span of about the usual width across the
+// step): the span across is not filled, since its surface turns sharply from the spans on
+// both sides. Without that rule (max_bend_deg 0) the same spans put pixels in the air between
+// the planes, which the scene is built to show. Steps of both signs; cameras at a short
+// baseline from the projector, where a small shift of the stripes is a deep step.
+TEST(StripeDecoder, DoesNotFillASpanAcrossAStepWhoseStripesFollowOn) {
+  for (const auto& [camera_x, shift] : {std::pair{40.0, 0.15}, std::pair{60.0, -0.3}}) {
+    Scene s;
+    s.camera = device({camera_x, 20, 520}, 3000, 800, 600, -0.05);
+    s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+    s.cut = 400;
+    // The second plane's offset that shifts the stripes at the cut by `shift` periods.
+    auto index = [&](double d1, int cut) {
+      Scene t = s;
+      t.d1 = d1;
+      t.cut = cut;
+      const auto p = t.projector.project(t.point(400, 300));
+      return (p->x() - t.pattern.stripeCenter(0)) / t.pattern.spec().period;
+    };
+    const double k0 = index(0, 1 << 30);
+    double best_error = 1e9;
+    for (double d1 = -20; d1 <= 20; d1 += 0.01) {
+      const double e = std::abs(index(d1, 0) - k0 - shift);
+      if (e < best_error) best_error = e, s.d1 = d1;
+    }
+    ASSERT_LT(best_error, 0.01);
+    SCOPED_TRACE("camera x " + std::to_string(camera_x) + ", step " + std::to_string(s.d1) + " mm");
+    const std::vector<uint8_t> img = renderScene(s, -10, {0, 0}, -10, {0, 0});
+    auto decodeWith = [&](double max_bend_deg, int* decoded, int* off, int* wrong) {
+      DecodeOptions o;
+      o.max_bend_deg = max_bend_deg;
+      const RangeImage r = StripeDecoder(s.camera, s.projector, s.pattern, o)
+                               .decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+      *decoded = *off = *wrong = 0;
+      for (int y = 0; y < 600; ++y)
+        for (int x = 0; x < 800; ++x) {
+          const float z = r.depth.at<float>(y, x);
+          if (!std::isfinite(z)) continue;
+          ++*decoded;
+          *off += std::abs(z - s.depth(x, y)) > 1;
+        }
+      for (const auto& c : r.centres)
+        *wrong += c.label >= 0 && c.label != s.trueLabel(c.u, c.v);
+    };
+    int decoded, off, wrong;
+    decodeWith(0, &decoded, &off, &wrong);
+    EXPECT_GT(off, 1000) << "without the rule, spans across the step are filled";
+    EXPECT_EQ(wrong, 0) << "the labels are right on both planes";
+    decodeWith(DecodeOptions{}.max_bend_deg, &decoded, &off, &wrong);
+    EXPECT_EQ(off, 0);
+    EXPECT_EQ(wrong, 0);
+    EXPECT_GT(decoded, 0.9 * 800 * 600);
+  }
+}
+
 // The fast path (interpolated rays and light surfaces) agrees with the exact intersection.
 TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
   Scene s;
