@@ -110,7 +110,7 @@ struct OtherView {
   // The depth of point xa (a's frame) in this view, and this view's surface there (NaN where
   // it has none); false when the point is behind it or off its image.
   bool look(const Eigen::Vector3f& xa, float* z, float* surface_z, int* pu = nullptr,
-            int* pv = nullptr) const {
+            int* pv = nullptr, float* su = nullptr, float* sv = nullptr) const {
     const Eigen::Vector3f xb = M * xa + m;
     if (xb.z() <= 0) return false;
     const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
@@ -125,6 +125,7 @@ struct OtherView {
     *z = xb.z();
     *surface_z = surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
     if (pu) *pu = static_cast<int>(fu), *pv = static_cast<int>(fv);
+    if (su) *su = fu - 0.5f, *sv = fv - 0.5f;
     return true;
   }
 };
@@ -147,6 +148,50 @@ std::vector<OtherView> othersOf(size_t a, const std::vector<const StripeDecoder*
   return others;
 }
 
+// A view's stripe centres by scan line, to ask whether it sees a stripe of some colour at a
+// pixel (labelled or not). A copy: the views' labels change while others look.
+struct CentreIndex {
+  struct Centre {
+    float s, t, slope;  // across and along the scan lines (px); ds/dt
+    int colour, label;
+  };
+  std::vector<Centre> centres;
+  std::vector<int> first;  // centres of line l at [first[l], first[l + 1])
+  float line_px = 2;
+  bool transposed = false;
+  CentreIndex(const RangeImage& r, bool transposed_scan)
+      : line_px(r.format == PixelFormat::kBayerRG8 ? 2.f : 1.f), transposed(transposed_scan) {
+    const int lines = r.centres.empty() ? 0 : r.centres.back().line + 1;
+    first.assign(static_cast<size_t>(lines) + 1, 0);
+    centres.reserve(r.centres.size());
+    for (const StripeCentre& c : r.centres) {
+      ++first[static_cast<size_t>(c.line) + 1];
+      centres.push_back(
+          {transposed ? c.v : c.u, transposed ? c.u : c.v, c.slope, c.colour, c.label});
+    }
+    for (int l = 0; l < lines; ++l)
+      first[static_cast<size_t>(l) + 1] += first[static_cast<size_t>(l)];
+  }
+  // At pixel (u, v): 1 when the nearest centre of `colour` lies within tol_px across its
+  // stripe and is unlabelled or labelled `label`; -1 when it has another label; 0: none.
+  int look(float u, float v, int colour, int label, float tol_px) const {
+    const float s = transposed ? v : u, t = transposed ? u : v;
+    const int l0 = static_cast<int>(t / line_px);
+    int found = 0;
+    float best = tol_px;
+    for (int l = std::max(0, l0 - 1); l <= l0 + 1 && l + 1 < static_cast<int>(first.size()); ++l)
+      for (int i = first[static_cast<size_t>(l)]; i < first[static_cast<size_t>(l) + 1]; ++i) {
+        const Centre& c = centres[static_cast<size_t>(i)];
+        if (c.colour != colour || std::abs(c.t - t) > line_px) continue;
+        const float d = std::abs(c.s + c.slope * (t - c.t) - s);
+        if (d >= best) continue;
+        best = d;
+        found = c.label < 0 || c.label == label ? 1 : -1;
+      }
+    return found;
+  }
+};
+
 // Curves no label was decided for take the label under which the other views confirm their
 // points: every candidate of the curve's colour puts the sampled centres somewhere along their
 // rays, and only the true one lands them on the surface other cameras decoded (Kawasaki,
@@ -158,10 +203,16 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
                         const CrossCheckOptions& o, const std::vector<cv::Mat>& surface,
                         const SurfaceBox& box) {
   std::vector<int> labelled(ranges.size(), 0);
+  std::vector<CentreIndex> stripes;
+  for (size_t b = 0; b < ranges.size(); ++b)
+    stripes.emplace_back(*ranges[b], decoders[b]->transposed());
   tbb::parallel_for(size_t{0}, ranges.size(), [&](size_t a) {
     RangeImage& ra = *ranges[a];
     const StripeDecoder& dec = *decoders[a];
     const std::vector<OtherView> others = othersOf(a, decoders, surface);
+    std::vector<const CentreIndex*> other_stripes;
+    for (size_t b = 0; b < ranges.size(); ++b)
+      if (b != a) other_stripes.push_back(&stripes[b]);
     // Each curve's centres (in line order), and whether it has a label.
     std::vector<std::vector<int>> curves(static_cast<size_t>(std::max(0, ra.curves)));
     std::vector<uint8_t> labelled_curve(curves.size(), 0);
@@ -172,6 +223,7 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       labelled_curve[static_cast<size_t>(c.curve)] |= c.label >= 0;
     }
     const float agree = static_cast<float>(o.agree_mm);
+    const float stripe_tol = static_cast<float>(o.transfer_stripe_px);
     const ToWorld world(dec.camera());
     std::vector<int> score(static_cast<size_t>(pattern.stripeCount())), candidates;
     // Whether centre c under `label` lands on another view's surface (`row`: the projector
@@ -182,11 +234,24 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       if (!std::isfinite(z)) return false;
       const Eigen::Vector3f xa(n.x() * z, n.y() * z, z);
       if (box.outside(world(xa))) return false;
-      for (const OtherView& b : others) {
+      // Or, where the others decoded no surface, two of them see a stripe of its colour at the
+      // point, unlabelled or with this label (a wrong label puts it off the surface, where a
+      // camera sees a stripe centre only by chance).
+      int seen = 0;
+      for (size_t k = 0; k < others.size(); ++k) {
         float zb, sb;
-        if (b.look(xa, &zb, &sb) && std::abs(zb - sb) <= agree) return true;
+        int pu, pv;
+        float fu, fv;
+        if (!others[k].look(xa, &zb, &sb, &pu, &pv, &fu, &fv)) continue;
+        if (std::isfinite(sb)) {
+          if (std::abs(zb - sb) <= agree) return true;
+          continue;
+        }
+        if (o.transfer_stripe_views > 0 &&
+            other_stripes[k]->look(fu, fv, c.colour, label, stripe_tol) > 0)
+          ++seen;
       }
-      return false;
+      return o.transfer_stripe_views > 0 && seen >= o.transfer_stripe_views;
     };
     for (size_t curve = 0; curve < curves.size(); ++curve) {
       const std::vector<int>& members = curves[curve];

@@ -13,7 +13,11 @@
 // finger for a window, broken by markers) may take one from the other views: of the labels of
 // their colour, the one under which the other cameras' surfaces confirm most of their sampled
 // centres, when it is clear of the runner-up (multi-view consistency, as Kawasaki, Furukawa
-// et al. use it for grid patterns). Last, pixel by pixel, carveFreeSpace (below).
+// et al. use it for grid patterns). Where the others decoded no surface (a finger that no view
+// could label alone), a sampled centre counts as confirmed when transfer_stripe_views of them
+// see a stripe centre of its colour, unlabelled or with that label, where the label puts it:
+// under a wrong label the point lies off the surface, where a camera sees a stripe centre only
+// by chance. Last, pixel by pixel, carveFreeSpace (below).
 #pragma once
 
 #include <vector>
@@ -23,18 +27,20 @@
 namespace handscan {
 
 struct CrossCheckOptions {
-  int step = 4;                  // pixels between the sampled points of each view
-  double agree_mm = 1.5;         // depth along the other camera's ray: the same surface
-  double conflict_mm = 2.0;      // in front of the other camera's surface by this: a conflict
-  double min_share = 0.3;        // share of a curve's samples in conflict that rejects it
-  double outlier_share = 0.005;  // the set's box: all but this share of its points per axis end
-  double volume_margin_mm = 30;  // and this much more; curves mostly outside it are rejected
-  bool label_transfer = true;    // curves left without a label take the one the others confirm
-  int transfer_min_centres = 8;  // curves at least this long
-  int transfer_samples = 12;     // centres tried per curve
-  double transfer_share = 0.6;   // share of them the winning label must land on another surface
-  double transfer_rival = 0.34;  // and the runner-up no more than this × the winner's
-  bool pixels = true;            // then every pixel in front of another view's surface goes
+  int step = 4;                   // pixels between the sampled points of each view
+  double agree_mm = 1.5;          // depth along the other camera's ray: the same surface
+  double conflict_mm = 2.0;       // in front of the other camera's surface by this: a conflict
+  double min_share = 0.3;         // share of a curve's samples in conflict that rejects it
+  double outlier_share = 0.005;   // the set's box: all but this share of its points per axis end
+  double volume_margin_mm = 30;   // and this much more; curves mostly outside it are rejected
+  bool label_transfer = true;     // curves left without a label take the one the others confirm
+  int transfer_min_centres = 3;   // curves at least this long
+  int transfer_samples = 12;      // centres tried per curve
+  double transfer_share = 0.6;    // share of them the winning label must land on another surface
+  double transfer_rival = 0.34;   // and the runner-up no more than this × the winner's
+  int transfer_stripe_views = 2;  // or, where no surface is decoded, views seeing its stripe
+  double transfer_stripe_px = 1;  // within this of a centre of its colour
+  bool pixels = true;             // then every pixel in front of another view's surface goes
 };
 
 struct CrossCheckStats {

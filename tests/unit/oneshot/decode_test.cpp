@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <random>
@@ -346,6 +347,47 @@ TEST(CrossCheck, LabelsCurvesFromTheOtherViews) {
 // span is filled across two surfaces) floats in front of the plane the other views see, and is
 // cleared, and so is one moved 200 mm (out of the set's box); a patch moved away (behind the
 // surface, hidden from the others) cannot be told and stays; every other pixel stays.
+// The same where no view decoded the surface: a band of the plane unlabelled in all three
+// views. The other two views still see each stripe there (unlabelled centres of its colour
+// where the right label puts the point); under a wrong label they would see one only by
+// chance. Without that evidence (transfer_stripe_views 0) the band stays unlabelled.
+TEST(CrossCheck, LabelsCurvesThatNoViewDecodedFromTheStripesTheOthersSee) {
+  for (const int stripe_views : {0, 2}) {
+    ThreeViews v;
+    std::vector<std::map<int, int>> truth(3);  // per view: curve -> its label, in the band
+    for (int k = 0; k < 3; ++k) {
+      for (auto& c : v.ranges[k].centres)
+        if (c.label >= 0 && std::abs(v.scenes[k].point(c.u, c.v).x()) < 15)
+          truth[k][c.curve] = c.label;
+      for (auto& c : v.ranges[k].centres)
+        if (truth[k].count(c.curve)) c.label = -1;
+      v.decoders[k]->fill(&v.ranges[k]);
+    }
+    ASSERT_GE(truth[0].size(), 10u);
+    CrossCheckOptions x;
+    x.pixels = false;
+    x.transfer_stripe_views = stripe_views;
+    crossCheck(v.decoderPointers(), v.rangePointers(), x);
+    int back = 0, wrong = 0, total = 0;
+    for (int k = 0; k < 3; ++k) {
+      total += static_cast<int>(truth[k].size());
+      std::set<int> seen;
+      for (const auto& c : v.ranges[k].centres) {
+        if (!truth[k].count(c.curve) || c.label < 0 || !seen.insert(c.curve).second) continue;
+        ++back;
+        wrong += c.label != truth[k][c.curve];
+      }
+    }
+    std::printf("stripe views %d: %d of %d curves labelled again, %d wrong\n", stripe_views, back,
+                total, wrong);
+    EXPECT_EQ(wrong, 0) << "of " << back << " curves labelled again";
+    if (stripe_views == 0)
+      EXPECT_LT(back, total / 10) << "without the stripes, nothing says which label";
+    else
+      EXPECT_GE(back, total * 7 / 10) << "of " << total;
+  }
+}
+
 TEST(CrossCheck, CarvesPixelsInFrontOfAnotherViewsSurface) {
   ThreeViews v;
   std::vector<RangeImage>& ranges = v.ranges;
