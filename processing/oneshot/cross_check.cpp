@@ -171,6 +171,10 @@ struct CentreIndex {
     }
     for (int l = 0; l < lines; ++l)
       first[static_cast<size_t>(l) + 1] += first[static_cast<size_t>(l)];
+    for (int l = 0; l < lines; ++l)  // in order across the line (smoothing may swap a pair)
+      std::sort(centres.begin() + first[static_cast<size_t>(l)],
+                centres.begin() + first[static_cast<size_t>(l) + 1],
+                [](const Centre& x, const Centre& y) { return x.s < y.s; });
   }
   // At pixel (u, v): 1 when the nearest centre of `colour` lies within tol_px across its
   // stripe and is unlabelled or labelled `label`; -1 when it has another label; 0: none.
@@ -179,15 +183,22 @@ struct CentreIndex {
     const int l0 = static_cast<int>(t / line_px);
     int found = 0;
     float best = tol_px;
-    for (int l = std::max(0, l0 - 1); l <= l0 + 1 && l + 1 < static_cast<int>(first.size()); ++l)
-      for (int i = first[static_cast<size_t>(l)]; i < first[static_cast<size_t>(l) + 1]; ++i) {
-        const Centre& c = centres[static_cast<size_t>(i)];
+    // Centres a line or less away shift by slope × line_px across it: slopes stay below 2.
+    const float reach = tol_px + 2 * line_px;
+    for (int l = std::max(0, l0 - 1); l <= l0 + 1 && l + 1 < static_cast<int>(first.size()); ++l) {
+      const auto b = centres.begin() + first[static_cast<size_t>(l)],
+                 e = centres.begin() + first[static_cast<size_t>(l) + 1];
+      for (auto it =
+               std::lower_bound(b, e, s - reach, [](const Centre&x, float v) { return x.s < v; });
+           it != e && it->s <= s + reach; ++it) {
+        const Centre& c = *it;
         if (c.colour != colour || std::abs(c.t - t) > line_px) continue;
         const float d = std::abs(c.s + c.slope * (t - c.t) - s);
         if (d >= best) continue;
         best = d;
         found = c.label < 0 || c.label == label ? 1 : -1;
       }
+    }
     return found;
   }
 };
@@ -429,7 +440,7 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
         }
       }
   }
-  std::vector<uint8_t> rejected;
+  std::vector<uint8_t> rejected, changed_view(views, 0);
   for (size_t a = 0; a < views; ++a) {
     RangeImage& ra = *ranges[a];
     rejected.assign(static_cast<size_t>(ra.curves) + 1, 0);
@@ -445,11 +456,18 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
       if (c.curve >= 0 && static_cast<size_t>(c.curve) < rejected.size() &&
           rejected[static_cast<size_t>(c.curve)] && c.label >= 0)
         c.label = -1, changed = true;
-    if (!changed) continue;
+    changed_view[a] = changed;
+  }
+  std::vector<size_t> removed(views, 0);
+  tbb::parallel_for(size_t{0}, views, [&](size_t a) {
+    if (!changed_view[a]) return;
+    RangeImage& ra = *ranges[a];
     const int before = cv::countNonZero(ra.confidence);
     decoders[a]->fill(&ra);
-    stats.pixels_removed += static_cast<size_t>(before - cv::countNonZero(ra.confidence));
-  }
+    removed[a] = static_cast<size_t>(before - cv::countNonZero(ra.confidence));
+  });
+  for (size_t n : removed)
+    stats.pixels_removed += n;
   if (o.label_transfer && views > 1) {
     thread_local std::vector<cv::Mat> surface_kept;
     std::vector<cv::Mat>& surface = surface_kept;
