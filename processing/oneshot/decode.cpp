@@ -229,6 +229,7 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
   const int dir = direction_;
 
   // 2–3. Stripe centres on each line.
+  const float edge_level = static_cast<float>(o_.centre_edge_level);
   std::vector<Node>& nodes = scratch.nodes;
   nodes.clear();
   std::vector<int>& first = scratch.first;
@@ -261,7 +262,30 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
       const float a0 = red ? r[x - 1] : beta * b[x - 1], m = red ? r[x] : beta * b[x],
                   z0 = red ? r[x + 1] : beta * b[x + 1];
       const float den = a0 - 2 * m + z0;
-      const float delta = den < 0 ? std::clamp(0.5f * (a0 - z0) / den, -0.5f, 0.5f) : 0.f;
+      float delta = den < 0 ? std::clamp(0.5f * (a0 - z0) / den, -0.5f, 0.5f) : 0.f;
+      if (edge_level > 0) {
+        // The stripe is lit over most of its period: its top is flat, and the parabola through
+        // the brightest three cells finds noise there. The midpoint of its two flanks, where
+        // they cross edge_level between the dark beside it and the peak, is steadier.
+        auto own = [&](int k) { return red ? static_cast<float>(r[k]) : beta * b[k]; };
+        float floor_level = m;
+        for (int k = std::max(0, x - 4); k <= std::min(along - 1, x + 4); ++k)
+          floor_level = std::min(floor_level, own(k));
+        const float cut = floor_level + edge_level * (m - floor_level);
+        float xl = NAN, xr = NAN;
+        for (int k = x - 1; k >= std::max(0, x - 5); --k)
+          if (own(k) < cut) {
+            xl = static_cast<float>(k) + (cut - own(k)) / std::max(1e-3f, own(k + 1) - own(k));
+            break;
+          }
+        for (int k = x + 1; k <= std::min(along - 1, x + 5); ++k)
+          if (own(k) < cut) {
+            xr = static_cast<float>(k) - (cut - own(k)) / std::max(1e-3f, own(k - 1) - own(k));
+            break;
+          }
+        if (std::isfinite(xl) && std::isfinite(xr))
+          delta = std::clamp(0.5f * (xl + xr) - static_cast<float>(x), -1.f, 1.f);
+      }
       Node s{};
       // Red sites sit at (2x, 2y) of a cell, blue ones at (2x + 1, 2y + 1).
       s.s = bayer ? 2 * (static_cast<float>(x) + delta) + (red ? 0.f : 1.f)

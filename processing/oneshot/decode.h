@@ -7,8 +7,10 @@
 //    rows in this camera. Which, and whether the projector's columns grow along the scan,
 //    follow from the calibration: a run read backwards could match the pattern by chance.
 // 3. Stripe centres: local maxima of the stripe light (the larger of red and balanced blue)
-//    along each line, sub-pixel by a parabola through the peak in its own channel; cells where
-//    green dominates (the markers) are not stripes.
+//    along each line, sub-pixel at the midpoint of the stripe's two flanks in its own channel
+//    (half-way up from the dark beside it; its top is flat, lit over 80 % of the period), or a
+//    parabola through the peak where a flank is not found; cells where green dominates (the
+//    markers) are not stripes.
 // 4. Runs: consecutive centres evenly spaced. A gap (missed stripe, shadow, occlusion edge) or
 //    a squeeze (spurious stripe) ends one.
 // 5. Windows: every n consecutive centres of a run that the pattern knows name the run's
@@ -52,28 +54,30 @@
 namespace handscan {
 
 struct DecodeOptions {
-  double min_level = 24;          // stripe peak (grey levels) at least
-  float min_prominence = 4;       // stripe peak above the darker of its two sides (grey levels)
-  bool line_smoothing = false;    // average three neighbouring lines before finding stripes
-  double max_gap_change = 0.2;    // a curve ends where a gap to its neighbour changes more
-  double max_sequence_gap = 1.6;  // the same for neighbouring curves in a sequence
-  double max_gap = 1.3;           // consecutive centres farther than this × neighbours: run ends
-  double max_span_change = 1.3;   // a span narrower or wider by this than both beside it: unfilled
-  double min_spacing_px = 6;      // neighbouring centres closer than this are not used
-  double max_kink_px = 2.5;       // a curve ends where it turns off its direction by more
-  int max_hidden_stripes = 2;     // stripes a marker may hide between two found ones on a line
-  int max_line_gap = 12;          // lines a stripe curve may skip where the stripe was missed
-  int min_curve_length = 5;       // centres; shorter curves are fragments, stepped over
-  double min_curve_votes = 3;     // window votes a stripe curve needs for a label
-  double min_agreement = 0.66;    // share of its votes the curve's label must have
-  int smooth_lines = 4;           // half-width (lines) of the smoothing along stripe curves
-  int growth_rounds = 6;          // rounds of labelling curves from their labelled neighbours
-  double growth_votes = 5;        // lines that must imply the same label for a curve
-  double growth_agreement = 0.9;  // share of those lines
-  double max_slope_deg = 75;      // spans on surfaces steeper than this to the view are dropped
-  double max_bend_deg = 45;       // a span turned more than this from the spans beside: dropped
-  bool projector_map = false;     // also return each pixel's projector column
-  bool curve_map = false;         // also return each pixel's stripe curve (for crossCheck)
+  double min_level = 24;           // stripe peak (grey levels) at least
+  float min_prominence = 4;        // stripe peak above the darker of its two sides (grey levels)
+  double centre_edge_level = 0.5;  // centre: midpoint of the flanks at this share of the peak
+                                   // above the dark beside it (0: parabola through the peak)
+  bool line_smoothing = false;     // average three neighbouring lines before finding stripes
+  double max_gap_change = 0.2;     // a curve ends where a gap to its neighbour changes more
+  double max_sequence_gap = 1.6;   // the same for neighbouring curves in a sequence
+  double max_gap = 1.3;            // consecutive centres farther than this × neighbours: run ends
+  double max_span_change = 1.3;    // a span narrower or wider by this than both beside it: unfilled
+  double min_spacing_px = 6;       // neighbouring centres closer than this are not used
+  double max_kink_px = 2.5;        // a curve ends where it turns off its direction by more
+  int max_hidden_stripes = 2;      // stripes a marker may hide between two found ones on a line
+  int max_line_gap = 12;           // lines a stripe curve may skip where the stripe was missed
+  int min_curve_length = 5;        // centres; shorter curves are fragments, stepped over
+  double min_curve_votes = 3;      // window votes a stripe curve needs for a label
+  double min_agreement = 0.66;     // share of its votes the curve's label must have
+  int smooth_lines = 4;            // half-width (lines) of the smoothing along stripe curves
+  int growth_rounds = 6;           // rounds of labelling curves from their labelled neighbours
+  double growth_votes = 5;         // lines that must imply the same label for a curve
+  double growth_agreement = 0.9;   // share of those lines
+  double max_slope_deg = 75;       // spans on surfaces steeper than this to the view are dropped
+  double max_bend_deg = 45;        // a span turned more than this from the spans beside: dropped
+  bool projector_map = false;      // also return each pixel's projector column
+  bool curve_map = false;          // also return each pixel's stripe curve (for crossCheck)
 };
 
 struct StripeCentre {

@@ -219,6 +219,37 @@ TEST(StripeDecoder, DoesNotFillASpanAcrossAStepWhoseStripesFollowOn) {
   }
 }
 
+// Centres from the midpoint of a stripe's flanks sit closer to the stripe's true centre than a
+// parabola through its (flat, noisy) top: measured as the projector column at each centre
+// against its label's, on a tilted plane.
+TEST(StripeDecoder, CentresFromTheFlanksAreCloserThanFromThePeak) {
+  Scene s;
+  s.camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  const std::vector<uint8_t> img = renderScene(s, -10, {0, 0}, -10, {0, 0});
+  auto centreRms = [&](double edge_level) {
+    DecodeOptions o;
+    o.centre_edge_level = edge_level;
+    const RangeImage r = StripeDecoder(s.camera, s.projector, s.pattern, o)
+                             .decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+    double sum2 = 0;
+    int n = 0;
+    for (const auto& c : r.centres) {
+      if (c.label < 0) continue;
+      const auto p = s.projector.project(s.point(c.u, c.v));
+      const double e = (p->x() - s.pattern.stripeCenter(c.label)) / s.pattern.spec().period;
+      sum2 += e * e;
+      ++n;
+    }
+    EXPECT_GT(n, 4000);
+    return std::sqrt(sum2 / std::max(1, n));
+  };
+  const double peak = centreRms(0), flanks = centreRms(DecodeOptions{}.centre_edge_level);
+  std::printf("centre error RMS (stripes): parabola through the peak %.4f, flanks %.4f\n", peak,
+              flanks);
+  EXPECT_LT(flanks, 0.9 * peak);
+}
+
 // The fast path (interpolated rays and light surfaces) agrees with the exact intersection.
 TEST(StripeDecoder, DepthAgreesWithTheExactIntersection) {
   Scene s;
