@@ -63,7 +63,7 @@ struct DecodeOptions {
   double max_sequence_gap = 1.6;   // the same for neighbouring curves in a sequence
   double max_gap = 1.3;            // consecutive centres farther than this × neighbours: run ends
   double max_span_change = 1.3;    // a span narrower or wider by this than both beside it: unfilled
-  double min_spacing_px = 6;       // neighbouring centres closer than this are not used
+  double min_spacing_px = 5;       // neighbouring centres closer than this are not used
   double max_kink_px = 2.5;        // a curve ends where it turns off its direction by more
   int max_hidden_stripes = 2;      // stripes a marker may hide between two found ones on a line
   int max_line_gap = 12;           // lines a stripe curve may skip where the stripe was missed
