@@ -70,7 +70,7 @@ void addSimrigCommand(CLI::App& app) {
         "overrun) %llu\n",
         static_cast<unsigned long long>(host.pulses()),
         static_cast<unsigned long long>(host.latePulses()),
-        static_cast<unsigned long long>(host.mergedPulses()));
+        static_cast<unsigned long long>(host.droppedPulses()));
   });
 }
 

@@ -89,9 +89,9 @@ struct FakeGigeHost::Camera {
   std::mutex mutex;
   std::deque<Pulse> pending;  // pulses not answered yet, oldest first
   uint64_t last = 0;
-  uint64_t late = 0;    // pulses answered after the next one had come (the thread was late)
-  uint64_t merged = 0;  // pulses dropped because more than kMaxLatched were waiting
-  bool primed = false;  // sent its priming frame since acquisition started
+  uint64_t late = 0;     // pulses answered after the next one had come (the thread was late)
+  uint64_t dropped = 0;  // pulses dropped because more than kMaxLatched were waiting
+  bool primed = false;   // sent its priming frame since acquisition started
   // A real camera latches its trigger input and stamps the exposure with the time it began;
   // the fake camera's trigger register holds one bit and is read once per slot. So that a
   // camera thread that stalls for a slot or two (it shares the host's cores) answers every
@@ -111,7 +111,7 @@ struct FakeGigeHost::Camera {
       std::lock_guard<std::mutex> lock(self->mutex);
       while (self->pending.size() > kMaxLatched) {
         self->pending.pop_front();
-        self->merged++;
+        self->dropped++;
       }
       if (self->pending.empty()) {  // the priming frame
         seq = self->last + 1;
@@ -212,22 +212,21 @@ FakeGigeHost::~FakeGigeHost() {
     if (c->gv) g_object_unref(c->gv);
 }
 
-uint64_t FakeGigeHost::latePulses() const {
+uint64_t FakeGigeHost::sum(uint64_t Camera::*counter) const {
   uint64_t n = 0;
   for (const auto& c : cameras_) {
     std::lock_guard<std::mutex> lock(c->mutex);
-    n += c->late;
+    n += (*c).*counter;
   }
   return n;
 }
 
-uint64_t FakeGigeHost::mergedPulses() const {
-  uint64_t n = 0;
-  for (const auto& c : cameras_) {
-    std::lock_guard<std::mutex> lock(c->mutex);
-    n += c->merged;
-  }
-  return n;
+uint64_t FakeGigeHost::latePulses() const {
+  return sum(&Camera::late);
+}
+
+uint64_t FakeGigeHost::droppedPulses() const {
+  return sum(&Camera::dropped);
 }
 
 void FakeGigeHost::run(const std::atomic<bool>& quit) {

@@ -45,7 +45,7 @@ class FakeGigeHost {
   uint64_t latePulses() const;
   // Pulses, summed over cameras, dropped because the camera was overrun (more than a few
   // waiting): no frame of their own.
-  uint64_t mergedPulses() const;
+  uint64_t droppedPulses() const;
   bool realtime() const { return realtime_; }
 
  public:
@@ -53,6 +53,7 @@ class FakeGigeHost {
 
  private:
   void prime();
+  uint64_t sum(uint64_t Camera::*counter) const;  // over the cameras, each under its lock
 
   FakeGigeOptions options_;
   std::vector<std::string> addresses_, serials_;

@@ -176,12 +176,12 @@ struct CentreIndex {
                 centres.begin() + first[static_cast<size_t>(l) + 1],
                 [](const Centre& x, const Centre& y) { return x.s < y.s; });
   }
-  // At pixel (u, v): 1 when the nearest centre of `colour` lies within tol_px across its
-  // stripe and is unlabelled or labelled `label`; -1 when it has another label; 0: none.
-  int look(float u, float v, int colour, int label, float tol_px) const {
+  // At pixel (u, v): whether the nearest centre of `colour` within tol_px across its stripe
+  // is unlabelled or labelled `label` (false when there is none, or it has another label).
+  bool sees(float u, float v, int colour, int label, float tol_px) const {
     const float s = transposed ? v : u, t = transposed ? u : v;
     const int l0 = static_cast<int>(t / line_px);
-    int found = 0;
+    bool found = false;
     float best = tol_px;
     // Centres a line or less away shift by slope × line_px across it: slopes stay below 2.
     const float reach = tol_px + 2 * line_px;
@@ -196,7 +196,7 @@ struct CentreIndex {
         const float d = std::abs(c.s + c.slope * (t - c.t) - s);
         if (d >= best) continue;
         best = d;
-        found = c.label < 0 || c.label == label ? 1 : -1;
+        found = c.label < 0 || c.label == label;
       }
     }
     return found;
@@ -250,16 +250,14 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       // camera sees a stripe centre only by chance).
       int seen = 0;
       for (size_t k = 0; k < others.size(); ++k) {
-        float zb, sb;
-        int pu, pv;
-        float fu, fv;
-        if (!others[k].look(xa, &zb, &sb, &pu, &pv, &fu, &fv)) continue;
+        float zb, sb, fu, fv;
+        if (!others[k].look(xa, &zb, &sb, nullptr, nullptr, &fu, &fv)) continue;
         if (std::isfinite(sb)) {
           if (std::abs(zb - sb) <= agree) return true;
           continue;
         }
         if (o.transfer_stripe_views > 0 &&
-            other_stripes[k]->look(fu, fv, c.colour, label, stripe_tol) > 0)
+            other_stripes[k]->sees(fu, fv, c.colour, label, stripe_tol))
           ++seen;
       }
       return o.transfer_stripe_views > 0 && seen >= o.transfer_stripe_views;

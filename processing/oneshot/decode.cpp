@@ -1022,7 +1022,7 @@ void StripeDecoder::fill(RangeImage* result) const {
   };
   // Each labelled centre's depth, computed when a span's turn is checked (negative: not yet).
   const float max_bend = static_cast<float>(o_.max_bend_deg);
-  std::vector<float> centre_z;
+  thread_local std::vector<float> centre_z;
   if (max_bend > 0) centre_z.assign(nodes.size(), -1.f);
   float bend_row = NAN;  // the projector row of the line's last centre: a close guess
   auto zOf = [&](int i) {

@@ -38,9 +38,9 @@
 //    a finger's edge in front of another), a span whose surface turns by more than
 //    max_bend_deg from the spans beside it on the line (an occlusion edge whose stripes happen
 //    to follow on), a span steeper than max_slope_deg to the line of sight, stripes squeezed
-//    closer than min_spacing_px; up to max_hidden_stripes missing
-//    stripes are bridged only where marker light lies between and the missing stripes are
-//    found on lines before and after.
+//    closer than min_spacing_px; up to max_hidden_stripes missing stripes are bridged only
+//    where marker light lies between and the missing stripes are found on lines before and
+//    after.
 #pragma once
 
 #include <cmath>

@@ -176,8 +176,8 @@ TEST(StripeDecoder, DoesNotFillASpanAcrossAStepWhoseStripesFollowOn) {
     s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
     s.cut = 400;
     // The second plane's offset that shifts the stripes at the cut by `shift` periods.
+    Scene t = s;  // one copy, re-aimed for each offset tried
     auto index = [&](double d1, int cut) {
-      Scene t = s;
       t.d1 = d1;
       t.cut = cut;
       const auto p = t.projector.project(t.point(400, 300));
