@@ -17,6 +17,7 @@
 #include <optional>
 #include <sstream>
 
+#include "drivers/sim/truth_surface.h"
 #include "processing/core/npy.h"
 #include "processing/core/rigid.h"
 #include "processing/markers/c3d.h"
@@ -176,7 +177,7 @@ class OneshotEvaluation {
       FloatImage out{r.depth.rows, r.depth.cols, {}};
       out.data.assign(r.depth.begin<float>(), r.depth.end<float>());
       writeNpy(a_.out / "range" / poseDir(k) / (cam.name + ".npy"), out);
-      compare(k, cam, r);
+      compare(k, cams_[i], cam, r);
     }
     const FusedMesh fused = fuseMeshes(meshes, const_ranges, rig_.cameras, mesh_options_);
     writePly(mesh_dir / "fused.ply", fused.mesh, {}, {{"camera", fused.camera}});
@@ -185,17 +186,22 @@ class OneshotEvaluation {
     cams_.clear();
   }
 
-  // Against the clip's truth depth map and lit mask of this view, when there are.
-  void compare(int k, const CameraCalibration& cam, const RangeImage& r) {
+  // Against the clip's truth depth map and lit mask of this view, when there are. A decoded
+  // pixel whose depth is more than 2 mm from the truth depth there is off when its point also
+  // lies more than 2 mm from the truth surface (sim/truth_surface.h): at a grazing ray the two
+  // differ by many times.
+  void compare(int k, size_t camera, const CameraCalibration& cam, const RangeImage& r) {
     const fs::path tdepth = a_.input / "truth" / "depth" / poseDir(k) / (cam.name + ".npy");
     const fs::path tlit = a_.input / "truth" / "lit" / poseDir(k) / (cam.name + ".png");
     if (!a_.truth || !fs::exists(tdepth) || !fs::exists(tlit)) return;
     const FloatImage truth = readNpy(tdepth);
     const cv::Mat lit = cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE);
+    auto& rays = rays_[camera];
+    if (!rays) rays = std::make_unique<sim::PixelRays>(cam);
+    const sim::TruthSurface surface(*rays, truth);
     for (int y = 0; y < r.depth.rows; ++y)
       for (int x = 0; x < r.depth.cols; ++x) {
-        const float t = truth.data[static_cast<size_t>(y) * static_cast<size_t>(truth.cols) +
-                                   static_cast<size_t>(x)];
+        const float t = truth.at(y, x);
         const bool lv = lit.at<uint8_t>(y, x) && std::isfinite(t);
         lit_visible_ += lv;
         const float d = r.depth.at<float>(y, x);
@@ -203,12 +209,14 @@ class OneshotEvaluation {
         ++decoded_;
         decoded_in_ += lv;
         const double e = std::isfinite(t) ? d - t : 1e9;
-        if (std::abs(e) > 2) {
-          ++off_;
+        if (std::abs(e) <= kOffMm) {
+          ++compared_;
+          sum2_ += e * e;
           continue;
         }
-        ++compared_;
-        sum2_ += e * e;
+        ++depth_off_;
+        const Eigen::Vector2d n = rays->at(x, y);
+        if (surface.distance(Eigen::Vector3d(n.x() * d, n.y() * d, d), kOffMm) > kOffMm) ++off_;
       }
   }
 
@@ -225,7 +233,8 @@ class OneshotEvaluation {
     if (decoded_ > 0 && lit_visible_ > 0)
       j["truth"] = {{"depth_rms_mm", compared_ ? std::sqrt(sum2_ / compared_) : NAN},
                     {"lit_visible_decoded", static_cast<double>(decoded_in_) / lit_visible_},
-                    {"decoded_off_by_2mm", static_cast<double>(off_) / decoded_}};
+                    {"decoded_off_surface_2mm", static_cast<double>(off_) / decoded_},
+                    {"decoded_off_depth_2mm", static_cast<double>(depth_off_) / decoded_}};
     return j;
   }
 
@@ -241,7 +250,11 @@ class OneshotEvaluation {
   double check_ms_ = 0;
   int sets_ = 0, rejected_ = 0, transferred_ = 0;
   size_t carved_ = 0;
-  size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, off_ = 0, compared_ = 0;
+  static constexpr double kOffMm = 2;
+  std::map<size_t, std::unique_ptr<sim::PixelRays>> rays_;  // per scanner camera, for the truth
+  size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, compared_ = 0;
+  size_t off_ = 0;        // decoded points more than 2 mm from the truth surface
+  size_t depth_off_ = 0;  // decoded pixels whose depth is more than 2 mm from the truth depth
   double sum2_ = 0, ms_ = 0, setup_ms_ = 0;
   int views_ = 0;
 };
@@ -504,10 +517,12 @@ void runProcess(const ProcessArgs& a) {
     if (o.contains("truth"))
       std::printf(
           "  one-shot depth: RMS %.3f mm, %.1f%% of lit+visible pixels decoded, %.3f%% of decoded "
-          "pixels > 2 mm off\n",
+          "points > 2 mm from the truth surface (%.3f%% with depth > 2 mm from the truth depth "
+          "at their pixel)\n",
           o["truth"]["depth_rms_mm"].get<double>(),
           100 * o["truth"]["lit_visible_decoded"].get<double>(),
-          100 * o["truth"]["decoded_off_by_2mm"].get<double>());
+          100 * o["truth"]["decoded_off_surface_2mm"].get<double>(),
+          100 * o["truth"]["decoded_off_depth_2mm"].get<double>());
   }
 }
 

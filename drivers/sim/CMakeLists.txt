@@ -1,6 +1,7 @@
 # The simulated rig: synthetic hand, rig layout, renderer and clip writer.
 add_library(handscan_sim
-  hand_geometry.cpp level_set_mesh.cpp skin.cpp motion.cpp rig_layout.cpp renderer.cpp clip.cpp)
+  hand_geometry.cpp level_set_mesh.cpp skin.cpp motion.cpp rig_layout.cpp renderer.cpp clip.cpp
+  truth_surface.cpp)
 target_include_directories(handscan_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(handscan_sim PRIVATE HANDSCAN_DATA_DIR="${HANDSCAN_DATA_DIR}")
 target_link_libraries(handscan_sim
