@@ -13,7 +13,9 @@ constexpr int kNone = -1;
 // One stripe centre on a scan line, in scan coordinates: s along the line, t across it (pixels).
 struct Node {
   float s, t, level;
-  float slope = 0;  // ds/dt along the curve
+  float flank_before = 0,
+        flank_after = 0;  // from the centre to its flanks along the line (0: none)
+  float slope = 0;        // ds/dt along the curve
   int colour;
   bool marker = false;  // marker light between this centre and the one before it on its line
   int label = kNone;
@@ -263,6 +265,7 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
                   z0 = red ? r[x + 1] : beta * b[x + 1];
       const float den = a0 - 2 * m + z0;
       float delta = den < 0 ? std::clamp(0.5f * (a0 - z0) / den, -0.5f, 0.5f) : 0.f;
+      float half = 0;
       if (edge_level > 0) {
         // The stripe is lit over most of its period: its top is flat, and the parabola through
         // the brightest three cells finds noise there. The midpoint of its two flanks, where
@@ -283,10 +286,13 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
             xr = static_cast<float>(k) - (cut - own(k)) / std::max(1e-3f, own(k - 1) - own(k));
             break;
           }
-        if (std::isfinite(xl) && std::isfinite(xr))
+        if (std::isfinite(xl) && std::isfinite(xr)) {
           delta = std::clamp(0.5f * (xl + xr) - static_cast<float>(x), -1.f, 1.f);
+          half = 0.5f * (xr - xl) * (bayer ? 2.f : 1.f);
+        }
       }
       Node s{};
+      s.flank_before = s.flank_after = half;
       // Red sites sit at (2x, 2y) of a cell, blue ones at (2x + 1, 2y + 1).
       s.s = bayer ? 2 * (static_cast<float>(x) + delta) + (red ? 0.f : 1.f)
                   : static_cast<float>(x) + delta;
@@ -872,8 +878,14 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     }
   }
   for (size_t i = 0; i < nodes.size(); ++i) {
-    nodes[i].s = smooth_s[i];
-    nodes[i].slope = slope[i];
+    // The flanks stay where they were measured.
+    Node& m = nodes[i];
+    if (m.flank_after > 0) {
+      m.flank_before = std::max(0.f, m.flank_before + smooth_s[i] - m.s);
+      m.flank_after = std::max(0.f, m.flank_after - smooth_s[i] + m.s);
+    }
+    m.s = smooth_s[i];
+    m.slope = slope[i];
   }
 
   out.centres.reserve(nodes.size());
@@ -889,6 +901,8 @@ void StripeDecoder::decode(const uint8_t* data, int width, int height, PixelForm
     c.agreement = s.agreement;
     c.line = static_cast<int>(s.t / line_px);
     c.curve = curve[static_cast<size_t>(&s - nodes.data())];
+    c.flank_before = s.flank_before;
+    c.flank_after = s.flank_after;
     out.centres.push_back(c);
   }
   fill(&out);
@@ -934,6 +948,8 @@ void StripeDecoder::fill(RangeImage* result) const {
     s.label = c.label;
     s.agreement = c.agreement;
     s.curve = c.curve;
+    s.flank_before = c.flank_before;
+    s.flank_after = c.flank_after;
     nodes.push_back(s);
     lines = std::max(lines, c.line + 1);
   }
@@ -951,14 +967,20 @@ void StripeDecoder::fill(RangeImage* result) const {
   const float f_cam = static_cast<float>(camera_.K(0, 0));
   const float A00 = A_(0, 0), A01 = A_(0, 1), A02 = A_(0, 2), A20 = A_(2, 0), A21 = A_(2, 1),
               A22 = A_(2, 2);
-  // The pixels of the span from p to q, `steps` stripes apart, on the rows of line y.
-  auto fillSpan = [&](const Node& p, const Node& q, int steps, float& row, bool& row_known, int y) {
+  // The pixels of the span from p to q, `steps` stripes apart, on the rows of line y; or, with
+  // `beyond` -1 / +1, the `reach` pixels before p / after q, on the same stripe-to-column map.
+  // Whether any pixel was filled.
+  auto fillSpan = [&](const Node& p, const Node& q, int steps, float& row, bool& row_known, int y,
+                      int beyond = 0, float reach = 0) {
+    bool filled = false;
     const float cp = static_cast<float>(pattern_.stripeCenter(p.label)),
                 cq = static_cast<float>(pattern_.stripeCenter(q.label));
     const float conf_level = std::min(1.f, std::min(p.level, q.level) / 160.f);
-    const uint8_t conf = static_cast<uint8_t>(std::clamp(
-        255.f * conf_level * std::min(p.agreement, q.agreement) / static_cast<float>(steps), 1.f,
-        255.f));
+    // (Half beyond a run's end: a depth extrapolated from the span inside.)
+    const uint8_t conf =
+        static_cast<uint8_t>(std::clamp(255.f * conf_level * std::min(p.agreement, q.agreement) /
+                                            static_cast<float>(steps * (beyond != 0 ? 2 : 1)),
+                                        1.f, 255.f));
     for (int r = 0; r < rows_per_line; ++r) {
       const int t = rows_per_line * y + r;
       if (t >= across_px) break;
@@ -967,8 +989,10 @@ void StripeDecoder::fill(RangeImage* result) const {
       // Stripes squeezed closer than this (a surface seen at a grazing angle) are not
       // resolved on the 2×2 cells: their centres, and so the depth, are unreliable.
       if (sq - sp < static_cast<float>(steps * o_.min_spacing_px)) continue;
-      const int s0 = std::max(0, static_cast<int>(std::ceil(sp)));
-      const int s1 = std::min(along_px, static_cast<int>(std::ceil(sq)));
+      const float lo = beyond < 0 ? sp - reach : beyond > 0 ? sq : sp;
+      const float hi = beyond < 0 ? sp : beyond > 0 ? sq + reach : sq;
+      const int s0 = std::max(0, static_cast<int>(std::ceil(lo)));
+      const int s1 = std::min(along_px, static_cast<int>(std::ceil(hi)));
       if (s1 <= s0) continue;
       // Exact at both ends of the span; in between, the camera ray, the projector row and
       // the column's light surface vary smoothly: interpolated.
@@ -1014,11 +1038,15 @@ void StripeDecoder::fill(RangeImage* result) const {
         out.depth.at<float>(py, px) = z;
         out.confidence.at<uint8_t>(py, px) = conf;
         if (o_.projector_map) out.projector.at<float>(py, px) = column(s_);
-        if (o_.curve_map)
+        // (Pixels beyond a run's end belong to no curve: the cross-check does not judge a
+        // curve by its extrapolated edge.)
+        if (o_.curve_map && beyond == 0)
           out.curve.at<uint16_t>(py, px) =
               static_cast<uint16_t>(1 + std::min(65534, 2 * s_ < s0 + s1 ? p.curve : q.curve));
+        filled = true;
       }
     }
+    return filled;
   };
   // Each labelled centre's depth, computed when a span's turn is checked (negative: not yet).
   const float max_bend = static_cast<float>(o_.max_bend_deg);
@@ -1048,6 +1076,9 @@ void StripeDecoder::fill(RangeImage* result) const {
   auto within = [&](float a, float b) {
     return 1 + a * b >= cos_bend * std::sqrt((1 + a * a) * (1 + b * b));
   };
+  // Per centre: 1 when the span before it on its line was filled, 2 the span after it.
+  thread_local std::vector<uint8_t> sides_filled;
+  sides_filled.assign(nodes.size(), 0);
   for (int y = 0; y < lines; ++y) {
     const int lb = first[static_cast<size_t>(y)], le = first[static_cast<size_t>(y) + 1];
     float row = static_cast<float>(projector_.K(1, 2));
@@ -1125,7 +1156,28 @@ void StripeDecoder::fill(RangeImage* result) const {
           all_seen = seen(p.label + k * dir, y, -1) && seen(p.label + k * dir, y, 1);
         if (!all_seen) continue;
       }
-      fillSpan(p, q, steps, row, row_known, y);
+      if (fillSpan(p, q, steps, row, row_known, y)) {
+        sides_filled[static_cast<size_t>(i)] |= 2;
+        sides_filled[static_cast<size_t>(i) + 1] |= 1;
+      }
+    }
+    if (o_.end_reach <= 0) continue;
+    // A run's last centre: the pixels out to its stripe's flank on the open side see that
+    // stripe's own light, so they lie on the surface the run does. Filled on the column map of
+    // the span inside, never past halfway to the next centre on the line.
+    for (int i = lb; i < le; ++i) {
+      const uint8_t f = sides_filled[static_cast<size_t>(i)];
+      if (f != 1 && f != 2) continue;
+      const Node& m = nodes[static_cast<size_t>(i)];
+      float reach = static_cast<float>(o_.end_reach) * (f == 2 ? m.flank_before : m.flank_after);
+      if (f == 2 && i > lb)
+        reach = std::min(reach, 0.5f * (m.s - nodes[static_cast<size_t>(i - 1)].s));
+      if (f == 1 && i + 1 < le)
+        reach = std::min(reach, 0.5f * (nodes[static_cast<size_t>(i + 1)].s - m.s));
+      if (!(reach > 0)) continue;
+      const Node& p = nodes[static_cast<size_t>(f == 2 ? i : i - 1)];
+      const Node& q = nodes[static_cast<size_t>(f == 2 ? i + 1 : i)];
+      fillSpan(p, q, (q.label - p.label) * dir, row, row_known, y, f == 2 ? -1 : 1, reach);
     }
   }
 }

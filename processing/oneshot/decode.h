@@ -76,6 +76,8 @@ struct DecodeOptions {
   double growth_agreement = 0.9;   // share of those lines
   double max_slope_deg = 75;       // spans on surfaces steeper than this to the view are dropped
   double max_bend_deg = 45;        // a span turned more than this from the spans beside: dropped
+  double end_reach = 1;            // beyond a run's last centre, pixels out to this share of its
+                                   // stripe's half-width are filled (its own light; 0: none)
   bool projector_map = false;      // also return each pixel's projector column
   bool curve_map = false;          // also return each pixel's stripe curve (for crossCheck)
 };
@@ -90,6 +92,8 @@ struct StripeCentre {
   float agreement = 1;         // share of its curve's votes for that label
   int line = 0;                // scan line (cell row, or column when the scan is transposed)
   int curve = -1;              // stripe curve it belongs to (numbered per image)
+  float flank_before = 0, flank_after = 0;  // pixels from the centre to its stripe's flanks
+                                            // (half height) along its line; 0: not measured
 };
 
 struct RangeImage {
@@ -137,6 +141,8 @@ class StripeDecoder {
     return n;
   }
   bool transposed() const { return transposed_; }
+  // +1 when the stripe labels grow along the scan lines, -1 when they fall.
+  int direction() const { return direction_; }
 
  private:
   // Undistorted normalised coordinates on a grid of pixels, bilinearly interpolated.

@@ -62,8 +62,9 @@ struct Scene {
   PinholeModel camera, projector;
   StripePattern pattern;
   Eigen::Vector3d n = Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitY()) * Eigen::Vector3d::UnitZ();
-  double d0 = 0, d1 = 15;  // plane offsets (mm); the second is nearer the camera
-  int cut = 1 << 30;       // image column from which the second plane is seen
+  double d0 = 0, d1 = 15;         // plane offsets (mm); the second is nearer the camera
+  int cut = 1 << 30;              // image column from which the second plane is seen
+  bool empty_beyond_cut = false;  // or nothing: the first plane's silhouette
   // Surface point of pixel (u, v).
   Eigen::Vector3d point(double u, double v) const {
     const Eigen::Vector3d C = camera.center(), r = camera.pixelRay(u, v);
@@ -90,6 +91,10 @@ std::vector<uint8_t> renderScene(const Scene& s, int missing, std::pair<int, int
   const double period = s.pattern.spec().period;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
+      if (s.empty_beyond_cut && x >= s.cut) {
+        img[static_cast<size_t>(y * w + x)] = static_cast<uint8_t>(20 + noise(rng));
+        continue;
+      }
       const auto p = s.projector.project(s.point(x, y));
       std::array<float, 3> rgb = s.pattern.rgb(p->x());
       const double k = (p->x() - s.pattern.stripeCenter(0)) / period;
@@ -161,6 +166,61 @@ TEST(StripeDecoder, DecodesPlanesWithAnOcclusionCutAMissingAndASpuriousStripe) {
   EXPECT_GT(labelledNear(missing + 3, 120, 200), 30);
   EXPECT_GT(labelledNear(spurious - 2, 400, 460), 25);
   EXPECT_GT(labelledNear(spurious + 3, 400, 460), 25);
+}
+
+// A plane seen up to its silhouette, which cuts a stripe 0.3 of a period past its centre: the
+// run's last span ends at that centre, and the pixels out to the stripe's flank, lit by its own
+// light, are filled beyond it (end_reach); none past the silhouette, and each on the plane.
+TEST(StripeDecoder, FillsBeyondARunsLastCentreOutToItsStripesFlank) {
+  Scene s;
+  s.camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
+  s.projector = device({0, 0, 520}, 2000, 1280, 800, 0.02);
+  s.empty_beyond_cut = true;
+  // The silhouette where row 300 sees 0.3 of a period past a stripe's centre, near column 520.
+  const double period = s.pattern.spec().period;
+  auto phase = [&](int x) {  // (s.cut not yet set: the plane's own point)
+    const double k =
+        (s.projector.project(s.point(x, 300))->x() - s.pattern.stripeCenter(0)) / period;
+    return k - std::floor(k);
+  };
+  int cut = 520;
+  while (std::abs(phase(cut) - 0.3) > 0.06)
+    ++cut;
+  s.cut = cut;
+  const std::vector<uint8_t> img = renderScene(s, -100, {0, 0}, -100, {0, 0});
+  DecodeOptions none;
+  none.end_reach = 0;
+  const RangeImage r0 = StripeDecoder(s.camera, s.projector, s.pattern, none)
+                            .decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+  const RangeImage r1 = StripeDecoder(s.camera, s.projector, s.pattern)
+                            .decode(img.data(), 800, 600, PixelFormat::kBayerRG8);
+  int rows = 0, past = 0, at_cut = 0, off = 0;
+  double gap0 = 0, gap1 = 0;
+  for (int y = 50; y < 550; ++y) {
+    int last0 = -1, last1 = -1;
+    for (int x = 0; x < 800; ++x) {
+      if (std::isfinite(r0.depth.at<float>(y, x))) last0 = x;
+      const float z = r1.depth.at<float>(y, x);
+      if (!std::isfinite(z)) continue;
+      last1 = x;
+      past += x > s.cut;
+      at_cut += x == s.cut;
+      if (x < s.cut && std::abs(z - s.depth(x, y)) > 0.3) ++off;
+    }
+    if (last0 < 0 || last1 < 0) continue;
+    ++rows;
+    gap0 += s.cut - last0;
+    gap1 += s.cut - last1;
+  }
+  ASSERT_GT(rows, 400);
+  gap0 /= rows, gap1 /= rows;
+  std::printf("pixels left undecoded before the silhouette: %.2f per row without, %.2f with\n",
+              gap0, gap1);
+  EXPECT_GT(gap0, 2.5) << "the last span ends at the last centre";
+  EXPECT_LT(gap1, 0.5 * gap0) << "filled out to the flank (on 2×2 cells)";
+  EXPECT_EQ(past, 0) << "nothing decoded in the dark past the silhouette";
+  EXPECT_LT(at_cut, rows / 10);
+  EXPECT_EQ(off, 0) << "pixels more than 0.3 mm off the plane";
 }
 
 // A step between two parallel planes where the stripes on the nearer one happen to follow on
