@@ -41,6 +41,12 @@
 //    closer than min_spacing_px; up to max_hidden_stripes missing stripes are bridged only
 //    where marker light lies between and the missing stripes are found on lines before and
 //    after.
+// 10. A run's last centre (a filled span on one side only): the pixels from it out to its
+//    stripe's flank on the open side (end_reach × the flank's distance, at most half-way to
+//    the next centre) see that stripe's own light, so they lie on the run's surface. They take
+//    the column map of the span inside, half its confidence, and no curve (the cross-check
+//    judges curves by their spans). Without them a silhouette or an occlusion edge loses the
+//    part-period between its last stripe and the edge.
 #pragma once
 
 #include <cmath>
