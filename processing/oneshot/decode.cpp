@@ -85,8 +85,10 @@ void StripeDecoder::UndistortGrid::build(const PinholeModel& m, int grid_step) {
 
 void StripeDecoder::UndistortGrid::at(float u, float v, float* xn, float* yn) const {
   const float fu = u / static_cast<float>(step), fv = v / static_cast<float>(step);
-  const int i = std::clamp(static_cast<int>(std::floor(fu)), 0, nx - 2);
-  const int j = std::clamp(static_cast<int>(std::floor(fv)), 0, ny - 2);
+  // (Truncation, not floor: below 0 both clamp to cell 0. floor is a library call on the
+  // baseline x86-64 instruction set, and this runs for every span.)
+  const int i = std::clamp(static_cast<int>(fu), 0, nx - 2);
+  const int j = std::clamp(static_cast<int>(fv), 0, ny - 2);
   const float a = fu - static_cast<float>(i), b = fv - static_cast<float>(j);
   const size_t k = static_cast<size_t>(j * nx + i), kn = k + static_cast<size_t>(nx);
   *xn = (1 - b) * ((1 - a) * x[k] + a * x[k + 1]) + b * ((1 - a) * x[kn] + a * x[kn + 1]);
@@ -123,6 +125,11 @@ StripeDecoder::StripeDecoder(const PinholeModel& camera, const PinholeModel& pro
 float StripeDecoder::depthAt(float u, float v, float column, float* row, int iterations) const {
   float xn, yn;
   cam_grid_.at(u, v, &xn, &yn);
+  return depthOnRay(xn, yn, column, row, iterations);
+}
+
+float StripeDecoder::depthOnRay(float xn, float yn, float column, float* row,
+                                int iterations) const {
   const Eigen::Vector3f b = A_ * Eigen::Vector3f(xn, yn, 1);
   const float fy = static_cast<float>(projector_.K(1, 1)),
               cy = static_cast<float>(projector_.K(1, 2));
@@ -1008,13 +1015,10 @@ void StripeDecoder::fill(RangeImage* result) const {
       cam_grid_.at(transposed_ ? ft : static_cast<float>(sb),
                    transposed_ ? static_cast<float>(sb) : ft, &xb, &yb);
       float row_a = row;
-      const float za =
-          depthAt(transposed_ ? ft : static_cast<float>(sa),
-                  transposed_ ? static_cast<float>(sa) : ft, ca, &row_a, row_known ? 1 : 3);
+      const float za = depthOnRay(xa, ya, ca, &row_a, row_known ? 1 : 3);
       if (!std::isfinite(za)) continue;
       float row_b = row_a;
-      const float zb = depthAt(transposed_ ? ft : static_cast<float>(sb),
-                               transposed_ ? static_cast<float>(sb) : ft, cb, &row_b, 1);
+      const float zb = depthOnRay(xb, yb, cb, &row_b, 1);
       if (!std::isfinite(zb)) continue;
       row = row_b;
       row_known = true;

@@ -162,6 +162,8 @@ class StripeDecoder {
   // the projector row guess, updated (each iteration refines it). NaN when they do not meet in
   // front of both.
   float depthAt(float u, float v, float column, float* row, int iterations) const;
+  // The same on the ray of normalised coordinates (xn, yn).
+  float depthOnRay(float xn, float yn, float column, float* row, int iterations) const;
 
   PinholeModel camera_, projector_;
   const StripePattern& pattern_;
