@@ -130,6 +130,7 @@ class OneshotEvaluation {
       const auto s0 = std::chrono::steady_clock::now();
       DecodeOptions o;
       o.curve_map = true;
+      o.projector_map = a_.truth;  // for the truth's stripe at each decoded pixel
       decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_, o);
       setup_ms_ +=
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s0).count();
@@ -208,6 +209,15 @@ class OneshotEvaluation {
         if (!std::isfinite(d)) continue;
         ++decoded_;
         decoded_in_ += lv;
+        if (std::isfinite(t) && !r.projector.empty()) {
+          // The stripe the truth's point there lies in, against the decoded column.
+          const Eigen::Vector2d n = rays->at(x, y);
+          const auto p = rig_.projector.project(cam.R.transpose() *
+                                                (Eigen::Vector3d(n.x() * t, n.y() * t, t) - cam.t));
+          ++with_truth_;
+          if (p && std::abs(r.projector.at<float>(y, x) - p->x()) > 0.5 * pattern_.spec().period)
+            ++wrong_label_;
+        }
         const double e = std::isfinite(t) ? d - t : 1e9;
         if (std::abs(e) <= kOffMm) {
           ++compared_;
@@ -234,7 +244,9 @@ class OneshotEvaluation {
       j["truth"] = {{"depth_rms_mm", compared_ ? std::sqrt(sum2_ / compared_) : NAN},
                     {"lit_visible_decoded", static_cast<double>(decoded_in_) / lit_visible_},
                     {"decoded_off_surface_2mm", static_cast<double>(off_) / decoded_},
-                    {"decoded_off_depth_2mm", static_cast<double>(depth_off_) / decoded_}};
+                    {"decoded_off_depth_2mm", static_cast<double>(depth_off_) / decoded_},
+                    {"decoded_wrong_stripe",
+                     with_truth_ ? static_cast<double>(wrong_label_) / with_truth_ : NAN}};
     return j;
   }
 
@@ -255,6 +267,8 @@ class OneshotEvaluation {
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, compared_ = 0;
   size_t off_ = 0;        // decoded points more than 2 mm from the truth surface
   size_t depth_off_ = 0;  // decoded pixels whose depth is more than 2 mm from the truth depth
+  size_t with_truth_ = 0, wrong_label_ = 0;  // decoded where the truth sees the hand; of them,
+                                             // in another stripe than the truth's point there
   double sum2_ = 0, ms_ = 0, setup_ms_ = 0;
   int views_ = 0;
 };
@@ -518,11 +532,12 @@ void runProcess(const ProcessArgs& a) {
       std::printf(
           "  one-shot depth: RMS %.3f mm, %.1f%% of lit+visible pixels decoded, %.3f%% of decoded "
           "points > 2 mm from the truth surface (%.3f%% with depth > 2 mm from the truth depth "
-          "at their pixel)\n",
+          "at their pixel, %.3f%% in another stripe than the truth there)\n",
           o["truth"]["depth_rms_mm"].get<double>(),
           100 * o["truth"]["lit_visible_decoded"].get<double>(),
           100 * o["truth"]["decoded_off_surface_2mm"].get<double>(),
-          100 * o["truth"]["decoded_off_depth_2mm"].get<double>());
+          100 * o["truth"]["decoded_off_depth_2mm"].get<double>(),
+          100 * o["truth"]["decoded_wrong_stripe"].get<double>());
   }
 }
 

@@ -41,12 +41,14 @@
 //    closer than min_spacing_px; up to max_hidden_stripes missing stripes are bridged only
 //    where marker light lies between and the missing stripes are found on lines before and
 //    after.
-// 10. A run's last centre (a filled span on one side only): the pixels from it out to its
-//    stripe's flank on the open side (end_reach × the flank's distance, at most half-way to
-//    the next centre) see that stripe's own light, so they lie on the run's surface. They take
-//    the column map of the span inside, half its confidence, and no curve (the cross-check
-//    judges curves by their spans). Without them a silhouette or an occlusion edge loses the
-//    part-period between its last stripe and the edge.
+// 10. A run's last centre (a filled span on one side only): the pixels from it towards its
+//    stripe's flank on the open side see that stripe's own light, so they lie on the run's
+//    surface. end_reach (¾) of the way out, at most half-way to the next centre: the flank's
+//    half-height crossing is measured on 2×2 cells, and a pixel right at it is half lit by the
+//    stripe (past a silhouette, the rest of it sees what lies behind). They take the column
+//    map of the span inside, half its confidence, and no curve (the cross-check judges curves
+//    by their spans). Without them a silhouette or an occlusion edge loses the part-period
+//    between its last stripe and the edge.
 #pragma once
 
 #include <cmath>
@@ -82,8 +84,8 @@ struct DecodeOptions {
   double growth_agreement = 0.9;   // share of those lines
   double max_slope_deg = 75;       // spans on surfaces steeper than this to the view are dropped
   double max_bend_deg = 45;        // a span turned more than this from the spans beside: dropped
-  double end_reach = 1;            // beyond a run's last centre, pixels out to this share of its
-                                   // stripe's half-width are filled (its own light; 0: none)
+  double end_reach = 0.75;         // beyond a run's last centre, pixels out to this share of the
+                                   // way to its stripe's flank are filled (its own light; 0: none)
   bool projector_map = false;      // also return each pixel's projector column
   bool curve_map = false;          // also return each pixel's stripe curve (for crossCheck)
 };

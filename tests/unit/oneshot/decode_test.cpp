@@ -169,8 +169,8 @@ TEST(StripeDecoder, DecodesPlanesWithAnOcclusionCutAMissingAndASpuriousStripe) {
 }
 
 // A plane seen up to its silhouette, which cuts a stripe 0.3 of a period past its centre: the
-// run's last span ends at that centre, and the pixels out to the stripe's flank, lit by its own
-// light, are filled beyond it (end_reach); none past the silhouette, and each on the plane.
+// run's last span ends at that centre, and the pixels towards the stripe's flank, lit by its
+// own light, are filled beyond it (end_reach); none past the silhouette, and each on the plane.
 TEST(StripeDecoder, FillsBeyondARunsLastCentreOutToItsStripesFlank) {
   Scene s;
   s.camera = device({270, 20, 480}, 3000, 800, 600, -0.05);
@@ -217,7 +217,8 @@ TEST(StripeDecoder, FillsBeyondARunsLastCentreOutToItsStripesFlank) {
   std::printf("pixels left undecoded before the silhouette: %.2f per row without, %.2f with\n",
               gap0, gap1);
   EXPECT_GT(gap0, 2.5) << "the last span ends at the last centre";
-  EXPECT_LT(gap1, 0.5 * gap0) << "filled out to the flank (on 2×2 cells)";
+  // end_reach of the way out to the flank (here the silhouette), on 2×2 cells.
+  EXPECT_GT(gap0 - gap1, 0.6 * DecodeOptions{}.end_reach * gap0) << "filled towards the flank";
   EXPECT_EQ(past, 0) << "nothing decoded in the dark past the silhouette";
   EXPECT_LT(at_cut, rows / 10);
   EXPECT_EQ(off, 0) << "pixels more than 0.3 mm off the plane";
