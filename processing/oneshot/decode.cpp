@@ -1166,9 +1166,9 @@ void StripeDecoder::fill(RangeImage* result) const {
       }
     }
     if (o_.end_reach <= 0) continue;
-    // A run's last centre: the pixels out to its stripe's flank on the open side see that
-    // stripe's own light, so they lie on the surface the run does. Filled on the column map of
-    // the span inside, never past halfway to the next centre on the line.
+    // A run's last centre: the pixels towards its stripe's flank on the open side see that
+    // stripe's own light, so they lie on the surface the run does. end_reach of the way out,
+    // on the column map of the span inside, never past halfway to the next centre on the line.
     for (int i = lb; i < le; ++i) {
       const uint8_t f = sides_filled[static_cast<size_t>(i)];
       if (f != 1 && f != 2) continue;

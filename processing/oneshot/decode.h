@@ -149,8 +149,6 @@ class StripeDecoder {
     return n;
   }
   bool transposed() const { return transposed_; }
-  // +1 when the stripe labels grow along the scan lines, -1 when they fall.
-  int direction() const { return direction_; }
 
  private:
   // Undistorted normalised coordinates on a grid of pixels, bilinearly interpolated.
