@@ -130,7 +130,8 @@ class OneshotEvaluation {
       const auto s0 = std::chrono::steady_clock::now();
       DecodeOptions o;
       o.curve_map = true;
-      o.projector_map = a_.truth;  // for the truth's stripe at each decoded pixel
+      // For the truth's stripe at each decoded pixel, when there is a truth to compare with.
+      o.projector_map = a_.truth && fs::exists(a_.input / "truth" / "depth");
       decoder = std::make_unique<StripeDecoder>(cam, rig_.projector, pattern_, o);
       setup_ms_ +=
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s0).count();
@@ -209,9 +210,9 @@ class OneshotEvaluation {
         if (!std::isfinite(d)) continue;
         ++decoded_;
         decoded_in_ += lv;
+        const Eigen::Vector2d n = rays->at(x, y);
         if (std::isfinite(t) && !r.projector.empty()) {
           // The stripe the truth's point there lies in, against the decoded column.
-          const Eigen::Vector2d n = rays->at(x, y);
           const auto p = rig_.projector.project(cam.R.transpose() *
                                                 (Eigen::Vector3d(n.x() * t, n.y() * t, t) - cam.t));
           ++with_truth_;
@@ -225,7 +226,6 @@ class OneshotEvaluation {
           continue;
         }
         ++depth_off_;
-        const Eigen::Vector2d n = rays->at(x, y);
         if (surface.distance(Eigen::Vector3d(n.x() * d, n.y() * d, d), kOffMm) > kOffMm) ++off_;
       }
   }

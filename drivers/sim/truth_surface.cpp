@@ -9,20 +9,11 @@ namespace handscan::sim {
 
 PixelRays::PixelRays(const PinholeModel& camera)
     : camera_(camera), rays_(camera.height, camera.width, CV_32FC2) {
-  const Eigen::Matrix3d& K = camera.K;
   for (int v = 0; v < camera.height; ++v)
     for (int u = 0; u < camera.width; ++u) {
-      const double y = (v - K(1, 2)) / K(1, 1);
-      const double x = (u - K(0, 2) - K(0, 1) * y) / K(0, 0);
-      const Eigen::Vector2d n = camera.undistort({x, y});
+      const Eigen::Vector2d n = camera.normalised(u, v);
       rays_.at<cv::Vec2f>(v, u) = {static_cast<float>(n.x()), static_cast<float>(n.y())};
     }
-}
-
-Eigen::Vector2d PixelRays::pixel(const Eigen::Vector3d& point) const {
-  const Eigen::Vector2d d = camera_.distort({point.x() / point.z(), point.y() / point.z()});
-  const Eigen::Matrix3d& K = camera_.K;
-  return {K(0, 0) * d.x() + K(0, 1) * d.y() + K(0, 2), K(1, 1) * d.y() + K(1, 2)};
 }
 
 TruthSurface::TruthSurface(const PixelRays& rays, const FloatImage& depth,
@@ -46,7 +37,9 @@ double TruthSurface::distance(const Eigen::Vector3d& point, double reach_mm) con
   const int r = static_cast<int>(std::ceil(f * reach_mm * (1 + std::abs(n.x()) + std::abs(n.y())) /
                                            (point.z() - reach_mm))) +
                 2;
-  const Eigen::Vector2d px = rays_.pixel(point);
+  const auto px_at = rays_.camera().projectCamera(point);
+  if (!px_at) return kInf;
+  const Eigen::Vector2d& px = *px_at;
   const int cu = static_cast<int>(std::lround(px.x())), cv = static_cast<int>(std::lround(px.y()));
   const int u0 = std::max(cu - r, 0), u1 = std::min(cu + r, depth_.cols - 1);
   const int v0 = std::max(cv - r, 0), v1 = std::min(cv + r, depth_.rows - 1);

@@ -20,8 +20,6 @@ class PixelRays {
     const auto& p = rays_.at<cv::Vec2f>(v, u);
     return {p[0], p[1]};
   }
-  // The pixel a camera-frame point projects to.
-  Eigen::Vector2d pixel(const Eigen::Vector3d& point) const;
   const PinholeModel& camera() const { return camera_; }
 
  private:

@@ -37,16 +37,23 @@ Eigen::Vector2d PinholeModel::undistort(const Eigen::Vector2d& d) const {
 }
 
 std::optional<Eigen::Vector2d> PinholeModel::project(const Eigen::Vector3d& world) const {
-  const Eigen::Vector3d c = toCamera(world);
+  return projectCamera(toCamera(world));
+}
+
+std::optional<Eigen::Vector2d> PinholeModel::projectCamera(const Eigen::Vector3d& c) const {
   if (c.z() <= 1e-9) return std::nullopt;
   const Eigen::Vector2d d = distort(c.head<2>() / c.z());
   return Eigen::Vector2d(K(0, 0) * d.x() + K(0, 1) * d.y() + K(0, 2), K(1, 1) * d.y() + K(1, 2));
 }
 
-Eigen::Vector3d PinholeModel::pixelRay(double u, double v) const {
+Eigen::Vector2d PinholeModel::normalised(double u, double v) const {
   const double yd = (v - K(1, 2)) / K(1, 1);
   const double xd = (u - K(0, 2) - K(0, 1) * yd) / K(0, 0);
-  const Eigen::Vector2d n = undistort({xd, yd});
+  return undistort({xd, yd});
+}
+
+Eigen::Vector3d PinholeModel::pixelRay(double u, double v) const {
+  const Eigen::Vector2d n = normalised(u, v);
   return (R.transpose() * Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
 }
 

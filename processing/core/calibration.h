@@ -44,6 +44,10 @@ struct PinholeModel {
   // Projects a world point to pixel coordinates (pixel centres at integers, OpenCV style).
   // Returns nothing for points behind the camera.
   std::optional<Eigen::Vector2d> project(const Eigen::Vector3d& world) const;
+  // The same for a point in this camera's frame.
+  std::optional<Eigen::Vector2d> projectCamera(const Eigen::Vector3d& camera_point) const;
+  // Undistorted normalised coordinates (x/z, y/z) of the ray through pixel (u, v).
+  Eigen::Vector2d normalised(double u, double v) const;
   // Unit direction, in world coordinates, of the ray through pixel (u, v).
   Eigen::Vector3d pixelRay(double u, double v) const;
 };

@@ -108,9 +108,10 @@ struct OtherView {
   const cv::Mat* surface;
 
   // The depth of point xa (a's frame) in this view, and this view's surface there (NaN where
-  // it has none); false when the point is behind it or off its image.
-  bool look(const Eigen::Vector3f& xa, float* z, float* surface_z, int* pu = nullptr,
-            int* pv = nullptr, float* su = nullptr, float* sv = nullptr) const {
+  // it has none); false when the point is behind it or off its image. `at`: where it lands,
+  // pixel (i, j) covering [i, i + 1) × [j, j + 1) (its centre at i + 0.5).
+  bool look(const Eigen::Vector3f& xa, float* z, float* surface_z,
+            Eigen::Vector2f* at = nullptr) const {
     const Eigen::Vector3f xb = M * xa + m;
     if (xb.z() <= 0) return false;
     const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
@@ -124,8 +125,7 @@ struct OtherView {
       return false;
     *z = xb.z();
     *surface_z = surface->at<float>(static_cast<int>(fv), static_cast<int>(fu));
-    if (pu) *pu = static_cast<int>(fu), *pv = static_cast<int>(fv);
-    if (su) *su = fu - 0.5f, *sv = fv - 0.5f;
+    if (at) *at = {fu, fv};
     return true;
   }
 };
@@ -250,14 +250,15 @@ int labelFromOtherViews(const std::vector<const StripeDecoder*>& decoders,
       // camera sees a stripe centre only by chance).
       int seen = 0;
       for (size_t k = 0; k < others.size(); ++k) {
-        float zb, sb, fu, fv;
-        if (!others[k].look(xa, &zb, &sb, nullptr, nullptr, &fu, &fv)) continue;
+        float zb, sb;
+        Eigen::Vector2f at;
+        if (!others[k].look(xa, &zb, &sb, &at)) continue;
         if (std::isfinite(sb)) {
           if (std::abs(zb - sb) <= agree) return true;
           continue;
         }
         if (o.transfer_stripe_views > 0 &&
-            other_stripes[k]->sees(fu, fv, c.colour, label, stripe_tol))
+            other_stripes[k]->sees(at.x() - 0.5f, at.y() - 0.5f, c.colour, label, stripe_tol))
           ++seen;
       }
       return o.transfer_stripe_views > 0 && seen >= o.transfer_stripe_views;
@@ -417,8 +418,9 @@ CrossCheckStats crossCheck(const std::vector<const StripeDecoder*>& decoders,
           const RangeImage& rb = *ranges[other_index[k]];
           if (rb.curve.empty()) continue;
           float zx, zb;
-          int u, v;
-          if (!others[k].look(xa, &zx, &zb, &u, &v) || !std::isfinite(zb)) continue;
+          Eigen::Vector2f at;
+          if (!others[k].look(xa, &zx, &zb, &at) || !std::isfinite(zb)) continue;
+          const int u = static_cast<int>(at.x()), v = static_cast<int>(at.y());
           if (std::abs(zx - zb) <= o.agree_mm) {
             confirmed = true;
           } else if (zx < zb - o.conflict_mm) {

@@ -75,9 +75,7 @@ void StripeDecoder::UndistortGrid::build(const PinholeModel& m, int grid_step) {
   y.resize(x.size());
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i) {
-      const double yd = (j * step - m.K(1, 2)) / m.K(1, 1);
-      const double xd = (i * step - m.K(0, 2) - m.K(0, 1) * yd) / m.K(0, 0);
-      const Eigen::Vector2d n = m.undistort({xd, yd});
+      const Eigen::Vector2d n = m.normalised(i * step, j * step);
       x[static_cast<size_t>(j * nx + i)] = static_cast<float>(n.x());
       y[static_cast<size_t>(j * nx + i)] = static_cast<float>(n.y());
     }
@@ -1094,6 +1092,9 @@ void StripeDecoder::fill(RangeImage* result) const {
       if (p.label == kNone || q.label == kNone) continue;
       const int steps = (q.label - p.label) * dir;
       if (steps < 1 || steps > 1 + o_.max_hidden_stripes) continue;
+      // Whether the spans on either side run on with consecutive labels.
+      const bool left = i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir;
+      const bool right = i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir;
       if (steps == 1 && o_.max_span_change > 0) {
         // A span much narrower or wider than the spans on both sides of it (or than the one
         // side there is) runs from one surface onto another: the stripes on either side are
@@ -1102,11 +1103,11 @@ void StripeDecoder::fill(RangeImage* result) const {
         const float d = q.s - p.s;
         float lo = INFINITY, hi = 0;
         int sides = 0;
-        if (i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir) {
+        if (left) {
           const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s;
           lo = std::min(lo, dl), hi = std::max(hi, dl), ++sides;
         }
-        if (i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir) {
+        if (right) {
           const float dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
           lo = std::min(lo, dr), hi = std::max(hi, dr), ++sides;
         }
@@ -1119,19 +1120,14 @@ void StripeDecoder::fill(RangeImage* result) const {
           // neither surface. A surface curving away turns span by span.
           const float here = slopeOf(i, i + 1);
           if (!std::isfinite(here)) continue;
-          bool follows = false;
-          if (i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir)
-            follows = within(here, slopeOf(i - 1, i));
-          if (!follows && i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir)
-            follows = within(here, slopeOf(i + 1, i + 2));
-          if (!follows) continue;
+          if (!(left && within(here, slopeOf(i - 1, i))) &&
+              !(right && within(here, slopeOf(i + 1, i + 2))))
+            continue;
         }
       }
       if (steps > 1) {
         // Spacing per stripe across the gap must match the neighbours' on both sides.
         const float per = (q.s - p.s) / static_cast<float>(steps);
-        const bool left = i > lb && nodes[static_cast<size_t>(i - 1)].label == p.label - dir;
-        const bool right = i + 2 < le && nodes[static_cast<size_t>(i + 2)].label == q.label + dir;
         if (!left || !right) continue;
         const float dl = p.s - nodes[static_cast<size_t>(i - 1)].s,
                     dr = nodes[static_cast<size_t>(i + 2)].s - q.s;
