@@ -45,6 +45,7 @@ target_link_libraries(handscan_openvdb INTERFACE ${OPENVDB_LIBRARY} ${IMATH_LIBR
 set(HANDSCAN_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/drivers/sim/data)
 
 add_subdirectory(processing)
+add_subdirectory(store)
 add_subdirectory(drivers)
 add_subdirectory(daemon)
 add_subdirectory(clients)

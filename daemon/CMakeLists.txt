@@ -4,7 +4,7 @@ add_library(handscan_daemon
   oneshot_stage.cpp)
 target_include_directories(handscan_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handscan_daemon
-  PUBLIC handscan_devices handscan_core handscan_markers handscan_oneshot TBB::tbb nlohmann_json::nlohmann_json
+  PUBLIC handscan_devices handscan_core handscan_store handscan_markers handscan_oneshot TBB::tbb nlohmann_json::nlohmann_json
   PRIVATE handscan_warnings yaml-cpp spdlog::spdlog ${OpenCV_LIBS})
 if(TARGET handscan_gpiod)
   target_link_libraries(handscan_daemon PUBLIC handscan_gpiod)

@@ -152,7 +152,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   const Reader r(file);
   if (!root.IsMap()) r.fail("(top level)", "expected a map of settings");
   r.known(root, "",
-          {"storage", "calibration", "trigger", "projector", "sim", "pipeline", "cameras",
+          {"storage", "store", "calibration", "trigger", "projector", "sim", "pipeline", "cameras",
            "hand_model"});
   DaemonConfig c;
   c.source = path;
@@ -164,6 +164,40 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     r.known(s, "storage.", {"root"});
     c.storage_root =
         resolve(r.get<std::string>(s, "root", "storage.root", c.storage_root.string()));
+  }
+  if (const YAML::Node s = root["store"]) {
+    r.known(
+        s, "store.",
+        {"roots", "codec", "segment_mb", "budget_mb", "compress_threads", "direct_io", "sync_ms"});
+    if (const YAML::Node roots = s["roots"]) {
+      if (!roots.IsSequence()) r.fail("store.roots", "expected a list of folders");
+      for (size_t i = 0; i < roots.size(); ++i) {
+        const std::string key = "store.roots[" + std::to_string(i) + "]";
+        if (!roots[i].IsScalar() || roots[i].Scalar().empty()) r.fail(key, "expected a folder");
+        c.store_roots.push_back(resolve(roots[i].Scalar()));
+      }
+    }
+    const std::string codec =
+        r.get<std::string>(s, "codec", "store.codec", store::toString(c.store_codec));
+    if (!store::parseCodec(codec, &c.store_codec))
+      r.fail("store.codec", "expected raw or lz4 (got '" + codec + "')");
+    const int seg = r.get<int>(s, "segment_mb", "store.segment_mb", 1024);
+    if (seg < 16 || seg > 1 << 20)
+      r.fail("store.segment_mb", "must be 16..1048576 (got " + std::to_string(seg) + ")");
+    c.store_segment_mb = static_cast<uint64_t>(seg);
+    const int budget = r.get<int>(s, "budget_mb", "store.budget_mb", 2048);
+    if (budget < 16 || budget > 1 << 20)
+      r.fail("store.budget_mb", "must be 16..1048576 (got " + std::to_string(budget) + ")");
+    c.store_budget_mb = static_cast<uint64_t>(budget);
+    c.store_compress_threads =
+        r.get<int>(s, "compress_threads", "store.compress_threads", c.store_compress_threads);
+    if (c.store_compress_threads < 0 || c.store_compress_threads > 256)
+      r.fail("store.compress_threads",
+             "must be 0..256 (got " + std::to_string(c.store_compress_threads) + ")");
+    c.store_direct_io = r.get<bool>(s, "direct_io", "store.direct_io", c.store_direct_io);
+    c.store_sync_ms = r.get<int>(s, "sync_ms", "store.sync_ms", c.store_sync_ms);
+    if (c.store_sync_ms < 0 || c.store_sync_ms > 3600000)
+      r.fail("store.sync_ms", "must be 0..3600000 (got " + std::to_string(c.store_sync_ms) + ")");
   }
   c.calibration = resolve(r.get<std::string>(root, "calibration", "calibration", ""));
   c.hand_model = resolve(r.get<std::string>(root, "hand_model", "hand_model", ""));

@@ -11,6 +11,7 @@
 #include "drivers/camera/sim/sim_camera.h"
 #include "drivers/trigger/gpiod/gpiod_options.h"
 #include "processing/core/calibration.h"
+#include "store/record.h"
 
 namespace handscan {
 
@@ -30,6 +31,14 @@ struct DaemonConfig {
   std::filesystem::path source;  // the file it came from
   std::filesystem::path storage_root = "/var/lib/handscan";
   std::filesystem::path calibration;  // rig.yaml copied into each session (optional)
+  // The session store (docs/session-format.md): where frames go and how.
+  std::vector<std::filesystem::path> store_roots;  // further roots beside storage.root
+  store::Codec store_codec = store::Codec::kRaw;
+  uint64_t store_segment_mb = 1024;
+  uint64_t store_budget_mb = 2048;  // frames held waiting for the disks
+  int store_compress_threads = 0;   // lz4: 0 = one per core
+  bool store_direct_io = true;
+  int store_sync_ms = 1000;
   // Trigger: sim (in-process to the sim cameras), wire (Unix datagram socket to a simrig),
   // gpiod (real GPIO lines), software (TriggerSoftware to each camera over the network).
   std::string trigger_driver = "sim";

@@ -12,7 +12,8 @@
 
 namespace handscan {
 
-enum class SetOutcome { kComplete, kPartial, kDropped };
+// What the assembler made of a trigger: every camera's frame, or some missing.
+enum class SetOutcome { kComplete, kPartial };
 const char* toString(SetOutcome outcome);
 
 // The frame-statistics stage's figures for one camera image.
@@ -57,10 +58,12 @@ struct FrameSetResult {
   int64_t processed_ns = 0;  // left the sequencer
   bool projector_lit = false;
   SetOutcome outcome = SetOutcome::kComplete;
+  // Whether the live stages ran on the set (false: skipped while they were busy; the store
+  // records it all the same).
+  bool processed = true;
   std::vector<bool> missing;
-  std::vector<FrameStatus> status;      // per camera, for present frames
-  std::vector<FrameStats> stats;        // per camera (zeros for missing ones)
-  std::shared_ptr<const FrameSet> set;  // the pixels, kept only when raw frames are recorded
+  std::vector<FrameStatus> status;  // per camera, for present frames
+  std::vector<FrameStats> stats;    // per camera (zeros for missing or unprocessed ones)
   std::shared_ptr<const MarkerSetResult> markers;   // when the marker stage runs
   std::shared_ptr<const OneshotSetResult> oneshot;  // when the one-shot stage runs
 };

@@ -6,11 +6,15 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
+#include "store/reader.h"
 
 namespace {
 std::atomic<int> g_signal{0};
@@ -25,13 +29,16 @@ int main(int argc, char** argv) {
   uint64_t frames = 0;
   double rate = 0;
   bool raw = false;
+  std::string codec;
   app.add_option("--config", config_path, "Configuration file (YAML)")->required();
   app.add_option("--data", data_dir, "Storage root (overrides storage.root)");
   app.add_option("--clip", clip, "Simulated rig: the clip its cameras serve (overrides sim.clip)");
   app.add_option("--session", session, "Run one session headless under this name, then exit");
   app.add_option("--frames", frames, "Triggers of the headless session (0: until SIGINT/SIGTERM)");
   app.add_option("--rate", rate, "Trigger rate of the headless session (Hz)");
-  app.add_flag("--raw", raw, "Record raw frames (PNG per camera per frame set)");
+  app.add_flag("--raw", raw, "Record every frame set's frames in the session store");
+  app.add_option("--codec", codec, "Codec of recorded frames: raw or lz4 (overrides store.codec)")
+      ->check(CLI::IsMember({"raw", "lz4"}));
   CLI11_PARSE(app, argc, argv);
 
   handscan::DaemonConfig config;
@@ -44,6 +51,26 @@ int main(int argc, char** argv) {
   } catch (const handscan::ConfigError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());
     return 2;
+  }
+  // Sessions a previous daemon left unfinished (killed, power lost): marked interrupted, their
+  // commit logs completed from the segments. A session still being recorded is left alone.
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(config.storage_root / "sessions", ec)) {
+    if (!std::filesystem::exists(e.path() / "store.json")) continue;
+    try {
+      std::ifstream f(e.path() / "manifest.json");
+      const auto m = nlohmann::json::parse(f);
+      const std::string state = m.value("state", "");
+      if (state != "starting" && state != "running" && state != "stopping") continue;
+      const auto rep = handscan::store::repairSession(e.path());
+      spdlog::warn(
+          "handscand: session {} was left {}: marked interrupted; {} sets recorded, {} recovered "
+          "from the segments, {} incomplete left out, {} bad records",
+          e.path().filename().string(), state, rep.committed, rep.recovered, rep.incomplete,
+          rep.bad_records);
+    } catch (const std::exception& ex) {
+      spdlog::warn("handscand: {}: not repaired: {}", e.path().string(), ex.what());
+    }
   }
   if (session.empty()) {
     std::fprintf(stderr,
@@ -66,6 +93,11 @@ int main(int argc, char** argv) {
   spec.frames = frames;
   spec.rate_hz = rate;
   spec.raw_frames = raw;
+  if (!codec.empty()) {
+    handscan::store::Codec c;
+    handscan::store::parseCodec(codec, &c);
+    spec.codec = c;
+  }
   try {
     s.start(spec);
   } catch (const handscan::SessionError& e) {
@@ -77,11 +109,37 @@ int main(int argc, char** argv) {
   if (g_signal.load()) spdlog::info("handscand: signal {}, stopping the session", g_signal.load());
   s.stop();
   const auto c = s.counts();
-  std::printf("session %s: %s\n", session.c_str(), toString(s.state()));
-  std::printf(
-      "  %llu triggers: %llu complete, %llu partial, %llu dropped frame sets\n",
-      static_cast<unsigned long long>(c.pulses), static_cast<unsigned long long>(c.complete),
-      static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
+  auto u = [](uint64_t v) { return static_cast<unsigned long long>(v); };
+  std::printf("session %s: %s%s%s\n", session.c_str(), toString(s.state()),
+              s.error().empty() ? "" : ": ", s.error().c_str());
+  std::printf("  %llu triggers: %llu complete, %llu partial frame sets\n", u(c.pulses),
+              u(c.complete), u(c.partial));
+  std::printf("  processed by the live stages: %llu (%llu skipped while they were busy)\n",
+              u(c.complete + c.partial - c.skipped), u(c.skipped));
+  bool incomplete = false;
+  if (const auto* st = s.store()) {
+    const auto k = st->stats();
+    incomplete = k.recorded != c.pulses;
+    std::printf(
+        "  frames recorded: %llu of %llu sets; dropped %llu (store_backlog %llu, storage_failed "
+        "%llu, write_failed %llu); %.1f MB at %.0f MB/s, %s%s\n",
+        u(k.recorded), u(c.pulses), u(k.dropped()), u(k.dropped_backlog), u(k.dropped_failed),
+        u(k.dropped_write), k.disk_bytes / 1e6, k.seconds > 0 ? k.disk_bytes / 1e6 / k.seconds : 0,
+        handscan::store::toString(st->layout().codec),
+        k.payload_bytes
+            ? (" " +
+               std::to_string(static_cast<double>(k.raw_bytes) / k.payload_bytes).substr(0, 4) +
+               "x")
+                  .c_str()
+            : "");
+    if (incomplete)
+      std::printf(
+          "  THE RECORDING IS INCOMPLETE: %llu of %llu frame sets are not recorded "
+          "(framesets.csv and manifest.json say which and why)\n",
+          u(c.pulses - k.recorded), u(c.pulses));
+  } else {
+    std::printf("  frames not recorded (--raw records them)\n");
+  }
   std::printf("  written to %s\n", s.dir().c_str());
-  return s.state() == handscan::SessionState::kFinished ? 0 : 1;
+  return s.state() == handscan::SessionState::kFinished && !incomplete ? 0 : 1;
 }

@@ -16,8 +16,6 @@ const char* toString(SetOutcome o) {
       return "complete";
     case SetOutcome::kPartial:
       return "partial";
-    case SetOutcome::kDropped:
-      return "dropped";
   }
   return "?";
 }
@@ -102,12 +100,8 @@ void FrameStatsStage::process(const FrameSet& set, FrameSetResult& result) {
 }
 
 ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> stages,
-                                 size_t max_in_flight, size_t concurrency, bool keep_pixels,
-                                 Sink sink)
-    : stages_(std::move(stages)),
-      max_in_flight_(max_in_flight),
-      keep_pixels_(keep_pixels),
-      sink_(std::move(sink)) {
+                                 size_t max_in_flight, size_t concurrency, Sink sink)
+    : stages_(std::move(stages)), max_in_flight_(max_in_flight), sink_(std::move(sink)) {
   using namespace tbb::flow;
   work_ = std::make_unique<function_node<JobPtr, JobPtr>>(graph_, concurrency, [this](JobPtr j) {
     FrameSetResult& r = j->result;
@@ -116,10 +110,9 @@ ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> sta
     r.status.assign(n, FrameStatus::kOk);
     for (size_t c = 0; c < n; ++c)
       if (j->set.frames[c].buffer) r.status[c] = j->set.frames[c].status;
-    if (!j->dropped)
+    if (!j->skipped)
       for (auto& stage : stages_)
         stage->process(j->set, r);
-    if (keep_pixels_ && !j->dropped) r.set = std::make_shared<const FrameSet>(std::move(j->set));
     j->set = FrameSet();  // buffers go back to their pools now
     return j;
   });
@@ -127,9 +120,9 @@ ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> sta
       std::make_unique<sequencer_node<JobPtr>>(graph_, [](const JobPtr& j) { return j->index; });
   out_ = std::make_unique<function_node<JobPtr>>(graph_, serial, [this](JobPtr j) {
     j->result.processed_ns = monotonicNowNs();
-    const bool dropped = j->dropped;
+    const bool skipped = j->skipped;
     sink_(std::move(j->result));
-    if (!dropped) {
+    if (!skipped) {
       in_flight_--;
       counters_.processed++;
     }
@@ -155,10 +148,10 @@ void ProcessingGraph::submit(FrameSet&& set) {
   r.outcome = set.complete() ? SetOutcome::kComplete : SetOutcome::kPartial;
   counters_.submitted++;
   if (in_flight_.load() >= max_in_flight_) {
-    // Full: drop the newest set (this one), keep its place in the order.
-    j->dropped = true;
-    r.outcome = SetOutcome::kDropped;
-    counters_.dropped_full++;
+    // Full: skip the newest set (this one), keep its place in the order.
+    j->skipped = true;
+    r.processed = false;
+    counters_.skipped_full++;
     set = FrameSet();  // its buffers go back to their pools now
   } else {
     in_flight_++;

@@ -1,7 +1,8 @@
 // The processing of frame sets as a oneTBB flow graph: a worker node (concurrency-limited,
 // the stages run inside it, themselves parallel over cameras), a sequencer so that results
 // leave in trigger order, and a serial output node. At most `max_in_flight` sets are being
-// processed; when full, the newest set is dropped and counted: the capture edge never waits.
+// processed; when full, the newest set is skipped (not processed) and counted: the capture
+// edge never waits. Skipping costs no recording: the session store has every set already.
 #pragma once
 
 #include <tbb/flow_graph.h>
@@ -36,7 +37,7 @@ FrameStats computeFrameStats(const PooledBuffer& image);
 struct GraphCounters {
   std::atomic<uint64_t> submitted{0};
   std::atomic<uint64_t> processed{0};
-  std::atomic<uint64_t> dropped_full{0};
+  std::atomic<uint64_t> skipped_full{0};  // sets the stages did not take (max_in_flight)
 };
 
 // \context submit() from the assembler thread only; `sink` runs serially on a oneTBB worker.
@@ -44,7 +45,7 @@ class ProcessingGraph {
  public:
   using Sink = std::function<void(FrameSetResult&&)>;
   ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> stages, size_t max_in_flight,
-                  size_t concurrency, bool keep_pixels, Sink sink);
+                  size_t concurrency, Sink sink);
   ~ProcessingGraph();
 
   void submit(FrameSet&& set);
@@ -56,14 +57,13 @@ class ProcessingGraph {
   struct Job {
     size_t index = 0;  // sequencer order: every set, dropped or not
     FrameSet set;
-    bool dropped = false;
+    bool skipped = false;
     FrameSetResult result;
   };
   using JobPtr = std::shared_ptr<Job>;
 
   std::vector<std::unique_ptr<FrameSetStage>> stages_;
   size_t max_in_flight_;
-  bool keep_pixels_;
   Sink sink_;
   tbb::flow::graph graph_;
   std::unique_ptr<tbb::flow::function_node<JobPtr, JobPtr>> work_;

@@ -1,9 +1,11 @@
 #include "daemon/session.h"
 
 #include <spdlog/spdlog.h>
+#include <sys/statvfs.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 
 #include "daemon/marker_stage.h"
@@ -47,13 +49,25 @@ void Session::start(const SessionSpec& spec) {
   spec_ = spec;
   state_ = SessionState::kStarting;
   const size_t n = rig_->cameras.size();
+  // The store holds frames by reference while the disks catch up: the camera pools grow by the
+  // sets its budget holds, so a slow disk shows up as store drops, never as capture underruns.
+  if (spec.record && spec.raw_frames) {
+    uint64_t set_bytes = 0;
+    for (const auto& e : config_.cameras)
+      set_bytes += static_cast<uint64_t>(e.config.width) * e.config.height *
+                   bytesPerPixel(e.config.pixel_format);
+    budget_sets_ =
+        std::max<uint64_t>(1, (config_.store_budget_mb << 20) / std::max<uint64_t>(1, set_bytes));
+  }
   // Devices first: a camera that refuses its settings fails the session before anything runs.
   for (size_t i = 0; i < n; ++i) {
     CameraDevice& cam = *rig_->cameras[i];
     const CameraEntry& e = config_.cameras[i];
     try {
       if (cam.state() == CameraState::kClosed) cam.open();
-      cam.configure(e.config);
+      CameraConfig cc = e.config;
+      cc.buffers += static_cast<int>(std::min<uint64_t>(budget_sets_, 4096));
+      cam.configure(cc);
     } catch (const std::exception& ex) {
       for (auto& c : rig_->cameras)
         if (c->state() != CameraState::kClosed) c->close();
@@ -77,14 +91,21 @@ void Session::start(const SessionSpec& spec) {
     for (const auto& e : config_.cameras)
       names.push_back(e.config.name);
     try {
-      recorder_ =
-          std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, spec.raw_frames, 8});
+      fs::create_directories(dir_);
+      if (spec.raw_frames) openStore();
+      recorder_ = std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, store_.get()});
       if (!config_.calibration.empty() && fs::exists(config_.calibration))
         fs::copy_file(config_.calibration, dir_ / "calibration.yaml");
+      // Provenance: the configuration as it was when the session ran.
+      if (!config_.source.empty() && fs::is_regular_file(config_.source))
+        fs::copy_file(config_.source, dir_ / "config.yaml");
       // The hand model too, so that `handscan process SESSION` finds what the session used.
       const fs::path hand = handModelPath(config_);
       if (!hand.empty() && fs::exists(hand)) fs::copy_file(hand, dir_ / "hand.yaml");
     } catch (const std::exception& ex) {
+      store_.reset();
+      for (auto& c : rig_->cameras)
+        if (c->state() != CameraState::kClosed) c->close();
       fail(std::string("storage: ") + ex.what());
       throw SessionError(error_);
     }
@@ -133,11 +154,17 @@ void Session::start(const SessionSpec& spec) {
       }
     }
   }
-  graph_ = std::make_unique<ProcessingGraph>(
-      std::move(stages), config_.max_in_flight, config_.threads, spec.raw_frames,
-      [this](FrameSetResult&& r) { onResult(std::move(r)); });
+  graph_ =
+      std::make_unique<ProcessingGraph>(std::move(stages), config_.max_in_flight, config_.threads,
+                                        [this](FrameSetResult&& r) { onResult(std::move(r)); });
+  // Every set to the store first (it takes references, never waits), then to the stages.
   assembler_ = std::make_unique<FrameSetAssembler>(
-      ao, [this](FrameSet&& s) { graph_->submit(std::move(s)); }, camera_counters_.data());
+      ao,
+      [this](FrameSet&& s) {
+        if (store_) store_->submit(s);
+        graph_->submit(std::move(s));
+      },
+      camera_counters_.data());
   scheduler_ = std::make_unique<TriggerScheduler>(rig_->trigger.get(), assembler_.get());
   assembler_->start();
   for (size_t i = 0; i < n; ++i) {
@@ -173,6 +200,18 @@ void Session::monitor() {
     for (int i = 0; i < 10 && !monitor_quit_; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     if (monitor_quit_) break;
+    if (store_) {
+      // Drops logged at most once a second, with their causes.
+      const store::StoreStats st = store_->stats();
+      if (st.dropped() > logged_drops_) {
+        spdlog::warn(
+            "session {}: the store dropped {} frame sets in the last second ({} in all: "
+            "{} store_backlog, {} storage_failed, {} write_failed){}",
+            spec_.name, st.dropped() - logged_drops_, st.dropped(), st.dropped_backlog,
+            st.dropped_failed, st.dropped_write, st.failure.empty() ? "" : "; " + st.failure);
+        logged_drops_ = st.dropped();
+      }
+    }
     try {
       recorder_->writeManifest(manifest());
     } catch (const std::exception& e) {
@@ -181,9 +220,61 @@ void Session::monitor() {
   }
 }
 
+void Session::openStore() {
+  store::StoreOptions o;
+  o.session = dir_;
+  o.extra_roots = config_.store_roots;
+  for (const auto& e : config_.cameras)
+    o.cameras.push_back(e.config.name);
+  o.codec = spec_.codec.value_or(config_.store_codec);
+  o.segment_bytes = config_.store_segment_mb << 20;
+  o.budget_bytes = config_.store_budget_mb << 20;
+  o.compress_threads = config_.store_compress_threads;
+  o.direct_io = config_.store_direct_io;
+  o.sync_interval_ms = config_.store_sync_ms;
+  // Can the roots hold the session? Each root takes its cameras' share; raw sizes (lz4 is
+  // usually smaller, never promised).
+  std::vector<fs::path> roots = {config_.storage_root};
+  roots.insert(roots.end(), config_.store_roots.begin(), config_.store_roots.end());
+  std::vector<uint64_t> per_set(roots.size(), 0);
+  for (size_t c = 0; c < config_.cameras.size(); ++c) {
+    const CameraConfig& cc = config_.cameras[c].config;
+    per_set[c % roots.size()] += store::recordBytes(static_cast<uint64_t>(cc.width) * cc.height *
+                                                    bytesPerPixel(cc.pixel_format));
+  }
+  for (size_t r = 0; r < roots.size(); ++r) {
+    struct statvfs v {};
+    if (::statvfs(roots[r].c_str(), &v) != 0 || per_set[r] == 0) continue;
+    const double free = static_cast<double>(v.f_bavail) * v.f_frsize;
+    const double sets_fit = free / per_set[r];
+    if (spec_.frames > 0) {
+      const double need = static_cast<double>(per_set[r]) * spec_.frames;
+      spdlog::info("session {}: storage root {}: {:.2f} GB needed for {} sets, {:.2f} GB free",
+                   spec_.name, roots[r].string(), need / 1e9, spec_.frames, free / 1e9);
+      if (need > free && o.codec == store::Codec::kRaw)
+        throw std::runtime_error("root " + roots[r].string() + " has " +
+                                 std::to_string(free / 1e9).substr(0, 6) + " GB free; " +
+                                 std::to_string(spec_.frames) + " sets need " +
+                                 std::to_string(need / 1e9).substr(0, 6) +
+                                 " GB (record fewer frames, add store.roots or use lz4)");
+      if (need > free)
+        spdlog::warn(
+            "session {}: storage root {} holds {:.0f} sets uncompressed; lz4 must "
+            "reach {:.2f}x for all {}",
+            spec_.name, roots[r].string(), sets_fit, need / free, spec_.frames);
+    } else if (spec_.rate_hz > 0) {
+      spdlog::info("session {}: storage root {}: room for {:.1f} min at {} Hz ({:.2f} GB free)",
+                   spec_.name, roots[r].string(), sets_fit / spec_.rate_hz / 60, spec_.rate_hz,
+                   free / 1e9);
+    }
+  }
+  store_ = std::make_unique<store::SessionStore>(std::move(o));
+}
+
 bool Session::waitTriggers(int64_t timeout_ms) {
   const int64_t until = monotonicNowNs() + timeout_ms * 1000000;
   while (scheduler_ && !scheduler_->finished()) {
+    if (store_ && !store_->failure().empty()) return true;
     if (monotonicNowNs() > until) return false;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
@@ -208,6 +299,16 @@ void Session::stop() {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   assembler_->stop();
   graph_->drain();
+  if (store_) {
+    // Before the cameras stop: the store still holds their buffers.
+    store_->finish();  // every set has its fate now
+    const std::string failure = store_->failure();
+    if (!failure.empty() && state_ == SessionState::kStopping) {
+      error_ = "storage: " + failure;
+      state_ = SessionState::kFailed;
+      spdlog::error("session {}: {}", spec_.name, error_);
+    }
+  }
   for (auto& cam : rig_->cameras)
     if (cam->state() == CameraState::kStreaming || cam->state() == CameraState::kLost) cam->stop();
   stopped_ns_ = monotonicNowNs();
@@ -219,8 +320,13 @@ void Session::stop() {
     recorder_->finish();
     recorder_->writeManifest(manifest());
   }
-  spdlog::info("session {}: {}: {} complete, {} partial, {} dropped of {} triggers", spec_.name,
-               toString(state_.load()), complete_.load(), partial_.load(), dropped_.load(), pulses);
+  const SessionCounts c = counts();
+  spdlog::info(
+      "session {}: {}: {} triggers, {} complete, {} partial; {} processed, {} skipped{}",
+      spec_.name, toString(state_.load()), pulses, c.complete, c.partial,
+      c.complete + c.partial - c.skipped, c.skipped,
+      store_ ? fmt::format("; {} recorded, {} dropped by the store", c.recorded, c.store_dropped)
+             : std::string());
 }
 
 void Session::onResult(FrameSetResult&& r) {
@@ -231,10 +337,8 @@ void Session::onResult(FrameSetResult&& r) {
     case SetOutcome::kPartial:
       partial_++;
       break;
-    case SetOutcome::kDropped:
-      dropped_++;
-      break;
   }
+  if (!r.processed) skipped_++;
   {
     std::lock_guard<std::mutex> lock(latency_mutex_);
     latencies_ms_.push_back((r.processed_ns - r.trigger_ns) / 1e6);
@@ -250,8 +354,13 @@ SessionCounts Session::counts() const {
   c.pulses = scheduler_ ? scheduler_->pulses() : 0;
   c.complete = complete_;
   c.partial = partial_;
-  c.dropped = dropped_;
+  c.skipped = skipped_;
   c.results = results_;
+  if (store_) {
+    const store::StoreStats st = store_->stats();
+    c.recorded = st.recorded;
+    c.store_dropped = st.dropped();
+  }
   return c;
 }
 
@@ -274,9 +383,15 @@ nlohmann::json Session::manifest() const {
   m["clocks"] = {{"host", "CLOCK_MONOTONIC, ns"}, {"camera", "the camera's timestamp, ns"}};
   m["started_host_ns"] = started_ns_;
   if (const int64_t stopped = stopped_ns_.load()) m["stopped_host_ns"] = stopped;
-  m["spec"] = {
-      {"frames", spec_.frames}, {"rate_hz", spec_.rate_hz}, {"raw_frames", spec_.raw_frames}};
-  m["config"] = config_.source.string();
+  m["spec"] = {{"frames", spec_.frames},
+               {"rate_hz", spec_.rate_hz},
+               {"raw_frames", spec_.raw_frames},
+               {"codec", store::toString(spec_.codec.value_or(config_.store_codec))}};
+  std::error_code ec;
+  m["config"] = {{"path", config_.source.empty() ? "" : fs::absolute(config_.source, ec).string()},
+                 {"copy", "config.yaml"}};
+  if (!config_.sim_clip.empty()) m["sim"] = {{"clip", fs::absolute(config_.sim_clip, ec).string()}};
+  m["stages"] = config_.stages;
   m["calibration"] = config_.calibration.empty() ? "" : "calibration.yaml";
   m["trigger"] = {{"line", rig_->trigger ? rig_->trigger->describe() : ""},
                   {"projector", toString(config_.projector)}};
@@ -287,7 +402,11 @@ nlohmann::json Session::manifest() const {
     m["trigger"]["realtime"] = scheduler_->realtime();
     m["trigger"]["lateness_us"] = {{"p50", l.p50_us}, {"p99", l.p99_us}, {"max", l.max_us}};
   }
-  m["frame_sets"] = {{"complete", c.complete}, {"partial", c.partial}, {"dropped", c.dropped}};
+  m["frame_sets"] = {{"complete", c.complete},
+                     {"partial", c.partial},
+                     {"processed", c.complete + c.partial - c.skipped},
+                     {"skipped_by_stages", c.skipped}};
+  if (store_) m["store"] = storeManifest();
   if (assembler_) {
     const auto& a = assembler_->counters();
     m["frames"] = {{"matched", a.frames_matched.load()},
@@ -323,8 +442,57 @@ nlohmann::json Session::manifest() const {
   m["files"] = {{"triggers", "triggers.csv"},
                 {"frame_sets", "framesets.csv"},
                 {"frame_stats", "results/frame_stats.csv"},
-                {"raw_frames", spec_.raw_frames ? "frames/set_NNNNNN/<camera>.png" : ""}};
+                {"config", "config.yaml"}};
+  if (store_) {
+    m["files"]["store_layout"] = "store.json";
+    m["files"]["set_commit_log"] = "sets.jsonl";
+    m["files"]["frames"] = "frames/<camera>/seg_NNNNNN.hsr (docs/session-format.md)";
+  }
+  // Once the session is over: every file it holds, with its size.
+  const SessionState st = state_.load();
+  if ((st == SessionState::kFinished || st == SessionState::kFailed) && fs::is_directory(dir_)) {
+    json all = json::object();
+    for (const auto& e : fs::recursive_directory_iterator(dir_, ec))
+      if (e.is_regular_file(ec) && e.path().filename() != "manifest.json" &&
+          e.path().filename() != "manifest.json.tmp")
+        all[fs::relative(e.path(), dir_, ec).string()] = e.file_size(ec);
+    m["files"]["all"] = all;
+  }
   return m;
+}
+
+nlohmann::json Session::storeManifest() const {
+  using nlohmann::json;
+  const store::StoreStats s = store_->stats();
+  json roots = json::array();
+  for (const auto& r : s.roots)
+    roots.push_back({{"path", r.path.string()},
+                     {"direct_io", r.direct_io},
+                     {"bytes_written", r.bytes_written},
+                     {"free_bytes", r.free_bytes},
+                     {"failure", r.failure}});
+  return {
+      {"codec", store::toString(store_->layout().codec)},
+      {"sets_recorded", s.recorded},
+      {"sets_dropped", s.dropped()},
+      {"dropped_by_cause",
+       {{store::kDropBacklog, s.dropped_backlog},
+        {store::kDropFailed, s.dropped_failed},
+        {store::kDropWrite, s.dropped_write}}},
+      {"frames_written", s.frames_written},
+      {"raw_bytes", s.raw_bytes},
+      {"payload_bytes", s.payload_bytes},
+      {"disk_bytes", s.disk_bytes},
+      {"codec_ratio", s.payload_bytes ? static_cast<double>(s.raw_bytes) / s.payload_bytes : 1.0},
+      {"sustained_mb_s", s.seconds > 0 ? s.disk_bytes / 1e6 / s.seconds : 0.0},
+      {"held_peak_mb", s.held_peak_bytes / 1e6},
+      {"queued_peak_sets", s.queued_peak_sets},
+      {"budget_mb", config_.store_budget_mb},
+      {"budget_sets", budget_sets_},
+      {"compress_cpu_s", s.compress_cpu_s},
+      {"write_cpu_s", s.write_cpu_s},
+      {"failure", s.failure},
+      {"roots", roots}};
 }
 
 }  // namespace handscan

@@ -1,6 +1,11 @@
 // A capture session: Idle → Starting → Running → Stopping → Finished | Failed. It owns the
-// trigger schedule, the assembler, the processing graph and the recorder, and borrows the
-// rig's devices for its lifetime.
+// trigger schedule, the assembler, the processing graph, the session store (frames) and the
+// recorder (tables), and borrows the rig's devices for its lifetime.
+//
+// Every frame set the assembler emits goes to the store first (when frames are recorded), then
+// to the processing graph, which takes the sets it can: recording never depends on the live
+// stages. A storage root that fails (disk full, I/O error) ends the session in Failed with an
+// error naming the root; everything recorded before stays readable.
 #pragma once
 
 #include <atomic>
@@ -8,6 +13,7 @@
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -18,6 +24,7 @@
 #include "daemon/rig_factory.h"
 #include "daemon/session_recorder.h"
 #include "daemon/trigger_scheduler.h"
+#include "store/writer.h"
 
 namespace handscan {
 
@@ -30,17 +37,22 @@ class SessionError : public std::runtime_error {
 };
 
 struct SessionSpec {
-  std::string name;     // folder name under <storage>/sessions; must not exist yet
-  uint64_t frames = 0;  // trigger count, 0: until stopped
-  double rate_hz = 0;   // 0: manual triggers only
-  bool raw_frames = false;
-  bool record = true;  // false: no session folder (benches)
+  std::string name;                   // folder name under <storage>/sessions; must not exist yet
+  uint64_t frames = 0;                // trigger count, 0: until stopped
+  double rate_hz = 0;                 // 0: manual triggers only
+  bool raw_frames = false;            // record every frame set's frames in the session store
+  std::optional<store::Codec> codec;  // overrides the config's store.codec
+  bool record = true;                 // false: no session folder (benches)
 };
 
 struct SessionCounts {
   uint64_t pulses = 0;
-  uint64_t complete = 0, partial = 0, dropped = 0;
+  uint64_t complete = 0, partial = 0;  // what the assembler made of the triggers
+  uint64_t skipped = 0;                // sets the live stages did not process (still recorded)
   uint64_t results = 0;
+  // With frames recorded: sets the store recorded, and dropped (store_dropped by cause in the
+  // store's stats).
+  uint64_t recorded = 0, store_dropped = 0;
 };
 
 // \context All public functions from one control thread, except state(), counts() and
@@ -53,7 +65,8 @@ class Session {
   // Throws SessionError (naming the camera or file) and ends in Failed; nothing recorded is
   // lost.
   void start(const SessionSpec& spec);
-  // Waits until the planned triggers have gone out (or `timeout_ms`); true when they have.
+  // Waits until the planned triggers have gone out, or the store failed (or `timeout_ms`); true
+  // when the session should stop.
   bool waitTriggers(int64_t timeout_ms);
   void trigger();
   // Stops triggering, waits for the last frame sets, stops the cameras, finalises the
@@ -63,6 +76,9 @@ class Session {
   SessionState state() const { return state_.load(); }
   SessionCounts counts() const;
   const std::filesystem::path& dir() const { return dir_; }
+  const std::string& error() const { return error_; }
+  // The store's figures; null when frames are not recorded.
+  const store::SessionStore* store() const { return store_.get(); }
   ResultBus& bus() { return bus_; }
   const FrameSetAssembler* assembler() const { return assembler_.get(); }
   const TriggerScheduler* scheduler() const { return scheduler_.get(); }
@@ -74,6 +90,8 @@ class Session {
   void onResult(FrameSetResult&& r);
   void fail(const std::string& why);
   void monitor();
+  void openStore();
+  nlohmann::json storeManifest() const;
 
   DaemonConfig config_;
   RigDevices* rig_;
@@ -83,10 +101,13 @@ class Session {
   std::filesystem::path dir_;
   std::unique_ptr<FrameSetAssembler> assembler_;
   std::unique_ptr<ProcessingGraph> graph_;
+  std::unique_ptr<store::SessionStore> store_;
+  uint64_t budget_sets_ = 0;  // sets the store's memory budget holds (camera pools grow by it)
   std::unique_ptr<SessionRecorder> recorder_;
   std::unique_ptr<TriggerScheduler> scheduler_;
   ResultBus bus_;
-  std::atomic<uint64_t> complete_{0}, partial_{0}, dropped_{0}, results_{0};
+  std::atomic<uint64_t> complete_{0}, partial_{0}, skipped_{0}, results_{0};
+  uint64_t logged_drops_ = 0;  // store drops already logged (monitor thread)
   mutable std::mutex latency_mutex_;
   std::vector<double> latencies_ms_;
   std::vector<CameraCounters*> camera_counters_;

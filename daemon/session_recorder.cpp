@@ -4,7 +4,6 @@
 #include <unistd.h>
 
 #include <fstream>
-#include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 
 #include "processing/core/rigid.h"
@@ -23,9 +22,9 @@ SessionRecorder::SessionRecorder(RecorderOptions options) : options_(std::move(o
   };
   triggers_ =
       open(options_.dir / "triggers.csv", "seq,planned_ns,actual_ns,lateness_us,projector\n");
-  sets_ =
-      open(options_.dir / "framesets.csv",
-           "seq,outcome,cameras_present,missing,trigger_ns,emitted_ns,processed_ns,latency_ms\n");
+  sets_ = open(options_.dir / "framesets.csv",
+               "seq,outcome,cameras_present,missing,recorded,drop_cause,processed,trigger_ns,"
+               "emitted_ns,processed_ns,latency_ms\n");
   stats_ = open(options_.dir / "results" / "frame_stats.csv",
                 "seq,camera,status,mean_level,green_dots\n");
   thread_ = std::thread([this] { run(); });
@@ -38,20 +37,7 @@ SessionRecorder::~SessionRecorder() {
 void SessionRecorder::record(const ResultPtr& r) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (r->set) {
-      if (raw_pending_ >= options_.raw_queue) {
-        // The disk is behind: keep the status, skip these pixels (counted).
-        auto copy = std::make_shared<FrameSetResult>(*r);
-        copy->set.reset();
-        queue_.push_back(copy);
-        raw_skipped_++;
-      } else {
-        ++raw_pending_;
-        queue_.push_back(r);
-      }
-    } else {
-      queue_.push_back(r);
-    }
+    queue_.push_back(r);
   }
   ready_.notify_one();
 }
@@ -67,10 +53,6 @@ void SessionRecorder::run() {
       queue_.pop_front();
     }
     write(*r);
-    if (r->set) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      --raw_pending_;
-    }
     written_++;
   }
 }
@@ -88,11 +70,19 @@ void SessionRecorder::write(const FrameSetResult& r) {
     else
       ++present;
   }
-  std::fprintf(sets_, "%llu,%s,%zu,%s,%lld,%lld,%lld,%.3f\n",
+  // The store's verdict on the set; it has one within a write of the set (the store drops
+  // rather than waits), so this only waits for the disk to take what it accepted.
+  std::string recorded, cause;
+  if (options_.store) {
+    const store::SetFate fate = options_.store->takeFate(r.seq, 60000);
+    recorded = fate.known && fate.recorded ? "1" : "0";
+    cause = fate.known ? fate.cause : "unknown";
+  }
+  std::fprintf(sets_, "%llu,%s,%zu,%s,%s,%s,%d,%lld,%lld,%lld,%.3f\n",
                static_cast<unsigned long long>(r.seq), toString(r.outcome), present,
-               missing.c_str(), static_cast<long long>(r.trigger_ns),
-               static_cast<long long>(r.emitted_ns), static_cast<long long>(r.processed_ns),
-               (r.processed_ns - r.trigger_ns) / 1e6);
+               missing.c_str(), recorded.c_str(), cause.c_str(), r.processed ? 1 : 0,
+               static_cast<long long>(r.trigger_ns), static_cast<long long>(r.emitted_ns),
+               static_cast<long long>(r.processed_ns), (r.processed_ns - r.trigger_ns) / 1e6);
   if (r.markers) {
     if (!segments_) {
       segments_ = std::fopen((options_.dir / "results" / "segments.csv").c_str(), "w");
@@ -129,29 +119,13 @@ void SessionRecorder::write(const FrameSetResult& r) {
                          : "?",
                      v.decoded_px, v.mesh.mesh.triangles.size());
   }
-  if (r.outcome != SetOutcome::kDropped)
+  if (r.processed)
     for (size_t c = 0; c < r.stats.size(); ++c) {
       if (r.missing[c]) continue;
       std::fprintf(stats_, "%llu,%s,%s,%.2f,%d\n", static_cast<unsigned long long>(r.seq),
                    c < names.size() ? names[c].c_str() : "?", toString(r.status[c]),
                    r.stats[c].mean_level, r.stats[c].green_dots);
     }
-  if (r.set) {
-    char dir[32];
-    std::snprintf(dir, sizeof dir, "set_%06llu", static_cast<unsigned long long>(r.seq));
-    const fs::path d = options_.dir / "frames" / dir;
-    fs::create_directories(d);
-    for (size_t c = 0; c < r.set->frames.size(); ++c) {
-      const auto& f = r.set->frames[c];
-      if (!f.buffer) continue;
-      const PooledBuffer& b = *f.buffer.get();
-      const cv::Mat img(b.height, b.width, b.format == PixelFormat::kRGB8 ? CV_8UC3 : CV_8UC1,
-                        const_cast<uint8_t*>(b.data));
-      cv::imwrite((d / ((c < names.size() ? names[c] : std::to_string(c)) + ".png")).string(), img,
-                  {cv::IMWRITE_PNG_COMPRESSION, 1});
-    }
-    raw_written_++;
-  }
   // Flushed per frame set: a killed session stays readable up to here.
   std::fflush(triggers_);
   std::fflush(sets_);

@@ -1,6 +1,8 @@
-// Writes a session folder: the trigger log, per-frame-set status, per-camera frame statistics,
-// raw frames when asked, and the manifest (atomically). Lines are flushed as they are written,
-// so a session killed mid-way stays readable up to its last frame set.
+// Writes a session folder's tables: the trigger log, per-frame-set status (with what the session
+// store made of the set), per-camera frame statistics, the stages' results, and the manifest
+// (atomically). The frames themselves go to the session store (store/writer.h), not through
+// here. Lines are flushed as they are written, so a session killed mid-way stays readable up to
+// its last frame set.
 #pragma once
 
 #include <atomic>
@@ -15,15 +17,16 @@
 #include <vector>
 
 #include "daemon/result_bus.h"
+#include "store/writer.h"
 
 namespace handscan {
 
 struct RecorderOptions {
   std::filesystem::path dir;
   std::vector<std::string> camera_names;
-  bool raw_frames = false;
-  size_t raw_queue =
-      8;  // frame sets with pixels waiting for the disk; beyond it pixels are skipped
+  // The store recording the frames, or null: framesets.csv then says frames were not
+  // recorded. Borrowed for the recorder's lifetime.
+  store::SessionStore* store = nullptr;
 };
 
 // \context record() from the graph's output node; writeManifest() from the control thread.
@@ -39,8 +42,6 @@ class SessionRecorder {
   void writeManifest(const nlohmann::json& manifest);
 
   uint64_t written() const { return written_.load(); }
-  uint64_t rawSkipped() const { return raw_skipped_.load(); }
-  uint64_t rawWritten() const { return raw_written_.load(); }
 
  private:
   void run();
@@ -55,10 +56,9 @@ class SessionRecorder {
   std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<ResultPtr> queue_;
-  size_t raw_pending_ = 0;
   bool closing_ = false;
   std::thread thread_;
-  std::atomic<uint64_t> written_{0}, raw_skipped_{0}, raw_written_{0};
+  std::atomic<uint64_t> written_{0};
 };
 
 }  // namespace handscan

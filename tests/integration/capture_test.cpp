@@ -101,7 +101,7 @@ TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
   }
   const SessionCounts c = r.session->counts();
   EXPECT_EQ(c.complete, 600u);
-  EXPECT_EQ(c.partial + c.dropped, 0u);
+  EXPECT_EQ(c.partial + c.skipped, 0u);
   for (const auto& cam : r.rig->cameras) {
     EXPECT_EQ(cam->counters().underruns.load(), 0u);
     EXPECT_EQ(cam->counters().dropped.load(), 0u);
@@ -143,7 +143,7 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   }
   EXPECT_EQ(partial, injected);
   EXPECT_EQ(missing_frames, drops);
-  EXPECT_EQ(r.session->counts().dropped, 0u);
+  EXPECT_EQ(r.session->counts().skipped, 0u);
   EXPECT_EQ(r.session->assembler()->counters().frames_orphan.load(), 0u);
 }
 

@@ -129,9 +129,9 @@ class GigE : public ::testing::Test {
     const SessionCounts c = s.counts();
     char buf[256];
     std::snprintf(
-        buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu dropped",
+        buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu skipped by the stages",
         static_cast<unsigned long long>(c.complete), static_cast<unsigned long long>(c.pulses),
-        static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.dropped));
+        static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.skipped));
     *detail = buf;
     return c.pulses ? static_cast<double>(c.complete) / static_cast<double>(c.pulses) : 0;
   }

@@ -1,0 +1,509 @@
+#include "store/writer.h"
+
+#include <fcntl.h>
+#include <pthread.h>
+#include <sys/file.h>
+#include <sys/statvfs.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+
+namespace handscan::store {
+namespace fs = std::filesystem;
+
+namespace {
+
+int64_t threadCpuNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+std::string errnoText(int e) {
+  return std::string(std::strerror(e)) + (e == ENOSPC ? " (the storage root is full)" : "");
+}
+
+uint64_t freeBytes(const fs::path& p) {
+  struct statvfs v {};
+  if (::statvfs(p.c_str(), &v) != 0) return 0;
+  return static_cast<uint64_t>(v.f_bavail) * v.f_frsize;
+}
+
+void atomicMax(std::atomic<uint64_t>& a, uint64_t v) {
+  uint64_t cur = a.load(std::memory_order_relaxed);
+  while (v > cur && !a.compare_exchange_weak(cur, v, std::memory_order_relaxed)) {
+  }
+}
+
+}  // namespace
+
+// One camera's open segment file on its root. \context its root's writer thread only.
+struct SessionStore::Segment {
+  int fd = -1;
+  uint32_t index = 0;
+  uint64_t size = 0;       // bytes written
+  uint64_t allocated = 0;  // bytes preallocated
+  bool direct = false;
+  fs::path path;
+};
+
+struct SessionStore::Root {
+  int index = 0;
+  fs::path dir;  // holds frames/
+  bool direct_io = true;
+  std::thread thread;
+  std::mutex mutex;
+  std::condition_variable ready;
+  std::deque<Item> queue;
+  bool closing = false;
+  // Writer-thread state.
+  std::map<size_t, Segment> segments;  // the open segment per camera
+  uint8_t* block = nullptr;            // aligned staging for one record
+  size_t block_bytes = 0;
+  int64_t last_sync_ns = 0;
+  // Shared.
+  std::atomic<uint64_t> bytes_written{0};
+  std::atomic<bool> failed{false};
+  std::atomic<bool> direct_in_use{false};
+  std::string failure;  // under commit_mutex_
+
+  ~Root() { std::free(block); }
+};
+
+struct SessionStore::SetJob {
+  SetLine line;
+  FrameSet set;  // borrows the frames until each is written
+  std::vector<RecordRef> refs;
+  std::atomic<int> remaining{0};
+  std::atomic<bool> failed{false};
+};
+
+uint64_t SessionStore::setBytes(const FrameSet& set) {
+  uint64_t bytes = 0;
+  for (const auto& f : set.frames)
+    if (f.buffer) bytes += f.buffer->size;
+  return bytes;
+}
+
+SessionStore::SessionStore(StoreOptions options) : options_(std::move(options)) {
+  if (options_.cameras.empty()) throw StoreError("store: cameras: none given");
+  if (!fs::is_directory(options_.session))
+    throw StoreError(options_.session.string() + ": the session folder does not exist");
+  const fs::path lock = options_.session / "session.lock";
+  lock_fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd_ < 0 || ::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+    if (lock_fd_ >= 0) ::close(lock_fd_);
+    throw StoreError(lock.string() + ": cannot lock (is another process recording it?)");
+  }
+  layout_.codec = options_.codec;
+  layout_.segment_bytes = options_.segment_bytes;
+  layout_.cameras = options_.cameras;
+  layout_.roots.push_back(".");
+  for (const auto& r : options_.extra_roots) {
+    if (!fs::is_directory(r)) throw StoreError("store.roots: '" + r.string() + "' is not a folder");
+    layout_.roots.push_back(fs::absolute(r) / "sessions" / options_.session.filename());
+  }
+  for (size_t i = 0; i < layout_.roots.size(); ++i) {
+    auto root = std::make_unique<Root>();
+    root->index = static_cast<int>(i);
+    root->dir = layout_.rootDir(options_.session, static_cast<int>(i));
+    root->direct_io = options_.direct_io;
+    roots_.push_back(std::move(root));
+  }
+  std::error_code ec;
+  for (size_t c = 0; c < layout_.cameras.size(); ++c) {
+    const fs::path d = layout_.segmentPath(options_.session, c, 0).parent_path();
+    if (fs::exists(d))
+      throw StoreError(d.string() + ": exists already; a store never writes over frames");
+    fs::create_directories(d, ec);
+    if (ec) throw StoreError(d.string() + ": cannot create: " + ec.message());
+  }
+  saveLayout(options_.session, layout_);
+  const fs::path log = options_.session / "sets.jsonl";
+  log_fd_ = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (log_fd_ < 0) throw StoreError(log.string() + ": cannot create: " + errnoText(errno));
+  opened_ns_ = monotonicNowNs();
+  for (auto& r : roots_) {
+    Root* root = r.get();
+    root->last_sync_ns = opened_ns_;
+    root->thread = std::thread([this, root] {
+      pthread_setname_np(pthread_self(), ("store-w" + std::to_string(root->index)).c_str());
+      writeLoop(*root);
+    });
+  }
+  if (options_.codec == Codec::kLz4) {
+    int n = options_.compress_threads;
+    if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    for (int i = 0; i < n; ++i)
+      compressors_.emplace_back([this] {
+        pthread_setname_np(pthread_self(), "store-lz4");
+        compressLoop();
+      });
+  }
+}
+
+SessionStore::~SessionStore() {
+  finish();
+}
+
+bool SessionStore::submit(const FrameSet& set) {
+  submitted_++;
+  SetLine line;
+  line.seq = set.seq;
+  if (failed_.load()) {
+    dropped_failed_++;
+    line.dropped = kDropFailed;
+    commit(line, false, kDropFailed);
+    return false;
+  }
+  const uint64_t bytes = setBytes(set);
+  const uint64_t held = held_bytes_.load();
+  if (held + bytes > options_.budget_bytes && held > 0) {
+    dropped_backlog_++;
+    line.dropped = kDropBacklog;
+    commit(line, false, kDropBacklog);
+    return false;
+  }
+  held_bytes_ += bytes;
+  atomicMax(held_peak_, held + bytes);
+  atomicMax(queued_peak_, ++queued_sets_);
+  auto job = std::make_shared<SetJob>();
+  job->line.seq = set.seq;
+  job->line.outcome = set.complete() ? "complete" : "partial";
+  job->line.trigger_ns = set.trigger_ns;
+  job->set = set;  // shares the buffers
+  job->refs.assign(set.frames.size(), RecordRef{});
+  std::vector<size_t> present;
+  for (size_t c = 0; c < set.frames.size(); ++c)
+    if (set.frames[c].buffer) present.push_back(c);
+  if (present.empty()) {  // a set with no frames at all is recorded as such
+    job->remaining = 1;
+    recordDone(job, true);
+    return true;
+  }
+  job->remaining = static_cast<int>(present.size());
+  if (options_.codec == Codec::kLz4) {
+    {
+      std::lock_guard<std::mutex> lock(compress_mutex_);
+      for (size_t c : present)
+        compress_queue_.push_back(Item{job, c, {}});
+    }
+    compress_ready_.notify_all();
+  } else {
+    for (size_t c : present) {
+      Root& root = *roots_[static_cast<size_t>(layout_.rootOf(c))];
+      {
+        std::lock_guard<std::mutex> lock(root.mutex);
+        root.queue.push_back(Item{job, c, {}});
+      }
+      root.ready.notify_one();
+    }
+  }
+  return true;
+}
+
+void SessionStore::compressLoop() {
+  for (;;) {
+    Item item;
+    {
+      std::unique_lock<std::mutex> lock(compress_mutex_);
+      compress_ready_.wait(lock, [this] { return !compress_queue_.empty() || closing_; });
+      if (compress_queue_.empty()) return;
+      item = std::move(compress_queue_.front());
+      compress_queue_.pop_front();
+    }
+    const int64_t t0 = threadCpuNs();
+    FrameRef& f = item.job->set.frames[item.camera];
+    const PooledBuffer& b = *f.buffer.get();
+    item.payload.reserve(b.size / 2);
+    encodePayload(Codec::kLz4, b.format, b.width, b.height, b.data, b.size, &item.payload);
+    compress_cpu_ns_ += threadCpuNs() - t0;
+    Root& root = *roots_[static_cast<size_t>(layout_.rootOf(item.camera))];
+    {
+      std::lock_guard<std::mutex> lock(root.mutex);
+      root.queue.push_back(std::move(item));
+    }
+    root.ready.notify_one();
+  }
+}
+
+void SessionStore::writeLoop(Root& root) {
+  for (;;) {
+    Item item;
+    {
+      std::unique_lock<std::mutex> lock(root.mutex);
+      root.ready.wait(lock, [&] { return !root.queue.empty() || root.closing; });
+      if (root.queue.empty()) break;
+      item = std::move(root.queue.front());
+      root.queue.pop_front();
+    }
+    const int64_t t0 = threadCpuNs();
+    writeItem(root, item);
+    const int64_t now = monotonicNowNs();
+    if (options_.sync_interval_ms > 0 && !root.failed &&
+        now - root.last_sync_ns > static_cast<int64_t>(options_.sync_interval_ms) * 1000000) {
+      for (auto& [c, s] : root.segments)
+        ::fdatasync(s.fd);
+      {
+        std::lock_guard<std::mutex> lock(commit_mutex_);
+        if (log_fd_ >= 0) ::fdatasync(log_fd_);
+      }
+      root.last_sync_ns = now;
+    }
+    write_cpu_ns_ += threadCpuNs() - t0;
+  }
+  for (auto& [c, s] : root.segments) {
+    // Blocks preallocated past the end go back; then the data reaches the disk.
+    if (::ftruncate(s.fd, static_cast<off_t>(s.size)) != 0 && !root.failed)
+      failRoot(root, s.path.string() + ": truncate: " + errnoText(errno));
+    ::fdatasync(s.fd);
+    ::close(s.fd);
+  }
+  root.segments.clear();
+}
+
+void SessionStore::writeItem(Root& root, Item& item) {
+  SetJob& job = *item.job;
+  FrameRef& f = job.set.frames[item.camera];
+  auto done = [&](bool ok) {
+    const uint64_t raw = f.buffer ? f.buffer->size : item.payload.size();
+    f.buffer.reset();  // back to the camera's pool
+    item.payload = {};
+    release(raw);
+    recordDone(item.job, ok);
+  };
+  if (root.failed) return done(false);
+  const PooledBuffer& b = *f.buffer.get();
+  const uint8_t* payload = item.payload.empty() ? b.data : item.payload.data();
+  const size_t payload_bytes = item.payload.empty() ? b.size : item.payload.size();
+  RecordHeader h;
+  h.seq = job.set.seq;
+  h.camera = static_cast<uint32_t>(item.camera);
+  h.status = f.status;
+  h.frame_id = f.frame_id;
+  h.camera_timestamp_ns = f.camera_timestamp_ns;
+  h.host_timestamp_ns = f.host_timestamp_ns;
+  h.trigger_ns = job.set.trigger_ns;
+  h.format = b.format;
+  h.width = static_cast<uint32_t>(b.width);
+  h.height = static_cast<uint32_t>(b.height);
+  h.codec = item.payload.empty() ? Codec::kRaw : Codec::kLz4;
+  h.payload_bytes = payload_bytes;
+  h.raw_bytes = b.size;
+  h.record_bytes = recordBytes(payload_bytes);
+  h.camera_name = layout_.cameras[item.camera];
+  h.payload_crc = crc32c(payload, payload_bytes);
+  const size_t rb = h.record_bytes;
+  if (root.block_bytes < rb) {
+    std::free(root.block);
+    root.block = static_cast<uint8_t*>(std::aligned_alloc(kRecordAlign, rb));
+    root.block_bytes = root.block ? rb : 0;
+    if (!root.block) {
+      failRoot(root, "store: out of memory for a " + std::to_string(rb) + "-byte record");
+      return done(false);
+    }
+  }
+  encodeHeader(h, root.block);
+  std::memcpy(root.block + kHeaderBytes, payload, payload_bytes);
+  std::memset(root.block + kHeaderBytes + payload_bytes, 0, rb - kHeaderBytes - payload_bytes);
+
+  Segment& s = root.segments[item.camera];
+  if (s.fd >= 0 && s.size > 0 && s.size + rb > options_.segment_bytes) {
+    if (::ftruncate(s.fd, static_cast<off_t>(s.size)) != 0) {
+      failRoot(root, s.path.string() + ": truncate: " + errnoText(errno));
+      return done(false);
+    }
+    ::fdatasync(s.fd);
+    ::close(s.fd);
+    const uint32_t next = s.index + 1;
+    s = Segment{};
+    s.index = next;
+  }
+  if (s.fd < 0) {
+    s.path = layout_.segmentPath(options_.session, item.camera, s.index);
+    const int flags = O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC;
+    if (root.direct_io) {
+      s.fd = ::open(s.path.c_str(), flags | O_DIRECT, 0644);
+      s.direct = s.fd >= 0;
+      if (s.fd < 0 && errno == EINVAL) root.direct_io = false;  // e.g. tmpfs
+    }
+    if (s.fd < 0) s.fd = ::open(s.path.c_str(), flags, 0644);
+    if (s.fd < 0) {
+      failRoot(root, s.path.string() + ": cannot create: " + errnoText(errno));
+      return done(false);
+    }
+    root.direct_in_use = s.direct;
+  }
+  if (s.size + rb > s.allocated) {
+    const uint64_t want = std::max<uint64_t>(options_.preallocate_bytes, rb);
+    // KEEP_SIZE: the file's length stays what was written, so a crash leaves no zeros behind.
+    const int e = ::fallocate(s.fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(s.allocated),
+                              static_cast<off_t>(want)) == 0
+                      ? 0
+                      : errno;
+    if (e == 0) {
+      s.allocated += want;
+    } else if (e == ENOSPC) {
+      failRoot(root, s.path.string() + ": " + errnoText(e));
+      return done(false);
+    } else {
+      s.allocated = UINT64_MAX;  // not supported here: write without preallocation
+    }
+  }
+  size_t off = 0;
+  while (off < rb) {
+    const ssize_t n = ::pwrite(s.fd, root.block + off, rb - off, static_cast<off_t>(s.size + off));
+    if (n > 0) {
+      off += static_cast<size_t>(n);
+      continue;
+    }
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && errno == EINVAL && s.direct) {
+      // The filesystem refused this O_DIRECT write after all: go on buffered.
+      const int fd = ::open(s.path.c_str(), O_WRONLY | O_CLOEXEC);
+      if (fd >= 0) {
+        ::close(s.fd);
+        s.fd = fd;
+        s.direct = false;
+        root.direct_io = false;
+        root.direct_in_use = false;
+        continue;
+      }
+    }
+    failRoot(root, s.path.string() + " @ " + std::to_string(s.size) +
+                       ": write: " + errnoText(n < 0 ? errno : ENOSPC));
+    return done(false);
+  }
+  job.refs[item.camera] = {static_cast<int>(item.camera), s.index, s.size};
+  s.size += rb;
+  root.bytes_written += rb;
+  frames_written_++;
+  raw_bytes_ += b.size;
+  payload_bytes_ += payload_bytes;
+  disk_bytes_ += rb;
+  done(true);
+}
+
+void SessionStore::release(uint64_t bytes) {
+  held_bytes_ -= bytes;
+}
+
+void SessionStore::recordDone(const std::shared_ptr<SetJob>& job, bool ok) {
+  if (!ok) job->failed = true;
+  if (job->remaining.fetch_sub(1, std::memory_order_acq_rel) != 1) return;
+  queued_sets_--;
+  if (job->failed) {
+    dropped_write_++;
+    SetLine line;
+    line.seq = job->line.seq;
+    line.dropped = kDropWrite;
+    commit(line, false, kDropWrite);
+    return;
+  }
+  SetLine& line = job->line;
+  for (const auto& r : job->refs)
+    if (r.camera >= 0) line.records.push_back(r);
+  recorded_++;
+  commit(line, true, "");
+}
+
+void SessionStore::commit(const SetLine& line, bool recorded, const std::string& cause) {
+  const std::string text = encodeSetLine(line);
+  std::lock_guard<std::mutex> lock(commit_mutex_);
+  if (log_fd_ >= 0) {
+    // One write() per line: after kill -9 the log ends on a whole line or a torn one, which
+    // readers skip.
+    if (::write(log_fd_, text.data(), text.size()) != static_cast<ssize_t>(text.size()) &&
+        failure_.empty())
+      failure_ = "sets.jsonl: write: " + errnoText(errno);
+  }
+  fates_[line.seq] = SetFate{true, recorded, cause};
+  fate_ready_.notify_all();
+}
+
+void SessionStore::failRoot(Root& root, const std::string& why) {
+  root.failed = true;
+  failed_ = true;
+  std::lock_guard<std::mutex> lock(commit_mutex_);
+  if (root.failure.empty()) root.failure = why;
+  if (failure_.empty()) failure_ = "storage root " + root.dir.string() + ": " + why;
+}
+
+void SessionStore::finish() {
+  {
+    std::lock_guard<std::mutex> lock(compress_mutex_);
+    if (closing_) return;
+    closing_ = true;
+  }
+  compress_ready_.notify_all();
+  for (auto& t : compressors_)
+    t.join();
+  for (auto& r : roots_) {
+    {
+      std::lock_guard<std::mutex> lock(r->mutex);
+      r->closing = true;
+    }
+    r->ready.notify_all();
+  }
+  for (auto& r : roots_)
+    if (r->thread.joinable()) r->thread.join();
+  std::lock_guard<std::mutex> lock(commit_mutex_);
+  if (log_fd_ >= 0) {
+    ::fdatasync(log_fd_);
+    ::close(log_fd_);
+    log_fd_ = -1;
+  }
+  if (lock_fd_ >= 0) {
+    ::close(lock_fd_);  // lets go of the flock
+    lock_fd_ = -1;
+  }
+  finished_ = true;
+  fate_ready_.notify_all();
+}
+
+SetFate SessionStore::takeFate(uint64_t seq, int timeout_ms) {
+  std::unique_lock<std::mutex> lock(commit_mutex_);
+  fate_ready_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                       [&] { return fates_.count(seq) || finished_; });
+  const auto it = fates_.find(seq);
+  if (it == fates_.end()) return {};
+  const SetFate f = it->second;
+  fates_.erase(it);
+  return f;
+}
+
+std::string SessionStore::failure() const {
+  std::lock_guard<std::mutex> lock(commit_mutex_);
+  return failure_;
+}
+
+StoreStats SessionStore::stats() const {
+  StoreStats s;
+  s.submitted = submitted_;
+  s.recorded = recorded_;
+  s.dropped_backlog = dropped_backlog_;
+  s.dropped_failed = dropped_failed_;
+  s.dropped_write = dropped_write_;
+  s.frames_written = frames_written_;
+  s.raw_bytes = raw_bytes_;
+  s.payload_bytes = payload_bytes_;
+  s.disk_bytes = disk_bytes_;
+  s.held_bytes = held_bytes_;
+  s.held_peak_bytes = held_peak_;
+  s.queued_sets = queued_sets_;
+  s.queued_peak_sets = queued_peak_;
+  s.compress_cpu_s = compress_cpu_ns_ / 1e9;
+  s.write_cpu_s = write_cpu_ns_ / 1e9;
+  s.seconds = (monotonicNowNs() - opened_ns_) / 1e9;
+  std::lock_guard<std::mutex> lock(commit_mutex_);
+  s.failure = failure_;
+  for (const auto& r : roots_)
+    s.roots.push_back(
+        {r->dir, r->direct_in_use.load(), r->bytes_written.load(), freeBytes(r->dir), r->failure});
+  return s;
+}
+
+}  // namespace handscan::store
