@@ -1,0 +1,412 @@
+// The session store on real files: round trips through both codecs, whole-set drops under a
+// full budget, torn tails, corrupted records, repair after a crash, a full disk.
+#include <fcntl.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <sys/mount.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <set>
+
+#include "store/reader.h"
+#include "store/writer.h"
+
+namespace handscan::store {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+// Frames whose pixels are a function of (seq, camera): smooth gradients, a few dots and noise,
+// like the simulator's Bayer frames, so that lz4 has something to gain and errors show.
+class FrameMaker {
+ public:
+  FrameMaker(int cameras, int width, int height, int per_camera_buffers = 64)
+      : w_(width), h_(height) {
+    for (int c = 0; c < cameras; ++c)
+      pools_.push_back(
+          std::make_unique<BufferPool>(per_camera_buffers, static_cast<size_t>(width) * height));
+  }
+  static uint8_t pixel(uint64_t seq, int camera, int x, int y) {
+    const uint32_t n = static_cast<uint32_t>(x * 7919 + y * 104729 + camera * 31 + seq * 131);
+    return static_cast<uint8_t>((x + y) / 8 + camera * 3 + seq + ((n * 2654435761u) >> 29));
+  }
+  // A set with the cameras in `missing` absent.
+  FrameSet make(uint64_t seq, const std::set<int>& missing = {}) {
+    FrameSet s;
+    s.seq = seq;
+    s.trigger_ns = 1000000000 + static_cast<int64_t>(seq) * 33333333;
+    s.frames.resize(pools_.size());
+    s.missing.assign(pools_.size(), false);
+    for (size_t c = 0; c < pools_.size(); ++c) {
+      if (missing.count(static_cast<int>(c))) {
+        s.missing[c] = true;
+        continue;
+      }
+      BufferRef b = pools_[c]->acquire();
+      EXPECT_TRUE(b) << "test pool too small";
+      PooledBuffer* p = b.get();
+      p->width = w_;
+      p->height = h_;
+      p->size = static_cast<size_t>(w_) * h_;
+      p->format = PixelFormat::kBayerRG8;
+      for (int y = 0; y < h_; ++y)
+        for (int x = 0; x < w_; ++x)
+          p->data[static_cast<size_t>(y) * w_ + x] = pixel(seq, static_cast<int>(c), x, y);
+      FrameRef& f = s.frames[c];
+      f.camera = static_cast<int>(c);
+      f.frame_id = (65530 + seq) % 65536;
+      f.camera_timestamp_ns = 5000 + static_cast<int64_t>(seq) * 1000 + static_cast<int64_t>(c);
+      f.host_timestamp_ns = s.trigger_ns + 2000000 + static_cast<int64_t>(c);
+      f.status = c == 1 && seq % 5 == 0 ? FrameStatus::kMissingPackets : FrameStatus::kOk;
+      f.buffer = std::move(b);
+    }
+    return s;
+  }
+  bool matches(const StoredFrame& f, uint64_t seq, int camera) const {
+    if (f.header.width != static_cast<uint32_t>(w_) || f.header.height != static_cast<uint32_t>(h_))
+      return false;
+    for (int y = 0; y < h_; ++y)
+      for (int x = 0; x < w_; ++x)
+        if (f.pixels[static_cast<size_t>(y) * w_ + x] != pixel(seq, camera, x, y)) return false;
+    return true;
+  }
+
+ private:
+  int w_, h_;
+  std::vector<std::unique_ptr<BufferPool>> pools_;
+};
+
+class StoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("handscan_store_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  StoreOptions options(int cameras) const {
+    StoreOptions o;
+    o.session = dir_;
+    for (int c = 0; c < cameras; ++c)
+      o.cameras.push_back("cam_0" + std::to_string(c));
+    return o;
+  }
+  fs::path dir_;
+};
+
+TEST_F(StoreTest, EverySetReadsBackIdenticalWithBothCodecs) {
+  for (Codec codec : {Codec::kRaw, Codec::kLz4}) {
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    FrameMaker maker(3, 160, 120);
+    StoreOptions o = options(3);
+    o.codec = codec;
+    o.segment_bytes = 4 * recordBytes(160 * 120);  // several segments per camera
+    {
+      SessionStore store(o);
+      for (uint64_t s = 0; s < 12; ++s)
+        EXPECT_TRUE(store.submit(maker.make(s, s == 7 ? std::set<int>{2} : std::set<int>{})));
+      store.finish();
+      const StoreStats st = store.stats();
+      EXPECT_EQ(st.recorded, 12u);
+      EXPECT_EQ(st.dropped(), 0u);
+      EXPECT_EQ(st.frames_written, 35u);
+      if (codec == Codec::kLz4) {
+        EXPECT_GT(static_cast<double>(st.raw_bytes) / st.payload_bytes, 1.2);
+      }
+      EXPECT_EQ(st.held_bytes, 0u) << "every frame given back";
+    }
+    const SessionReader r(dir_);
+    EXPECT_TRUE(r.problems().empty()) << r.problems().front();
+    ASSERT_EQ(r.sets().size(), 12u);
+    if (codec == Codec::kRaw) {
+      EXPECT_TRUE(fs::exists(r.segmentPath(0, 2))) << "rolled over to a third segment";
+    }
+    for (const SetLine& set : r.sets()) {
+      EXPECT_EQ(set.outcome, set.seq == 7 ? "partial" : "complete");
+      for (int c = 0; c < 3; ++c) {
+        StoredFrame f;
+        const bool present = r.read(set, static_cast<size_t>(c), &f);
+        EXPECT_EQ(present, !(set.seq == 7 && c == 2)) << "set " << set.seq << " camera " << c;
+        if (!present) continue;
+        EXPECT_TRUE(maker.matches(f, set.seq, c)) << toString(codec) << " set " << set.seq;
+        EXPECT_EQ(f.header.seq, set.seq);
+        EXPECT_EQ(f.header.frame_id, (65530 + set.seq) % 65536) << "the id as the camera sent it";
+        EXPECT_EQ(f.header.camera_timestamp_ns, 5000 + static_cast<int64_t>(set.seq) * 1000 + c);
+        EXPECT_EQ(f.header.status,
+                  c == 1 && set.seq % 5 == 0 ? FrameStatus::kMissingPackets : FrameStatus::kOk);
+        EXPECT_EQ(f.header.codec, codec);
+      }
+    }
+  }
+}
+
+TEST_F(StoreTest, RawRecordsOfACameraHaveOneStrideSoASegmentMapsAsAnArray) {
+  FrameMaker maker(1, 64, 48);
+  {
+    SessionStore store(options(1));
+    for (uint64_t s = 0; s < 5; ++s)
+      store.submit(maker.make(s));
+  }
+  const SessionReader r(dir_);
+  const uint64_t stride = recordBytes(64 * 48);
+  EXPECT_EQ(fs::file_size(r.segmentPath(0, 0)), 5 * stride) << "trimmed to what was written";
+  for (const SetLine& set : r.sets())
+    EXPECT_EQ(set.records.at(0).offset, set.seq * stride);
+}
+
+TEST_F(StoreTest, AFullBudgetDropsWholeSetsAndCountsEachWithItsCause) {
+  FrameMaker maker(4, 320, 240, 256);
+  StoreOptions o = options(4);
+  o.budget_bytes = 2 * 4 * 320 * 240;  // two sets
+  SessionStore store(o);
+  std::vector<bool> taken;
+  for (uint64_t s = 0; s < 120; ++s)  // far faster than any disk: the budget fills
+    taken.push_back(store.submit(maker.make(s)));
+  store.finish();
+  const StoreStats st = store.stats();
+  EXPECT_EQ(st.recorded + st.dropped(), 120u) << "every set recorded or counted";
+  EXPECT_EQ(st.dropped(), st.dropped_backlog);
+  EXPECT_LE(st.held_peak_bytes, o.budget_bytes);
+  const SessionReader r(dir_);
+  EXPECT_EQ(r.sets().size(), st.recorded);
+  EXPECT_EQ(r.dropped().size(), st.dropped());
+  for (const auto& d : r.dropped()) {
+    EXPECT_FALSE(taken[d.seq]);
+    EXPECT_EQ(d.cause, kDropBacklog);
+  }
+  for (const SetLine& set : r.sets()) {
+    EXPECT_TRUE(taken[set.seq]);
+    ASSERT_EQ(set.records.size(), 4u) << "never half a set";
+    for (int c = 0; c < 4; ++c) {
+      StoredFrame f;
+      ASSERT_TRUE(r.read(set, static_cast<size_t>(c), &f));
+      EXPECT_TRUE(maker.matches(f, set.seq, c));
+    }
+  }
+  for (uint64_t s = 0; s < 120; ++s) {
+    const SetFate fate = store.takeFate(s, 0);
+    EXPECT_TRUE(fate.known);
+    EXPECT_EQ(fate.recorded, static_cast<bool>(taken[s]));
+  }
+}
+
+void writeSession(const fs::path& dir, int sets, Codec codec = Codec::kRaw) {
+  FrameMaker maker(2, 128, 96);
+  StoreOptions o;
+  o.session = dir;
+  o.cameras = {"cam_00", "cam_01"};
+  o.codec = codec;
+  SessionStore store(o);
+  for (int s = 0; s < sets; ++s)
+    store.submit(maker.make(static_cast<uint64_t>(s)));
+}
+
+TEST_F(StoreTest, ATornTailIsSkippedAndNamedAndTheRestReads) {
+  writeSession(dir_, 6);
+  // A crash mid-write: the last record of camera 1 cut short, half a line in the log.
+  const fs::path seg = dir_ / "frames" / "cam_01" / "seg_000000.hsr";
+  fs::resize_file(seg, fs::file_size(seg) - 6000);  // into the payload, not only its padding
+  std::ofstream(dir_ / "sets.jsonl", std::ios::app) << "{\"seq\":6,\"outcome\":\"comp";
+  const SessionReader r(dir_);
+  ASSERT_EQ(r.sets().size(), 6u);
+  ASSERT_EQ(r.problems().size(), 1u);
+  EXPECT_THAT(r.problems()[0], HasSubstr("torn tail"));
+  FrameMaker maker(2, 128, 96);
+  StoredFrame f;
+  for (const SetLine& set : r.sets()) {
+    ASSERT_TRUE(r.read(set, 0, &f));
+    EXPECT_TRUE(maker.matches(f, set.seq, 0));
+    if (set.seq < 5) {
+      ASSERT_TRUE(r.read(set, 1, &f));
+      EXPECT_TRUE(maker.matches(f, set.seq, 1));
+    } else {
+      try {
+        r.read(set, 1, &f);
+        ADD_FAILURE() << "a torn record read as good";
+      } catch (const StoreError& e) {
+        EXPECT_THAT(e.what(), HasSubstr("cam_01/seg_000000.hsr @ "));
+        EXPECT_THAT(e.what(), HasSubstr("torn"));
+      }
+    }
+  }
+  const SegmentScan scan = scanSegments(dir_, r.layout(), true);
+  EXPECT_EQ(scan.records.size(), 11u);
+  ASSERT_EQ(scan.problems.size(), 1u);
+  EXPECT_THAT(scan.problems[0], HasSubstr("torn tail"));
+}
+
+TEST_F(StoreTest, ACorruptedRecordIsReportedAndItsNeighboursRead) {
+  writeSession(dir_, 5, Codec::kLz4);
+  const SessionReader r(dir_);
+  ASSERT_EQ(r.sets().size(), 5u);
+  const RecordRef payload_hit = r.sets()[2].records[0];
+  const RecordRef header_hit = r.sets()[3].records[1];
+  auto flip = [](const fs::path& p, uint64_t offset) {
+    std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(static_cast<std::streamoff>(offset));
+    const char c = static_cast<char>(f.get() ^ 0x5A);
+    f.seekp(static_cast<std::streamoff>(offset));
+    f.put(c);
+  };
+  flip(r.segmentPath(0, payload_hit.segment), payload_hit.offset + kHeaderBytes + 100);
+  flip(r.segmentPath(1, header_hit.segment), header_hit.offset + 20);  // the seq field
+  FrameMaker maker(2, 128, 96);
+  StoredFrame f;
+  for (const SetLine& set : r.sets())
+    for (size_t c = 0; c < 2; ++c) {
+      const bool hit = (set.seq == 2 && c == 0) || (set.seq == 3 && c == 1);
+      if (!hit) {
+        ASSERT_TRUE(r.read(set, c, &f));
+        EXPECT_TRUE(maker.matches(f, set.seq, static_cast<int>(c)));
+        continue;
+      }
+      try {
+        r.read(set, c, &f);
+        ADD_FAILURE() << "set " << set.seq << " camera " << c << " read as good";
+      } catch (const StoreError& e) {
+        EXPECT_THAT(e.what(), HasSubstr(set.seq == 2 ? "payload CRC mismatch" : "header CRC"));
+        EXPECT_THAT(e.what(), HasSubstr(" @ " + std::to_string(set.seq == 2 ? payload_hit.offset
+                                                                            : header_hit.offset)));
+      }
+    }
+  // Walking the segments: the bad header is skipped to the next good record, the bad payload
+  // is named, nothing else is lost.
+  const SegmentScan scan = scanSegments(dir_, r.layout(), true);
+  EXPECT_EQ(scan.records.size(), 9u);
+  ASSERT_EQ(scan.problems.size(), 2u);
+  EXPECT_THAT(scan.problems[0], HasSubstr("payload CRC mismatch"));
+  EXPECT_THAT(scan.problems[1], HasSubstr("header CRC mismatch"));
+  EXPECT_THAT(scan.problems[1], HasSubstr("to the next good record"));
+}
+
+TEST_F(StoreTest, RepairCommitsWhollyWrittenSetsMarksTheSessionInterruptedAndIsIdempotent) {
+  writeSession(dir_, 8);
+  // As if the process died after the records of sets 5..7 but before their lines, and while
+  // set 7's camera 1 record was being written.
+  std::vector<std::string> lines;
+  {
+    std::ifstream f(dir_ / "sets.jsonl");
+    for (std::string l; std::getline(f, l);)
+      lines.push_back(l);
+  }
+  ASSERT_EQ(lines.size(), 8u);
+  {
+    std::ofstream f(dir_ / "sets.jsonl", std::ios::trunc);
+    for (const auto& l : lines) {
+      const auto s = decodeSetLine(l);
+      if (s && s->seq < 5) f << l << "\n";
+    }
+    f << "{\"seq\":5,";  // torn
+  }
+  const fs::path seg = dir_ / "frames" / "cam_01" / "seg_000000.hsr";
+  fs::resize_file(seg, fs::file_size(seg) - 4096);
+  std::ofstream(dir_ / "manifest.json") << R"({"state": "running", "name": "t"})";
+
+  const RepairReport rep = repairSession(dir_);
+  EXPECT_EQ(rep.committed, 5u);
+  EXPECT_EQ(rep.recovered, 2u) << "sets 5 and 6";
+  EXPECT_EQ(rep.incomplete, 1u) << "set 7 lost camera 1's record";
+  EXPECT_TRUE(rep.log_rewritten);
+  EXPECT_EQ(rep.previous_state, "running");
+  std::ifstream mf(dir_ / "manifest.json");
+  const auto m = nlohmann::json::parse(mf);
+  EXPECT_EQ(m["state"], "interrupted");
+  EXPECT_EQ(m["repair"]["recovered"], 2);
+
+  const SessionReader r(dir_);
+  EXPECT_TRUE(r.problems().empty());
+  ASSERT_EQ(r.sets().size(), 7u);
+  FrameMaker maker(2, 128, 96);
+  for (const SetLine& set : r.sets()) {
+    EXPECT_EQ(set.recovered, set.seq >= 5);
+    for (size_t c = 0; c < 2; ++c) {
+      StoredFrame f;
+      ASSERT_TRUE(r.read(set, c, &f));
+      EXPECT_TRUE(maker.matches(f, set.seq, static_cast<int>(c)));
+    }
+  }
+  const RepairReport again = repairSession(dir_);
+  EXPECT_EQ(again.recovered, 0u);
+  EXPECT_FALSE(again.log_rewritten);
+  EXPECT_EQ(again.previous_state, "interrupted");
+}
+
+TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
+  FrameMaker maker(2, 64, 48);
+  StoreOptions o = options(2);
+  SessionStore store(o);
+  store.submit(maker.make(0));
+  try {
+    repairSession(dir_);
+    ADD_FAILURE() << "repaired under a writer";
+  } catch (const StoreError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("running process is recording"));
+  }
+}
+
+TEST_F(StoreTest, BadLayoutFilesNameTheFieldAndTheValue) {
+  writeSession(dir_, 1);
+  std::ofstream(dir_ / "store.json") << R"({"format": "handscan-store/1", "codec": "zip",
+    "segment_bytes": 1024, "header_bytes": 512, "cameras": ["a"], "roots": ["."]})";
+  try {
+    SessionReader r(dir_);
+    ADD_FAILURE();
+  } catch (const StoreError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("store.json: codec: expected raw or lz4 (got '\"zip\"')"));
+  }
+}
+
+// A full disk: a 4 MiB tmpfs (root only; skipped otherwise).
+TEST_F(StoreTest, AFullDiskFailsItsRootAndKeepsWhatWasWritten) {
+  const fs::path mnt = dir_ / "small";
+  fs::create_directories(mnt);
+  if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=4m") != 0)
+    GTEST_SKIP() << "needs root to mount a small tmpfs";
+  const fs::path session = mnt / "s";
+  fs::create_directories(session);
+  size_t recorded = 0;
+  std::string failure;
+  {
+    FrameMaker maker(2, 400, 300, 64);  // 2 × 120 kB a set: ~17 sets fit
+    StoreOptions o = options(2);
+    o.session = session;
+    o.preallocate_bytes = 1 << 20;
+    SessionStore store(o);
+    for (uint64_t s = 0; s < 40; ++s) {
+      store.submit(maker.make(s));
+      ::usleep(2000);
+    }
+    store.finish();
+    const StoreStats st = store.stats();
+    EXPECT_EQ(st.recorded + st.dropped(), 40u);
+    EXPECT_GT(st.recorded, 5u);
+    EXPECT_GT(st.dropped_write + st.dropped_failed, 0u);
+    failure = st.failure;
+    recorded = st.recorded;
+  }
+  EXPECT_THAT(failure, HasSubstr("storage root " + session.string()));
+  EXPECT_THAT(failure, HasSubstr("full"));
+  {
+    const SessionReader r(session);
+    EXPECT_EQ(r.sets().size(), recorded);
+    FrameMaker maker(2, 400, 300, 1);
+    for (const SetLine& set : r.sets())
+      for (size_t c = 0; c < 2; ++c) {
+        StoredFrame f;
+        ASSERT_TRUE(r.read(set, c, &f));
+        EXPECT_TRUE(maker.matches(f, set.seq, static_cast<int>(c)));
+      }
+  }
+  ::umount(mnt.c_str());
+}
+
+}  // namespace
+}  // namespace handscan::store
