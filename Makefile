@@ -9,7 +9,7 @@ endif
 DEMO_DIR ?= /tmp/handscan-demo
 
 TSAN_DIR ?= build-tsan
-TSAN_TESTS = tests/unit/daemon/daemon_test tests/integration/capture_test
+TSAN_TESTS = tests/unit/daemon/daemon_test tests/integration/capture_test tests/unit/store/store_test
 
 .PHONY: all deps configure build test tsan demo bench clean format
 
@@ -33,7 +33,7 @@ tsan:
 	@./deploy/install-deps.sh --tsan
 	@CC=clang CXX=clang++ cmake -S . -B $(TSAN_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DHANDSCAN_SANITIZE=thread $(CMAKE_FLAGS) >/dev/null
-	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test
+	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test store_test
 	@for t in $(TSAN_TESTS); do \
 	  echo "tsan: $$t"; \
 	  TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp exitcode=66 $(TSAN_OPTIONS)" \

@@ -1,6 +1,8 @@
 #include "daemon/processing_graph.h"
 
+#include <sys/resource.h>
 #include <tbb/parallel_for.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstring>
@@ -91,6 +93,17 @@ FrameStats computeFrameStats(const PooledBuffer& img) {
   }
   s.mean_level = static_cast<float>(static_cast<double>(sum) / (static_cast<double>(W) * rows));
   return s;
+}
+
+BackgroundWorkers::BackgroundWorkers(int nice) : nice_(nice) {
+  observe(true);
+}
+
+void BackgroundWorkers::on_scheduler_entry(bool is_worker) {
+  if (!is_worker) return;
+  const id_t tid = static_cast<id_t>(::gettid());
+  const int now = ::getpriority(PRIO_PROCESS, tid);
+  if (now < nice_) ::setpriority(PRIO_PROCESS, tid, nice_);
 }
 
 void FrameStatsStage::process(const FrameSet& set, FrameSetResult& result) {

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <tbb/flow_graph.h>
+#include <tbb/task_scheduler_observer.h>
 
 #include <atomic>
 #include <functional>
@@ -40,6 +41,19 @@ struct GraphCounters {
   std::atomic<uint64_t> skipped_full{0};  // sets the stages did not take (max_in_flight)
 };
 
+// Lowers the nice value of oneTBB's worker threads as they join the pool: the live stages take
+// the cores that are left over, after the capture threads and the session store's writers.
+// (Raising nice needs no privilege.)
+class BackgroundWorkers : public tbb::task_scheduler_observer {
+ public:
+  explicit BackgroundWorkers(int nice);
+  ~BackgroundWorkers() override { observe(false); }
+  void on_scheduler_entry(bool is_worker) override;
+
+ private:
+  int nice_;
+};
+
 // \context submit() from the assembler thread only; `sink` runs serially on a oneTBB worker.
 class ProcessingGraph {
  public:
@@ -62,6 +76,7 @@ class ProcessingGraph {
   };
   using JobPtr = std::shared_ptr<Job>;
 
+  BackgroundWorkers background_{5};
   std::vector<std::unique_ptr<FrameSetStage>> stages_;
   size_t max_in_flight_;
   Sink sink_;

@@ -9,3 +9,12 @@ if(TARGET handscan_aravis AND TARGET handscan_simrig)
   add_dependencies(gige_test handscan)
   gtest_discover_tests(gige_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE)
 endif()
+
+# Recording on the simulated rig: the session store under live stages, kill -9 and repair, a
+# disk that falls behind (real handscand processes for the last two).
+add_executable(record_test record_test.cpp)
+target_link_libraries(record_test PRIVATE handscan_daemon handscan_sim handscan_store ${OpenCV_LIBS} GTest::gtest_main handscan_warnings)
+target_compile_definitions(record_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>"
+  HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(record_test handscand)
+gtest_discover_tests(record_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
