@@ -1,6 +1,7 @@
 // handscand — the capture daemon. Until the gRPC service lands, `--session NAME --frames N
 // --rate HZ` runs one session headless and exits.
 #include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -40,6 +41,8 @@ int main(int argc, char** argv) {
   app.add_option("--codec", codec, "Codec of recorded frames: raw or lz4 (overrides store.codec)")
       ->check(CLI::IsMember({"raw", "lz4"}));
   CLI11_PARSE(app, argc, argv);
+  // Logs on stderr; stdout holds the session's summary only.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("handscand"));
 
   handscan::DaemonConfig config;
   std::unique_ptr<handscan::RigDevices> rig;

@@ -106,10 +106,11 @@ SessionStore::SessionStore(StoreOptions options) : options_(std::move(options)) 
     if (!fs::is_directory(r)) throw StoreError("store.roots: '" + r.string() + "' is not a folder");
     layout_.roots.push_back(fs::absolute(r) / "sessions" / options_.session.filename());
   }
-  for (size_t i = 0; i < layout_.roots.size(); ++i) {
+  lanes_ = static_cast<size_t>(std::max(1, options_.writers_per_root));
+  for (size_t i = 0; i < layout_.roots.size() * lanes_; ++i) {
     auto root = std::make_unique<Root>();
-    root->index = static_cast<int>(i);
-    root->dir = layout_.rootDir(options_.session, static_cast<int>(i));
+    root->index = static_cast<int>(i / lanes_);
+    root->dir = layout_.rootDir(options_.session, root->index);
     root->direct_io = options_.direct_io;
     roots_.push_back(std::move(root));
   }
@@ -194,7 +195,7 @@ bool SessionStore::submit(const FrameSet& set) {
     compress_ready_.notify_all();
   } else {
     for (size_t c : present) {
-      Root& root = *roots_[static_cast<size_t>(layout_.rootOf(c))];
+      Root& root = writerOf(c);
       {
         std::lock_guard<std::mutex> lock(root.mutex);
         root.queue.push_back(Item{job, c, {}});
@@ -221,7 +222,7 @@ void SessionStore::compressLoop() {
     item.payload.reserve(b.size / 2);
     encodePayload(Codec::kLz4, b.format, b.width, b.height, b.data, b.size, &item.payload);
     compress_cpu_ns_ += threadCpuNs() - t0;
-    Root& root = *roots_[static_cast<size_t>(layout_.rootOf(item.camera))];
+    Root& root = writerOf(item.camera);
     {
       std::lock_guard<std::mutex> lock(root.mutex);
       root.queue.push_back(std::move(item));
@@ -500,10 +501,22 @@ StoreStats SessionStore::stats() const {
   s.seconds = (monotonicNowNs() - opened_ns_) / 1e9;
   std::lock_guard<std::mutex> lock(commit_mutex_);
   s.failure = failure_;
-  for (const auto& r : roots_)
-    s.roots.push_back(
-        {r->dir, r->direct_in_use.load(), r->bytes_written.load(), freeBytes(r->dir), r->failure});
+  for (size_t i = 0; i < roots_.size(); i += lanes_) {
+    RootStats rs{roots_[i]->dir, false, 0, freeBytes(roots_[i]->dir), ""};
+    for (size_t l = i; l < i + lanes_; ++l) {
+      const Root& r = *roots_[l];
+      rs.direct_io = rs.direct_io || r.direct_in_use.load();
+      rs.bytes_written += r.bytes_written.load();
+      if (rs.failure.empty()) rs.failure = r.failure;
+    }
+    s.roots.push_back(rs);
+  }
   return s;
+}
+
+SessionStore::Root& SessionStore::writerOf(size_t camera) {
+  const size_t roots = layout_.roots.size();
+  return *roots_[static_cast<size_t>(layout_.rootOf(camera)) * lanes_ + (camera / roots) % lanes_];
 }
 
 }  // namespace handscan::store

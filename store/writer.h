@@ -6,9 +6,11 @@
 //     wait. When holding them would pass the memory budget the set is dropped (store_backlog),
 //     never half of it; after a root failed every set is dropped (storage_failed).
 //   compression [a pool of `compress_threads`, lz4 only]: each frame encoded apart.
-//   one writer thread per storage root: header + payload copied into an aligned block and
-//     written at the end of the camera's segment (O_DIRECT where the filesystem takes it,
-//     buffered otherwise), the frame let go, its bytes given back to the budget.
+//   `writers_per_root` writer threads per storage root (each owns a share of the root's
+//     cameras): header + payload copied into an aligned block, its CRC taken, and written at
+//     the end of the camera's segment (O_DIRECT where the filesystem takes it, buffered
+//     otherwise), the frame let go, its bytes given back to the budget. Two writers keep a
+//     write in flight while the other prepares its next record.
 //   commit: when the set's last record is written, its line goes to sets.jsonl with one
 //     write(): a set is recorded when its line is there and its records' CRCs hold.
 //
@@ -51,6 +53,7 @@ struct StoreOptions {
   int compress_threads = 0;            // lz4: 0 = one per core
   bool direct_io = true;               // O_DIRECT where the filesystem allows it
   int sync_interval_ms = 1000;         // 0: sync only at finish()
+  int writers_per_root = 4;            // threads writing to each root
   uint64_t preallocate_bytes = 64ull << 20;  // fallocate ahead of the write position
 };
 
@@ -125,11 +128,13 @@ class SessionStore {
   void recordDone(const std::shared_ptr<SetJob>& job, bool ok);
   void commit(const SetLine& line, bool recorded, const std::string& cause);
   void failRoot(Root& root, const std::string& why);
+  Root& writerOf(size_t camera);  // the writer thread of a camera
   void release(uint64_t bytes);
 
   StoreOptions options_;
   StoreLayout layout_;
-  std::vector<std::unique_ptr<Root>> roots_;
+  std::vector<std::unique_ptr<Root>> roots_;  // writers: root r's are [r * lanes_, (r+1) * lanes_)
+  size_t lanes_ = 1;
   int64_t opened_ns_ = 0;
 
   // The codec pool's queue.
