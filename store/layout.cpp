@@ -13,6 +13,7 @@ using nlohmann::json;
 
 fs::path StoreLayout::rootDir(const fs::path& session, int root) const {
   const fs::path& r = roots.at(static_cast<size_t>(root));
+  if (r == ".") return session;
   return r.is_absolute() ? r : session / r;
 }
 

@@ -54,6 +54,7 @@ struct SessionStore::Root {
   int index = 0;
   fs::path dir;  // holds frames/
   bool direct_io = true;
+  uint64_t preallocate = 0;  // bytes reserved ahead per segment (0: none)
   std::thread thread;
   std::mutex mutex;
   std::condition_variable ready;
@@ -112,6 +113,13 @@ SessionStore::SessionStore(StoreOptions options) : options_(std::move(options)) 
     root->index = static_cast<int>(i / lanes_);
     root->dir = layout_.rootDir(options_.session, root->index);
     root->direct_io = options_.direct_io;
+    // Reserved ahead in all, at most an eighth of the free space: on a nearly full disk the
+    // reservations of some cameras must not starve the writes of others.
+    const uint64_t cams =
+        (layout_.cameras.size() + layout_.roots.size() - 1) / layout_.roots.size();
+    const uint64_t share = freeBytes(fs::is_directory(root->dir) ? root->dir : options_.session) /
+                           (8 * std::max<uint64_t>(1, cams));
+    root->preallocate = std::min(options_.preallocate_bytes, share) / kRecordAlign * kRecordAlign;
     roots_.push_back(std::move(root));
   }
   std::error_code ec;
@@ -338,21 +346,18 @@ void SessionStore::writeItem(Root& root, Item& item) {
     }
     root.direct_in_use = s.direct;
   }
-  if (s.size + rb > s.allocated) {
-    const uint64_t want = std::max<uint64_t>(options_.preallocate_bytes, rb);
+  if (root.preallocate > 0 && s.size + rb > s.allocated) {
     // KEEP_SIZE: the file's length stays what was written, so a crash leaves no zeros behind.
-    const int e = ::fallocate(s.fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(s.allocated),
-                              static_cast<off_t>(want)) == 0
-                      ? 0
-                      : errno;
-    if (e == 0) {
+    // Preallocation only helps: when the disk cannot reserve the chunk ahead the write itself
+    // says whether the record fits.
+    const uint64_t want = std::max<uint64_t>(root.preallocate, rb);
+    if (::fallocate(s.fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(s.allocated),
+                    static_cast<off_t>(want)) == 0)
       s.allocated += want;
-    } else if (e == ENOSPC) {
-      failRoot(root, s.path.string() + ": " + errnoText(e));
-      return done(false);
-    } else {
+    else if (errno == ENOSPC)
+      s.allocated = s.size;  // try again at the next record
+    else
       s.allocated = UINT64_MAX;  // not supported here: write without preallocation
-    }
   }
   size_t off = 0;
   while (off < rb) {
@@ -362,6 +367,15 @@ void SessionStore::writeItem(Root& root, Item& item) {
       continue;
     }
     if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && errno == ENOSPC && root.preallocate > 0) {
+      // Full, perhaps only of our own reservations: give them back and try once more.
+      for (auto& [c, other] : root.segments) {
+        if (::ftruncate(other.fd, static_cast<off_t>(other.size)) == 0)
+          other.allocated = other.size;
+      }
+      root.preallocate = 0;
+      continue;
+    }
     if (n < 0 && errno == EINVAL && s.direct) {
       // The filesystem refused this O_DIRECT write after all: go on buffered.
       const int fd = ::open(s.path.c_str(), O_WRONLY | O_CLOEXEC);

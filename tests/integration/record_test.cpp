@@ -282,5 +282,53 @@ TEST_F(RecordTest, ADiskThatFallsBehindDropsWholeSetsCountedWithTheirCause) {
   fs::remove_all(data);
 }
 
+TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWhatItWrote) {
+  const fs::path mnt = dir_ / "full";
+  fs::create_directories(mnt);
+  // 100 MB: five sets of 39 × 800×600, and the session's tables.
+  // (mount(8), not <sys/mount.h>: its BLOCK_SIZE macro breaks the moodycamel queues' headers.)
+  if (::geteuid() != 0 ||
+      std::system(("mount -t tmpfs -o size=100m tmpfs " + mnt.string() + " 2>/dev/null").c_str()) !=
+          0)
+    GTEST_SKIP() << "needs root to mount a small tmpfs";
+  DaemonConfig cfg;
+  cfg.source = "record_test";
+  cfg.storage_root = mnt;
+  cfg.sim_clip = clip();
+  cfg.sim_poses = 2;
+  cfg.cameras_from_clip = true;
+  cfg.realtime = false;
+  camerasFromClip(cfg);
+  {
+    auto rig = buildRig(cfg);
+    Session s(cfg, rig.get());
+    SessionSpec spec;
+    spec.name = "full";
+    spec.frames = 0;  // until stopped: the check before the start cannot refuse it
+    spec.rate_hz = 10;
+    spec.raw_frames = true;
+    s.start(spec);
+    const int64_t until = monotonicNowNs() + 20000000000;
+    while (!s.waitTriggers(100) && monotonicNowNs() < until) {
+    }
+    s.stop();
+    EXPECT_EQ(s.state(), SessionState::kFailed);
+    EXPECT_NE(s.error().find("storage root " + (mnt / "sessions" / "full").string()),
+              std::string::npos)
+        << s.error();
+    EXPECT_NE(s.error().find("full"), std::string::npos) << s.error();
+    const SessionCounts c = s.counts();
+    EXPECT_GE(c.recorded, 3u);
+    EXPECT_EQ(c.recorded + c.store_dropped, c.pulses) << "every trigger recorded or counted";
+    const auto m = readJson(s.dir() / "manifest.json");
+    EXPECT_EQ(m["state"], "failed");
+    EXPECT_NE(m["error"].get<std::string>().find("storage root"), std::string::npos);
+    const store::SessionReader reader(s.dir());
+    EXPECT_EQ(reader.sets().size(), c.recorded);
+    EXPECT_EQ(expectIdentical(reader), c.recorded * 39) << "what was written stays readable";
+  }
+  EXPECT_EQ(std::system(("umount " + mnt.string()).c_str()), 0);
+}
+
 }  // namespace
 }  // namespace handscan
