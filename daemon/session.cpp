@@ -390,7 +390,13 @@ nlohmann::json Session::manifest() const {
   std::error_code ec;
   m["config"] = {{"path", config_.source.empty() ? "" : fs::absolute(config_.source, ec).string()},
                  {"copy", "config.yaml"}};
-  if (!config_.sim_clip.empty()) m["sim"] = {{"clip", fs::absolute(config_.sim_clip, ec).string()}};
+  if (!config_.sim_clip.empty()) {
+    // The sim cameras serve pose (seq % poses) of the clip for trigger seq: what offline tools
+    // compare a recorded set with.
+    m["sim"] = {{"clip", fs::absolute(config_.sim_clip, ec).string()},
+                {"poses_served", rig_->sim_source ? rig_->sim_source->poses() : 0},
+                {"pose_of_seq", "seq % poses_served"}};
+  }
   m["stages"] = config_.stages;
   m["calibration"] = config_.calibration.empty() ? "" : "calibration.yaml";
   m["trigger"] = {{"line", rig_->trigger ? rig_->trigger->describe() : ""},
