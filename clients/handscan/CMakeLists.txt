@@ -1,5 +1,7 @@
-add_executable(handscan main.cpp sim_command.cpp bench_command.cpp process_command.cpp)
-target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_markers handscan_oneshot handscan_warnings spdlog::spdlog)
+add_executable(handscan main.cpp sim_command.cpp bench_command.cpp record_bench.cpp process_command.cpp)
+target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_store handscan_markers handscan_oneshot handscan_warnings spdlog::spdlog)
+# Offline reading of recordings (store/recording.h): export, session repair and show.
+target_sources(handscan PRIVATE export_command.cpp session_command.cpp)
 if(TARGET CLI11::CLI11)
   target_link_libraries(handscan PRIVATE CLI11::CLI11)
 endif()

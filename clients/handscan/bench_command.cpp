@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "clients/handscan/record_bench.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 
@@ -122,8 +123,9 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
       {"link", a.link},
       {"link_limit_hz", link_limit},
       {"triggers", c.pulses},
-      {"sets", {{"complete", c.complete}, {"partial", c.partial}, {"dropped", c.dropped}}},
-      {"zero_drop", c.partial == 0 && c.dropped == 0 && c.complete == c.pulses && underruns == 0},
+      {"sets",
+       {{"complete", c.complete}, {"partial", c.partial}, {"skipped_by_stages", c.skipped}}},
+      {"zero_drop", c.partial == 0 && c.skipped == 0 && c.complete == c.pulses && underruns == 0},
       {"frames_per_s", static_cast<double>(frames) / a.seconds},
       {"frames",
        {{"matched", frames},
@@ -158,9 +160,9 @@ void print(const nlohmann::json& j) {
               j["cameras"].dump().c_str(), j["width"].get<int>(), j["height"].get<int>(),
               j["rate_hz"].get<double>(), j["seconds"].get<double>(),
               j["link"].get<std::string>().c_str(), j["link_limit_hz"].get<double>());
-  std::printf("  sets: %s complete, %s partial, %s dropped of %s triggers%s\n",
+  std::printf("  sets: %s complete, %s partial, %s skipped by the stages of %s triggers%s\n",
               j["sets"]["complete"].dump().c_str(), j["sets"]["partial"].dump().c_str(),
-              j["sets"]["dropped"].dump().c_str(), j["triggers"].dump().c_str(),
+              j["sets"]["skipped_by_stages"].dump().c_str(), j["triggers"].dump().c_str(),
               j["zero_drop"].get<bool>() ? "  (zero drop)" : "");
   std::printf("  frames/s %.0f; trigger lateness p50 %.0f us, p99 %.0f us, max %.0f us (%s)\n",
               j["frames_per_s"].get<double>(), j["trigger_lateness_us"]["p50"].get<double>(),
@@ -240,6 +242,7 @@ void addBenchCommand(CLI::App& app) {
       std::printf("highest zero-drop rate: %.1f Hz\n", best);
     }
   });
+  addRecordBench(bench);
 }
 
 }  // namespace handscan::cli

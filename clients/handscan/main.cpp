@@ -1,4 +1,5 @@
-// handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), bench.
+// handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), process,
+// export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -7,7 +8,9 @@
 #include <iostream>
 
 #include "clients/handscan/bench_command.h"
+#include "clients/handscan/export_command.h"
 #include "clients/handscan/process_command.h"
+#include "clients/handscan/session_command.h"
 #include "clients/handscan/sim_command.h"
 #ifdef HANDSCAN_HAVE_SIMRIG
 #include "clients/handscan/simrig_command.h"
@@ -19,13 +22,19 @@ int main(int argc, char** argv) {
   handscan::cli::addSimCommand(app);
   handscan::cli::addBenchCommand(app);
   handscan::cli::addProcessCommand(app);
+  handscan::cli::addExportCommand(app);
+  handscan::cli::addSessionCommand(app);
 #ifdef HANDSCAN_HAVE_SIMRIG
   handscan::cli::addSimrigCommand(app);
 #endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version are successes; every other parse error is bad usage.
+    return app.exit(e) == 0 ? 0 : 2;
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "handscan: %s\n", e.what());
+    return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "handscan: %s\n", e.what());
     return 1;

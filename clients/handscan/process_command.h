@@ -3,6 +3,6 @@
 #include <CLI/CLI.hpp>
 
 namespace handscan::cli {
-// Registers `handscan process`: the marker pipeline over a clip.
+// Registers `handscan process`: the marker pipeline over a clip or a session.
 void addProcessCommand(CLI::App& app);
 }  // namespace handscan::cli

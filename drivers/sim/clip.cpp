@@ -1,7 +1,6 @@
 #include "drivers/sim/clip.h"
 
 #include <tbb/task_group.h>
-#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <chrono>
@@ -17,6 +16,7 @@
 #include "drivers/sim/rig_layout.h"
 #include "drivers/sim/skin.h"
 #include "processing/core/npy.h"
+#include "processing/core/partial_folder.h"
 #include "processing/core/rigid.h"
 
 namespace handscan::sim {
@@ -109,18 +109,15 @@ ClipSummary generateClip(const ClipOptions& o,
   auto elapsed = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
-  if (fs::exists(o.out) && !o.force)
-    throw std::invalid_argument("--out: " + o.out.string() +
-                                " exists; choose another folder or pass --force to replace it");
-  const fs::path tmp = o.out.string() + ".partial-" + std::to_string(::getpid());
-  fs::remove_all(tmp);
+  PartialFolder folder(o.out, o.force);  // refuses an existing --out unless forced
+  const fs::path& tmp = folder.path();
   fs::create_directories(tmp / "frames");
   fs::create_directories(tmp / "truth" / "surface");
   fs::create_directories(tmp / "truth" / "depth");
   fs::create_directories(tmp / "truth" / "lit");
 
   ClipSummary sum;
-  try {
+  {
     if (progress) progress({"mesh", 0, 1, elapsed()});
     const HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
     const SkinModel skin(hand, {voxelForDetail(o.detail), o.marker_radius_mm});
@@ -234,13 +231,9 @@ ClipSummary generateClip(const ClipOptions& o,
     sum.markers = static_cast<int>(skin.markers().size());
     sum.triangles = skin.reference().triangles.size();
     sum.files += 8;
-  } catch (...) {
-    fs::remove_all(tmp);
-    throw;
   }
-  if (fs::exists(o.out)) fs::remove_all(o.out);
-  fs::rename(tmp, o.out);
-  sum.dir = o.out;
+  folder.commit();
+  sum.dir = folder.out();
   sum.poses = o.poses;
   sum.seconds = elapsed();
   return sum;

@@ -14,7 +14,7 @@ gtest_discover_tests(unlit_test DISCOVERY_TIMEOUT 60)
 
 # The daemon's marker stage on a rendered clip.
 add_executable(marker_session_test marker_session_test.cpp)
-target_link_libraries(marker_session_test PRIVATE handscan_sim handscan_daemon GTest::gtest_main handscan_warnings)
+target_link_libraries(marker_session_test PRIVATE handscan_sim handscan_daemon handscan_store GTest::gtest_main handscan_warnings)
 target_compile_definitions(marker_session_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
 add_dependencies(marker_session_test handscan)
 gtest_discover_tests(marker_session_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -1,14 +1,19 @@
 // The marker stage in a live session: sim cameras serving a rendered clip, the daemon's graph
 // with `pipeline.stages: [markers]`, and results/segments.csv against the clip's truth; and the
 // one-shot stage the same way (results/oneshot.csv against the clip's lit pixels, then the
-// recorded session's meshes offline).
+// recorded session's meshes offline). Offline, the recorded session read back through the
+// store: `handscan process` (outputs by seq, gaps kept, an existing --out refused) and
+// `handscan export` (the frames the cameras served).
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <set>
 #include <sstream>
 
 #include "daemon/daemon_config.h"
@@ -16,6 +21,8 @@
 #include "daemon/session.h"
 #include "drivers/sim/clip.h"
 #include "processing/core/mesh.h"
+#include "processing/markers/c3d.h"
+#include "store/layout.h"
 
 namespace handscan {
 namespace {
@@ -37,6 +44,24 @@ std::vector<std::vector<std::string>> csv(const fs::path& p) {
     rows.push_back(cells);
   }
   return rows;
+}
+
+// Runs a command line; returns its exit status (-1 when it did not exit).
+int run(const std::string& cmd) {
+  const int status = std::system(cmd.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p);
+  return {std::istreambuf_iterator<char>(f), {}};
+}
+
+std::string firstLine(const fs::path& p) {
+  std::ifstream f(p);
+  std::string line;
+  std::getline(f, line);
+  return line;
 }
 
 TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
@@ -112,6 +137,205 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
           << offline[i][1];
     }
   }
+  // Columns named as the daemon's, results by the sets' own numbers, all sets accounted for.
+  EXPECT_EQ(firstLine(out / "segments.csv"), firstLine(s.dir() / "results" / "segments.csv"));
+  EXPECT_EQ(firstLine(out / "markers.csv").rfind("seq,", 0), 0u) << firstLine(out / "markers.csv");
+  for (size_t i = 0; i < offline.size(); ++i)
+    EXPECT_EQ(offline[i][0], rows[i][0]) << "row " << i;
+  const auto summary = nlohmann::json::parse(slurp(dir / "process.json"));
+  EXPECT_EQ(summary["sets"], 3);
+  EXPECT_TRUE(summary["sets_without_frames"].empty()) << summary["sets_without_frames"];
+  const C3dTrajectories c3d = readC3d(out / "markers.c3d");
+  EXPECT_EQ(c3d.frames.size(), 3u);
+  EXPECT_DOUBLE_EQ(c3d.frame_rate_hz, 5) << "the session's trigger rate";
+
+  // An existing --out is refused and left as it was; --force replaces it once complete.
+  const std::string before = slurp(out / "segments.csv");
+  fs::remove(out / "markers.c3d");
+  const std::string again = std::string(HANDSCAN_PATH) + " process " + s.dir().string() +
+                            " --out " + out.string() + " --no-oneshot --json > /dev/null 2>&1";
+  EXPECT_EQ(run(again), 2) << again;
+  EXPECT_EQ(slurp(out / "segments.csv"), before);
+  EXPECT_FALSE(fs::exists(out / "markers.c3d")) << "nothing written into the existing folder";
+  EXPECT_EQ(run(std::string(HANDSCAN_PATH) + " process " + s.dir().string() + " --out " +
+                (dir / "other").string() + " --poses -3 > /dev/null 2>&1"),
+            2)
+      << "a negative count is bad usage, not 'all'";
+  EXPECT_FALSE(fs::exists(dir / "other"));
+  EXPECT_EQ(run(std::string(HANDSCAN_PATH) + " process " + s.dir().string() + " --out " +
+                out.string() + " --no-oneshot --force > /dev/null 2>&1"),
+            0);
+  EXPECT_TRUE(fs::exists(out / "markers.c3d"));
+  EXPECT_FALSE(fs::exists(out / "meshes")) << "a forced run replaces the folder, never mixes";
+  for (const auto& e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".partial-"), std::string::npos) << e.path();
+  fs::remove_all(dir);
+}
+
+// A session recorded with lz4 from a two-pose clip: `handscan export` gives, for trigger seq s,
+// the clip frames of pose s % 2 pixel for pixel; with sets missing from the store,
+// `handscan process` lists them with their cause and keeps them as invalid C3D frames.
+TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_export_session_" + std::to_string(::getpid()));
+  sim::ClipOptions o;
+  o.out = dir / "clip";
+  o.poses = 2;
+  o.width = 800;
+  o.height = 600;
+  o.surface_truth = false;
+  o.force = true;
+  sim::generateClip(o);
+
+  DaemonConfig cfg;
+  cfg.source = "marker_session_test";
+  cfg.storage_root = dir / "sessions";
+  cfg.sim_clip = o.out;
+  cfg.sim_poses = 2;
+  cfg.cameras_from_clip = true;
+  cfg.realtime = false;
+  camerasFromClip(cfg);
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "export";
+  spec.frames = 6;
+  spec.rate_hz = 10;
+  spec.raw_frames = true;
+  spec.codec = store::Codec::kLz4;
+  s.start(spec);
+  ASSERT_TRUE(s.waitTriggers(10000));
+  s.stop();
+  ASSERT_EQ(s.counts().complete, 6u);
+
+  const fs::path png = dir / "png";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " export " + s.dir().string() +
+                          " --frames png --out " + png.string() + " --json > " +
+                          (dir / "export.json").string();
+  ASSERT_EQ(run(cmd), 0) << cmd;
+  const auto summary = nlohmann::json::parse(slurp(dir / "export.json"));  // stdout: JSON only
+  EXPECT_EQ(summary["sets_exported"], 6);
+  EXPECT_EQ(summary["frames"], 6 * cfg.cameras.size());
+  EXPECT_TRUE(summary["sets_without_frames"].empty());
+  size_t compared = 0;
+  for (uint64_t seq = 0; seq < 6; ++seq) {
+    char set[32], pose[32];
+    std::snprintf(set, sizeof set, "set_%06llu", static_cast<unsigned long long>(seq));
+    std::snprintf(pose, sizeof pose, "pose_%04llu", static_cast<unsigned long long>(seq % 2));
+    for (const auto& cam : cfg.cameras) {
+      const std::string name = cam.config.name + ".png";
+      const cv::Mat got = cv::imread((png / set / name).string(), cv::IMREAD_UNCHANGED);
+      const cv::Mat want =
+          cv::imread((o.out / "frames" / pose / name).string(), cv::IMREAD_UNCHANGED);
+      ASSERT_FALSE(got.empty()) << set << "/" << name;
+      ASSERT_EQ(got.type(), want.type()) << set << "/" << name << ": the mosaic as captured";
+      ASSERT_EQ(got.size(), want.size());
+      EXPECT_EQ(cv::countNonZero(got != want), 0) << set << "/" << name;
+      ++compared;
+    }
+  }
+  EXPECT_EQ(compared, 6 * cfg.cameras.size());
+  EXPECT_EQ(run(cmd), 2) << "an existing --out is refused";
+
+  // The store lost set 2 (dropped for a backlog) and never committed set 4.
+  const fs::path log = s.dir() / "sets.jsonl";
+  std::stringstream in(slurp(log));
+  std::string line, kept;
+  while (std::getline(in, line)) {
+    auto l = store::decodeSetLine(line);
+    ASSERT_TRUE(l) << line;
+    if (l->seq == 4) continue;
+    if (l->seq == 2) {
+      l->records.clear();
+      l->outcome.clear();
+      l->dropped = store::kDropBacklog;
+    }
+    kept += store::encodeSetLine(*l) + "\n";
+  }
+  std::ofstream(log) << kept;
+  const fs::path out = dir / "processed";
+  const std::string process = std::string(HANDSCAN_PATH) + " process " + s.dir().string() +
+                              " --out " + out.string() + " --no-oneshot --json > " +
+                              (dir / "process.json").string();
+  ASSERT_EQ(run(process), 0) << process;
+  const auto j = nlohmann::json::parse(slurp(dir / "process.json"));
+  EXPECT_EQ(j["sets"], 4);
+  EXPECT_EQ(j["sets_without_frames"], nlohmann::json::parse(R"([{"seq":2,"cause":"store_backlog"},
+                                      {"seq":4,"cause":"not_recorded"}])"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "accuracy.json"))["sets_without_frames"],
+            j["sets_without_frames"]);
+  const C3dTrajectories c3d = readC3d(out / "markers.c3d");
+  ASSERT_EQ(c3d.frames.size(), 6u) << "one frame per seq from the first to the last";
+  EXPECT_DOUBLE_EQ(c3d.frame_rate_hz, 10);
+  for (size_t f = 0; f < c3d.frames.size(); ++f) {
+    size_t valid = 0;
+    for (const auto& p : c3d.frames[f])
+      valid += p.valid;
+    if (f == 2 || f == 4)
+      EXPECT_EQ(valid, 0u) << "gap frame " << f << " is explicit";
+    else
+      EXPECT_GT(valid, c3d.labels.size() / 2) << "frame " << f;
+  }
+  std::set<std::string> seqs;
+  for (const auto& r : csv(out / "segments.csv"))
+    seqs.insert(r[0]);
+  EXPECT_EQ(seqs, (std::set<std::string>{"0", "1", "3", "5"}));
+  fs::remove_all(dir);
+}
+
+// RGB8 cameras: the store keeps RGB bytes, the export gives the colour PNG the clip holds.
+TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_rgb_session_" + std::to_string(::getpid()));
+  sim::ClipOptions o;
+  o.out = dir / "clip";
+  o.poses = 1;
+  o.width = 320;
+  o.height = 240;
+  o.cameras = 4;
+  o.format = PixelFormat::kRGB8;
+  o.surface_truth = false;
+  o.force = true;
+  sim::generateClip(o);
+
+  DaemonConfig cfg;
+  cfg.source = "marker_session_test";
+  cfg.storage_root = dir / "sessions";
+  cfg.sim_clip = o.out;
+  cfg.sim_poses = 1;
+  cfg.cameras_from_clip = true;
+  cfg.realtime = false;
+  camerasFromClip(cfg);
+  cfg.cameras_from_clip = false;  // the cameras as listed here, set to the clip's RGB8
+  for (auto& cam : cfg.cameras)
+    cam.config.pixel_format = PixelFormat::kRGB8;
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "rgb";
+  spec.frames = 2;
+  spec.rate_hz = 10;
+  spec.raw_frames = true;
+  s.start(spec);
+  ASSERT_TRUE(s.waitTriggers(10000));
+  s.stop();
+
+  const fs::path png = dir / "png";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " export " + s.dir().string() +
+                          " --frames png --out " + png.string() + " > /dev/null 2>&1";
+  ASSERT_EQ(run(cmd), 0) << cmd;
+  for (const char* set : {"set_000000", "set_000001"})
+    for (const auto& cam : cfg.cameras) {
+      const std::string name = cam.config.name + ".png";
+      const cv::Mat got = cv::imread((png / set / name).string(), cv::IMREAD_UNCHANGED);
+      const cv::Mat want =
+          cv::imread((o.out / "frames" / "pose_0000" / name).string(), cv::IMREAD_UNCHANGED);
+      ASSERT_EQ(got.type(), CV_8UC3) << set << "/" << name;
+      ASSERT_EQ(got.size(), want.size());
+      cv::Mat diff;
+      cv::absdiff(got, want, diff);
+      EXPECT_EQ(cv::countNonZero(diff.reshape(1)), 0) << set << "/" << name << ": colours swapped?";
+    }
   fs::remove_all(dir);
 }
 
