@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -14,6 +15,7 @@
 #include "drivers/camera/sim/sim_frame_source.h"
 #include "drivers/sim/clip.h"
 #include "processing/core/calibration.h"
+#include "store/recording.h"
 
 namespace handscan {
 namespace {
@@ -83,11 +85,16 @@ TEST(UnlitFrames, TheProjectorPatternShowsOnlyOnLitTriggers) {
   ASSERT_TRUE(s.waitTriggers(5000));
   s.stop();
   ASSERT_EQ(s.counts().complete, 4u);
+  // The frames as the session store recorded them.
+  const store::Recording recording(s.dir());
+  ASSERT_EQ(recording.sets().size(), 4u);
+  const size_t cam = static_cast<size_t>(
+      std::find(recording.cameras().begin(), recording.cameras().end(), scanner) -
+      recording.cameras().begin());
+  ASSERT_LT(cam, recording.cameras().size());
   for (int k = 0; k < 4; ++k) {
-    char set[32];
-    std::snprintf(set, sizeof set, "set_%06d", k);
-    const cv::Mat got =
-        cv::imread((s.dir() / "frames" / set / (scanner + ".png")).string(), cv::IMREAD_UNCHANGED);
+    const std::string set = "set " + std::to_string(k);
+    const cv::Mat got = recording.images(recording.sets()[static_cast<size_t>(k)])[cam];
     ASSERT_FALSE(got.empty()) << set;
     const bool was_lit = k % 2 == 0;
     EXPECT_EQ(cv::norm(got, source.frame(0, 0, was_lit), cv::NORM_INF), 0) << set;
