@@ -99,11 +99,21 @@ BackgroundWorkers::BackgroundWorkers(int nice) : nice_(nice) {
   observe(true);
 }
 
+namespace {
+thread_local int t_nice_before = -100;  // -100: this thread's nice was not changed
+}
+
 void BackgroundWorkers::on_scheduler_entry(bool is_worker) {
   if (!is_worker) return;
   const id_t tid = static_cast<id_t>(::gettid());
   const int now = ::getpriority(PRIO_PROCESS, tid);
-  if (now < nice_) ::setpriority(PRIO_PROCESS, tid, nice_);
+  if (now < nice_ && ::setpriority(PRIO_PROCESS, tid, nice_) == 0) t_nice_before = now;
+}
+
+void BackgroundWorkers::on_scheduler_exit(bool is_worker) {
+  if (!is_worker || t_nice_before == -100) return;
+  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), t_nice_before);
+  t_nice_before = -100;
 }
 
 void FrameStatsStage::process(const FrameSet& set, FrameSetResult& result) {

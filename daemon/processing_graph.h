@@ -41,14 +41,16 @@ struct GraphCounters {
   std::atomic<uint64_t> skipped_full{0};  // sets the stages did not take (max_in_flight)
 };
 
-// Lowers the nice value of oneTBB's worker threads as they join the pool: the live stages take
-// the cores that are left over, after the capture threads and the session store's writers.
-// (Raising nice needs no privilege.)
+// While it lives, oneTBB's worker threads run at a higher nice value as they join the pool: the
+// live stages take the cores that are left over, after the capture threads and the session
+// store's writers. A worker gets its old value back when it leaves the pool (raising nice needs
+// no privilege; lowering it back may, and is skipped where refused).
 class BackgroundWorkers : public tbb::task_scheduler_observer {
  public:
   explicit BackgroundWorkers(int nice);
   ~BackgroundWorkers() override { observe(false); }
   void on_scheduler_entry(bool is_worker) override;
+  void on_scheduler_exit(bool is_worker) override;
 
  private:
   int nice_;
@@ -76,7 +78,6 @@ class ProcessingGraph {
   };
   using JobPtr = std::shared_ptr<Job>;
 
-  BackgroundWorkers background_{5};
   std::vector<std::unique_ptr<FrameSetStage>> stages_;
   size_t max_in_flight_;
   Sink sink_;

@@ -154,6 +154,8 @@ void Session::start(const SessionSpec& spec) {
       }
     }
   }
+  // Recording comes before live processing: the stages' workers yield to the store's writers.
+  if (store_) background_ = std::make_unique<BackgroundWorkers>(5);
   graph_ =
       std::make_unique<ProcessingGraph>(std::move(stages), config_.max_in_flight, config_.threads,
                                         [this](FrameSetResult&& r) { onResult(std::move(r)); });

@@ -102,6 +102,7 @@ class Session {
   std::unique_ptr<FrameSetAssembler> assembler_;
   std::unique_ptr<ProcessingGraph> graph_;
   std::unique_ptr<store::SessionStore> store_;
+  std::unique_ptr<BackgroundWorkers> background_;  // while frames are recorded
   uint64_t budget_sets_ = 0;  // sets the store's memory budget holds (camera pools grow by it)
   std::unique_ptr<SessionRecorder> recorder_;
   std::unique_ptr<TriggerScheduler> scheduler_;
