@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -297,6 +298,16 @@ void Recording::openSession() {
   }
   for (auto& [k, s] : sets)
     sets_.push_back(s);
+}
+
+std::vector<RecordingSet> Recording::firstSets(size_t n, size_t* with_frames) const {
+  std::vector<RecordingSet> out(sets_.begin(), n > 0 && n < sets_.size()
+                                                   ? sets_.begin() + static_cast<long>(n)
+                                                   : sets_.end());
+  if (with_frames)
+    *with_frames = static_cast<size_t>(
+        std::count_if(out.begin(), out.end(), [](const RecordingSet& s) { return s.has_frames; }));
+  return out;
 }
 
 std::vector<RecordingSet> Recording::setsWithoutFrames() const {

@@ -76,6 +76,8 @@ class Recording {
   // Every set known, by seq.
   const std::vector<RecordingSet>& sets() const { return sets_; }
   std::vector<RecordingSet> setsWithoutFrames() const;
+  // The first `n` sets in seq order (all when n is 0), and how many of them have frames.
+  std::vector<RecordingSet> firstSets(size_t n, size_t* with_frames = nullptr) const;
   size_t setsWithFrames() const;
   // What could not be read while opening (a torn log line, a bad CSV row), each naming the file.
   const std::vector<std::string>& problems() const { return problems_; }

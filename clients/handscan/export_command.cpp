@@ -37,12 +37,9 @@ void runExport(const ExportArgs& a) {
     throw CLI::ValidationError("--frames", "expected png (got '" + a.frames + "')");
   const auto t0 = std::chrono::steady_clock::now();
   const store::Recording rec(a.input);
-  std::vector<store::RecordingSet> sets = rec.sets();
-  if (a.sets > 0 && sets.size() > static_cast<size_t>(a.sets))
-    sets.resize(static_cast<size_t>(a.sets));
   size_t with_frames = 0;
-  for (const auto& s : sets)
-    with_frames += s.has_frames;
+  const std::vector<store::RecordingSet> sets =
+      rec.firstSets(static_cast<size_t>(a.sets), &with_frames);
 
   if (with_frames == 0)
     throw std::runtime_error(a.input.string() + ": no set has frames (" +

@@ -141,12 +141,9 @@ void runProcess(const ProcessArgs& a) {
                                 json(rec.rateHz()).dump() + " Hz); --rate is for clips");
   const double rate = rec.rateHz() > 0 ? rec.rateHz() : a.rate_hz.value_or(kClipRateHz);
 
-  std::vector<store::RecordingSet> sets = rec.sets();
-  if (a.sets > 0 && sets.size() > static_cast<size_t>(a.sets))
-    sets.resize(static_cast<size_t>(a.sets));
   size_t with_frames = 0;
-  for (const auto& s : sets)
-    with_frames += s.has_frames;
+  const std::vector<store::RecordingSet> sets =
+      rec.firstSets(static_cast<size_t>(a.sets), &with_frames);
   if (with_frames == 0)
     throw std::runtime_error(a.input.string() +
                              (clip ? ": clip has no frames"
@@ -170,8 +167,7 @@ void runProcess(const ProcessArgs& a) {
   MarkerTables tables(folder.path(), model, rate);
   // The truth: a clip's own, or for a session the sim rig recorded, the clip it served (set seq
   // showed pose seq % poses).
-  const fs::path truth_clip =
-      clip ? a.input : (rec.simPoses() > 0 ? rec.simClip() : fs::path{});
+  const fs::path truth_clip = clip ? a.input : (rec.simPoses() > 0 ? rec.simClip() : fs::path{});
   const bool with_truth = a.truth && !truth_clip.empty() && sim::hasClipTruth(truth_clip);
   if (a.truth && !clip && !truth_clip.empty() && !with_truth)
     std::fprintf(stderr, "process: %s: the clip this session served has no truth; not compared\n",

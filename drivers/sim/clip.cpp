@@ -23,12 +23,6 @@ namespace handscan::sim {
 namespace fs = std::filesystem;
 namespace {
 
-std::string poseDir(int pose) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "pose_%04d", pose);
-  return buf;
-}
-
 void writeImage(const fs::path& path, const cv::Mat& image) {
   if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 1}))
     throw std::runtime_error(path.string() + ": cannot write image");
@@ -100,6 +94,12 @@ cv::Mat toBgr(const cv::Mat& frame) {
   // OpenCV names Bayer layouts by the second row: RGGB (R at (0,0)) is its "BayerBG".
   cv::cvtColor(frame, bgr, cv::COLOR_BayerBG2BGR);
   return bgr;
+}
+
+std::string poseDir(int pose) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "pose_%04d", pose);
+  return buf;
 }
 
 ClipSummary generateClip(const ClipOptions& o,

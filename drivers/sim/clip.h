@@ -51,6 +51,9 @@ struct ClipSummary {
 // Renders into a temporary folder beside `out` and renames it into place when complete, so
 // an interrupted run never leaves a half clip under the requested name. Throws
 // std::invalid_argument (naming the option) for bad options, std::runtime_error for I/O.
+// `pose_NNNN`: the folder of one pose under frames/ and truth/{depth,lit}/ (docs/sim.md).
+std::string poseDir(int pose);
+
 ClipSummary generateClip(const ClipOptions& options,
                          const std::function<void(const ClipProgress&)>& progress = {});
 

@@ -7,17 +7,12 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "drivers/sim/clip.h"
 #include "processing/core/rigid.h"
 
 namespace handscan::sim {
 namespace fs = std::filesystem;
 namespace {
-
-std::string poseDir(int pose) {
-  char b[32];
-  std::snprintf(b, sizeof b, "pose_%04d", pose);
-  return b;
-}
 
 // Rows of a CSV file with a header; each row handed over with its line number.
 template <class Row>

@@ -22,6 +22,7 @@
 #include "daemon/session.h"
 #include "drivers/sim/clip.h"
 #include "store/reader.h"
+#include "tests/support/csv.h"
 
 namespace handscan {
 namespace {
@@ -29,20 +30,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::vector<std::vector<std::string>> csv(const fs::path& p) {
-  std::ifstream f(p);
-  std::vector<std::vector<std::string>> rows;
-  std::string line;
-  std::getline(f, line);
-  while (std::getline(f, line)) {
-    std::vector<std::string> cells;
-    std::stringstream s(line);
-    std::string c;
-    while (std::getline(s, c, ','))
-      cells.push_back(c);
-    if (!line.empty() && line.back() == ',') cells.emplace_back();
-    rows.push_back(cells);
-  }
-  return rows;
+  return testing::csvRows(p);
 }
 
 nlohmann::json readJson(const fs::path& p) {

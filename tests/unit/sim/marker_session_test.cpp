@@ -23,6 +23,7 @@
 #include "processing/core/mesh.h"
 #include "processing/markers/c3d.h"
 #include "store/layout.h"
+#include "tests/support/csv.h"
 
 namespace handscan {
 namespace {
@@ -30,20 +31,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::vector<std::vector<std::string>> csv(const fs::path& p) {
-  std::ifstream f(p);
-  std::vector<std::vector<std::string>> rows;
-  std::string line;
-  std::getline(f, line);
-  while (std::getline(f, line)) {
-    std::vector<std::string> cells;
-    std::stringstream s(line);
-    std::string c;
-    while (std::getline(s, c, ','))
-      cells.push_back(c);
-    if (!line.empty() && line.back() == ',') cells.emplace_back();
-    rows.push_back(cells);
-  }
-  return rows;
+  return testing::csvRows(p);
 }
 
 // Runs a command line; returns its exit status (-1 when it did not exit).
