@@ -90,8 +90,11 @@ void Session::start(const SessionSpec& spec) {
     std::vector<std::string> names;
     for (const auto& e : config_.cameras)
       names.push_back(e.config.name);
+    bool created = false;
     try {
+      if (spec.raw_frames) checkStorage();  // before anything is created
       fs::create_directories(dir_);
+      created = true;
       if (spec.raw_frames) openStore();
       recorder_ = std::make_unique<SessionRecorder>(RecorderOptions{dir_, names, store_.get()});
       if (!config_.calibration.empty() && fs::exists(config_.calibration))
@@ -103,7 +106,11 @@ void Session::start(const SessionSpec& spec) {
       const fs::path hand = handModelPath(config_);
       if (!hand.empty() && fs::exists(hand)) fs::copy_file(hand, dir_ / "hand.yaml");
     } catch (const std::exception& ex) {
+      // Nothing was recorded yet: a refused session leaves no folder behind.
+      recorder_.reset();
       store_.reset();
+      std::error_code ec;
+      if (created) fs::remove_all(dir_, ec);
       for (auto& c : rig_->cameras)
         if (c->state() != CameraState::kClosed) c->close();
       fail(std::string("storage: ") + ex.what());
@@ -222,6 +229,48 @@ void Session::monitor() {
   }
 }
 
+void Session::checkStorage() const {
+  const store::Codec codec = spec_.codec.value_or(config_.store_codec);
+  // Can the roots hold the session? Each root takes its cameras' share; raw sizes (lz4 is
+  // usually smaller, never promised).
+  std::vector<fs::path> roots = {config_.storage_root};
+  roots.insert(roots.end(), config_.store_roots.begin(), config_.store_roots.end());
+  std::vector<uint64_t> per_set(roots.size(), 0);
+  for (size_t c = 0; c < config_.cameras.size(); ++c) {
+    const CameraConfig& cc = config_.cameras[c].config;
+    per_set[c % roots.size()] += store::recordBytes(static_cast<uint64_t>(cc.width) * cc.height *
+                                                    bytesPerPixel(cc.pixel_format));
+  }
+  for (size_t r = 0; r < roots.size(); ++r) {
+    fs::path at = roots[r];  // a root not made yet: the filesystem it will be on
+    while (!fs::exists(at) && at.has_parent_path() && at != at.parent_path())
+      at = at.parent_path();
+    struct statvfs v {};
+    if (::statvfs(at.c_str(), &v) != 0 || per_set[r] == 0) continue;
+    const double free = static_cast<double>(v.f_bavail) * v.f_frsize;
+    const double sets_fit = free / per_set[r];
+    if (spec_.frames > 0) {
+      const double need = static_cast<double>(per_set[r]) * spec_.frames;
+      spdlog::info("session {}: storage root {}: {:.2f} GB needed for {} sets, {:.2f} GB free",
+                   spec_.name, roots[r].string(), need / 1e9, spec_.frames, free / 1e9);
+      if (need > free && codec == store::Codec::kRaw)
+        throw std::runtime_error(fmt::format(
+            "root {} has {:.2f} GB free; {} sets need {:.2f} GB (record fewer frames, add "
+            "store.roots or use lz4)",
+            roots[r].string(), free / 1e9, spec_.frames, need / 1e9));
+      if (need > free)
+        spdlog::warn(
+            "session {}: storage root {} holds {:.0f} sets uncompressed; lz4 must "
+            "reach {:.2f}x for all {}",
+            spec_.name, roots[r].string(), sets_fit, need / free, spec_.frames);
+    } else if (spec_.rate_hz > 0) {
+      spdlog::info("session {}: storage root {}: room for {:.1f} min at {} Hz ({:.2f} GB free)",
+                   spec_.name, roots[r].string(), sets_fit / spec_.rate_hz / 60, spec_.rate_hz,
+                   free / 1e9);
+    }
+  }
+}
+
 void Session::openStore() {
   store::StoreOptions o;
   o.session = dir_;
@@ -234,42 +283,6 @@ void Session::openStore() {
   o.compress_threads = config_.store_compress_threads;
   o.direct_io = config_.store_direct_io;
   o.sync_interval_ms = config_.store_sync_ms;
-  // Can the roots hold the session? Each root takes its cameras' share; raw sizes (lz4 is
-  // usually smaller, never promised).
-  std::vector<fs::path> roots = {config_.storage_root};
-  roots.insert(roots.end(), config_.store_roots.begin(), config_.store_roots.end());
-  std::vector<uint64_t> per_set(roots.size(), 0);
-  for (size_t c = 0; c < config_.cameras.size(); ++c) {
-    const CameraConfig& cc = config_.cameras[c].config;
-    per_set[c % roots.size()] += store::recordBytes(static_cast<uint64_t>(cc.width) * cc.height *
-                                                    bytesPerPixel(cc.pixel_format));
-  }
-  for (size_t r = 0; r < roots.size(); ++r) {
-    struct statvfs v {};
-    if (::statvfs(roots[r].c_str(), &v) != 0 || per_set[r] == 0) continue;
-    const double free = static_cast<double>(v.f_bavail) * v.f_frsize;
-    const double sets_fit = free / per_set[r];
-    if (spec_.frames > 0) {
-      const double need = static_cast<double>(per_set[r]) * spec_.frames;
-      spdlog::info("session {}: storage root {}: {:.2f} GB needed for {} sets, {:.2f} GB free",
-                   spec_.name, roots[r].string(), need / 1e9, spec_.frames, free / 1e9);
-      if (need > free && o.codec == store::Codec::kRaw)
-        throw std::runtime_error("root " + roots[r].string() + " has " +
-                                 std::to_string(free / 1e9).substr(0, 6) + " GB free; " +
-                                 std::to_string(spec_.frames) + " sets need " +
-                                 std::to_string(need / 1e9).substr(0, 6) +
-                                 " GB (record fewer frames, add store.roots or use lz4)");
-      if (need > free)
-        spdlog::warn(
-            "session {}: storage root {} holds {:.0f} sets uncompressed; lz4 must "
-            "reach {:.2f}x for all {}",
-            spec_.name, roots[r].string(), sets_fit, need / free, spec_.frames);
-    } else if (spec_.rate_hz > 0) {
-      spdlog::info("session {}: storage root {}: room for {:.1f} min at {} Hz ({:.2f} GB free)",
-                   spec_.name, roots[r].string(), sets_fit / spec_.rate_hz / 60, spec_.rate_hz,
-                   free / 1e9);
-    }
-  }
   store_ = std::make_unique<store::SessionStore>(std::move(o));
 }
 

@@ -90,6 +90,8 @@ class Session {
   void onResult(FrameSetResult&& r);
   void fail(const std::string& why);
   void monitor();
+  // Throws when the storage roots cannot hold the requested session (raw frames).
+  void checkStorage() const;
   void openStore();
   nlohmann::json storeManifest() const;
 

@@ -318,5 +318,42 @@ TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWh
   EXPECT_EQ(std::system(("umount " + mnt.string()).c_str()), 0);
 }
 
+TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNothing) {
+  const fs::path mnt = dir_ / "small";
+  fs::create_directories(mnt);
+  if (::geteuid() != 0 ||
+      std::system(("mount -t tmpfs -o size=50m tmpfs " + mnt.string() + " 2>/dev/null").c_str()) !=
+          0)
+    GTEST_SKIP() << "needs root to mount a small tmpfs";
+  DaemonConfig cfg;
+  cfg.source = "record_test";
+  cfg.storage_root = mnt;
+  cfg.sim_clip = clip();
+  cfg.sim_poses = 2;
+  cfg.cameras_from_clip = true;
+  camerasFromClip(cfg);
+  {
+    auto rig = buildRig(cfg);
+    Session s(cfg, rig.get());
+    SessionSpec spec;
+    spec.name = "toolong";
+    spec.frames = 100;  // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB)
+    spec.rate_hz = 10;
+    spec.raw_frames = true;
+    try {
+      s.start(spec);
+      ADD_FAILURE() << "a session that cannot fit started";
+    } catch (const SessionError& e) {
+      EXPECT_NE(std::string(e.what()).find("root " + mnt.string() +
+                                           " has 0.05 GB free; 100 sets "
+                                           "need 1.88 GB"),
+                std::string::npos)
+          << e.what();
+    }
+    EXPECT_FALSE(fs::exists(mnt / "sessions" / "toolong")) << "a refused session leaves nothing";
+  }
+  EXPECT_EQ(std::system(("umount " + mnt.string()).c_str()), 0);
+}
+
 }  // namespace
 }  // namespace handscan
