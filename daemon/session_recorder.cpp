@@ -72,15 +72,19 @@ void SessionRecorder::write(const FrameSetResult& r) {
   }
   // The store's verdict on the set; it has one within a write of the set (the store drops
   // rather than waits), so this only waits for the disk to take what it accepted.
-  std::string recorded, cause;
+  const char* recorded = "";  // (not a std::string: GCC 12's -Wrestrict misfires on it)
+  std::string cause;
   if (options_.store) {
     const store::SetFate fate = options_.store->takeFate(r.seq, 60000);
     recorded = fate.known && fate.recorded ? "1" : "0";
-    cause = fate.known ? fate.cause : "unknown";
+    if (!fate.known)
+      cause = "unknown";
+    else
+      cause = fate.cause;
   }
   std::fprintf(sets_, "%llu,%s,%zu,%s,%s,%s,%d,%lld,%lld,%lld,%.3f\n",
                static_cast<unsigned long long>(r.seq), toString(r.outcome), present,
-               missing.c_str(), recorded.c_str(), cause.c_str(), r.processed ? 1 : 0,
+               missing.c_str(), recorded, cause.c_str(), r.processed ? 1 : 0,
                static_cast<long long>(r.trigger_ns), static_cast<long long>(r.emitted_ns),
                static_cast<long long>(r.processed_ns), (r.processed_ns - r.trigger_ns) / 1e6);
   if (r.markers) {
