@@ -9,8 +9,8 @@
 //   `writers_per_root` writer threads per storage root (each owns a share of the root's
 //     cameras): header + payload copied into an aligned block, its CRC taken, and written at
 //     the end of the camera's segment (O_DIRECT where the filesystem takes it, buffered
-//     otherwise), the frame let go, its bytes given back to the budget. Two writers keep a
-//     write in flight while the other prepares its next record.
+//     otherwise), the frame let go, its bytes given back to the budget. Several writers keep
+//     writes in flight while the others prepare their next records.
 //   commit: when the set's last record is written, its line goes to sets.jsonl with one
 //     write(): a set is recorded when its line is there and its records' CRCs hold.
 //
