@@ -23,6 +23,7 @@
 #include "drivers/sim/clip.h"
 #include "store/reader.h"
 #include "tests/support/csv.h"
+#include "tests/support/sim_session.h"
 
 namespace handscan {
 namespace {
@@ -97,14 +98,8 @@ std::vector<std::vector<cv::Mat>> RecordTest::frames_;
 TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
   // 600 × 39 × 800×600 is 11.3 GB on disk.
   if (freeGb(fs::temp_directory_path()) < 14) GTEST_SKIP() << "needs 14 GB free in /tmp";
-  DaemonConfig cfg;
-  cfg.source = "record_test";
-  cfg.storage_root = dir_ / "data";
-  cfg.sim_clip = clip();
-  cfg.sim_poses = 2;
-  cfg.cameras_from_clip = true;
+  DaemonConfig cfg = testing::simClipConfig(clip(), dir_ / "data", 2);
   cfg.stages = {"frame-stats", "markers", "oneshot"};
-  camerasFromClip(cfg);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
   SessionSpec spec;
@@ -272,21 +267,10 @@ TEST_F(RecordTest, ADiskThatFallsBehindDropsWholeSetsCountedWithTheirCause) {
 
 TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWhatItWrote) {
   const fs::path mnt = dir_ / "full";
-  fs::create_directories(mnt);
   // 100 MB: five sets of 39 × 800×600, and the session's tables.
-  // (mount(8), not <sys/mount.h>: its BLOCK_SIZE macro breaks the moodycamel queues' headers.)
-  if (::geteuid() != 0 ||
-      std::system(("mount -t tmpfs -o size=100m tmpfs " + mnt.string() + " 2>/dev/null").c_str()) !=
-          0)
-    GTEST_SKIP() << "needs root to mount a small tmpfs";
-  DaemonConfig cfg;
-  cfg.source = "record_test";
-  cfg.storage_root = mnt;
-  cfg.sim_clip = clip();
-  cfg.sim_poses = 2;
-  cfg.cameras_from_clip = true;
-  cfg.realtime = false;
-  camerasFromClip(cfg);
+  const testing::TmpfsMount tmpfs(mnt, "100m");
+  if (!tmpfs.mounted()) GTEST_SKIP() << "needs root to mount a small tmpfs";
+  DaemonConfig cfg = testing::simClipConfig(clip(), mnt, 2);
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
@@ -315,23 +299,13 @@ TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWh
     EXPECT_EQ(reader.sets().size(), c.recorded);
     EXPECT_EQ(expectIdentical(reader), c.recorded * 39) << "what was written stays readable";
   }
-  EXPECT_EQ(std::system(("umount " + mnt.string()).c_str()), 0);
 }
 
 TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNothing) {
   const fs::path mnt = dir_ / "small";
-  fs::create_directories(mnt);
-  if (::geteuid() != 0 ||
-      std::system(("mount -t tmpfs -o size=50m tmpfs " + mnt.string() + " 2>/dev/null").c_str()) !=
-          0)
-    GTEST_SKIP() << "needs root to mount a small tmpfs";
-  DaemonConfig cfg;
-  cfg.source = "record_test";
-  cfg.storage_root = mnt;
-  cfg.sim_clip = clip();
-  cfg.sim_poses = 2;
-  cfg.cameras_from_clip = true;
-  camerasFromClip(cfg);
+  const testing::TmpfsMount tmpfs(mnt, "50m");
+  if (!tmpfs.mounted()) GTEST_SKIP() << "needs root to mount a small tmpfs";
+  DaemonConfig cfg = testing::simClipConfig(clip(), mnt, 2);
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
@@ -352,7 +326,6 @@ TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNoth
     }
     EXPECT_FALSE(fs::exists(mnt / "sessions" / "toolong")) << "a refused session leaves nothing";
   }
-  EXPECT_EQ(std::system(("umount " + mnt.string()).c_str()), 0);
 }
 
 }  // namespace

@@ -24,6 +24,7 @@
 #include "processing/markers/c3d.h"
 #include "store/layout.h"
 #include "tests/support/csv.h"
+#include "tests/support/sim_session.h"
 
 namespace handscan {
 namespace {
@@ -64,15 +65,8 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
   o.force = true;
   sim::generateClip(o);
 
-  DaemonConfig cfg;
-  cfg.source = "marker_session_test";
-  cfg.storage_root = dir / "sessions";
-  cfg.sim_clip = o.out;
-  cfg.sim_poses = 1;
-  cfg.cameras_from_clip = true;
-  cfg.realtime = false;
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);
   cfg.stages = {"markers"};
-  camerasFromClip(cfg);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
   SessionSpec spec;
@@ -175,14 +169,7 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
   o.force = true;
   sim::generateClip(o);
 
-  DaemonConfig cfg;
-  cfg.source = "marker_session_test";
-  cfg.storage_root = dir / "sessions";
-  cfg.sim_clip = o.out;
-  cfg.sim_poses = 2;
-  cfg.cameras_from_clip = true;
-  cfg.realtime = false;
-  camerasFromClip(cfg);
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 2);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
   SessionSpec spec;
@@ -286,14 +273,7 @@ TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
   o.force = true;
   sim::generateClip(o);
 
-  DaemonConfig cfg;
-  cfg.source = "marker_session_test";
-  cfg.storage_root = dir / "sessions";
-  cfg.sim_clip = o.out;
-  cfg.sim_poses = 1;
-  cfg.cameras_from_clip = true;
-  cfg.realtime = false;
-  camerasFromClip(cfg);
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);
   cfg.cameras_from_clip = false;  // the cameras as listed here, set to the clip's RGB8
   for (auto& cam : cfg.cameras)
     cam.config.pixel_format = PixelFormat::kRGB8;
@@ -337,15 +317,8 @@ TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
   o.force = true;
   sim::generateClip(o);  // 1600x1200: the stripes need the full resolution
 
-  DaemonConfig cfg;
-  cfg.source = "oneshot_session_test";
-  cfg.storage_root = dir / "sessions";
-  cfg.sim_clip = o.out;
-  cfg.sim_poses = 1;
-  cfg.cameras_from_clip = true;
-  cfg.realtime = false;
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);
   cfg.stages = {"oneshot"};
-  camerasFromClip(cfg);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
   SessionSpec spec;
