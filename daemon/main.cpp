@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
@@ -10,8 +11,10 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utils/logger.hpp>
 #include <thread>
 
+#include "daemon/cli_checks.h"
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
@@ -35,14 +38,22 @@ int main(int argc, char** argv) {
   app.add_option("--data", data_dir, "Storage root (overrides storage.root)");
   app.add_option("--clip", clip, "Simulated rig: the clip its cameras serve (overrides sim.clip)");
   app.add_option("--session", session, "Run one session headless under this name, then exit");
-  app.add_option("--frames", frames, "Triggers of the headless session (0: until SIGINT/SIGTERM)");
-  app.add_option("--rate", rate, "Trigger rate of the headless session (Hz)");
+  app.add_option("--frames", frames, "Triggers of the headless session (0: until SIGINT/SIGTERM)")
+      ->check(handscan::cli::count());
+  app.add_option("--rate", rate, "Trigger rate of the headless session (Hz)")
+      ->check(handscan::cli::positive());
   app.add_flag("--raw", raw, "Record every frame set's frames in the session store");
   app.add_option("--codec", codec, "Codec of recorded frames: raw or lz4 (overrides store.codec)")
       ->check(CLI::IsMember({"raw", "lz4"}));
-  CLI11_PARSE(app, argc, argv);
-  // Logs on stderr; stdout holds the session's summary only.
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return handscan::cli::exitCode(app, e);
+  }
+  // Logs on stderr; stdout holds the session's summary only. Our messages name the file and
+  // the field; OpenCV's own log lines would only repeat them first.
   spdlog::set_default_logger(spdlog::stderr_color_mt("handscand"));
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
 
   handscan::DaemonConfig config;
   std::unique_ptr<handscan::RigDevices> rig;
@@ -53,7 +64,7 @@ int main(int argc, char** argv) {
     rig = handscan::buildRig(config);
   } catch (const handscan::ConfigError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());
-    return 2;
+    return handscan::cli::kExitUsage;
   }
   // Sessions a previous daemon left unfinished (killed, power lost): marked interrupted, their
   // commit logs completed from the segments. A session still being recorded is left alone.
@@ -81,9 +92,9 @@ int main(int argc, char** argv) {
                  "run a headless session with --session NAME --frames N --rate HZ\n");
     return 2;
   }
-  if (rate < 0 || (rate == 0 && frames > 0)) {
-    std::fprintf(stderr, "handscand: --rate: must be > 0 for a headless session (got %g)\n", rate);
-    return 2;
+  if (rate <= 0) {
+    std::fprintf(stderr, "handscand: --rate: a headless session needs its trigger rate (Hz > 0)\n");
+    return handscan::cli::kExitUsage;
   }
   struct sigaction sa {};
   sa.sa_handler = onSignal;
@@ -105,10 +116,34 @@ int main(int argc, char** argv) {
     s.start(spec);
   } catch (const handscan::SessionError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());
-    return 1;
+    return handscan::cli::kExitFailed;
   }
+  // A status line every 5 s on a log, redrawn twice a second on a terminal.
+  const bool tty = ::isatty(STDERR_FILENO);
+  const int64_t every_ns = tty ? 500000000 : 5000000000;
+  int64_t next_status = handscan::monotonicNowNs() + every_ns;
+  const int64_t started = handscan::monotonicNowNs();
   while (!g_signal.load() && !s.waitTriggers(100)) {
+    if (handscan::monotonicNowNs() < next_status) continue;
+    next_status += every_ns;
+    const auto k = s.counts();
+    std::string store;
+    if (const auto* st = s.store()) {
+      const auto t = st->stats();
+      store = fmt::format(", {} recorded, {} dropped, store backlog {} sets ({:.0f} MB)",
+                          t.recorded, t.dropped(), t.queued_sets, t.held_bytes / 1e6);
+    }
+    std::fprintf(stderr,
+                 "%ssession %s: %.0f s, %llu triggers, %llu complete, %llu partial, %llu "
+                 "processed%s%s",
+                 tty ? "\r" : "", session.c_str(), (handscan::monotonicNowNs() - started) / 1e9,
+                 static_cast<unsigned long long>(k.pulses),
+                 static_cast<unsigned long long>(k.complete),
+                 static_cast<unsigned long long>(k.partial),
+                 static_cast<unsigned long long>(k.complete + k.partial - k.skipped), store.c_str(),
+                 tty ? "   " : "\n");
   }
+  if (tty) std::fprintf(stderr, "\n");
   if (g_signal.load()) spdlog::info("handscand: signal {}, stopping the session", g_signal.load());
   s.stop();
   const auto c = s.counts();
@@ -144,5 +179,6 @@ int main(int argc, char** argv) {
     std::printf("  frames not recorded (--raw records them)\n");
   }
   std::printf("  written to %s\n", s.dir().c_str());
-  return s.state() == handscan::SessionState::kFinished && !incomplete ? 0 : 1;
+  return s.state() == handscan::SessionState::kFinished && !incomplete ? 0
+                                                                       : handscan::cli::kExitFailed;
 }

@@ -41,7 +41,8 @@ Session::~Session() {
 void Session::fail(const std::string& why) {
   error_ = why;
   state_ = SessionState::kFailed;
-  spdlog::error("session {}: {}", spec_.name, why);
+  // The caller reports it (handscand prints it once; an RPC returns it).
+  spdlog::debug("session {}: {}", spec_.name, why);
 }
 
 void Session::start(const SessionSpec& spec) {

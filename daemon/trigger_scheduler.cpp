@@ -165,9 +165,10 @@ LatenessStats TriggerScheduler::lateness() const {
       if ((acc += h[i]) >= want) return static_cast<double>(i) + 0.5;
     return static_cast<double>(h.size());
   };
-  s.p50_us = pct(0.5);
-  s.p99_us = pct(0.99);
+  // Percentiles come from 1 µs bins (their middles); none may pass the exact maximum.
   s.max_us = static_cast<double>(max_lateness_ns_.load()) / 1e3;
+  s.p50_us = std::min(pct(0.5), s.max_us);
+  s.p99_us = std::min(pct(0.99), s.max_us);
   return s;
 }
 

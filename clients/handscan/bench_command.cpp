@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "clients/handscan/record_bench.h"
+#include "daemon/cli_checks.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 
@@ -27,6 +28,7 @@ struct CaptureArgs {
   std::vector<double> sweep;
   std::vector<std::string> stages = {"frame-stats"};
   bool json = false;
+  bool cameras_given = false;  // --cameras on the command line (with --clip: its first N)
 };
 
 double cpuSeconds() {
@@ -61,6 +63,12 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   if (!a.clip.empty()) {
     cfg.cameras_from_clip = true;
     cfg.camera_prototype.config.pixel_format = PixelFormat::kBayerRG8;
+    camerasFromClip(cfg);
+    // The clip's calibration names every camera the stages use: serve them all.
+    if (a.cameras_given && static_cast<size_t>(a.cameras) != cfg.cameras.size())
+      throw CLI::ValidationError("--cameras", "the clip has " + std::to_string(cfg.cameras.size()) +
+                                                  " cameras and serves them all (got " +
+                                                  std::to_string(a.cameras) + ")");
   } else {
     for (int i = 0; i < a.cameras; ++i) {
       CameraEntry e;
@@ -72,6 +80,8 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
     }
   }
   auto rig = buildRig(cfg);
+  // The frames' size as served: the clip's, or --width × --height.
+  const int width = cfg.cameras.at(0).config.width, height = cfg.cameras.at(0).config.height;
   Session s(cfg, rig.get());
   SessionSpec spec;
   spec.name = "bench";
@@ -112,14 +122,14 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   const auto lat = s.latenciesMs();
   const LatenessStats l = s.scheduler()->lateness();
   const double link_limit = linkBitsPerSecond(cfg.sim_link) > 0
-                                ? linkBitsPerSecond(cfg.sim_link) / (8.0 * a.width * a.height)
+                                ? linkBitsPerSecond(cfg.sim_link) / (8.0 * width * height)
                                 : 0;
   nlohmann::json j = {
       {"rate_hz", rate},
       {"seconds", a.seconds},
       {"cameras", rig->cameras.size()},
-      {"width", a.width},
-      {"height", a.height},
+      {"width", width},
+      {"height", height},
       {"link", a.link},
       {"link_limit_hz", link_limit},
       {"triggers", c.pulses},
@@ -206,24 +216,25 @@ void addBenchCommand(CLI::App& app) {
   cap->add_option("--height", a->height, "Frame height (px)")
       ->capture_default_str()
       ->check(CLI::Range(16, 8192));
-  cap->add_option("--rate", a->rate, "Trigger rate (Hz)")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  cap->add_option("--rate", a->rate, "Trigger rate (Hz)")->capture_default_str()->check(positive());
   cap->add_option("--seconds", a->seconds, "Duration (s)")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(positive());
   cap->add_option("--link", a->link, "Each camera's link: gige, 10gige, none")
       ->capture_default_str();
   cap->add_option("--clip", a->clip, "Serve this clip's frames (default: synthetic frames)");
   cap->add_option("--sweep", a->sweep,
-                  "Run at each of these rates and report the highest zero-drop one")
-      ->delimiter(',');
+                  "Run at each of these rates (Hz > 0) and report the highest zero-drop one")
+      ->delimiter(',')
+      ->check(positive());
   cap->add_option("--stages", a->stages,
                   "Processing stages: frame-stats, markers, oneshot (the last two need --clip)")
       ->delimiter(',')
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::IsMember({"frame-stats", "markers", "oneshot"}));
   cap->add_flag("--json", a->json, "Machine-readable output");
-  cap->callback([a] {
+  cap->callback([a, cap] {
+    a->cameras_given = cap->count("--cameras") > 0;
     std::vector<double> rates = a->sweep.empty() ? std::vector<double>{a->rate} : a->sweep;
     nlohmann::json runs = nlohmann::json::array();
     double best = 0;

@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "clients/handscan/set_count.h"
+#include "daemon/cli_checks.h"
 #include "drivers/sim/clip_truth.h"
 #include "drivers/sim/oneshot_evaluation.h"
 #include "processing/core/partial_folder.h"
@@ -289,7 +290,7 @@ void addProcessCommand(CLI::App& app) {
   cmd->add_option("--rate", a->rate_hz,
                   "Frame rate of a clip's markers.c3d, Hz (default 60; a clip's poses carry no "
                   "time; a session's C3D runs at its trigger rate)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive());
   cmd->callback([a] { runProcess(*a); });
 }
 

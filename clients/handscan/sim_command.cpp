@@ -124,7 +124,9 @@ void addSimCommand(CLI::App& app) {
   cs->add_option("clip", sheet->clip, "Clip folder")->required()->check(CLI::ExistingDirectory);
   cs->add_option("--pose", sheet->pose, "Pose index")->capture_default_str();
   cs->add_option("--out", sheet->out, "Output PNG")->required();
-  cs->add_option("--tile", sheet->tile, "Width of one view (px)")->capture_default_str();
+  cs->add_option("--tile", sheet->tile, "Width of one view (px)")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 4096));
   cs->callback([sheet] {
     const int n = sim::writeContactSheet(sheet->clip, sheet->pose, sheet->out, sheet->tile);
     std::printf("contact sheet: %s (%d views of pose %d)\n", sheet->out.c_str(), n, sheet->pose);

@@ -18,3 +18,11 @@ target_compile_definitions(record_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:han
   HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(record_test handscand)
 gtest_discover_tests(record_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+# The programs' command lines: exit codes and messages for bad options.
+add_executable(cli_test cli_test.cpp)
+target_link_libraries(cli_test PRIVATE GTest::gmock_main handscan_warnings)
+target_compile_definitions(cli_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>"
+  HANDSCAN_PATH="$<TARGET_FILE:handscan>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(cli_test handscand handscan)
+gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60)
