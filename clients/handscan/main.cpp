@@ -1,5 +1,6 @@
 // handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), process,
 // export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -17,6 +18,8 @@
 #endif
 
 int main(int argc, char** argv) {
+  // Logs on stderr: stdout holds what a command prints (one JSON document with --json).
+  spdlog::set_default_logger(spdlog::stderr_color_mt("handscan"));
   CLI::App app{"handscan: offline tool for the handscan hand-measurement rig"};
   app.require_subcommand(1);
   handscan::cli::addSimCommand(app);

@@ -8,7 +8,6 @@
 // larger host from the per-core and per-disk figures.
 #include "clients/handscan/record_bench.h"
 
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -595,8 +594,6 @@ void printAnalysis(const json& an, const json& disk, store::Codec codec) {
 void run(const RecordArgs& a, bool size_given) {
   store::Codec codec;
   validate(a, &codec);
-  // Only the JSON document on stdout.
-  spdlog::set_default_logger(spdlog::stderr_color_mt("bench-record"));
   const Frames f = loadFrames(a, size_given);
   const std::vector<double> rates = a.sweep.empty() ? std::vector<double>{a.rate} : a.sweep;
   if (a.feed == "session" && f.names.size() > f.loaded)

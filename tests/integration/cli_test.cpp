@@ -69,7 +69,8 @@ TEST(CommandLine, BenchCaptureRefusesATypoInAStageAndAZeroHertzSweepStep) {
 }
 
 TEST(CommandLine, AContactSheetTileOfZeroIsRefusedBeforeOpenCVSeesIt) {
-  const Outcome r = run(kTool + " sim contact-sheet " + HANDSCAN_SOURCE_DIR + " --tile 0 --out x.png");
+  const Outcome r =
+      run(kTool + " sim contact-sheet " + HANDSCAN_SOURCE_DIR + " --tile 0 --out x.png");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("--tile"));
   EXPECT_THAT(r.err, Not(HasSubstr("Assertion")));
@@ -89,14 +90,32 @@ TEST(CommandLine, TheDaemonSaysABadCalibrationOnceAndWithoutOpenCVsOwnLines) {
       << "calibration: rig.yaml\nhand_model: rig.yaml\nstorage: {root: " << dir.string()
       << "}\npipeline: {stages: [markers]}\nsim: {width: 64, height: 48}\n"
       << "cameras:\n  - {name: cam_00, driver: sim, width: 64, height: 48}\n";
-  const Outcome r = run(std::string(HANDSCAND_PATH) + " --config " + (dir / "handscand.yaml").string() +
-                    " --session s --frames 2 --rate 5");
+  const Outcome r = run(std::string(HANDSCAND_PATH) + " --config " +
+                        (dir / "handscand.yaml").string() + " --session s --frames 2 --rate 5");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("pipeline.stages: markers: " + (dir / "rig.yaml").string()));
   EXPECT_THAT(r.err, Not(HasSubstr("persistence.cpp")));
   const size_t first = r.err.find("rig.yaml: ");
   EXPECT_EQ(r.err.find("rig.yaml: ", first + 1), std::string::npos) << "said once:\n" << r.err;
   fs::remove_all(dir);
+}
+
+TEST(CommandLine, BenchCaptureWithJsonPrintsOneJsonDocumentAndNothingElse) {
+  const fs::path out = fs::temp_directory_path() / ("cli_test_json_" + std::to_string(::getpid()));
+  const int s =
+      std::system((kTool + " bench capture --cameras 2 --width 64 --height 48 --rate 20 " +
+                   "--seconds 0.5 --json > " + out.string() + " 2>/dev/null")
+                      .c_str());
+  EXPECT_EQ(WEXITSTATUS(s), 0);
+  std::ifstream f(out);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  fs::remove(out);
+  const std::string text = ss.str();
+  ASSERT_FALSE(text.empty());
+  EXPECT_EQ(text.front(), '{') << text;
+  EXPECT_THAT(text, Not(HasSubstr("[info]"))) << "logs belong on stderr";
+  EXPECT_EQ(text.find_last_not_of(" \n"), text.rfind('}')) << text;
 }
 
 }  // namespace
