@@ -248,7 +248,14 @@ TEST_F(StoreTest, ACorruptedRecordIsReportedAndItsNeighboursRead) {
   const SessionReader r(dir_);
   ASSERT_EQ(r.sets().size(), 5u);
   const RecordRef payload_hit = r.sets()[2].records[0];
-  const RecordRef header_hit = r.sets()[3].records[1];
+  // Camera 1's first record in its file (lz4 records of a camera need not lie in seq order:
+  // the codec pool finishes them as it does), so that a good record follows it.
+  uint64_t header_seq = 0;
+  RecordRef header_hit = r.sets()[0].records[1];
+  for (const SetLine& set : r.sets())
+    if (set.records[1].offset < header_hit.offset)
+      header_hit = set.records[1], header_seq = set.seq;
+  ASSERT_EQ(header_hit.offset, 0u);
   auto flip = [](const fs::path& p, uint64_t offset) {
     std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
     f.seekg(static_cast<std::streamoff>(offset));
@@ -262,7 +269,7 @@ TEST_F(StoreTest, ACorruptedRecordIsReportedAndItsNeighboursRead) {
   StoredFrame f;
   for (const SetLine& set : r.sets())
     for (size_t c = 0; c < 2; ++c) {
-      const bool hit = (set.seq == 2 && c == 0) || (set.seq == 3 && c == 1);
+      const bool hit = (set.seq == 2 && c == 0) || (set.seq == header_seq && c == 1);
       if (!hit) {
         ASSERT_TRUE(r.read(set, c, &f));
         EXPECT_TRUE(maker.matches(f, set.seq, static_cast<int>(c)));
@@ -272,9 +279,9 @@ TEST_F(StoreTest, ACorruptedRecordIsReportedAndItsNeighboursRead) {
         r.read(set, c, &f);
         ADD_FAILURE() << "set " << set.seq << " camera " << c << " read as good";
       } catch (const StoreError& e) {
-        EXPECT_THAT(e.what(), HasSubstr(set.seq == 2 ? "payload CRC mismatch" : "header CRC"));
-        EXPECT_THAT(e.what(), HasSubstr(" @ " + std::to_string(set.seq == 2 ? payload_hit.offset
-                                                                            : header_hit.offset)));
+        EXPECT_THAT(e.what(), HasSubstr(c == 0 ? "payload CRC mismatch" : "header CRC"));
+        EXPECT_THAT(e.what(), HasSubstr(" @ " + std::to_string(c == 0 ? payload_hit.offset
+                                                                      : header_hit.offset)));
       }
     }
   // Walking the segments: the bad header is skipped to the next good record, the bad payload
