@@ -140,8 +140,7 @@ int main(int argc, char** argv) {
                  static_cast<unsigned long long>(k.pulses),
                  static_cast<unsigned long long>(k.complete),
                  static_cast<unsigned long long>(k.partial),
-                 static_cast<unsigned long long>(k.complete + k.partial - k.skipped), store.c_str(),
-                 tty ? "   " : "\n");
+                 static_cast<unsigned long long>(k.processed()), store.c_str(), tty ? "   " : "\n");
   }
   if (tty) std::fprintf(stderr, "\n");
   if (g_signal.load()) spdlog::info("handscand: signal {}, stopping the session", g_signal.load());
@@ -153,7 +152,7 @@ int main(int argc, char** argv) {
   std::printf("  %llu triggers: %llu complete, %llu partial frame sets\n", u(c.pulses),
               u(c.complete), u(c.partial));
   std::printf("  processed by the live stages: %llu (%llu skipped while they were busy)\n",
-              u(c.complete + c.partial - c.skipped), u(c.skipped));
+              u(c.processed()), u(c.skipped));
   bool incomplete = false;
   if (const auto* st = s.store()) {
     const auto k = st->stats();

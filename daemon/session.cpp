@@ -339,8 +339,7 @@ void Session::stop() {
   const SessionCounts c = counts();
   spdlog::info(
       "session {}: {}: {} triggers, {} complete, {} partial; {} processed, {} skipped{}",
-      spec_.name, toString(state_.load()), pulses, c.complete, c.partial,
-      c.complete + c.partial - c.skipped, c.skipped,
+      spec_.name, toString(state_.load()), pulses, c.complete, c.partial, c.processed(), c.skipped,
       store_ ? fmt::format("; {} recorded, {} dropped by the store", c.recorded, c.store_dropped)
              : std::string());
 }
@@ -426,7 +425,7 @@ nlohmann::json Session::manifest() const {
   }
   m["frame_sets"] = {{"complete", c.complete},
                      {"partial", c.partial},
-                     {"processed", c.complete + c.partial - c.skipped},
+                     {"processed", c.processed()},
                      {"skipped_by_stages", c.skipped}};
   if (store_) m["store"] = storeManifest();
   if (assembler_) {

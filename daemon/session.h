@@ -53,6 +53,8 @@ struct SessionCounts {
   // With frames recorded: sets the store recorded, and dropped (store_dropped by cause in the
   // store's stats).
   uint64_t recorded = 0, store_dropped = 0;
+
+  uint64_t processed() const { return complete + partial - skipped; }
 };
 
 // \context All public functions from one control thread, except state(), counts() and

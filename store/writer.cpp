@@ -513,18 +513,23 @@ StoreStats SessionStore::stats() const {
   s.compress_cpu_s = compress_cpu_ns_ / 1e9;
   s.write_cpu_s = write_cpu_ns_ / 1e9;
   s.seconds = (monotonicNowNs() - opened_ns_) / 1e9;
-  std::lock_guard<std::mutex> lock(commit_mutex_);
-  s.failure = failure_;
-  for (size_t i = 0; i < roots_.size(); i += lanes_) {
-    RootStats rs{roots_[i]->dir, false, 0, freeBytes(roots_[i]->dir), ""};
-    for (size_t l = i; l < i + lanes_; ++l) {
-      const Root& r = *roots_[l];
-      rs.direct_io = rs.direct_io || r.direct_in_use.load();
-      rs.bytes_written += r.bytes_written.load();
-      if (rs.failure.empty()) rs.failure = r.failure;
+  {
+    std::lock_guard<std::mutex> lock(commit_mutex_);  // guards the failure strings
+    s.failure = failure_;
+    for (size_t i = 0; i < roots_.size(); i += lanes_) {
+      RootStats rs{roots_[i]->dir, false, 0, 0, ""};
+      for (size_t l = i; l < i + lanes_; ++l) {
+        const Root& r = *roots_[l];
+        rs.direct_io = rs.direct_io || r.direct_in_use.load();
+        rs.bytes_written += r.bytes_written.load();
+        if (rs.failure.empty()) rs.failure = r.failure;
+      }
+      s.roots.push_back(rs);
     }
-    s.roots.push_back(rs);
   }
+  // statvfs outside the lock: the writers commit under it.
+  for (auto& r : s.roots)
+    r.free_bytes = freeBytes(r.path);
   return s;
 }
 
