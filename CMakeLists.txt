@@ -33,6 +33,19 @@ find_package(CLI11 CONFIG QUIET)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
+# gRPC and protobuf through pkg-config (Debian ships no protobuf CMake package); the code
+# generators from protobuf-compiler and protobuf-compiler-grpc.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GRPCPP REQUIRED IMPORTED_TARGET grpc++ protobuf)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+find_library(GRPCPP_REFLECTION_LIBRARY grpc++_reflection REQUIRED)
+find_program(PROTOC protoc REQUIRED)
+find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
+find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+include(GNUInstallDirs)
+set(HANDSCAN_PYTHON_INSTALL_DIR lib/python3/dist-packages CACHE STRING
+    "Where `make install` puts the Python package (relative to the prefix)")
 
 # OpenVDB: Debian's FindOpenVDB drags its own TBB/Boost modules; link the library directly.
 find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h REQUIRED)
@@ -44,6 +57,7 @@ target_link_libraries(handscan_openvdb INTERFACE ${OPENVDB_LIBRARY} ${IMATH_LIBR
 
 set(HANDSCAN_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/drivers/sim/data)
 
+add_subdirectory(proto)
 add_subdirectory(processing)
 add_subdirectory(store)
 add_subdirectory(drivers)

@@ -18,6 +18,12 @@ PACKAGES=(
   liblz4-dev                                       # the session store's lz4 codec
   python3-numpy python3-lz4 python3-pil            # clients/python: session reader and its tests
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
+  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # the gRPC service
+  python3-grpcio python3-protobuf                  # clients/python: the gRPC client
+  libsystemd-dev systemd                           # sd_notify/watchdog; systemd-analyze verify
+  libcpp-httplib-dev                               # the Prometheus metrics page
+  openssl                                          # deploy/make-credentials.sh (CA, certificates)
+  tmux                                             # handscanctl monitor's screen test
 )
 
 for arg in "$@"; do
