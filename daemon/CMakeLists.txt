@@ -18,3 +18,12 @@ target_link_libraries(handscand PRIVATE handscan_daemon spdlog::spdlog handscan_
 if(TARGET CLI11::CLI11)
   target_link_libraries(handscand PRIVATE CLI11::CLI11)
 endif()
+
+# systemd notifications and the Prometheus metrics page (no gRPC service code).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/ops/CMakeLists.txt)
+  add_subdirectory(ops)
+endif()
+# The gRPC service (Control, Monitor, Results) over the session and the rig.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/service/CMakeLists.txt)
+  add_subdirectory(service)
+endif()
