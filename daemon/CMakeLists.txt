@@ -13,11 +13,6 @@ if(TARGET handscan_aravis)
   target_link_libraries(handscan_daemon PUBLIC handscan_aravis)
 endif()
 
-add_executable(handscand main.cpp)
-target_link_libraries(handscand PRIVATE handscan_daemon spdlog::spdlog handscan_warnings)
-if(TARGET CLI11::CLI11)
-  target_link_libraries(handscand PRIVATE CLI11::CLI11)
-endif()
 
 # systemd notifications and the Prometheus metrics page (no gRPC service code).
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/ops/CMakeLists.txt)
@@ -26,4 +21,11 @@ endif()
 # The gRPC service (Control, Monitor, Results) over the session and the rig.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/service/CMakeLists.txt)
   add_subdirectory(service)
+endif()
+
+add_executable(handscand main.cpp)
+target_link_libraries(handscand PRIVATE handscan_service handscan_ops handscan_daemon spdlog::spdlog
+  handscan_warnings)
+if(TARGET CLI11::CLI11)
+  target_link_libraries(handscand PRIVATE CLI11::CLI11)
 endif()

@@ -41,7 +41,7 @@ class Reader {
 void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, CameraEntry& e) {
   r.known(n, p, {"name",          "driver",      "id",           "role",         "width",
                  "height",        "offset_x",    "offset_y",     "pixel_format", "exposure_us",
-                 "gain_db",       "trigger",     "trigger_line", "buffers",      "packet_socket",
+                 "gain_db",       "white_balance_red", "white_balance_blue", "trigger",     "trigger_line", "buffers",      "packet_socket",
                  "packet_resend", "packet_size", "packet_delay", "faults",       "from_clip"});
   CameraConfig& c = e.config;
   c.name = r.get<std::string>(n, "name", p + "name", c.name);
@@ -71,6 +71,13 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
   if (!(c.exposure_us > 0))
     r.fail(p + "exposure_us", "must be positive (got " + std::to_string(c.exposure_us) + ")");
   c.gain_db = r.get<double>(n, "gain_db", p + "gain_db", c.gain_db);
+  c.white_balance_red =
+      r.get<double>(n, "white_balance_red", p + "white_balance_red", c.white_balance_red);
+  c.white_balance_blue =
+      r.get<double>(n, "white_balance_blue", p + "white_balance_blue", c.white_balance_blue);
+  for (const auto& [key, v] : {std::pair{"white_balance_red", c.white_balance_red},
+                               std::pair{"white_balance_blue", c.white_balance_blue}})
+    if (!(v >= 0.1 && v <= 10)) r.fail(p + key, "must be 0.1..10 (got " + std::to_string(v) + ")");
   const std::string trig = r.get<std::string>(n, "trigger", p + "trigger", toString(c.trigger));
   if (trig == "line")
     c.trigger = TriggerSource::kLine;
@@ -153,7 +160,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   if (!root.IsMap()) r.fail("(top level)", "expected a map of settings");
   r.known(root, "",
           {"storage", "store", "calibration", "trigger", "projector", "sim", "pipeline", "cameras",
-           "hand_model"});
+           "hand_model", "service"});
   DaemonConfig c;
   c.source = path;
   const fs::path base = path.parent_path();
@@ -270,6 +277,28 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     if (c.max_in_flight < 1) r.fail("pipeline.max_in_flight", "must be >= 1");
     if (c.set_timeout_ms < 1) r.fail("pipeline.set_timeout_ms", "must be >= 1");
     if (c.ring_capacity < 2) r.fail("pipeline.ring", "must be >= 2");
+  }
+  if (const YAML::Node sv = root["service"]) {
+    r.known(sv, "service.", {"listen", "socket_group", "tls", "tokens", "metrics", "max_streams"});
+    ServiceConfig& o = c.service;
+    o.listen = r.get<std::string>(sv, "listen", "service.listen", o.listen);
+    if (o.listen.empty()) r.fail("service.listen", "expected unix:PATH or HOST:PORT (got '')");
+    o.socket_group = r.get<std::string>(sv, "socket_group", "service.socket_group", o.socket_group);
+    if (const YAML::Node t = sv["tls"]) {
+      r.known(t, "service.tls.", {"cert", "key", "client_ca"});
+      o.tls_cert = resolve(r.get<std::string>(t, "cert", "service.tls.cert", ""));
+      o.tls_key = resolve(r.get<std::string>(t, "key", "service.tls.key", ""));
+      o.tls_client_ca = resolve(r.get<std::string>(t, "client_ca", "service.tls.client_ca", ""));
+      if (o.tls_cert.empty() != o.tls_key.empty())
+        r.fail(o.tls_cert.empty() ? "service.tls.cert" : "service.tls.key",
+               "missing: a certificate needs its key and a key its certificate");
+    }
+    o.tokens = resolve(r.get<std::string>(sv, "tokens", "service.tokens", ""));
+    o.metrics = r.get<std::string>(sv, "metrics", "service.metrics", "");
+    o.max_streams = r.get<int>(sv, "max_streams", "service.max_streams", o.max_streams);
+    if (o.max_streams < 1 || o.max_streams > 1024)
+      r.fail("service.max_streams",
+             "must be 1..1024 (got " + std::to_string(o.max_streams) + ")");
   }
   const YAML::Node cams = root["cameras"];
   if (!cams)

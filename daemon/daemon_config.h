@@ -27,6 +27,18 @@ struct CameraEntry {
   SimFaults faults;  // sim driver only
 };
 
+// The gRPC service (docs/service.md): where it listens and who may call it.
+struct ServiceConfig {
+  // unix:PATH (mode 0660, group socket_group) or HOST:PORT (TLS and tokens required).
+  std::string listen = "unix:/run/handscan/handscand.sock";
+  std::string socket_group = "handscan";  // a group that does not exist: left as it is, warned
+  std::filesystem::path tls_cert, tls_key;
+  std::filesystem::path tls_client_ca;  // set: clients must present a certificate it signed
+  std::filesystem::path tokens;         // hashed bearer tokens (deploy/make-credentials.sh)
+  std::string metrics;                  // HOST:PORT of the Prometheus page, empty: off
+  int max_streams = 16;                 // WatchStatus + WatchResults at once
+};
+
 struct DaemonConfig {
   std::filesystem::path source;  // the file it came from
   std::filesystem::path storage_root = "/var/lib/handscan";
@@ -63,6 +75,7 @@ struct DaemonConfig {
   std::vector<std::string> stages = {"frame-stats"};
   // The marker stage's hand model (hand.yaml with the reference pose); empty: the sim clip's.
   std::filesystem::path hand_model;
+  ServiceConfig service;
   std::vector<CameraEntry> cameras;
   bool cameras_from_clip = false;  // one sim camera per camera of the clip's rig.yaml
   CameraEntry camera_prototype;    // their settings

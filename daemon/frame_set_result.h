@@ -63,9 +63,11 @@ struct FrameSetResult {
   bool processed = true;
   std::vector<bool> missing;
   std::vector<FrameStatus> status;  // per camera, for present frames
+  std::vector<int64_t> arrival_ns;  // per camera, CLOCK_MONOTONIC the frame was complete, 0: none
   std::vector<FrameStats> stats;    // per camera (zeros for missing or unprocessed ones)
   std::shared_ptr<const MarkerSetResult> markers;   // when the marker stage runs
   std::shared_ptr<const OneshotSetResult> oneshot;  // when the one-shot stage runs
+  std::vector<float> stage_ms;  // per stage in graph order, when processed
 };
 
 }  // namespace handscan

@@ -1,5 +1,6 @@
-// handscand — the capture daemon. Until the gRPC service lands, `--session NAME --frames N
-// --rate HZ` runs one session headless and exits.
+// handscand — the capture daemon. Serves the rig over gRPC (daemon/service/grpc_service.h) until
+// SIGINT/SIGTERM; `--session NAME --frames N --rate HZ` instead runs one session headless and
+// exits.
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -17,6 +18,10 @@
 #include "daemon/cli_checks.h"
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
+#include "daemon/ops/metrics_page.h"
+#include "daemon/ops/systemd_notify.h"
+#include "daemon/service/grpc_service.h"
+#include "daemon/service/rig_controller.h"
 #include "daemon/session.h"
 #include "store/reader.h"
 
@@ -24,6 +29,57 @@ namespace {
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   g_signal = sig;
+}
+
+// Serves the rig until a signal: the gRPC service, the metrics page, systemd's notifications.
+int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> devices) {
+  using namespace handscan;
+  ops::SystemdNotifier notify;
+  const size_t cameras = devices->cameras.size();
+  service::RigController rig(config, std::move(devices));
+  std::unique_ptr<service::GrpcServer> server;
+  std::unique_ptr<ops::MetricsPage> metrics;
+  try {
+    server = std::make_unique<service::GrpcServer>(rig, config.service);
+    if (!config.service.metrics.empty()) {
+      const auto a = service::parseListenAddress(config.service.metrics, "service.metrics");
+      if (a.unix_socket) throw ConfigError("service.metrics: expected HOST:PORT (got unix:)");
+      metrics = std::make_unique<ops::MetricsPage>(a.host, a.port, [&rig] { return rig.status(); });
+      spdlog::info("metrics on http://{}:{}/metrics", a.host, metrics->port());
+    }
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "handscand: %s\n", e.what());
+    return cli::kExitUsage;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "handscand: %s\n", e.what());
+    return cli::kExitFailed;
+  }
+  ops::WatchdogFeeder watchdog(&notify, [&rig] { return rig.healthy(); });
+  const std::string where = server->address();
+  notify.ready(fmt::format("serving {} cameras on {}", cameras, where));
+  spdlog::info("handscand: serving {} cameras on {} (SIGTERM stops)", cameras, where);
+  const bool tty = ::isatty(STDERR_FILENO);
+  int64_t next_status = monotonicNowNs();
+  while (!g_signal.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (monotonicNowNs() < next_status) continue;
+    next_status = monotonicNowNs() + 5'000'000'000;
+    if (!rig.sessionRunning()) continue;
+    const auto st = rig.status();
+    const auto& s = st.session();
+    const std::string line = fmt::format(
+        "session {}: {:.0f} s, {} triggers, {} complete, {} partial, {} processed, {} recorded, "
+        "{} dropped by the store",
+        s.name(), s.duration_s(), s.triggers(), s.complete(), s.partial(), s.processed(),
+        s.recorded(), s.store_dropped());
+    notify.status(line);
+    if (!tty) spdlog::info("{}", line);
+  }
+  spdlog::info("handscand: signal {}: stopping", g_signal.load());
+  notify.stopping();
+  server->shutdown();  // streams end, queued control calls finish
+  rig.shutdown();      // a running session stops; what it recorded is kept
+  return 0;
 }
 }  // namespace
 
@@ -33,8 +89,13 @@ int main(int argc, char** argv) {
   uint64_t frames = 0;
   double rate = 0;
   bool raw = false;
-  std::string codec;
+  std::string codec, listen, metrics;
   app.add_option("--config", config_path, "Configuration file (YAML)")->required();
+  app.add_option("--listen", listen,
+                 "Where the gRPC service listens: unix:PATH or HOST:PORT (overrides "
+                 "service.listen)");
+  app.add_option("--metrics", metrics,
+                 "Prometheus metrics page on HOST:PORT (overrides service.metrics)");
   app.add_option("--data", data_dir, "Storage root (overrides storage.root)");
   app.add_option("--clip", clip, "Simulated rig: the clip its cameras serve (overrides sim.clip)");
   app.add_option("--session", session, "Run one session headless under this name, then exit");
@@ -61,6 +122,10 @@ int main(int argc, char** argv) {
     config = handscan::loadDaemonConfig(config_path);
     if (!data_dir.empty()) config.storage_root = data_dir;
     if (!clip.empty()) config.sim_clip = clip;
+    if (!listen.empty()) config.service.listen = listen;
+    if (!metrics.empty()) config.service.metrics = metrics;
+    handscan::service::parseListenAddress(config.service.listen,
+                                          listen.empty() ? "service.listen" : "--listen");
     rig = handscan::buildRig(config);
   } catch (const handscan::ConfigError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());
@@ -86,21 +151,15 @@ int main(int argc, char** argv) {
       spdlog::warn("handscand: {}: not repaired: {}", e.path().string(), ex.what());
     }
   }
-  if (session.empty()) {
-    std::fprintf(stderr,
-                 "handscand: nothing to do: the gRPC service is not built yet; "
-                 "run a headless session with --session NAME --frames N --rate HZ\n");
-    return 2;
-  }
-  if (rate <= 0) {
-    std::fprintf(stderr, "handscand: --rate: a headless session needs its trigger rate (Hz > 0)\n");
-    return handscan::cli::kExitUsage;
-  }
   struct sigaction sa {};
   sa.sa_handler = onSignal;
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
-
+  if (session.empty()) return serve(std::move(config), std::move(rig));
+  if (rate <= 0) {
+    std::fprintf(stderr, "handscand: --rate: a headless session needs its trigger rate (Hz > 0)\n");
+    return handscan::cli::kExitUsage;
+  }
   handscan::Session s(config, rig.get());
   handscan::SessionSpec spec;
   spec.name = session;

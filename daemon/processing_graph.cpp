@@ -133,9 +133,14 @@ ProcessingGraph::ProcessingGraph(std::vector<std::unique_ptr<FrameSetStage>> sta
     r.status.assign(n, FrameStatus::kOk);
     for (size_t c = 0; c < n; ++c)
       if (j->set.frames[c].buffer) r.status[c] = j->set.frames[c].status;
-    if (!j->skipped)
-      for (auto& stage : stages_)
+    if (!j->skipped) {
+      r.stage_ms.reserve(stages_.size());
+      for (auto& stage : stages_) {
+        const int64_t t0 = monotonicNowNs();
         stage->process(j->set, r);
+        r.stage_ms.push_back(static_cast<float>((monotonicNowNs() - t0) / 1e6));
+      }
+    }
     j->set = FrameSet();  // buffers go back to their pools now
     return j;
   });
@@ -168,6 +173,9 @@ void ProcessingGraph::submit(FrameSet&& set) {
   r.emitted_ns = set.emitted_ns;
   r.projector_lit = set.projector_lit;
   r.missing = set.missing;
+  r.arrival_ns.resize(set.frames.size(), 0);
+  for (size_t c = 0; c < set.frames.size(); ++c)
+    if (set.frames[c].buffer) r.arrival_ns[c] = set.frames[c].host_timestamp_ns;
   r.outcome = set.complete() ? SetOutcome::kComplete : SetOutcome::kPartial;
   counters_.submitted++;
   if (in_flight_.load() >= max_in_flight_) {
@@ -181,6 +189,13 @@ void ProcessingGraph::submit(FrameSet&& set) {
     j->set = std::move(set);
   }
   work_->try_put(j);
+}
+
+std::vector<std::string> ProcessingGraph::stageNames() const {
+  std::vector<std::string> names;
+  for (const auto& s : stages_)
+    names.push_back(s->name());
+  return names;
 }
 
 void ProcessingGraph::drain() {

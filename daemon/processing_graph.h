@@ -67,6 +67,7 @@ class ProcessingGraph {
   void submit(FrameSet&& set);
   void drain();  // waits until every submitted set has left the sink
   const GraphCounters& counters() const { return counters_; }
+  std::vector<std::string> stageNames() const;
   size_t inFlight() const { return in_flight_.load(); }
 
  private:

@@ -53,7 +53,17 @@ std::shared_ptr<Subscription> ResultBus::subscribe(size_t capacity) {
 
 void ResultBus::unsubscribe(const std::shared_ptr<Subscription>& s) {
   std::lock_guard<std::mutex> lock(mutex_);
-  subs_.erase(std::remove(subs_.begin(), subs_.end(), s), subs_.end());
+  const auto it = std::remove(subs_.begin(), subs_.end(), s);
+  if (it != subs_.end()) dropped_gone_ += s->dropped();
+  subs_.erase(it, subs_.end());
+}
+
+uint64_t ResultBus::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  uint64_t n = dropped_gone_;
+  for (const auto& s : subs_)
+    n += s->dropped();
+  return n;
 }
 
 void ResultBus::publish(const ResultPtr& r) {

@@ -46,10 +46,13 @@ class ResultBus {
   void publish(const ResultPtr& r);
   void closeAll();
   size_t subscribers() const;
+  // Results the subscribers lost, those gone included.
+  uint64_t dropped() const;
 
  private:
   mutable std::mutex mutex_;
   std::vector<std::shared_ptr<Subscription>> subs_;
+  uint64_t dropped_gone_ = 0;
 };
 
 }  // namespace handscan

@@ -14,6 +14,11 @@
 namespace handscan {
 namespace fs = std::filesystem;
 
+namespace {
+constexpr size_t kStageWindow = 256;  // sets per stage in the latency window
+constexpr size_t kRecentOneshot = 4;  // one-shot sets kept for GetMesh
+}  // namespace
+
 const char* toString(SessionState s) {
   switch (s) {
     case SessionState::kIdle:
@@ -132,7 +137,7 @@ void Session::start(const SessionSpec& spec) {
                              (link > 0 ? bytes * 8 / link * 1e9 : 0)));
   }
   std::vector<std::unique_ptr<FrameSetStage>> stages;
-  for (const auto& name : config_.stages) {
+  for (const auto& name : spec.stages.value_or(config_.stages)) {
     if (name == "frame-stats") {
       stages.push_back(std::make_unique<FrameStatsStage>());
     } else if (name == "markers") {
@@ -167,11 +172,21 @@ void Session::start(const SessionSpec& spec) {
   graph_ =
       std::make_unique<ProcessingGraph>(std::move(stages), config_.max_in_flight, config_.threads,
                                         [this](FrameSetResult&& r) { onResult(std::move(r)); });
+  stage_names_ = graph_->stageNames();
+  stage_ms_.assign(stage_names_.size(), {});
+  latest_frames_.assign(n, {});
+  latest_seq_.assign(n, 0);
   // Every set to the store first (it takes references, never waits), then to the stages.
   assembler_ = std::make_unique<FrameSetAssembler>(
       ao,
       [this](FrameSet&& s) {
         if (store_) store_->submit(s);
+        if (std::unique_lock lock(latest_mutex_, std::try_to_lock); lock.owns_lock())
+          for (size_t c = 0; c < s.frames.size() && c < latest_frames_.size(); ++c)
+            if (s.frames[c].buffer) {
+              latest_frames_[c] = s.frames[c];
+              latest_seq_[c] = s.seq;
+            }
         graph_->submit(std::move(s));
       },
       camera_counters_.data());
@@ -191,11 +206,12 @@ void Session::start(const SessionSpec& spec) {
   TriggerPlan plan;
   plan.rate_hz = spec.rate_hz;
   plan.count = spec.frames;
-  plan.projector = config_.projector;
-  plan.projector_every = config_.projector_every;
+  plan.projector = spec.projector.value_or(config_.projector);
+  plan.projector_every = spec.projector_every > 0 ? spec.projector_every : config_.projector_every;
   plan.realtime = config_.realtime;
   plan.arm_ns = static_cast<int64_t>(config_.arm_ms) * 1000000;
   scheduler_->start(plan);
+  rate_hz_ = spec.rate_hz;
   state_ = SessionState::kRunning;
   if (recorder_) {
     recorder_->writeManifest(manifest());
@@ -301,6 +317,62 @@ void Session::trigger() {
   if (state_ == SessionState::kRunning && scheduler_) scheduler_->trigger();
 }
 
+void Session::setRate(double hz) {
+  if (state_ != SessionState::kRunning || !scheduler_) return;
+  scheduler_->setRate(hz);
+  rate_hz_ = hz;
+  spdlog::info("session {}: trigger rate {} Hz", spec_.name, hz);
+}
+
+double Session::elapsedSeconds() const {
+  if (started_ns_ == 0) return 0;
+  const int64_t end = stopped_ns_.load() ? stopped_ns_.load() : monotonicNowNs();
+  return (end - started_ns_) / 1e9;
+}
+
+std::vector<std::string> Session::stageNames() const {
+  return stage_names_;
+}
+
+std::vector<StageLatency> Session::stageLatency() const {
+  std::vector<StageLatency> out;
+  std::lock_guard<std::mutex> lock(latency_mutex_);
+  for (size_t i = 0; i < stage_names_.size(); ++i) {
+    StageLatency l;
+    l.stage = stage_names_[i];
+    std::vector<float> v(stage_ms_[i].begin(), stage_ms_[i].end());
+    l.count = v.size();
+    if (!v.empty()) {
+      std::sort(v.begin(), v.end());
+      auto at = [&](double q) {
+        return v[std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * v.size())) - 1)];
+      };
+      l.p50_ms = at(0.5);
+      l.p99_ms = at(0.99);
+    }
+    out.push_back(l);
+  }
+  return out;
+}
+
+bool Session::latestFrame(int camera, FrameRef* frame, uint64_t* seq) const {
+  if (state_ != SessionState::kRunning) return false;
+  std::lock_guard<std::mutex> lock(latest_mutex_);
+  if (camera < 0 || static_cast<size_t>(camera) >= latest_frames_.size() ||
+      !latest_frames_[camera].buffer)
+    return false;
+  *frame = latest_frames_[camera];
+  *seq = latest_seq_[camera];
+  return true;
+}
+
+std::shared_ptr<const FrameSetResult> Session::recentOneshot(uint64_t seq) const {
+  std::lock_guard<std::mutex> lock(latency_mutex_);
+  for (auto it = recent_oneshot_.rbegin(); it != recent_oneshot_.rend(); ++it)
+    if (seq == 0 || (*it)->seq == seq) return *it;
+  return nullptr;
+}
+
 void Session::stop() {
   const SessionState s = state_.load();
   if (s != SessionState::kRunning && !(s == SessionState::kFailed && assembler_)) return;
@@ -314,6 +386,12 @@ void Session::stop() {
   while (a.sets_complete + a.sets_partial < pulses && monotonicNowNs() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   assembler_->stop();
+  {
+    // Previews end with the session: the buffers go back before the cameras stop.
+    std::lock_guard<std::mutex> lock(latest_mutex_);
+    for (auto& f : latest_frames_)
+      f = FrameRef();
+  }
   graph_->drain();
   if (store_) {
     // Before the cameras stop: the store still holds their buffers.
@@ -354,13 +432,27 @@ void Session::onResult(FrameSetResult&& r) {
       break;
   }
   if (!r.processed) skipped_++;
+  auto ptr = std::make_shared<const FrameSetResult>(std::move(r));
   {
     std::lock_guard<std::mutex> lock(latency_mutex_);
-    latencies_ms_.push_back((r.processed_ns - r.trigger_ns) / 1e6);
+    latencies_ms_.push_back((ptr->processed_ns - ptr->trigger_ns) / 1e6);
+    for (size_t i = 0; i < ptr->stage_ms.size() && i < stage_ms_.size(); ++i) {
+      stage_ms_[i].push_back(ptr->stage_ms[i]);
+      if (stage_ms_[i].size() > kStageWindow) stage_ms_[i].pop_front();
+    }
+    if (ptr->oneshot) {
+      bool any = false;
+      for (const auto& v : ptr->oneshot->views)
+        any = any || v.decoded;
+      if (any) {
+        recent_oneshot_.push_back(ptr);
+        if (recent_oneshot_.size() > kRecentOneshot) recent_oneshot_.pop_front();
+      }
+    }
   }
-  auto ptr = std::make_shared<const FrameSetResult>(std::move(r));
   if (recorder_) recorder_->record(ptr);
   bus_.publish(ptr);
+  if (daemon_bus_) daemon_bus_->publish(ptr);
   results_++;
 }
 
@@ -400,8 +492,12 @@ nlohmann::json Session::manifest() const {
   if (const int64_t stopped = stopped_ns_.load()) m["stopped_host_ns"] = stopped;
   m["spec"] = {{"frames", spec_.frames},
                {"rate_hz", spec_.rate_hz},
+               {"duration_s", spec_.duration_s},
                {"raw_frames", spec_.raw_frames},
                {"codec", store::toString(spec_.codec.value_or(config_.store_codec))}};
+  if (rate_hz_.load() != spec_.rate_hz) m["spec"]["rate_hz_last"] = rate_hz_.load();
+  m["started_by"] = spec_.started_by;
+  m["metadata"] = spec_.metadata;
   std::error_code ec;
   m["config"] = {{"path", config_.source.empty() ? "" : fs::absolute(config_.source, ec).string()},
                  {"copy", "config.yaml"}};
@@ -412,10 +508,10 @@ nlohmann::json Session::manifest() const {
                 {"poses_served", rig_->sim_source ? rig_->sim_source->poses() : 0},
                 {"pose_of_seq", "seq % poses_served"}};
   }
-  m["stages"] = config_.stages;
+  m["stages"] = spec_.stages.value_or(config_.stages);
   m["calibration"] = config_.calibration.empty() ? "" : "calibration.yaml";
   m["trigger"] = {{"line", rig_->trigger ? rig_->trigger->describe() : ""},
-                  {"projector", toString(config_.projector)}};
+                  {"projector", toString(spec_.projector.value_or(config_.projector))}};
   const SessionCounts c = counts();
   if (scheduler_) {
     const LatenessStats l = scheduler_->lateness();

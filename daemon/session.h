@@ -9,7 +9,9 @@
 #pragma once
 
 #include <atomic>
+#include <deque>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -42,7 +44,22 @@ struct SessionSpec {
   double rate_hz = 0;                 // 0: manual triggers only
   bool raw_frames = false;            // record every frame set's frames in the session store
   std::optional<store::Codec> codec;  // overrides the config's store.codec
-  bool record = true;                 // false: no session folder (benches)
+  bool record = true;                 // false: no session folder (benches, rate tests)
+  // Overrides of the configuration for this session.
+  std::optional<std::vector<std::string>> stages;  // pipeline.stages
+  std::optional<ProjectorMode> projector;          // projector.mode
+  int projector_every = 0;                         // projector.every (kEveryNth), 0: the config's
+  // Provenance, into the manifest: who started it, and free-form notes (subject, purpose).
+  std::string started_by;
+  std::map<std::string, std::string> metadata;
+  double duration_s = 0;  // planned length, 0: none (the caller stops it)
+};
+
+// One live stage's time per frame set over the last sets it processed.
+struct StageLatency {
+  std::string stage;
+  uint64_t count = 0;
+  double p50_ms = 0, p99_ms = 0;
 };
 
 struct SessionCounts {
@@ -71,6 +88,9 @@ class Session {
   // when the session should stop.
   bool waitTriggers(int64_t timeout_ms);
   void trigger();
+  // Changes the trigger rate from the next pulse on (0: manual triggers only). Running only.
+  void setRate(double hz);
+  double rate() const { return rate_hz_.load(); }
   // Stops triggering, waits for the last frame sets, stops the cameras, finalises the
   // manifest. Idempotent.
   void stop();
@@ -79,9 +99,25 @@ class Session {
   SessionCounts counts() const;
   const std::filesystem::path& dir() const { return dir_; }
   const std::string& error() const { return error_; }
+  const SessionSpec& spec() const { return spec_; }
+  std::chrono::system_clock::time_point startedWall() const { return started_wall_; }
+  // Seconds since the first pulse was armed (to the stop while stopped).
+  double elapsedSeconds() const;
+  std::vector<std::string> stageNames() const;
+  size_t graphInFlight() const { return graph_ ? graph_->inFlight() : 0; }
+  std::vector<StageLatency> stageLatency() const;
+  // The newest frame of `camera` (a shared borrow of its pooled buffer) and its set's seq;
+  // false when the camera has sent none yet or the session is not running. \threadsafe
+  bool latestFrame(int camera, FrameRef* frame, uint64_t* seq) const;
+  // A recent frame set the one-shot stage decoded: `seq`, or the newest when 0; null when the
+  // last few do not hold it. \threadsafe
+  std::shared_ptr<const FrameSetResult> recentOneshot(uint64_t seq) const;
   // The store's figures; null when frames are not recorded.
   const store::SessionStore* store() const { return store_.get(); }
   ResultBus& bus() { return bus_; }
+  // Results also go to `bus` (the daemon's, which outlives sessions). Before start(); a borrow
+  // for the session's lifetime.
+  void alsoPublishTo(ResultBus* bus) { daemon_bus_ = bus; }
   const FrameSetAssembler* assembler() const { return assembler_.get(); }
   const TriggerScheduler* scheduler() const { return scheduler_.get(); }
   nlohmann::json manifest() const;
@@ -111,10 +147,20 @@ class Session {
   std::unique_ptr<SessionRecorder> recorder_;
   std::unique_ptr<TriggerScheduler> scheduler_;
   ResultBus bus_;
+  ResultBus* daemon_bus_ = nullptr;
   std::atomic<uint64_t> complete_{0}, partial_{0}, skipped_{0}, results_{0};
   uint64_t logged_drops_ = 0;  // store drops already logged (monitor thread)
   mutable std::mutex latency_mutex_;
   std::vector<double> latencies_ms_;
+  std::vector<std::string> stage_names_;
+  std::vector<std::deque<float>> stage_ms_;  // per stage, the last kStageWindow sets
+  std::deque<std::shared_ptr<const FrameSetResult>> recent_oneshot_;
+  // The newest frame per camera, for previews: the assembler thread updates it when the lock is
+  // free (never waits); readers copy a FrameRef out.
+  mutable std::mutex latest_mutex_;
+  std::vector<FrameRef> latest_frames_;
+  std::vector<uint64_t> latest_seq_;
+  std::atomic<double> rate_hz_{0};
   std::vector<CameraCounters*> camera_counters_;
   std::chrono::system_clock::time_point started_wall_;
   int64_t started_ns_ = 0;

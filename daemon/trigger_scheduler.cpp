@@ -61,6 +61,11 @@ void TriggerScheduler::trigger() {
   wake_.notify_all();
 }
 
+void TriggerScheduler::setRate(double hz) {
+  new_period_ns_ = hz > 0 ? static_cast<int64_t>(std::llround(1e9 / hz)) : 0;
+  wake_.notify_all();
+}
+
 void TriggerScheduler::stop() {
   stop_ = true;
   wake_.notify_all();
@@ -115,13 +120,22 @@ void TriggerScheduler::run() {
                    std::strerror(rc));
     if (ml != 0) spdlog::info("trigger: mlockall not permitted ({})", std::strerror(errno));
   }
-  const bool timed = plan_.rate_hz > 0;
-  const int64_t period = timed ? static_cast<int64_t>(std::llround(1e9 / plan_.rate_hz)) : 0;
+  bool timed = plan_.rate_hz > 0;
+  int64_t period = timed ? static_cast<int64_t>(std::llround(1e9 / plan_.rate_hz)) : 0;
   // The first pulse leaves a little after start, so every camera is ready for it.
-  const int64_t t0 = monotonicNowNs() + plan_.arm_ns;
+  int64_t t0 = monotonicNowNs() + plan_.arm_ns;
+  int64_t last_planned = 0;
   uint64_t k = 0;
   auto done = [&] { return plan_.count > 0 && pulses_.load() >= plan_.count; };
   while (!stop_ && !done()) {
+    if (const int64_t p = new_period_ns_.exchange(-1); p >= 0) {
+      // A new rate: its first pulse one new period after the last timed one (or from now).
+      period = p;
+      timed = p > 0;
+      const int64_t now = monotonicNowNs();
+      t0 = std::max(now, last_planned ? last_planned + p : now + p);
+      k = 0;
+    }
     if (manual_.load() > 0) {
       manual_--;
       fire(0);
@@ -130,8 +144,9 @@ void TriggerScheduler::run() {
     if (!timed) {
       // An armed session that sees no trigger for minutes is a normal state.
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait_for(lock, std::chrono::milliseconds(200),
-                     [this] { return stop_.load() || manual_.load() > 0; });
+      wake_.wait_for(lock, std::chrono::milliseconds(200), [this] {
+        return stop_.load() || manual_.load() > 0 || new_period_ns_.load() >= 0;
+      });
       continue;
     }
     const int64_t planned = t0 + static_cast<int64_t>(k) * period;
@@ -146,6 +161,7 @@ void TriggerScheduler::run() {
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
     fire(planned);
+    last_planned = planned;
     ++k;
   }
   finished_ = true;

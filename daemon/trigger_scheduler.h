@@ -55,6 +55,8 @@ class TriggerScheduler {
   void start(const TriggerPlan& plan);
   // One manual pulse as soon as possible (also while a rate is running).
   void trigger();
+  // A new rate from the next pulse on, one period after the last (0: manual triggers only).
+  void setRate(double hz);
   // Stops after the current pulse; returns once the thread has ended.
   void stop();
   // True once `count` pulses went out (or after stop()).
@@ -78,6 +80,7 @@ class TriggerScheduler {
   std::atomic<bool> realtime_{false};
   std::atomic<uint64_t> pulses_{0};
   std::atomic<uint64_t> manual_{0};
+  std::atomic<int64_t> new_period_ns_{-1};  // -1: no change pending
   std::mutex mutex_;
   std::condition_variable wake_;
   std::vector<std::atomic<uint32_t>> histogram_;

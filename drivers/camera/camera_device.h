@@ -25,6 +25,7 @@ struct CameraConfig {
   PixelFormat pixel_format = PixelFormat::kBayerRG8;
   double exposure_us = 4000;
   double gain_db = 0;
+  double white_balance_red = 1, white_balance_blue = 1;  // ratios to green; 1: none
   TriggerSource trigger = TriggerSource::kLine;
   std::string trigger_line = "Line0";
   int buffers = 32;  // enough for the frame sets awaiting a deadline plus those in flight

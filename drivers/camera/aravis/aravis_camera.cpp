@@ -59,6 +59,19 @@ void AravisCamera::configure(const CameraConfig& c) {
   GError* gain_error = nullptr;
   arv_camera_set_gain(camera_, c.gain_db, &gain_error);
   if (gain_error) spdlog::warn("camera {}: gain not set: {}", c.name, takeError(gain_error));
+  // White balance (SFNC BalanceRatioSelector/BalanceRatio), where the camera has it: a colour
+  // camera without it is told so once, a ratio of 1 asks for nothing.
+  if (c.white_balance_red != 1 || c.white_balance_blue != 1) {
+    if (!arv_camera_is_feature_available(camera_, "BalanceRatio", nullptr))
+      throw std::invalid_argument(p + "white_balance: the camera has no BalanceRatio feature");
+    for (const auto& [channel, ratio] :
+         {std::pair{"Red", c.white_balance_red}, std::pair{"Blue", c.white_balance_blue}}) {
+      set(p + "white_balance_" + (channel[0] == 'R' ? "red" : "blue"), [&](GError** e) {
+        arv_camera_set_string(camera_, "BalanceRatioSelector", channel, e);
+        if (!*e) arv_camera_set_float(camera_, "BalanceRatio", ratio, e);
+      });
+    }
+  }
   set(p + "trigger", [&](GError** e) {
     arv_camera_set_acquisition_mode(camera_, ARV_ACQUISITION_MODE_CONTINUOUS, e);
   });

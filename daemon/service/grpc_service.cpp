@@ -1,0 +1,630 @@
+#include "daemon/service/grpc_service.h"
+
+#include <grp.h>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <mutex>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include "daemon/service/result_encoding.h"
+#include "daemon/service/tokens.h"
+#include "handscan/v1/control.grpc.pb.h"
+#include "handscan/v1/monitor.grpc.pb.h"
+#include "handscan/v1/results.grpc.pb.h"
+
+namespace handscan::service {
+namespace fs = std::filesystem;
+using grpc::CallbackServerContext;
+using grpc::ServerUnaryReactor;
+using grpc::Status;
+using grpc::StatusCode;
+
+std::string ListenAddress::grpc() const {
+  if (unix_socket) return "unix:" + path;
+  const bool v6 = host.find(':') != std::string::npos;
+  return (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
+}
+
+ListenAddress parseListenAddress(const std::string& text, const std::string& field) {
+  ListenAddress a;
+  if (text.rfind("unix:", 0) == 0) {
+    a.unix_socket = true;
+    a.path = text.substr(5);
+    if (a.path.empty() || a.path[0] != '/')
+      throw ConfigError(field + ": unix: needs an absolute path (got '" + text + "')");
+    if (a.path.size() >= sizeof(sockaddr_un::sun_path))
+      throw ConfigError(field + ": socket path longer than " +
+                        std::to_string(sizeof(sockaddr_un::sun_path) - 1) + " bytes (got '" +
+                        text + "')");
+    return a;
+  }
+  static const std::regex tcp_re(R"(^(\[([0-9a-fA-F:.]+)\]|([A-Za-z0-9._-]+)):([0-9]{1,5})$)");
+  std::smatch m;
+  if (!std::regex_match(text, m, tcp_re))
+    throw ConfigError(field + ": expected unix:PATH or HOST:PORT (got '" + text + "')");
+  a.host = m[2].matched ? m[2].str() : m[3].str();
+  a.port = std::stoi(m[4].str());
+  if (a.port > 65535) throw ConfigError(field + ": port must be 0..65535 (got '" + text + "')");
+  return a;
+}
+
+namespace {
+
+Status toStatus(const ServiceError& e) {
+  StatusCode c = StatusCode::INTERNAL;
+  switch (e.code()) {
+    case ErrorCode::kInvalidArgument:
+      c = StatusCode::INVALID_ARGUMENT;
+      break;
+    case ErrorCode::kFailedPrecondition:
+      c = StatusCode::FAILED_PRECONDITION;
+      break;
+    case ErrorCode::kAlreadyExists:
+      c = StatusCode::ALREADY_EXISTS;
+      break;
+    case ErrorCode::kNotFound:
+      c = StatusCode::NOT_FOUND;
+      break;
+    case ErrorCode::kResourceExhausted:
+      c = StatusCode::RESOURCE_EXHAUSTED;
+      break;
+    case ErrorCode::kInternal:
+      c = StatusCode::INTERNAL;
+      break;
+  }
+  return Status(c, e.what());
+}
+
+template <typename F>
+Status guarded(F&& f) {
+  try {
+    f();
+    return Status::OK;
+  } catch (const ServiceError& e) {
+    return toStatus(e);
+  } catch (const std::exception& e) {
+    spdlog::error("service: {}", e.what());
+    return Status(StatusCode::INTERNAL, e.what());
+  }
+}
+
+std::string metadata(const CallbackServerContext* ctx, const std::string& key) {
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find(key);
+  return it == md.end() ? std::string() : std::string(it->second.data(), it->second.size());
+}
+
+// Control calls that change things, one at a time, off gRPC's threads.
+class ControlThread {
+ public:
+  ControlThread() : thread_([this] { run(); }) {}
+  ~ControlThread() { stop(); }
+  void post(std::function<void()> job) {
+    {
+      std::lock_guard lock(mutex_);
+      jobs_.push_back(std::move(job));
+    }
+    ready_.notify_one();
+  }
+  void stop() {
+    {
+      std::lock_guard lock(mutex_);
+      quit_ = true;
+    }
+    ready_.notify_one();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  void run() {
+    for (;;) {
+      std::function<void()> job;
+      {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [this] { return quit_ || !jobs_.empty(); });
+        if (jobs_.empty()) return;  // quit, and every queued call answered
+        job = std::move(jobs_.front());
+        jobs_.pop_front();
+      }
+      job();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<std::function<void()>> jobs_;
+  bool quit_ = false;
+  std::thread thread_;
+};
+
+struct Shared {
+  RigController& rig;
+  const ServiceConfig& config;
+  std::optional<TokenTable> tokens;
+  ControlThread control;
+  std::atomic<int> streams{0};
+  std::atomic<bool> stopping{false};
+
+  // The caller, or the status that refuses it.
+  Status authorize(const CallbackServerContext* ctx, bool need_operator, Caller* who) const {
+    if (!tokens) {
+      who->name = metadata(ctx, "handscan-operator");
+      if (who->name.empty()) who->name = "anonymous";
+      who->role = Role::kOperator;
+      return Status::OK;
+    }
+    const std::string auth = metadata(ctx, "authorization");
+    if (auth.empty())
+      return Status(StatusCode::UNAUTHENTICATED,
+                    "no token: send 'authorization: Bearer TOKEN' (handscanctl --token-file)");
+    if (auth.rfind("Bearer ", 0) != 0)
+      return Status(StatusCode::UNAUTHENTICATED,
+                    "authorization: expected 'Bearer TOKEN' (got another scheme)");
+    const auto c = tokens->find(auth.substr(7));
+    if (!c) return Status(StatusCode::UNAUTHENTICATED, "authorization: the token is not known");
+    if (need_operator && c->role != Role::kOperator)
+      return Status(StatusCode::PERMISSION_DENIED,
+                    c->name + " is a viewer: Control needs an operator's token");
+    *who = *c;
+    return Status::OK;
+  }
+};
+
+// A stream's slot among service.max_streams.
+class StreamSlot {
+ public:
+  explicit StreamSlot(Shared& s) : s_(s), ok_(++s.streams <= s.config.max_streams) {}
+  ~StreamSlot() { --s_.streams; }
+  bool ok() const { return ok_; }
+
+ private:
+  Shared& s_;
+  bool ok_;
+};
+
+// A server stream written by its own thread, one write in flight. `next` fills the next
+// message (false: end the stream with `end`).
+template <typename Message>
+class StreamWriter : public grpc::ServerWriteReactor<Message> {
+ public:
+  using Next = std::function<bool(Message*, const std::function<bool()>& cancelled)>;
+  StreamWriter(Shared& shared, Next next) : slot_(shared), shared_(shared), next_(std::move(next)) {
+    if (!slot_.ok()) {
+      this->Finish(Status(StatusCode::RESOURCE_EXHAUSTED,
+                          "too many streams open (service.max_streams " +
+                              std::to_string(shared.config.max_streams) + ")"));
+      return;
+    }
+    thread_ = std::thread([this] { run(); });
+  }
+  void OnWriteDone(bool ok) override {
+    {
+      std::lock_guard lock(mutex_);
+      in_flight_ = false;
+      write_ok_ = ok;
+    }
+    wake_.notify_all();
+  }
+  void OnCancel() override {
+    {
+      std::lock_guard lock(mutex_);
+      cancelled_ = true;
+    }
+    wake_.notify_all();
+  }
+  void OnDone() override {
+    if (thread_.joinable()) {
+      if (thread_.get_id() == std::this_thread::get_id())
+        thread_.detach();  // Finish answered inline: run() touches nothing after it
+      else
+        thread_.join();
+    }
+    delete this;
+  }
+
+ private:
+  bool cancelled() {
+    std::lock_guard lock(mutex_);
+    return cancelled_ || !write_ok_ || shared_.stopping.load();
+  }
+  void run() {
+    const std::function<bool()> stop = [this] { return cancelled(); };
+    Status end = Status::OK;
+    while (!cancelled()) {
+      if (!next_(&message_, stop)) break;
+      if (cancelled()) break;
+      std::unique_lock lock(mutex_);
+      in_flight_ = true;
+      this->StartWrite(&message_);
+      wake_.wait(lock, [this] { return !in_flight_; });
+    }
+    if (shared_.stopping) end = Status(StatusCode::UNAVAILABLE, "handscand is shutting down");
+    this->Finish(end);
+  }
+
+  StreamSlot slot_;
+  Shared& shared_;
+  Next next_;
+  Message message_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool in_flight_ = false, write_ok_ = true, cancelled_ = false;
+  std::thread thread_;
+};
+
+class ControlService final : public v1::Control::CallbackService {
+ public:
+  explicit ControlService(Shared& s) : s_(s) {}
+
+  // A call answered on gRPC's thread.
+  template <typename F>
+  ServerUnaryReactor* now(CallbackServerContext* ctx, F&& f) {
+    auto* r = ctx->DefaultReactor();
+    Caller who;
+    Status st = s_.authorize(ctx, true, &who);
+    if (st.ok()) st = guarded([&] { f(who); });
+    r->Finish(st);
+    return r;
+  }
+  // A call that changes things, on the control thread.
+  template <typename F>
+  ServerUnaryReactor* queued(CallbackServerContext* ctx, F f) {
+    auto* r = ctx->DefaultReactor();
+    Caller who;
+    Status st = s_.authorize(ctx, true, &who);
+    if (!st.ok()) {
+      r->Finish(st);
+      return r;
+    }
+    s_.control.post([r, f = std::move(f), who] { r->Finish(guarded([&] { f(who); })); });
+    return r;
+  }
+
+  ServerUnaryReactor* GetRig(CallbackServerContext* c, const v1::GetRigRequest*,
+                             v1::Rig* out) override {
+    return now(c, [&](const Caller&) { *out = s_.rig.rig(); });
+  }
+  ServerUnaryReactor* TakeControl(CallbackServerContext* c, const v1::TakeControlRequest* q,
+                                  v1::ControlHolder* out) override {
+    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.takeControl(w.name, q->force()); });
+  }
+  ServerUnaryReactor* ReleaseControl(CallbackServerContext* c, const v1::ReleaseControlRequest*,
+                                     v1::ControlHolder* out) override {
+    return queued(c, [this, out](const Caller& w) { *out = s_.rig.releaseControl(w.name); });
+  }
+  ServerUnaryReactor* StartSession(CallbackServerContext* c, const v1::StartSessionRequest* q,
+                                   v1::SessionInfo* out) override {
+    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.startSession(w.name, *q); });
+  }
+  ServerUnaryReactor* StopSession(CallbackServerContext* c, const v1::StopSessionRequest*,
+                                  v1::SessionInfo* out) override {
+    return queued(c, [this, out](const Caller& w) { *out = s_.rig.stopSession(w.name); });
+  }
+  ServerUnaryReactor* Trigger(CallbackServerContext* c, const v1::TriggerRequest* q,
+                              v1::TriggerReply* out) override {
+    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.trigger(w.name, *q); });
+  }
+  ServerUnaryReactor* SetTriggerRate(CallbackServerContext* c,
+                                     const v1::SetTriggerRateRequest* q,
+                                     v1::SetTriggerRateReply* out) override {
+    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.setTriggerRate(w.name, *q); });
+  }
+  ServerUnaryReactor* SetCameraSettings(CallbackServerContext* c,
+                                        const v1::SetCameraSettingsRequest* q,
+                                        v1::SetCameraSettingsReply* out) override {
+    return queued(c,
+                  [this, q, out](const Caller& w) { *out = s_.rig.setCameraSettings(w.name, *q); });
+  }
+  ServerUnaryReactor* ListSessions(CallbackServerContext* c, const v1::ListSessionsRequest*,
+                                   v1::ListSessionsReply* out) override {
+    return now(c, [&](const Caller&) { *out = s_.rig.listSessions(); });
+  }
+  ServerUnaryReactor* GetSession(CallbackServerContext* c, const v1::GetSessionRequest* q,
+                                 v1::SessionInfo* out) override {
+    return now(c, [&](const Caller&) { *out = s_.rig.session(q->name()); });
+  }
+  ServerUnaryReactor* Check(CallbackServerContext* c, const v1::CheckRequest* q,
+                            v1::CheckReport* out) override {
+    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.check(w.name, *q); });
+  }
+
+ private:
+  Shared& s_;
+};
+
+class MonitorService final : public v1::Monitor::CallbackService {
+ public:
+  explicit MonitorService(Shared& s) : s_(s) {}
+  ServerUnaryReactor* GetStatus(CallbackServerContext* c, const v1::GetStatusRequest*,
+                                v1::Status* out) override {
+    auto* r = c->DefaultReactor();
+    Caller who;
+    Status st = s_.authorize(c, false, &who);
+    if (st.ok()) st = guarded([&] { *out = s_.rig.status(); });
+    r->Finish(st);
+    return r;
+  }
+  grpc::ServerWriteReactor<v1::Status>* WatchStatus(CallbackServerContext* c,
+                                                    const v1::WatchStatusRequest* q) override {
+    Caller who;
+    const Status st = s_.authorize(c, false, &who);
+    const double hz = q->rate_hz();
+    if (st.ok() && !(std::isfinite(hz) && hz >= 0 && hz <= 50))
+      return refused(Status(StatusCode::INVALID_ARGUMENT,
+                            "rate_hz: must be 0..50 (0 means 1) (got " + std::to_string(hz) + ")"));
+    if (!st.ok()) return refused(st);
+    const auto period =
+        std::chrono::nanoseconds(static_cast<int64_t>(1e9 / (hz > 0 ? hz : 1.0)));
+    auto next = std::make_shared<std::chrono::steady_clock::time_point>(
+        std::chrono::steady_clock::now());
+    auto skipped = std::make_shared<uint64_t>(0);
+    return new StreamWriter<v1::Status>(
+        s_, [this, period, next, skipped](v1::Status* m, const std::function<bool()>& stop) {
+          // Updates due while the last write was in flight are skipped, and counted.
+          auto now = std::chrono::steady_clock::now();
+          while (*next + period <= now) {
+            *next += period;
+            ++*skipped;
+          }
+          while (now < *next) {
+            if (stop()) return false;
+            std::this_thread::sleep_for(
+                std::min<std::chrono::nanoseconds>(*next - now, std::chrono::milliseconds(50)));
+            now = std::chrono::steady_clock::now();
+          }
+          *next += period;
+          *m = s_.rig.status();
+          m->set_skipped(*skipped);
+          return true;
+        });
+  }
+
+ private:
+  grpc::ServerWriteReactor<v1::Status>* refused(const Status& st) {
+    struct Refused : grpc::ServerWriteReactor<v1::Status> {
+      explicit Refused(const Status& s) { Finish(s); }
+      void OnDone() override { delete this; }
+    };
+    return new Refused(st);
+  }
+  Shared& s_;
+};
+
+class ResultsService final : public v1::Results::CallbackService {
+ public:
+  explicit ResultsService(Shared& s) : s_(s) {}
+  grpc::ServerWriteReactor<v1::FrameSetResult>* WatchResults(
+      CallbackServerContext* c, const v1::WatchResultsRequest* q) override {
+    Caller who;
+    Status st = s_.authorize(c, false, &who);
+    ResultComponents k{false, false, false, false};
+    if (q->components_size() == 0) k = {true, true, true, false};
+    for (int i = 0; i < q->components_size() && st.ok(); ++i) {
+      switch (q->components(i)) {
+        case v1::COMPONENT_MARKERS:
+          k.markers = true;
+          break;
+        case v1::COMPONENT_SEGMENTS:
+          k.segments = true;
+          break;
+        case v1::COMPONENT_ONESHOT:
+          k.oneshot = true;
+          break;
+        case v1::COMPONENT_CAMERAS:
+          k.cameras = true;
+          break;
+        default:
+          st = Status(StatusCode::INVALID_ARGUMENT, "components[" + std::to_string(i) +
+                                                        "]: unknown component " +
+                                                        std::to_string(q->components(i)));
+      }
+    }
+    if (st.ok() && q->queue() > 65536)
+      st = Status(StatusCode::INVALID_ARGUMENT,
+                  "queue: at most 65536 results (got " + std::to_string(q->queue()) + ")");
+    if (!st.ok()) {
+      struct Refused : grpc::ServerWriteReactor<v1::FrameSetResult> {
+        explicit Refused(const Status& s) { Finish(s); }
+        void OnDone() override { delete this; }
+      };
+      return new Refused(st);
+    }
+    const uint32_t every = std::max<uint32_t>(1, q->every());
+    const bool processed_only = q->processed_only();
+    auto sub = s_.rig.results().subscribe(q->queue() ? q->queue() : 256);
+    // Unsubscribed when the stream's writer goes (its function object holds this).
+    struct Unsubscribe {
+      ResultBus& bus;
+      std::shared_ptr<Subscription> sub;
+      ~Unsubscribe() { bus.unsubscribe(sub); }
+    };
+    std::shared_ptr<Unsubscribe> guard(new Unsubscribe{s_.rig.results(), sub});
+    const auto cameras = s_.rig.cameraNames();
+    return new StreamWriter<v1::FrameSetResult>(
+        s_, [this, sub, guard, every, processed_only, k, cameras](
+                v1::FrameSetResult* m, const std::function<bool()>& stop) {
+          ResultPtr r;
+          for (;;) {
+            if (stop()) return false;
+            if (!sub->pop(&r, std::chrono::milliseconds(100))) continue;
+            if (r->seq % every != 0 || (processed_only && !r->processed)) continue;
+            break;
+          }
+          m->Clear();
+          encodeResult(*r, cameras, k, m);
+          m->set_dropped(sub->dropped());
+          m->set_session(s_.rig.sessionName());
+          return true;
+        });
+  }
+  ServerUnaryReactor* GetPreview(CallbackServerContext* c, const v1::GetPreviewRequest* q,
+                                 v1::Preview* out) override {
+    auto* r = c->DefaultReactor();
+    Caller who;
+    Status st = s_.authorize(c, false, &who);
+    if (st.ok()) st = guarded([&] { *out = s_.rig.preview(*q); });
+    r->Finish(st);
+    return r;
+  }
+  ServerUnaryReactor* GetMesh(CallbackServerContext* c, const v1::GetMeshRequest* q,
+                              v1::Mesh* out) override {
+    auto* r = c->DefaultReactor();
+    Caller who;
+    Status st = s_.authorize(c, false, &who);
+    if (st.ok()) st = guarded([&] { *out = s_.rig.mesh(*q); });
+    r->Finish(st);
+    return r;
+  }
+
+ private:
+  Shared& s_;
+};
+
+std::string readFile(const fs::path& p, const std::string& field) {
+  std::ifstream f(p);
+  if (!f) throw ConfigError(field + ": cannot read '" + p.string() + "'");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// A socket file some process still answers on.
+bool socketAnswers(const std::string& path) {
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return false;
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
+  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  ::close(fd);
+  return ok;
+}
+
+}  // namespace
+
+struct GrpcServer::Impl {
+  Shared shared;
+  ControlService control{shared};
+  MonitorService monitor{shared};
+  ResultsService results{shared};
+  std::unique_ptr<grpc::Server> server;
+  ListenAddress address;
+  int port = 0;
+  bool down = false;
+  Impl(RigController& rig, const ServiceConfig& c) : shared{rig, c} {}
+};
+
+GrpcServer::GrpcServer(RigController& rig, const ServiceConfig& config)
+    : impl_(std::make_unique<Impl>(rig, config)) {
+  ListenAddress a = parseListenAddress(config.listen, "service.listen");
+  if (!config.tokens.empty()) {
+    try {
+      impl_->shared.tokens = TokenTable::load(config.tokens);
+    } catch (const TokenError& e) {
+      throw ConfigError(std::string("service.tokens: ") + e.what());
+    }
+  }
+  std::shared_ptr<grpc::ServerCredentials> creds;
+  if (a.unix_socket) {
+    fs::create_directories(fs::path(a.path).parent_path());
+    if (fs::exists(a.path)) {
+      if (socketAnswers(a.path))
+        throw ConfigError("service.listen: another process answers on " + a.path +
+                          " (is handscand already running?)");
+      fs::remove(a.path);  // a stale socket a killed daemon left
+    }
+    creds = grpc::InsecureServerCredentials();
+  } else {
+    if (config.tls_cert.empty())
+      throw ConfigError("service.listen: " + config.listen +
+                        ": TCP needs TLS: set service.tls.cert and service.tls.key "
+                        "(deploy/make-credentials.sh makes them)");
+    if (!impl_->shared.tokens)
+      throw ConfigError("service.listen: " + config.listen +
+                        ": TCP needs tokens: set service.tokens (deploy/make-credentials.sh "
+                        "--token NAME:operator)");
+    grpc::SslServerCredentialsOptions o;
+    o.pem_key_cert_pairs.push_back({readFile(config.tls_key, "service.tls.key"),
+                                    readFile(config.tls_cert, "service.tls.cert")});
+    if (!config.tls_client_ca.empty()) {
+      o.pem_root_certs = readFile(config.tls_client_ca, "service.tls.client_ca");
+      o.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    creds = grpc::SslServerCredentials(o);
+  }
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder b;
+  b.AddListeningPort(a.grpc(), creds, a.unix_socket ? nullptr : &impl_->port);
+  b.RegisterService(&impl_->control);
+  b.RegisterService(&impl_->monitor);
+  b.RegisterService(&impl_->results);
+  b.SetMaxSendMessageSize(64 << 20);  // meshes and previews
+  impl_->server = b.BuildAndStart();
+  if (!impl_->server) throw ConfigError("service.listen: cannot listen on " + config.listen);
+  if (!a.unix_socket && impl_->port == 0)
+    throw ConfigError("service.listen: cannot listen on " + config.listen);
+  if (a.unix_socket) {
+    ::chmod(a.path.c_str(), 0660);
+    if (!config.socket_group.empty()) {
+      if (const group* g = ::getgrnam(config.socket_group.c_str())) {
+        if (::chown(a.path.c_str(), static_cast<uid_t>(-1), g->gr_gid) != 0)
+          spdlog::warn("service: {}: cannot give the socket to group {}: {}", a.path,
+                       config.socket_group, std::strerror(errno));
+      } else {
+        spdlog::warn("service: no group '{}' (service.socket_group): {} stays in group of {}",
+                     config.socket_group, a.path, ::getuid() == 0 ? "root" : "this user");
+      }
+    }
+  } else {
+    a.port = impl_->port;
+  }
+  impl_->address = a;
+  for (const char* s : {"", "handscan.v1.Control", "handscan.v1.Monitor", "handscan.v1.Results"})
+    impl_->server->GetHealthCheckService()->SetServingStatus(s, true);
+  spdlog::info("service: listening on {}{}{}", a.grpc(), a.unix_socket ? "" : " (TLS)",
+               impl_->shared.tokens
+                   ? fmt::format(", {} tokens", impl_->shared.tokens->size())
+                   : std::string(", no tokens"));
+}
+
+GrpcServer::~GrpcServer() {
+  shutdown();
+}
+
+void GrpcServer::shutdown() {
+  if (impl_->down) return;
+  impl_->down = true;
+  impl_->shared.stopping = true;
+  impl_->server->GetHealthCheckService()->Shutdown();
+  impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  impl_->shared.control.stop();
+  impl_->server->Wait();
+  if (impl_->address.unix_socket) {
+    std::error_code ec;
+    fs::remove(impl_->address.path, ec);
+  }
+}
+
+std::string GrpcServer::address() const {
+  return impl_->address.grpc();
+}
+
+int GrpcServer::port() const {
+  return impl_->port;
+}
+
+}  // namespace handscan::service

@@ -1,0 +1,787 @@
+#include "daemon/service/rig_controller.h"
+
+#include <spdlog/spdlog.h>
+#include <sys/statvfs.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <set>
+
+#include "daemon/service/preflight.h"
+#include "daemon/service/result_encoding.h"
+
+namespace handscan::service {
+namespace fs = std::filesystem;
+
+namespace {
+
+int64_t unixNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+[[noreturn]] void invalid(const std::string& field, const std::string& what) {
+  throw ServiceError(ErrorCode::kInvalidArgument, field + ": " + what);
+}
+
+v1::SessionState stateOf(const std::string& s) {
+  if (s == "starting") return v1::SESSION_STATE_STARTING;
+  if (s == "running") return v1::SESSION_STATE_RUNNING;
+  if (s == "stopping") return v1::SESSION_STATE_STOPPING;
+  if (s == "finished") return v1::SESSION_STATE_FINISHED;
+  if (s == "failed") return v1::SESSION_STATE_FAILED;
+  if (s == "interrupted") return v1::SESSION_STATE_INTERRUPTED;
+  return v1::SESSION_STATE_UNSPECIFIED;
+}
+
+v1::CameraState cameraStateOf(CameraState s) {
+  switch (s) {
+    case CameraState::kClosed:
+      return v1::CAMERA_STATE_CLOSED;
+    case CameraState::kOpen:
+      return v1::CAMERA_STATE_OPEN;
+    case CameraState::kStreaming:
+      return v1::CAMERA_STATE_STREAMING;
+    case CameraState::kLost:
+      return v1::CAMERA_STATE_LOST;
+  }
+  return v1::CAMERA_STATE_UNSPECIFIED;
+}
+
+v1::CameraRole roleOf(CameraRole r) {
+  return r == CameraRole::kScanner ? v1::CAMERA_ROLE_SCANNER : v1::CAMERA_ROLE_MARKER;
+}
+
+v1::Codec codecOf(store::Codec c) {
+  return c == store::Codec::kLz4 ? v1::CODEC_LZ4 : v1::CODEC_RAW;
+}
+
+// A session folder's manifest as the service reports it.
+std::optional<v1::SessionInfo> infoFromManifest(const fs::path& dir) {
+  std::ifstream f(dir / "manifest.json");
+  if (!f) return std::nullopt;
+  nlohmann::json m;
+  try {
+    m = nlohmann::json::parse(f);
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+  v1::SessionInfo i;
+  i.set_name(m.value("name", dir.filename().string()));
+  i.set_state(stateOf(m.value("state", "")));
+  i.set_error(m.value("error", ""));
+  i.set_path(dir.string());
+  i.set_started_by(m.value("started_by", ""));
+  std::tm tm{};
+  const std::string utc = m.value("started_utc", "");
+  if (strptime(utc.c_str(), "%Y-%m-%dT%H:%M:%SZ", &tm))
+    i.set_started_unix_ns(static_cast<int64_t>(timegm(&tm)) * 1000000000);
+  const int64_t t0 = m.value("started_host_ns", int64_t{0}),
+                t1 = m.value("stopped_host_ns", int64_t{0});
+  if (t0 && t1) i.set_duration_s((t1 - t0) / 1e9);
+  if (m.contains("spec")) {
+    const auto& sp = m["spec"];
+    i.set_rate_hz(sp.value("rate_hz", 0.0));
+    i.set_frames(sp.value("frames", uint64_t{0}));
+    i.set_raw_frames(sp.value("raw_frames", false));
+    i.set_codec(sp.value("codec", "raw") == "lz4" ? v1::CODEC_LZ4 : v1::CODEC_RAW);
+  }
+  if (m.contains("stages") && m["stages"].is_array())
+    for (const auto& s : m["stages"])
+      if (s.is_string()) i.add_stages(s.get<std::string>());
+  if (m.contains("metadata") && m["metadata"].is_object())
+    for (const auto& [k, v] : m["metadata"].items())
+      if (v.is_string()) (*i.mutable_metadata())[k] = v.get<std::string>();
+  if (m.contains("trigger")) i.set_triggers(m["trigger"].value("pulses", uint64_t{0}));
+  if (m.contains("frame_sets")) {
+    const auto& fs_ = m["frame_sets"];
+    i.set_complete(fs_.value("complete", uint64_t{0}));
+    i.set_partial(fs_.value("partial", uint64_t{0}));
+    i.set_processed(fs_.value("processed", uint64_t{0}));
+    i.set_skipped(fs_.value("skipped_by_stages", uint64_t{0}));
+  }
+  if (m.contains("store")) {
+    i.set_recorded(m["store"].value("sets_recorded", uint64_t{0}));
+    i.set_store_dropped(m["store"].value("sets_dropped", uint64_t{0}));
+  }
+  i.set_incomplete(i.raw_frames() && i.recorded() != i.triggers());
+  return i;
+}
+
+double freeGb(const fs::path& p) {
+  fs::path at = p;
+  while (!fs::exists(at) && at.has_parent_path() && at != at.parent_path())
+    at = at.parent_path();
+  struct statvfs v {};
+  if (::statvfs(at.c_str(), &v) != 0) return -1;
+  return static_cast<double>(v.f_bavail) * v.f_frsize / 1e9;
+}
+
+const std::set<std::string> kStages = {"frame-stats", "markers", "oneshot"};
+
+}  // namespace
+
+RigController::RigController(DaemonConfig config, std::unique_ptr<RigDevices> rig)
+    : config_(std::move(config)), rig_(std::move(rig)) {
+  for (const auto& e : config_.cameras)
+    camera_names_.push_back(e.config.name);
+  housekeeping_beat_ns_ = monotonicNowNs();
+  housekeeping_ = std::thread([this] { housekeeping(); });
+}
+
+RigController::~RigController() {
+  shutdown();
+}
+
+void RigController::shutdown() {
+  {
+    std::lock_guard lock(control_mutex_);
+    if (session_) endSessionLocked();
+  }
+  quit_ = true;
+  wake_.notify_all();
+  if (housekeeping_.joinable()) housekeeping_.join();
+  results_.closeAll();
+}
+
+bool RigController::healthy() const {
+  // Housekeeping beats every 100 ms; a session stop may hold it for the store's last writes.
+  return monotonicNowNs() - housekeeping_beat_ns_.load() < 120'000'000'000;
+}
+
+bool RigController::sessionRunning() const {
+  std::lock_guard lock(state_mutex_);
+  return shown_ && shown_->state() == SessionState::kRunning;
+}
+
+void RigController::housekeeping() {
+  std::mutex m;
+  while (!quit_) {
+    {
+      std::unique_lock lk(m);
+      wake_.wait_for(lk, std::chrono::milliseconds(100));
+    }
+    if (quit_) break;
+    housekeeping_beat_ns_ = monotonicNowNs();
+    Sample s{std::chrono::steady_clock::now(), {}};
+    for (const auto& c : rig_->cameras)
+      s.completed.push_back(c->counters().completed.load());
+    {
+      std::lock_guard lock(state_mutex_);
+      samples_.push_back(std::move(s));
+      while (samples_.size() > 2 &&
+             samples_.back().at - samples_.front().at > std::chrono::milliseconds(2100))
+        samples_.pop_front();
+    }
+    // A session ends by itself once its triggers are out, its time is up or its disk failed.
+    std::unique_lock lock(control_mutex_, std::try_to_lock);
+    if (!lock.owns_lock() || !session_ || session_->state() != SessionState::kRunning) continue;
+    const double duration = session_->spec().duration_s;
+    if (session_->waitTriggers(0) || (duration > 0 && session_->elapsedSeconds() >= duration))
+      endSessionLocked();
+  }
+}
+
+void RigController::requireControl(const std::string& who) {
+  if (holder_.empty()) {
+    holder_ = who;
+    holder_explicit_ = false;
+    holder_since_unix_ns_ = unixNowNs();
+    return;
+  }
+  if (holder_ != who)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "control is held by " + holder_ +
+                           "; they can release it (handscanctl control release), or take it "
+                           "with force (handscanctl control take --force)");
+}
+
+v1::ControlHolder RigController::takeControl(const std::string& who, bool force) {
+  std::lock_guard lock(control_mutex_);
+  if (!holder_.empty() && holder_ != who) {
+    if (!force)
+      throw ServiceError(ErrorCode::kFailedPrecondition,
+                         "control is held by " + holder_ + "; take it with force to override");
+    spdlog::warn("control: {} took control from {}", who, holder_);
+  }
+  if (holder_ != who) holder_since_unix_ns_ = unixNowNs();
+  holder_ = who;
+  holder_explicit_ = true;
+  v1::ControlHolder h;
+  h.set_holder(holder_);
+  h.set_since_unix_ns(holder_since_unix_ns_);
+  return h;
+}
+
+v1::ControlHolder RigController::releaseControl(const std::string& who) {
+  std::lock_guard lock(control_mutex_);
+  if (!holder_.empty() && holder_ != who)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "control is held by " + holder_ + ", not by " + who);
+  if (session_ && session_->state() == SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "session " + session_->spec().name +
+                           " is running: stop it before releasing control");
+  holder_.clear();
+  holder_explicit_ = false;
+  holder_since_unix_ns_ = 0;
+  return {};
+}
+
+v1::Rig RigController::rig() const {
+  v1::Rig r;
+  for (size_t i = 0; i < rig_->cameras.size(); ++i) {
+    const CameraEntry& e = config_.cameras[i];
+    const CameraDevice& d = *rig_->cameras[i];
+    v1::Camera* c = r.add_cameras();
+    c->set_name(e.config.name);
+    c->set_serial(d.serial());
+    c->set_role(roleOf(e.role));
+    c->set_driver(e.driver);
+    c->set_state(cameraStateOf(d.state()));
+    c->set_width(e.config.width);
+    c->set_height(e.config.height);
+    c->set_pixel_format(toString(e.config.pixel_format));
+    c->set_exposure_us(e.config.exposure_us);
+    c->set_gain_db(e.config.gain_db);
+    c->set_white_balance_red(e.config.white_balance_red);
+    c->set_white_balance_blue(e.config.white_balance_blue);
+  }
+  r.set_trigger(rig_->trigger ? rig_->trigger->describe() : "");
+  const fs::path cal = calibrationPath(config_);
+  r.set_calibration_file(cal.string());
+  std::error_code ec;
+  if (!cal.empty() && fs::exists(cal, ec)) {
+    const auto t = fs::last_write_time(cal, ec);
+    if (!ec)
+      r.set_calibration_unix_ns(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                    std::chrono::file_clock::to_sys(t).time_since_epoch())
+                                    .count());
+  }
+  r.set_storage_root(config_.storage_root.string());
+  r.set_config_file(config_.source.empty() ? "" : fs::absolute(config_.source, ec).string());
+  for (const auto& s : config_.stages)
+    r.add_stages(s);
+  r.set_version(HANDSCAN_VERSION);
+  std::lock_guard lock(control_mutex_);
+  r.mutable_control()->set_holder(holder_);
+  r.mutable_control()->set_since_unix_ns(holder_since_unix_ns_);
+  return r;
+}
+
+v1::SessionInfo RigController::startSession(const std::string& who,
+                                            const v1::StartSessionRequest& q) {
+  // Every argument first: a refused request changes nothing, control included.
+  static const std::regex name_re("[A-Za-z0-9][A-Za-z0-9._-]{0,127}");
+  if (!std::regex_match(q.name(), name_re))
+    invalid("name",
+            "letters, digits and . _ - (1..128, not starting with . _ -) (got '" + q.name() + "')");
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
+    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
+  if (q.rate_hz() == 0 && !q.manual_triggers())
+    invalid("rate_hz", "0 needs manual_triggers (got 0 without it)");
+  if (q.rate_hz() > 0 && q.manual_triggers())
+    invalid("manual_triggers",
+            "a session is either timed or manual (got rate_hz " + num(q.rate_hz()) + " too)");
+  if (q.frames() > 1000000000ull)
+    invalid("frames", "must be at most 1e9 (got " + std::to_string(q.frames()) + ")");
+  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
+    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
+  if (q.frames() > 0 && q.duration_s() > 0)
+    invalid("duration_s", "give frames or duration_s, not both (got frames " +
+                              std::to_string(q.frames()) + ", duration_s " +
+                              num(q.duration_s()) + ")");
+  if (q.transient() && q.record_frames())
+    invalid("record_frames", "a transient session keeps nothing (got record_frames with it)");
+  if (q.codec() != v1::CODEC_UNSPECIFIED && !q.record_frames())
+    invalid("codec", "only with record_frames (got " + v1::Codec_Name(q.codec()) + ")");
+  if (!v1::Codec_IsValid(q.codec())) invalid("codec", "unknown (got " + std::to_string(q.codec()) + ")");
+  std::set<std::string> seen;
+  for (int i = 0; i < q.stages_size(); ++i) {
+    const std::string& st = q.stages(i);
+    const std::string f = "stages[" + std::to_string(i) + "]";
+    if (!kStages.count(st))
+      invalid(f, "unknown stage '" + st + "' (known: frame-stats, markers, oneshot)");
+    if (!seen.insert(st).second) invalid(f, "'" + st + "' twice");
+  }
+  if (!v1::ProjectorMode_IsValid(q.projector()))
+    invalid("projector", "unknown mode (got " + std::to_string(q.projector()) + ")");
+  if (q.projector() == v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() < 1)
+    invalid("projector_every",
+            "must be >= 1 with PROJECTOR_MODE_EVERY_NTH (got " +
+                std::to_string(q.projector_every()) + ")");
+  if (q.projector() != v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() != 0)
+    invalid("projector_every", "only with PROJECTOR_MODE_EVERY_NTH (got " +
+                                   std::to_string(q.projector_every()) + ")");
+  static const std::regex key_re("[A-Za-z0-9_.-]{1,64}");
+  for (const auto& [k, v] : q.metadata()) {
+    if (!std::regex_match(k, key_re))
+      invalid("metadata", "keys: letters, digits and _ . - (1..64) (got '" + k + "')");
+    if (v.size() > 4096)
+      invalid("metadata[" + k + "]", "at most 4096 bytes (got " + std::to_string(v.size()) + ")");
+  }
+
+  SessionSpec spec;
+  spec.name = q.name();
+  spec.frames = q.frames();
+  spec.rate_hz = q.rate_hz();
+  spec.duration_s = q.duration_s();
+  spec.raw_frames = q.record_frames();
+  spec.record = !q.transient();
+  if (q.codec() == v1::CODEC_RAW) spec.codec = store::Codec::kRaw;
+  if (q.codec() == v1::CODEC_LZ4) spec.codec = store::Codec::kLz4;
+  if (q.stages_size() > 0) spec.stages = std::vector<std::string>(q.stages().begin(), q.stages().end());
+  switch (q.projector()) {
+    case v1::PROJECTOR_MODE_OFF:
+      spec.projector = ProjectorMode::kOff;
+      break;
+    case v1::PROJECTOR_MODE_ALWAYS:
+      spec.projector = ProjectorMode::kAlways;
+      break;
+    case v1::PROJECTOR_MODE_STROBED:
+      spec.projector = ProjectorMode::kStrobed;
+      break;
+    case v1::PROJECTOR_MODE_EVERY_NTH:
+      spec.projector = ProjectorMode::kEveryNth;
+      spec.projector_every = q.projector_every();
+      break;
+    default:
+      break;
+  }
+  spec.started_by = who;
+  spec.metadata = {q.metadata().begin(), q.metadata().end()};
+
+  std::lock_guard lock(control_mutex_);
+  if (session_ && session_->state() == SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "session " + session_->spec().name + " is running; stop it first");
+  if (!holder_.empty() && holder_ != who) requireControl(who);
+  if (spec.record && fs::exists(config_.storage_root / "sessions" / spec.name))
+    throw ServiceError(ErrorCode::kAlreadyExists,
+                       "name: session '" + spec.name + "' already exists in " +
+                           (config_.storage_root / "sessions").string());
+  auto s = std::make_shared<Session>(config_, rig_.get());
+  s->alsoPublishTo(&results_);
+  try {
+    s->start(spec);
+  } catch (const SessionError& e) {
+    const std::string what = e.what();
+    throw ServiceError(what.rfind("storage:", 0) == 0 ? ErrorCode::kResourceExhausted
+                                                      : ErrorCode::kFailedPrecondition,
+                       what);
+  }
+  const bool took = holder_.empty();
+  requireControl(who);
+  if (took) holder_explicit_ = false;
+  session_ = s;
+  session_transient_ = q.transient();
+  {
+    std::lock_guard l(state_mutex_);
+    shown_ = s;
+  }
+  spdlog::info("control: {} started session {}", who, spec.name);
+  return infoOf(*s);
+}
+
+void RigController::endSessionLocked() {
+  if (!session_) return;
+  const SessionState st = session_->state();
+  if (st == SessionState::kRunning || (st == SessionState::kFailed && session_->assembler()))
+    session_->stop();
+  // A hold taken implicitly by starting the session ends with it.
+  if (!holder_explicit_) {
+    holder_.clear();
+    holder_since_unix_ns_ = 0;
+  }
+}
+
+v1::SessionInfo RigController::stopSession(const std::string& who) {
+  std::lock_guard lock(control_mutex_);
+  if (!session_ || session_->state() != SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       session_ ? "no session is running (the last, " + session_->spec().name +
+                                      ", is " + toString(session_->state()) + ")"
+                                : std::string("no session is running"));
+  requireControl(who);
+  spdlog::info("control: {} stops session {}", who, session_->spec().name);
+  endSessionLocked();
+  return infoOf(*session_);
+}
+
+v1::TriggerReply RigController::trigger(const std::string& who, const v1::TriggerRequest& q) {
+  if (q.count() > 1000)
+    invalid("count", "at most 1000 pulses per call (got " + std::to_string(q.count()) + ")");
+  std::lock_guard lock(control_mutex_);
+  if (!session_ || session_->state() != SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "no session is running: start one (manual or timed) to trigger");
+  requireControl(who);
+  for (uint32_t i = 0; i < std::max<uint32_t>(1, q.count()); ++i)
+    session_->trigger();
+  v1::TriggerReply r;
+  r.set_triggers(session_->counts().pulses);
+  return r;
+}
+
+v1::SetTriggerRateReply RigController::setTriggerRate(const std::string& who,
+                                                      const v1::SetTriggerRateRequest& q) {
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
+    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
+  std::lock_guard lock(control_mutex_);
+  if (!session_ || session_->state() != SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "no session is running: the rate is set when one starts (rate_hz)");
+  requireControl(who);
+  session_->setRate(q.rate_hz());
+  v1::SetTriggerRateReply r;
+  r.set_rate_hz(q.rate_hz());
+  return r;
+}
+
+int RigController::cameraIndex(const std::string& name, const std::string& field) const {
+  for (size_t i = 0; i < camera_names_.size(); ++i)
+    if (camera_names_[i] == name) return static_cast<int>(i);
+  if (!name.empty() && std::all_of(name.begin(), name.end(), ::isdigit)) {
+    const long i = std::stol(name);
+    if (i >= 0 && static_cast<size_t>(i) < camera_names_.size()) return static_cast<int>(i);
+  }
+  invalid(field, "no camera '" + name + "' in the rig (" + std::to_string(camera_names_.size()) +
+                     " cameras: " + (camera_names_.empty() ? "" : camera_names_.front()) + " … " +
+                     (camera_names_.empty() ? "" : camera_names_.back()) + ")");
+}
+
+v1::SetCameraSettingsReply RigController::setCameraSettings(
+    const std::string& who, const v1::SetCameraSettingsRequest& q) {
+  if (q.has_exposure_us() &&
+      !(std::isfinite(q.exposure_us()) && q.exposure_us() >= 10 && q.exposure_us() <= 1e6))
+    invalid("exposure_us", "must be 10..1000000 µs (got " + num(q.exposure_us()) + ")");
+  if (q.has_gain_db() && !(std::isfinite(q.gain_db()) && q.gain_db() >= 0 && q.gain_db() <= 48))
+    invalid("gain_db", "must be 0..48 dB (got " + num(q.gain_db()) + ")");
+  if (q.has_white_balance_red() && !(q.white_balance_red() >= 0.1 && q.white_balance_red() <= 10))
+    invalid("white_balance_red", "must be 0.1..10 (got " + num(q.white_balance_red()) + ")");
+  if (q.has_white_balance_blue() &&
+      !(q.white_balance_blue() >= 0.1 && q.white_balance_blue() <= 10))
+    invalid("white_balance_blue", "must be 0.1..10 (got " + num(q.white_balance_blue()) + ")");
+  if (!q.has_exposure_us() && !q.has_gain_db() && !q.has_white_balance_red() &&
+      !q.has_white_balance_blue())
+    invalid("exposure_us", "nothing to set (give exposure_us, gain_db or a white balance)");
+  if (!v1::CameraRole_IsValid(q.role()))
+    invalid("role", "unknown (got " + std::to_string(q.role()) + ")");
+  if (q.role() != v1::CAMERA_ROLE_UNSPECIFIED && q.cameras_size() > 0)
+    invalid("cameras", "give a role or a list of cameras, not both");
+  std::vector<int> which;
+  for (int i = 0; i < q.cameras_size(); ++i) {
+    const int c = cameraIndex(q.cameras(i), "cameras[" + std::to_string(i) + "]");
+    if (std::find(which.begin(), which.end(), c) == which.end()) which.push_back(c);
+  }
+  if (q.cameras_size() == 0)
+    for (size_t i = 0; i < config_.cameras.size(); ++i)
+      if (q.role() == v1::CAMERA_ROLE_UNSPECIFIED || roleOf(config_.cameras[i].role) == q.role())
+        which.push_back(static_cast<int>(i));
+
+  std::lock_guard lock(control_mutex_);
+  if (session_ && session_->state() == SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "session " + session_->spec().name +
+                           " is running: settings change between sessions, so that one session "
+                           "is measured with one set of settings");
+  requireControl(who);
+  v1::SetCameraSettingsReply reply;
+  for (const int c : which) {
+    CameraEntry& e = config_.cameras[c];
+    CameraConfig cc = e.config;
+    if (q.has_exposure_us()) cc.exposure_us = q.exposure_us();
+    if (q.has_gain_db()) cc.gain_db = q.gain_db();
+    if (q.has_white_balance_red()) cc.white_balance_red = q.white_balance_red();
+    if (q.has_white_balance_blue()) cc.white_balance_blue = q.white_balance_blue();
+    v1::CameraSettingResult* r = reply.add_results();
+    r->set_camera(cc.name);
+    try {
+      // Applied to the device now (it says what it refuses), kept for the next sessions.
+      CameraDevice& d = *rig_->cameras[c];
+      if (d.state() == CameraState::kClosed) d.open();
+      d.configure(cc);
+      e.config = cc;
+      r->set_ok(true);
+    } catch (const std::exception& ex) {
+      r->set_ok(false);
+      r->set_error(ex.what());
+    }
+    r->set_exposure_us(e.config.exposure_us);
+    r->set_gain_db(e.config.gain_db);
+    r->set_white_balance_red(e.config.white_balance_red);
+    r->set_white_balance_blue(e.config.white_balance_blue);
+  }
+  spdlog::info("control: {} set camera settings on {} cameras", who, which.size());
+  return reply;
+}
+
+v1::SessionInfo RigController::infoOf(const Session& s) const {
+  v1::SessionInfo i;
+  const SessionSpec& sp = s.spec();
+  i.set_name(sp.name);
+  const SessionState st = s.state();
+  i.set_state(stateOf(toString(st)));
+  if (st == SessionState::kFinished || st == SessionState::kFailed) i.set_error(s.error());
+  i.set_path(s.dir().string());
+  i.set_started_by(sp.started_by);
+  i.set_started_unix_ns(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                            s.startedWall().time_since_epoch())
+                            .count());
+  i.set_duration_s(s.elapsedSeconds());
+  i.set_rate_hz(s.rate());
+  i.set_frames(sp.frames);
+  i.set_raw_frames(sp.raw_frames);
+  i.set_codec(codecOf(sp.codec.value_or(config_.store_codec)));
+  for (const auto& n : s.stageNames())
+    i.add_stages(n);
+  for (const auto& [k, v] : sp.metadata)
+    (*i.mutable_metadata())[k] = v;
+  const SessionCounts c = s.counts();
+  i.set_triggers(c.pulses);
+  i.set_complete(c.complete);
+  i.set_partial(c.partial);
+  i.set_processed(c.processed());
+  i.set_skipped(c.skipped);
+  i.set_recorded(c.recorded);
+  i.set_store_dropped(c.store_dropped);
+  i.set_incomplete(sp.raw_frames && (st == SessionState::kFinished || st == SessionState::kFailed) &&
+                   c.recorded != c.pulses);
+  return i;
+}
+
+v1::ListSessionsReply RigController::listSessions() const {
+  v1::ListSessionsReply r;
+  std::vector<v1::SessionInfo> all;
+  std::error_code ec;
+  std::shared_ptr<Session> live;
+  {
+    std::lock_guard lock(state_mutex_);
+    live = shown_;
+  }
+  for (const auto& e : fs::directory_iterator(config_.storage_root / "sessions", ec)) {
+    if (!e.is_directory(ec)) continue;
+    if (live && live->dir() == e.path()) {
+      all.push_back(infoOf(*live));
+    } else if (auto i = infoFromManifest(e.path())) {
+      all.push_back(*i);
+    }
+  }
+  std::sort(all.begin(), all.end(), [](const v1::SessionInfo& a, const v1::SessionInfo& b) {
+    return a.started_unix_ns() != b.started_unix_ns() ? a.started_unix_ns() < b.started_unix_ns()
+                                                      : a.name() < b.name();
+  });
+  for (auto& i : all)
+    *r.add_sessions() = std::move(i);
+  return r;
+}
+
+v1::SessionInfo RigController::session(const std::string& name) const {
+  std::shared_ptr<Session> live;
+  {
+    std::lock_guard lock(state_mutex_);
+    live = shown_;
+  }
+  if (name.empty()) {
+    if (!live) throw ServiceError(ErrorCode::kNotFound, "no session ran since the daemon started");
+    return infoOf(*live);
+  }
+  if (live && live->spec().name == name) return infoOf(*live);
+  if (name.find('/') != std::string::npos || name == "." || name == "..")
+    invalid("name", "not a session name (got '" + name + "')");
+  if (auto i = infoFromManifest(config_.storage_root / "sessions" / name)) return *i;
+  throw ServiceError(ErrorCode::kNotFound, "name: no session '" + name + "' in " +
+                                               (config_.storage_root / "sessions").string());
+}
+
+std::string RigController::sessionName() const {
+  std::lock_guard lock(state_mutex_);
+  return shown_ ? shown_->spec().name : "";
+}
+
+v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequest& q) {
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
+    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
+  if (q.triggers() > 1000)
+    invalid("triggers", "at most 1000 (got " + std::to_string(q.triggers()) + ")");
+  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
+    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
+  std::lock_guard lock(control_mutex_);
+  if (session_ && session_->state() == SessionState::kRunning)
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "session " + session_->spec().name + " is running: check before a session");
+  requireControl(who);
+  PreflightOptions o;
+  o.rate_hz = q.rate_hz() > 0 ? q.rate_hz() : 30;
+  o.triggers = q.triggers() > 0 ? q.triggers() : 5;
+  o.record_frames = q.record_frames();
+  o.duration_s = q.duration_s() > 0 ? q.duration_s() : 60;
+  v1::CheckReport report = runPreflight(config_, rig_.get(), o);
+  if (!holder_explicit_) holder_.clear();
+  return report;
+}
+
+v1::Status RigController::status() const {
+  v1::Status st;
+  st.set_time_unix_ns(unixNowNs());
+  st.set_daemon_version(HANDSCAN_VERSION);
+  st.set_uptime_s(
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count());
+  std::shared_ptr<Session> s;
+  std::vector<double> fps(rig_->cameras.size(), 0);
+  {
+    std::lock_guard lock(state_mutex_);
+    s = shown_;
+    if (samples_.size() >= 2) {
+      const Sample& b = samples_.back();
+      const Sample* a = &samples_.front();
+      for (const auto& x : samples_)
+        if (b.at - x.at >= std::chrono::seconds(1)) a = &x;
+      const double dt = std::chrono::duration<double>(b.at - a->at).count();
+      for (size_t i = 0; i < fps.size() && dt > 0; ++i)
+        fps[i] = (b.completed[i] - a->completed[i]) / dt;
+    }
+  }
+  SessionCounts c;
+  const bool running = s && s->state() == SessionState::kRunning;
+  if (s) {
+    *st.mutable_session() = infoOf(*s);
+    c = s->counts();
+  }
+  st.set_session_running(running);
+  uint64_t camera_drops = 0;
+  for (size_t i = 0; i < rig_->cameras.size(); ++i) {
+    const CameraDevice& d = *rig_->cameras[i];
+    const CameraCounters& k = d.counters();
+    v1::CameraStatus* cs = st.add_cameras();
+    cs->set_name(camera_names_[i]);
+    cs->set_role(roleOf(config_.cameras[i].role));
+    cs->set_state(cameraStateOf(d.state()));
+    cs->set_fps(fps[i]);
+    cs->set_completed(k.completed);
+    cs->set_missing_packets(k.missing_packets);
+    cs->set_resends(k.resends);
+    cs->set_timeouts(k.timeouts);
+    cs->set_underruns(k.underruns);
+    cs->set_late(k.late);
+    cs->set_dropped(k.dropped);
+    cs->set_reconnects(k.reconnects);
+    if (s && s->assembler()) {
+      const uint64_t sets = c.complete + c.partial,
+                     got = s->assembler()->framesMatched(static_cast<int>(i));
+      cs->set_missing_in_sets(sets > got ? sets - got : 0);
+    }
+    camera_drops += k.underruns + k.timeouts + k.dropped;
+  }
+  if (s && s->scheduler()) {
+    const LatenessStats l = s->scheduler()->lateness();
+    st.mutable_trigger_lateness()->set_count(l.count);
+    st.mutable_trigger_lateness()->set_p50_us(l.p50_us);
+    st.mutable_trigger_lateness()->set_p99_us(l.p99_us);
+    st.mutable_trigger_lateness()->set_max_us(l.max_us);
+  }
+  if (running) {
+    st.set_trigger_rate_hz(s->rate());
+    const uint64_t emitted = c.complete + c.partial;
+    st.set_assembler_pending(c.pulses > emitted ? c.pulses - emitted : 0);
+    st.set_graph_in_flight(s->graphInFlight());
+  }
+  if (s)
+    for (const auto& l : s->stageLatency()) {
+      v1::StageLatency* x = st.add_stages();
+      x->set_stage(l.stage);
+      x->set_count(l.count);
+      x->set_p50_ms(l.p50_ms);
+      x->set_p99_ms(l.p99_ms);
+    }
+  v1::StoreStatus* so = st.mutable_store();
+  if (s && s->store()) {
+    const store::StoreStats k = s->store()->stats();
+    so->set_recording(running);
+    so->set_recorded(k.recorded);
+    so->set_backlog_sets(k.queued_sets);
+    so->set_backlog_mb(k.held_bytes / 1e6);
+    so->set_mb_per_s(k.seconds > 0 ? k.disk_bytes / 1e6 / k.seconds : 0);
+    so->set_compression(k.payload_bytes ? static_cast<double>(k.raw_bytes) / k.payload_bytes : 1);
+    so->set_failure(k.failure);
+  }
+  std::vector<fs::path> roots = {config_.storage_root};
+  roots.insert(roots.end(), config_.store_roots.begin(), config_.store_roots.end());
+  for (const auto& r : roots) {
+    v1::StorageRoot* x = so->add_roots();
+    x->set_path(r.string());
+    x->set_free_gb(freeGb(r));
+  }
+  v1::Drops* d = st.mutable_drops();
+  d->set_camera(camera_drops);
+  d->set_assembler(c.partial);
+  d->set_stage(c.skipped);
+  d->set_store(c.store_dropped);
+  d->set_subscriber(results_.dropped());
+  {
+    std::unique_lock lock(control_mutex_, std::try_to_lock);
+    // A control call in progress (a session stopping) must not hold up monitoring.
+    if (lock.owns_lock()) st.set_control_holder(holder_);
+  }
+  st.set_subscribers(static_cast<uint32_t>(results_.subscribers()));
+  return st;
+}
+
+v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
+  if (q.quality() < 0 || q.quality() > 100)
+    invalid("quality", "must be 1..100, or 0 for 85 (got " + std::to_string(q.quality()) + ")");
+  if (q.max_width() < 0 || q.max_width() > 16384)
+    invalid("max_width", "must be 0..16384 (got " + std::to_string(q.max_width()) + ")");
+  const int c = cameraIndex(q.camera(), "camera");
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(state_mutex_);
+    s = shown_;
+  }
+  FrameRef f;
+  uint64_t seq = 0;
+  if (!s || !s->latestFrame(c, &f, &seq))
+    throw ServiceError(ErrorCode::kFailedPrecondition,
+                       "camera " + camera_names_[c] +
+                           ": no frame yet (previews come from a running session)");
+  const CameraConfig& cc = config_.cameras[c].config;
+  v1::Preview p = encodePreview(f, cc, q.quality() ? q.quality() : 85, q.max_width());
+  p.set_camera(camera_names_[c]);
+  p.set_seq(seq);
+  return p;
+}
+
+v1::Mesh RigController::mesh(const v1::GetMeshRequest& q) const {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(state_mutex_);
+    s = shown_;
+  }
+  if (!s)
+    throw ServiceError(ErrorCode::kFailedPrecondition, "no session ran since the daemon started");
+  const auto r = s->recentOneshot(q.seq());
+  if (!r)
+    throw ServiceError(q.seq() ? ErrorCode::kNotFound : ErrorCode::kFailedPrecondition,
+                       q.seq() ? "seq: set " + std::to_string(q.seq()) +
+                                     " is not among the last one-shot sets kept"
+                               : std::string("no frame set has a one-shot mesh yet (is the "
+                                             "oneshot stage running, the projector lit?)"));
+  const fs::path cal = calibrationPath(config_);
+  if (cal.empty())
+    throw ServiceError(ErrorCode::kFailedPrecondition, "no calibration to fuse the views with");
+  std::lock_guard lock(calibration_mutex_);
+  if (!calibration_) calibration_ = loadRig(cal);
+  return encodeMesh(*r, calibration_->cameras);
+}
+
+}  // namespace handscan::service

@@ -1,0 +1,129 @@
+// The rig as a service: one configured rig, at most one session at a time, and everything the
+// gRPC services (grpc_service.h) and the metrics page ask of them. No gRPC server code here:
+// every call returns a handscan.v1 message or throws ServiceError with the status it maps to.
+//
+// Control is held by one operator at a time: the first changing call takes it when nobody
+// holds it (held until that session ends), takeControl() takes it until releaseControl(). A
+// changing call from anyone else fails with kFailedPrecondition naming the holder. Control
+// calls run one at a time; a rejected call changes nothing.
+//
+// A housekeeping thread samples the cameras' counters (fps), and stops a session once its
+// triggers have gone out, its duration has passed, or its storage failed.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "daemon/daemon_config.h"
+#include "daemon/result_bus.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+#include "handscan/v1/control.pb.h"
+#include "handscan/v1/monitor.pb.h"
+#include "handscan/v1/results.pb.h"
+
+namespace handscan::service {
+
+// The gRPC status a refused call maps to.
+enum class ErrorCode {
+  kInvalidArgument,
+  kFailedPrecondition,
+  kAlreadyExists,
+  kNotFound,
+  kResourceExhausted,
+  kInternal,
+};
+
+class ServiceError : public std::runtime_error {
+ public:
+  ServiceError(ErrorCode code, const std::string& what) : std::runtime_error(what), code_(code) {}
+  ErrorCode code() const { return code_; }
+
+ private:
+  ErrorCode code_;
+};
+
+// \context Every function is \threadsafe; the control calls take turns.
+class RigController {
+ public:
+  // Takes the rig (built from `config`); starts the housekeeping thread.
+  RigController(DaemonConfig config, std::unique_ptr<RigDevices> rig);
+  ~RigController();  // stops a running session (everything it recorded is kept)
+
+  // Control. `who` is the caller's name (token name, or what the client says).
+  v1::Rig rig() const;
+  v1::ControlHolder takeControl(const std::string& who, bool force);
+  v1::ControlHolder releaseControl(const std::string& who);
+  v1::SessionInfo startSession(const std::string& who, const v1::StartSessionRequest& request);
+  v1::SessionInfo stopSession(const std::string& who);
+  v1::TriggerReply trigger(const std::string& who, const v1::TriggerRequest& request);
+  v1::SetTriggerRateReply setTriggerRate(const std::string& who,
+                                         const v1::SetTriggerRateRequest& request);
+  v1::SetCameraSettingsReply setCameraSettings(const std::string& who,
+                                               const v1::SetCameraSettingsRequest& request);
+  v1::ListSessionsReply listSessions() const;
+  v1::SessionInfo session(const std::string& name) const;
+  v1::CheckReport check(const std::string& who, const v1::CheckRequest& request);
+
+  // Monitor.
+  v1::Status status() const;
+
+  // Results: every session's results go to this bus, which outlives sessions.
+  ResultBus& results() { return results_; }
+  std::string sessionName() const;
+  const std::vector<std::string>& cameraNames() const { return camera_names_; }
+  v1::Preview preview(const v1::GetPreviewRequest& request) const;
+  v1::Mesh mesh(const v1::GetMeshRequest& request) const;
+
+  // For the daemon: stop everything (SIGTERM); healthy() is false once housekeeping stalls.
+  void shutdown();
+  bool healthy() const;
+  bool sessionRunning() const;
+
+ private:
+  void housekeeping();
+  // Throws unless `who` may change things (taking control when nobody holds it).
+  void requireControl(const std::string& who);
+  void endSessionLocked();  // stops the session (control mutex held)
+  v1::SessionInfo infoOf(const Session& s) const;
+  int cameraIndex(const std::string& name_or_index, const std::string& field) const;
+
+  DaemonConfig config_;
+  std::unique_ptr<RigDevices> rig_;
+  std::vector<std::string> camera_names_;
+  const std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
+
+  mutable std::mutex control_mutex_;  // control calls, one at a time; guards session_
+  std::shared_ptr<Session> session_;  // running, or the last one
+  bool session_transient_ = false;
+  std::string holder_;
+  bool holder_explicit_ = false;
+  int64_t holder_since_unix_ns_ = 0;
+
+  mutable std::mutex state_mutex_;  // what status() reads without waiting for a control call
+  std::shared_ptr<Session> shown_;  // session_ once started: readers never see one starting
+  struct Sample {
+    std::chrono::steady_clock::time_point at;
+    std::vector<uint64_t> completed;
+  };
+  std::deque<Sample> samples_;  // the cameras' completed counters, the last 2 s
+
+  ResultBus results_;
+  mutable std::mutex calibration_mutex_;
+  mutable std::optional<RigCalibration> calibration_;  // for GetMesh, loaded on first use
+  std::atomic<bool> quit_{false};
+  std::atomic<int64_t> housekeeping_beat_ns_{0};
+  std::condition_variable wake_;
+  std::thread housekeeping_;
+};
+
+}  // namespace handscan::service
