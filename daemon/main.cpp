@@ -120,7 +120,7 @@ int main(int argc, char** argv) {
   std::unique_ptr<handscan::RigDevices> rig;
   try {
     config = handscan::loadDaemonConfig(config_path);
-    if (!data_dir.empty()) config.storage_root = data_dir;
+    if (!data_dir.empty()) config.storage_root = std::filesystem::absolute(data_dir);
     if (!clip.empty()) config.sim_clip = clip;
     if (!listen.empty()) config.service.listen = listen;
     if (!metrics.empty()) config.service.metrics = metrics;

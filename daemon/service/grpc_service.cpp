@@ -364,7 +364,7 @@ class MonitorService final : public v1::Monitor::CallbackService {
     const double hz = q->rate_hz();
     if (st.ok() && !(std::isfinite(hz) && hz >= 0 && hz <= 50))
       return refused(Status(StatusCode::INVALID_ARGUMENT,
-                            "rate_hz: must be 0..50 (0 means 1) (got " + std::to_string(hz) + ")"));
+                            "rate_hz: must be 0..50 (0 means 1) (got " + fmt::format("{}", hz) + ")"));
     if (!st.ok()) return refused(st);
     const auto period =
         std::chrono::nanoseconds(static_cast<int64_t>(1e9 / (hz > 0 ? hz : 1.0)));

@@ -32,7 +32,10 @@ void encodeResult(const FrameSetResult& r, const std::vector<std::string>& camer
       f->set_camera(cameras[c]);
       const bool missing = c < r.missing.size() && r.missing[c];
       f->set_missing(missing);
-      if (!missing && c < r.status.size()) f->set_status(toString(r.status[c]));
+      if (missing)
+        f->set_status("missing");
+      else if (c < r.status.size())
+        f->set_status(toString(r.status[c]));
     }
   if (r.markers) {
     const MarkerSetResult& m = *r.markers;

@@ -192,11 +192,18 @@ void RigController::housekeeping() {
   }
 }
 
+void RigController::setHolder(const std::string& who, bool explicit_hold) {
+  if (who != holder_) holder_since_unix_ns_ = who.empty() ? 0 : unixNowNs();
+  holder_ = who;
+  holder_explicit_ = explicit_hold;
+  std::lock_guard lock(state_mutex_);
+  holder_shown_ = who;
+  holder_since_shown_ = holder_since_unix_ns_;
+}
+
 void RigController::requireControl(const std::string& who) {
   if (holder_.empty()) {
-    holder_ = who;
-    holder_explicit_ = false;
-    holder_since_unix_ns_ = unixNowNs();
+    setHolder(who, false);
     return;
   }
   if (holder_ != who)
@@ -214,9 +221,7 @@ v1::ControlHolder RigController::takeControl(const std::string& who, bool force)
                          "control is held by " + holder_ + "; take it with force to override");
     spdlog::warn("control: {} took control from {}", who, holder_);
   }
-  if (holder_ != who) holder_since_unix_ns_ = unixNowNs();
-  holder_ = who;
-  holder_explicit_ = true;
+  setHolder(who, true);
   v1::ControlHolder h;
   h.set_holder(holder_);
   h.set_since_unix_ns(holder_since_unix_ns_);
@@ -232,9 +237,7 @@ v1::ControlHolder RigController::releaseControl(const std::string& who) {
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "session " + session_->spec().name +
                            " is running: stop it before releasing control");
-  holder_.clear();
-  holder_explicit_ = false;
-  holder_since_unix_ns_ = 0;
+  setHolder("", false);
   return {};
 }
 
@@ -273,9 +276,9 @@ v1::Rig RigController::rig() const {
   for (const auto& s : config_.stages)
     r.add_stages(s);
   r.set_version(HANDSCAN_VERSION);
-  std::lock_guard lock(control_mutex_);
-  r.mutable_control()->set_holder(holder_);
-  r.mutable_control()->set_since_unix_ns(holder_since_unix_ns_);
+  std::lock_guard lock(state_mutex_);
+  r.mutable_control()->set_holder(holder_shown_);
+  r.mutable_control()->set_since_unix_ns(holder_since_shown_);
   return r;
 }
 
@@ -380,9 +383,7 @@ v1::SessionInfo RigController::startSession(const std::string& who,
                                                       : ErrorCode::kFailedPrecondition,
                        what);
   }
-  const bool took = holder_.empty();
   requireControl(who);
-  if (took) holder_explicit_ = false;
   session_ = s;
   session_transient_ = q.transient();
   {
@@ -399,10 +400,7 @@ void RigController::endSessionLocked() {
   if (st == SessionState::kRunning || (st == SessionState::kFailed && session_->assembler()))
     session_->stop();
   // A hold taken implicitly by starting the session ends with it.
-  if (!holder_explicit_) {
-    holder_.clear();
-    holder_since_unix_ns_ = 0;
-  }
+  if (!holder_explicit_) setHolder("", false);
 }
 
 v1::SessionInfo RigController::stopSession(const std::string& who) {
@@ -419,15 +417,28 @@ v1::SessionInfo RigController::stopSession(const std::string& who) {
 }
 
 v1::TriggerReply RigController::trigger(const std::string& who, const v1::TriggerRequest& q) {
-  if (q.count() > 1000)
-    invalid("count", "at most 1000 pulses per call (got " + std::to_string(q.count()) + ")");
+  if (q.count() > 100)
+    invalid("count", "at most 100 pulses per call (got " + std::to_string(q.count()) + ")");
   std::lock_guard lock(control_mutex_);
   if (!session_ || session_->state() != SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "no session is running: start one (manual or timed) to trigger");
   requireControl(who);
-  for (uint32_t i = 0; i < std::max<uint32_t>(1, q.count()); ++i)
+  // Several pulses are spaced by the slowest camera's frame time (exposure, readout, transfer),
+  // so that each finds every camera ready.
+  double frame_ns = 0;
+  for (const auto& e : config_.cameras) {
+    const double bytes = static_cast<double>(e.config.width) * e.config.height *
+                         bytesPerPixel(e.config.pixel_format);
+    const double link = e.driver == "sim" ? linkBitsPerSecond(config_.sim_link) : 1e9;
+    frame_ns = std::max(frame_ns, (e.config.exposure_us + config_.sim_readout_us) * 1e3 +
+                                      (link > 0 ? bytes * 8 / link * 1e9 : 0));
+  }
+  const auto gap = std::chrono::nanoseconds(static_cast<int64_t>(frame_ns * 1.25) + 1000000);
+  for (uint32_t i = 0; i < std::max<uint32_t>(1, q.count()); ++i) {
+    if (i > 0) std::this_thread::sleep_for(gap);
     session_->trigger();
+  }
   v1::TriggerReply r;
   r.set_triggers(session_->counts().pulses);
   return r;
@@ -523,6 +534,7 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(
     r->set_white_balance_blue(e.config.white_balance_blue);
   }
   spdlog::info("control: {} set camera settings on {} cameras", who, which.size());
+  if (!holder_explicit_) setHolder("", false);  // an implicit hold lasts the call
   return reply;
 }
 
@@ -627,7 +639,7 @@ v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequ
   o.record_frames = q.record_frames();
   o.duration_s = q.duration_s() > 0 ? q.duration_s() : 60;
   v1::CheckReport report = runPreflight(config_, rig_.get(), o);
-  if (!holder_explicit_) holder_.clear();
+  if (!holder_explicit_) setHolder("", false);
   return report;
 }
 
@@ -729,9 +741,8 @@ v1::Status RigController::status() const {
   d->set_store(c.store_dropped);
   d->set_subscriber(results_.dropped());
   {
-    std::unique_lock lock(control_mutex_, std::try_to_lock);
-    // A control call in progress (a session stopping) must not hold up monitoring.
-    if (lock.owns_lock()) st.set_control_holder(holder_);
+    std::lock_guard lock(state_mutex_);
+    st.set_control_holder(holder_shown_);
   }
   st.set_subscribers(static_cast<uint32_t>(results_.subscribers()));
   return st;

@@ -94,6 +94,7 @@ class RigController {
   // Throws unless `who` may change things (taking control when nobody holds it).
   void requireControl(const std::string& who);
   void endSessionLocked();  // stops the session (control mutex held)
+  void setHolder(const std::string& who, bool explicit_hold);  // control mutex held
   v1::SessionInfo infoOf(const Session& s) const;
   int cameraIndex(const std::string& name_or_index, const std::string& field) const;
 
@@ -111,6 +112,8 @@ class RigController {
 
   mutable std::mutex state_mutex_;  // what status() reads without waiting for a control call
   std::shared_ptr<Session> shown_;  // session_ once started: readers never see one starting
+  std::string holder_shown_;        // holder_, for status() (which never waits for control)
+  int64_t holder_since_shown_ = 0;
   struct Sample {
     std::chrono::steady_clock::time_point at;
     std::vector<uint64_t> completed;

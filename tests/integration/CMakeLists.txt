@@ -26,3 +26,13 @@ target_compile_definitions(cli_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handsc
   HANDSCAN_PATH="$<TARGET_FILE:handscan>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test handscand handscan)
 gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60)
+
+# The gRPC service: a real server on a Unix socket and on TLS loopback; handscand under a fake
+# systemd.
+add_executable(service_test service_test.cpp)
+target_link_libraries(service_test PRIVATE handscan_service handscan_sim GTest::gtest_main
+  handscan_warnings)
+target_compile_definitions(service_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>"
+  HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(service_test handscand)
+gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)

@@ -4,10 +4,21 @@
     s = handscan.open_session("DATA/sessions/NAME")   # a recorded session's store
     img = s.frame(s.sets[0].seq, "cam_00")            # numpy; raw records are np.memmap views
 
-Needs numpy (python3-numpy); lz4 records need python-lz4 (python3-lz4). See
-clients/python/README.md.
+    c = handscan.Client("unix:/run/handscan/handscand.sock")  # the daemon (handscan.client)
+
+Needs numpy (python3-numpy); lz4 records need python-lz4 (python3-lz4); the client needs
+python3-grpcio, python3-protobuf and the generated stubs (handscan.v1, built into
+build/python). See clients/python/README.md.
 """
 
+import pkgutil
+
+# handscan.v1 (the generated gRPC stubs) is not in this folder: the build writes it to
+# build/python/handscan/v1 and `make install` to dist-packages/handscan/v1. extend_path joins
+# any `handscan/` folder on sys.path to this package, so `import handscan.v1` finds them.
+__path__ = pkgutil.extend_path(__path__, __name__)
+
+# Client (handscan.client) is left out of __all__: it needs grpc and the stubs.
 __all__ = ["open_session", "Session", "RecordedSet", "RecordRef", "Timestamps", "open_clip"]
 
 
@@ -28,4 +39,7 @@ def __getattr__(name):
     if name in ("Session", "RecordedSet", "RecordRef", "Timestamps"):
         from . import session
         return getattr(session, name)
+    if name == "Client":
+        from .client import Client
+        return Client
     raise AttributeError("module 'handscan' has no attribute '%s'" % name)

@@ -9,3 +9,10 @@ if(TARGET handscan_gpiod)
   target_link_libraries(gpiod_test PRIVATE handscan_gpiod GTest::gmock_main handscan_warnings)
   gtest_discover_tests(gpiod_test DISCOVERY_TIMEOUT 60)
 endif()
+
+if(TARGET handscan_ops)
+  add_executable(ops_test ops_test.cpp)
+  target_link_libraries(ops_test PRIVATE handscan_ops handscan_httplib GTest::gmock_main handscan_warnings)
+  # Prefixed so that `ctest -R ops` runs them all.
+  gtest_discover_tests(ops_test TEST_PREFIX ops. DISCOVERY_TIMEOUT 60)
+endif()
