@@ -37,7 +37,21 @@ const char* toString(SessionState s) {
   return "?";
 }
 
+CameraCounts read(const CameraCounters& c) {
+  return {c.completed.load(), c.missing_packets.load(), c.resends.load(), c.timeouts.load(),
+          c.underruns.load(), c.late.load(),    c.dropped.load(), c.reconnects.load()};
+}
+
 Session::Session(const DaemonConfig& config, RigDevices* rig) : config_(config), rig_(rig) {}
+
+CameraCounts Session::cameraCounters(size_t i) const {
+  if (i >= camera_counters_.size() || i >= counters_at_start_.size()) return {};
+  const CameraCounts now = read(*camera_counters_[i]), &t0 = counters_at_start_[i];
+  return {now.completed - t0.completed, now.missing_packets - t0.missing_packets,
+          now.resends - t0.resends,     now.timeouts - t0.timeouts,
+          now.underruns - t0.underruns, now.late - t0.late,
+          now.dropped - t0.dropped,     now.reconnects - t0.reconnects};
+}
 
 Session::~Session() {
   stop();
@@ -81,6 +95,7 @@ void Session::start(const SessionSpec& spec) {
       throw SessionError(error_);
     }
     camera_counters_.push_back(const_cast<CameraCounters*>(&cam.counters()));
+    counters_at_start_.push_back(read(cam.counters()));
   }
   if (spec.record) {
     if (spec.name.empty() || spec.name.find('/') != std::string::npos || spec.name == "." ||
@@ -535,7 +550,7 @@ nlohmann::json Session::manifest() const {
   json cams = json::array();
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraDevice& cam = *rig_->cameras[i];
-    const CameraCounters& k = cam.counters();
+    const CameraCounts k = cameraCounters(i);
     const CameraEntry& e = config_.cameras[i];
     cams.push_back(
         {{"name", e.config.name},
@@ -546,14 +561,14 @@ nlohmann::json Session::manifest() const {
          {"pulses_sent", c.pulses},
          {"frames_received", assembler_ ? assembler_->framesMatched(static_cast<int>(i)) : 0},
          {"counters",
-          {{"completed", k.completed.load()},
-           {"missing_packets", k.missing_packets.load()},
-           {"resends", k.resends.load()},
-           {"timeouts", k.timeouts.load()},
-           {"underruns", k.underruns.load()},
-           {"late", k.late.load()},
-           {"dropped", k.dropped.load()},
-           {"reconnects", k.reconnects.load()}}}});
+          {{"completed", k.completed},
+           {"missing_packets", k.missing_packets},
+           {"resends", k.resends},
+           {"timeouts", k.timeouts},
+           {"underruns", k.underruns},
+           {"late", k.late},
+           {"dropped", k.dropped},
+           {"reconnects", k.reconnects}}}});
   }
   m["cameras"] = cams;
   m["files"] = {{"triggers", "triggers.csv"},

@@ -55,6 +55,14 @@ struct SessionSpec {
   double duration_s = 0;  // planned length, 0: none (the caller stops it)
 };
 
+// A camera's counters (camera_device.h) as plain numbers: since the session started when
+// they come from Session::cameraCounters.
+struct CameraCounts {
+  uint64_t completed = 0, missing_packets = 0, resends = 0, timeouts = 0, underruns = 0, late = 0,
+           dropped = 0, reconnects = 0;
+};
+CameraCounts read(const CameraCounters& c);
+
 // One live stage's time per frame set over the last sets it processed.
 struct StageLatency {
   std::string stage;
@@ -104,6 +112,9 @@ class Session {
   // Seconds since the first pulse was armed (to the stop while stopped).
   double elapsedSeconds() const;
   std::vector<std::string> stageNames() const;
+  // Camera `i`'s counters since this session started (the devices count from when they
+  // opened). \threadsafe once started.
+  CameraCounts cameraCounters(size_t i) const;
   size_t graphInFlight() const { return graph_ ? graph_->inFlight() : 0; }
   std::vector<StageLatency> stageLatency() const;
   // The newest frame of `camera` (a shared borrow of its pooled buffer) and its set's seq;
@@ -162,6 +173,7 @@ class Session {
   std::vector<uint64_t> latest_seq_;
   std::atomic<double> rate_hz_{0};
   std::vector<CameraCounters*> camera_counters_;
+  std::vector<CameraCounts> counters_at_start_;
   std::chrono::system_clock::time_point started_wall_;
   int64_t started_ns_ = 0;
   std::atomic<int64_t> stopped_ns_{0};  // read by the monitor thread

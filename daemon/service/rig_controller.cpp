@@ -186,7 +186,7 @@ void RigController::housekeeping() {
     // A session ends by itself once its triggers are out, its time is up or its disk failed.
     std::unique_lock lock(control_mutex_, std::try_to_lock);
     if (!lock.owns_lock() || !session_ || session_->state() != SessionState::kRunning) continue;
-    const double duration = session_->spec().duration_s;
+    const double duration = session_->spec().rate_hz > 0 ? 0 : session_->spec().duration_s;
     if (session_->waitTriggers(0) || (duration > 0 && session_->elapsedSeconds() >= duration))
       endSessionLocked();
   }
@@ -339,6 +339,10 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   spec.frames = q.frames();
   spec.rate_hz = q.rate_hz();
   spec.duration_s = q.duration_s();
+  // A timed session of a duration is that many triggers (exact, whatever the first pulse's arming
+  // takes); a manual one ends when the time is up.
+  if (q.duration_s() > 0 && q.rate_hz() > 0)
+    spec.frames = std::max<uint64_t>(1, static_cast<uint64_t>(std::llround(q.rate_hz() * q.duration_s())));
   spec.raw_frames = q.record_frames();
   spec.record = !q.transient();
   if (q.codec() == v1::CODEC_RAW) spec.codec = store::Codec::kRaw;
@@ -674,7 +678,7 @@ v1::Status RigController::status() const {
   uint64_t camera_drops = 0;
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraDevice& d = *rig_->cameras[i];
-    const CameraCounters& k = d.counters();
+    const CameraCounts k = s ? s->cameraCounters(i) : read(d.counters());
     v1::CameraStatus* cs = st.add_cameras();
     cs->set_name(camera_names_[i]);
     cs->set_role(roleOf(config_.cameras[i].role));

@@ -1,0 +1,128 @@
+// `preview` (Results.GetPreview) and `mesh` (Results.GetMesh): a JPEG or a PLY into a file.
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+#include "clients/handscanctl/command_parts.h"
+#include "clients/handscanctl/json.h"
+#include "daemon/cli_checks.h"
+
+namespace handscan::ctl {
+namespace {
+
+struct PreviewArgs {
+  std::string camera, out;
+  int quality = 0, max_width = 0;
+};
+
+struct MeshArgs {
+  uint64_t seq = 0;
+  std::string out;
+};
+
+// Written beside the file and renamed over it: a reader never sees half a file.
+void writeFile(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".partial-" + std::to_string(::getpid());
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw std::runtime_error("--out: cannot write '" + path + "': " + std::strerror(errno));
+    f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    f.close();
+    if (!f) {
+      std::filesystem::remove(tmp);
+      throw std::runtime_error("--out: writing '" + path + "' failed: " + std::strerror(errno));
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp);
+    throw std::runtime_error("--out: cannot write '" + path + "': " + ec.message());
+  }
+}
+
+// Refused before the call: nothing to fetch if the file cannot be written.
+void checkOutDir(const std::string& path) {
+  const auto dir = std::filesystem::absolute(path).parent_path();
+  if (!std::filesystem::is_directory(dir))
+    throw std::invalid_argument("--out: no such directory '" + dir.string() + "' (got '" + path +
+                                "')");
+}
+
+std::string kb(size_t bytes) {
+  return std::to_string((bytes + 512) / 1024) + " kB";
+}
+
+int preview(Connection& c, Io& io, const PreviewArgs& a) {
+  checkOutDir(a.out);
+  v1::GetPreviewRequest req;
+  req.set_camera(a.camera);
+  req.set_quality(a.quality);
+  req.set_max_width(a.max_width);
+  v1::Preview p = c.call(c.results(), &v1::Results::Stub::GetPreview, req);
+  if (p.jpeg().empty()) throw std::runtime_error("the daemon sent an empty preview of " + a.camera);
+  writeFile(a.out, p.jpeg());
+  const size_t bytes = p.jpeg().size();
+  if (c.options().json) {
+    p.clear_jpeg();
+    nlohmann::ordered_json j = toJsonValue(p);
+    j.erase("jpeg");
+    j["bytes"] = bytes;
+    j["out"] = a.out;
+    io.out << j.dump() << "\n";
+  } else {
+    io.out << "preview: " << p.camera() << " seq " << p.seq() << " " << p.width() << "x"
+           << p.height() << " -> " << a.out << " (" << kb(bytes) << ")\n";
+  }
+  return 0;
+}
+
+int mesh(Connection& c, Io& io, const MeshArgs& a) {
+  checkOutDir(a.out);
+  v1::GetMeshRequest req;
+  req.set_seq(a.seq);
+  v1::Mesh m = c.call(c.results(), &v1::Results::Stub::GetMesh, req);
+  if (m.ply().empty()) throw std::runtime_error("the daemon sent an empty mesh");
+  writeFile(a.out, m.ply());
+  const size_t bytes = m.ply().size();
+  if (c.options().json) {
+    m.clear_ply();
+    nlohmann::ordered_json j = toJsonValue(m);
+    j.erase("ply");
+    j["bytes"] = bytes;
+    j["out"] = a.out;
+    io.out << j.dump() << "\n";
+  } else {
+    io.out << "mesh: seq " << m.seq() << " " << m.vertices() << " vertices " << m.triangles()
+           << " triangles -> " << a.out << " (" << kb(bytes) << ")\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
+void addFetchCommands(CLI::App& app, Invocation& inv) {
+  auto p = std::make_shared<PreviewArgs>();
+  CLI::App* pv = addLeaf(&app, inv, "preview",
+                         "The latest frame of one camera of the running session, as JPEG",
+                         [p](Connection& c, Io& io) { return preview(c, io, *p); });
+  pv->add_option("CAMERA", p->camera, "Camera name (cam_07) or rig index")->required();
+  pv->add_option("--out", p->out, "JPEG file to write")->required();
+  pv->add_option("--quality", p->quality, "JPEG quality 1..100 (default: the daemon's, 85)")
+      ->check(CLI::Range(1, 100));
+  pv->add_option("--max-width", p->max_width, "Scale down to at most this width (px)")
+      ->check(CLI::Range(16, 65536));
+
+  auto m = std::make_shared<MeshArgs>();
+  CLI::App* me = addLeaf(&app, inv, "mesh", "The fused one-shot mesh of a recent frame set, as PLY",
+                         [m](Connection& c, Io& io) { return mesh(c, io, *m); });
+  me->add_option("--seq", m->seq, "Frame set (default: the latest with a mesh)")
+      ->check(cli::count());
+  me->add_option("--out", m->out, "PLY file to write")->required();
+}
+
+}  // namespace handscan::ctl
