@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# `make demo`: renders a small clip on the built-in simulated rig, says what is in it, records a
-# headless capture session on it with every frame, and runs the marker pipeline and the one-shot
-# scan over the recorded session, against the truth of the clip it served.
+# `make demo`: renders a small clip on the built-in simulated rig and says what is in it; starts
+# handscand on that rig and runs a session through handscanctl (status, start, a few seconds of
+# live results, stop), every frame recorded; stops the daemon; then runs the marker pipeline
+# and the one-shot scan over the recorded session, against the truth of the clip it served.
 set -euo pipefail
 build=${1:-build}
 out=${2:-/tmp/handscan-demo}
@@ -19,10 +20,32 @@ echo "  truth:       $(($(wc -l < "$out/clip/truth/markers.csv") - 1)) marker po
      "$(find "$out/clip/truth/surface" -name '*.ply' | wc -l) deformed skin meshes"
 echo "Contact sheet: $out/contact-sheet-pose0.png (all 39 views of the reference pose)"
 echo
-echo "== headless capture session on the simulated rig (deploy/sim-rig.yaml): 60 triggers at 30 Hz, every frame recorded =="
+echo "== the daemon on the simulated rig (deploy/sim-rig.yaml), driven by handscanctl over its Unix socket =="
 rm -rf "$out/data/sessions/demo"
+socket="$out/handscand.sock"
 "$build/daemon/handscand" --config deploy/sim-rig.yaml --clip "$out/clip" --data "$out/data" \
-  --session demo --frames 60 --rate 30 --raw
+  --listen "unix:$socket" 2>"$out/handscand.log" &
+daemon=$!
+trap 'kill "$daemon" 2>/dev/null || true' EXIT
+ctl() { "$build/clients/handscanctl/handscanctl" --target "unix:$socket" "$@"; }
+for _ in $(seq 100); do
+  if ctl status --json >/dev/null 2>&1; then break; fi
+  kill -0 "$daemon" 2>/dev/null || { cat "$out/handscand.log" >&2; exit 1; }
+  sleep 0.1
+done
+echo "\$ handscanctl status"
+ctl status | head -12
+echo "  ..."
+echo "\$ handscanctl session start --name demo --rate 30 --raw --stages frame-stats,markers"
+ctl session start --name demo --rate 30 --raw --stages frame-stats,markers --subject demo-hand
+echo "\$ handscanctl results watch --every 15 --duration 2.5"
+ctl results watch --every 15 --duration 2.5
+echo "\$ handscanctl session stop"
+ctl session stop
+kill -TERM "$daemon"
+wait "$daemon" || { echo "handscand did not stop cleanly:" >&2; cat "$out/handscand.log" >&2; exit 1; }
+trap - EXIT
+echo "Daemon stopped (its log: $out/handscand.log)"
 session="$out/data/sessions/demo"
 echo "Session files: $(ls "$session" | tr '\n' ' ')"
 "$handscan" session show "$session"

@@ -93,7 +93,7 @@ std::string holderText(const v1::ControlHolder& c) {
 std::string sessionSummary(const v1::SessionInfo& s) {
   std::string t = s.name() + "  " + sessionStateName(s.state()) + "  " + rateText(s.rate_hz());
   t += "  " + durationText(s.duration_s());
-  if (s.raw_frames()) t += "  raw " + codecName(s.codec());
+  if (s.raw_frames()) t += "  frames recorded (" + codecName(s.codec()) + ")";
   return t;
 }
 

@@ -33,6 +33,6 @@ add_executable(service_test service_test.cpp)
 target_link_libraries(service_test PRIVATE handscan_service handscan_sim GTest::gtest_main
   handscan_warnings)
 target_compile_definitions(service_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>"
-  HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(service_test handscand)
+  HANDSCANCTL_PATH="$<TARGET_FILE:handscanctl>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(service_test handscand handscanctl)
 gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)

@@ -708,5 +708,78 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   EXPECT_FALSE(fs::exists(test_dir_ / "d.sock")) << "the socket is removed";
 }
 
+// Runs a command; its exit status, its stdout in `out` (stderr apart).
+int run(const std::string& cmd, std::string* out) {
+  FILE* p = ::popen((cmd + " 2>/dev/null").c_str(), "r");
+  std::string s;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
+  const int st = ::pclose(p);
+  if (out) *out = s;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+// The operator's client against the real daemon: a whole session, and its exit codes.
+TEST_F(ServiceTest, HandscanctlDrivesAWholeSessionAgainstTheDaemon) {
+  const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
+  const std::string listen = "unix:" + (test_dir_ / "d.sock").string();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int devnull = ::open("/dev/null", O_WRONLY);
+    ::dup2(devnull, 1);
+    ::dup2(devnull, 2);
+    const std::string clip = (dir_ / "clip").string(), data = (test_dir_ / "data").string();
+    ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
+            "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  const std::string ctl = std::string(HANDSCANCTL_PATH) + " --target " + listen + " ";
+  std::string out;
+  for (int i = 0; i < 100 && run(ctl + "status --json", &out) != 0; ++i)
+    std::this_thread::sleep_for(100ms);
+  ASSERT_NO_THROW(nlohmann::json::parse(out)) << "status --json: one JSON document\n" << out;
+  EXPECT_EQ(nlohmann::json::parse(out)["cameras"].size(), 39u);
+
+  ASSERT_EQ(run(ctl + "session start --name ctl --rate 20 --raw --subject S07 --json", &out), 0)
+      << out;
+  EXPECT_EQ(nlohmann::json::parse(out)["state"], "SESSION_STATE_RUNNING");
+  // A viewer's view of it meanwhile: results, one JSON object per line; the monitor.
+  ASSERT_EQ(run(ctl + "results watch --count 5 --json", &out), 0);
+  std::istringstream lines(out);
+  std::string line;
+  int results = 0;
+  while (std::getline(lines, line)) {
+    const auto j = nlohmann::json::parse(line);
+    EXPECT_EQ(j["session"], "ctl");
+    ++results;
+  }
+  EXPECT_EQ(results, 5);
+  ASSERT_EQ(run(ctl + "monitor --count 2 --json", &out), 0);
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 2);
+  // Wrong state and bad arguments: exit 1 and 2.
+  EXPECT_EQ(run(ctl + "session start --name other --rate 20", &out), 1);
+  EXPECT_EQ(run(ctl + "rate set -- -3", &out), 2);
+  EXPECT_EQ(run(ctl + "--operator bob session stop", &out), 1) << "alice... holds control";
+  ASSERT_EQ(run(ctl + "session stop --json", &out), 0) << out;
+  const auto stopped = nlohmann::json::parse(out);
+  EXPECT_EQ(stopped["state"], "SESSION_STATE_FINISHED");
+  const uint64_t triggers = std::stoull(stopped["triggers"].get<std::string>());
+  EXPECT_GT(triggers, 5u);
+  EXPECT_EQ(stopped["recorded"], stopped["triggers"]);
+  EXPECT_EQ(stopped["metadata"]["subject"], "S07");
+  ASSERT_EQ(run(ctl + "session list --json", &out), 0);
+  EXPECT_EQ(nlohmann::json::parse(out)["sessions"].size(), 1u);
+  EXPECT_EQ(run(ctl + "session show nope", &out), 1);
+  ASSERT_EQ(run(ctl + "check --triggers 3 --json", &out), 0) << out;
+  EXPECT_TRUE(nlohmann::json::parse(out)["ok"].get<bool>());
+
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  EXPECT_NE(run(ctl + "status", &out), 0) << "no daemon: UNAVAILABLE";
+}
+
 }  // namespace
 }  // namespace handscan
