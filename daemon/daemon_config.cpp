@@ -39,10 +39,29 @@ class Reader {
 };
 
 void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, CameraEntry& e) {
-  r.known(n, p, {"name",          "driver",      "id",           "role",         "width",
-                 "height",        "offset_x",    "offset_y",     "pixel_format", "exposure_us",
-                 "gain_db",       "white_balance_red", "white_balance_blue", "trigger",     "trigger_line", "buffers",      "packet_socket",
-                 "packet_resend", "packet_size", "packet_delay", "faults",       "from_clip"});
+  r.known(n, p,
+          {"name",
+           "driver",
+           "id",
+           "role",
+           "width",
+           "height",
+           "offset_x",
+           "offset_y",
+           "pixel_format",
+           "exposure_us",
+           "gain_db",
+           "white_balance_red",
+           "white_balance_blue",
+           "trigger",
+           "trigger_line",
+           "buffers",
+           "packet_socket",
+           "packet_resend",
+           "packet_size",
+           "packet_delay",
+           "faults",
+           "from_clip"});
   CameraConfig& c = e.config;
   c.name = r.get<std::string>(n, "name", p + "name", c.name);
   e.driver = r.get<std::string>(n, "driver", p + "driver", e.driver);
@@ -297,8 +316,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     o.metrics = r.get<std::string>(sv, "metrics", "service.metrics", "");
     o.max_streams = r.get<int>(sv, "max_streams", "service.max_streams", o.max_streams);
     if (o.max_streams < 1 || o.max_streams > 1024)
-      r.fail("service.max_streams",
-             "must be 1..1024 (got " + std::to_string(o.max_streams) + ")");
+      r.fail("service.max_streams", "must be 1..1024 (got " + std::to_string(o.max_streams) + ")");
   }
   const YAML::Node cams = root["cameras"];
   if (!cams)

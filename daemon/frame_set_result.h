@@ -67,7 +67,7 @@ struct FrameSetResult {
   std::vector<FrameStats> stats;    // per camera (zeros for missing or unprocessed ones)
   std::shared_ptr<const MarkerSetResult> markers;   // when the marker stage runs
   std::shared_ptr<const OneshotSetResult> oneshot;  // when the one-shot stage runs
-  std::vector<float> stage_ms;  // per stage in graph order, when processed
+  std::vector<float> stage_ms;                      // per stage in graph order, when processed
 };
 
 }  // namespace handscan

@@ -17,9 +17,9 @@
 
 #include "daemon/cli_checks.h"
 #include "daemon/daemon_config.h"
-#include "daemon/rig_factory.h"
 #include "daemon/ops/metrics_page.h"
 #include "daemon/ops/systemd_notify.h"
+#include "daemon/rig_factory.h"
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/session.h"

@@ -38,8 +38,9 @@ const char* toString(SessionState s) {
 }
 
 CameraCounts read(const CameraCounters& c) {
-  return {c.completed.load(), c.missing_packets.load(), c.resends.load(), c.timeouts.load(),
-          c.underruns.load(), c.late.load(),    c.dropped.load(), c.reconnects.load()};
+  return {c.completed.load(), c.missing_packets.load(), c.resends.load(),
+          c.timeouts.load(),  c.underruns.load(),       c.late.load(),
+          c.dropped.load(),   c.reconnects.load()};
 }
 
 Session::Session(const DaemonConfig& config, RigDevices* rig) : config_(config), rig_(rig) {}

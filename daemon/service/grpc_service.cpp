@@ -48,8 +48,8 @@ ListenAddress parseListenAddress(const std::string& text, const std::string& fie
       throw ConfigError(field + ": unix: needs an absolute path (got '" + text + "')");
     if (a.path.size() >= sizeof(sockaddr_un::sun_path))
       throw ConfigError(field + ": socket path longer than " +
-                        std::to_string(sizeof(sockaddr_un::sun_path) - 1) + " bytes (got '" +
-                        text + "')");
+                        std::to_string(sizeof(sockaddr_un::sun_path) - 1) + " bytes (got '" + text +
+                        "')");
     return a;
   }
   static const std::regex tcp_re(R"(^(\[([0-9a-fA-F:.]+)\]|([A-Za-z0-9._-]+)):([0-9]{1,5})$)");
@@ -299,7 +299,8 @@ class ControlService final : public v1::Control::CallbackService {
   }
   ServerUnaryReactor* TakeControl(CallbackServerContext* c, const v1::TakeControlRequest* q,
                                   v1::ControlHolder* out) override {
-    return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.takeControl(w.name, q->force()); });
+    return queued(
+        c, [this, q, out](const Caller& w) { *out = s_.rig.takeControl(w.name, q->force()); });
   }
   ServerUnaryReactor* ReleaseControl(CallbackServerContext* c, const v1::ReleaseControlRequest*,
                                      v1::ControlHolder* out) override {
@@ -317,8 +318,7 @@ class ControlService final : public v1::Control::CallbackService {
                               v1::TriggerReply* out) override {
     return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.trigger(w.name, *q); });
   }
-  ServerUnaryReactor* SetTriggerRate(CallbackServerContext* c,
-                                     const v1::SetTriggerRateRequest* q,
+  ServerUnaryReactor* SetTriggerRate(CallbackServerContext* c, const v1::SetTriggerRateRequest* q,
                                      v1::SetTriggerRateReply* out) override {
     return queued(c, [this, q, out](const Caller& w) { *out = s_.rig.setTriggerRate(w.name, *q); });
   }
@@ -363,13 +363,13 @@ class MonitorService final : public v1::Monitor::CallbackService {
     const Status st = s_.authorize(c, false, &who);
     const double hz = q->rate_hz();
     if (st.ok() && !(std::isfinite(hz) && hz >= 0 && hz <= 50))
-      return refused(Status(StatusCode::INVALID_ARGUMENT,
-                            "rate_hz: must be 0..50 (0 means 1) (got " + fmt::format("{}", hz) + ")"));
+      return refused(
+          Status(StatusCode::INVALID_ARGUMENT,
+                 "rate_hz: must be 0..50 (0 means 1) (got " + fmt::format("{}", hz) + ")"));
     if (!st.ok()) return refused(st);
-    const auto period =
-        std::chrono::nanoseconds(static_cast<int64_t>(1e9 / (hz > 0 ? hz : 1.0)));
-    auto next = std::make_shared<std::chrono::steady_clock::time_point>(
-        std::chrono::steady_clock::now());
+    const auto period = std::chrono::nanoseconds(static_cast<int64_t>(1e9 / (hz > 0 ? hz : 1.0)));
+    auto next =
+        std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
     auto skipped = std::make_shared<uint64_t>(0);
     return new StreamWriter<v1::Status>(
         s_, [this, period, next, skipped](v1::Status* m, const std::function<bool()>& stop) {
@@ -596,9 +596,8 @@ GrpcServer::GrpcServer(RigController& rig, const ServiceConfig& config)
   for (const char* s : {"", "handscan.v1.Control", "handscan.v1.Monitor", "handscan.v1.Results"})
     impl_->server->GetHealthCheckService()->SetServingStatus(s, true);
   spdlog::info("service: listening on {}{}{}", a.grpc(), a.unix_socket ? "" : " (TLS)",
-               impl_->shared.tokens
-                   ? fmt::format(", {} tokens", impl_->shared.tokens->size())
-                   : std::string(", no tokens"));
+               impl_->shared.tokens ? fmt::format(", {} tokens", impl_->shared.tokens->size())
+                                    : std::string(", no tokens"));
 }
 
 GrpcServer::~GrpcServer() {

@@ -32,8 +32,9 @@ v1::CheckItem* item(v1::CheckReport* r, const std::string& name, v1::CheckLevel 
 }
 
 v1::CheckLevel levelOf(double share, double warn, double fail) {
-  return share > fail ? v1::CHECK_LEVEL_FAIL
-                      : share > warn ? v1::CHECK_LEVEL_WARN : v1::CHECK_LEVEL_OK;
+  return share > fail   ? v1::CHECK_LEVEL_FAIL
+         : share > warn ? v1::CHECK_LEVEL_WARN
+                        : v1::CHECK_LEVEL_OK;
 }
 
 uint64_t frameBytes(const CameraConfig& c) {
@@ -187,7 +188,8 @@ v1::CheckReport runPreflight(const DaemonConfig& config, RigDevices* rig,
   ResultPtr res_ptr;
   while (sub->pop(&res_ptr, std::chrono::milliseconds(0)))
     for (size_t c = 0; c < n && c < res_ptr->arrival_ns.size(); ++c)
-      if (res_ptr->arrival_ns[c]) latency[c].push_back((res_ptr->arrival_ns[c] - res_ptr->trigger_ns) / 1e6);
+      if (res_ptr->arrival_ns[c])
+        latency[c].push_back((res_ptr->arrival_ns[c] - res_ptr->trigger_ns) / 1e6);
   const uint64_t sent = s.counts().pulses;
   bool cameras_ok = true;
   for (size_t c = 0; c < n; ++c) {

@@ -42,7 +42,7 @@ void encodeResult(const FrameSetResult& r, const std::vector<std::string>& camer
     const auto* names = m.segment_names.get();
     auto name = [&](int s) {
       return names && s >= 0 && static_cast<size_t>(s) < names->size() ? (*names)[s]
-                                                                        : std::string();
+                                                                       : std::string();
     };
     if (k.markers)
       for (const auto& p : m.points) {

@@ -234,9 +234,9 @@ v1::ControlHolder RigController::releaseControl(const std::string& who) {
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "control is held by " + holder_ + ", not by " + who);
   if (session_ && session_->state() == SessionState::kRunning)
-    throw ServiceError(ErrorCode::kFailedPrecondition,
-                       "session " + session_->spec().name +
-                           " is running: stop it before releasing control");
+    throw ServiceError(
+        ErrorCode::kFailedPrecondition,
+        "session " + session_->spec().name + " is running: stop it before releasing control");
   setHolder("", false);
   return {};
 }
@@ -302,13 +302,14 @@ v1::SessionInfo RigController::startSession(const std::string& who,
     invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
   if (q.frames() > 0 && q.duration_s() > 0)
     invalid("duration_s", "give frames or duration_s, not both (got frames " +
-                              std::to_string(q.frames()) + ", duration_s " +
-                              num(q.duration_s()) + ")");
+                              std::to_string(q.frames()) + ", duration_s " + num(q.duration_s()) +
+                              ")");
   if (q.transient() && q.record_frames())
     invalid("record_frames", "a transient session keeps nothing (got record_frames with it)");
   if (q.codec() != v1::CODEC_UNSPECIFIED && !q.record_frames())
     invalid("codec", "only with record_frames (got " + v1::Codec_Name(q.codec()) + ")");
-  if (!v1::Codec_IsValid(q.codec())) invalid("codec", "unknown (got " + std::to_string(q.codec()) + ")");
+  if (!v1::Codec_IsValid(q.codec()))
+    invalid("codec", "unknown (got " + std::to_string(q.codec()) + ")");
   std::set<std::string> seen;
   for (int i = 0; i < q.stages_size(); ++i) {
     const std::string& st = q.stages(i);
@@ -320,12 +321,11 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   if (!v1::ProjectorMode_IsValid(q.projector()))
     invalid("projector", "unknown mode (got " + std::to_string(q.projector()) + ")");
   if (q.projector() == v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() < 1)
-    invalid("projector_every",
-            "must be >= 1 with PROJECTOR_MODE_EVERY_NTH (got " +
-                std::to_string(q.projector_every()) + ")");
-  if (q.projector() != v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() != 0)
-    invalid("projector_every", "only with PROJECTOR_MODE_EVERY_NTH (got " +
+    invalid("projector_every", "must be >= 1 with PROJECTOR_MODE_EVERY_NTH (got " +
                                    std::to_string(q.projector_every()) + ")");
+  if (q.projector() != v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() != 0)
+    invalid("projector_every",
+            "only with PROJECTOR_MODE_EVERY_NTH (got " + std::to_string(q.projector_every()) + ")");
   static const std::regex key_re("[A-Za-z0-9_.-]{1,64}");
   for (const auto& [k, v] : q.metadata()) {
     if (!std::regex_match(k, key_re))
@@ -342,12 +342,14 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   // A timed session of a duration is that many triggers (exact, whatever the first pulse's arming
   // takes); a manual one ends when the time is up.
   if (q.duration_s() > 0 && q.rate_hz() > 0)
-    spec.frames = std::max<uint64_t>(1, static_cast<uint64_t>(std::llround(q.rate_hz() * q.duration_s())));
+    spec.frames =
+        std::max<uint64_t>(1, static_cast<uint64_t>(std::llround(q.rate_hz() * q.duration_s())));
   spec.raw_frames = q.record_frames();
   spec.record = !q.transient();
   if (q.codec() == v1::CODEC_RAW) spec.codec = store::Codec::kRaw;
   if (q.codec() == v1::CODEC_LZ4) spec.codec = store::Codec::kLz4;
-  if (q.stages_size() > 0) spec.stages = std::vector<std::string>(q.stages().begin(), q.stages().end());
+  if (q.stages_size() > 0)
+    spec.stages = std::vector<std::string>(q.stages().begin(), q.stages().end());
   switch (q.projector()) {
     case v1::PROJECTOR_MODE_OFF:
       spec.projector = ProjectorMode::kOff;
@@ -374,9 +376,9 @@ v1::SessionInfo RigController::startSession(const std::string& who,
                        "session " + session_->spec().name + " is running; stop it first");
   if (!holder_.empty() && holder_ != who) requireControl(who);
   if (spec.record && fs::exists(config_.storage_root / "sessions" / spec.name))
-    throw ServiceError(ErrorCode::kAlreadyExists,
-                       "name: session '" + spec.name + "' already exists in " +
-                           (config_.storage_root / "sessions").string());
+    throw ServiceError(ErrorCode::kAlreadyExists, "name: session '" + spec.name +
+                                                      "' already exists in " +
+                                                      (config_.storage_root / "sessions").string());
   auto s = std::make_shared<Session>(config_, rig_.get());
   s->alsoPublishTo(&results_);
   try {
@@ -475,8 +477,8 @@ int RigController::cameraIndex(const std::string& name, const std::string& field
                      (camera_names_.empty() ? "" : camera_names_.back()) + ")");
 }
 
-v1::SetCameraSettingsReply RigController::setCameraSettings(
-    const std::string& who, const v1::SetCameraSettingsRequest& q) {
+v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& who,
+                                                            const v1::SetCameraSettingsRequest& q) {
   if (q.has_exposure_us() &&
       !(std::isfinite(q.exposure_us()) && q.exposure_us() >= 10 && q.exposure_us() <= 1e6))
     invalid("exposure_us", "must be 10..1000000 µs (got " + num(q.exposure_us()) + ")");
@@ -551,9 +553,9 @@ v1::SessionInfo RigController::infoOf(const Session& s) const {
   if (st == SessionState::kFinished || st == SessionState::kFailed) i.set_error(s.error());
   i.set_path(s.dir().string());
   i.set_started_by(sp.started_by);
-  i.set_started_unix_ns(std::chrono::duration_cast<std::chrono::nanoseconds>(
-                            s.startedWall().time_since_epoch())
-                            .count());
+  i.set_started_unix_ns(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(s.startedWall().time_since_epoch())
+          .count());
   i.set_duration_s(s.elapsedSeconds());
   i.set_rate_hz(s.rate());
   i.set_frames(sp.frames);
@@ -571,7 +573,8 @@ v1::SessionInfo RigController::infoOf(const Session& s) const {
   i.set_skipped(c.skipped);
   i.set_recorded(c.recorded);
   i.set_store_dropped(c.store_dropped);
-  i.set_incomplete(sp.raw_frames && (st == SessionState::kFinished || st == SessionState::kFailed) &&
+  i.set_incomplete(sp.raw_frames &&
+                   (st == SessionState::kFinished || st == SessionState::kFailed) &&
                    c.recorded != c.pulses);
   return i;
 }
@@ -766,9 +769,9 @@ v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
   FrameRef f;
   uint64_t seq = 0;
   if (!s || !s->latestFrame(c, &f, &seq))
-    throw ServiceError(ErrorCode::kFailedPrecondition,
-                       "camera " + camera_names_[c] +
-                           ": no frame yet (previews come from a running session)");
+    throw ServiceError(
+        ErrorCode::kFailedPrecondition,
+        "camera " + camera_names_[c] + ": no frame yet (previews come from a running session)");
   const CameraConfig& cc = config_.cameras[c].config;
   v1::Preview p = encodePreview(f, cc, q.quality() ? q.quality() : 85, q.max_width());
   p.set_camera(camera_names_[c]);

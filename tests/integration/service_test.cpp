@@ -74,7 +74,8 @@ struct Client {
   }
   v1::Status status() const {
     v1::Status s;
-    EXPECT_TRUE(call(monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}, &s).ok());
+    EXPECT_TRUE(
+        call(monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}, &s).ok());
     return s;
   }
   v1::SessionInfo session(const std::string& name = "") const {
@@ -90,8 +91,7 @@ struct Client {
     v1::SessionInfo i;
     do {
       i = session(name);
-      if (i.state() != v1::SESSION_STATE_RUNNING && i.state() != v1::SESSION_STATE_STOPPING)
-        break;
+      if (i.state() != v1::SESSION_STATE_RUNNING && i.state() != v1::SESSION_STATE_STOPPING) break;
       std::this_thread::sleep_for(50ms);
     } while (std::chrono::steady_clock::now() < until);
     return i;
@@ -148,8 +148,8 @@ class ServiceTest : public ::testing::Test {
   // CA, server certificate, tokens (op, op2: operator; wall: viewer), a client certificate.
   bool makeCredentials() {
     const fs::path out = test_dir_ / "creds";
-    const std::string cmd = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/make-credentials.sh --out " +
-                            out.string() +
+    const std::string cmd = std::string(HANDSCAN_SOURCE_DIR) +
+                            "/deploy/make-credentials.sh --out " + out.string() +
                             " --token op:operator --token op2:operator --token wall:viewer "
                             "--client lab-pc >/dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) return false;
@@ -158,7 +158,8 @@ class ServiceTest : public ::testing::Test {
   }
   std::string token(const std::string& name) const {
     std::string t = slurp(creds_ / "tokens.d" / (name + ".token"));
-    while (!t.empty() && (t.back() == '\n' || t.back() == '\r')) t.pop_back();
+    while (!t.empty() && (t.back() == '\n' || t.back() == '\r'))
+      t.pop_back();
     return t;
   }
   Client tlsClient(bool with_cert) const {
@@ -218,7 +219,8 @@ TEST_F(ServiceTest, AWholeSessionOverTheUnixSocket) {
   }
   wctx.TryCancel();
   ASSERT_EQ(seqs.size(), 40u);
-  for (size_t i = 0; i < seqs.size(); ++i) EXPECT_EQ(seqs[i], i) << "in trigger order";
+  for (size_t i = 0; i < seqs.size(); ++i)
+    EXPECT_EQ(seqs[i], i) << "in trigger order";
 
   const v1::SessionInfo done = c.waitEnded("whole");
   EXPECT_EQ(done.state(), v1::SESSION_STATE_FINISHED) << done.error();
@@ -228,14 +230,15 @@ TEST_F(ServiceTest, AWholeSessionOverTheUnixSocket) {
   EXPECT_FALSE(done.incomplete());
   EXPECT_EQ(done.metadata().at("subject"), "S01");
   // The session folder says the same, and the listing finds it.
-  const auto m = nlohmann::json::parse(slurp(test_dir_ / "data" / "sessions" / "whole" / "manifest.json"));
+  const auto m =
+      nlohmann::json::parse(slurp(test_dir_ / "data" / "sessions" / "whole" / "manifest.json"));
   EXPECT_EQ(m["state"], "finished");
   EXPECT_EQ(m["metadata"]["subject"], "S01");
   EXPECT_EQ(m["started_by"], "alice");
   v1::ListSessionsReply list;
-  ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::ListSessions, v1::ListSessionsRequest{},
-                     &list)
-                  .ok());
+  ASSERT_TRUE(
+      c.call(c.control.get(), &v1::Control::Stub::ListSessions, v1::ListSessionsRequest{}, &list)
+          .ok());
   ASSERT_EQ(list.sessions_size(), 1);
   EXPECT_EQ(list.sessions(0).recorded(), 40u);
   EXPECT_EQ(c.status().control_holder(), "") << "an implicit hold ends with its session";
@@ -294,7 +297,8 @@ TEST_F(ServiceTest, ManualTriggersRateChangesPreviewsAndSettings) {
   v1::SetCameraSettingsReply sr;
   ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::SetCameraSettings, sq, &sr).ok());
   int scanners = 0;
-  for (const auto& e : cfg_.cameras) scanners += e.role == CameraRole::kScanner;
+  for (const auto& e : cfg_.cameras)
+    scanners += e.role == CameraRole::kScanner;
   ASSERT_EQ(sr.results_size(), scanners);
   for (const auto& x : sr.results()) {
     EXPECT_TRUE(x.ok()) << x.camera() << ": " << x.error();
@@ -311,7 +315,8 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   const Client c = unixClient();
   auto expectInvalid = [&](const v1::StartSessionRequest& q, const std::string& field) {
     const grpc::Status s = c.start(q);
-    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << field << ": " << s.error_message();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << field << ": " << s.error_message();
     EXPECT_EQ(s.error_message().rfind(field + ":", 0), 0u) << s.error_message();
   };
   expectInvalid(timed("neg", -1, 10), "rate_hz");
@@ -397,8 +402,9 @@ TEST_F(ServiceTest, ControlIsHeldByOneOperatorAtATime) {
   grpc::Status s = bob.stop();
   EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_NE(s.error_message().find("held by alice"), std::string::npos) << s.error_message();
-  EXPECT_EQ(bob.call(bob.control.get(), &v1::Control::Stub::Trigger, v1::TriggerRequest{}).error_code(),
-            grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(
+      bob.call(bob.control.get(), &v1::Control::Stub::Trigger, v1::TriggerRequest{}).error_code(),
+      grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_EQ(bob.status().session().state(), v1::SESSION_STATE_RUNNING) << "bob changed nothing";
   // Bob may watch.
   EXPECT_TRUE(bob.session("alices").name() == "alices");
@@ -418,8 +424,9 @@ TEST_F(ServiceTest, ControlIsHeldByOneOperatorAtATime) {
   take.set_force(true);
   ASSERT_TRUE(alice.call(alice.control.get(), &v1::Control::Stub::TakeControl, take).ok());
   EXPECT_EQ(bob.start(timed("bobs2", 30, 5)).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  ASSERT_TRUE(alice.call(alice.control.get(), &v1::Control::Stub::ReleaseControl,
-                         v1::ReleaseControlRequest{})
+  ASSERT_TRUE(alice
+                  .call(alice.control.get(), &v1::Control::Stub::ReleaseControl,
+                        v1::ReleaseControlRequest{})
                   .ok());
   EXPECT_EQ(alice.status().control_holder(), "");
   EXPECT_TRUE(bob.start(timed("bobs2", 30, 5)).ok());
@@ -445,8 +452,9 @@ TEST_F(ServiceTest, TlsLoopbackWithTokensAndRoles) {
   grpc::Status s = c.monitor->GetStatus(&ctx, v1::GetStatusRequest{}, &st);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED) << s.error_message();
   c.token = std::string(64, 'a');
-  EXPECT_EQ(c.call(c.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).error_code(),
-            grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(
+      c.call(c.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).error_code(),
+      grpc::StatusCode::UNAUTHENTICATED);
 
   c.token = token("wall");
   EXPECT_TRUE(c.call(c.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).ok());
@@ -493,7 +501,8 @@ TEST_F(ServiceTest, ClientCertificatesWhenTheConfigAsksForThem) {
   EXPECT_FALSE(without.monitor->GetStatus(&ctx, v1::GetStatusRequest{}, &st).ok());
   Client with = tlsClient(true);
   with.token = token("wall");
-  EXPECT_TRUE(with.call(with.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).ok());
+  EXPECT_TRUE(
+      with.call(with.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).ok());
 }
 
 TEST_F(ServiceTest, HealthAndReflectionAnswer) {
@@ -524,15 +533,16 @@ TEST_F(ServiceTest, HealthAndReflectionAnswer) {
     std::vector<grpc::Slice> slices;
     ASSERT_TRUE(resp.Dump(&slices).ok());
     std::string bytes;
-    for (const auto& sl : slices) bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
+    for (const auto& sl : slices)
+      bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
     EXPECT_EQ(bytes, std::string("\x08\x01", 2)) << "SERVING";
   }
   {
     // grpc.reflection.v1alpha: list_services (field 7, empty string).
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + 10s);
-    auto call = g.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
-                              &cq);
+    auto call =
+        g.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
     call->StartCall(reinterpret_cast<void*>(1));
     ASSERT_TRUE(wait(reinterpret_cast<void*>(1)));
     const std::string req("\x3a\x00", 2);
@@ -546,7 +556,8 @@ TEST_F(ServiceTest, HealthAndReflectionAnswer) {
     std::vector<grpc::Slice> slices;
     ASSERT_TRUE(resp.Dump(&slices).ok());
     std::string bytes;
-    for (const auto& sl : slices) bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
+    for (const auto& sl : slices)
+      bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
     for (const char* svc : {"handscan.v1.Control", "handscan.v1.Monitor", "handscan.v1.Results"})
       EXPECT_NE(bytes.find(svc), std::string::npos) << svc;
     ctx.TryCancel();
@@ -600,10 +611,11 @@ TEST_F(ServiceTest, ASubscriberThatStopsReadingFor10sAt60HzCostsNoFrameSet) {
   EXPECT_EQ(got + dropped, 720u) << "every set either delivered or counted as dropped";
   EXPECT_EQ(c.status().drops().subscriber(), dropped);
   EXPECT_EQ(gaps, dropped) << "the sets missing from the stream are the ones counted";
-  std::printf("[          ] slow reader: %llu results delivered, %llu dropped (%llu missing from "
-              "the stream), 720 sets recorded\n",
-              static_cast<unsigned long long>(got), static_cast<unsigned long long>(dropped),
-              static_cast<unsigned long long>(gaps));
+  std::printf(
+      "[          ] slow reader: %llu results delivered, %llu dropped (%llu missing from "
+      "the stream), 720 sets recorded\n",
+      static_cast<unsigned long long>(got), static_cast<unsigned long long>(dropped),
+      static_cast<unsigned long long>(gaps));
 }
 
 TEST_F(ServiceTest, CheckPassesOnTheSimRigAndFailsForACameraThatDoesNotAnswer) {
@@ -621,13 +633,14 @@ TEST_F(ServiceTest, CheckPassesOnTheSimRigAndFailsForACameraThatDoesNotAnswer) {
     EXPECT_GT(cam.latency_p50_ms(), 0) << cam.camera();
   }
   bool trigger_item = false;
-  for (const auto& i : rep.items()) trigger_item = trigger_item || i.name() == "trigger";
+  for (const auto& i : rep.items())
+    trigger_item = trigger_item || i.name() == "trigger";
   EXPECT_TRUE(trigger_item);
   EXPECT_FALSE(fs::exists(test_dir_ / "data" / "sessions")) << "a check keeps nothing";
 
   server_.reset();
   rig_.reset();
-  cfg_.cameras_from_clip = false;  // the cameras as listed here, not again from the clip
+  cfg_.cameras_from_clip = false;        // the cameras as listed here, not again from the clip
   cfg_.cameras[7].faults.lost_from = 0;  // gone for the whole session
   cfg_.cameras[7].faults.lost_until = 1 << 30;
   serve();
@@ -694,7 +707,8 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   for (int i = 0; i < 100 && !stopping; ++i) {
     char buf[4096];
     const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    if (n > 0) stopping = std::string(buf, static_cast<size_t>(n)).find("STOPPING=1") != std::string::npos;
+    if (n > 0)
+      stopping = std::string(buf, static_cast<size_t>(n)).find("STOPPING=1") != std::string::npos;
   }
   int status = 0;
   ::waitpid(pid, &status, 0);
@@ -702,7 +716,8 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   EXPECT_TRUE(stopping);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
-  const auto m = nlohmann::json::parse(slurp(test_dir_ / "data" / "sessions" / "sigterm" / "manifest.json"));
+  const auto m =
+      nlohmann::json::parse(slurp(test_dir_ / "data" / "sessions" / "sigterm" / "manifest.json"));
   EXPECT_EQ(m["state"], "finished");
   EXPECT_GT(m["frame_sets"]["complete"].get<int>(), 20);
   EXPECT_FALSE(fs::exists(test_dir_ / "d.sock")) << "the socket is removed";
@@ -714,7 +729,8 @@ int run(const std::string& cmd, std::string* out) {
   std::string s;
   char buf[4096];
   size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0)
+    s.append(buf, n);
   const int st = ::pclose(p);
   if (out) *out = s;
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
