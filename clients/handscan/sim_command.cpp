@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "drivers/sim/clip.h"
@@ -13,10 +14,19 @@
 namespace handscan::cli {
 namespace {
 
+using nlohmann::json;
+
 struct GenerateArgs {
   sim::ClipOptions clip;
   std::string format = "bayer";
   std::vector<std::string> disable;
+  bool json = false;
+};
+
+struct SheetArgs {
+  std::string clip, out;
+  int pose = 0, tile = 400;
+  bool json = false;
 };
 
 void setEffect(sim::RenderEffects& e, const std::string& name) {
@@ -62,6 +72,25 @@ void runGenerate(GenerateArgs& a) {
     if (tty && p.done == p.total) std::fprintf(stderr, "\n");
   };
   const sim::ClipSummary s = sim::generateClip(a.clip, progress);
+  const json j = {{"clip", s.dir.string()},
+                  {"poses", s.poses},
+                  {"motion", a.clip.motion},
+                  {"seed", a.clip.seed},
+                  {"cameras", s.cameras},
+                  {"scanners", s.scanners},
+                  {"width", a.clip.width},
+                  {"height", a.clip.height},
+                  {"pixel_format", toString(a.clip.format)},
+                  {"markers", s.markers},
+                  {"triangles", s.triangles},
+                  {"max_deform_mm", s.max_deform_mm},
+                  {"files", s.files},
+                  {"rays", s.rays},
+                  {"seconds", s.seconds}};
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
   std::printf("clip: %s\n", s.dir.c_str());
   std::printf("  %d poses (motion %s, seed %llu), %d cameras %dx%d (%d scanners), %d markers\n",
               s.poses, a.clip.motion.c_str(), static_cast<unsigned long long>(a.clip.seed),
@@ -72,6 +101,20 @@ void runGenerate(GenerateArgs& a) {
   std::printf(
       "  rig.yaml hand.yaml clip.yaml pattern.png frames/ truth/{segments,markers,joints}.csv "
       "truth/surface/ truth/depth/ truth/lit/\n");
+}
+
+void runContactSheet(const SheetArgs& a) {
+  const int n = sim::writeContactSheet(a.clip, a.pose, a.out, a.tile);
+  if (a.json) {
+    const json j = {{"clip", a.clip},
+                    {"pose", a.pose},
+                    {"output", a.out},
+                    {"views", n},
+                    {"tile_width", a.tile}};
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("contact sheet: %s (%d views of pose %d)\n", a.out.c_str(), n, a.pose);
 }
 
 }  // namespace
@@ -113,12 +156,9 @@ void addSimCommand(CLI::App& app) {
                 "Also render every view with the projector off (cam_NN_unlit.png), which the sim "
                 "cameras serve for triggers that did not light it");
   gen->add_flag("--force", args->clip.force, "Replace an existing clip at --out");
+  gen->add_flag("--json", args->json, "Print the clip summary as one JSON document on stdout");
   gen->callback([args] { runGenerate(*args); });
 
-  struct SheetArgs {
-    std::string clip, out;
-    int pose = 0, tile = 400;
-  };
   auto sheet = std::make_shared<SheetArgs>();
   CLI::App* cs = sim->add_subcommand("contact-sheet", "All views of one pose in one picture");
   cs->add_option("clip", sheet->clip, "Clip folder")->required()->check(CLI::ExistingDirectory);
@@ -127,10 +167,8 @@ void addSimCommand(CLI::App& app) {
   cs->add_option("--tile", sheet->tile, "Width of one view (px)")
       ->capture_default_str()
       ->check(CLI::Range(16, 4096));
-  cs->callback([sheet] {
-    const int n = sim::writeContactSheet(sheet->clip, sheet->pose, sheet->out, sheet->tile);
-    std::printf("contact sheet: %s (%d views of pose %d)\n", sheet->out.c_str(), n, sheet->pose);
-  });
+  cs->add_flag("--json", sheet->json, "Print the result as one JSON document on stdout");
+  cs->callback([sheet] { runContactSheet(*sheet); });
 }
 
 }  // namespace handscan::cli

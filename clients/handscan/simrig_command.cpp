@@ -1,4 +1,6 @@
 // `handscan simrig`: fake GigE Vision cameras on loopback, serving a clip, triggered by wire.
+// With --json, stdout holds two JSON lines: one when the cameras are up, one with the counters
+// when it stops.
 #include "clients/handscan/simrig_command.h"
 
 #include <signal.h>
@@ -6,19 +8,83 @@
 #include <atomic>
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "drivers/sim/fake_gige_host.h"
 
 namespace handscan::cli {
 namespace {
+using nlohmann::json;
+
 std::atomic<bool> g_quit{false};
 void onSignal(int) {
   g_quit = true;
 }
+
+struct SimrigArgs {
+  sim::FakeGigeOptions host;
+  bool json = false;
+};
+
+void runSimrig(const SimrigArgs& a) {
+  const sim::FakeGigeOptions& o = a.host;
+  const auto missing =
+      sim::ensureLoopbackAddresses(sim::loopbackAddresses(o.base_address, o.cameras));
+  if (!missing.empty()) {
+    std::fprintf(stderr,
+                 "simrig: %zu camera addresses are not on an interface and cannot be added "
+                 "without root. Run as root:\n",
+                 missing.size());
+    for (const auto& m : missing)
+      std::fprintf(stderr, "  sudo %s\n", m.c_str());
+    std::exit(2);
+  }
+  sim::FakeGigeHost host(o);
+  struct sigaction sa {};
+  sa.sa_handler = onSignal;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  const auto& addresses = host.addresses();
+  if (a.json) {
+    json cams = json::array();
+    for (size_t i = 0; i < addresses.size(); ++i)
+      cams.push_back({{"address", addresses[i]}, {"serial", host.serials()[i]}});
+    const json ready = {
+        {"event", "ready"},        {"cameras", cams},      {"trigger_socket", o.socket_path},
+        {"clip", o.clip.string()}, {"poll_hz", o.poll_hz}, {"realtime", host.realtime()}};
+    std::printf("%s\n", ready.dump().c_str());
+  } else {
+    std::printf(
+        "simrig: %d fake GigE cameras %s..%s (serials %s..%s), trigger wire %s, clip %s, %s\n",
+        o.cameras, addresses.front().c_str(), addresses.back().c_str(),
+        host.serials().front().c_str(), host.serials().back().c_str(), o.socket_path.c_str(),
+        o.clip.c_str(), host.realtime() ? "SCHED_FIFO" : "SCHED_OTHER");
+    std::printf("simrig: ready\n");
+  }
+  std::fflush(stdout);
+  host.run(g_quit);
+  if (a.json) {
+    // Late and dropped are camera-pulses: summed over the cameras.
+    const json stopped = {{"event", "stopped"},
+                          {"pulses", host.pulses()},
+                          {"camera_pulses_late", host.latePulses()},
+                          {"camera_pulses_dropped", host.droppedPulses()}};
+    std::printf("%s\n", stopped.dump().c_str());
+    return;
+  }
+  std::printf(
+      "simrig: stopped after %llu pulses; camera-pulses answered late %llu, dropped (camera "
+      "overrun) %llu\n",
+      static_cast<unsigned long long>(host.pulses()),
+      static_cast<unsigned long long>(host.latePulses()),
+      static_cast<unsigned long long>(host.droppedPulses()));
+}
+
 }  // namespace
 
 void addSimrigCommand(CLI::App& app) {
-  auto o = std::make_shared<sim::FakeGigeOptions>();
+  auto a = std::make_shared<SimrigArgs>();
+  sim::FakeGigeOptions* o = &a->host;
   CLI::App* cmd = app.add_subcommand(
       "simrig", "Host fake GigE Vision cameras on loopback addresses, serving a clip's frames");
   cmd->add_option("--clip", o->clip, "Clip folder (handscan sim generate)")
@@ -40,38 +106,10 @@ void addSimrigCommand(CLI::App& app) {
       ->check(CLI::Range(1.0, 2000.0));
   cmd->add_flag("!--no-realtime", o->realtime,
                 "Leave the camera threads at normal priority (default: SCHED_FIFO when permitted)");
-  cmd->callback([o] {
-    const auto addresses = sim::loopbackAddresses(o->base_address, o->cameras);
-    const auto missing = sim::ensureLoopbackAddresses(addresses);
-    if (!missing.empty()) {
-      std::fprintf(stderr,
-                   "simrig: %zu camera addresses are not on an interface and cannot be added "
-                   "without root. Run as root:\n",
-                   missing.size());
-      for (const auto& m : missing)
-        std::fprintf(stderr, "  sudo %s\n", m.c_str());
-      std::exit(2);
-    }
-    sim::FakeGigeHost host(*o);
-    struct sigaction sa {};
-    sa.sa_handler = onSignal;
-    sigaction(SIGINT, &sa, nullptr);
-    sigaction(SIGTERM, &sa, nullptr);
-    std::printf(
-        "simrig: %d fake GigE cameras %s..%s (serials %s..%s), trigger wire %s, clip %s, %s\n",
-        o->cameras, addresses.front().c_str(), addresses.back().c_str(),
-        host.serials().front().c_str(), host.serials().back().c_str(), o->socket_path.c_str(),
-        o->clip.c_str(), host.realtime() ? "SCHED_FIFO" : "SCHED_OTHER");
-    std::printf("simrig: ready\n");
-    std::fflush(stdout);
-    host.run(g_quit);
-    std::printf(
-        "simrig: stopped after %llu pulses; camera-pulses answered late %llu, dropped (camera "
-        "overrun) %llu\n",
-        static_cast<unsigned long long>(host.pulses()),
-        static_cast<unsigned long long>(host.latePulses()),
-        static_cast<unsigned long long>(host.droppedPulses()));
-  });
+  cmd->add_flag("--json", a->json,
+                "Print one JSON line on stdout when the cameras are up and one with the counters "
+                "when stopped (SIGINT, SIGTERM); logs on stderr");
+  cmd->callback([a] { runSimrig(*a); });
 }
 
 }  // namespace handscan::cli

@@ -21,7 +21,9 @@ gtest_discover_tests(record_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN
 
 # The programs' command lines: exit codes and messages for bad options.
 add_executable(cli_test cli_test.cpp)
-target_link_libraries(cli_test PRIVATE GTest::gmock_main handscan_warnings)
+target_link_libraries(cli_test PRIVATE GTest::gmock_main nlohmann_json::nlohmann_json handscan_warnings)
+# For the trigger wire's datagram (header only) that the simrig test sends.
+target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(cli_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>"
   HANDSCAN_PATH="$<TARGET_FILE:handscan>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test handscand handscan)

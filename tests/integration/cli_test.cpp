@@ -1,20 +1,35 @@
 // The command lines as a user meets them: bad options get exit status 2 and one message that
 // names the option and the value as given (no CLI11 range up to DBL_MAX, no silent fallback).
+#include <arpa/inet.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <ifaddrs.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <thread>
+#include <vector>
+
+#include "drivers/trigger/wire_trigger_line.h"
 
 namespace handscan {
 namespace {
 
 namespace fs = std::filesystem;
+using nlohmann::json;
 using ::testing::HasSubstr;
 using ::testing::Not;
 
@@ -32,6 +47,40 @@ Outcome run(const std::string& cmd) {
   fs::remove(err);
   return {WIFEXITED(s) ? WEXITSTATUS(s) : -1, ss.str()};
 }
+
+std::string readAll(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+struct Printed {
+  int status = -1;
+  std::string out, err;
+};
+
+// Runs `cmd` with stdout and stderr each kept.
+Printed runKeepingStdout(const std::string& cmd) {
+  const fs::path base = fs::temp_directory_path() / ("cli_test_" + std::to_string(::getpid()));
+  const fs::path out = base.string() + ".out", err = base.string() + ".err";
+  const int s = std::system((cmd + " >" + out.string() + " 2>" + err.string()).c_str());
+  Printed p{WIFEXITED(s) ? WEXITSTATUS(s) : -1, readAll(out), readAll(err)};
+  fs::remove(out);
+  fs::remove(err);
+  return p;
+}
+
+// A fresh folder under the temp directory, removed with the object.
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name)
+      : path(fs::temp_directory_path() / ("cli_test_" + name + "_" + std::to_string(::getpid()))) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
 
 const std::string kDaemon = std::string(HANDSCAND_PATH) + " --config " + HANDSCAN_SOURCE_DIR +
                             "/deploy/sim-rig.yaml --session x ";
@@ -116,6 +165,170 @@ TEST(CommandLine, BenchCaptureWithJsonPrintsOneJsonDocumentAndNothingElse) {
   EXPECT_EQ(text.front(), '{') << text;
   EXPECT_THAT(text, Not(HasSubstr("[info]"))) << "logs belong on stderr";
   EXPECT_EQ(text.find_last_not_of(" \n"), text.rfind('}')) << text;
+}
+
+// The smallest clip the tests need: one pose, three 160x120 cameras, the coarsest mesh.
+const std::string kTinyClip =
+    " --poses 1 --width 160 --height 120 --cameras 3 --detail 1 --no-surface";
+
+TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
+  const TempDir dir("sim_generate");
+  const fs::path clip = dir.path / "clip";
+  const Printed r =
+      runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  json j;
+  ASSERT_NO_THROW(j = json::parse(r.out)) << "stdout is not one JSON document:\n" << r.out;
+  EXPECT_EQ(j.at("clip"), clip.string());
+  EXPECT_EQ(j.at("poses"), 1);
+  EXPECT_EQ(j.at("cameras"), 3);
+  EXPECT_EQ(j.at("width"), 160);
+  EXPECT_EQ(j.at("height"), 120);
+  EXPECT_EQ(j.at("pixel_format"), "BayerRG8");
+  EXPECT_GT(j.at("markers").get<int>(), 0);
+  EXPECT_GT(j.at("files").get<int>(), 0);
+  for (const char* key :
+       {"motion", "seed", "scanners", "triangles", "max_deform_mm", "rays", "seconds"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_TRUE(fs::exists(clip / "clip.yaml"));
+  EXPECT_THAT(r.err, HasSubstr("rendered pose 1/1")) << "progress belongs on stderr";
+}
+
+TEST(CommandLine, SimContactSheetWithJsonPrintsTheSheetAsOneJsonDocument) {
+  const TempDir dir("contact_sheet");
+  const fs::path clip = dir.path / "clip", png = dir.path / "sheet.png";
+  ASSERT_EQ(runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
+  const Printed r = runKeepingStdout(kTool + " sim contact-sheet " + clip.string() +
+                                     " --tile 64 --out " + png.string() + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  json j;
+  ASSERT_NO_THROW(j = json::parse(r.out)) << "stdout is not one JSON document:\n" << r.out;
+  EXPECT_EQ(j.at("output"), png.string());
+  EXPECT_EQ(j.at("clip"), clip.string());
+  EXPECT_EQ(j.at("pose"), 0);
+  EXPECT_EQ(j.at("views"), 3);
+  EXPECT_EQ(j.at("tile_width"), 64);
+  EXPECT_TRUE(fs::exists(png));
+}
+
+bool onAnInterface(const std::string& address) {
+  ifaddrs* list = nullptr;
+  if (getifaddrs(&list) != 0) return false;
+  bool found = false;
+  for (ifaddrs* i = list; i && !found; i = i->ifa_next) {
+    if (!i->ifa_addr || i->ifa_addr->sa_family != AF_INET) continue;
+    char buf[INET_ADDRSTRLEN];
+    inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(i->ifa_addr)->sin_addr, buf, sizeof buf);
+    found = address == buf;
+  }
+  freeifaddrs(list);
+  return found;
+}
+
+// Reads one line from `fd` (without its newline), or what came before EOF or `timeout`.
+std::string readLine(int fd, std::chrono::milliseconds timeout) {
+  std::string line;
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 100) <= 0) continue;
+    char c;
+    if (::read(fd, &c, 1) != 1 || c == '\n') break;
+    line += c;
+  }
+  return line;
+}
+
+void sendPulse(const fs::path& socket_path, uint64_t seq) {
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::strncpy(addr.sun_path, socket_path.c_str(), sizeof addr.sun_path - 1);
+  WirePulse w;
+  w.seq = seq;
+  ::sendto(fd, &w, sizeof w, 0, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+  ::close(fd);
+}
+
+// A child process, killed if the test leaves early.
+struct Child {
+  pid_t pid = -1;
+  ~Child() {
+    if (pid <= 0) return;
+    kill(pid, SIGKILL);
+    waitpid(pid, nullptr, 0);
+  }
+  int wait() {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    pid = -1;
+    return status;
+  }
+};
+
+// Needs Aravis (the simrig is built with it) and the camera's loopback address already on an
+// interface: adding one takes root, which simrig would use.
+TEST(CommandLine, SimrigWithJsonPrintsOneLineWhenUpAndOneWithItsCountersWhenStopped) {
+  if (runKeepingStdout(kTool + " simrig --help").status != 0)
+    GTEST_SKIP() << "handscan built without Aravis: no simrig";
+  const std::string address = "127.0.0.2";
+  if (!onAnInterface(address))
+    GTEST_SKIP() << address << " is not on an interface (as root: ip addr add " << address
+                 << "/8 dev lo)";
+  const TempDir dir("simrig");
+  const fs::path clip = dir.path / "clip", sock = dir.path / "wire.sock", err = dir.path / "err";
+  ASSERT_EQ(runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
+  int out[2];
+  ASSERT_EQ(::pipe(out), 0);
+  const std::vector<std::string> argv = {
+      kTool,       "simrig",      "--clip",         clip.string(),
+      "--cameras", "1",           "--base-address", address,
+      "--socket",  sock.string(), "--poses",        "1",
+      "--poll-hz", "50",          "--no-realtime",  "--json"};
+  Child child;
+  child.pid = fork();
+  if (child.pid == 0) {
+    dup2(out[1], 1);
+    if (FILE* f = std::fopen(err.c_str(), "w")) dup2(fileno(f), 2);
+    ::close(out[0]);
+    ::close(out[1]);
+    std::vector<char*> args;
+    for (const auto& a : argv)
+      args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  ::close(out[1]);
+  const std::string up = readLine(out[0], std::chrono::seconds(30));
+  json ready;
+  EXPECT_NO_THROW(ready = json::parse(up)) << "first line: " << up << "\n" << readAll(err);
+  if (ready.is_object()) {
+    EXPECT_EQ(ready.value("event", ""), "ready");
+    EXPECT_EQ(ready.at("cameras"),
+              json::parse(R"([{"address": ")" + address + R"(", "serial": "SIMRIG0"}])"));
+    EXPECT_EQ(ready.at("trigger_socket"), sock.string());
+    EXPECT_TRUE(ready.contains("realtime"));
+    sendPulse(sock, 0);
+    sendPulse(sock, 1);
+    // simrig looks at the wire every 10 ms; let it take both pulses before it is stopped.
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+  }
+  kill(child.pid, SIGTERM);
+  std::vector<std::string> rest;
+  for (std::string l = readLine(out[0], std::chrono::seconds(10)); !l.empty();
+       l = readLine(out[0], std::chrono::seconds(10)))
+    rest.push_back(l);
+  ::close(out[0]);
+  const int status = child.wait();
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(err);
+  ASSERT_EQ(rest.size(), 1u) << "one JSON line after the first, and nothing else";
+  json stopped;
+  ASSERT_NO_THROW(stopped = json::parse(rest[0])) << rest[0];
+  EXPECT_EQ(stopped.value("event", ""), "stopped");
+  EXPECT_EQ(stopped.at("pulses"), 2);
+  EXPECT_TRUE(stopped.contains("camera_pulses_late"));
+  EXPECT_TRUE(stopped.contains("camera_pulses_dropped"));
 }
 
 }  // namespace
