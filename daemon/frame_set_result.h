@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,7 +51,15 @@ struct OneshotSetResult {
   float ms = 0;             // time the stage took on this set
 };
 
+// What the daemon's subscribers get of a one-shot result (the range images stay behind).
+struct OneshotSummary {
+  int views = 0, decoded = 0;
+  uint64_t decoded_px = 0, triangles = 0;
+  float ms = 0;
+};
+
 struct FrameSetResult {
+  std::string session;  // the session's name
   uint64_t seq = 0;
   int64_t planned_ns = 0;    // when the trigger was due
   int64_t trigger_ns = 0;    // when it went out
@@ -67,6 +76,7 @@ struct FrameSetResult {
   std::vector<FrameStats> stats;    // per camera (zeros for missing or unprocessed ones)
   std::shared_ptr<const MarkerSetResult> markers;   // when the marker stage runs
   std::shared_ptr<const OneshotSetResult> oneshot;  // when the one-shot stage runs
+  std::optional<OneshotSummary> oneshot_summary;    // instead of `oneshot` on the daemon's bus
   std::vector<float> stage_ms;                      // per stage in graph order, when processed
 };
 

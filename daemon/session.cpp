@@ -371,14 +371,21 @@ std::vector<StageLatency> Session::stageLatency() const {
   return out;
 }
 
-bool Session::latestFrame(int camera, FrameRef* frame, uint64_t* seq) const {
+bool Session::latestFrame(int camera, LatestFrame* out) const {
   if (state_ != SessionState::kRunning) return false;
   std::lock_guard<std::mutex> lock(latest_mutex_);
   if (camera < 0 || static_cast<size_t>(camera) >= latest_frames_.size() ||
       !latest_frames_[camera].buffer)
     return false;
-  *frame = latest_frames_[camera];
-  *seq = latest_seq_[camera];
+  // A copy: the caller may outlive the camera's buffer pool (a session stopping, a camera
+  // reconfigured); the assembler never waits for this lock.
+  const PooledBuffer& b = *latest_frames_[camera].buffer.get();
+  out->width = b.width;
+  out->height = b.height;
+  out->format = b.format;
+  out->seq = latest_seq_[camera];
+  out->pixels.assign(b.data,
+                     b.data + static_cast<size_t>(b.width) * b.height * bytesPerPixel(b.format));
   return true;
 }
 
@@ -392,6 +399,9 @@ std::shared_ptr<const FrameSetResult> Session::recentOneshot(uint64_t seq) const
 void Session::stop() {
   const SessionState s = state_.load();
   if (s != SessionState::kRunning && !(s == SessionState::kFailed && assembler_)) return;
+  // Once: a later call (the destructor) must not stop the cameras a next session streams.
+  if (stopped_) return;
+  stopped_ = true;
   if (s == SessionState::kRunning) state_ = SessionState::kStopping;
   if (scheduler_) scheduler_->stop();
   // The last frame sets: every pulse has its set once its deadline has passed.
@@ -448,6 +458,7 @@ void Session::onResult(FrameSetResult&& r) {
       break;
   }
   if (!r.processed) skipped_++;
+  r.session = spec_.name;
   auto ptr = std::make_shared<const FrameSetResult>(std::move(r));
   {
     std::lock_guard<std::mutex> lock(latency_mutex_);
@@ -468,7 +479,28 @@ void Session::onResult(FrameSetResult&& r) {
   }
   if (recorder_) recorder_->record(ptr);
   bus_.publish(ptr);
-  if (daemon_bus_) daemon_bus_->publish(ptr);
+  if (daemon_bus_) {
+    // Subscribers of the daemon (gRPC streams) may hold results a long time: they get the
+    // one-shot stage's summary, not its range images (~100 MB a set), which go back to the
+    // stage's pool.
+    if (ptr->oneshot) {
+      auto light = std::make_shared<FrameSetResult>(*ptr);
+      OneshotSummary sum;
+      sum.views = static_cast<int>(ptr->oneshot->views.size());
+      for (const auto& v : ptr->oneshot->views) {
+        if (!v.decoded) continue;
+        ++sum.decoded;
+        sum.decoded_px += static_cast<uint64_t>(v.decoded_px);
+        sum.triangles += v.mesh.mesh.triangles.size();
+      }
+      sum.ms = ptr->oneshot->ms;
+      light->oneshot_summary = sum;
+      light->oneshot.reset();
+      daemon_bus_->publish(light);
+    } else {
+      daemon_bus_->publish(ptr);
+    }
+  }
   results_++;
 }
 

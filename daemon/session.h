@@ -117,9 +117,15 @@ class Session {
   CameraCounts cameraCounters(size_t i) const;
   size_t graphInFlight() const { return graph_ ? graph_->inFlight() : 0; }
   std::vector<StageLatency> stageLatency() const;
-  // The newest frame of `camera` (a shared borrow of its pooled buffer) and its set's seq;
-  // false when the camera has sent none yet or the session is not running. \threadsafe
-  bool latestFrame(int camera, FrameRef* frame, uint64_t* seq) const;
+  // A copy of the newest frame of `camera` and its set's seq; false when the camera has sent
+  // none yet or the session is not running. \threadsafe
+  struct LatestFrame {
+    std::vector<uint8_t> pixels;
+    int width = 0, height = 0;
+    PixelFormat format = PixelFormat::kBayerRG8;
+    uint64_t seq = 0;
+  };
+  bool latestFrame(int camera, LatestFrame* out) const;
   // A recent frame set the one-shot stage decoded: `seq`, or the newest when 0; null when the
   // last few do not hold it. \threadsafe
   std::shared_ptr<const FrameSetResult> recentOneshot(uint64_t seq) const;
@@ -172,6 +178,7 @@ class Session {
   std::vector<FrameRef> latest_frames_;
   std::vector<uint64_t> latest_seq_;
   std::atomic<double> rate_hz_{0};
+  bool stopped_ = false;  // stop() ran (control thread)
   std::vector<CameraCounters*> camera_counters_;
   std::vector<CameraCounts> counters_at_start_;
   std::chrono::system_clock::time_point started_wall_;

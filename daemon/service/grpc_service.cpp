@@ -155,6 +155,7 @@ struct Shared {
   const ServiceConfig& config;
   std::optional<TokenTable> tokens;
   ControlThread control;
+  ControlThread reads;  // heavy read-only calls (previews, meshes, the session listing)
   std::atomic<int> streams{0};
   std::atomic<bool> stopping{false};
 
@@ -289,7 +290,14 @@ class ControlService final : public v1::Control::CallbackService {
       r->Finish(st);
       return r;
     }
-    s_.control.post([r, f = std::move(f), who] { r->Finish(guarded([&] { f(who); })); });
+    s_.control.post([this, ctx, r, f = std::move(f), who] {
+      // A call whose client has gone (deadline, cancel) or that waited out a shutdown does
+      // nothing: its caller was told it failed.
+      if (ctx->IsCancelled()) return r->Finish(Status(StatusCode::CANCELLED, "call cancelled"));
+      if (s_.stopping)
+        return r->Finish(Status(StatusCode::UNAVAILABLE, "handscand is shutting down"));
+      r->Finish(guarded([&] { f(who); }));
+    });
     return r;
   }
 
@@ -330,7 +338,16 @@ class ControlService final : public v1::Control::CallbackService {
   }
   ServerUnaryReactor* ListSessions(CallbackServerContext* c, const v1::ListSessionsRequest*,
                                    v1::ListSessionsReply* out) override {
-    return now(c, [&](const Caller&) { *out = s_.rig.listSessions(); });
+    // Reads every session's manifest: off gRPC's threads.
+    auto* r = c->DefaultReactor();
+    Caller who;
+    const Status st = s_.authorize(c, true, &who);
+    if (!st.ok()) {
+      r->Finish(st);
+      return r;
+    }
+    s_.reads.post([this, r, out] { r->Finish(guarded([&] { *out = s_.rig.listSessions(); })); });
+    return r;
   }
   ServerUnaryReactor* GetSession(CallbackServerContext* c, const v1::GetSessionRequest* q,
                                  v1::SessionInfo* out) override {
@@ -362,10 +379,10 @@ class MonitorService final : public v1::Monitor::CallbackService {
     Caller who;
     const Status st = s_.authorize(c, false, &who);
     const double hz = q->rate_hz();
-    if (st.ok() && !(std::isfinite(hz) && hz >= 0 && hz <= 50))
+    if (st.ok() && !(std::isfinite(hz) && (hz == 0 || (hz >= 0.1 && hz <= 50))))
       return refused(
           Status(StatusCode::INVALID_ARGUMENT,
-                 "rate_hz: must be 0..50 (0 means 1) (got " + fmt::format("{}", hz) + ")"));
+                 "rate_hz: must be 0.1..50, or 0 for 1 (got " + fmt::format("{}", hz) + ")"));
     if (!st.ok()) return refused(st);
     const auto period = std::chrono::nanoseconds(static_cast<int64_t>(1e9 / (hz > 0 ? hz : 1.0)));
     auto next =
@@ -406,6 +423,22 @@ class MonitorService final : public v1::Monitor::CallbackService {
 class ResultsService final : public v1::Results::CallbackService {
  public:
   explicit ResultsService(Shared& s) : s_(s) {}
+
+  template <typename F>
+  ServerUnaryReactor* read(CallbackServerContext* c, F f) {
+    auto* r = c->DefaultReactor();
+    Caller who;
+    const Status st = s_.authorize(c, false, &who);
+    if (!st.ok()) {
+      r->Finish(st);
+      return r;
+    }
+    s_.reads.post([c, r, f = std::move(f)] {
+      if (c->IsCancelled()) return r->Finish(Status(StatusCode::CANCELLED, "call cancelled"));
+      r->Finish(guarded(f));
+    });
+    return r;
+  }
   grpc::ServerWriteReactor<v1::FrameSetResult>* WatchResults(
       CallbackServerContext* c, const v1::WatchResultsRequest* q) override {
     Caller who;
@@ -432,9 +465,9 @@ class ResultsService final : public v1::Results::CallbackService {
                                                         std::to_string(q->components(i)));
       }
     }
-    if (st.ok() && q->queue() > 65536)
+    if (st.ok() && q->queue() > 4096)
       st = Status(StatusCode::INVALID_ARGUMENT,
-                  "queue: at most 65536 results (got " + std::to_string(q->queue()) + ")");
+                  "queue: at most 4096 results (got " + std::to_string(q->queue()) + ")");
     if (!st.ok()) {
       struct Refused : grpc::ServerWriteReactor<v1::FrameSetResult> {
         explicit Refused(const Status& s) { Finish(s); }
@@ -466,27 +499,17 @@ class ResultsService final : public v1::Results::CallbackService {
           m->Clear();
           encodeResult(*r, cameras, k, m);
           m->set_dropped(sub->dropped());
-          m->set_session(s_.rig.sessionName());
           return true;
         });
   }
+  // Demosaicking, JPEG, mesh fusion: on the reader thread, one at a time, off gRPC's threads.
   ServerUnaryReactor* GetPreview(CallbackServerContext* c, const v1::GetPreviewRequest* q,
                                  v1::Preview* out) override {
-    auto* r = c->DefaultReactor();
-    Caller who;
-    Status st = s_.authorize(c, false, &who);
-    if (st.ok()) st = guarded([&] { *out = s_.rig.preview(*q); });
-    r->Finish(st);
-    return r;
+    return read(c, [this, q, out] { *out = s_.rig.preview(*q); });
   }
   ServerUnaryReactor* GetMesh(CallbackServerContext* c, const v1::GetMeshRequest* q,
                               v1::Mesh* out) override {
-    auto* r = c->DefaultReactor();
-    Caller who;
-    Status st = s_.authorize(c, false, &who);
-    if (st.ok()) st = guarded([&] { *out = s_.rig.mesh(*q); });
-    r->Finish(st);
-    return r;
+    return read(c, [this, q, out] { *out = s_.rig.mesh(*q); });
   }
 
  private:
@@ -541,6 +564,8 @@ GrpcServer::GrpcServer(RigController& rig, const ServiceConfig& config)
   if (a.unix_socket) {
     fs::create_directories(fs::path(a.path).parent_path());
     if (fs::exists(a.path)) {
+      if (!fs::is_socket(a.path))
+        throw ConfigError("service.listen: " + a.path + " exists and is not a socket");
       if (socketAnswers(a.path))
         throw ConfigError("service.listen: another process answers on " + a.path +
                           " (is handscand already running?)");
@@ -573,12 +598,16 @@ GrpcServer::GrpcServer(RigController& rig, const ServiceConfig& config)
   b.RegisterService(&impl_->monitor);
   b.RegisterService(&impl_->results);
   b.SetMaxSendMessageSize(64 << 20);  // meshes and previews
+  // The socket is born 0660 (umask), never wider: nobody else can connect before the chmod.
+  const mode_t old_umask = ::umask(0117);
   impl_->server = b.BuildAndStart();
+  ::umask(old_umask);
   if (!impl_->server) throw ConfigError("service.listen: cannot listen on " + config.listen);
   if (!a.unix_socket && impl_->port == 0)
     throw ConfigError("service.listen: cannot listen on " + config.listen);
   if (a.unix_socket) {
-    ::chmod(a.path.c_str(), 0660);
+    if (::chmod(a.path.c_str(), 0660) != 0)
+      spdlog::warn("service: {}: chmod 0660: {}", a.path, std::strerror(errno));
     if (!config.socket_group.empty()) {
       if (const group* g = ::getgrnam(config.socket_group.c_str())) {
         if (::chown(a.path.c_str(), static_cast<uid_t>(-1), g->gr_gid) != 0)
@@ -611,6 +640,7 @@ void GrpcServer::shutdown() {
   impl_->server->GetHealthCheckService()->Shutdown();
   impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   impl_->shared.control.stop();
+  impl_->shared.reads.stop();
   impl_->server->Wait();
   if (impl_->address.unix_socket) {
     std::error_code ec;

@@ -1,9 +1,12 @@
 #include "daemon/service/result_encoding.h"
 
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <Eigen/Geometry>
 #include <atomic>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -75,43 +78,45 @@ void encodeResult(const FrameSetResult& r, const std::vector<std::string>& camer
         x->set_markers(sm.markers);
       }
   }
-  if (r.oneshot && k.oneshot) {
-    v1::OneshotSummary* o = out->mutable_oneshot();
-    o->set_views(static_cast<int>(r.oneshot->views.size()));
-    uint64_t px = 0, tris = 0;
-    int decoded = 0;
-    for (const auto& v : r.oneshot->views) {
-      if (!v.decoded) continue;
-      ++decoded;
-      px += v.decoded_px;
-      tris += v.mesh.mesh.triangles.size();
+  if (k.oneshot && (r.oneshot || r.oneshot_summary)) {
+    OneshotSummary sum;
+    if (r.oneshot_summary) {
+      sum = *r.oneshot_summary;
+    } else {
+      sum.views = static_cast<int>(r.oneshot->views.size());
+      for (const auto& v : r.oneshot->views) {
+        if (!v.decoded) continue;
+        ++sum.decoded;
+        sum.decoded_px += static_cast<uint64_t>(v.decoded_px);
+        sum.triangles += v.mesh.mesh.triangles.size();
+      }
+      sum.ms = r.oneshot->ms;
     }
-    o->set_views_decoded(decoded);
-    o->set_decoded_px(px);
-    o->set_triangles(tris);
-    o->set_ms(r.oneshot->ms);
+    v1::OneshotSummary* o = out->mutable_oneshot();
+    o->set_views(sum.views);
+    o->set_views_decoded(sum.decoded);
+    o->set_decoded_px(sum.decoded_px);
+    o->set_triangles(sum.triangles);
+    o->set_ms(sum.ms);
   }
+  out->set_session(r.session);
 }
 
-v1::Preview encodePreview(const FrameRef& frame, const CameraConfig& camera, int quality,
-                          int max_width) {
-  const PooledBuffer& b = *frame.buffer.get();
+v1::Preview encodePreview(const Session::LatestFrame& f, int quality, int max_width) {
+  auto* data = const_cast<uint8_t*>(f.pixels.data());
   cv::Mat bgr;
-  switch (b.format) {
+  switch (f.format) {
     case PixelFormat::kBayerRG8:
       // OpenCV's name for an RGGB mosaic.
-      cv::cvtColor(cv::Mat(b.height, b.width, CV_8UC1, const_cast<uint8_t*>(b.data)), bgr,
-                   cv::COLOR_BayerBG2BGR);
+      cv::cvtColor(cv::Mat(f.height, f.width, CV_8UC1, data), bgr, cv::COLOR_BayerBG2BGR);
       break;
     case PixelFormat::kRGB8:
-      cv::cvtColor(cv::Mat(b.height, b.width, CV_8UC3, const_cast<uint8_t*>(b.data)), bgr,
-                   cv::COLOR_RGB2BGR);
+      cv::cvtColor(cv::Mat(f.height, f.width, CV_8UC3, data), bgr, cv::COLOR_RGB2BGR);
       break;
     case PixelFormat::kMono8:
-      bgr = cv::Mat(b.height, b.width, CV_8UC1, const_cast<uint8_t*>(b.data)).clone();
+      bgr = cv::Mat(f.height, f.width, CV_8UC1, data);
       break;
   }
-  (void)camera;
   if (max_width > 0 && bgr.cols > max_width) {
     cv::Mat small;
     cv::resize(bgr, small, cv::Size(max_width, bgr.rows * max_width / bgr.cols), 0, 0,
@@ -136,15 +141,21 @@ v1::Mesh encodeMesh(const FrameSetResult& r, const std::vector<CameraCalibration
       ranges.push_back(&v.range);
     }
   const FusedMesh fused = fuseMeshes(meshes, ranges, cameras);
-  // writePly writes files; a private temporary one, read back and removed.
-  static std::atomic<int> n{0};
-  const fs::path tmp = fs::temp_directory_path() / ("handscand-mesh-" + std::to_string(::getpid()) +
-                                                    "-" + std::to_string(n++) + ".ply");
-  writePly(tmp, fused.mesh);
-  std::ifstream f(tmp, std::ios::binary);
-  std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  std::error_code ec;
-  fs::remove(tmp, ec);
+  // writePly writes files: an anonymous one in memory (memfd), read back through its fd.
+  const int fd = ::memfd_create("handscand-mesh", MFD_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(std::string("mesh: memfd_create: ") + std::strerror(errno));
+  std::string bytes;
+  try {
+    writePly("/proc/self/fd/" + std::to_string(fd), fused.mesh);
+    const off_t size = ::lseek(fd, 0, SEEK_END);
+    bytes.resize(static_cast<size_t>(std::max<off_t>(0, size)));
+    if (::pread(fd, bytes.data(), bytes.size(), 0) != static_cast<ssize_t>(bytes.size()))
+      throw std::runtime_error(std::string("mesh: read back: ") + std::strerror(errno));
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);
   v1::Mesh m;
   m.set_seq(r.seq);
   m.set_vertices(fused.mesh.vertices.size());

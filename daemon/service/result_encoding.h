@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "daemon/frame_set_result.h"
+#include "daemon/session.h"
 #include "drivers/camera/camera_device.h"
 #include "handscan/v1/results.pb.h"
 #include "processing/core/calibration.h"
@@ -19,9 +20,8 @@ struct ResultComponents {
 // \context Pure functions; safe from any thread.
 void encodeResult(const FrameSetResult& r, const std::vector<std::string>& cameras,
                   const ResultComponents& components, v1::FrameSetResult* out);
-// Demosaicked (Bayer) or as is (mono), scaled to at most `max_width` (0: full size).
-v1::Preview encodePreview(const FrameRef& frame, const CameraConfig& camera, int quality,
-                          int max_width);
+// Demosaicked (Bayer) or as is (mono, RGB), scaled to at most `max_width` (0: full size).
+v1::Preview encodePreview(const Session::LatestFrame& frame, int quality, int max_width);
 // The views' meshes fused (range_mesh.h) with the rig's cameras, binary PLY.
 v1::Mesh encodeMesh(const FrameSetResult& r, const std::vector<CameraCalibration>& cameras);
 

@@ -4,6 +4,7 @@
 #include <sys/statvfs.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -148,15 +149,46 @@ void RigController::shutdown() {
     std::lock_guard lock(control_mutex_);
     if (session_) endSessionLocked();
   }
+  if (ender_.joinable()) ender_.join();
   quit_ = true;
   wake_.notify_all();
   if (housekeeping_.joinable()) housekeeping_.join();
+  if (ender_.joinable()) ender_.join();
   results_.closeAll();
 }
 
 bool RigController::healthy() const {
-  // Housekeeping beats every 100 ms; a session stop may hold it for the store's last writes.
-  return monotonicNowNs() - housekeeping_beat_ns_.load() < 120'000'000'000;
+  // Housekeeping beats every 100 ms (a session's stop runs on its own thread), and says when a
+  // timed session's trigger thread has stalled.
+  return monotonicNowNs() - housekeeping_beat_ns_.load() < 30'000'000'000 && !trigger_stalled_;
+}
+
+void RigController::checkTriggerLiveness() {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(state_mutex_);
+    s = shown_;
+  }
+  const int64_t now = monotonicNowNs();
+  if (!s || s->state() != SessionState::kRunning || s->rate() <= 0) {
+    last_pulses_ = 0;
+    pulses_moved_ns_ = now;
+    trigger_stalled_ = false;
+    return;
+  }
+  const uint64_t pulses = s->counts().pulses;
+  if (pulses != last_pulses_) {
+    last_pulses_ = pulses;
+    pulses_moved_ns_ = now;
+    return;
+  }
+  // Ten periods and 10 s with no pulse where the rate wants one: the trigger thread is stuck.
+  const double allowed_s = 10 + 10 / s->rate();
+  if (!trigger_stalled_ && (now - pulses_moved_ns_) / 1e9 > allowed_s) {
+    trigger_stalled_ = true;
+    spdlog::error("session {}: no trigger pulse for {:.0f} s at {} Hz: the trigger thread is stuck",
+                  s->spec().name, (now - pulses_moved_ns_) / 1e9, s->rate());
+  }
 }
 
 bool RigController::sessionRunning() const {
@@ -183,12 +215,22 @@ void RigController::housekeeping() {
              samples_.back().at - samples_.front().at > std::chrono::milliseconds(2100))
         samples_.pop_front();
     }
-    // A session ends by itself once its triggers are out, its time is up or its disk failed.
+    checkTriggerLiveness();
+    // A session ends by itself once its triggers are out, its time is up or its disk failed; on
+    // its own thread, so that the beat (the watchdog's) goes on while the store finishes.
+    if (ending_.load()) continue;
     std::unique_lock lock(control_mutex_, std::try_to_lock);
     if (!lock.owns_lock() || !session_ || session_->state() != SessionState::kRunning) continue;
     const double duration = session_->spec().rate_hz > 0 ? 0 : session_->spec().duration_s;
-    if (session_->waitTriggers(0) || (duration > 0 && session_->elapsedSeconds() >= duration))
-      endSessionLocked();
+    if (session_->waitTriggers(0) || (duration > 0 && session_->elapsedSeconds() >= duration)) {
+      if (ender_.joinable()) ender_.join();
+      ending_ = true;
+      ender_ = std::thread([this] {
+        std::lock_guard l(control_mutex_);
+        endSessionLocked();
+        ending_ = false;
+      });
+    }
   }
 }
 
@@ -243,6 +285,7 @@ v1::ControlHolder RigController::releaseControl(const std::string& who) {
 
 v1::Rig RigController::rig() const {
   v1::Rig r;
+  std::unique_lock cameras_lock(state_mutex_);
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraEntry& e = config_.cameras[i];
     const CameraDevice& d = *rig_->cameras[i];
@@ -260,6 +303,7 @@ v1::Rig RigController::rig() const {
     c->set_white_balance_red(e.config.white_balance_red);
     c->set_white_balance_blue(e.config.white_balance_blue);
   }
+  cameras_lock.unlock();
   r.set_trigger(rig_->trigger ? rig_->trigger->describe() : "");
   const fs::path cal = calibrationPath(config_);
   r.set_calibration_file(cal.string());
@@ -289,8 +333,10 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   if (!std::regex_match(q.name(), name_re))
     invalid("name",
             "letters, digits and . _ - (1..128, not starting with . _ -) (got '" + q.name() + "')");
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
-    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
+      (q.rate_hz() > 0 && q.rate_hz() < 0.01))
+    invalid("rate_hz",
+            "must be 0.01..1000 Hz, or 0 for manual triggers (got " + num(q.rate_hz()) + ")");
   if (q.rate_hz() == 0 && !q.manual_triggers())
     invalid("rate_hz", "0 needs manual_triggers (got 0 without it)");
   if (q.rate_hz() > 0 && q.manual_triggers())
@@ -390,21 +436,20 @@ v1::SessionInfo RigController::startSession(const std::string& who,
                        what);
   }
   requireControl(who);
-  session_ = s;
+  std::shared_ptr<Session> old = std::exchange(session_, s);
   session_transient_ = q.transient();
   {
     std::lock_guard l(state_mutex_);
-    shown_ = s;
+    old = std::exchange(shown_, s);
   }
+  // `old` (stopped long ago) goes once readers let go, outside the state lock.
   spdlog::info("control: {} started session {}", who, spec.name);
   return infoOf(*s);
 }
 
 void RigController::endSessionLocked() {
   if (!session_) return;
-  const SessionState st = session_->state();
-  if (st == SessionState::kRunning || (st == SessionState::kFailed && session_->assembler()))
-    session_->stop();
+  session_->stop();  // once; later calls do nothing
   // A hold taken implicitly by starting the session ends with it.
   if (!holder_explicit_) setHolder("", false);
 }
@@ -452,8 +497,10 @@ v1::TriggerReply RigController::trigger(const std::string& who, const v1::Trigge
 
 v1::SetTriggerRateReply RigController::setTriggerRate(const std::string& who,
                                                       const v1::SetTriggerRateRequest& q) {
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
-    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
+      (q.rate_hz() > 0 && q.rate_hz() < 0.01))
+    invalid("rate_hz",
+            "must be 0.01..1000 Hz, or 0 for manual triggers only (got " + num(q.rate_hz()) + ")");
   std::lock_guard lock(control_mutex_);
   if (!session_ || session_->state() != SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
@@ -468,10 +515,11 @@ v1::SetTriggerRateReply RigController::setTriggerRate(const std::string& who,
 int RigController::cameraIndex(const std::string& name, const std::string& field) const {
   for (size_t i = 0; i < camera_names_.size(); ++i)
     if (camera_names_[i] == name) return static_cast<int>(i);
-  if (!name.empty() && std::all_of(name.begin(), name.end(), ::isdigit)) {
-    const long i = std::stol(name);
-    if (i >= 0 && static_cast<size_t>(i) < camera_names_.size()) return static_cast<int>(i);
-  }
+  size_t i = 0;
+  const auto [end, ec] = std::from_chars(name.data(), name.data() + name.size(), i);
+  if (!name.empty() && ec == std::errc() && end == name.data() + name.size() &&
+      i < camera_names_.size())
+    return static_cast<int>(i);
   invalid(field, "no camera '" + name + "' in the rig (" + std::to_string(camera_names_.size()) +
                      " cameras: " + (camera_names_.empty() ? "" : camera_names_.front()) + " … " +
                      (camera_names_.empty() ? "" : camera_names_.back()) + ")");
@@ -528,12 +576,14 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& w
       CameraDevice& d = *rig_->cameras[c];
       if (d.state() == CameraState::kClosed) d.open();
       d.configure(cc);
+      std::lock_guard l(state_mutex_);  // rig() reads the settings without the control lock
       e.config = cc;
       r->set_ok(true);
     } catch (const std::exception& ex) {
       r->set_ok(false);
       r->set_error(ex.what());
     }
+    std::lock_guard l(state_mutex_);
     r->set_exposure_us(e.config.exposure_us);
     r->set_gain_db(e.config.gain_db);
     r->set_white_balance_red(e.config.white_balance_red);
@@ -629,10 +679,15 @@ std::string RigController::sessionName() const {
 }
 
 v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequest& q) {
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000)
-    invalid("rate_hz", "must be 0..1000 Hz (got " + num(q.rate_hz()) + ")");
-  if (q.triggers() > 1000)
-    invalid("triggers", "at most 1000 (got " + std::to_string(q.triggers()) + ")");
+  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
+      (q.rate_hz() > 0 && q.rate_hz() < 1))
+    invalid("rate_hz", "must be 1..1000 Hz, or 0 for 30 (got " + num(q.rate_hz()) + ")");
+  if (q.triggers() > 100)
+    invalid("triggers", "at most 100 (got " + std::to_string(q.triggers()) + ")");
+  const double rate = q.rate_hz() > 0 ? q.rate_hz() : 30;
+  if ((q.triggers() ? q.triggers() : 5) / rate > 30)
+    invalid("triggers", "the self-test must fit in 30 s (got " + std::to_string(q.triggers()) +
+                            " at " + num(rate) + " Hz)");
   if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
     invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
   std::lock_guard lock(control_mutex_);
@@ -645,9 +700,13 @@ v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequ
   o.triggers = q.triggers() > 0 ? q.triggers() : 5;
   o.record_frames = q.record_frames();
   o.duration_s = q.duration_s() > 0 ? q.duration_s() : 60;
-  v1::CheckReport report = runPreflight(config_, rig_.get(), o);
-  if (!holder_explicit_) setHolder("", false);
-  return report;
+  struct Release {
+    RigController* c;
+    ~Release() {
+      if (!c->holder_explicit_) c->setHolder("", false);  // an implicit hold lasts the call
+    }
+  } release{this};
+  return runPreflight(config_, rig_.get(), o);
 }
 
 v1::Status RigController::status() const {
@@ -766,16 +825,14 @@ v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
     std::lock_guard lock(state_mutex_);
     s = shown_;
   }
-  FrameRef f;
-  uint64_t seq = 0;
-  if (!s || !s->latestFrame(c, &f, &seq))
+  Session::LatestFrame f;
+  if (!s || !s->latestFrame(c, &f))
     throw ServiceError(
         ErrorCode::kFailedPrecondition,
         "camera " + camera_names_[c] + ": no frame yet (previews come from a running session)");
-  const CameraConfig& cc = config_.cameras[c].config;
-  v1::Preview p = encodePreview(f, cc, q.quality() ? q.quality() : 85, q.max_width());
+  v1::Preview p = encodePreview(f, q.quality() ? q.quality() : 85, q.max_width());
   p.set_camera(camera_names_[c]);
-  p.set_seq(seq);
+  p.set_seq(f.seq);
   return p;
 }
 

@@ -91,6 +91,7 @@ class RigController {
 
  private:
   void housekeeping();
+  void checkTriggerLiveness();  // housekeeping thread
   // Throws unless `who` may change things (taking control when nobody holds it).
   void requireControl(const std::string& who);
   void endSessionLocked();  // stops the session (control mutex held)
@@ -127,6 +128,12 @@ class RigController {
   std::atomic<int64_t> housekeeping_beat_ns_{0};
   std::condition_variable wake_;
   std::thread housekeeping_;
+  std::thread ender_;  // stops a session that ended by itself
+  std::atomic<bool> ending_{false};
+  // Trigger liveness (housekeeping thread; trigger_stalled_ read by healthy()).
+  uint64_t last_pulses_ = 0;
+  int64_t pulses_moved_ns_ = 0;
+  std::atomic<bool> trigger_stalled_{false};
 };
 
 }  // namespace handscan::service

@@ -320,6 +320,7 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
     EXPECT_EQ(s.error_message().rfind(field + ":", 0), 0u) << s.error_message();
   };
   expectInvalid(timed("neg", -1, 10), "rate_hz");
+  expectInvalid(timed("tiny", 1e-10, 10), "rate_hz");  // a period no clock can count
   expectInvalid(timed("../up", 10, 10), "name");
   expectInvalid(timed("", 10, 10), "name");
   auto q = timed("typo", 10, 10);
@@ -358,6 +359,9 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   pq.set_camera("cam_nope");
   s = c.call(c.results.get(), &v1::Results::Stub::GetPreview, pq);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  pq.set_camera("99999999999999999999");
+  s = c.call(c.results.get(), &v1::Results::Stub::GetPreview, pq);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
   // A stream with a bad argument ends at once with the status.
   grpc::ClientContext sctx;
   c.prepare(&sctx);
