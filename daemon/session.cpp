@@ -434,12 +434,15 @@ void Session::stop() {
   stopped_ns_ = monotonicNowNs();
   monitor_quit_ = true;
   if (monitor_.joinable()) monitor_.join();
-  if (state_ == SessionState::kStopping) state_ = SessionState::kFinished;
+  // The session says it is finished (or failed) only once its files are final: whoever sees the
+  // state may read them at once.
+  final_state_ = state_ == SessionState::kStopping ? SessionState::kFinished : state_.load();
   bus_.closeAll();
   if (recorder_) {
     recorder_->finish();
     recorder_->writeManifest(manifest());
   }
+  state_ = *final_state_;
   const SessionCounts c = counts();
   spdlog::info(
       "session {}: {}: {} triggers, {} complete, {} partial; {} processed, {} skipped{}",
@@ -529,7 +532,8 @@ nlohmann::json Session::manifest() const {
   json m;
   m["format"] = "handscan-session/1";
   m["name"] = spec_.name;
-  m["state"] = toString(state_.load());
+  const SessionState state = final_state_.value_or(state_.load());
+  m["state"] = toString(state);
   if (!error_.empty()) m["error"] = error_;
   const std::time_t wall = std::chrono::system_clock::to_time_t(started_wall_);
   char buf[64];
@@ -614,7 +618,7 @@ nlohmann::json Session::manifest() const {
     m["files"]["frames"] = "frames/<camera>/seg_NNNNNN.hsr (docs/session-format.md)";
   }
   // Once the session is over: every file it holds, with its size.
-  const SessionState st = state_.load();
+  const SessionState st = state;
   if ((st == SessionState::kFinished || st == SessionState::kFailed) && fs::is_directory(dir_)) {
     json all = json::object();
     for (const auto& e : fs::recursive_directory_iterator(dir_, ec))

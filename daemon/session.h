@@ -179,6 +179,9 @@ class Session {
   std::vector<uint64_t> latest_seq_;
   std::atomic<double> rate_hz_{0};
   bool stopped_ = false;  // stop() ran (control thread)
+  // What stop() ends in, written into the manifest before state_ says it (control thread; the
+  // monitor thread has ended by then).
+  std::optional<SessionState> final_state_;
   std::vector<CameraCounters*> camera_counters_;
   std::vector<CameraCounts> counters_at_start_;
   std::chrono::system_clock::time_point started_wall_;

@@ -1,3 +1,4 @@
 add_subdirectory(core)
 add_subdirectory(oneshot)
 add_subdirectory(markers)
+add_subdirectory(analysis)

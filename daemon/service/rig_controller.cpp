@@ -449,9 +449,10 @@ v1::SessionInfo RigController::startSession(const std::string& who,
 
 void RigController::endSessionLocked() {
   if (!session_) return;
-  session_->stop();  // once; later calls do nothing
-  // A hold taken implicitly by starting the session ends with it.
+  // A hold taken implicitly by starting the session ends with it (released first: whoever sees
+  // the session finished sees control free).
   if (!holder_explicit_) setHolder("", false);
+  session_->stop();  // once; later calls do nothing
 }
 
 v1::SessionInfo RigController::stopSession(const std::string& who) {

@@ -1,0 +1,3 @@
+add_executable(pose_params_test pose_params_test.cpp)
+target_link_libraries(pose_params_test PRIVATE handscan_analysis GTest::gtest_main handscan_warnings)
+gtest_discover_tests(pose_params_test DISCOVERY_TIMEOUT 60)
