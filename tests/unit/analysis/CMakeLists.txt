@@ -1,3 +1,6 @@
 add_executable(pose_params_test pose_params_test.cpp)
 target_link_libraries(pose_params_test PRIVATE handscan_analysis GTest::gtest_main handscan_warnings)
 gtest_discover_tests(pose_params_test DISCOVERY_TIMEOUT 60)
+add_executable(point_triangle_test point_triangle_test.cpp)
+target_link_libraries(point_triangle_test PRIVATE handscan_analysis GTest::gtest_main handscan_warnings)
+gtest_discover_tests(point_triangle_test DISCOVERY_TIMEOUT 60)
