@@ -64,10 +64,12 @@ void AravisCamera::configure(const CameraConfig& c) {
   if (c.white_balance_red != 1 || c.white_balance_blue != 1) {
     if (!arv_camera_is_feature_available(camera_, "BalanceRatio", nullptr))
       throw std::invalid_argument(p + "white_balance: the camera has no BalanceRatio feature");
-    for (const auto& [channel, ratio] :
+    for (const auto& channel :
          {std::pair{"Red", c.white_balance_red}, std::pair{"Blue", c.white_balance_blue}}) {
-      set(p + "white_balance_" + (channel[0] == 'R' ? "red" : "blue"), [&](GError** e) {
-        arv_camera_set_string(camera_, "BalanceRatioSelector", channel, e);
+      const char* name = channel.first;  // (clang 14 lambdas cannot capture structured bindings)
+      const double ratio = channel.second;
+      set(p + "white_balance_" + (name[0] == 'R' ? "red" : "blue"), [&](GError** e) {
+        arv_camera_set_string(camera_, "BalanceRatioSelector", name, e);
         if (!*e) arv_camera_set_float(camera_, "BalanceRatio", ratio, e);
       });
     }
