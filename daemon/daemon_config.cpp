@@ -155,6 +155,10 @@ void camerasFromClip(DaemonConfig& cfg) {
   if (cfg.calibration.empty()) cfg.calibration = rig_path;
 }
 
+double cameraLinkBitsPerSecond(const DaemonConfig& config, const CameraEntry& camera) {
+  return camera.driver == "sim" ? linkBitsPerSecond(config.sim_link) : 1e9;
+}
+
 fs::path calibrationPath(const DaemonConfig& c) {
   if (!c.calibration.empty()) return c.calibration;
   return c.sim_clip.empty() ? fs::path() : c.sim_clip / "rig.yaml";

@@ -86,6 +86,9 @@ struct DaemonConfig {
 std::filesystem::path calibrationPath(const DaemonConfig& config);
 std::filesystem::path handModelPath(const DaemonConfig& config);
 
+// One camera's link (bits/s; 0: none): the simulated link for sim cameras, 1 Gb/s GigE Vision.
+double cameraLinkBitsPerSecond(const DaemonConfig& config, const CameraEntry& camera);
+
 // Throws ConfigError("FILE: key: what (got VALUE)").
 DaemonConfig loadDaemonConfig(const std::filesystem::path& path);
 // Fills `cameras` from the clip's rig.yaml when the config says `cameras: {from_clip: true}`.

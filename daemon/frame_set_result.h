@@ -58,6 +58,19 @@ struct OneshotSummary {
   float ms = 0;
 };
 
+inline OneshotSummary summarize(const OneshotSetResult& r) {
+  OneshotSummary s;
+  s.views = static_cast<int>(r.views.size());
+  for (const auto& v : r.views) {
+    if (!v.decoded) continue;
+    ++s.decoded;
+    s.decoded_px += static_cast<uint64_t>(v.decoded_px);
+    s.triangles += v.mesh.mesh.triangles.size();
+  }
+  s.ms = r.ms;
+  return s;
+}
+
 struct FrameSetResult {
   std::string session;  // the session's name
   uint64_t seq = 0;

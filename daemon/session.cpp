@@ -147,7 +147,7 @@ void Session::start(const SessionSpec& spec) {
     // Exposure + readout + one frame over a 1 Gb/s link: where the first frame is expected.
     const double bytes = static_cast<double>(e.config.width) * e.config.height *
                          bytesPerPixel(e.config.pixel_format);
-    const double link = e.driver == "sim" ? linkBitsPerSecond(config_.sim_link) : 1e9;
+    const double link = cameraLinkBitsPerSecond(config_, e);
     ao.expected_latency_ns.push_back(
         static_cast<int64_t>((e.config.exposure_us + config_.sim_readout_us) * 1e3 +
                              (link > 0 ? bytes * 8 / link * 1e9 : 0)));
@@ -488,16 +488,7 @@ void Session::onResult(FrameSetResult&& r) {
     // stage's pool.
     if (ptr->oneshot) {
       auto light = std::make_shared<FrameSetResult>(*ptr);
-      OneshotSummary sum;
-      sum.views = static_cast<int>(ptr->oneshot->views.size());
-      for (const auto& v : ptr->oneshot->views) {
-        if (!v.decoded) continue;
-        ++sum.decoded;
-        sum.decoded_px += static_cast<uint64_t>(v.decoded_px);
-        sum.triangles += v.mesh.mesh.triangles.size();
-      }
-      sum.ms = ptr->oneshot->ms;
-      light->oneshot_summary = sum;
+      light->oneshot_summary = summarize(*ptr->oneshot);
       light->oneshot.reset();
       daemon_bus_->publish(light);
     } else {

@@ -487,8 +487,8 @@ class ResultsService final : public v1::Results::CallbackService {
     std::shared_ptr<Unsubscribe> guard(new Unsubscribe{s_.rig.results(), sub});
     const auto cameras = s_.rig.cameraNames();
     return new StreamWriter<v1::FrameSetResult>(
-        s_, [sub, guard, every, processed_only, k, cameras](
-                v1::FrameSetResult* m, const std::function<bool()>& stop) {
+        s_, [sub, guard, every, processed_only, k, cameras](v1::FrameSetResult* m,
+                                                            const std::function<bool()>& stop) {
           ResultPtr r;
           for (;;) {
             if (stop()) return false;

@@ -61,7 +61,7 @@ v1::CheckReport runPreflight(const DaemonConfig& config, RigDevices* rig,
   double worst = 0;
   std::string worst_cam;
   for (const auto& e : config.cameras) {
-    const double link = e.driver == "sim" ? linkBitsPerSecond(config.sim_link) : 1e9;
+    const double link = cameraLinkBitsPerSecond(config, e);
     if (link <= 0) continue;
     const double share = frameBytes(e.config) * 8.0 * o.rate_hz / link;
     if (share > worst) {

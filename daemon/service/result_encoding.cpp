@@ -79,19 +79,7 @@ void encodeResult(const FrameSetResult& r, const std::vector<std::string>& camer
       }
   }
   if (k.oneshot && (r.oneshot || r.oneshot_summary)) {
-    OneshotSummary sum;
-    if (r.oneshot_summary) {
-      sum = *r.oneshot_summary;
-    } else {
-      sum.views = static_cast<int>(r.oneshot->views.size());
-      for (const auto& v : r.oneshot->views) {
-        if (!v.decoded) continue;
-        ++sum.decoded;
-        sum.decoded_px += static_cast<uint64_t>(v.decoded_px);
-        sum.triangles += v.mesh.mesh.triangles.size();
-      }
-      sum.ms = r.oneshot->ms;
-    }
+    const OneshotSummary sum = r.oneshot_summary ? *r.oneshot_summary : summarize(*r.oneshot);
     v1::OneshotSummary* o = out->mutable_oneshot();
     o->set_views(sum.views);
     o->set_views_decoded(sum.decoded);

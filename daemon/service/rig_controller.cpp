@@ -482,7 +482,7 @@ v1::TriggerReply RigController::trigger(const std::string& who, const v1::Trigge
   for (const auto& e : config_.cameras) {
     const double bytes = static_cast<double>(e.config.width) * e.config.height *
                          bytesPerPixel(e.config.pixel_format);
-    const double link = e.driver == "sim" ? linkBitsPerSecond(config_.sim_link) : 1e9;
+    const double link = cameraLinkBitsPerSecond(config_, e);
     frame_ns = std::max(frame_ns, (e.config.exposure_us + config_.sim_readout_us) * 1e3 +
                                       (link > 0 ? bytes * 8 / link * 1e9 : 0));
   }
