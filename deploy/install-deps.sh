@@ -17,6 +17,7 @@ PACKAGES=(
   libgpiod-dev                                     # GPIO trigger lines (libgpiod 1.6)
   liblz4-dev                                       # the session store's lz4 codec
   python3-numpy python3-lz4 python3-pil            # clients/python: session reader and its tests
+  python3-matplotlib                               # clients/python: handscan.analysis_report figures
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # the gRPC service
   python3-grpcio python3-protobuf                  # clients/python: the gRPC client

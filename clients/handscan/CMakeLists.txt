@@ -1,5 +1,9 @@
-add_executable(handscan main.cpp sim_command.cpp bench_command.cpp record_bench.cpp process_command.cpp)
-target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_store handscan_markers handscan_oneshot handscan_warnings spdlog::spdlog)
+add_executable(handscan main.cpp sim_command.cpp bench_command.cpp record_bench.cpp process_command.cpp
+  analyze_command.cpp)
+target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_store handscan_markers handscan_oneshot handscan_analysis handscan_warnings spdlog::spdlog)
+# `handscan analyze` draws its figures with the Python package of this tree.
+target_compile_definitions(handscan PRIVATE
+  HANDSCAN_PYTHON_SOURCE_DIR="${PROJECT_SOURCE_DIR}/clients/python")
 # Offline reading of recordings (store/recording.h): export, session repair and show.
 target_sources(handscan PRIVATE export_command.cpp session_command.cpp)
 if(TARGET CLI11::CLI11)

@@ -1,5 +1,5 @@
 // handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), process,
-// export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
+// analyze, export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "clients/handscan/analyze_command.h"
 #include "clients/handscan/bench_command.h"
 #include "clients/handscan/export_command.h"
 #include "clients/handscan/process_command.h"
@@ -25,6 +26,7 @@ int main(int argc, char** argv) {
   handscan::cli::addSimCommand(app);
   handscan::cli::addBenchCommand(app);
   handscan::cli::addProcessCommand(app);
+  handscan::cli::addAnalyzeCommand(app);
   handscan::cli::addExportCommand(app);
   handscan::cli::addSessionCommand(app);
 #ifdef HANDSCAN_HAVE_SIMRIG

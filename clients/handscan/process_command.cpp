@@ -170,6 +170,20 @@ void runProcess(const ProcessArgs& a) {
   // showed pose seq % poses).
   const fs::path truth_clip = clip ? a.input : (rec.simPoses() > 0 ? rec.simClip() : fs::path{});
   const bool with_truth = a.truth && !truth_clip.empty() && sim::hasClipTruth(truth_clip);
+  // A processed folder is self-contained for `handscan analyze`: the calibration and hand model
+  // it was made with, and where it came from (and the clip whose truth judges it).
+  fs::copy_file(rec.calibrationPath(), folder.path() / "rig.yaml");
+  fs::copy_file(hand_file, folder.path() / "hand.yaml");
+  {
+    std::ofstream f(folder.path() / "source.json");
+    f << json{{"input", fs::absolute(a.input).lexically_normal().string()},
+              {"kind", clip ? "clip" : "session"},
+              {"truth_clip",
+               truth_clip.empty() ? json(nullptr) : json(fs::absolute(truth_clip).string())}}
+             .dump(2)
+      << "\n";
+    if (!f) throw std::runtime_error((folder.path() / "source.json").string() + ": cannot write");
+  }
   if (a.truth && !clip && !truth_clip.empty() && !with_truth)
     std::fprintf(stderr, "process: %s: the clip this session served has no truth; not compared\n",
                  truth_clip.c_str());

@@ -134,10 +134,9 @@ void addSimCommand(CLI::App& app) {
   gen->add_option("--cameras", args->clip.cameras, "Number of cameras")->capture_default_str();
   gen->add_option("--seed", args->clip.seed, "Seed of the motion, rig jitter and noise")
       ->capture_default_str();
-  std::string motions;
-  for (const auto& m : sim::motionNames())
-    motions += (motions.empty() ? "" : ", ") + m;
-  gen->add_option("--motion", args->clip.motion, "Motion script: " + motions)
+  gen->add_option("--motion", args->clip.motion,
+                  "Motion script: " + sim::motionNameList() +
+                      " (survey: the whole hand turns palm up and back, for the scanners)")
       ->capture_default_str();
   gen->add_option("--detail", args->clip.detail, "Skin mesh detail 1..4 (2: >100k triangles)")
       ->capture_default_str();

@@ -39,7 +39,8 @@ void validate(const ClipOptions& o) {
     bad("--height: must be even, 48..8192, got " + std::to_string(o.height));
   if (o.cameras < 2 || o.cameras > 200)
     bad("--cameras: must be 2..200, got " + std::to_string(o.cameras));
-  if (!isMotionName(o.motion)) bad("--motion: unknown '" + o.motion + "'");
+  if (!isMotionName(o.motion))
+    bad("--motion: unknown '" + o.motion + "' (known: " + motionNameList() + ")");
   if (o.detail < 1 || o.detail > 4) bad("--detail: must be 1..4, got " + std::to_string(o.detail));
   if (!(o.marker_radius_mm >= 0.5 && o.marker_radius_mm <= 5))
     bad("--marker-radius: must be 0.5..5 mm, got " + std::to_string(o.marker_radius_mm));

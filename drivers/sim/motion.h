@@ -24,8 +24,19 @@ HandPose referencePose(const HandGeometry& hand);
 
 const std::vector<std::string>& motionNames();  // "mixed" (default) first
 bool isMotionName(const std::string& name);
+std::string motionNameList();  // "mixed, flex-wave, …", for help texts and errors
 
-// Pose `index` of `count` of a script; pose 0 is always the reference pose.
+// Pose `index` of `count` of a script; pose 0 is always the reference pose. Throws
+// std::invalid_argument for an unknown motion, naming it and the known ones.
+//
+// `survey` turns the whole hand (the root W) about its palm centre: roll about the forearm axis
+// (world x; positive = supination, thumb side up) sweeps ±165° in a triangle wave 0 → +165° →
+// −165° → 0 over the clip, sampled so that the rising and the falling halves interleave and
+// the roll angles are evenly spaced whatever the pose count; yaw (about z, ±25°) and pitch (about
+// y, ±20°) follow slower seeded waves, the palm centre drifts ±5 mm, and the fingers, thumb and
+// wrist flex and spread moderately with seeded variety. It exists so that the scanner cameras,
+// which only see what the projector lights from above, see the palm and the sides of the hand as
+// well.
 HandPose scriptedPose(const HandGeometry& hand, const std::string& motion, int index, int count,
                       uint64_t seed);
 

@@ -1,6 +1,7 @@
 #include "processing/core/mesh.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -53,6 +54,11 @@ void writePly(const std::filesystem::path& path, const TriangleMesh& mesh,
 }
 
 TriangleMesh readPly(const std::filesystem::path& path) {
+  return readPly(path, {}, nullptr);
+}
+
+TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::string>& names,
+                     std::vector<std::vector<float>>* properties) {
   const std::string file = path.string();
   std::ifstream f(path, std::ios::binary);
   if (!f) throw std::runtime_error(file + ": cannot open");
@@ -63,6 +69,7 @@ TriangleMesh readPly(const std::filesystem::path& path) {
   bool binary = false;
   size_t nv = 0, nf = 0;
   std::vector<std::string> vprops;  // type of each vertex property
+  std::vector<std::string> vnames;  // and its name
   std::string element;
   while (std::getline(f, line)) {
     std::istringstream s(line);
@@ -81,9 +88,10 @@ TriangleMesh readPly(const std::filesystem::path& path) {
       if (element == "vertex") nv = n;
       if (element == "face") nf = n;
     } else if (w == "property" && element == "vertex") {
-      std::string type;
-      s >> type;
+      std::string type, name;
+      s >> type >> name;
       vprops.push_back(type);
+      vnames.push_back(name);
     } else if (w == "end_header") {
       break;
     }
@@ -100,14 +108,40 @@ TriangleMesh readPly(const std::filesystem::path& path) {
   TriangleMesh mesh;
   mesh.vertices.resize(nv);
   mesh.triangles.resize(nf);
+  // The asked properties: offset and type in a binary row.
+  std::vector<std::pair<size_t, std::string>> wanted(names.size(), {SIZE_MAX, ""});
+  if (properties) properties->assign(names.size(), std::vector<float>(nv));
+  if (!names.empty() && !binary) fail("named vertex properties need a binary PLY");
   if (binary) {
     size_t stride = 0;
-    for (const auto& t : vprops)
-      stride += size(t);
+    for (size_t p = 0; p < vprops.size(); ++p) {
+      for (size_t w = 0; w < names.size(); ++w)
+        if (vnames[p] == names[w]) wanted[w] = {stride, vprops[p]};
+      stride += size(vprops[p]);
+    }
+    for (size_t w = 0; w < names.size(); ++w)
+      if (wanted[w].first == SIZE_MAX) fail("no vertex property '" + names[w] + "'");
     std::vector<char> row(stride);
     for (size_t i = 0; i < nv; ++i) {
       if (!f.read(row.data(), static_cast<std::streamsize>(stride))) fail("truncated vertices");
       std::memcpy(mesh.vertices[i].data(), row.data(), 12);
+      for (size_t w = 0; w < names.size() && properties; ++w) {
+        const char* q = row.data() + wanted[w].first;
+        const std::string& t = wanted[w].second;
+        float v = 0;
+        if (t == "float" || t == "float32") {
+          std::memcpy(&v, q, 4);
+        } else if (t == "int" || t == "int32") {
+          int32_t x;
+          std::memcpy(&x, q, 4);
+          v = static_cast<float>(x);
+        } else if (t == "uchar" || t == "uint8") {
+          v = static_cast<unsigned char>(*q);
+        } else {
+          fail("vertex property '" + names[w] + "': unsupported type '" + t + "'");
+        }
+        (*properties)[w][i] = v;
+      }
     }
     for (size_t i = 0; i < nf; ++i) {
       unsigned char n = 0;

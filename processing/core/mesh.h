@@ -32,6 +32,10 @@ void writePly(const std::filesystem::path& path, const TriangleMesh& mesh,
 // float x y z first; other vertex properties are skipped). Throws std::runtime_error naming the
 // file and what is wrong.
 TriangleMesh readPly(const std::filesystem::path& path);
+// The same, also returning the named vertex properties (float, int or uchar, as float) of a
+// binary PLY, one vector per name; a missing name is an error naming it.
+TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::string>& names,
+                     std::vector<std::vector<float>>* properties);
 
 // Edges used by other than exactly two triangles (0 for a closed manifold mesh).
 size_t countBoundaryOrNonManifoldEdges(const TriangleMesh& mesh);

@@ -38,3 +38,12 @@ target_compile_definitions(service_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:ha
   HANDSCANCTL_PATH="$<TARGET_FILE:handscanctl>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(service_test handscand handscanctl)
 gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+
+# `handscan analyze` on a small simulated survey clip, through `handscan process` and from the
+# truth (the Python report included).
+add_executable(analysis_test analysis_test.cpp)
+target_link_libraries(analysis_test PRIVATE handscan_analysis GTest::gmock_main
+  nlohmann_json::nlohmann_json handscan_warnings)
+target_compile_definitions(analysis_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
+add_dependencies(analysis_test handscan)
+gtest_discover_tests(analysis_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

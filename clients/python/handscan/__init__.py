@@ -6,9 +6,13 @@
 
     c = handscan.Client("unix:/run/handscan/handscand.sock")  # the daemon (handscan.client)
 
+    a = handscan.open_analysis("OUT")                 # `handscan analyze --out OUT`'s folder
+    d = a.deformation                                 # (points, poses) mm, NaN = none; memmap
+
 Needs numpy (python3-numpy); lz4 records need python-lz4 (python3-lz4); the client needs
 python3-grpcio, python3-protobuf and the generated stubs (handscan.v1, built into
-build/python). See clients/python/README.md.
+build/python); the analysis report (python3 -m handscan.analysis_report) needs matplotlib
+(python3-matplotlib). See clients/python/README.md.
 """
 
 import pkgutil
@@ -19,7 +23,8 @@ import pkgutil
 __path__ = pkgutil.extend_path(__path__, __name__)
 
 # Client (handscan.client) is left out of __all__: it needs grpc and the stubs.
-__all__ = ["open_session", "Session", "RecordedSet", "RecordRef", "Timestamps", "open_clip"]
+__all__ = ["open_session", "Session", "RecordedSet", "RecordRef", "Timestamps", "open_clip",
+           "open_analysis", "Analysis"]
 
 
 def open_session(path, verify=False):
@@ -34,11 +39,20 @@ def open_clip(path):
     return Clip(path)
 
 
+def open_analysis(path):
+    """Opens a `handscan analyze` output folder; see handscan.analysis.Analysis."""
+    from .analysis import open_analysis as _open
+    return _open(path)
+
+
 def __getattr__(name):
     # Lazy, so that `python3 -m handscan.session` does not import the module twice.
     if name in ("Session", "RecordedSet", "RecordRef", "Timestamps"):
         from . import session
         return getattr(session, name)
+    if name == "Analysis":
+        from .analysis import Analysis
+        return Analysis
     if name == "Client":
         from .client import Client
         return Client

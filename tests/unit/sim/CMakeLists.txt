@@ -1,4 +1,4 @@
-add_executable(sim_test hand_test.cpp render_test.cpp clip_test.cpp truth_surface_test.cpp)
+add_executable(sim_test hand_test.cpp motion_test.cpp render_test.cpp clip_test.cpp truth_surface_test.cpp)
 target_link_libraries(sim_test PRIVATE handscan_sim ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
 target_include_directories(sim_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # Unit tests one process each; the clip tests share one rendered clip in a single process.

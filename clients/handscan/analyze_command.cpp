@@ -1,0 +1,252 @@
+// `handscan analyze INPUT --out DIR`: the paper's analysis of a processed clip or session
+// (docs/analysis.md). The stages live in processing/analysis; this reads the options, reports
+// progress, writes the folder and runs the Python report for the figures.
+#include "clients/handscan/analyze_command.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <charconv>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "drivers/sim/analysis_truth.h"
+#include "processing/analysis/analysis.h"
+
+namespace handscan::cli {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+struct AnalyzeArgs {
+  fs::path input, out, shapes;
+  std::string poses;
+  std::optional<size_t> pose;
+  double radius = 15;
+  bool from_truth = false, force = false, json = false, no_report = false;
+  CarveOptions carve;
+};
+
+// Progress on stderr: redrawn on a terminal, whole lines (every tenth) in a log.
+AnalysisProgress progressLines(bool quiet) {
+  const bool tty = ::isatty(STDERR_FILENO);
+  auto last = std::make_shared<std::pair<std::string, size_t>>();
+  return [tty, quiet, last](std::string_view stage, size_t done, size_t total) {
+    if (quiet && !tty) return;
+    const size_t tenth = done * 10 / total;
+    if (!tty && last->first == stage && tenth == last->second && done != total) return;
+    *last = {std::string(stage), tenth};
+    std::fprintf(stderr, "%sanalyze: %.*s %zu/%zu poses%s", tty ? "\r" : "",
+                 static_cast<int>(stage.size()), stage.data(), done, total,
+                 tty ? (done == total ? "\n" : "   ") : "\n");
+  };
+}
+
+std::pair<size_t, size_t> parseRange(const std::string& s) {
+  const auto colon = s.find(':');
+  auto num = [&](std::string_view v, size_t& out) {
+    const auto [end, ec] = std::from_chars(v.data(), v.data() + v.size(), out);
+    return ec == std::errc() && end == v.data() + v.size() && !v.empty();
+  };
+  size_t a = 0, b = 0;
+  if (colon == std::string::npos || !num(std::string_view(s).substr(0, colon), a) ||
+      !num(std::string_view(s).substr(colon + 1), b) || a >= b)
+    throw std::invalid_argument("--poses: expected A:B with A < B (got '" + s + "')");
+  return {a, b};
+}
+
+json readJson(const fs::path& p) {
+  std::ifstream f(p);
+  if (!f) return json::object();
+  try {
+    return json::parse(f);
+  } catch (const json::exception& e) {
+    throw StudyError(p.string() + ": " + e.what());
+  }
+}
+
+// The figures and report.html, drawn by the Python package (matplotlib).
+int runReport(const fs::path& out, bool quiet) {
+  std::string pythonpath;
+#ifdef HANDSCAN_PYTHON_SOURCE_DIR
+  if (fs::exists(fs::path(HANDSCAN_PYTHON_SOURCE_DIR) / "handscan" / "analysis_report.py"))
+    pythonpath = HANDSCAN_PYTHON_SOURCE_DIR;
+#endif
+  if (const char* env = std::getenv("PYTHONPATH"); env && *env)
+    pythonpath += (pythonpath.empty() ? "" : ":") + std::string(env);
+  const pid_t pid = ::fork();
+  if (pid < 0) return -1;
+  if (pid == 0) {
+    if (!pythonpath.empty()) ::setenv("PYTHONPATH", pythonpath.c_str(), 1);
+    if (quiet) ::dup2(STDERR_FILENO, STDOUT_FILENO);  // stdout holds our JSON only
+    ::execl("/usr/bin/python3", "python3", "-m", "handscan.analysis_report", out.c_str(),
+            static_cast<char*>(nullptr));
+    std::perror("analyze: /usr/bin/python3");
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+}
+
+void runAnalyze(const AnalyzeArgs& a) {
+  const bool processed = fs::exists(a.input / "range") || fs::exists(a.input / "source.json");
+  const bool is_clip = fs::exists(a.input / "clip.yaml");
+  if (!processed && !is_clip)
+    throw std::invalid_argument(
+        "INPUT: " + a.input.string() +
+        " is neither a folder written by `handscan process` nor a simulated clip; for a "
+        "recorded session run `handscan process SESSION --out DIR` first");
+  if (is_clip && !a.from_truth)
+    throw std::invalid_argument("INPUT: " + a.input.string() +
+                                " is a clip: run `handscan process` on it first, or analyse "
+                                "its truth with --from-truth");
+  // The clip whose truth judges the result: the input itself, or the one it was processed from.
+  fs::path truth_clip;
+  if (is_clip) {
+    truth_clip = a.input;
+  } else {
+    const json src = readJson(a.input / "source.json");
+    if (src.contains("truth_clip") && src["truth_clip"].is_string())
+      truth_clip = src["truth_clip"].get<std::string>();
+  }
+  if (a.from_truth && truth_clip.empty())
+    throw std::invalid_argument("--from-truth: " + a.input.string() +
+                                " was not processed from a simulated clip with truth");
+  const Study study = a.from_truth ? sim::openTruthStudy(truth_clip) : openProcessedStudy(a.input);
+
+  AnalysisOptions o;
+  o.carve = a.carve;
+  o.radius_mm = static_cast<float>(a.radius);
+  if (!a.poses.empty()) std::tie(o.first_pose, o.end_pose) = parseRange(a.poses);
+  o.colour_pose = a.pose;
+  const AnalysisProgress progress = progressLines(a.json);
+
+  std::vector<StageTime> times;
+  std::vector<SegmentShape> shapes = a.shapes.empty()
+                                         ? carveShapes(study, o.carve, progress, &times)
+                                         : readShapes(a.shapes, study.model);
+  Analysis result = analyze(study, std::move(shapes), o, progress);
+  result.stages.insert(result.stages.begin(), times.begin(), times.end());
+  json summary = analysisSummary(result);
+  summary["from_truth"] = a.from_truth;
+  summary["shapes_from"] = a.shapes.empty() ? json("carved") : json(a.shapes.string());
+  summary["carve"] = {{"voxel_mm", o.carve.voxel_mm},
+                      {"margin_mm", o.carve.margin_mm},
+                      {"window_px", o.carve.window_px},
+                      {"min_votes", o.carve.min_votes},
+                      {"min_support", o.carve.min_support},
+                      {"step_px", o.carve.step_px},
+                      {"assign_slack_mm", o.carve.assign_slack_mm}};
+  if (!truth_clip.empty() && fs::exists(truth_clip / "truth" / "surface") &&
+      !fs::is_empty(truth_clip / "truth" / "surface")) {
+    summary["truth"] = sim::toJson(sim::scoreAgainstTruth(result, study, truth_clip, progress));
+    summary["truth"]["clip"] = truth_clip.string();
+  }
+  writeAnalysis(result, study, a.out, a.force, summary);
+  int report = 0;
+  if (!a.no_report) report = runReport(a.out, a.json);
+  summary["out"] = a.out.string();
+  summary["report"] =
+      report == 0 && !a.no_report ? json((a.out / "report.html").string()) : json(nullptr);
+  if (a.json) {
+    std::printf("%s\n", summary.dump(2).c_str());
+  } else {
+    std::printf("analyze: %s -> %s\n", study.source.c_str(), a.out.c_str());
+    std::printf("  %zu poses (%zu:%zu), %zu shape points over %zu segments\n", result.poses(),
+                result.first_pose, result.first_pose + result.poses(), result.points,
+                result.shapes.size());
+    for (const auto& s : summary["segments"])
+      std::printf("  %-3s %6zu points  observed %3.0f%%  (%zu candidates, %zu carved)\n",
+                  s["name"].get<std::string>().c_str(), s["points"].get<size_t>(),
+                  100 * s["observed_share"].get<double>(), s["candidates"].get<size_t>(),
+                  s["carved"].get<size_t>());
+    const json& d = summary["deformation"];
+    if (!d["mean_mm"].is_null())
+      std::printf(
+          "  deformation: %zu values, mean %.3f mm, P95 %.3f mm; without the %zu nearest "
+          "the observed meshes' boundaries: mean %.3f mm, P95 %.3f mm\n",
+          d["values"].get<size_t>(), d["mean_mm"].get<double>(), d["p95_mm"].get<double>(),
+          d["boundary_values"].get<size_t>(), d["mean_mm_no_boundary"].get<double>(),
+          d["p95_mm_no_boundary"].get<double>());
+    if (summary.contains("truth")) {
+      std::printf("  against the truth (rigid middle: truth nonrigid < 0.05 mm):\n");
+      for (const auto& s : summary["truth"]["segments"])
+        std::printf(
+            "    %-3s rigid P95 %.3f mm (%.3f mm without boundary-nearest, %zu values)  "
+            "correlation with truth %.3f over %zu values\n",
+            s["segment"].get<std::string>().c_str(), s["rigid_p95_mm"].get<double>(),
+            s["rigid_p95_mm_no_boundary"].get<double>(), s["rigid_values"].get<size_t>(),
+            s["correlation"].get<double>(), s["values"].get<size_t>());
+    }
+    std::printf("  R² of the pose model (cross-validated) beside a per-point mean's:\n");
+    for (const auto& r : summary["r2"])
+      if (!r["r2_cv"].is_null())
+        std::printf("    %-3s %.3f  (mean %.3f, %zu points)\n",
+                    r["segment"].get<std::string>().c_str(), r["r2_cv"].get<double>(),
+                    r["r2_mean_share"].get<double>(), r["points"].get<size_t>());
+    for (const auto& s : summary["stages"])
+      std::printf("  %-45s %8.2f s\n", s["name"].get<std::string>().c_str(),
+                  s["seconds"].get<double>());
+    if (report == 0 && !a.no_report)
+      std::printf("  report: %s (open it in a browser: xdg-open %s)\n",
+                  (a.out / "report.html").c_str(), (a.out / "report.html").c_str());
+  }
+  if (report != 0)
+    throw std::runtime_error("the figures and report.html failed (python3 exit status " +
+                             std::to_string(report) + "); the analysis is in " + a.out.string());
+}
+
+}  // namespace
+
+void addAnalyzeCommand(CLI::App& app) {
+  auto a = std::make_shared<AnalyzeArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "analyze",
+      "Segment shapes (PPP intersection), non-rigid deformation, pose parameters, "
+      "figures 9-11 and report.html (docs/analysis.md)");
+  cmd->add_option("INPUT", a->input,
+                  "A folder written by `handscan process`, or with --from-truth a simulated clip")
+      ->required();
+  cmd->add_option("--out", a->out, "Output folder")->required();
+  cmd->add_option("--pose", a->pose, "The pose drawn in colour (pose_KKKK_colour.ply, fig10)");
+  cmd->add_option("--radius", a->radius,
+                  "A shape point gets a value only with an observed triangle this near (mm)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--poses", a->poses,
+                  "Deformation and pose parameters for poses A:B only (shapes from all poses, "
+                  "or --shapes)");
+  cmd->add_option("--shapes", a->shapes,
+                  "Take the segment shapes from an earlier run's folder instead of carving")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_flag("--from-truth", a->from_truth,
+                "Analyse the simulator's truth (depth where lit, motions, markers) instead of "
+                "the measurement");
+  cmd->add_option("--voxel", a->carve.voxel_mm, "Shape cells (mm)")->check(CLI::PositiveNumber);
+  cmd->add_option("--margin", a->carve.margin_mm,
+                  "Carve a point only this far in front of an observed surface (mm)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--votes", a->carve.min_votes, "Views that must see through a point to carve it")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--support", a->carve.min_support,
+                  "Poses that must observe a cell for it to be a candidate")
+      ->check(CLI::PositiveNumber);
+  cmd->add_flag("--force", a->force, "Replace an existing --out");
+  cmd->add_flag("--no-report", a->no_report, "Skip the figures and report.html (no Python)");
+  cmd->add_flag("--json", a->json, "Print the summary as JSON (stdout); progress only on a tty");
+  cmd->callback([a] {
+    try {
+      runAnalyze(*a);
+    } catch (const StudyError& e) {
+      throw std::invalid_argument(e.what());
+    }
+  });
+}
+
+}  // namespace handscan::cli

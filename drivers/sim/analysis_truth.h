@@ -1,0 +1,39 @@
+// The analysis against a simulated clip's truth (docs/analysis.md "Judged against the truth"):
+//   * openTruthStudy: the study a perfect measurement would give — truth segment motions and
+//     markers, and for every scanner view the truth depth where the projector lights the visible
+//     skin (truth/depth masked by truth/lit), which is what the one-shot decoder can recover;
+//   * scoreAgainstTruth: the measured deformation beside the truth `nonrigid_mm` of the skin at
+//     each placed shape point (truth/surface/pose_NNNN.ply), per segment.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "processing/analysis/analysis.h"
+#include "processing/analysis/study.h"
+
+namespace handscan::sim {
+
+// Throws StudyError naming the file when the clip has no truth depth maps or motions.
+Study openTruthStudy(const std::filesystem::path& clip);
+
+struct SegmentTruthScore {
+  std::string segment;
+  size_t values = 0;        // (point, pose) values whose place has truth of this segment's skin
+  size_t rigid_values = 0;  // of which truth nonrigid_mm < 0.05
+  double rigid_p95_mm = 0, rigid_p95_no_boundary_mm = 0, rigid_max_mm = 0;
+  size_t rigid_values_no_boundary = 0;
+  double correlation = 0;  // Pearson, measured deformation against truth nonrigid_mm
+  double truth_mean_mm = 0, measured_mean_mm = 0;
+};
+
+// `clip` is the clip the analysis' study came from (directly, or through `handscan process`);
+// `poses[j]` is the clip pose of the analysis' pose j. \context Uses oneTBB inside.
+std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study& study,
+                                                 const std::filesystem::path& clip,
+                                                 const AnalysisProgress& progress = {});
+nlohmann::json toJson(const std::vector<SegmentTruthScore>& scores);
+
+}  // namespace handscan::sim

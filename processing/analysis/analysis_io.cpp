@@ -1,0 +1,265 @@
+// writeAnalysis: the output folder of `handscan analyze` (docs/analysis.md "Outputs").
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "processing/analysis/analysis.h"
+#include "processing/core/partial_folder.h"
+
+namespace handscan {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+void writeNpy2d(const fs::path& path, const char* descr, size_t rows, size_t cols, const void* data,
+                size_t item) {
+  std::string header = std::string("{'descr': '") + descr +
+                       "', 'fortran_order': False, 'shape': (" + std::to_string(rows) + ", " +
+                       std::to_string(cols) + "), }";
+  const size_t total = 10 + header.size() + 1;
+  header.append((64 - total % 64) % 64, ' ');
+  header.push_back('\n');
+  std::ofstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+  f.write("\x93NUMPY\x01\x00", 8);
+  const uint16_t len = static_cast<uint16_t>(header.size());
+  f.put(static_cast<char>(len & 0xff)).put(static_cast<char>(len >> 8));
+  f << header;
+  f.write(static_cast<const char*>(data), static_cast<std::streamsize>(rows * cols * item));
+  if (!f) throw std::runtime_error(path.string() + ": write failed");
+}
+
+std::ofstream openText(const fs::path& path) {
+  std::ofstream f(path);
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+  return f;
+}
+
+// 0 mm blue → 4.3 mm and beyond red, through cyan, green and yellow (the paper's Fig. 10).
+void colourOf(float mm, uint8_t rgb[3]) {
+  if (!std::isfinite(mm)) {
+    rgb[0] = rgb[1] = rgb[2] = 128;
+    return;
+  }
+  const double t = std::clamp(mm / 4.3, 0.0, 1.0);
+  auto ramp = [](double x) {
+    return static_cast<uint8_t>(std::lround(255 * std::clamp(x, 0.0, 1.0)));
+  };
+  rgb[0] = ramp(1.5 - std::abs(4 * t - 3));
+  rgb[1] = ramp(1.5 - std::abs(4 * t - 2));
+  rgb[2] = ramp(1.5 - std::abs(4 * t - 1));
+}
+
+void writeColourPly(const fs::path& path, const std::vector<Eigen::Vector3f>& points,
+                    const std::vector<float>& mm) {
+  std::ofstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+  f << "ply\nformat binary_little_endian 1.0\ncomment handscan analyze: deformation of one pose, "
+       "0 mm blue to 4.3 mm red, grey without a value; world mm\n";
+  f << "element vertex " << points.size() << "\n";
+  f << "property float x\nproperty float y\nproperty float z\nproperty float deformation_mm\n"
+       "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  std::vector<char> buf(points.size() * 19);
+  char* p = buf.data();
+  for (size_t i = 0; i < points.size(); ++i) {
+    std::memcpy(p, points[i].data(), 12);
+    std::memcpy(p + 12, &mm[i], 4);
+    uint8_t rgb[3];
+    colourOf(mm[i], rgb);
+    std::memcpy(p + 16, rgb, 3);
+    p += 19;
+  }
+  f.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+  if (!f) throw std::runtime_error(path.string() + ": write failed");
+}
+
+json optionalNumber(const std::optional<double>& v) {
+  return v ? json(*v) : json(nullptr);
+}
+
+}  // namespace
+
+void writeAnalysis(const Analysis& a, const Study& study, const fs::path& dir, bool force,
+                   const json& summary) {
+  PartialFolder folder(dir, force);
+  const fs::path out = folder.path();
+  const size_t n = a.poses();
+  fs::create_directories(out / "segments");
+  // Shapes, segment frame.
+  for (size_t k = 0; k < a.shapes.size(); ++k) {
+    const SegmentShape& s = a.shapes[k];
+    TriangleMesh m;
+    m.vertices = s.points;
+    std::vector<VertexScalar> sc{{"nx", {}}, {"ny", {}}, {"nz", {}}, {"support", {}}};
+    for (size_t i = 0; i < s.points.size(); ++i) {
+      for (int c = 0; c < 3; ++c)
+        sc[c].values.push_back(s.normals[i][c]);
+      sc[3].values.push_back(s.support[i]);
+    }
+    writePly(out / "segments" / (s.name + ".ply"), m, sc);
+  }
+  {
+    std::ofstream f = openText(out / "points.csv");
+    f << "point,segment,x,y,z,nx,ny,nz\n";
+    for (size_t k = 0; k < a.shapes.size(); ++k)
+      for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
+        const auto& p = a.shapes[k].points[i];
+        const auto& q = a.shapes[k].normals[i];
+        f << a.first_point[k] + i << ',' << a.shapes[k].name << ',' << p.x() << ',' << p.y() << ','
+          << p.z() << ',' << q.x() << ',' << q.y() << ',' << q.z() << '\n';
+      }
+  }
+  writeNpy2d(out / "deformation.npy", "<f4", a.points, n, a.deformation.data(), 4);
+  writeNpy2d(out / "deformation_feature.npy", "|u1", a.points, n, a.feature.data(), 1);
+  {
+    std::ofstream f = openText(out / "point_stats.csv");
+    f << "point,segment,mean_mm,var_mm2,count\n";
+    for (size_t p = 0; p < a.points; ++p) {
+      const PointStats& s = a.stats[p];
+      f << p << ',' << a.segment_names[a.segmentOf(p)] << ',';
+      if (s.count)
+        f << s.mean_mm << ',' << s.var_mm2;
+      else
+        f << ',';
+      f << ',' << s.count << '\n';
+    }
+  }
+  {
+    std::ofstream f = openText(out / "pose_params.csv");
+    f.precision(12);
+    f << "pose,joint,qw,qx,qy,qz,tx,ty,tz\n";
+    for (size_t j = 0; j < n; ++j)
+      for (const JointPose& jp : a.joints[j]) {
+        f << a.first_pose + j << ',' << a.segment_names[jp.child];
+        if (jp.valid)
+          f << ',' << jp.q.w() << ',' << jp.q.x() << ',' << jp.q.y() << ',' << jp.q.z() << ','
+            << jp.t.x() << ',' << jp.t.y() << ',' << jp.t.z() << '\n';
+        else
+          f << ",,,,,,,\n";
+      }
+  }
+  {
+    std::ofstream f = openText(out / "r2.csv");
+    f << "segment,joints,points,r2_cv,r2_mean_share\n";
+    for (const SegmentR2& r : a.r2) {
+      std::string joints;
+      for (int j : r.joints)
+        joints += (joints.empty() ? "" : " ") + a.segment_names[j];
+      f << a.segment_names[r.segment] << ',' << joints << ',' << r.points << ',';
+      if (r.r2_cv) f << *r.r2_cv;
+      f << ',';
+      if (r.r2_mean_share) f << *r.r2_mean_share;
+      f << '\n';
+    }
+  }
+  // One pose in colour, world coordinates.
+  {
+    const size_t j = a.colour_pose - a.first_pose;
+    const StudyPose& pose = study.poses.at(a.colour_pose);
+    std::vector<Eigen::Vector3f> pts;
+    std::vector<float> mm;
+    for (size_t k = 0; k < a.shapes.size(); ++k) {
+      if (!pose.world_from_segment[k]) continue;
+      const Eigen::Isometry3f T = pose.world_from_segment[k]->cast<float>();
+      for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
+        pts.push_back(T * a.shapes[k].points[i]);
+        mm.push_back(a.value(a.first_point[k] + i, j));
+      }
+    }
+    char name[64];
+    std::snprintf(name, sizeof name, "pose_%04zu_colour.ply", a.colour_pose);
+    writeColourPly(out / name, pts, mm);
+  }
+  openText(out / "summary.json") << summary.dump(2) << "\n";
+  folder.commit();
+}
+
+std::vector<SegmentShape> readShapes(const fs::path& dir, const HandModel& model) {
+  std::vector<SegmentShape> out;
+  for (const auto& seg : model.segments()) {
+    const fs::path p = dir / "segments" / (seg.name + ".ply");
+    if (!fs::exists(p)) throw StudyError(p.string() + ": missing (--shapes needs every segment)");
+    SegmentShape s;
+    s.name = seg.name;
+    std::vector<std::vector<float>> props;
+    try {
+      s.points = readPly(p, {"nx", "ny", "nz", "support"}, &props).vertices;
+    } catch (const std::exception& e) {
+      throw StudyError(e.what());
+    }
+    for (size_t i = 0; i < s.points.size(); ++i) {
+      s.normals.emplace_back(props[0][i], props[1][i], props[2][i]);
+      s.support.push_back(static_cast<uint16_t>(props[3][i]));
+    }
+    s.candidates = s.points.size();
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+json analysisSummary(const Analysis& a) {
+  json j;
+  j["input"] = a.source;
+  j["poses"] = {a.first_pose, a.first_pose + a.poses()};
+  j["pose_count"] = a.poses();
+  j["radius_mm"] = a.radius_mm;
+  j["colour_pose"] = a.colour_pose;
+  j["points"] = a.points;
+  json segs = json::array();
+  for (size_t k = 0; k < a.shapes.size(); ++k)
+    segs.push_back({{"name", a.shapes[k].name},
+                    {"points", a.shapes[k].points.size()},
+                    {"first_point", a.first_point[k]},
+                    {"observed_share", a.observed_share[k]},
+                    {"candidates", a.shapes[k].candidates},
+                    {"carved", a.shapes[k].carved},
+                    {"observations", a.shapes[k].observations}});
+  j["segments"] = segs;
+  // The values, with and without those nearest the observed meshes' boundaries.
+  std::vector<float> all, inner;
+  for (size_t i = 0; i < a.deformation.size(); ++i) {
+    if (!std::isfinite(a.deformation[i])) continue;
+    all.push_back(a.deformation[i]);
+    if (!(a.feature[i] & kBoundaryBit)) inner.push_back(a.deformation[i]);
+  }
+  auto summary = [](std::vector<float> v) -> std::pair<json, json> {
+    if (v.empty()) return {nullptr, nullptr};
+    double s = 0;
+    for (float x : v)
+      s += x;
+    const size_t k = static_cast<size_t>(0.95 * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    return {s / static_cast<double>(v.size()), v[k]};
+  };
+  const auto [m_all, p_all] = summary(all);
+  const auto [m_in, p_in] = summary(inner);
+  j["deformation"] = {{"values", all.size()},
+                      {"boundary_values", all.size() - inner.size()},
+                      {"mean_mm", m_all},
+                      {"p95_mm", p_all},
+                      {"mean_mm_no_boundary", m_in},
+                      {"p95_mm_no_boundary", p_in}};
+  json r2 = json::array();
+  for (const SegmentR2& r : a.r2) {
+    json joints = json::array();
+    for (int x : r.joints)
+      joints.push_back(a.segment_names[x]);
+    r2.push_back({{"segment", a.segment_names[r.segment]},
+                  {"joints", joints},
+                  {"points", r.points},
+                  {"values", r.values},
+                  {"r2_cv", optionalNumber(r.r2_cv)},
+                  {"r2_mean_share", optionalNumber(r.r2_mean_share)}});
+  }
+  j["r2"] = r2;
+  json st = json::array();
+  for (const auto& s : a.stages)
+    st.push_back({{"name", s.name}, {"seconds", s.seconds}});
+  j["stages"] = st;
+  return j;
+}
+
+}  // namespace handscan

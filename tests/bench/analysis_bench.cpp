@@ -1,0 +1,364 @@
+// The deformation stage (processing/analysis/deformation.h) at the paper's scale: per pose, the
+// BVH over an observed mesh of ≈ 60k triangles and the 155,106 shape points measured with the
+// 15 mm rule (drivers/sim/deformation_scene.h: a synthetic hand, a different mesh per pose),
+// beside what a researcher would write today on the same input, timed in the same run:
+//  * Open3D's RaycastingScene + compute_closest_points, the radius rule in numpy
+//    (tests/bench/open3d_closest_points.py, run by /usr/bin/python3 on files this writes);
+//  * CGAL's AABB_tree (closest_point_and_primitive, accelerate_distance_queries) on an evenly
+//    spread sample of the queries, single-threaded as its documentation writes it, projected to
+//    a pose from its build time and time per query.
+// Counters give ms per pose, the projection to the study's 2,298 poses and the ratios to the two
+// anchors; a table of all three closes the run. Either anchor is skipped (with the reason) when
+// absent: CGAL at configure time, Open3D at run time.
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+#include <tbb/info.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+
+#include "drivers/sim/deformation_scene.h"
+#include "processing/analysis/deformation.h"
+
+#ifdef HANDSCAN_HAVE_CGAL
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
+#include <CGAL/Simple_cartesian.h>
+#include <CGAL/version.h>
+#endif
+
+namespace handscan {
+namespace {
+
+constexpr int kPoses = 6;  // distinct poses cycled through (each iteration builds its BVH)
+constexpr double kStudyPoses = 2298;
+constexpr float kRadius = 15;          // mm, the paper's rule
+constexpr size_t kCgalSample = 20000;  // queries per pose for CGAL
+
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+double minutesForStudy(double ms_per_pose) {
+  return ms_per_pose * kStudyPoses / 60000;
+}
+
+struct Scene {
+  std::vector<sim::DeformationPose> poses;
+  double triangles = 0;  // mean per pose
+  Scene() {
+    for (int p = 0; p < kPoses; ++p) {
+      poses.push_back(sim::makeDeformationPose(p));
+      triangles += static_cast<double>(poses.back().observed.triangles.size()) / kPoses;
+    }
+  }
+};
+Scene& scene() {
+  static Scene s;
+  return s;
+}
+
+// Indices of `n` queries spread evenly over the pose's points (their order is the shape's).
+std::vector<size_t> sample(size_t total, size_t n) {
+  std::vector<size_t> idx(std::min(n, total));
+  for (size_t t = 0; t < idx.size(); ++t)
+    idx[t] = t * total / idx.size();
+  return idx;
+}
+
+// One pose, ours: BVH build + every point. Returns the number of values.
+size_t oursPose(const sim::DeformationPose& pose, std::vector<float>& distance,
+                std::vector<uint8_t>& feature) {
+  const ObservedSurface surface(pose.observed);
+  distance.resize(pose.points.size());
+  feature.resize(pose.points.size());
+  measureDeformation(surface, pose.points, kRadius, distance.data(), feature.data());
+  size_t values = 0;
+  for (float d : distance)
+    values += !std::isnan(d);
+  return values;
+}
+
+// What the run measured, for the closing table.
+struct Figures {
+  std::optional<double> ours_ms[2];  // 1 thread, all threads
+  int threads = 0;
+  std::optional<sim::Open3dBaseline> open3d;
+  std::string cgal_skipped;
+  std::optional<double> cgal_ms, cgal_build_ms, cgal_us_per_query, cgal_max_difference_mm;
+  std::optional<double> ours_sample_us_per_query;  // 1 thread, on CGAL's sample
+};
+Figures& figures() {
+  static Figures f;
+  return f;
+}
+
+// Open3D on the same poses, once per run.
+const sim::Open3dBaseline& open3dAnchor() {
+  Figures& f = figures();
+  if (f.open3d) return *f.open3d;
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("handscan-deformation-bench-" + std::to_string(getpid()));
+  for (int p = 0; p < kPoses; ++p)
+    sim::writeDeformationPose(dir, p, scene().poses[p]);
+  std::vector<float> d;
+  std::vector<uint8_t> code;
+  oursPose(scene().poses[0], d, code);
+  f.open3d = sim::runOpen3dBaseline(dir, kPoses, kRadius, d);
+  std::filesystem::remove_all(dir);
+  return *f.open3d;
+}
+
+#ifdef HANDSCAN_HAVE_CGAL
+using Kernel = CGAL::Simple_cartesian<double>;
+using CgalTriangles = std::vector<Kernel::Triangle_3>;
+using CgalTree = CGAL::AABB_tree<CGAL::AABB_traits<
+    Kernel, CGAL::AABB_triangle_primitive<Kernel, CgalTriangles::const_iterator>>>;
+
+struct CgalPose {
+  double build_ms = 0, query_ms = 0;
+  size_t queries = 0;
+  double max_difference_mm = 0;  // against ours on the same queries
+};
+
+// A researcher's CGAL version of one pose on `queries`: the tree (degenerate triangles left
+// out, as CGAL's distance code requires) and the closest point of each, the 15 mm rule after.
+CgalPose cgalPose(const sim::DeformationPose& pose, const std::vector<size_t>& queries,
+                  const std::vector<float>* ours_distance) {
+  CgalPose r;
+  const auto t0 = Clock::now();
+  CgalTriangles triangles;
+  triangles.reserve(pose.observed.triangles.size());
+  const auto& v = pose.observed.vertices;
+  for (const auto& t : pose.observed.triangles) {
+    const Kernel::Triangle_3 tri(Kernel::Point_3(v[t[0]].x(), v[t[0]].y(), v[t[0]].z()),
+                                 Kernel::Point_3(v[t[1]].x(), v[t[1]].y(), v[t[1]].z()),
+                                 Kernel::Point_3(v[t[2]].x(), v[t[2]].y(), v[t[2]].z()));
+    if (!tri.is_degenerate()) triangles.push_back(tri);
+  }
+  CgalTree tree(triangles.begin(), triangles.end());
+  tree.accelerate_distance_queries();
+  r.build_ms = msSince(t0);
+  std::vector<float> distance(queries.size());
+  const auto t1 = Clock::now();
+  for (size_t k = 0; k < queries.size(); ++k) {
+    const Eigen::Vector3f& p = pose.points[queries[k]];
+    const Kernel::Point_3 q(p.x(), p.y(), p.z());
+    const auto nearest = tree.closest_point_and_primitive(q);
+    const double d = std::sqrt(CGAL::squared_distance(q, nearest.first));
+    distance[k] = d <= kRadius ? static_cast<float>(d) : std::nanf("");
+  }
+  r.query_ms = msSince(t1);
+  r.queries = queries.size();
+  if (ours_distance)
+    for (size_t k = 0; k < queries.size(); ++k) {
+      const float a = distance[k], b = (*ours_distance)[queries[k]];
+      if (std::isnan(a) != std::isnan(b))
+        r.max_difference_mm = std::numeric_limits<double>::infinity();
+      else if (!std::isnan(a))
+        r.max_difference_mm = std::max(r.max_difference_mm, double(std::abs(a - b)));
+    }
+  return r;
+}
+
+// CGAL over every pose once per run: mean build, time per query, projection to a pose.
+void cgalAnchor() {
+  Figures& f = figures();
+  if (f.cgal_ms) return;
+  double build = 0, query = 0, diff = 0;
+  size_t queries = 0;
+  std::vector<float> d;
+  std::vector<uint8_t> code;
+  for (const auto& pose : scene().poses) {
+    oursPose(pose, d, code);
+    const CgalPose r = cgalPose(pose, sample(pose.points.size(), kCgalSample), &d);
+    build += r.build_ms / kPoses;
+    query += r.query_ms;
+    queries += r.queries;
+    diff = std::max(diff, r.max_difference_mm);
+  }
+  f.cgal_build_ms = build;
+  f.cgal_us_per_query = 1e3 * query / static_cast<double>(queries);
+  f.cgal_ms =
+      build + *f.cgal_us_per_query * 1e-3 * static_cast<double>(scene().poses[0].points.size());
+  f.cgal_max_difference_mm = diff;
+}
+#else
+void cgalAnchor() {
+  figures().cgal_skipped = "CGAL not found at configure time";
+}
+#endif
+
+// Ours per pose: Arg = worker threads (oneTBB); the last Arg is every core of the machine.
+void BM_DeformationPose(benchmark::State& state) {
+  Scene& s = scene();
+  const int threads = static_cast<int>(state.range(0));
+  const bool all_cores = threads >= tbb::info::default_concurrency();
+  // The anchors first, outside the timing: they run on every core.
+  if (all_cores) open3dAnchor();
+  cgalAnchor();
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism,
+                            static_cast<size_t>(threads));
+  std::vector<float> distance;
+  std::vector<uint8_t> feature;
+  size_t pose = 0, wrong = 0;
+  double ms = 0;
+  for (auto _ : state) {
+    const sim::DeformationPose& p = s.poses[pose++ % s.poses.size()];
+    const auto t0 = Clock::now();
+    const size_t values = oursPose(p, distance, feature);
+    ms += msSince(t0);
+    // Every near point has a value and no far one (the scene's construction).
+    for (size_t i = 0; i < p.points.size(); ++i)
+      wrong += std::isnan(distance[i]) != (i >= p.near_points);
+    benchmark::DoNotOptimize(values);
+  }
+  if (wrong) {
+    state.SkipWithError("points with a value where none belongs, or none where one does");
+    return;
+  }
+  const double per_pose = ms / static_cast<double>(state.iterations());
+  Figures& f = figures();
+  f.ours_ms[all_cores ? 1 : 0] = per_pose;
+  if (all_cores) f.threads = threads;
+  state.counters["ms_per_pose"] = per_pose;
+  state.counters["min_2298_poses"] = minutesForStudy(per_pose);
+  state.counters["points"] = static_cast<double>(s.poses[0].points.size());
+  state.counters["triangles"] = s.triangles;
+  if (f.cgal_ms) state.counters["x_faster_than_cgal_1thread"] = *f.cgal_ms / per_pose;
+  if (all_cores && f.open3d && f.open3d->ran)
+    state.counters["x_faster_than_open3d"] = f.open3d->ms_per_pose / per_pose;
+}
+BENCHMARK(BM_DeformationPose)
+    ->Arg(1)
+    ->Arg(tbb::info::default_concurrency())
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Open3D's figure as a benchmark row (the script's median per pose as the iteration time).
+void BM_Open3dRaycastingScene(benchmark::State& state) {
+  const sim::Open3dBaseline& o = open3dAnchor();
+  if (!o.ran) {
+    state.SkipWithError(o.error.c_str());
+    return;
+  }
+  for (auto _ : state)
+    state.SetIterationTime(o.ms_per_pose / 1e3);
+  state.counters["ms_per_pose"] = o.ms_per_pose;
+  state.counters["build_ms"] = o.build_ms;
+  state.counters["min_2298_poses"] = minutesForStudy(o.ms_per_pose);
+  state.counters["value_mismatches"] = static_cast<double>(o.value_mismatches);
+  state.counters["max_diff_mm"] = o.max_difference_mm;
+  if (figures().ours_ms[1]) state.counters["x_of_ours"] = o.ms_per_pose / *figures().ours_ms[1];
+}
+BENCHMARK(BM_Open3dRaycastingScene)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// CGAL per pose, one thread, on kCgalSample queries; beside it ours on one thread on the same
+// queries (BVH build + the sample), timed in the same run.
+void BM_CgalAabbClosestPoints(benchmark::State& state) {
+#ifdef HANDSCAN_HAVE_CGAL
+  Scene& s = scene();
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+  size_t pose = 0;
+  double build = 0, query = 0, ours_ms = 0;
+  size_t queries = 0;
+  std::vector<float> d;
+  std::vector<uint8_t> code;
+  for (auto _ : state) {
+    const sim::DeformationPose& p = s.poses[pose++ % s.poses.size()];
+    const std::vector<size_t> idx = sample(p.points.size(), kCgalSample);
+    const CgalPose r = cgalPose(p, idx, nullptr);
+    build += r.build_ms;
+    query += r.query_ms;
+    queries += r.queries;
+    state.PauseTiming();
+    std::vector<Eigen::Vector3f> points;
+    for (size_t i : idx)
+      points.push_back(p.points[i]);
+    const auto t0 = Clock::now();
+    const ObservedSurface surface(p.observed);
+    d.resize(points.size());
+    code.resize(points.size());
+    measureDeformation(surface, points, kRadius, d.data(), code.data());
+    ours_ms += msSince(t0);
+    state.ResumeTiming();
+  }
+  const double n = static_cast<double>(state.iterations());
+  const double us_per_query = 1e3 * query / static_cast<double>(queries);
+  const double per_pose =
+      build / n + us_per_query * 1e-3 * static_cast<double>(s.poses[0].points.size());
+  cgalAnchor();
+  state.counters["build_ms"] = build / n;
+  state.counters["us_per_query"] = us_per_query;
+  state.counters["ms_per_pose_projected"] = per_pose;
+  state.counters["min_2298_poses"] = minutesForStudy(per_pose);
+  state.counters["x_slower_than_ours_same_sample_1thread"] = (build + query) / ours_ms;
+  state.counters["max_diff_vs_ours_mm"] = *figures().cgal_max_difference_mm;
+  figures().ours_sample_us_per_query = 1e3 * ours_ms / static_cast<double>(queries);
+  state.SetLabel(CGAL_VERSION_STR);
+#else
+  for (auto _ : state) {
+  }
+  state.SkipWithError("CGAL not found at configure time (apt install libcgal-dev, reconfigure)");
+#endif
+}
+BENCHMARK(BM_CgalAabbClosestPoints)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void printTable() {
+  const Figures& f = figures();
+  if (!f.ours_ms[0] && !f.ours_ms[1]) return;
+  const Scene& s = scene();
+  std::printf(
+      "\nDeformation stage per pose: %zu shape points, observed meshes of %.0f triangles "
+      "(mean of %d poses), radius %.0f mm; study of %.0f poses\n",
+      s.poses[0].points.size(), s.triangles, kPoses, kRadius, kStudyPoses);
+  std::printf("  %-58s %9s %12s %10s\n", "", "ms/pose", "2298 poses", "ours is");
+  const double ref = f.ours_ms[1] ? *f.ours_ms[1] : *f.ours_ms[0];
+  auto row = [&](const std::string& name, double ms, bool ratio) {
+    char x[32] = "";
+    if (ratio) std::snprintf(x, sizeof x, "%.1fx faster", ms / ref);
+    std::printf("  %-58s %9.1f %8.2f min %14s\n", name.c_str(), ms, minutesForStudy(ms), x);
+  };
+  if (f.ours_ms[1])
+    row("ours (Embree point query, " + std::to_string(f.threads) + " threads)", *f.ours_ms[1],
+        false);
+  if (f.ours_ms[0]) row("ours, 1 thread", *f.ours_ms[0], false);
+  if (f.open3d && f.open3d->ran)
+    row("Open3D " + f.open3d->version + " RaycastingScene (" + std::to_string(f.open3d->threads) +
+            " threads)",
+        f.open3d->ms_per_pose, true);
+  else if (f.open3d)
+    std::printf("  Open3D: skipped: %s\n", f.open3d->error.c_str());
+  if (f.cgal_ms) {
+    row("CGAL AABB_tree, 1 thread (projected from " + std::to_string(kCgalSample) + " queries)",
+        *f.cgal_ms, true);
+    if (f.ours_ms[0])
+      std::printf("  %-58s %9s %12s %10.1fx\n", "  CGAL vs ours on 1 thread each", "", "",
+                  *f.cgal_ms / *f.ours_ms[0]);
+  } else if (!f.cgal_skipped.empty()) {
+    std::printf("  CGAL: skipped: %s\n", f.cgal_skipped.c_str());
+  }
+  if (f.open3d && f.open3d->ran)
+    std::printf("  Open3D vs ours on pose 0: %zu value mismatches, max difference %.2g mm\n",
+                f.open3d->value_mismatches, f.open3d->max_difference_mm);
+  if (f.cgal_max_difference_mm)
+    std::printf("  CGAL vs ours on its samples: max difference %.2g mm\n",
+                *f.cgal_max_difference_mm);
+}
+
+}  // namespace
+}  // namespace handscan
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  handscan::printTable();
+  return 0;
+}

@@ -1,0 +1,213 @@
+// `handscan analyze` end to end on a small simulated survey clip: through `handscan process`
+// and from the truth, the files a user opens, the pose parameters against an independent
+// computation from the truth markers (Eigen's umeyama), a range run with an earlier run's
+// shapes equal to the whole run's columns, and the errors a user meets.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "processing/analysis/study.h"
+#include "processing/core/hand_model.h"
+#include "processing/core/npy.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using ::testing::HasSubstr;
+
+struct Printed {
+  int status = -1;
+  std::string out, err;
+};
+
+std::string readAll(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+Printed run(const std::string& cmd) {
+  const fs::path base = fs::temp_directory_path() / ("analysis_test_" + std::to_string(::getpid()));
+  const fs::path out = base.string() + ".out", err = base.string() + ".err";
+  const int s = std::system((cmd + " >" + out.string() + " 2>" + err.string()).c_str());
+  Printed p{WIFEXITED(s) ? WEXITSTATUS(s) : -1, readAll(out), readAll(err)};
+  fs::remove(out);
+  fs::remove(err);
+  return p;
+}
+
+const std::string kTool = HANDSCAN_PATH;
+
+// The header of a 2-D .npy: its shape and dtype.
+std::pair<std::string, std::pair<size_t, size_t>> npyShape(const fs::path& p) {
+  const std::string s = readAll(p).substr(0, 256);
+  const auto d = s.find("'descr': '") + 10;
+  const auto sh = s.find("'shape': (") + 10;
+  size_t a = 0, b = 0;
+  std::sscanf(s.c_str() + sh, "%zu, %zu", &a, &b);
+  return {s.substr(d, s.find('\'', d) - d), {a, b}};
+}
+
+class Analyze : public ::testing::Test {
+ protected:
+  static fs::path root, clip, processed, truth;
+  static void SetUpTestSuite() {
+    root = fs::temp_directory_path() / ("analysis_test_" + std::to_string(::getpid()));
+    fs::remove_all(root);
+    fs::create_directories(root);
+    clip = root / "clip";
+    processed = root / "processed";
+    truth = root / "truth";
+    const Printed g = run(kTool + " sim generate --out " + clip.string() +
+                          " --poses 6 --width 800 --height 600 --detail 1 --motion survey");
+    ASSERT_EQ(g.status, 0) << g.err;
+    const Printed p = run(kTool + " process " + clip.string() + " --out " + processed.string());
+    ASSERT_EQ(p.status, 0) << p.err;
+    const Printed t = run(kTool + " analyze " + clip.string() + " --from-truth --out " +
+                          truth.string() + " --json");
+    ASSERT_EQ(t.status, 0) << t.err;
+  }
+  static void TearDownTestSuite() { fs::remove_all(root); }
+};
+fs::path Analyze::root, Analyze::clip, Analyze::processed, Analyze::truth;
+
+TEST_F(Analyze, TheMeasuredRunWritesEveryFileWithConsistentShapes) {
+  const fs::path out = root / "measured";
+  const Printed r = run(kTool + " analyze " + processed.string() + " --out " + out.string() +
+                        " --json --no-report");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json j = json::parse(r.out);  // stdout holds the JSON and nothing else
+  const size_t points = j["points"].get<size_t>();
+  EXPECT_GT(points, 1000u);
+  EXPECT_EQ(j["pose_count"].get<size_t>(), 6u);
+  EXPECT_TRUE(j.contains("truth")) << "a processed clip is judged against its truth";
+  const auto [descr, shape] = npyShape(out / "deformation.npy");
+  EXPECT_EQ(descr, "<f4");
+  EXPECT_EQ(shape, std::make_pair(points, size_t(6)));
+  EXPECT_EQ(npyShape(out / "deformation_feature.npy").first, "|u1");
+  // One point_stats row per point, one pose_params row per joint and pose.
+  const CsvTable stats(out / "point_stats.csv");
+  EXPECT_EQ(stats.rows(), points);
+  const CsvTable params(out / "pose_params.csv");
+  EXPECT_EQ(params.rows(), 6u * 17u);
+  for (const auto& s : j["segments"])
+    EXPECT_TRUE(fs::exists(out / "segments" / (s["name"].get<std::string>() + ".ply")));
+  EXPECT_TRUE(fs::exists(out / "r2.csv"));
+  EXPECT_FALSE(fs::exists(out / "report.html"));  // --no-report
+}
+
+TEST_F(Analyze, TheTruthRunDrawsTheReport) {
+  for (const char* f : {"fig9.png", "fig10.png", "fig11.png", "report.html", "summary.json"})
+    EXPECT_TRUE(fs::exists(truth / f)) << f;
+  const json s = json::parse(readAll(truth / "summary.json"));
+  EXPECT_TRUE(s["from_truth"].get<bool>());
+  // The rigid middle of the segments, from the truth: well under a tenth of a millimetre.
+  EXPECT_LT(s["truth"]["rigid_p95_mm_no_boundary_worst_segment"].get<double>(), 0.2);
+}
+
+TEST_F(Analyze, PoseParametersEqualAnIndependentComputationFromTheTruthMarkers) {
+  const HandModel model = HandModel::load(clip / "hand.yaml");
+  const auto& segs = model.segments();
+  // Truth markers: (pose, segment) → the segment's markers in model order.
+  std::map<std::pair<int, int>, Eigen::Matrix3Xd> markers;
+  const CsvTable m(clip / "truth" / "markers.csv");
+  std::map<std::pair<int, int>, std::vector<Eigen::Vector3d>> rows;
+  for (size_t r = 0; r < m.rows(); ++r) {
+    const int k = model.segmentIndex(m.cell(r, m.column("segment")));
+    rows[{static_cast<int>(m.number(r, m.column("pose"))), k}].push_back(
+        {m.number(r, m.column("x")), m.number(r, m.column("y")), m.number(r, m.column("z"))});
+  }
+  for (auto& [key, v] : rows) {
+    ASSERT_EQ(v.size(), segs[key.second].markers.size()) << "markers.csv lists them in model order";
+    Eigen::Matrix3Xd x(3, static_cast<Eigen::Index>(v.size()));
+    for (size_t i = 0; i < v.size(); ++i)
+      x.col(static_cast<Eigen::Index>(i)) = v[i];
+    markers[key] = x;
+  }
+  const CsvTable p(truth / "pose_params.csv");
+  size_t checked = 0;
+  double worst = 0;
+  for (size_t r = 0; r < p.rows(); ++r) {
+    const int pose = static_cast<int>(p.number(r, p.column("pose")));
+    const int child = model.segmentIndex(p.cell(r, p.column("joint")));
+    const int parent = segs[child].parent;
+    ASSERT_FALSE(p.empty(r, p.column("qw"))) << "truth markers are all there";
+    // Eq. 2: the parent's markers onto their reference; eq. 1: the child carried along; eq. 3.
+    const Eigen::Matrix4d M = Eigen::umeyama(markers[{pose, parent}], markers[{0, parent}], false);
+    const Eigen::Matrix3Xd y =
+        (M.topLeftCorner<3, 3>() * markers[{pose, child}]).colwise() + M.topRightCorner<3, 1>();
+    const Eigen::Matrix4d Q = Eigen::umeyama(y, markers[{0, child}], false);
+    Eigen::Quaterniond q(Eigen::Matrix3d(Q.topLeftCorner<3, 3>()));
+    if (q.w() < 0) q.coeffs() = -q.coeffs();
+    const double got[7] = {p.number(r, p.column("qw")), p.number(r, p.column("qx")),
+                           p.number(r, p.column("qy")), p.number(r, p.column("qz")),
+                           p.number(r, p.column("tx")), p.number(r, p.column("ty")),
+                           p.number(r, p.column("tz"))};
+    const double want[7] = {q.w(), q.x(), q.y(), q.z(), Q(0, 3), Q(1, 3), Q(2, 3)};
+    for (int c = 0; c < 7; ++c)
+      worst = std::max(worst, std::abs(got[c] - want[c]));
+    ++checked;
+  }
+  EXPECT_EQ(checked, 6u * 17u);
+  EXPECT_LT(worst, 1e-6);
+}
+
+TEST_F(Analyze, ARangeWithEarlierShapesEqualsTheWholeRunsColumns) {
+  const fs::path part = root / "part";
+  const Printed r = run(kTool + " analyze " + clip.string() + " --from-truth --shapes " +
+                        truth.string() + " --poses 2:5 --out " + part.string() + " --no-report");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const FloatImage whole = readNpy(truth / "deformation.npy");
+  const FloatImage range = readNpy(part / "deformation.npy");
+  ASSERT_EQ(range.rows, whole.rows);
+  ASSERT_EQ(range.cols, 3);
+  size_t values = 0;
+  for (int i = 0; i < whole.rows; ++i)
+    for (int j = 0; j < 3; ++j) {
+      const float a = whole.at(i, j + 2), b = range.at(i, j);
+      ASSERT_EQ(std::isnan(a), std::isnan(b)) << "point " << i << " pose " << j + 2;
+      if (!std::isnan(a)) {
+        ASSERT_FLOAT_EQ(a, b);
+        ++values;
+      }
+    }
+  EXPECT_GT(values, 1000u);
+}
+
+TEST_F(Analyze, BadInputGetsOneClearMessageAndExitStatus2) {
+  struct Case {
+    std::string args, message;
+  };
+  const Case cases[] = {
+      {clip.string() + " --out " + (root / "x").string(), "is a clip: run `handscan process`"},
+      {processed.string() + " --out " + (root / "x").string() + " --poses 4:2",
+       "--poses: expected A:B with A < B (got '4:2')"},
+      {processed.string() + " --out " + (root / "x").string() + " --poses 0:99",
+       "--poses: 0:99 is not a range of the study's 6 poses"},
+      {processed.string() + " --out " + truth.string(), "--out"},
+      {(root / "nothing").string() + " --out " + (root / "x").string(), "INPUT"},
+  };
+  for (const Case& c : cases) {
+    const Printed r = run(kTool + " analyze " + c.args + " --no-report");
+    EXPECT_EQ(r.status, 2) << c.args << "\n" << r.err;
+    EXPECT_THAT(r.err, HasSubstr(c.message)) << c.args;
+    EXPECT_FALSE(fs::exists(root / "x")) << "nothing written for " << c.args;
+  }
+}
+
+}  // namespace
+}  // namespace handscan
