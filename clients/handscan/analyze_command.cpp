@@ -16,6 +16,7 @@
 
 #include "drivers/sim/analysis_truth.h"
 #include "processing/analysis/analysis.h"
+#include "processing/analysis/compare.h"
 
 namespace handscan::cli {
 
@@ -23,6 +24,18 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+struct MergeArgs {
+  std::vector<fs::path> parts;
+  fs::path out;
+  bool force = false, json = false, no_report = false;
+};
+
+struct CompareArgs {
+  fs::path a, b;
+  double match_mm = 1.0;
+  bool json = false;
+};
 
 struct AnalyzeArgs {
   fs::path input, out, shapes;
@@ -95,6 +108,56 @@ int runReport(const fs::path& out, bool quiet) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
 }
 
+// The summary on stdout: JSON, or a table for people.
+void printSummary(json summary, const fs::path& out, bool with_report, bool json_out) {
+  summary["out"] = out.string();
+  summary["report"] = with_report ? json((out / "report.html").string()) : json(nullptr);
+  if (json_out) {
+    std::printf("%s\n", summary.dump(2).c_str());
+  } else {
+    std::printf("analyze: %s -> %s\n", summary["input"].get<std::string>().c_str(), out.c_str());
+    std::printf("  %zu poses (%zu:%zu), %zu shape points over %zu segments\n",
+                summary["pose_count"].get<size_t>(), summary["poses"][0].get<size_t>(),
+                summary["poses"][1].get<size_t>(), summary["points"].get<size_t>(),
+                summary["segments"].size());
+    for (const auto& s : summary["segments"])
+      std::printf("  %-3s %6zu points  observed %3.0f%%  (%zu candidates, %zu carved)\n",
+                  s["name"].get<std::string>().c_str(), s["points"].get<size_t>(),
+                  100 * s["observed_share"].get<double>(), s["candidates"].get<size_t>(),
+                  s["carved"].get<size_t>());
+    const json& d = summary["deformation"];
+    if (!d["mean_mm"].is_null())
+      std::printf(
+          "  deformation: %zu values, mean %.3f mm, P95 %.3f mm; without the %zu nearest "
+          "the observed meshes' boundaries: mean %.3f mm, P95 %.3f mm\n",
+          d["values"].get<size_t>(), d["mean_mm"].get<double>(), d["p95_mm"].get<double>(),
+          d["boundary_values"].get<size_t>(), d["mean_mm_no_boundary"].get<double>(),
+          d["p95_mm_no_boundary"].get<double>());
+    if (summary.contains("truth")) {
+      std::printf("  against the truth (rigid middle: truth nonrigid < 0.05 mm):\n");
+      for (const auto& s : summary["truth"]["segments"])
+        std::printf(
+            "    %-3s rigid P95 %.3f mm (%.3f mm without boundary-nearest, %zu values)  "
+            "correlation with truth %.3f over %zu values\n",
+            s["segment"].get<std::string>().c_str(), s["rigid_p95_mm"].get<double>(),
+            s["rigid_p95_mm_no_boundary"].get<double>(), s["rigid_values"].get<size_t>(),
+            s["correlation"].get<double>(), s["values"].get<size_t>());
+    }
+    std::printf("  R² of the pose model (cross-validated) beside a per-point mean's:\n");
+    for (const auto& r : summary["r2"])
+      if (!r["r2_cv"].is_null())
+        std::printf("    %-3s %.3f  (mean %.3f, %zu points)\n",
+                    r["segment"].get<std::string>().c_str(), r["r2_cv"].get<double>(),
+                    r["r2_mean_share"].get<double>(), r["points"].get<size_t>());
+    for (const auto& s : summary["stages"])
+      std::printf("  %-45s %8.2f s\n", s["name"].get<std::string>().c_str(),
+                  s["seconds"].get<double>());
+    if (with_report)
+      std::printf("  report: %s (open it in a browser: xdg-open %s)\n",
+                  (out / "report.html").c_str(), (out / "report.html").c_str());
+  }
+}
+
 void runAnalyze(const AnalyzeArgs& a) {
   const bool processed = fs::exists(a.input / "range") || fs::exists(a.input / "source.json");
   const bool is_clip = fs::exists(a.input / "clip.yaml");
@@ -152,55 +215,93 @@ void runAnalyze(const AnalyzeArgs& a) {
   writeAnalysis(result, study, a.out, a.force, summary);
   int report = 0;
   if (!a.no_report) report = runReport(a.out, a.json);
-  summary["out"] = a.out.string();
-  summary["report"] =
-      report == 0 && !a.no_report ? json((a.out / "report.html").string()) : json(nullptr);
-  if (a.json) {
-    std::printf("%s\n", summary.dump(2).c_str());
-  } else {
-    std::printf("analyze: %s -> %s\n", study.source.c_str(), a.out.c_str());
-    std::printf("  %zu poses (%zu:%zu), %zu shape points over %zu segments\n", result.poses(),
-                result.first_pose, result.first_pose + result.poses(), result.points,
-                result.shapes.size());
-    for (const auto& s : summary["segments"])
-      std::printf("  %-3s %6zu points  observed %3.0f%%  (%zu candidates, %zu carved)\n",
-                  s["name"].get<std::string>().c_str(), s["points"].get<size_t>(),
-                  100 * s["observed_share"].get<double>(), s["candidates"].get<size_t>(),
-                  s["carved"].get<size_t>());
-    const json& d = summary["deformation"];
-    if (!d["mean_mm"].is_null())
-      std::printf(
-          "  deformation: %zu values, mean %.3f mm, P95 %.3f mm; without the %zu nearest "
-          "the observed meshes' boundaries: mean %.3f mm, P95 %.3f mm\n",
-          d["values"].get<size_t>(), d["mean_mm"].get<double>(), d["p95_mm"].get<double>(),
-          d["boundary_values"].get<size_t>(), d["mean_mm_no_boundary"].get<double>(),
-          d["p95_mm_no_boundary"].get<double>());
-    if (summary.contains("truth")) {
-      std::printf("  against the truth (rigid middle: truth nonrigid < 0.05 mm):\n");
-      for (const auto& s : summary["truth"]["segments"])
-        std::printf(
-            "    %-3s rigid P95 %.3f mm (%.3f mm without boundary-nearest, %zu values)  "
-            "correlation with truth %.3f over %zu values\n",
-            s["segment"].get<std::string>().c_str(), s["rigid_p95_mm"].get<double>(),
-            s["rigid_p95_mm_no_boundary"].get<double>(), s["rigid_values"].get<size_t>(),
-            s["correlation"].get<double>(), s["values"].get<size_t>());
-    }
-    std::printf("  R² of the pose model (cross-validated) beside a per-point mean's:\n");
-    for (const auto& r : summary["r2"])
-      if (!r["r2_cv"].is_null())
-        std::printf("    %-3s %.3f  (mean %.3f, %zu points)\n",
-                    r["segment"].get<std::string>().c_str(), r["r2_cv"].get<double>(),
-                    r["r2_mean_share"].get<double>(), r["points"].get<size_t>());
-    for (const auto& s : summary["stages"])
-      std::printf("  %-45s %8.2f s\n", s["name"].get<std::string>().c_str(),
-                  s["seconds"].get<double>());
-    if (report == 0 && !a.no_report)
-      std::printf("  report: %s (open it in a browser: xdg-open %s)\n",
-                  (a.out / "report.html").c_str(), (a.out / "report.html").c_str());
-  }
+  printSummary(summary, a.out, report == 0 && !a.no_report, a.json);
   if (report != 0)
     throw std::runtime_error("the figures and report.html failed (python3 exit status " +
                              std::to_string(report) + "); the analysis is in " + a.out.string());
+}
+
+// The truth block of a merged folder: recomputed when the clip is at hand.
+void addTruth(json& summary, const Analysis& m, bool from_truth, const json& first) {
+  if (!first.contains("truth") || !first["truth"].contains("clip")) return;
+  const fs::path clip = first["truth"]["clip"].get<std::string>();
+  if (!fs::exists(clip / "truth" / "surface")) {
+    std::fprintf(stderr, "analyze merge: %s: not here; the merged folder has no truth block\n",
+                 clip.c_str());
+    return;
+  }
+  const Study study = from_truth ? sim::openTruthStudy(clip) : openProcessedStudy(m.source);
+  summary["truth"] = sim::toJson(sim::scoreAgainstTruth(m, study, clip, progressLines(true)));
+  summary["truth"]["clip"] = clip.string();
+}
+
+void runMerge(const MergeArgs& a) {
+  if (a.parts.size() < 2) throw std::invalid_argument("merge: give at least two folders");
+  const HandModel model = HandModel::load(a.parts[0] / "hand.yaml");
+  std::vector<Analysis> parts;
+  std::vector<json> summaries;
+  for (const fs::path& p : a.parts) {
+    parts.push_back(readAnalysis(p, model));
+    summaries.push_back(readJson(p / "summary.json"));
+  }
+  // The colour pose stays the first range's: its PLY is copied.
+  size_t first = 0;
+  for (size_t i = 1; i < parts.size(); ++i)
+    if (parts[i].first_pose < parts[first].first_pose) first = i;
+  const fs::path colour_from = a.parts[first];
+  const json head = summaries[first];
+  Analysis m = mergeAnalyses(std::move(parts), a.parts);
+  AnalysisOptions o;
+  computeStatistics(m, model, o);
+  json summary = analysisSummary(m);
+  for (const char* key : {"from_truth", "shapes_from", "carve"})
+    if (head.contains(key)) summary[key] = head[key];
+  summary["merged_from"] = a.parts;
+  addTruth(summary, m, head.value("from_truth", false), head);
+  writeAnalysis(m, model, nullptr, colour_from, a.out, a.force, summary);
+  const int report = a.no_report ? 0 : runReport(a.out, a.json);
+  printSummary(summary, a.out, report == 0 && !a.no_report, a.json);
+  if (report != 0)
+    throw std::runtime_error("the figures and report.html failed (python3 exit status " +
+                             std::to_string(report) + "); the analysis is in " + a.out.string());
+}
+
+void runCompare(const CompareArgs& a) {
+  const HandModel model = HandModel::load(a.a / "hand.yaml");
+  const Analysis x = readAnalysis(a.a, model), y = readAnalysis(a.b, model);
+  const AnalysisComparison c = compareAnalyses(x, y, a.match_mm);
+  json segs = json::array();
+  for (const auto& s : c.segments)
+    segs.push_back({{"segment", s.segment},
+                    {"points_a", s.points_a},
+                    {"points_b", s.points_b},
+                    {"a_to_b_mm", s.a_to_b_mm},
+                    {"b_to_a_mm", s.b_to_a_mm},
+                    {"chamfer_mm", s.chamfer_mm},
+                    {"beyond_cap_a", s.beyond_cap_a},
+                    {"beyond_cap_b", s.beyond_cap_b},
+                    {"pairs", s.pairs},
+                    {"values", s.values},
+                    {"mae_mm", s.mae_mm}});
+  const json j{{"a", a.a.string()},      {"b", a.b.string()},
+               {"match_mm", a.match_mm}, {"chamfer_mm", c.chamfer_mm},
+               {"mae_mm", c.mae_mm},     {"values", c.values},
+               {"segments", segs}};
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("compare: A %s\n         B %s\n", a.a.c_str(), a.b.c_str());
+  std::printf(
+      "  seg  points A  points B   A->B mm   B->A mm  Chamfer mm  deformation MAE mm "
+      "(values)\n");
+  for (const auto& s : c.segments)
+    std::printf("  %-3s %9zu %9zu %9.3f %9.3f %11.3f %12.3f (%zu)\n", s.segment.c_str(), s.points_a,
+                s.points_b, s.a_to_b_mm, s.b_to_a_mm, s.chamfer_mm, s.mae_mm, s.values);
+  std::printf(
+      "  all: Chamfer %.3f mm (mean of both directions over all points), deformation "
+      "MAE %.3f mm over %zu values where both have one\n",
+      c.chamfer_mm, c.mae_mm, c.values);
 }
 
 }  // namespace
@@ -212,9 +313,8 @@ void addAnalyzeCommand(CLI::App& app) {
       "Segment shapes (PPP intersection), non-rigid deformation, pose parameters, "
       "figures 9-11 and report.html (docs/analysis.md)");
   cmd->add_option("INPUT", a->input,
-                  "A folder written by `handscan process`, or with --from-truth a simulated clip")
-      ->required();
-  cmd->add_option("--out", a->out, "Output folder")->required();
+                  "A folder written by `handscan process`, or with --from-truth a simulated clip");
+  cmd->add_option("--out", a->out, "Output folder");
   cmd->add_option("--pose", a->pose, "The pose drawn in colour (pose_KKKK_colour.ply, fig10)");
   cmd->add_option("--radius", a->radius,
                   "A shape point gets a value only with an observed triangle this near (mm)")
@@ -240,12 +340,42 @@ void addAnalyzeCommand(CLI::App& app) {
   cmd->add_flag("--force", a->force, "Replace an existing --out");
   cmd->add_flag("--no-report", a->no_report, "Skip the figures and report.html (no Python)");
   cmd->add_flag("--json", a->json, "Print the summary as JSON (stdout); progress only on a tty");
-  cmd->callback([a] {
+  auto m = std::make_shared<MergeArgs>();
+  CLI::App* merge = cmd->add_subcommand(
+      "merge", "Join folders of consecutive --poses ranges (run with the same --shapes) into one");
+  merge->add_option("DIR", m->parts, "The ranges' folders")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  merge->add_option("--out", m->out, "Output folder")->required();
+  merge->add_flag("--force", m->force, "Replace an existing --out");
+  merge->add_flag("--no-report", m->no_report, "Skip the figures and report.html");
+  merge->add_flag("--json", m->json, "Print the summary as JSON (stdout)");
+  auto c = std::make_shared<CompareArgs>();
+  CLI::App* compare = cmd->add_subcommand(
+      "compare", "Shapes (Chamfer) and deformation (MAE) of two analyses of the same poses");
+  compare->add_option("A", c->a, "An analysis folder")->required()->check(CLI::ExistingDirectory);
+  compare->add_option("B", c->b, "Another, of the same poses")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  compare
+      ->add_option("--match", c->match_mm,
+                   "Pair a point of A with B's nearest within this for the MAE (mm)")
+      ->check(CLI::PositiveNumber);
+  compare->add_flag("--json", c->json, "Print the comparison as JSON (stdout)");
+  auto wrap = [](auto&& f) {
     try {
-      runAnalyze(*a);
+      f();
     } catch (const StudyError& e) {
       throw std::invalid_argument(e.what());
     }
+  };
+  merge->callback([m, wrap] { wrap([&] { runMerge(*m); }); });
+  compare->callback([c, wrap] { wrap([&] { runCompare(*c); }); });
+  cmd->callback([cmd, a, wrap] {
+    if (cmd->got_subcommand("merge") || cmd->got_subcommand("compare")) return;
+    if (a->input.empty()) throw std::invalid_argument("INPUT: required (or: merge, compare)");
+    if (a->out.empty()) throw std::invalid_argument("--out: required");
+    wrap([&] { runAnalyze(*a); });
   });
 }
 

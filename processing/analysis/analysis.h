@@ -106,6 +106,18 @@ void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOption
 void writeAnalysis(const Analysis& a, const Study& study, const std::filesystem::path& dir,
                    bool force, const nlohmann::json& summary);
 
+// The same, with the colour pose placed by `colour` or (null) its PLY copied from `colour_from`.
+void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* colour,
+                   const std::filesystem::path& colour_from, const std::filesystem::path& dir,
+                   bool force, const nlohmann::json& summary);
+
+// Reads what writeAnalysis wrote (statistics and R² are not read: computeStatistics()).
+// Throws StudyError naming the file.
+Analysis readAnalysis(const std::filesystem::path& dir, const HandModel& model);
+// Joins folders of consecutive pose ranges with the same shapes (`handscan analyze merge`), in
+// pose order; `dirs` name them in errors. Throws StudyError for gaps, overlaps or other shapes.
+Analysis mergeAnalyses(std::vector<Analysis> parts, const std::vector<std::filesystem::path>& dirs);
+
 // Reads the shapes an earlier run wrote (DIR/segments/<name>.ply), one per model segment, for
 // --shapes. Throws StudyError naming the file.
 std::vector<SegmentShape> readShapes(const std::filesystem::path& dir, const HandModel& model);

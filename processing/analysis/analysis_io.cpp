@@ -1,8 +1,10 @@
 // writeAnalysis: the output folder of `handscan analyze` (docs/analysis.md "Outputs").
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <numeric>
 
 #include "processing/analysis/analysis.h"
 #include "processing/core/partial_folder.h"
@@ -84,10 +86,17 @@ json optionalNumber(const std::optional<double>& v) {
 
 void writeAnalysis(const Analysis& a, const Study& study, const fs::path& dir, bool force,
                    const json& summary) {
+  writeAnalysis(a, study.model, &study.poses.at(a.colour_pose), {}, dir, force, summary);
+}
+
+void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* colour,
+                   const fs::path& colour_from, const fs::path& dir, bool force,
+                   const json& summary) {
   PartialFolder folder(dir, force);
   const fs::path out = folder.path();
   const size_t n = a.poses();
   fs::create_directories(out / "segments");
+  model.save(out / "hand.yaml");  // names the segments and joints for merge and for readers
   // Shapes, segment frame.
   for (size_t k = 0; k < a.shapes.size(); ++k) {
     const SegmentShape& s = a.shapes[k];
@@ -156,9 +165,13 @@ void writeAnalysis(const Analysis& a, const Study& study, const fs::path& dir, b
     }
   }
   // One pose in colour, world coordinates.
-  {
+  char name[64];
+  std::snprintf(name, sizeof name, "pose_%04zu_colour.ply", a.colour_pose);
+  if (!colour) {
+    fs::copy_file(colour_from / name, out / name);
+  } else {
     const size_t j = a.colour_pose - a.first_pose;
-    const StudyPose& pose = study.poses.at(a.colour_pose);
+    const StudyPose& pose = *colour;
     std::vector<Eigen::Vector3f> pts;
     std::vector<float> mm;
     for (size_t k = 0; k < a.shapes.size(); ++k) {
@@ -169,8 +182,6 @@ void writeAnalysis(const Analysis& a, const Study& study, const fs::path& dir, b
         mm.push_back(a.value(a.first_point[k] + i, j));
       }
     }
-    char name[64];
-    std::snprintf(name, sizeof name, "pose_%04zu_colour.ply", a.colour_pose);
     writeColourPly(out / name, pts, mm);
   }
   openText(out / "summary.json") << summary.dump(2) << "\n";
@@ -197,7 +208,178 @@ std::vector<SegmentShape> readShapes(const fs::path& dir, const HandModel& model
     s.candidates = s.points.size();
     out.push_back(std::move(s));
   }
+  // The carving's counts, from the run that carved them.
+  if (std::ifstream f(dir / "summary.json"); f) {
+    try {
+      const json j = json::parse(f);
+      for (size_t k = 0; k < out.size() && k < j.at("segments").size(); ++k) {
+        const json& js = j["segments"][k];
+        out[k].candidates = js.value("candidates", out[k].candidates);
+        out[k].carved = js.value("carved", size_t(0));
+        out[k].observations = js.value("observations", size_t(0));
+      }
+    } catch (const json::exception& e) {
+      throw StudyError((dir / "summary.json").string() + ": " + e.what());
+    }
+  }
   return out;
+}
+
+namespace {
+
+std::vector<uint8_t> readNpyU8(const fs::path& path, size_t rows, size_t cols) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw StudyError(path.string() + ": cannot open");
+  char magic[8];
+  if (!f.read(magic, 8) || std::string(magic, 6) != "\x93NUMPY")
+    throw StudyError(path.string() + ": not a .npy file");
+  unsigned char l[2];
+  f.read(reinterpret_cast<char*>(l), 2);
+  std::string header(static_cast<size_t>(l[0] | (l[1] << 8)), '\0');
+  f.read(header.data(), static_cast<std::streamsize>(header.size()));
+  std::string shape = "(";  // appended, not `"(" + …`: GCC 12's -Wrestrict false positive
+  shape.append(std::to_string(rows)).append(", ").append(std::to_string(cols)).append(")");
+  if (header.find("'|u1'") == std::string::npos || header.find(shape) == std::string::npos)
+    throw StudyError(path.string() + ": expected uint8 of shape " + shape + " (got " + header +
+                     ")");
+  std::vector<uint8_t> v(rows * cols);
+  if (!f.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(v.size())))
+    throw StudyError(path.string() + ": truncated data");
+  return v;
+}
+
+}  // namespace
+
+Analysis readAnalysis(const fs::path& dir, const HandModel& model) {
+  const fs::path sp = dir / "summary.json";
+  std::ifstream sf(sp);
+  if (!sf) throw StudyError(sp.string() + ": cannot open (is this a folder of handscan analyze?)");
+  json j;
+  try {
+    j = json::parse(sf);
+  } catch (const json::exception& e) {
+    throw StudyError(sp.string() + ": " + e.what());
+  }
+  Analysis a;
+  try {
+    a.source = j.at("input").get<std::string>();
+    a.first_pose = j.at("poses").at(0).get<size_t>();
+    a.seqs = j.at("seqs").get<std::vector<int64_t>>();
+    a.radius_mm = j.at("radius_mm").get<float>();
+    a.colour_pose = j.at("colour_pose").get<size_t>();
+    for (const auto& st : j.at("stages"))
+      a.stages.push_back({st.at("name").get<std::string>(), st.at("seconds").get<double>()});
+  } catch (const json::exception& e) {
+    throw StudyError(sp.string() + ": " + e.what());
+  }
+  for (const auto& seg : model.segments())
+    a.segment_names.push_back(seg.name);
+  a.shapes = readShapes(dir, model);
+  try {
+    for (size_t k = 0; k < a.shapes.size(); ++k) {
+      const json& js = j.at("segments").at(k);
+      a.shapes[k].candidates = js.at("candidates").get<size_t>();
+      a.shapes[k].carved = js.at("carved").get<size_t>();
+      a.shapes[k].observations = js.value("observations", size_t(0));
+    }
+  } catch (const json::exception& e) {
+    throw StudyError(sp.string() + ": segments: " + e.what());
+  }
+  for (const auto& s : a.shapes) {
+    a.first_point.push_back(a.points);
+    a.points += s.points.size();
+    a.observed_share.push_back(shapeCoverage(s));
+  }
+  const size_t n = a.seqs.size();
+  FloatImage d;
+  try {
+    d = readNpy(dir / "deformation.npy");
+  } catch (const std::exception& e) {
+    throw StudyError(e.what());
+  }
+  if (static_cast<size_t>(d.rows) != a.points || static_cast<size_t>(d.cols) != n)
+    throw StudyError((dir / "deformation.npy").string() + ": shape (" + std::to_string(d.rows) +
+                     ", " + std::to_string(d.cols) + "), expected (" + std::to_string(a.points) +
+                     ", " + std::to_string(n) + ") from segments/ and summary.json");
+  a.deformation = std::move(d.data);
+  a.feature = readNpyU8(dir / "deformation_feature.npy", a.points, n);
+  // Pose parameters, back into JointPose per pose.
+  const CsvTable t(dir / "pose_params.csv");
+  const size_t cp = t.column("pose"), cj = t.column("joint");
+  const size_t cq[4] = {t.column("qw"), t.column("qx"), t.column("qy"), t.column("qz")};
+  const size_t ct[3] = {t.column("tx"), t.column("ty"), t.column("tz")};
+  std::vector<JointPose> blank;
+  for (size_t k = 0; k < model.segments().size(); ++k)
+    if (model.segments()[k].parent >= 0) {
+      JointPose jp;
+      jp.child = static_cast<int>(k);
+      jp.parent = model.segments()[k].parent;
+      blank.push_back(jp);
+    }
+  a.joints.assign(n, blank);
+  for (size_t r = 0; r < t.rows(); ++r) {
+    const double pose = t.number(r, cp);
+    if (pose < static_cast<double>(a.first_pose) || pose >= static_cast<double>(a.first_pose + n))
+      throw StudyError(t.where(r, cp) + ": pose " + t.cell(r, cp) + " outside the folder's range");
+    const int child = model.segmentIndex(t.cell(r, cj));
+    auto it = std::find_if(blank.begin(), blank.end(),
+                           [&](const JointPose& x) { return x.child == child; });
+    if (it == blank.end())
+      throw StudyError(t.where(r, cj) + ": unknown joint '" + t.cell(r, cj) + "'");
+    if (t.empty(r, cq[0])) continue;
+    JointPose& jp = a.joints[static_cast<size_t>(pose) - a.first_pose][it - blank.begin()];
+    jp.valid = true;
+    jp.q = Eigen::Quaterniond(t.number(r, cq[0]), t.number(r, cq[1]), t.number(r, cq[2]),
+                              t.number(r, cq[3]));
+    jp.t = Eigen::Vector3d(t.number(r, ct[0]), t.number(r, ct[1]), t.number(r, ct[2]));
+  }
+  return a;
+}
+
+Analysis mergeAnalyses(std::vector<Analysis> parts, const std::vector<fs::path>& dirs) {
+  if (parts.empty()) throw StudyError("merge: no folders");
+  std::vector<size_t> order(parts.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(),
+            [&](size_t x, size_t y) { return parts[x].first_pose < parts[y].first_pose; });
+  Analysis m = parts[order[0]];
+  const size_t total = std::accumulate(parts.begin(), parts.end(), size_t(0),
+                                       [](size_t s, const Analysis& p) { return s + p.poses(); });
+  std::vector<float> d(m.points * total);
+  std::vector<uint8_t> f(m.points * total);
+  m.seqs.clear();
+  m.joints.clear();
+  m.stages.clear();
+  size_t col = 0;
+  for (size_t i : order) {
+    const Analysis& p = parts[i];
+    const std::string name = dirs[i].string();
+    if (p.first_pose != m.first_pose + col)
+      throw StudyError("merge: " + name + " starts at pose " + std::to_string(p.first_pose) +
+                       " (expected " + std::to_string(m.first_pose + col) +
+                       ": the ranges must follow each other without gaps or overlaps)");
+    bool same = p.points == m.points && p.radius_mm == m.radius_mm;
+    for (size_t k = 0; same && k < p.shapes.size(); ++k)
+      same = p.shapes[k].points == parts[order[0]].shapes[k].points;
+    if (!same)
+      throw StudyError("merge: " + name + " has other shapes or another radius than " +
+                       dirs[order[0]].string() + " (run the ranges with the same --shapes)");
+    const size_t n = p.poses();
+    for (size_t pt = 0; pt < m.points; ++pt)
+      for (size_t j = 0; j < n; ++j) {
+        d[pt * total + col + j] = p.deformation[pt * n + j];
+        f[pt * total + col + j] = p.feature[pt * n + j];
+      }
+    m.seqs.insert(m.seqs.end(), p.seqs.begin(), p.seqs.end());
+    m.joints.insert(m.joints.end(), p.joints.begin(), p.joints.end());
+    for (const auto& st : p.stages)
+      m.stages.push_back({name + ": " + st.name, st.seconds});
+    col += n;
+  }
+  m.deformation = std::move(d);
+  m.feature = std::move(f);
+  m.source = parts[order[0]].source;
+  return m;
 }
 
 json analysisSummary(const Analysis& a) {
@@ -205,6 +387,7 @@ json analysisSummary(const Analysis& a) {
   j["input"] = a.source;
   j["poses"] = {a.first_pose, a.first_pose + a.poses()};
   j["pose_count"] = a.poses();
+  j["seqs"] = a.seqs;
   j["radius_mm"] = a.radius_mm;
   j["colour_pose"] = a.colour_pose;
   j["points"] = a.points;

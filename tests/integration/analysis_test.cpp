@@ -166,7 +166,7 @@ TEST_F(Analyze, PoseParametersEqualAnIndependentComputationFromTheTruthMarkers) 
   EXPECT_LT(worst, 1e-6);
 }
 
-TEST_F(Analyze, ARangeWithEarlierShapesEqualsTheWholeRunsColumns) {
+TEST_F(Analyze, RangesWithEarlierShapesMergeIntoTheWholeRun) {
   const fs::path part = root / "part";
   const Printed r = run(kTool + " analyze " + clip.string() + " --from-truth --shapes " +
                         truth.string() + " --poses 2:5 --out " + part.string() + " --no-report");
@@ -186,6 +186,39 @@ TEST_F(Analyze, ARangeWithEarlierShapesEqualsTheWholeRunsColumns) {
       }
     }
   EXPECT_GT(values, 1000u);
+  // The three ranges of a batch run, merged: the whole run again.
+  for (const char* r : {"0:2", "5:6"}) {
+    const Printed p = run(kTool + " analyze " + clip.string() + " --from-truth --shapes " +
+                          truth.string() + " --poses " + r + " --out " +
+                          (root / (std::string("part") + r[0])).string() + " --no-report");
+    ASSERT_EQ(p.status, 0) << p.err;
+  }
+  const fs::path merged = root / "merged";
+  const Printed m =
+      run(kTool + " analyze merge " + (root / "part5").string() + " " + part.string() + " " +
+          (root / "part0").string() + " --out " + merged.string() + " --no-report --json");
+  ASSERT_EQ(m.status, 0) << m.err;
+  const FloatImage joined = readNpy(merged / "deformation.npy");
+  ASSERT_EQ(joined.cols, whole.cols);
+  for (size_t i = 0; i < whole.data.size(); ++i)
+    ASSERT_TRUE(whole.data[i] == joined.data[i] ||
+                (std::isnan(whole.data[i]) && std::isnan(joined.data[i])))
+        << i;
+  EXPECT_EQ(readAll(merged / "point_stats.csv"), readAll(truth / "point_stats.csv"));
+  EXPECT_EQ(readAll(merged / "pose_params.csv"), readAll(truth / "pose_params.csv"));
+  // Ranges with a gap are refused.
+  const Printed gap = run(kTool + " analyze merge " + (root / "part0").string() + " " +
+                          (root / "part5").string() + " --out " + (root / "x").string());
+  EXPECT_EQ(gap.status, 2);
+  EXPECT_THAT(gap.err, HasSubstr("starts at pose 5 (expected 2"));
+  // And compare says the merged run is the whole run.
+  const Printed c =
+      run(kTool + " analyze compare " + truth.string() + " " + merged.string() + " --json");
+  ASSERT_EQ(c.status, 0) << c.err;
+  const json cj = json::parse(c.out);
+  EXPECT_EQ(cj["chamfer_mm"].get<double>(), 0.0);
+  EXPECT_EQ(cj["mae_mm"].get<double>(), 0.0);
+  EXPECT_GT(cj["values"].get<size_t>(), 1000u);
 }
 
 TEST_F(Analyze, BadInputGetsOneClearMessageAndExitStatus2) {
