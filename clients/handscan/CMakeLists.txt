@@ -4,6 +4,9 @@ target_link_libraries(handscan PRIVATE handscan_sim handscan_daemon handscan_sto
 # `handscan analyze` draws its figures with the Python package of this tree.
 target_compile_definitions(handscan PRIVATE
   HANDSCAN_PYTHON_SOURCE_DIR="${PROJECT_SOURCE_DIR}/clients/python")
+# `handscan bench deformation`: the deformation stage beside Open3D (tests/bench/open3d_closest_points.py).
+target_sources(handscan PRIVATE deformation_bench.cpp)
+target_link_libraries(handscan PRIVATE TBB::tbb)
 # Offline reading of recordings (store/recording.h): export, session repair and show.
 target_sources(handscan PRIVATE export_command.cpp session_command.cpp)
 if(TARGET CLI11::CLI11)

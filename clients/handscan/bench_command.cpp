@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "clients/handscan/deformation_bench.h"
 #include "clients/handscan/record_bench.h"
 #include "daemon/cli_checks.h"
 #include "daemon/rig_factory.h"
@@ -254,6 +255,7 @@ void addBenchCommand(CLI::App& app) {
     }
   });
   addRecordBench(bench);
+  addDeformationBench(bench);
 }
 
 }  // namespace handscan::cli

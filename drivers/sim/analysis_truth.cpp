@@ -127,7 +127,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
                                                  const AnalysisProgress& progress) {
   const size_t ns = a.shapes.size(), n = a.poses();
   struct Acc {
-    std::vector<double> rigid, rigid_nb;
+    std::vector<double> rigid_paper, rigid, rigid_nb;
     double sm = 0, st = 0, smm = 0, stt = 0, smt = 0;
     size_t values = 0;
   };
@@ -175,12 +175,13 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
         if (!std::isfinite(truth_mm[i])) continue;
         const size_t p = a.first_point[k] + i;
         const double m = a.deformation[p * n + j], t = truth_mm[i];
+        if (t < 0.05) c.rigid_paper.push_back(m);
+        if (!a.counted(p, j, true)) continue;
+        if (t < 0.05) c.rigid.push_back(m);
+        if (!a.counted(p, j)) continue;
+        if (t < 0.05) c.rigid_nb.push_back(m);
         ++c.values;
         c.sm += m, c.st += t, c.smm += m * m, c.stt += t * t, c.smt += m * t;
-        if (t < 0.05) {
-          c.rigid.push_back(m);
-          if (!(a.feature[p * n + j] & kBoundaryBit)) c.rigid_nb.push_back(m);
-        }
       }
     }
     if (progress) progress("truth", j + 1, n);
@@ -192,6 +193,8 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
     s.segment = a.shapes[k].name;
     s.values = c.values;
     s.rigid_values = c.rigid.size();
+    s.rigid_values_paper = c.rigid_paper.size();
+    s.rigid_p95_paper_mm = percentile(c.rigid_paper, 0.95);
     s.rigid_values_no_boundary = c.rigid_nb.size();
     s.rigid_p95_mm = percentile(c.rigid, 0.95);
     s.rigid_p95_no_boundary_mm = percentile(c.rigid_nb, 0.95);
@@ -212,7 +215,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
 
 nlohmann::json toJson(const std::vector<SegmentTruthScore>& scores) {
   nlohmann::json segs = nlohmann::json::array();
-  double worst = 0, worst_nb = 0;
+  double worst = 0, worst_nb = 0, worst_paper = 0;
   for (const auto& s : scores) {
     segs.push_back({{"segment", s.segment},
                     {"values", s.values},
@@ -221,15 +224,19 @@ nlohmann::json toJson(const std::vector<SegmentTruthScore>& scores) {
                     {"rigid_values_no_boundary", s.rigid_values_no_boundary},
                     {"rigid_p95_mm_no_boundary", s.rigid_p95_no_boundary_mm},
                     {"rigid_max_mm", s.rigid_max_mm},
+                    {"rigid_values_paper_rule", s.rigid_values_paper},
+                    {"rigid_p95_mm_paper_rule", s.rigid_p95_paper_mm},
                     {"correlation", s.correlation},
                     {"truth_mean_mm", s.truth_mean_mm},
                     {"measured_mean_mm", s.measured_mean_mm}});
     worst = std::max(worst, s.rigid_p95_mm);
+    worst_paper = std::max(worst_paper, s.rigid_p95_paper_mm);
     worst_nb = std::max(worst_nb, s.rigid_p95_no_boundary_mm);
   }
   return {{"segments", segs},
           {"rigid_p95_mm_worst_segment", worst},
-          {"rigid_p95_mm_no_boundary_worst_segment", worst_nb}};
+          {"rigid_p95_mm_no_boundary_worst_segment", worst_nb},
+          {"rigid_p95_mm_paper_rule_worst_segment", worst_paper}};
 }
 
 }  // namespace handscan::sim

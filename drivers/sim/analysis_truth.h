@@ -21,10 +21,15 @@ Study openTruthStudy(const std::filesystem::path& clip);
 
 struct SegmentTruthScore {
   std::string segment;
-  size_t values = 0;        // (point, pose) values whose place has truth of this segment's skin
-  size_t rigid_values = 0;  // of which truth nonrigid_mm < 0.05
-  double rigid_p95_mm = 0, rigid_p95_no_boundary_mm = 0, rigid_max_mm = 0;
-  size_t rigid_values_no_boundary = 0;
+  // Counted values (Analysis::counted) whose place has truth skin of this segment; the
+  // correlation and the means are over these.
+  size_t values = 0;
+  // Where the truth skin is rigid (nonrigid_mm < 0.05): the P95 of the deformation over every
+  // value of the paper's rule, over those facing their camera (boundary-nearest included:
+  // rigid_*), and over the counted ones (rigid_*_no_boundary).
+  size_t rigid_values_paper = 0, rigid_values = 0, rigid_values_no_boundary = 0;
+  double rigid_p95_paper_mm = 0, rigid_p95_mm = 0, rigid_p95_no_boundary_mm = 0;
+  double rigid_max_mm = 0;
   double correlation = 0;  // Pearson, measured deformation against truth nonrigid_mm
   double truth_mean_mm = 0, measured_mean_mm = 0;
 };

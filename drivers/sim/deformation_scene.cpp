@@ -365,9 +365,9 @@ std::filesystem::path defaultOpen3dScript() {
   return HANDSCAN_OPEN3D_SCRIPT;
 }
 
-Open3dBaseline runOpen3dBaseline(const std::filesystem::path& dir, int poses, float radius_mm,
-                                 const std::vector<float>& ours_distance, const std::string& python,
-                                 const std::filesystem::path& script) {
+Open3dBaseline runOpen3dBaseline(const std::filesystem::path& dir, int poses, int repeats,
+                                 float radius_mm, const std::vector<float>& ours_distance,
+                                 const std::string& python, const std::filesystem::path& script) {
   Open3dBaseline b;
   if (!std::filesystem::exists(python)) {
     b.error = python + " not found";
@@ -391,7 +391,8 @@ Open3dBaseline runOpen3dBaseline(const std::filesystem::path& dir, int poses, fl
     return q + "'";
   };
   const std::string cmd = quote(python) + " " + quote(script.string()) + " --dir " +
-                          quote(dir.string()) + " --poses " + std::to_string(poses) + " --radius " +
+                          quote(dir.string()) + " --poses " + std::to_string(poses) +
+                          " --repeats " + std::to_string(repeats) + " --radius " +
                           std::to_string(radius_mm) + " 2>&1";
   FILE* pipe = popen(cmd.c_str(), "r");
   if (!pipe) {

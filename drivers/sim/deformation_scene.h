@@ -8,7 +8,7 @@
 // boundary as in a fused range scan), holes where the pose hid the skin, 0.1 mm range noise, the
 // whole moved rigidly by the pose. The shape points lie on the same parts, displaced along the
 // normal by a non-rigid deformation (bulges at the joints growing with flexion, ±5 mm at most):
-// every one lies within 10 mm of an observed triangle. Beyond them, `far_fraction` of the points
+// every one lies within 12 mm of an observed triangle. Beyond them, `far_fraction` of the points
 // float 16.5–40 mm above the back of the hand, farther than the 15 mm rule from every triangle
 // (the palm is convex), so that they must get no value. Deterministic in the pose index.
 #pragma once
@@ -26,14 +26,14 @@ namespace handscan::sim {
 struct DeformationSceneOptions {
   size_t points = 155106;     // shape points per pose (the paper's 155,106)
   double far_fraction = 0.1;  // of `points`, placed where nothing was observed
-  double edge_mm = 1.2;       // triangle size of the observed surface
+  double edge_mm = 1.16;      // triangle size of the observed surface (≈ 60k triangles)
   int holes = 15;             // per pose, 3–9 mm radius
 };
 
 struct DeformationPose {
   TriangleMesh observed;  // world mm
   std::vector<Eigen::Vector3f> points;
-  // The first `near_points` lie within 10 mm of `observed`; the rest farther than 16 mm.
+  // The first `near_points` lie within 12 mm of `observed`; the rest farther than 16 mm.
   size_t near_points = 0;
 };
 
@@ -53,18 +53,21 @@ struct Open3dBaseline {
   std::string version;
   int poses = 0;
   int threads = 0;
-  double ms_per_pose = 0;  // median over the poses: scene build + queries + the radius rule
-  double build_ms = 0;     // median of the scene build alone
+  // Each pose's best of the script's runs, averaged over the poses: scene build + queries + the
+  // radius rule; and the scene build alone (add_triangles and the BVH's commit).
+  double ms_per_pose = 0;
+  double build_ms = 0;
   // Against `ours_distance` of pose 0, when given: values one side only, and the largest
   // difference where both have one (mm).
   size_t value_mismatches = 0;
   double max_difference_mm = 0;
 };
 std::filesystem::path defaultOpen3dScript();
-// Runs `python script --dir DIR --poses N --radius R`, after writing `ours_distance` (pose 0's,
-// NaN for no value) to DIR when not empty; \context blocks for the script's run (seconds).
-Open3dBaseline runOpen3dBaseline(const std::filesystem::path& dir, int poses, float radius_mm,
-                                 const std::vector<float>& ours_distance,
+// Runs `python script --dir DIR --poses N --repeats R --radius MM`, after writing `ours_distance`
+// (pose 0's, NaN for no value) to DIR when not empty. \context Blocks for the script's run
+// (seconds).
+Open3dBaseline runOpen3dBaseline(const std::filesystem::path& dir, int poses, int repeats,
+                                 float radius_mm, const std::vector<float>& ours_distance,
                                  const std::string& python = "/usr/bin/python3",
                                  const std::filesystem::path& script = defaultOpen3dScript());
 

@@ -78,8 +78,8 @@ double shapeCoverage(const SegmentShape& shape) {
   return std::accumulate(hit.begin(), hit.end(), 0.0) / static_cast<double>(hit.size());
 }
 
-TriangleMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
-                          const RangeMeshOptions& options) {
+FusedMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
+                       const RangeMeshOptions& options) {
   std::vector<RangeImage> ranges(views.size());
   std::vector<CameraMesh> meshes(views.size());
   tbb::parallel_for(size_t(0), views.size(), [&](size_t i) {
@@ -98,7 +98,7 @@ TriangleMesh observedMesh(const Study& study, const std::vector<StudyView>& view
   std::vector<const RangeImage*> rp;
   for (const auto& r : ranges)
     rp.push_back(&r);
-  return fuseMeshes(meshes, rp, study.rig.cameras, options).mesh;
+  return fuseMeshes(meshes, rp, study.rig.cameras, options);
 }
 
 Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
@@ -137,27 +137,33 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
 
   const auto t0 = Clock::now();
   double mesh_s = 0, bvh_s = 0, query_s = 0;
-  std::vector<Eigen::Vector3f> placed;
+  std::vector<Eigen::Vector3f> placed, placed_normals, viewpoints;
   std::vector<float> dist;
   std::vector<uint8_t> feat;
   for (size_t j = 0; j < n; ++j) {
     const StudyPose& pose = study.poses[first + j];
     auto tm = Clock::now();
-    const TriangleMesh mesh = observedMesh(study, study.load_views(first + j), options.mesh);
+    FusedMesh fused = observedMesh(study, study.load_views(first + j), options.mesh);
+    // Where each triangle was seen from: its camera's centre.
+    viewpoints.clear();
+    for (const auto& t : fused.mesh.triangles)
+      viewpoints.push_back(study.rig.cameras.at(fused.camera.at(t[0])).center().cast<float>());
     mesh_s += since(tm);
     tm = Clock::now();
-    const ObservedSurface surface(mesh);
+    const ObservedSurface surface(std::move(fused.mesh));
     bvh_s += since(tm);
     tm = Clock::now();
     for (size_t k = 0; k < segs.size(); ++k) {
       if (!pose.world_from_segment[k] || a.shapes[k].points.empty()) continue;
       const Eigen::Isometry3f T = pose.world_from_segment[k]->cast<float>();
       placed.clear();
-      for (const auto& p : a.shapes[k].points)
-        placed.push_back(T * p);
+      placed_normals.clear();
+      for (const auto& p : a.shapes[k].points) placed.push_back(T * p);
+      for (const auto& q : a.shapes[k].normals) placed_normals.push_back(T.linear() * q);
       dist.resize(placed.size());
       feat.resize(placed.size());
-      measureDeformation(surface, placed, options.radius_mm, dist.data(), feat.data());
+      measureDeformation(surface, placed, &placed_normals, &viewpoints, options.radius_mm,
+                         dist.data(), feat.data());
       for (size_t i = 0; i < placed.size(); ++i) {
         a.deformation[(a.first_point[k] + i) * n + j] = dist[i];
         a.feature[(a.first_point[k] + i) * n + j] = feat[i];
@@ -224,20 +230,27 @@ void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOption
   a.stats.assign(a.points, {});
   tbb::parallel_for(size_t(0), a.points, [&](size_t p) {
     PointStats& s = a.stats[p];
-    double sum = 0, sum2 = 0, sum_nb = 0;
+    double sum = 0, sum2 = 0, sum_b = 0, sum2_b = 0;
     for (size_t j = 0; j < n; ++j) {
-      const float v = a.deformation[p * n + j];
-      if (!std::isfinite(v)) continue;
+      if (!a.counted(p, j, true)) continue;
+      const double v = a.deformation[p * n + j];
+      ++s.count_with_boundary;
+      sum_b += v;
+      sum2_b += v * v;
+      if (!a.counted(p, j)) continue;
       ++s.count;
       sum += v;
-      sum2 += double(v) * v;
-      if (!(a.feature[p * n + j] & kBoundaryBit)) ++s.count_no_boundary, sum_nb += v;
+      sum2 += v * v;
     }
     if (s.count) {
       s.mean_mm = sum / s.count;
       s.var_mm2 = std::max(0.0, sum2 / s.count - s.mean_mm * s.mean_mm);
     }
-    if (s.count_no_boundary) s.mean_no_boundary_mm = sum_nb / s.count_no_boundary;
+    if (s.count_with_boundary) {
+      s.mean_with_boundary_mm = sum_b / s.count_with_boundary;
+      s.var_with_boundary_mm2 =
+          std::max(0.0, sum2_b / s.count_with_boundary - s.mean_with_boundary_mm * s.mean_with_boundary_mm);
+    }
   });
 
   // R² of the pose model, per segment.
@@ -290,7 +303,7 @@ void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOption
       tbb::parallel_for(size_t(0), chosen.size(), [&](size_t c) {
         std::vector<Eigen::Index> rows;
         for (size_t i = 0; i < poses.size(); ++i)
-          if (std::isfinite(a.deformation[chosen[c] * n + poses[i]]))
+          if (a.counted(chosen[c], poses[i]))
             rows.push_back(static_cast<Eigen::Index>(i));
         if (rows.size() < static_cast<size_t>(2 * options.r2_folds)) return;
         Eigen::MatrixXd Xp(static_cast<Eigen::Index>(rows.size()), X.cols());

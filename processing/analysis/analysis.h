@@ -4,6 +4,7 @@
 // by pose; `handscan analyze` writes the result with writeAnalysis().
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -36,10 +37,12 @@ struct AnalysisOptions {
 using AnalysisProgress = std::function<void(std::string_view stage, size_t done, size_t total)>;
 
 struct PointStats {
-  double mean_mm = 0, var_mm2 = 0;  // over the poses with a value (population variance)
+  // Over the poses with a counted value (Analysis::counted; population variance).
+  double mean_mm = 0, var_mm2 = 0;
   uint32_t count = 0;
-  double mean_no_boundary_mm = 0;
-  uint32_t count_no_boundary = 0;
+  // Over the poses with a value counted with the boundary-nearest ones.
+  double mean_with_boundary_mm = 0, var_with_boundary_mm2 = 0;
+  uint32_t count_with_boundary = 0;
 };
 
 struct SegmentR2 {
@@ -78,6 +81,15 @@ struct Analysis {
   size_t poses() const { return seqs.size(); }
   int segmentOf(size_t point) const;
   float value(size_t point, size_t pose) const { return deformation[point * poses() + pose]; }
+  // A value the statistics count (docs/analysis.md): the paper's rule gave one, the point faces
+  // the camera that observed its nearest triangle (kOppositeBit clear: not the far side of a
+  // finger measured through it), and that nearest point is not on the observed mesh's boundary
+  // (unless `with_boundary`).
+  bool counted(size_t point, size_t pose, bool with_boundary = false) const {
+    const size_t i = point * poses() + pose;
+    const uint8_t skip = with_boundary ? kOppositeBit : (kOppositeBit | kBoundaryBit);
+    return std::isfinite(deformation[i]) && !(feature[i] & skip);
+  }
 };
 
 // Carves the shapes from every pose of the study. \context Uses oneTBB inside.
@@ -95,8 +107,8 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
                  const AnalysisOptions& options, const AnalysisProgress& progress = {});
 
 // The observed surface of one pose: its views' range meshes, fused.
-TriangleMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
-                          const RangeMeshOptions& options);
+FusedMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
+                       const RangeMeshOptions& options);
 
 // Statistics and R² from the deformation and joints (after analyze() or a merge).
 void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOptions& options);

@@ -125,7 +125,8 @@ void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* c
   writeNpy2d(out / "deformation_feature.npy", "|u1", a.points, n, a.feature.data(), 1);
   {
     std::ofstream f = openText(out / "point_stats.csv");
-    f << "point,segment,mean_mm,var_mm2,count\n";
+    f << "point,segment,mean_mm,var_mm2,count,mean_with_boundary_mm,var_with_boundary_mm2,"
+         "count_with_boundary\n";
     for (size_t p = 0; p < a.points; ++p) {
       const PointStats& s = a.stats[p];
       f << p << ',' << a.segment_names[a.segmentOf(p)] << ',';
@@ -133,7 +134,12 @@ void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* c
         f << s.mean_mm << ',' << s.var_mm2;
       else
         f << ',';
-      f << ',' << s.count << '\n';
+      f << ',' << s.count << ',';
+      if (s.count_with_boundary)
+        f << s.mean_with_boundary_mm << ',' << s.var_with_boundary_mm2;
+      else
+        f << ',';
+      f << ',' << s.count_with_boundary << '\n';
     }
   }
   {
@@ -179,7 +185,8 @@ void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* c
       const Eigen::Isometry3f T = pose.world_from_segment[k]->cast<float>();
       for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
         pts.push_back(T * a.shapes[k].points[i]);
-        mm.push_back(a.value(a.first_point[k] + i, j));
+        const size_t p = a.first_point[k] + i;
+        mm.push_back(a.counted(p, j) ? a.value(p, j) : std::nanf(""));
       }
     }
     writeColourPly(out / name, pts, mm);
@@ -402,9 +409,13 @@ json analysisSummary(const Analysis& a) {
                     {"observations", a.shapes[k].observations}});
   j["segments"] = segs;
   // The values, with and without those nearest the observed meshes' boundaries.
-  std::vector<float> all, inner;
+  // The paper's rule; those counted (facing the observed surface); of those, the ones not
+  // nearest the observed meshes' boundaries.
+  std::vector<float> paper, all, inner;
   for (size_t i = 0; i < a.deformation.size(); ++i) {
     if (!std::isfinite(a.deformation[i])) continue;
+    paper.push_back(a.deformation[i]);
+    if (a.feature[i] & kOppositeBit) continue;
     all.push_back(a.deformation[i]);
     if (!(a.feature[i] & kBoundaryBit)) inner.push_back(a.deformation[i]);
   }
@@ -417,9 +428,14 @@ json analysisSummary(const Analysis& a) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
     return {s / static_cast<double>(v.size()), v[k]};
   };
+  const auto [m_paper, p_paper] = summary(paper);
   const auto [m_all, p_all] = summary(all);
   const auto [m_in, p_in] = summary(inner);
-  j["deformation"] = {{"values", all.size()},
+  j["deformation"] = {{"paper_rule_values", paper.size()},
+                      {"paper_rule_mean_mm", m_paper},
+                      {"paper_rule_p95_mm", p_paper},
+                      {"facing_away_values", paper.size() - all.size()},
+                      {"values", all.size()},
                       {"boundary_values", all.size() - inner.size()},
                       {"mean_mm", m_all},
                       {"p95_mm", p_all},

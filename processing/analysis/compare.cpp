@@ -113,8 +113,8 @@ AnalysisComparison compareAnalyses(const Analysis& a, const Analysis& b, double 
         const size_t ia = a.first_point[k] + i,
                      ib = b.first_point[k] + static_cast<size_t>(match[i]);
         for (size_t j = 0; j < n; ++j) {
+          if (!a.counted(ia, j) || !b.counted(ib, j)) continue;
           const float va = a.deformation[ia * n + j], vb = b.deformation[ib * n + j];
-          if (!std::isfinite(va) || !std::isfinite(vb)) continue;
           s += std::abs(va - vb);
           ++c.values;
         }

@@ -3,6 +3,7 @@
 #include <embree3/rtcore.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -35,10 +36,12 @@ uint8_t featureCode(TriangleFeature feature, bool boundary) {
   return boundary ? code | kBoundaryBit : code;
 }
 
-// Per Embree primitive, its corner A and edges AB, AC in float: the point query's callback tests
-// every candidate from these without following the mesh's indices.
-struct PackedTriangle {
-  Eigen::Vector3f a, ab, ac;
+// Per Embree primitive, what the point query's callback needs, in one cache line, without
+// following the mesh's indices: corner A, edges AB and AC, the unit normal, and a bounding
+// sphere (centroid, radius) — the plane and the sphere reject half the candidates cheaply.
+struct alignas(64) PackedTriangle {
+  Eigen::Vector3f a, ab, ac, normal, centroid;
+  float reach;
 };
 
 struct ObservedSurface::Bvh {
@@ -85,15 +88,32 @@ ObservedSurface::ObservedSurface(TriangleMesh mesh) : mesh_(std::move(mesh)), bv
   // a boundary edge would otherwise make it look used twice). Tested in double, where the
   // differences of float coordinates are exact, as closestPointOnTriangle computes.
   std::vector<uint32_t>& prim = bvh_->primitive_triangle;
+  std::vector<PackedTriangle>& packed = bvh_->packed;
   prim.reserve(t.size());
+  packed.reserve(t.size());
   for (size_t i = 0; i < t.size(); ++i) {
-    const Eigen::Vector3d a = v[t[i][0]].cast<double>();
-    if ((v[t[i][1]].cast<double>() - a).cross(v[t[i][2]].cast<double>() - a).squaredNorm() > 0)
-      prim.push_back(static_cast<uint32_t>(i));
+    const Eigen::Vector3f a = v[t[i][0]], b = v[t[i][1]], c = v[t[i][2]];
+    const Eigen::Vector3d n =
+        (b.cast<double>() - a.cast<double>()).cross(c.cast<double>() - a.cast<double>());
+    if (!(n.squaredNorm() > 0)) continue;
+    prim.push_back(static_cast<uint32_t>(i));
+    const Eigen::Vector3f centroid = (a + b + c) / 3;
+    const float reach =
+        std::sqrt(std::max({(a - centroid).squaredNorm(), (b - centroid).squaredNorm(),
+                            (c - centroid).squaredNorm()}));
+    packed.push_back(
+        {a, b - a, c - a, n.normalized().cast<float>(), centroid, reach * (1 + 1e-5f) + 1e-6f});
   }
+  // The boundary on one thread while Embree builds on the others.
+  tbb::parallel_invoke([this] { findBoundary(); }, [this] { buildBvh(); });
+}
 
-  // Boundary: an edge used by one triangle only. The edges are bucketed by their lower vertex
-  // (a counting sort), then each short bucket is searched for a twin.
+void ObservedSurface::findBoundary() {
+  const auto& v = mesh_.vertices;
+  const auto& t = mesh_.triangles;
+  const std::vector<uint32_t>& prim = bvh_->primitive_triangle;
+  // An edge used by one triangle only. The edges are bucketed by their lower vertex (a counting
+  // sort), then each short bucket is searched for a twin.
   std::vector<uint32_t> start(v.size() + 1, 0);
   auto lower = [&](uint32_t i, int e) {
     return static_cast<uint32_t>(std::min(t[i][e], t[i][(e + 1) % 3]));
@@ -128,13 +148,12 @@ ObservedSurface::ObservedSurface(TriangleMesh mesh) : mesh_(std::move(mesh)), bv
   for (const uint32_t i : prim)
     for (int c = 0; c < 3; ++c)
       if (vertex_on_boundary[t[i][c]]) boundary_[i] |= kVertexBits[c];
+}
 
-  bvh_->packed.resize(prim.size());
-  for (size_t k = 0; k < prim.size(); ++k) {
-    const auto& tri = t[prim[k]];
-    bvh_->packed[k] = {v[tri[0]], v[tri[1]] - v[tri[0]], v[tri[2]] - v[tri[0]]};
-  }
-
+void ObservedSurface::buildBvh() {
+  const auto& v = mesh_.vertices;
+  const auto& t = mesh_.triangles;
+  const std::vector<uint32_t>& prim = bvh_->primitive_triangle;
   // The BVH over the non-degenerate triangles. Low build quality (Morton codes) for scene and
   // geometry: a fifth of the default's build time, and the queries start from a near hint.
   RTCDevice device = sharedDevice();
@@ -157,6 +176,7 @@ ObservedSurface::ObservedSurface(TriangleMesh mesh) : mesh_(std::move(mesh)), bv
   rtcAttachGeometry(bvh_->scene, geom);
   rtcReleaseGeometry(geom);
   rtcCommitScene(bvh_->scene);
+  // Embree's error code is the calling thread's.
   if (rtcGetDeviceError(device) != RTC_ERROR_NONE)
     throw std::runtime_error("embree: building the observed surface's BVH failed (" +
                              std::to_string(t.size()) + " triangles)");
@@ -170,16 +190,28 @@ struct ObservedSurfaceQuery {
   const PackedTriangle* packed;
   Eigen::Vector3f p;
   int best = -1;  // Embree primitive
-  float best_d2;
+  float best_d2, best_d;
+
+  // Whether `tri` is nearer than the best so far (then it becomes the best).
+  bool improves(const PackedTriangle& tri, int primitive) {
+    const Eigen::Vector3f a = tri.a - p;
+    const float plane = a.dot(tri.normal);
+    if (plane * plane >= best_d2) return false;
+    const float reach = best_d + tri.reach;
+    if ((tri.centroid - p).squaredNorm() >= reach * reach) return false;
+    const float d2 = squaredDistanceFromOrigin(a, tri.ab, tri.ac);
+    if (!(d2 < best_d2)) return false;
+    best_d2 = d2;
+    best_d = std::sqrt(d2);
+    best = primitive;
+    return true;
+  }
 
   static bool callback(RTCPointQueryFunctionArguments* args) {
     auto* q = static_cast<ObservedSurfaceQuery*>(args->userPtr);
-    const PackedTriangle& tri = q->packed[args->primID];
-    const float d2 = squaredDistanceFromOrigin(tri.a - q->p, tri.ab, tri.ac);
-    if (!(d2 < q->best_d2)) return false;
-    q->best_d2 = d2;
-    q->best = static_cast<int>(args->primID);
-    args->query->radius = std::sqrt(d2);
+    const int prim = static_cast<int>(args->primID);
+    if (!q->improves(q->packed[prim], prim)) return false;
+    args->query->radius = q->best_d;
     return true;
   }
 };
@@ -193,24 +225,17 @@ NearestObserved ObservedSurface::nearestFrom(const Eigen::Vector3f& p, float rad
                                              int* hint) const {
   NearestObserved out;
   if (bvh_->primitive_triangle.empty()) return out;
-  ObservedSurfaceQuery q{bvh_->packed.data(), p, -1, radius * radius};
+  ObservedSurfaceQuery q{bvh_->packed.data(), p, -1, radius * radius, radius};
   // The previous point's nearest triangle, when within the radius, bounds the search: the
   // shape's points come in order, neighbours near neighbours.
-  if (*hint >= 0) {
-    const PackedTriangle& h = bvh_->packed[*hint];
-    const float d2 = squaredDistanceFromOrigin(h.a - p, h.ab, h.ac);
-    if (d2 < q.best_d2) {
-      q.best_d2 = d2;
-      q.best = *hint;
-    }
-  }
+  if (*hint >= 0) q.improves(bvh_->packed[*hint], *hint);
   RTCPointQuery query;
   query.x = p.x();
   query.y = p.y();
   query.z = p.z();
   // A triangle at the bound itself is a tie; a hair more keeps Embree's float culling from
   // dropping a nearer one by rounding.
-  query.radius = q.best >= 0 ? std::sqrt(q.best_d2) * (1 + 1e-6f) + 1e-6f : radius;
+  query.radius = q.best >= 0 ? q.best_d * (1 + 1e-6f) + 1e-6f : radius;
   query.time = 0;
   RTCPointQueryContext context;
   rtcInitPointQueryContext(&context);
@@ -258,7 +283,9 @@ NearestObserved ObservedSurface::nearestFrom(const Eigen::Vector3f& p, float rad
 }
 
 void measureDeformation(const ObservedSurface& surface, const std::vector<Eigen::Vector3f>& points,
-                        float radius_mm, float* distance_mm, uint8_t* feature) {
+                        const std::vector<Eigen::Vector3f>* normals,
+                        const std::vector<Eigen::Vector3f>* viewpoints, float radius_mm,
+                        float* distance_mm, uint8_t* feature) {
   tbb::parallel_for(
       tbb::blocked_range<size_t>(0, points.size(), 1024), [&](const tbb::blocked_range<size_t>& r) {
         int hint = -1;
@@ -266,8 +293,14 @@ void measureDeformation(const ObservedSurface& surface, const std::vector<Eigen:
           const NearestObserved n = surface.nearestFrom(points[i], radius_mm, &hint);
           if (distance_mm)
             distance_mm[i] = n.found ? n.distance : std::numeric_limits<float>::quiet_NaN();
-          if (feature)
-            feature[i] = n.found ? featureCode(n.feature, n.boundary) : uint8_t(kNoValue);
+          if (!feature) continue;
+          uint8_t code = n.found ? featureCode(n.feature, n.boundary) : uint8_t(kNoValue);
+          // A point facing away from the camera that saw its nearest triangle is on a side that
+          // camera did not see: its value measures through the hand.
+          if (n.found && normals && viewpoints &&
+              (*normals)[i].dot((*viewpoints)[n.triangle] - points[i]) <= 0)
+            code |= kOppositeBit;
+          feature[i] = code;
         }
       });
 }

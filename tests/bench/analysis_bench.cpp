@@ -8,17 +8,20 @@
 //    spread sample of the queries, single-threaded as its documentation writes it, projected to
 //    a pose from its build time and time per query.
 // Counters give ms per pose, the projection to the study's 2,298 poses and the ratios to the two
-// anchors; a table of all three closes the run. Either anchor is skipped (with the reason) when
-// absent: CGAL at configure time, Open3D at run time.
+// anchors; a table of all three closes the run. The machine may be shared (2 cores here): every
+// figure is each pose's best of its runs, averaged over the poses. Either anchor is skipped (with
+// the reason) when absent: CGAL at configure time, Open3D at run time.
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 #include <tbb/info.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <optional>
 
 #include "drivers/sim/deformation_scene.h"
@@ -39,6 +42,9 @@ constexpr int kPoses = 6;  // distinct poses cycled through (each iteration buil
 constexpr double kStudyPoses = 2298;
 constexpr float kRadius = 15;          // mm, the paper's rule
 constexpr size_t kCgalSample = 20000;  // queries per pose for CGAL
+// The machine may be shared: every figure is each pose's best of several runs (Open3D's and
+// CGAL's kRepeats, ours as many as the benchmark's iterations give), averaged over the poses.
+constexpr int kRepeats = 3;
 
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) {
@@ -91,7 +97,6 @@ struct Figures {
   std::optional<sim::Open3dBaseline> open3d;
   std::string cgal_skipped;
   std::optional<double> cgal_ms, cgal_build_ms, cgal_us_per_query, cgal_max_difference_mm;
-  std::optional<double> ours_sample_us_per_query;  // 1 thread, on CGAL's sample
 };
 Figures& figures() {
   static Figures f;
@@ -109,7 +114,7 @@ const sim::Open3dBaseline& open3dAnchor() {
   std::vector<float> d;
   std::vector<uint8_t> code;
   oursPose(scene().poses[0], d, code);
-  f.open3d = sim::runOpen3dBaseline(dir, kPoses, kRadius, d);
+  f.open3d = sim::runOpen3dBaseline(dir, kPoses, kRepeats, kRadius, d);
   std::filesystem::remove_all(dir);
   return *f.open3d;
 }
@@ -176,11 +181,15 @@ void cgalAnchor() {
   std::vector<uint8_t> code;
   for (const auto& pose : scene().poses) {
     oursPose(pose, d, code);
-    const CgalPose r = cgalPose(pose, sample(pose.points.size(), kCgalSample), &d);
-    build += r.build_ms / kPoses;
-    query += r.query_ms;
-    queries += r.queries;
-    diff = std::max(diff, r.max_difference_mm);
+    CgalPose best;
+    for (int r = 0; r < kRepeats; ++r) {
+      const CgalPose run = cgalPose(pose, sample(pose.points.size(), kCgalSample), &d);
+      if (r == 0 || run.build_ms + run.query_ms < best.build_ms + best.query_ms) best = run;
+    }
+    build += best.build_ms / kPoses;
+    query += best.query_ms;
+    queries += best.queries;
+    diff = std::max(diff, best.max_difference_mm);
   }
   f.cgal_build_ms = build;
   f.cgal_us_per_query = 1e3 * query / static_cast<double>(queries);
@@ -206,13 +215,14 @@ void BM_DeformationPose(benchmark::State& state) {
                             static_cast<size_t>(threads));
   std::vector<float> distance;
   std::vector<uint8_t> feature;
+  std::vector<double> best(s.poses.size(), std::numeric_limits<double>::infinity());
   size_t pose = 0, wrong = 0;
-  double ms = 0;
   for (auto _ : state) {
-    const sim::DeformationPose& p = s.poses[pose++ % s.poses.size()];
+    const size_t k = pose++ % s.poses.size();
+    const sim::DeformationPose& p = s.poses[k];
     const auto t0 = Clock::now();
     const size_t values = oursPose(p, distance, feature);
-    ms += msSince(t0);
+    best[k] = std::min(best[k], msSince(t0));
     // Every near point has a value and no far one (the scene's construction).
     for (size_t i = 0; i < p.points.size(); ++i)
       wrong += std::isnan(distance[i]) != (i >= p.near_points);
@@ -222,7 +232,9 @@ void BM_DeformationPose(benchmark::State& state) {
     state.SkipWithError("points with a value where none belongs, or none where one does");
     return;
   }
-  const double per_pose = ms / static_cast<double>(state.iterations());
+  double per_pose = 0;
+  for (double b : best)
+    per_pose += b / static_cast<double>(best.size());
   Figures& f = figures();
   f.ours_ms[all_cores ? 1 : 0] = per_pose;
   if (all_cores) f.threads = threads;
@@ -237,6 +249,7 @@ void BM_DeformationPose(benchmark::State& state) {
 BENCHMARK(BM_DeformationPose)
     ->Arg(1)
     ->Arg(tbb::info::default_concurrency())
+    ->MinTime(3)  // every pose several times
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -259,23 +272,23 @@ void BM_Open3dRaycastingScene(benchmark::State& state) {
 BENCHMARK(BM_Open3dRaycastingScene)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 // CGAL per pose, one thread, on kCgalSample queries; beside it ours on one thread on the same
-// queries (BVH build + the sample), timed in the same run.
+// queries (BVH build + the sample), timed in the same run. Counters: each pose's best.
 void BM_CgalAabbClosestPoints(benchmark::State& state) {
 #ifdef HANDSCAN_HAVE_CGAL
   Scene& s = scene();
+  cgalAnchor();
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> cgal(s.poses.size(), inf), ours(s.poses.size(), inf);
   size_t pose = 0;
-  double build = 0, query = 0, ours_ms = 0;
-  size_t queries = 0;
   std::vector<float> d;
   std::vector<uint8_t> code;
   for (auto _ : state) {
-    const sim::DeformationPose& p = s.poses[pose++ % s.poses.size()];
+    const size_t k = pose++ % s.poses.size();
+    const sim::DeformationPose& p = s.poses[k];
     const std::vector<size_t> idx = sample(p.points.size(), kCgalSample);
     const CgalPose r = cgalPose(p, idx, nullptr);
-    build += r.build_ms;
-    query += r.query_ms;
-    queries += r.queries;
+    cgal[k] = std::min(cgal[k], r.build_ms + r.query_ms);
     state.PauseTiming();
     std::vector<Eigen::Vector3f> points;
     for (size_t i : idx)
@@ -285,21 +298,23 @@ void BM_CgalAabbClosestPoints(benchmark::State& state) {
     d.resize(points.size());
     code.resize(points.size());
     measureDeformation(surface, points, kRadius, d.data(), code.data());
-    ours_ms += msSince(t0);
+    ours[k] = std::min(ours[k], msSince(t0));
     state.ResumeTiming();
   }
-  const double n = static_cast<double>(state.iterations());
-  const double us_per_query = 1e3 * query / static_cast<double>(queries);
-  const double per_pose =
-      build / n + us_per_query * 1e-3 * static_cast<double>(s.poses[0].points.size());
-  cgalAnchor();
-  state.counters["build_ms"] = build / n;
-  state.counters["us_per_query"] = us_per_query;
-  state.counters["ms_per_pose_projected"] = per_pose;
-  state.counters["min_2298_poses"] = minutesForStudy(per_pose);
-  state.counters["x_slower_than_ours_same_sample_1thread"] = (build + query) / ours_ms;
-  state.counters["max_diff_vs_ours_mm"] = *figures().cgal_max_difference_mm;
-  figures().ours_sample_us_per_query = 1e3 * ours_ms / static_cast<double>(queries);
+  double cgal_ms = 0, ours_ms = 0;
+  for (size_t k = 0; k < s.poses.size(); ++k) {
+    cgal_ms += cgal[k] / static_cast<double>(s.poses.size());
+    ours_ms += ours[k] / static_cast<double>(s.poses.size());
+  }
+  const Figures& f = figures();
+  state.counters["build_ms"] = *f.cgal_build_ms;
+  state.counters["us_per_query"] = *f.cgal_us_per_query;
+  state.counters["ms_per_pose_projected"] = *f.cgal_ms;
+  state.counters["min_2298_poses"] = minutesForStudy(*f.cgal_ms);
+  state.counters["sample_ms"] = cgal_ms;
+  state.counters["ours_sample_ms_1thread"] = ours_ms;
+  state.counters["x_slower_than_ours_on_sample"] = cgal_ms / ours_ms;
+  state.counters["max_diff_vs_ours_mm"] = *f.cgal_max_difference_mm;
   state.SetLabel(CGAL_VERSION_STR);
 #else
   for (auto _ : state) {
@@ -307,7 +322,10 @@ void BM_CgalAabbClosestPoints(benchmark::State& state) {
   state.SkipWithError("CGAL not found at configure time (apt install libcgal-dev, reconfigure)");
 #endif
 }
-BENCHMARK(BM_CgalAabbClosestPoints)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CgalAabbClosestPoints)
+    ->Iterations(kPoses* kRepeats)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 void printTable() {
   const Figures& f = figures();

@@ -5,9 +5,12 @@ Reads the synthetic poses the C++ benchmark wrote (drivers/sim/deformation_scene
 DIR/pose_NNNN_{vertices,triangles,points}.npy) and, per pose, builds an
 o3d.t.geometry.RaycastingScene over the observed mesh, asks compute_closest_points for every
 shape point and applies the paper's 15 mm rule in numpy (NaN beyond the radius). File reading
-is outside the timing, as it is for ours. Prints one JSON line: ms per pose (median), the scene
-build alone, and, when DIR/ours_distance_0000.npy exists, how pose 0's distances compare with
-ours.
+is outside the timing, as it is for ours. Each pose runs --repeats times and keeps its best (the
+machine may be shared), as the C++ side does.
+
+Prints one JSON line: ms per pose (the mean over the poses of each one's best), the scene build
+alone (add_triangles and the BVH's commit) and, when DIR/ours_distance_0000.npy exists, how
+pose 0's distances compare with ours.
 
     /usr/bin/python3 tests/bench/open3d_closest_points.py --dir /tmp/handscan-deformation --poses 5
 """
@@ -32,6 +35,9 @@ def measure(vertices, triangles, points, radius):
     t0 = time.perf_counter()
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3c.Tensor(vertices), o3c.Tensor(triangles))
+    # Open3D commits its Embree scene (builds the BVH) in the first query: one point's query
+    # here separates the build from the queries, and changes nothing else.
+    scene.compute_closest_points(o3c.Tensor(points[:1]))
     t1 = time.perf_counter()
     answer = scene.compute_closest_points(o3c.Tensor(points))
     closest = answer["points"].numpy()
@@ -46,19 +52,20 @@ def main():
     parser.add_argument("--dir", required=True)
     parser.add_argument("--poses", type=int, default=5)
     parser.add_argument("--radius", type=float, default=15.0)
-    parser.add_argument("--repeats", type=int, default=1, help="timed runs per pose")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per pose (best kept)")
     args = parser.parse_args()
 
-    totals, builds, values = [], [], []
+    best, best_build, every, values = [], [], [], []
     first = None
     for pose in range(args.poses):
         vertices = load(args.dir, pose, "vertices").astype(np.float32)
         triangles = load(args.dir, pose, "triangles").astype(np.uint32)
         points = load(args.dir, pose, "points").astype(np.float32)
-        for _ in range(args.repeats):
-            distance, build_s, total_s = measure(vertices, triangles, points, args.radius)
-            totals.append(total_s * 1e3)
-            builds.append(build_s * 1e3)
+        runs = [measure(vertices, triangles, points, args.radius) for _ in range(args.repeats)]
+        distance = runs[0][0]
+        best.append(min(r[2] for r in runs) * 1e3)
+        best_build.append(min(r[1] for r in runs) * 1e3)
+        every += [r[2] * 1e3 for r in runs]
         values.append(int(np.count_nonzero(~np.isnan(distance))))
         if pose == 0:
             first = distance
@@ -67,9 +74,10 @@ def main():
         "open3d": o3d.__version__,
         "poses": args.poses,
         "threads": os.cpu_count(),
-        "ms_per_pose": statistics.median(totals),
-        "ms_min": min(totals),
-        "build_ms": statistics.median(builds),
+        "repeats": args.repeats,
+        "ms_per_pose": statistics.mean(best),
+        "ms_median_of_runs": statistics.median(every),
+        "build_ms": statistics.mean(best_build),
         "values_per_pose": values,
     }
     ours_path = os.path.join(args.dir, "ours_distance_0000.npy")
@@ -78,7 +86,8 @@ def main():
         if ours.shape == first.shape:
             both = ~np.isnan(ours) & ~np.isnan(first)
             out["value_mismatches"] = int(np.count_nonzero(np.isnan(ours) != np.isnan(first)))
-            out["max_difference_mm"] = float(np.max(np.abs(ours[both] - first[both]))) if both.any() else 0.0
+            difference = np.abs(ours[both] - first[both])
+            out["max_difference_mm"] = float(difference.max()) if both.any() else 0.0
     print(json.dumps(out))
     return 0
 

@@ -124,7 +124,8 @@ TEST(Deformation, NearestAgreesWithABruteForceOnANoisySheetWithAHole) {
   for (int k = 0; k < 2000; ++k) {
     const Eigen::Vector3f p(xy(rng), xy(rng), z(rng));
     std::set<uint8_t> codes;
-    const double want = brute.nearest(p, 1e-6, &codes);
+    // The search compares in float (≈ 1e-6 mm): triangles as near as that are ties.
+    const double want = brute.nearest(p, 1e-5, &codes);
     const NearestObserved got = surface.nearest(p, radius);
     ASSERT_EQ(got.found, want <= radius) << p.transpose() << ": brute force " << want << " mm";
     if (!got.found) continue;
@@ -154,27 +155,45 @@ TEST(Deformation, NearestAgreesWithABruteForceOnANoisySheetWithAHole) {
   EXPECT_GT(boundary, 50);
 }
 
-TEST(Deformation, MeasureMatchesNearestOnEveryPoint) {
+// measureDeformation starts each search from the previous point's triangle: on points in scan
+// order (as a shape's are) and in random order it answers as nearest() does.
+TEST(Deformation, MeasureMatchesNearestInScanAndRandomOrder) {
   const TriangleMesh mesh = noisySheet(40, 120, 3, true);
   const ObservedSurface surface(mesh);
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> xy(-20, 140), z(-20, 20);
-  std::vector<Eigen::Vector3f> points(20000);
-  for (auto& p : points)
-    p = {xy(rng), xy(rng), z(rng)};
+  std::vector<Eigen::Vector3f> points;
+  for (float y = -20; y < 140; y += 0.7f)
+    for (float x = -20; x < 140; x += 0.7f)
+      points.emplace_back(x, y, 4 * std::sin(0.1f * x) + 3 * std::cos(0.13f * y));
+  const size_t scanned = points.size();
+  for (int i = 0; i < 20000; ++i)
+    points.emplace_back(xy(rng), xy(rng), z(rng));
   std::vector<float> distance(points.size());
   std::vector<uint8_t> feature(points.size());
   measureDeformation(surface, points, 15, distance.data(), feature.data());
+  const BruteForce brute(mesh);
+  size_t values = 0, ties = 0;
   for (size_t i = 0; i < points.size(); ++i) {
     const NearestObserved n = surface.nearest(points[i], 15);
     if (!n.found) {
-      EXPECT_TRUE(std::isnan(distance[i]));
+      EXPECT_TRUE(std::isnan(distance[i])) << points[i].transpose();
       EXPECT_EQ(feature[i], kNoValue);
       continue;
     }
-    EXPECT_EQ(distance[i], n.distance);
-    EXPECT_EQ(feature[i], featureCode(n.feature, n.boundary));
+    ++values;
+    EXPECT_NEAR(distance[i], n.distance, 1e-5) << points[i].transpose();
+    // Where the nearest point lies on an edge shared by two triangles, one may call it its face
+    // (the foot on its rim) and the other its edge: both are right.
+    if (feature[i] != featureCode(n.feature, n.boundary)) {
+      std::set<uint8_t> codes;
+      brute.nearest(points[i], 1e-5, &codes);
+      EXPECT_TRUE(codes.count(feature[i]) && codes.size() > 1) << points[i].transpose();
+      ++ties;
+    }
   }
+  EXPECT_GT(values, scanned);
+  EXPECT_LT(ties, 20u);
 }
 
 // A flat 200 × 200 mm sheet at z = 0; points 14.9 mm above and below its middle get a value,
