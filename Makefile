@@ -43,8 +43,12 @@ tsan:
 demo: build
 	@./deploy/demo.sh $(BUILD_DIR) $(DEMO_DIR)
 
+# The analysis benchmark compares with Open3D and CGAL (installed here, found at configure time).
 bench: build
+	@./deploy/install-deps.sh --bench
+	@cmake -S . -B $(BUILD_DIR) >/dev/null && cmake --build $(BUILD_DIR) -j $(JOBS)
 	@$(BUILD_DIR)/tests/bench/handscan_bench --benchmark_counters_tabular=true
+	@$(BUILD_DIR)/tests/bench/handscan_analysis_bench --benchmark_counters_tabular=true
 
 format:
 	@git ls-files '*.cpp' '*.h' | xargs clang-format -i

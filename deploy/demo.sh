@@ -2,7 +2,8 @@
 # `make demo`: renders a small clip on the built-in simulated rig and says what is in it; starts
 # handscand on that rig and runs a session through handscanctl (status, start, a few seconds of
 # live results, stop), every frame recorded; stops the daemon; then runs the marker pipeline
-# and the one-shot scan over the recorded session, against the truth of the clip it served.
+# and the one-shot scan over the recorded session, against the truth of the clip it served; and
+# finally the analysis of a small survey clip, ending with its report.html.
 set -euo pipefail
 build=${1:-build}
 out=${2:-/tmp/handscan-demo}
@@ -54,3 +55,10 @@ echo "== marker pipeline and one-shot scan on the recorded session: labelled 3-D
 "$handscan" process "$session" --out "$out/processed" --force
 echo "Output files:  $out/processed/ ($(ls "$out/processed" | tr '\n' ' '))"
 echo "Meshes:        $out/processed/meshes/set_000000/ ($(ls "$out/processed/meshes/set_000000" | tr '\n' ' '))"
+echo
+echo "== the analysis (docs/analysis.md): a 12-pose survey clip (the hand turns palm up and back), processed, then segment shapes by PPP intersection, non-rigid deformation, pose parameters and the report =="
+"$handscan" sim generate --out "$out/survey" --poses 12 --motion survey --width 800 --height 600 --force
+"$handscan" process "$out/survey" --out "$out/survey-processed" --force >/dev/null
+"$handscan" analyze "$out/survey-processed" --out "$out/analysis" --force
+echo
+echo "Open the report in a browser: xdg-open $out/analysis/report.html (or copy $out/analysis/ to a machine with one)"

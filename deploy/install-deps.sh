@@ -2,7 +2,8 @@
 # Installs the Debian 12 packages that handscan's build, tests and demo need.
 # Idempotent: when every package is present it only checks (well under a second).
 # Works as root or through sudo. HANDSCAN_SKIP_DEPS=1 skips it entirely.
-# --tsan also installs clang and its ThreadSanitizer runtime (make tsan).
+# --tsan also installs clang and its ThreadSanitizer runtime (make tsan); --bench the references
+# the analysis benchmark compares with (make bench): Open3D's Python module and CGAL's headers.
 set -euo pipefail
 
 PACKAGES=(
@@ -30,7 +31,8 @@ PACKAGES=(
 for arg in "$@"; do
   case "$arg" in
     --tsan) PACKAGES+=(clang libclang-rt-14-dev) ;;
-    *) echo "install-deps: unknown option '$arg' (known: --tsan)" >&2; exit 2 ;;
+    --bench) PACKAGES+=(python3-open3d libcgal-dev) ;;
+    *) echo "install-deps: unknown option '$arg' (known: --tsan, --bench)" >&2; exit 2 ;;
   esac
 done
 

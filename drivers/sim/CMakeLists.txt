@@ -1,7 +1,8 @@
 # The simulated rig: synthetic hand, rig layout, renderer and clip writer.
 add_library(handscan_sim
   hand_geometry.cpp level_set_mesh.cpp skin.cpp motion.cpp rig_layout.cpp renderer.cpp clip.cpp
-  truth_surface.cpp clip_truth.cpp oneshot_evaluation.cpp analysis_truth.cpp deformation_scene.cpp)
+  truth_surface.cpp clip_truth.cpp oneshot_evaluation.cpp analysis_truth.cpp deformation_scene.cpp
+  carving_scene.cpp)
 target_include_directories(handscan_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(handscan_sim PRIVATE HANDSCAN_DATA_DIR="${HANDSCAN_DATA_DIR}"
   HANDSCAN_OPEN3D_SCRIPT="${PROJECT_SOURCE_DIR}/tests/bench/open3d_closest_points.py")

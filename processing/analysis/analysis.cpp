@@ -39,19 +39,33 @@ std::vector<SegmentShape> carveShapes(const Study& study, const CarveOptions& op
   ShapeCarver carver(study.rig, study.model,
                      segmentBones(study.model, study.poses[0].world_from_segment), options);
   const size_t n = study.poses.size();
-  auto t0 = Clock::now();
+  double read_s = 0, observe_s = 0, carve_s = 0;
   for (size_t i = 0; i < n; ++i) {
-    carver.observe(static_cast<int>(i), study.poses[i].world_from_segment, study.load_views(i));
+    auto t = Clock::now();
+    const std::vector<StudyView> views = study.load_views(i);
+    read_s += since(t);
+    t = Clock::now();
+    carver.observe(static_cast<int>(i), study.poses[i].world_from_segment, views);
+    observe_s += since(t);
     report(progress, "observe", i + 1, n);
   }
+  auto t = Clock::now();
   carver.candidates();
-  if (times) times->push_back({"shapes: register the observations", since(t0)});
-  t0 = Clock::now();
+  observe_s += since(t);
   for (size_t i = 0; i < n; ++i) {
-    carver.carve(study.poses[i].world_from_segment, study.load_views(i));
+    t = Clock::now();
+    const std::vector<StudyView> views = study.load_views(i);
+    read_s += since(t);
+    t = Clock::now();
+    carver.carve(study.poses[i].world_from_segment, views);
+    carve_s += since(t);
     report(progress, "carve", i + 1, n);
   }
-  if (times) times->push_back({"shapes: carve by the pinhole pyramids", since(t0)});
+  if (times) {
+    times->push_back({"shapes: reading the range images (twice)", read_s});
+    times->push_back({"shapes: register the observations", observe_s});
+    times->push_back({"shapes: carve by the pinhole pyramids", carve_s});
+  }
   return carver.shapes();
 }
 
@@ -135,15 +149,17 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
   a.deformation.assign(a.points * n, std::numeric_limits<float>::quiet_NaN());
   a.feature.assign(a.points * n, kNoValue);
 
-  const auto t0 = Clock::now();
-  double mesh_s = 0, bvh_s = 0, query_s = 0;
+  double read_s = 0, mesh_s = 0, bvh_s = 0, query_s = 0;
   std::vector<Eigen::Vector3f> placed, placed_normals, viewpoints;
   std::vector<float> dist;
   std::vector<uint8_t> feat;
   for (size_t j = 0; j < n; ++j) {
     const StudyPose& pose = study.poses[first + j];
     auto tm = Clock::now();
-    FusedMesh fused = observedMesh(study, study.load_views(first + j), options.mesh);
+    const std::vector<StudyView> views = study.load_views(first + j);
+    read_s += since(tm);
+    tm = Clock::now();
+    FusedMesh fused = observedMesh(study, views, options.mesh);
     // Where each triangle was seen from: its camera's centre.
     viewpoints.clear();
     for (const auto& t : fused.mesh.triangles)
@@ -173,7 +189,7 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
     a.joints.push_back(poseParameters(study.model, study.poses[0].markers, pose.markers));
     report(progress, "deformation", j + 1, n);
   }
-  (void)t0;
+  a.stages.push_back({"deformation: reading the range images", read_s});
   a.stages.push_back({"deformation: observed meshes", mesh_s});
   a.stages.push_back({"deformation: BVH builds", bvh_s});
   a.stages.push_back({"deformation: nearest triangles (15 mm rule)", query_s});

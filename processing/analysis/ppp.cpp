@@ -134,6 +134,9 @@ ShapeCarver::ShapeCarver(const RigCalibration& rig, const HandModel& model,
       bones_(std::move(bones)),
       options_(options),
       segments_(model.segments().size()) {
+  if (segments_.size() > 32)
+    throw StudyError("hand model: " + std::to_string(segments_.size()) +
+                     " segments (the carver assigns points to at most 32)");
   grids_.resize(rig.cameras.size());
   for (size_t c = 0; c < rig.cameras.size(); ++c)
     if (rig.cameras[c].role == CameraRole::kScanner)
@@ -160,31 +163,46 @@ void ShapeCarver::observe(int pose,
   std::vector<Eigen::Isometry3d> seg_from_world(ns);
   for (size_t k = 0; k < ns; ++k)
     if (world_from_segment[k]) seg_from_world[k] = world_from_segment[k]->inverse();
-  std::vector<double> d(ns);
-  for (const auto& points : per_view)
-    for (const ObservedPoint& o : points) {
-      const Eigen::Vector3d x = o.position.cast<double>();
-      double best = std::numeric_limits<double>::infinity();
-      for (size_t k = 0; k < ns; ++k) {
-        d[k] = world_from_segment[k] ? bones_[k].distance(seg_from_world[k] * x)
-                                     : std::numeric_limits<double>::infinity();
-        best = std::min(best, d[k]);
+  // 1. Each point's segments (in parallel): a bit per segment within the slack of the nearest.
+  std::vector<const ObservedPoint*> points;
+  for (const auto& v : per_view)
+    for (const ObservedPoint& o : v) points.push_back(&o);
+  std::vector<uint32_t> assigned(points.size(), 0);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, points.size(), 4096),
+                    [&](const tbb::blocked_range<size_t>& r) {
+                      std::vector<double> d(ns);
+                      for (size_t i = r.begin(); i != r.end(); ++i) {
+                        const Eigen::Vector3d x = points[i]->position.cast<double>();
+                        double best = std::numeric_limits<double>::infinity();
+                        for (size_t k = 0; k < ns; ++k) {
+                          d[k] = world_from_segment[k] ? bones_[k].distance(seg_from_world[k] * x)
+                                                       : std::numeric_limits<double>::infinity();
+                          best = std::min(best, d[k]);
+                        }
+                        if (!std::isfinite(best)) continue;
+                        uint32_t bits = 0;
+                        for (size_t k = 0; k < ns && k < 32; ++k)
+                          if (d[k] <= best + options_.assign_slack_mm) bits |= 1u << k;
+                        assigned[i] = bits;
+                      }
+                    });
+  // 2. Into each segment's cells, one task per segment (a map is touched by one task only).
+  tbb::parallel_for(size_t(0), ns, [&](size_t k) {
+    Segment& seg = segments_[k];
+    for (size_t i = 0; i < points.size(); ++i) {
+      if (!(assigned[i] & (1u << k))) continue;
+      const Eigen::Vector3d local = seg_from_world[k] * points[i]->position.cast<double>();
+      Cell& c = seg.cells[cellKey(local, options_.voxel_mm)];
+      c.sum += local;
+      c.normal += seg_from_world[k].linear() * points[i]->normal.cast<double>();
+      ++c.count;
+      if (c.last_pose != pose) {
+        c.last_pose = pose;
+        if (c.poses < UINT16_MAX) ++c.poses;
       }
-      if (!std::isfinite(best)) continue;
-      for (size_t k = 0; k < ns; ++k) {
-        if (d[k] > best + options_.assign_slack_mm) continue;
-        const Eigen::Vector3d local = seg_from_world[k] * x;
-        Cell& c = segments_[k].cells[cellKey(local, options_.voxel_mm)];
-        c.sum += local;
-        c.normal += seg_from_world[k].linear() * o.normal.cast<double>();
-        ++c.count;
-        if (c.last_pose != pose) {
-          c.last_pose = pose;
-          if (c.poses < UINT16_MAX) ++c.poses;
-        }
-        ++segments_[k].observations;
-      }
+      ++seg.observations;
     }
+  });
 }
 
 size_t ShapeCarver::candidates() {
@@ -228,25 +246,40 @@ void ShapeCarver::carve(const std::vector<std::optional<Eigen::Isometry3d>>& wor
     Eigen::Isometry3d cam_from_world = Eigen::Isometry3d::Identity();
     cam_from_world.linear() = cam.R;
     cam_from_world.translation() = cam.t;
+    const float fx = static_cast<float>(cam.K(0, 0)), fy = static_cast<float>(cam.K(1, 1));
+    const float cx = static_cast<float>(cam.K(0, 2)), cy = static_cast<float>(cam.K(1, 2));
+    const float sk = static_cast<float>(cam.K(0, 1));
+    const float k1 = static_cast<float>(cam.dist[0]), k2 = static_cast<float>(cam.dist[1]),
+                p1 = static_cast<float>(cam.dist[2]), p2 = static_cast<float>(cam.dist[3]),
+                k3 = static_cast<float>(cam.dist[4]);
+    const float margin = static_cast<float>(options_.margin_mm);
+    const uint16_t enough = static_cast<uint16_t>(std::min(options_.min_votes, int(UINT16_MAX)));
     for (size_t k = 0; k < segments_.size(); ++k) {
       if (!world_from_segment[k]) continue;
       Segment& s = segments_[k];
-      const Eigen::Isometry3d T = cam_from_world * *world_from_segment[k];
-      tbb::parallel_for(tbb::blocked_range<size_t>(0, s.points.size(), 2048),
-                        [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i != r.end(); ++i) {
-                            const Eigen::Vector3d xc = T * s.points[i].cast<double>();
-                            if (xc.z() <= 0) continue;
-                            const auto px = cam.projectCamera(xc);
-                            if (!px) continue;
-                            const int u = static_cast<int>(std::lround(px->x()));
-                            const int vv = static_cast<int>(std::lround(px->y()));
-                            if (u < 0 || vv < 0 || u >= near.cols || vv >= near.rows) continue;
-                            const float d = near.at<float>(vv, u);
-                            if (d > 0 && xc.z() < d - options_.margin_mm && s.votes[i] < UINT16_MAX)
-                              ++s.votes[i];
-                          }
-                        });
+      const Eigen::Isometry3f T = (cam_from_world * *world_from_segment[k]).cast<float>();
+      tbb::parallel_for(
+          tbb::blocked_range<size_t>(0, s.points.size(), 4096),
+          [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+              if (s.votes[i] >= enough) continue;  // carved already
+              const Eigen::Vector3f xc = T * s.points[i];
+              if (xc.z() <= margin) continue;
+              // The pinhole with OpenCV's distortion, in float (sub-millimetre, well below a
+              // pixel at these depths).
+              const float x = xc.x() / xc.z(), y = xc.y() / xc.z();
+              const float r2 = x * x + y * y;
+              const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+              const float xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
+              const float yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+              const float uf = fx * xd + sk * yd + cx, vf = fy * yd + cy;
+              if (!(uf > -0.5f && vf > -0.5f && uf < near.cols - 0.5f && vf < near.rows - 0.5f))
+                continue;
+              const int u = static_cast<int>(uf + 0.5f), vv = static_cast<int>(vf + 0.5f);
+              const float d = near.at<float>(vv, u);
+              if (d > 0 && xc.z() < d - margin) ++s.votes[i];
+            }
+          });
     }
   }
 }

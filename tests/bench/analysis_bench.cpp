@@ -1,3 +1,15 @@
+// The analysis stages at the paper's scale (155,106 shape points, 2,298 poses).
+//
+// PPP carving (processing/analysis/ppp.h), against issue 13's goal of 15 minutes for the study:
+// BM_PppCarvingPaperScale runs a ShapeCarver on the simulated rig (10 scanner cameras of 39,
+// 1600 × 1200, f ≈ 2667 px, 520 mm from the volume centre) and the simulator's 18-segment hand
+// (drivers/sim/carving_scene.h): observe() on kCarveSample poses, candidates() once, carve() on
+// the same poses, each call timed, projected to 2,298 poses. The depth maps are a bank of
+// kCarveBank poses rendered once before the timing and cycled (pose p is bank pose p % bank), as
+// rendering is not what is measured. voxel_mm is the Arg (µm), chosen so that the survivors are
+// of the paper's order. BM_PppCarvingFull2298 runs all 2,298 poses once (≈ 20 minutes) to check
+// the projection; it is registered only when --benchmark_filter names it (…=Full2298).
+//
 // The deformation stage (processing/analysis/deformation.h) at the paper's scale: per pose, the
 // BVH over an observed mesh of ≈ 60k triangles and the 155,106 shape points measured with the
 // 15 mm rule (drivers/sim/deformation_scene.h: a synthetic hand, a different mesh per pose),
@@ -20,12 +32,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <optional>
 
+#include "drivers/sim/carving_scene.h"
 #include "drivers/sim/deformation_scene.h"
 #include "processing/analysis/deformation.h"
+#include "processing/analysis/ppp.h"
 
 #ifdef HANDSCAN_HAVE_CGAL
 #include <CGAL/AABB_traits.h>
@@ -327,6 +342,203 @@ BENCHMARK(BM_CgalAabbClosestPoints)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// ---- PPP carving --------------------------------------------------------------------------
+
+constexpr int kCarveBank = 24;    // distinct poses rendered
+constexpr int kCarveSample = 48;  // poses of each pass timed: the bank twice
+constexpr int kCarveVoxelUm = 500;
+constexpr double kGoalMinutes = 15;  // issue 13, both passes of the 2,298 poses
+
+const sim::CarvingScene& carvingScene() {
+  static const sim::CarvingScene s = [] {
+    sim::CarvingSceneOptions o;
+    o.bank_poses = kCarveBank;
+    return sim::CarvingScene(o);
+  }();
+  return s;
+}
+
+// The observed points of the bank's views (observedPoints, as observe() extracts them): mean per
+// pose, for scale.
+double observedPointsPerPose(const CarveOptions& options) {
+  static std::optional<double> n;
+  if (n) return *n;
+  const sim::CarvingScene& scene = carvingScene();
+  sim::CarvingViews views;
+  double total = 0;
+  for (int p = 0; p < scene.bankPoses(); ++p) {
+    scene.load(p, views);
+    for (const StudyView& v : views.views)
+      total += static_cast<double>(
+          observedPoints(scene.rig().cameras[v.camera], v.depth, options.step_px).size());
+  }
+  n = total / scene.bankPoses();
+  return *n;
+}
+
+struct CarvingRun {
+  int poses = 0;
+  double voxel_mm = 0;
+  std::vector<double> observe_ms, carve_ms;  // per pose
+  double candidates_ms = 0, shapes_ms = 0;
+  size_t candidates = 0, survivors = 0, observations = 0;
+
+  static double mean(const std::vector<double>& v, size_t from = 0) {
+    double s = 0;
+    for (size_t i = from; i < v.size(); ++i)
+      s += v[i];
+    return v.size() > from ? s / static_cast<double>(v.size() - from) : 0;
+  }
+  double observeMs() const { return mean(observe_ms); }
+  double carveMs() const { return mean(carve_ms); }
+  double seconds() const {
+    return (mean(observe_ms) + mean(carve_ms)) * poses / 1e3 + (candidates_ms + shapes_ms) / 1e3;
+  }
+  // Both passes of the study's poses, candidates() and shapes() once.
+  double projectedMinutes() const {
+    return minutesForStudy(observeMs() + carveMs()) + (candidates_ms + shapes_ms) / 60000;
+  }
+};
+
+// Both passes over `poses` study poses of the scene; only the carver's calls are timed (loading
+// a pose's depth maps into the views is not).
+CarvingRun runCarving(int poses, double voxel_mm) {
+  const sim::CarvingScene& scene = carvingScene();
+  CarvingRun r;
+  r.poses = poses;
+  r.voxel_mm = voxel_mm;
+  CarveOptions options;
+  options.voxel_mm = voxel_mm;
+  ShapeCarver carver(scene.rig(), scene.model(), segmentBones(scene.model(), scene.motions(0)),
+                     options);
+  sim::CarvingViews views;
+  for (int p = 0; p < poses; ++p) {
+    scene.load(p, views);
+    const auto t0 = Clock::now();
+    carver.observe(p, scene.motions(p), views.views);
+    r.observe_ms.push_back(msSince(t0));
+  }
+  auto t0 = Clock::now();
+  r.candidates = carver.candidates();
+  r.candidates_ms = msSince(t0);
+  for (int p = 0; p < poses; ++p) {
+    scene.load(p, views);
+    const auto t1 = Clock::now();
+    carver.carve(scene.motions(p), views.views);
+    r.carve_ms.push_back(msSince(t1));
+  }
+  t0 = Clock::now();
+  const std::vector<SegmentShape> shapes = carver.shapes();
+  r.shapes_ms = msSince(t0);
+  for (const SegmentShape& s : shapes) {
+    r.survivors += s.points.size();
+    r.observations += s.observations;
+  }
+  return r;
+}
+
+struct CarvingFigures {
+  std::optional<CarvingRun> sample, full;
+  double observed_points = 0;
+};
+CarvingFigures& carvingFigures() {
+  static CarvingFigures f;
+  return f;
+}
+
+void carvingCounters(benchmark::State& state, const CarvingRun& r) {
+  state.counters["observe_ms_per_pose"] = r.observeMs();
+  state.counters["carve_ms_per_pose"] = r.carveMs();
+  state.counters["candidates_ms"] = r.candidates_ms;
+  state.counters["candidates"] = static_cast<double>(r.candidates);
+  state.counters["survivors"] = static_cast<double>(r.survivors);
+  state.counters["voxel_mm"] = r.voxel_mm;
+  state.counters["observed_points_per_pose"] = carvingFigures().observed_points;
+  state.counters["registered_per_pose"] = static_cast<double>(r.observations) / r.poses;
+  state.counters["min_2298_poses"] = r.projectedMinutes();
+  state.counters["ratio_to_goal"] = r.projectedMinutes() / kGoalMinutes;
+  char label[160];
+  std::snprintf(label, sizeof label,
+                "%d poses of a bank of %d rendered once and cycled (rendering %.0f s, untimed)",
+                r.poses, carvingScene().bankPoses(), carvingScene().renderSeconds());
+  state.SetLabel(label);
+}
+
+// Arg: voxel_mm in µm. One iteration: a carver through the sample's poses, both passes.
+void BM_PppCarvingPaperScale(benchmark::State& state) {
+  const double voxel_mm = static_cast<double>(state.range(0)) / 1000;
+  carvingScene();
+  carvingFigures().observed_points = observedPointsPerPose(CarveOptions{});
+  CarvingRun r;
+  for (auto _ : state) {
+    r = runCarving(kCarveSample, voxel_mm);
+    state.SetIterationTime(r.seconds());
+  }
+  carvingCounters(state, r);
+  carvingFigures().sample = r;
+}
+BENCHMARK(BM_PppCarvingPaperScale)
+    ->ArgName("voxel_um")
+    ->Arg(kCarveVoxelUm)->Arg(900)->Arg(1000)->Arg(1100)
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+
+// The whole study once (≈ 20 minutes): checks the projection. Registered from main() only when
+// the filter names it.
+void BM_PppCarvingFull2298(benchmark::State& state) {
+  carvingScene();
+  carvingFigures().observed_points = observedPointsPerPose(CarveOptions{});
+  CarvingRun r;
+  for (auto _ : state) {
+    r = runCarving(static_cast<int>(kStudyPoses), kCarveVoxelUm / 1000.0);
+    state.SetIterationTime(r.seconds());
+  }
+  carvingCounters(state, r);
+  state.counters["min_measured"] = r.seconds() / 60;
+  // The later poses alone: does a pass slow down as the carver's cells grow?
+  state.counters["observe_ms_last_1000"] =
+      CarvingRun::mean(r.observe_ms, r.observe_ms.size() - 1000);
+  state.counters["carve_ms_last_1000"] = CarvingRun::mean(r.carve_ms, r.carve_ms.size() - 1000);
+  if (const auto& s = carvingFigures().sample)
+    state.counters["measured_over_projected"] = r.seconds() / 60 / s->projectedMinutes();
+  carvingFigures().full = r;
+}
+
+void printCarvingTable() {
+  const CarvingFigures& f = carvingFigures();
+  if (!f.sample && !f.full) return;
+  const sim::CarvingScene& scene = carvingScene();
+  int scanners = 0;
+  for (const auto& c : scene.rig().cameras)
+    scanners += c.role == CameraRole::kScanner;
+  const CameraCalibration* cam = nullptr;
+  for (const auto& c : scene.rig().cameras)
+    if (c.role == CameraRole::kScanner && !cam) cam = &c;
+  std::printf(
+      "\nPPP carving: %d scanner cameras of %zu, %dx%d px, f %.0f px; skin of %zu triangles, %zu "
+      "segments; %.0f depth pixels per view, %.0f observed points per pose (step %d px)\n"
+      "  depth maps: %d poses (%s motion) rendered once in %.0f s (not timed) and cycled; "
+      "nothing else varies\n",
+      scanners, scene.rig().cameras.size(), cam->width, cam->height, cam->K(0, 0),
+      scene.skinTriangles(), scene.model().segments().size(), scene.depthPixelsPerView(),
+      f.observed_points, CarveOptions{}.step_px, scene.bankPoses(), scene.options().motion.c_str(),
+      scene.renderSeconds());
+  auto row = [&](const char* name, const CarvingRun& r, const char* minutes_kind, double minutes) {
+    std::printf(
+        "  %-26s voxel %.2f mm: observe %7.1f ms/pose, candidates() %6.0f ms (%zu), carve %7.1f "
+        "ms/pose, %zu survivors; 2298 poses: %6.2f min %s, goal %.0f min, ratio %.2f\n",
+        name, r.voxel_mm, r.observeMs(), r.candidates_ms, r.candidates, r.carveMs(), r.survivors,
+        minutes, minutes_kind, kGoalMinutes, minutes / kGoalMinutes);
+  };
+  if (f.sample) {
+    char name[48];
+    std::snprintf(name, sizeof name, "sample of %d poses", f.sample->poses);
+    row(name, *f.sample, "projected", f.sample->projectedMinutes());
+  }
+  if (f.full) row("all 2298 poses", *f.full, "measured", f.full->seconds() / 60);
+}
+
 void printTable() {
   const Figures& f = figures();
   if (!f.ours_ms[0] && !f.ours_ms[1]) return;
@@ -373,10 +585,18 @@ void printTable() {
 }  // namespace handscan
 
 int main(int argc, char** argv) {
+  // The whole 2,298-pose carving takes ≈ 20 minutes: only when the filter asks for it by name.
+  for (int i = 1; i < argc; ++i)
+    if (std::strstr(argv[i], "Full2298"))
+      benchmark::RegisterBenchmark("BM_PppCarvingFull2298", handscan::BM_PppCarvingFull2298)
+          ->Iterations(1)
+          ->UseManualTime()
+          ->Unit(benchmark::kSecond);
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   handscan::printTable();
+  handscan::printCarvingTable();
   return 0;
 }
