@@ -26,6 +26,7 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 #include <tbb/info.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -64,6 +65,13 @@ constexpr int kRepeats = 3;
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+// CPU time of the whole process (every thread), ms: beside the wall time, how many cores a pass
+// kept busy, and what it costs when the machine is shared.
+double cpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) / 1e6;
 }
 double minutesForStudy(double ms_per_pose) {
   return ms_per_pose * kStudyPoses / 60000;
@@ -344,9 +352,9 @@ BENCHMARK(BM_CgalAabbClosestPoints)
 
 // ---- PPP carving --------------------------------------------------------------------------
 
-constexpr int kCarveBank = 24;    // distinct poses rendered
-constexpr int kCarveSample = 48;  // poses of each pass timed: the bank twice
-constexpr int kCarveVoxelUm = 500;
+constexpr int kCarveBank = 24;       // distinct poses rendered
+constexpr int kCarveSample = 48;     // poses of each pass timed: the bank twice
+constexpr int kCarveVoxelUm = 900;   // 150k survivors: the paper has 155,106
 constexpr double kGoalMinutes = 15;  // issue 13, both passes of the 2,298 poses
 
 const sim::CarvingScene& carvingScene() {
@@ -379,7 +387,8 @@ double observedPointsPerPose(const CarveOptions& options) {
 struct CarvingRun {
   int poses = 0;
   double voxel_mm = 0;
-  std::vector<double> observe_ms, carve_ms;  // per pose
+  std::vector<double> observe_ms, carve_ms;     // per pose
+  double observe_cpu_ms = 0, carve_cpu_ms = 0;  // all poses
   double candidates_ms = 0, shapes_ms = 0;
   size_t candidates = 0, survivors = 0, observations = 0;
 
@@ -414,18 +423,22 @@ CarvingRun runCarving(int poses, double voxel_mm) {
   sim::CarvingViews views;
   for (int p = 0; p < poses; ++p) {
     scene.load(p, views);
+    const double c0 = cpuMs();
     const auto t0 = Clock::now();
     carver.observe(p, scene.motions(p), views.views);
     r.observe_ms.push_back(msSince(t0));
+    r.observe_cpu_ms += cpuMs() - c0;
   }
   auto t0 = Clock::now();
   r.candidates = carver.candidates();
   r.candidates_ms = msSince(t0);
   for (int p = 0; p < poses; ++p) {
     scene.load(p, views);
+    const double c0 = cpuMs();
     const auto t1 = Clock::now();
     carver.carve(scene.motions(p), views.views);
     r.carve_ms.push_back(msSince(t1));
+    r.carve_cpu_ms += cpuMs() - c0;
   }
   t0 = Clock::now();
   const std::vector<SegmentShape> shapes = carver.shapes();
@@ -449,6 +462,8 @@ CarvingFigures& carvingFigures() {
 void carvingCounters(benchmark::State& state, const CarvingRun& r) {
   state.counters["observe_ms_per_pose"] = r.observeMs();
   state.counters["carve_ms_per_pose"] = r.carveMs();
+  state.counters["observe_cores"] = r.observe_cpu_ms / (r.observeMs() * r.poses);
+  state.counters["carve_cores"] = r.carve_cpu_ms / (r.carveMs() * r.poses);
   state.counters["candidates_ms"] = r.candidates_ms;
   state.counters["candidates"] = static_cast<double>(r.candidates);
   state.counters["survivors"] = static_cast<double>(r.survivors);
@@ -479,7 +494,7 @@ void BM_PppCarvingPaperScale(benchmark::State& state) {
 }
 BENCHMARK(BM_PppCarvingPaperScale)
     ->ArgName("voxel_um")
-    ->Arg(kCarveVoxelUm)->Arg(900)->Arg(1000)->Arg(1100)
+    ->Arg(kCarveVoxelUm)
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kSecond);

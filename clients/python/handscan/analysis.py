@@ -283,6 +283,15 @@ class Analysis:
     def feature(self):
         return self._array("deformation_feature.npy", "u", "uint8")
 
+    def counted(self, point):
+        """Point `point`'s deformation over the poses, NaN except for the values the statistics
+        count: the paper's rule gave one, the point faces the camera that observed its nearest
+        triangle (feature bit 8 clear) and that nearest point is not on the observed mesh's
+        boundary (bit 4 clear). docs/analysis.md."""
+        d = np.asarray(self.deformation[point], np.float64)
+        f = np.asarray(self.feature[point])
+        return np.where((f & 12) == 0, d, np.nan)
+
     @cached_property
     def pose_params(self):
         spec = {"pose": "int", "joint": "str"}

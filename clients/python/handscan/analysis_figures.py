@@ -232,7 +232,7 @@ def figure11_panels(a):
         if point is None:
             panel["note"] = panel["note"] or "no point of %s has a value" % name
             continue
-        panel["deformation"] = np.asarray(a.deformation[point], np.float64)[have]
+        panel["deformation"] = a.counted(point)[have]
     return panels
 
 
