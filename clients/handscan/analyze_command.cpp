@@ -128,29 +128,34 @@ void printSummary(json summary, const fs::path& out, bool with_report, bool json
                   s["carved"].get<size_t>());
     const json& d = summary["deformation"];
     auto num = [](const json& v) { return v.is_null() ? std::nan("") : v.get<double>(); };
-    std::printf("  deformation, the paper's rule (an observed triangle within %.0f mm): %zu values, "
-                "mean %.3f mm, P95 %.3f mm\n",
-                summary["radius_mm"].get<double>(), d["paper_rule_values"].get<size_t>(),
-                num(d["paper_rule_mean_mm"]), num(d["paper_rule_p95_mm"]));
-    std::printf("    facing the camera that observed their nearest triangle (%zu measured through "
-                "the hand left out): %zu values, mean %.3f mm, P95 %.3f mm\n",
-                d["facing_away_values"].get<size_t>(), d["values"].get<size_t>(),
-                num(d["mean_mm"]), num(d["p95_mm"]));
-    std::printf("    counted — of those, without the %zu nearest the observed meshes' boundaries: "
-                "mean %.3f mm, P95 %.3f mm\n",
-                d["boundary_values"].get<size_t>(), num(d["mean_mm_no_boundary"]),
-                num(d["p95_mm_no_boundary"]));
+    std::printf(
+        "  deformation, the paper's rule (an observed triangle within %.0f mm): %zu values, "
+        "mean %.3f mm, P95 %.3f mm\n",
+        summary["radius_mm"].get<double>(), d["paper_rule_values"].get<size_t>(),
+        num(d["paper_rule_mean_mm"]), num(d["paper_rule_p95_mm"]));
+    std::printf(
+        "    facing the camera that observed their nearest triangle (%zu measured through "
+        "the hand left out): %zu values, mean %.3f mm, P95 %.3f mm\n",
+        d["facing_away_values"].get<size_t>(), d["values"].get<size_t>(), num(d["mean_mm"]),
+        num(d["p95_mm"]));
+    std::printf(
+        "    counted — of those, without the %zu nearest the observed meshes' boundaries: "
+        "mean %.3f mm, P95 %.3f mm\n",
+        d["boundary_values"].get<size_t>(), num(d["mean_mm_no_boundary"]),
+        num(d["p95_mm_no_boundary"]));
     if (summary.contains("truth")) {
-      std::printf("  against the truth, where the truth skin is rigid (nonrigid_mm < 0.05), P95 "
-                  "of the deformation: paper's rule / facing / counted; the correlation "
-                  "of the counted values with the truth nonrigid_mm:\n");
+      std::printf(
+          "  against the truth, where the truth skin is rigid (nonrigid_mm < 0.05), P95 "
+          "of the deformation: paper's rule / facing / counted; the correlation "
+          "of the counted values with the truth nonrigid_mm:\n");
       for (const auto& s : summary["truth"]["segments"])
-        std::printf("    %-3s %7.3f / %6.3f / %6.3f mm  (%zu counted rigid values)  r = %.3f "
-                    "over %zu values\n",
-                    s["segment"].get<std::string>().c_str(),
-                    s["rigid_p95_mm_paper_rule"].get<double>(), s["rigid_p95_mm"].get<double>(),
-                    s["rigid_p95_mm_no_boundary"].get<double>(), s["rigid_values"].get<size_t>(),
-                    s["correlation"].get<double>(), s["values"].get<size_t>());
+        std::printf(
+            "    %-3s %7.3f / %6.3f / %6.3f mm  (%zu counted rigid values)  r = %.3f "
+            "over %zu values\n",
+            s["segment"].get<std::string>().c_str(), s["rigid_p95_mm_paper_rule"].get<double>(),
+            s["rigid_p95_mm"].get<double>(), s["rigid_p95_mm_no_boundary"].get<double>(),
+            s["rigid_values"].get<size_t>(), s["correlation"].get<double>(),
+            s["values"].get<size_t>());
     }
     std::printf("  R² of the pose model (cross-validated) beside a per-point mean's:\n");
     for (const auto& r : summary["r2"])

@@ -29,52 +29,14 @@ Study openTruthStudy(const fs::path& clip) {
   } catch (const std::exception& e) {
     throw StudyError(e.what());
   }
-  const auto& segs = s.model.segments();
   std::map<int64_t, StudyPose> poses;
-  auto pose = [&](int64_t k) -> StudyPose& {
+  auto pose_of = [&](int64_t k) -> StudyPose* {
     auto it = poses.find(k);
-    if (it != poses.end()) return it->second;
-    StudyPose& p = poses[k];
-    p.seq = k;
-    p.world_from_segment.assign(segs.size(), std::nullopt);
-    p.markers.resize(segs.size());
-    for (size_t g = 0; g < segs.size(); ++g)
-      p.markers[g].assign(segs[g].markers.size(), Eigen::Vector3d::Constant(std::nan("")));
-    return p;
+    if (it == poses.end()) it = poses.emplace(k, blankPose(s.model, k)).first;
+    return &it->second;
   };
-  {
-    const CsvTable t(clip / "truth" / "segments.csv");
-    const size_t cp = t.column("pose"), cg = t.column("segment");
-    const size_t cq[4] = {t.column("qw"), t.column("qx"), t.column("qy"), t.column("qz")};
-    const size_t ct[3] = {t.column("tx"), t.column("ty"), t.column("tz")};
-    for (size_t r = 0; r < t.rows(); ++r) {
-      const int k = s.model.segmentIndex(t.cell(r, cg));
-      if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = Eigen::Quaterniond(t.number(r, cq[0]), t.number(r, cq[1]), t.number(r, cq[2]),
-                                      t.number(r, cq[3]))
-                       .normalized()
-                       .toRotationMatrix();
-      T.translation() = Eigen::Vector3d(t.number(r, ct[0]), t.number(r, ct[1]), t.number(r, ct[2]));
-      pose(static_cast<int64_t>(t.number(r, cp))).world_from_segment[k] = T;
-    }
-  }
-  {
-    const CsvTable t(clip / "truth" / "markers.csv");
-    const size_t cp = t.column("pose"), cg = t.column("segment"), cm = t.column("marker");
-    const size_t cx = t.column("x"), cy = t.column("y"), cz = t.column("z");
-    for (size_t r = 0; r < t.rows(); ++r) {
-      const int k = s.model.segmentIndex(t.cell(r, cg));
-      if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
-      const auto& ms = segs[k].markers;
-      const auto m = std::find_if(ms.begin(), ms.end(),
-                                  [&](const MarkerSpec& x) { return x.name == t.cell(r, cm); });
-      if (m == ms.end())
-        throw StudyError(t.where(r, cm) + ": unknown marker '" + t.cell(r, cm) + "'");
-      pose(static_cast<int64_t>(t.number(r, cp))).markers[k][m - ms.begin()] =
-          Eigen::Vector3d(t.number(r, cx), t.number(r, cy), t.number(r, cz));
-    }
-  }
+  readSegmentMotions(CsvTable(clip / "truth" / "segments.csv"), "pose", s.model, pose_of);
+  readSegmentMarkers(CsvTable(clip / "truth" / "markers.csv"), "pose", s.model, pose_of);
   for (auto& [k, p] : poses)
     s.poses.push_back(std::move(p));
   const std::vector<int> scanners = s.scannerCameras();

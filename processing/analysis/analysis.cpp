@@ -174,8 +174,10 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
       const Eigen::Isometry3f T = pose.world_from_segment[k]->cast<float>();
       placed.clear();
       placed_normals.clear();
-      for (const auto& p : a.shapes[k].points) placed.push_back(T * p);
-      for (const auto& q : a.shapes[k].normals) placed_normals.push_back(T.linear() * q);
+      for (const auto& p : a.shapes[k].points)
+        placed.push_back(T * p);
+      for (const auto& q : a.shapes[k].normals)
+        placed_normals.push_back(T.linear() * q);
       dist.resize(placed.size());
       feat.resize(placed.size());
       measureDeformation(surface, placed, &placed_normals, &viewpoints, options.radius_mm,
@@ -264,8 +266,8 @@ void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOption
     }
     if (s.count_with_boundary) {
       s.mean_with_boundary_mm = sum_b / s.count_with_boundary;
-      s.var_with_boundary_mm2 =
-          std::max(0.0, sum2_b / s.count_with_boundary - s.mean_with_boundary_mm * s.mean_with_boundary_mm);
+      s.var_with_boundary_mm2 = std::max(
+          0.0, sum2_b / s.count_with_boundary - s.mean_with_boundary_mm * s.mean_with_boundary_mm);
     }
   });
 
@@ -319,8 +321,7 @@ void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOption
       tbb::parallel_for(size_t(0), chosen.size(), [&](size_t c) {
         std::vector<Eigen::Index> rows;
         for (size_t i = 0; i < poses.size(); ++i)
-          if (a.counted(chosen[c], poses[i]))
-            rows.push_back(static_cast<Eigen::Index>(i));
+          if (a.counted(chosen[c], poses[i])) rows.push_back(static_cast<Eigen::Index>(i));
         if (rows.size() < static_cast<size_t>(2 * options.r2_folds)) return;
         Eigen::MatrixXd Xp(static_cast<Eigen::Index>(rows.size()), X.cols());
         Eigen::VectorXd y(static_cast<Eigen::Index>(rows.size()));

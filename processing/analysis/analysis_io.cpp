@@ -16,24 +16,6 @@ using nlohmann::json;
 
 namespace {
 
-void writeNpy2d(const fs::path& path, const char* descr, size_t rows, size_t cols, const void* data,
-                size_t item) {
-  std::string header = std::string("{'descr': '") + descr +
-                       "', 'fortran_order': False, 'shape': (" + std::to_string(rows) + ", " +
-                       std::to_string(cols) + "), }";
-  const size_t total = 10 + header.size() + 1;
-  header.append((64 - total % 64) % 64, ' ');
-  header.push_back('\n');
-  std::ofstream f(path, std::ios::binary);
-  if (!f) throw std::runtime_error(path.string() + ": cannot write");
-  f.write("\x93NUMPY\x01\x00", 8);
-  const uint16_t len = static_cast<uint16_t>(header.size());
-  f.put(static_cast<char>(len & 0xff)).put(static_cast<char>(len >> 8));
-  f << header;
-  f.write(static_cast<const char*>(data), static_cast<std::streamsize>(rows * cols * item));
-  if (!f) throw std::runtime_error(path.string() + ": write failed");
-}
-
 std::ofstream openText(const fs::path& path) {
   std::ofstream f(path);
   if (!f) throw std::runtime_error(path.string() + ": cannot write");
@@ -121,8 +103,8 @@ void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* c
           << p.z() << ',' << q.x() << ',' << q.y() << ',' << q.z() << '\n';
       }
   }
-  writeNpy2d(out / "deformation.npy", "<f4", a.points, n, a.deformation.data(), 4);
-  writeNpy2d(out / "deformation_feature.npy", "|u1", a.points, n, a.feature.data(), 1);
+  writeNpyArray(out / "deformation.npy", "<f4", a.points, n, a.deformation.data(), 4);
+  writeNpyArray(out / "deformation_feature.npy", "|u1", a.points, n, a.feature.data(), 1);
   {
     std::ofstream f = openText(out / "point_stats.csv");
     f << "point,segment,mean_mm,var_mm2,count,mean_with_boundary_mm,var_with_boundary_mm2,"

@@ -192,15 +192,17 @@ struct ObservedSurfaceQuery {
   int best = -1;  // Embree primitive
   float best_d2, best_d;
 
-  // Whether `tri` is nearer than the best so far (then it becomes the best).
+  // Whether `tri` is nearer than the best so far (then it becomes the best). An exact tie (two
+  // triangles sharing the nearest edge or vertex) goes to the lower primitive, so that the answer
+  // does not depend on the order of the search (the hint, the threads' chunks).
   bool improves(const PackedTriangle& tri, int primitive) {
     const Eigen::Vector3f a = tri.a - p;
     const float plane = a.dot(tri.normal);
-    if (plane * plane >= best_d2) return false;
+    if (plane * plane > best_d2) return false;
     const float reach = best_d + tri.reach;
-    if ((tri.centroid - p).squaredNorm() >= reach * reach) return false;
+    if ((tri.centroid - p).squaredNorm() > reach * reach) return false;
     const float d2 = squaredDistanceFromOrigin(a, tri.ab, tri.ac);
-    if (!(d2 < best_d2)) return false;
+    if (!(d2 < best_d2 || (d2 == best_d2 && best >= 0 && primitive < best))) return false;
     best_d2 = d2;
     best_d = std::sqrt(d2);
     best = primitive;

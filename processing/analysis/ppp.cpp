@@ -166,7 +166,8 @@ void ShapeCarver::observe(int pose,
   // 1. Each point's segments (in parallel): a bit per segment within the slack of the nearest.
   std::vector<const ObservedPoint*> points;
   for (const auto& v : per_view)
-    for (const ObservedPoint& o : v) points.push_back(&o);
+    for (const ObservedPoint& o : v)
+      points.push_back(&o);
   std::vector<uint32_t> assigned(points.size(), 0);
   tbb::parallel_for(tbb::blocked_range<size_t>(0, points.size(), 4096),
                     [&](const tbb::blocked_range<size_t>& r) {

@@ -49,6 +49,10 @@ CsvTable::CsvTable(const fs::path& path) : path_(path) {
   }
 }
 
+bool CsvTable::has(const std::string& name) const {
+  return std::find(header_.begin(), header_.end(), name) != header_.end();
+}
+
 size_t CsvTable::column(const std::string& name) const {
   for (size_t i = 0; i < header_.size(); ++i)
     if (header_[i] == name) return i;
@@ -78,6 +82,64 @@ std::string setDir(int64_t seq) {
 
 }  // namespace
 
+StudyPose blankPose(const HandModel& model, int64_t seq) {
+  StudyPose p;
+  p.seq = seq;
+  const auto& segs = model.segments();
+  p.world_from_segment.assign(segs.size(), std::nullopt);
+  p.markers.resize(segs.size());
+  for (size_t k = 0; k < segs.size(); ++k)
+    p.markers[k].assign(segs[k].markers.size(), Eigen::Vector3d::Constant(std::nan("")));
+  return p;
+}
+
+void readSegmentMotions(const CsvTable& t, const std::string& pose_column, const HandModel& model,
+                        const std::function<StudyPose*(int64_t)>& pose_of) {
+  const size_t cs = t.column(pose_column), cg = t.column("segment");
+  const bool with_valid = t.has("valid");
+  const size_t cv = with_valid ? t.column("valid") : 0;
+  const size_t cq[4] = {t.column("qw"), t.column("qx"), t.column("qy"), t.column("qz")};
+  const size_t ct[3] = {t.column("tx"), t.column("ty"), t.column("tz")};
+  for (size_t r = 0; r < t.rows(); ++r) {
+    StudyPose* pose = pose_of(static_cast<int64_t>(t.number(r, cs)));
+    if (!pose) continue;
+    const int k = model.segmentIndex(t.cell(r, cg));
+    if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
+    if (with_valid && t.number(r, cv) == 0)
+      continue;  // an invalid fit: no motion, never a stale one
+    Eigen::Quaterniond q(t.number(r, cq[0]), t.number(r, cq[1]), t.number(r, cq[2]),
+                         t.number(r, cq[3]));
+    if (std::abs(q.norm() - 1) > 1e-3)
+      throw StudyError(t.where(r, cq[0]) + ": quaternion norm " + std::to_string(q.norm()) +
+                       " (expected 1)");
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = q.normalized().toRotationMatrix();
+    T.translation() = Eigen::Vector3d(t.number(r, ct[0]), t.number(r, ct[1]), t.number(r, ct[2]));
+    pose->world_from_segment[k] = T;
+  }
+}
+
+void readSegmentMarkers(const CsvTable& t, const std::string& pose_column, const HandModel& model,
+                        const std::function<StudyPose*(int64_t)>& pose_of) {
+  const size_t cs = t.column(pose_column), cg = t.column("segment"), cm = t.column("marker");
+  const size_t cx = t.column("x"), cy = t.column("y"), cz = t.column("z");
+  for (size_t r = 0; r < t.rows(); ++r) {
+    // Unlabelled points ('-') and markers not reconstructed (empty cells) leave NaN.
+    if (t.cell(r, cg) == "-" || t.empty(r, cx)) continue;
+    StudyPose* pose = pose_of(static_cast<int64_t>(t.number(r, cs)));
+    if (!pose) continue;
+    const int k = model.segmentIndex(t.cell(r, cg));
+    if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
+    const auto& ms = model.segments()[k].markers;
+    const auto m = std::find_if(ms.begin(), ms.end(),
+                                [&](const MarkerSpec& x) { return x.name == t.cell(r, cm); });
+    if (m == ms.end())
+      throw StudyError(t.where(r, cm) + ": unknown marker '" + t.cell(r, cm) + "'");
+    pose->markers[k][m - ms.begin()] =
+        Eigen::Vector3d(t.number(r, cx), t.number(r, cy), t.number(r, cz));
+  }
+}
+
 Study openProcessedStudy(const fs::path& dir) {
   Study s;
   s.source = dir.string();
@@ -92,7 +154,6 @@ Study openProcessedStudy(const fs::path& dir) {
   } catch (const std::exception& e) {
     throw StudyError(e.what());
   }
-  const auto& segs = s.model.segments();
   // The poses: sets with range images.
   std::vector<int64_t> seqs;
   for (const auto& e : fs::directory_iterator(dir / "range")) {
@@ -107,55 +168,16 @@ Study openProcessedStudy(const fs::path& dir) {
   std::sort(seqs.begin(), seqs.end());
   if (seqs.empty()) throw StudyError((dir / "range").string() + ": no set_NNNNNN folders");
   std::map<int64_t, size_t> index;
-  s.poses.resize(seqs.size());
   for (size_t i = 0; i < seqs.size(); ++i) {
     index[seqs[i]] = i;
-    s.poses[i].seq = seqs[i];
-    s.poses[i].world_from_segment.assign(segs.size(), std::nullopt);
-    s.poses[i].markers.resize(segs.size());
-    for (size_t k = 0; k < segs.size(); ++k)
-      s.poses[i].markers[k].assign(segs[k].markers.size(), Eigen::Vector3d::Constant(std::nan("")));
+    s.poses.push_back(blankPose(s.model, seqs[i]));
   }
-  {
-    const CsvTable t(dir / "segments.csv");
-    const size_t cs = t.column("seq"), cg = t.column("segment"), cv = t.column("valid");
-    const size_t cq[4] = {t.column("qw"), t.column("qx"), t.column("qy"), t.column("qz")};
-    const size_t ct[3] = {t.column("tx"), t.column("ty"), t.column("tz")};
-    for (size_t r = 0; r < t.rows(); ++r) {
-      const auto it = index.find(static_cast<int64_t>(t.number(r, cs)));
-      if (it == index.end()) continue;
-      const int k = s.model.segmentIndex(t.cell(r, cg));
-      if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
-      if (t.number(r, cv) == 0) continue;
-      Eigen::Quaterniond q(t.number(r, cq[0]), t.number(r, cq[1]), t.number(r, cq[2]),
-                           t.number(r, cq[3]));
-      if (std::abs(q.norm() - 1) > 1e-3)
-        throw StudyError(t.where(r, cq[0]) + ": quaternion norm " + std::to_string(q.norm()) +
-                         " (expected 1)");
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = q.normalized().toRotationMatrix();
-      T.translation() = Eigen::Vector3d(t.number(r, ct[0]), t.number(r, ct[1]), t.number(r, ct[2]));
-      s.poses[it->second].world_from_segment[k] = T;
-    }
-  }
-  {
-    const CsvTable t(dir / "markers.csv");
-    const size_t cs = t.column("seq"), cg = t.column("segment"), cm = t.column("marker");
-    const size_t cx = t.column("x"), cy = t.column("y"), cz = t.column("z");
-    for (size_t r = 0; r < t.rows(); ++r) {
-      const auto it = index.find(static_cast<int64_t>(t.number(r, cs)));
-      if (it == index.end() || t.cell(r, cg) == "-" || t.empty(r, cx)) continue;
-      const int k = s.model.segmentIndex(t.cell(r, cg));
-      if (k < 0) throw StudyError(t.where(r, cg) + ": unknown segment '" + t.cell(r, cg) + "'");
-      const auto& ms = segs[k].markers;
-      const auto m = std::find_if(ms.begin(), ms.end(),
-                                  [&](const MarkerSpec& x) { return x.name == t.cell(r, cm); });
-      if (m == ms.end())
-        throw StudyError(t.where(r, cm) + ": unknown marker '" + t.cell(r, cm) + "'");
-      s.poses[it->second].markers[k][m - ms.begin()] =
-          Eigen::Vector3d(t.number(r, cx), t.number(r, cy), t.number(r, cz));
-    }
-  }
+  auto pose_of = [&](int64_t seq) -> StudyPose* {
+    const auto it = index.find(seq);
+    return it == index.end() ? nullptr : &s.poses[it->second];
+  };
+  readSegmentMotions(CsvTable(dir / "segments.csv"), "seq", s.model, pose_of);
+  readSegmentMarkers(CsvTable(dir / "markers.csv"), "seq", s.model, pose_of);
   const std::vector<int> scanners = s.scannerCameras();
   if (scanners.empty()) throw StudyError((dir / "rig.yaml").string() + ": no scanner cameras");
   s.load_views = [dir, scanners, rig = s.rig, seqs](size_t pose) {

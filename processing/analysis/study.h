@@ -58,12 +58,24 @@ struct Study {
 // images, in seq order. Throws StudyError naming the file, line and field on bad input.
 Study openProcessedStudy(const std::filesystem::path& dir);
 
+// A pose with no motion and no marker (NaN) for every segment of `model`.
+StudyPose blankPose(const HandModel& model, int64_t seq);
+class CsvTable;
+// Rows `POSE,segment,qw,qx,qy,qz,tx,ty,tz[,valid]` (world ← segment; `valid` 0: no motion) and
+// `POSE,segment,marker,x,y,z` (empty x or segment '-': not a marker) into the poses `pose_of`
+// gives for a pose number (null: not in the study). Throws StudyError naming file, line, column.
+void readSegmentMotions(const CsvTable& table, const std::string& pose_column,
+                        const HandModel& model, const std::function<StudyPose*(int64_t)>& pose_of);
+void readSegmentMarkers(const CsvTable& table, const std::string& pose_column,
+                        const HandModel& model, const std::function<StudyPose*(int64_t)>& pose_of);
+
 // A header-indexed CSV reader for the analysis' inputs: rows() calls `row` with a lookup of the
 // named columns. Errors name the file, the line and the column.
 class CsvTable {
  public:
   explicit CsvTable(const std::filesystem::path& path);
   size_t column(const std::string& name) const;  // throws when the header lacks it
+  bool has(const std::string& name) const;
   size_t rows() const { return cells_.size(); }
   const std::string& cell(size_t row, size_t column) const { return cells_[row][column]; }
   bool empty(size_t row, size_t column) const { return cells_[row][column].empty(); }

@@ -8,9 +8,11 @@
 
 namespace handscan {
 
-void writeNpy(const std::filesystem::path& path, const FloatImage& image) {
-  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (" +
-                       std::to_string(image.rows) + ", " + std::to_string(image.cols) + "), }";
+void writeNpyArray(const std::filesystem::path& path, const char* descr, size_t rows, size_t cols,
+                   const void* data, size_t item_bytes) {
+  std::string header = std::string("{'descr': '") + descr +
+                       "', 'fortran_order': False, 'shape': (" + std::to_string(rows) + ", " +
+                       std::to_string(cols) + "), }";
   // Magic (6) + version (2) + length (2) + header, padded with spaces to 64 bytes, ending '\n'.
   const size_t total = 10 + header.size() + 1;
   header.append((64 - total % 64) % 64, ' ');
@@ -21,9 +23,13 @@ void writeNpy(const std::filesystem::path& path, const FloatImage& image) {
   const uint16_t len = static_cast<uint16_t>(header.size());
   f.put(static_cast<char>(len & 0xff)).put(static_cast<char>(len >> 8));
   f << header;
-  f.write(reinterpret_cast<const char*>(image.data.data()),
-          static_cast<std::streamsize>(image.data.size() * sizeof(float)));
+  f.write(static_cast<const char*>(data), static_cast<std::streamsize>(rows * cols * item_bytes));
   if (!f) throw std::runtime_error(path.string() + ": write failed");
+}
+
+void writeNpy(const std::filesystem::path& path, const FloatImage& image) {
+  writeNpyArray(path, "<f4", static_cast<size_t>(image.rows), static_cast<size_t>(image.cols),
+                image.data.data(), sizeof(float));
 }
 
 FloatImage readNpy(const std::filesystem::path& path) {
