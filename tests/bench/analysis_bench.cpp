@@ -7,8 +7,9 @@
 // the same poses, each call timed, projected to 2,298 poses. The depth maps are a bank of
 // kCarveBank poses rendered once before the timing and cycled (pose p is bank pose p % bank), as
 // rendering is not what is measured. voxel_mm is the Arg (µm), chosen so that the survivors are
-// of the paper's order. BM_PppCarvingFull2298 runs all 2,298 poses once (≈ 20 minutes) to check
-// the projection; it is registered only when --benchmark_filter names it (…=Full2298).
+// of the paper's order. BM_PppCarvingFull2298 runs all 2,298 poses once (9 minutes here, with the
+// rendering 12) to check the projection; it is registered only when --benchmark_filter names it
+// (…=Full2298).
 //
 // The deformation stage (processing/analysis/deformation.h) at the paper's scale: per pose, the
 // BVH over an observed mesh of ≈ 60k triangles and the 155,106 shape points measured with the
@@ -499,8 +500,8 @@ BENCHMARK(BM_PppCarvingPaperScale)
     ->UseManualTime()
     ->Unit(benchmark::kSecond);
 
-// The whole study once (≈ 20 minutes): checks the projection. Registered from main() only when
-// the filter names it.
+// The whole study once (9 minutes of carving here, 12 with the rendering): checks the projection.
+// Registered from main() only when the filter names it.
 void BM_PppCarvingFull2298(benchmark::State& state) {
   carvingScene();
   carvingFigures().observed_points = observedPointsPerPose(CarveOptions{});
@@ -600,7 +601,7 @@ void printTable() {
 }  // namespace handscan
 
 int main(int argc, char** argv) {
-  // The whole 2,298-pose carving takes ≈ 20 minutes: only when the filter asks for it by name.
+  // The whole 2,298-pose carving takes over 10 minutes: only when the filter asks for it by name.
   for (int i = 1; i < argc; ++i)
     if (std::strstr(argv[i], "Full2298"))
       benchmark::RegisterBenchmark("BM_PppCarvingFull2298", handscan::BM_PppCarvingFull2298)
