@@ -158,17 +158,26 @@ def _section_deformation(a):
     if not isinstance(d, dict):
         return "<h2>Deformation</h2><p class=muted>summary.json has no deformation block.</p>"
     n, nb = d.get("values"), d.get("boundary_values")
-    share = (" (%s of the values)" % percent(nb / n)
-             if isinstance(n, int) and isinstance(nb, int) and n > 0 else "")
-    rows = [["values (point × pose)", fmt(n),
-             fmt(n - nb) if isinstance(n, int) and isinstance(nb, int) else "—"],
-            ["mean (mm)", fmt(d.get("mean_mm")), fmt(d.get("mean_mm_no_boundary"))],
-            ["P95 (mm)", fmt(d.get("p95_mm")), fmt(d.get("p95_mm_no_boundary"))]]
+    counted = n - nb if isinstance(n, int) and isinstance(nb, int) else None
+    paper = d.get("paper_rule_values")
+    rows = [["values (point × pose)", fmt(paper) if paper is not None else "—", fmt(n),
+             fmt(counted) if counted is not None else "—"],
+            ["mean (mm)", fmt(d.get("paper_rule_mean_mm")), fmt(d.get("mean_mm")),
+             fmt(d.get("mean_mm_no_boundary"))],
+            ["P95 (mm)", fmt(d.get("paper_rule_p95_mm")), fmt(d.get("p95_mm")),
+             fmt(d.get("p95_mm_no_boundary"))]]
+    away = d.get("facing_away_values")
     return ("<h2>Deformation</h2><p>The distance from each shape point to the nearest observed "
-            "triangle of a pose, over the %s poses. %s values%s came from a boundary edge or "
-            "vertex of the observed mesh, where the surface was cut off rather than deformed; "
-            "they are shown apart.</p>" % (fmt(a.pose_count), fmt(nb), share)
-            + table(["", "all values", "without boundary-nearest"], rows))
+            "triangle of a pose, over the %s poses, where a triangle lies within the radius "
+            "(the paper's rule). Of those, %s values belong to points facing away from the "
+            "camera that observed their nearest triangle — a side that view did not see, "
+            "measured through the finger or palm — and %s more came from a boundary edge or "
+            "vertex of the observed mesh, where the surface was cut off rather than deformed. "
+            "The figures, the statistics and the R² use the <i>counted</i> values, neither of "
+            "these; deformation.npy keeps all of the paper's rule (docs/analysis.md).</p>"
+            % (fmt(a.pose_count), fmt(away) if away is not None else "—", fmt(nb))
+            + table(["", "the paper's rule", "facing their camera", "counted (also not "
+                     "boundary-nearest)"], rows))
 
 
 def _section_truth(a):

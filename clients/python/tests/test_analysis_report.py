@@ -382,7 +382,8 @@ class ReportTest(Folder):
         self.assertIn("rigid_p95_mm_worst_segment", page)  # the truth block, as tables
         self.assertIn("<th>extra_key</th>", page)
         self.assertIn("T2 T3", page)                     # r2.csv
-        self.assertIn("without boundary-nearest", page)
+        self.assertIn("counted (also not boundary-nearest)", page)
+        self.assertIn("the paper's rule", page)
         self.assertIn("42.75", page)                     # the stages' total
         self.assertIn("one-sided", page.lower())
 
