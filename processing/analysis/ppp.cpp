@@ -164,6 +164,12 @@ void ShapeCarver::observe(int pose,
   for (size_t k = 0; k < ns; ++k)
     if (world_from_segment[k]) seg_from_world[k] = world_from_segment[k]->inverse();
   // 1. Each point's segments (in parallel): a bit per segment within the slack of the nearest.
+  // The bones are placed in the world once (a distance does not change under a rigid motion).
+  std::vector<SegmentBones> world_bones(ns);
+  for (size_t k = 0; k < ns; ++k)
+    if (world_from_segment[k])
+      for (const auto& [a, b] : bones_[k].bones)
+        world_bones[k].bones.emplace_back(*world_from_segment[k] * a, *world_from_segment[k] * b);
   std::vector<const ObservedPoint*> points;
   for (const auto& v : per_view)
     for (const ObservedPoint& o : v)
@@ -176,33 +182,37 @@ void ShapeCarver::observe(int pose,
                         const Eigen::Vector3d x = points[i]->position.cast<double>();
                         double best = std::numeric_limits<double>::infinity();
                         for (size_t k = 0; k < ns; ++k) {
-                          d[k] = world_from_segment[k] ? bones_[k].distance(seg_from_world[k] * x)
+                          d[k] = world_from_segment[k] ? world_bones[k].distance(x)
                                                        : std::numeric_limits<double>::infinity();
                           best = std::min(best, d[k]);
                         }
                         if (!std::isfinite(best)) continue;
                         uint32_t bits = 0;
-                        for (size_t k = 0; k < ns && k < 32; ++k)
+                        for (size_t k = 0; k < ns; ++k)
                           if (d[k] <= best + options_.assign_slack_mm) bits |= 1u << k;
                         assigned[i] = bits;
                       }
                     });
+  std::vector<std::vector<uint32_t>> members(ns);
+  for (size_t i = 0; i < points.size(); ++i)
+    for (uint32_t bits = assigned[i]; bits; bits &= bits - 1)
+      members[static_cast<size_t>(__builtin_ctz(bits))].push_back(static_cast<uint32_t>(i));
   // 2. Into each segment's cells, one task per segment (a map is touched by one task only).
   tbb::parallel_for(size_t(0), ns, [&](size_t k) {
     Segment& seg = segments_[k];
-    for (size_t i = 0; i < points.size(); ++i) {
-      if (!(assigned[i] & (1u << k))) continue;
-      const Eigen::Vector3d local = seg_from_world[k] * points[i]->position.cast<double>();
+    const Eigen::Isometry3d& T = seg_from_world[k];
+    for (uint32_t i : members[k]) {
+      const Eigen::Vector3d local = T * points[i]->position.cast<double>();
       Cell& c = seg.cells[cellKey(local, options_.voxel_mm)];
       c.sum += local;
-      c.normal += seg_from_world[k].linear() * points[i]->normal.cast<double>();
+      c.normal += T.linear() * points[i]->normal.cast<double>();
       ++c.count;
       if (c.last_pose != pose) {
         c.last_pose = pose;
         if (c.poses < UINT16_MAX) ++c.poses;
       }
-      ++seg.observations;
     }
+    seg.observations += members[k].size();
   });
 }
 
