@@ -10,7 +10,6 @@
 #include <map>
 #include <numeric>
 #include <opencv2/core.hpp>
-#include <set>
 
 namespace handscan {
 

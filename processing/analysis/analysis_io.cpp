@@ -391,34 +391,47 @@ json analysisSummary(const Analysis& a) {
                     {"observations", a.shapes[k].observations}});
   j["segments"] = segs;
   // The values, with and without those nearest the observed meshes' boundaries.
-  // The paper's rule; those counted (facing the observed surface); of those, the ones not
-  // nearest the observed meshes' boundaries.
-  std::vector<float> paper, all, inner;
+  // The paper's rule; those facing their camera; of those, the counted ones (not nearest the
+  // observed meshes' boundaries). Mean and P95 from 1 µm histograms: one pass, no copy of the
+  // values (hundreds of millions at the paper's scale).
+  struct Spread {
+    size_t n = 0;
+    double sum = 0;
+    std::vector<uint64_t> bins;
+    void add(float v) {
+      ++n;
+      sum += v;
+      const size_t b = static_cast<size_t>(std::max(0.0f, v) * 1000.0f);
+      if (b >= bins.size()) bins.resize(b + 1, 0);
+      ++bins[b];
+    }
+    std::pair<json, json> meanP95() const {
+      if (!n) return {nullptr, nullptr};
+      const uint64_t k = static_cast<uint64_t>(0.95 * static_cast<double>(n - 1));
+      uint64_t seen = 0;
+      size_t b = 0;
+      while (b < bins.size() && (seen += bins[b]) <= k)
+        ++b;
+      return {sum / static_cast<double>(n), (static_cast<double>(b) + 0.5) / 1000.0};
+    }
+  } paper, all, inner;
   for (size_t i = 0; i < a.deformation.size(); ++i) {
     if (!std::isfinite(a.deformation[i])) continue;
-    paper.push_back(a.deformation[i]);
+    paper.add(a.deformation[i]);
     if (a.feature[i] & kOppositeBit) continue;
-    all.push_back(a.deformation[i]);
-    if (!(a.feature[i] & kBoundaryBit)) inner.push_back(a.deformation[i]);
+    all.add(a.deformation[i]);
+    if (!(a.feature[i] & kBoundaryBit)) inner.add(a.deformation[i]);
   }
-  auto summary = [](std::vector<float> v) -> std::pair<json, json> {
-    if (v.empty()) return {nullptr, nullptr};
-    double s = 0;
-    for (float x : v)
-      s += x;
-    const size_t k = static_cast<size_t>(0.95 * static_cast<double>(v.size() - 1));
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-    return {s / static_cast<double>(v.size()), v[k]};
-  };
+  auto summary = [](const Spread& s) { return s.meanP95(); };
   const auto [m_paper, p_paper] = summary(paper);
   const auto [m_all, p_all] = summary(all);
   const auto [m_in, p_in] = summary(inner);
-  j["deformation"] = {{"paper_rule_values", paper.size()},
+  j["deformation"] = {{"paper_rule_values", paper.n},
                       {"paper_rule_mean_mm", m_paper},
                       {"paper_rule_p95_mm", p_paper},
-                      {"facing_away_values", paper.size() - all.size()},
-                      {"values", all.size()},
-                      {"boundary_values", all.size() - inner.size()},
+                      {"facing_away_values", paper.n - all.n},
+                      {"values", all.n},
+                      {"boundary_values", all.n - inner.n},
                       {"mean_mm", m_all},
                       {"p95_mm", p_all},
                       {"mean_mm_no_boundary", m_in},
