@@ -16,6 +16,7 @@ PACKAGES=(
   libaravis-dev libusb-1.0-0-dev aravis-tools-cli  # GigE Vision (aravis-0.8.pc needs libusb's)
   aravis-tools                                     # arv-fake-gv-camera-0.8 for the GigE tests
   libgpiod-dev                                     # GPIO trigger lines (libgpiod 1.6)
+  libopencv-contrib-dev libceres-dev               # calibration: ChArUco (aruco), bundle adjustment
   liblz4-dev                                       # the session store's lz4 codec
   python3-numpy python3-lz4 python3-pil            # clients/python: session reader and its tests
   python3-matplotlib                               # clients/python: handscan.analysis_report figures

@@ -1,5 +1,5 @@
 // handscan — the offline tool. Subcommands: sim (simulated clips with ground truth), process,
-// analyze, export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
+// analyze, calibrate, export, session, bench. Exit status: 0 done, 1 failed, 2 bad usage or input.
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -10,6 +10,7 @@
 
 #include "clients/handscan/analyze_command.h"
 #include "clients/handscan/bench_command.h"
+#include "clients/handscan/calibrate_command.h"
 #include "clients/handscan/export_command.h"
 #include "clients/handscan/process_command.h"
 #include "clients/handscan/session_command.h"
@@ -27,6 +28,7 @@ int main(int argc, char** argv) {
   handscan::cli::addBenchCommand(app);
   handscan::cli::addProcessCommand(app);
   handscan::cli::addAnalyzeCommand(app);
+  handscan::cli::addCalibrateCommand(app);
   handscan::cli::addExportCommand(app);
   handscan::cli::addSessionCommand(app);
 #ifdef HANDSCAN_HAVE_SIMRIG

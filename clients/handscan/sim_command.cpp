@@ -3,11 +3,13 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "drivers/sim/calibration_clip.h"
 #include "drivers/sim/clip.h"
 #include "drivers/sim/motion.h"
 
@@ -20,6 +22,9 @@ struct GenerateArgs {
   sim::ClipOptions clip;
   std::string format = "bayer";
   std::vector<std::string> disable;
+  std::string target = "hand";
+  std::string board;
+  bool poses_given = false;
   bool json = false;
 };
 
@@ -50,6 +55,40 @@ void setEffect(sim::RenderEffects& e, const std::string& name) {
   e.*(it->second) = false;
 }
 
+// `sim generate --target charuco`: a calibration capture instead of the hand.
+void runCalibrationTarget(const GenerateArgs& a,
+                          const std::function<void(const sim::ClipProgress&)>& progress) {
+  sim::CalibrationClipOptions o;
+  o.out = a.clip.out;
+  o.poses = a.poses_given ? a.clip.poses : o.poses;
+  o.width = a.clip.width;
+  o.height = a.clip.height;
+  o.cameras = a.clip.cameras;
+  o.seed = a.clip.seed;
+  o.format = a.clip.format;
+  o.noise = a.clip.effects.noise;
+  o.defocus = a.clip.effects.defocus;
+  o.force = a.clip.force;
+  if (!a.board.empty()) o.board = calib::parseBoardSpec(a.board);
+  const sim::ClipSummary s = sim::generateCalibrationClip(o, progress);
+  const json j = {{"clip", s.dir.string()},   {"target", "charuco"},
+                  {"board", o.board.toString()}, {"poses", s.poses},
+                  {"seed", o.seed},             {"cameras", s.cameras},
+                  {"width", o.width},           {"height", o.height},
+                  {"pixel_format", toString(o.format)}, {"files", s.files},
+                  {"seconds", s.seconds}};
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("calibration clip: %s\n", s.dir.c_str());
+  std::printf("  %d board poses (pose 0 on the table), board %s, %d cameras %dx%d\n", s.poses,
+              o.board.toString().c_str(), s.cameras, o.width, o.height);
+  std::printf("  %zu files in %.1f s: target.yaml rig.yaml (nominal) clip.yaml frames/ "
+              "truth/{rig.yaml,board_poses.csv}\n",
+              s.files, s.seconds);
+}
+
 void runGenerate(GenerateArgs& a) {
   if (a.format == "bayer")
     a.clip.format = PixelFormat::kBayerRG8;
@@ -71,6 +110,14 @@ void runGenerate(GenerateArgs& a) {
                  tty ? "   " : "\n");
     if (tty && p.done == p.total) std::fprintf(stderr, "\n");
   };
+  if (a.target == "charuco") {
+    runCalibrationTarget(a, progress);
+    return;
+  }
+  if (a.target != "hand")
+    throw CLI::ValidationError("--target", "expected hand or charuco, got '" + a.target + "'");
+  if (!a.board.empty())
+    throw CLI::ValidationError("--board", "only for --target charuco");
   const sim::ClipSummary s = sim::generateClip(a.clip, progress);
   const json j = {{"clip", s.dir.string()},
                   {"poses", s.poses},
@@ -127,8 +174,18 @@ void addSimCommand(CLI::App& app) {
   CLI::App* gen = sim->add_subcommand("generate", "Render a simulated clip of the rig");
   gen->add_option("--out", args->clip.out, "Output folder (must not exist unless --force)")
       ->required();
-  gen->add_option("--poses", args->clip.poses, "Number of poses; pose 0 is the reference pose")
+  gen->add_option("--poses", args->clip.poses,
+                  "Number of poses; pose 0 is the reference pose (--target charuco: 80 by "
+                  "default, pose 0 the board on the table)")
+      ->capture_default_str()
+      ->each([args](const std::string&) { args->poses_given = true; });
+  gen->add_option("--target", args->target,
+                  "What the rig sees: hand, or charuco (a calibration board moved through the "
+                  "volume, for handscan calibrate)")
       ->capture_default_str();
+  gen->add_option("--board", args->board,
+                  "--target charuco: the board, charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>] "
+                  "or a board YAML file (default charuco:11x9:20:15:DICT_5X5_100)");
   gen->add_option("--width", args->clip.width, "Camera width (px)")->capture_default_str();
   gen->add_option("--height", args->clip.height, "Camera height (px)")->capture_default_str();
   gen->add_option("--cameras", args->clip.cameras, "Number of cameras")->capture_default_str();

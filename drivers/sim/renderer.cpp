@@ -275,8 +275,14 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   out.rays = rays;
   if (fx.subsurface && o.subsurface_sigma_px > 0)
     cv::GaussianBlur(proj, proj, cv::Size(), o.subsurface_sigma_px);
-  cv::Mat radiance = proj + base;
-  if (fx.defocus && o.defocus_sigma_px > 0)
+  out.image = exposeSensor(proj + base, o);
+  return out;
+}
+
+cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o) {
+  const int H = radiance.rows, W = radiance.cols;
+  cv::Mat image;
+  if (o.effects.defocus && o.defocus_sigma_px > 0)
     cv::GaussianBlur(radiance, radiance, cv::Size(), o.defocus_sigma_px);
 
   // Sensor: linear radiance → DN, noise, 8 bits, then the colour filter array.
@@ -284,36 +290,36 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   std::normal_distribution<float> gauss(0.f, 1.f);
   const float gain = static_cast<float>(255.0 * o.exposure);
   if (o.format == PixelFormat::kBayerRG8) {
-    out.image.create(H, W, CV_8U);
+    image.create(H, W, CV_8U);
     for (int y = 0; y < H; ++y) {
       const auto* r = radiance.ptr<cv::Vec3f>(y);
-      auto* dst = out.image.ptr<uint8_t>(y);
+      auto* dst = image.ptr<uint8_t>(y);
       for (int x = 0; x < W; ++x) {
         // RGGB: R at (even, even), B at (odd, odd), G elsewhere. Channel index in BGR.
         const int ch = (y % 2 == 0) ? (x % 2 == 0 ? 2 : 1) : (x % 2 == 0 ? 1 : 0);
         float dn = gain * r[x][ch];
-        if (fx.noise)
+        if (o.effects.noise)
           dn += gauss(rng) * std::sqrt(static_cast<float>(o.shot_noise) * std::max(dn, 0.f) +
                                        static_cast<float>(o.read_noise_dn * o.read_noise_dn));
         dst[x] = cv::saturate_cast<uint8_t>(std::lround(dn));
       }
     }
   } else {
-    out.image.create(H, W, CV_8UC3);
+    image.create(H, W, CV_8UC3);
     for (int y = 0; y < H; ++y) {
       const auto* r = radiance.ptr<cv::Vec3f>(y);
-      auto* dst = out.image.ptr<cv::Vec3b>(y);
+      auto* dst = image.ptr<cv::Vec3b>(y);
       for (int x = 0; x < W; ++x)
         for (int c = 0; c < 3; ++c) {
           float dn = gain * r[x][c];
-          if (fx.noise)
+          if (o.effects.noise)
             dn += gauss(rng) * std::sqrt(static_cast<float>(o.shot_noise) * std::max(dn, 0.f) +
                                          static_cast<float>(o.read_noise_dn * o.read_noise_dn));
           dst[x][c] = cv::saturate_cast<uint8_t>(std::lround(dn));
         }
     }
   }
-  return out;
+  return image;
 }
 
 }  // namespace handscan::sim

@@ -53,6 +53,11 @@ struct RenderedView {
   uint64_t rays = 0;  // primary + shadow rays cast
 };
 
+// The sensor: lens defocus, linear radiance (CV_32FC3, BGR, 1 = full scale at exposure 1) to
+// DN with shot and read noise, 8 bits, then the colour filter array of `o.format`. Uses
+// o.effects.defocus and o.effects.noise only.
+cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o);
+
 // Owns an Embree device and one scene. setScene() is not thread-safe; render() and visible()
 // are thread-safe between setScene() calls (render() itself uses all cores through oneTBB).
 class SceneRenderer {

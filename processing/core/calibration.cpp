@@ -194,7 +194,8 @@ RigCalibration loadRig(const std::filesystem::path& path) {
   return rig;
 }
 
-void saveRig(const RigCalibration& rig, const std::filesystem::path& path) {
+void saveRig(const RigCalibration& rig, const std::filesystem::path& path,
+             const std::function<void(cv::FileStorage&)>& extra) {
   cv::FileStorage fs(path.string(), cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
   if (!fs.isOpened()) throw CalibrationError(path.string() + ": cannot write rig calibration");
   fs << "cameras"
@@ -210,6 +211,7 @@ void saveRig(const RigCalibration& rig, const std::filesystem::path& path) {
      << "{";
   writePinhole(fs, rig.projector);
   fs << "}";
+  if (extra) extra(fs);
 }
 
 }  // namespace handscan

@@ -5,10 +5,15 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+namespace cv {
+class FileStorage;
+}  // namespace cv
 
 namespace handscan {
 
@@ -67,6 +72,9 @@ struct RigCalibration {
 // Reads rig.yaml (cv::FileStorage YAML). Throws CalibrationError naming the field on any
 // missing field, wrong matrix shape, non-positive size, bad intrinsics or non-rotation R.
 RigCalibration loadRig(const std::filesystem::path& path);
-void saveRig(const RigCalibration& rig, const std::filesystem::path& path);
+// `extra` may append top-level entries after the projector (the calibration's record); loadRig
+// ignores entries it does not know.
+void saveRig(const RigCalibration& rig, const std::filesystem::path& path,
+             const std::function<void(cv::FileStorage&)>& extra = {});
 
 }  // namespace handscan

@@ -1,0 +1,234 @@
+#include "clients/handscan/calibrate_command.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "processing/calibration/capture.h"
+#include "processing/calibration/record.h"
+#include "processing/calibration/rig_compare.h"
+
+namespace handscan::cli {
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+struct CalibrateArgs {
+  std::string input, out, board, target, projector_from;
+  int table_set = -1;
+  std::vector<double> table_origin;
+  int min_views = 6;
+  double max_rms = 0.3;
+  bool allow_partial = false, force = false, json = false, no_uncertainty = false;
+};
+
+struct CompareArgs {
+  std::string a, b;
+  bool no_align = false, json = false;
+};
+
+void runCalibrate(const CalibrateArgs& a) {
+  const fs::path out(a.out);
+  if (fs::exists(out) && !a.force)
+    throw std::invalid_argument("--out: " + a.out + " exists (pass --force to replace it)");
+  const store::Recording rec(a.input);
+
+  // The target: target.yaml in the recording, or --target FILE, then --board / --table-*.
+  calib::CalibrationTarget target;
+  const fs::path target_file = a.target.empty() ? rec.folder() / "target.yaml" : fs::path(a.target);
+  if (fs::exists(target_file))
+    target = calib::loadTarget(target_file);
+  else if (!a.target.empty())
+    throw std::invalid_argument("--target: " + a.target + " does not exist");
+  else if (a.board.empty())
+    throw std::invalid_argument("--board: the recording has no target.yaml; say which board it shows (charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>])");
+  if (!a.board.empty()) target.board = calib::parseBoardSpec(a.board);
+  if (a.table_set >= 0) target.table_frame_set = a.table_set;
+  if (!a.table_origin.empty()) {
+    if (a.table_origin.size() != 3)
+      throw std::invalid_argument("--table-origin: expected x,y,z in mm, got " +
+                                  std::to_string(a.table_origin.size()) + " values");
+    target.table_origin_mm = Eigen::Vector3d(a.table_origin[0], a.table_origin[1], a.table_origin[2]);
+  }
+
+  // The projector is not calibrated here yet: it is carried over, and the record says from where.
+  const fs::path projector_file =
+      a.projector_from.empty() ? rec.calibrationPath() : fs::path(a.projector_from);
+  if (!fs::exists(projector_file))
+    throw std::invalid_argument("--projector-from: no rig file to take the projector from (" +
+                                projector_file.string() + ")");
+  const PinholeModel projector = loadRig(projector_file).projector;
+
+  const bool tty = ::isatty(STDERR_FILENO);
+  std::vector<std::string> problems;
+  const calib::CalibrationObservations obs = calib::detectObservations(
+      rec, target,
+      [tty](int done, int total) {
+        if (tty || done == total || done % 10 == 0)
+          std::fprintf(stderr, "%scalibrate: detecting the board, frame set %d/%d%s",
+                       tty ? "\r" : "", done, total, tty ? (done == total ? "\n" : "   ") : "\n");
+      },
+      &problems);
+  for (const auto& p : problems) std::fprintf(stderr, "calibrate: %s\n", p.c_str());
+
+  calib::CalibrationOptions o;
+  o.min_views = a.min_views;
+  o.max_rms_px = a.max_rms;
+  o.uncertainty = !a.no_uncertainty;
+  o.progress = [](const std::string& stage, int done, int total) {
+    if (done == 0) std::fprintf(stderr, "calibrate: %s...\n", stage.c_str());
+    (void)total;
+  };
+  const calib::CalibrationResult r = calib::calibrateRig(obs, o);
+  calib::CalibrationMeta meta;
+  meta.input = rec.folder().string();
+  meta.projector_note = "not calibrated: copied from " + projector_file.string();
+  json record = calib::calibrationJson(r, obs, meta);
+
+  if (!r.complete() && !a.allow_partial) {
+    std::string names;
+    for (const auto& q : r.cameras)
+      if (!q.calibrated) names += "\n  " + q.name + ": " + q.problem;
+    throw std::runtime_error(
+        "calibration incomplete, nothing written:" + names +
+        "\nrecord more views for these cameras, or pass --allow-partial to write a rig.yaml "
+        "without them");
+  }
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  calib::writeCalibratedRig(r, projector, record, out);
+  const fs::path json_path = out.parent_path() / (out.stem().string() + "_calibration.json");
+  {
+    std::ofstream f(json_path);
+    f << record.dump(1) << "\n";
+    if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
+  }
+  if (a.json) {
+    record["rig_yaml"] = out.string();
+    record["report_json"] = json_path.string();
+    std::printf("%s\n", record.dump(2).c_str());
+    return;
+  }
+  std::printf("calibrated %s from %s\n", out.c_str(), rec.folder().c_str());
+  std::printf("  board %s, %zu of %zu frame sets used, %d corners (%d dropped), RMS %.3f px\n",
+              obs.board.toString().c_str(), r.frame_sets_used.size(), obs.detections.size(),
+              r.observations, r.dropped, r.rms_px);
+  std::printf("  %-8s %6s %7s %8s %8s %9s %9s\n", "camera", "views", "corners", "RMS px",
+              "cover", "σC mm", "σR deg");
+  for (const auto& q : r.cameras) {
+    if (!q.calibrated) {
+      std::printf("  %-8s %6d  not calibrated: %s\n", q.name.c_str(), q.views, q.problem.c_str());
+      continue;
+    }
+    std::printf("  %-8s %6d %7d %8.3f %7.0f%% %9.4f %9.5f%s%s\n", q.name.c_str(), q.views,
+                q.corners, q.rms_px, 100 * q.coverage, q.sigma_center_mm, q.sigma_rotation_deg,
+                q.problem.empty() ? "" : "  ! ", q.problem.c_str());
+  }
+  for (const auto& w : r.warnings) std::printf("  warning: %s\n", w.c_str());
+  std::printf("  projector: %s\n", meta.projector_note.c_str());
+  std::printf("  figures: %s\n", json_path.c_str());
+}
+
+void runCompare(const CompareArgs& a) {
+  const RigCalibration ra = loadRig(a.a), rb = loadRig(a.b);
+  const calib::RigDifference d = calib::compareRigs(ra, rb, !a.no_align);
+  auto dev = [](const calib::DeviceDifference& x) {
+    return json{{"name", x.name},
+                {"center_mm", x.center_mm},
+                {"rotation_deg", x.rotation_deg},
+                {"focal_px", x.focal_px},
+                {"principal_px", x.principal_px},
+                {"reprojection_px", x.reprojection_px}};
+  };
+  json cams = json::array();
+  for (const auto& c : d.cameras) cams.push_back(dev(c));
+  const Eigen::AngleAxisd align(d.b_from_a.linear());
+  const json j = {{"a", a.a},
+                  {"b", a.b},
+                  {"aligned", !a.no_align},
+                  {"alignment_mm", d.b_from_a.translation().norm()},
+                  {"alignment_deg", align.angle() * 180 / M_PI},
+                  {"worst_center_mm", d.worst_center_mm},
+                  {"median_center_mm", d.median_center_mm},
+                  {"worst_rotation_deg", d.worst_rotation_deg},
+                  {"median_rotation_deg", d.median_rotation_deg},
+                  {"worst_reprojection_px", d.worst_reprojection_px},
+                  {"missing", d.missing},
+                  {"projector", dev(d.projector)},
+                  {"cameras", cams}};
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("%s against %s%s\n", a.a.c_str(), a.b.c_str(),
+              a.no_align ? "" : " (after the rigid alignment of the camera centres)");
+  if (!a.no_align)
+    std::printf("  alignment: %.4f mm, %.5f deg\n", d.b_from_a.translation().norm(),
+                align.angle() * 180 / M_PI);
+  std::printf("  %-9s %10s %11s %9s %9s %10s\n", "device", "centre mm", "rotation °", "focal px",
+              "pp px", "reproj px");
+  for (const auto& c : d.cameras)
+    std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", c.name.c_str(), c.center_mm,
+                c.rotation_deg, c.focal_px, c.principal_px, c.reprojection_px);
+  const auto& p = d.projector;
+  std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", "projector", p.center_mm,
+              p.rotation_deg, p.focal_px, p.principal_px, p.reprojection_px);
+  std::printf("  cameras: centre worst %.4f mm (median %.4f), orientation worst %.5f deg (median "
+              "%.5f), reprojection worst %.3f px\n",
+              d.worst_center_mm, d.median_center_mm, d.worst_rotation_deg, d.median_rotation_deg,
+              d.worst_reprojection_px);
+  for (const auto& m : d.missing) std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
+}
+
+}  // namespace
+
+void addCalibrateCommand(CLI::App& app) {
+  auto args = std::make_shared<CalibrateArgs>();
+  CLI::App* cal = app.add_subcommand(
+      "calibrate", "Calibrate the rig's cameras from a ChArUco capture (a clip or a session)");
+  cal->add_option("input", args->input, "Clip or session folder")
+      ->check(CLI::ExistingDirectory);
+  cal->add_option("--out", args->out, "The rig.yaml to write (beside it: <stem>_calibration.json)");
+  cal->add_option("--board", args->board,
+                  "The board, charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>] or a board YAML "
+                  "file (default: the recording's target.yaml)");
+  cal->add_option("--target", args->target, "A target.yaml other than the recording's");
+  cal->add_option("--table-set", args->table_set,
+                  "Frame set with the board lying on the table (sets the world frame; default "
+                  "the target's, else 0)");
+  cal->add_option("--table-origin", args->table_origin,
+                  "World coordinates (mm) of the table board's origin corner: x,y,z")
+      ->delimiter(',');
+  cal->add_option("--projector-from", args->projector_from,
+                  "rig.yaml whose projector is carried over (default: the recording's)");
+  cal->add_option("--min-views", args->min_views, "Views a camera needs to be calibrated")
+      ->capture_default_str()
+      ->check(CLI::Range(3, 10000));
+  cal->add_option("--max-rms", args->max_rms, "Reprojection RMS (px) above which a camera is flagged")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cal->add_flag("--allow-partial", args->allow_partial,
+                "Write rig.yaml even when some cameras could not be calibrated (they are left out)");
+  cal->add_flag("--no-uncertainty", args->no_uncertainty, "Skip the extrinsics' standard deviations");
+  cal->add_flag("--force", args->force, "Replace an existing --out");
+  cal->add_flag("--json", args->json, "Print the calibration record as one JSON document");
+
+  auto cmp = std::make_shared<CompareArgs>();
+  CLI::App* c = cal->add_subcommand("compare", "Two rig.yaml files of the same rig side by side");
+  c->add_option("a", cmp->a, "rig.yaml (e.g. the estimated one)")->required()->check(CLI::ExistingFile);
+  c->add_option("b", cmp->b, "rig.yaml (e.g. the truth)")->required()->check(CLI::ExistingFile);
+  c->add_flag("--no-align", cmp->no_align, "Compare in the files' own world frames");
+  c->add_flag("--json", cmp->json, "Print the comparison as one JSON document");
+  c->callback([cmp] { runCompare(*cmp); });
+
+  cal->callback([args, cal] {
+    if (cal->got_subcommand("compare")) return;
+    if (args->input.empty()) throw CLI::RequiredError("input");
+    if (args->out.empty()) throw CLI::RequiredError("--out");
+    runCalibrate(*args);
+  });
+}
+
+}  // namespace handscan::cli

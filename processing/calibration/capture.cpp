@@ -1,0 +1,145 @@
+#include "processing/calibration/capture.h"
+
+#include <tbb/parallel_for.h>
+#include <yaml-cpp/yaml.h>
+
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+namespace handscan::calib {
+namespace fs = std::filesystem;
+
+CalibrationTarget loadTarget(const fs::path& yaml) {
+  const std::string where = yaml.string();
+  YAML::Node n;
+  try {
+    n = YAML::LoadFile(yaml.string());
+  } catch (const YAML::Exception& e) {
+    throw BoardSpecError(where + ": " + e.what());
+  }
+  CalibrationTarget t;
+  const std::string target = n["target"] ? n["target"].as<std::string>("") : "";
+  if (target != "charuco")
+    throw BoardSpecError(where + ": target: expected 'charuco', got '" + target + "'");
+  if (!n["board"] || !n["board"].IsMap())
+    throw BoardSpecError(where + ": board: missing (a mapping of the board's fields)");
+  YAML::Node b = n["board"];
+  BoardSpec spec;
+  auto field = [&](const char* key, auto& value) {
+    if (!b[key]) throw BoardSpecError(where + ": board." + key + ": missing");
+    try {
+      value = b[key].as<std::decay_t<decltype(value)>>();
+    } catch (const YAML::Exception&) {
+      throw BoardSpecError(where + ": board." + key + ": not a valid value: '" +
+                           b[key].as<std::string>("?") + "'");
+    }
+  };
+  field("squares_x", spec.squares_x);
+  field("squares_y", spec.squares_y);
+  field("square_mm", spec.square_mm);
+  field("marker_mm", spec.marker_mm);
+  if (b["dictionary"]) field("dictionary", spec.dictionary);
+  checkBoardSpec(spec, where + ": board");
+  t.board = spec;
+  if (const YAML::Node table = n["table"]) {
+    if (table["frame_set"]) {
+      try {
+        t.table_frame_set = table["frame_set"].as<int>();
+      } catch (const YAML::Exception&) {
+        throw BoardSpecError(where + ": table.frame_set: expected an integer, got '" +
+                             table["frame_set"].as<std::string>("?") + "'");
+      }
+      if (t.table_frame_set < 0)
+        throw BoardSpecError(where + ": table.frame_set: must be >= 0, got " +
+                             std::to_string(t.table_frame_set));
+    }
+    if (const YAML::Node o = table["origin_mm"]) {
+      if (!o.IsSequence() || o.size() != 3)
+        throw BoardSpecError(where + ": table.origin_mm: expected [x, y, z] in mm");
+      for (int i = 0; i < 3; ++i) {
+        try {
+          t.table_origin_mm[i] = o[i].as<double>();
+        } catch (const YAML::Exception&) {
+          throw BoardSpecError(where + ": table.origin_mm[" + std::to_string(i) +
+                               "]: expected a number, got '" + o[i].as<std::string>("?") + "'");
+        }
+      }
+    }
+  }
+  return t;
+}
+
+cv::Mat toGray(const cv::Mat& frame) {
+  cv::Mat gray;
+  if (frame.channels() == 3)
+    cv::cvtColor(frame, gray, cv::COLOR_BGR2GRAY);
+  else
+    // OpenCV names Bayer layouts by the second row: RGGB (R at (0,0)) is its "BayerBG". On a
+    // Mono8 frame this blends neighbours alike and changes nothing of a grey scene.
+    cv::cvtColor(frame, gray, cv::COLOR_BayerBG2GRAY);
+  return gray;
+}
+
+CalibrationObservations detectObservations(const store::Recording& rec,
+                                           const CalibrationTarget& target,
+                                           const std::function<void(int, int)>& progress,
+                                           std::vector<std::string>* problems) {
+  CalibrationObservations obs;
+  obs.board = target.board;
+  obs.table_frame_set = target.table_frame_set;
+  obs.table_origin_mm = target.table_origin_mm;
+  std::optional<RigCalibration> nominal;
+  if (fs::exists(rec.calibrationPath())) nominal = loadRig(rec.calibrationPath());
+  for (const auto& name : rec.cameras()) {
+    CameraSlot slot;
+    slot.name = name;
+    if (nominal) {
+      const int i = nominal->cameraIndex(name);
+      if (i >= 0) {
+        const auto& c = nominal->cameras[static_cast<size_t>(i)];
+        slot.role = c.role;
+        slot.width = c.width;
+        slot.height = c.height;
+      }
+    }
+    obs.cameras.push_back(slot);
+  }
+  const CharucoBoard board(target.board);
+  const auto& sets = rec.sets();
+  if (target.table_frame_set >= static_cast<int>(sets.size()))
+    throw std::invalid_argument("table frame set: " + std::to_string(target.table_frame_set) +
+                                " is not in " + rec.folder().string() + " (" +
+                                std::to_string(sets.size()) + " frame sets)");
+  const size_t nc = obs.cameras.size();
+  for (size_t k = 0; k < sets.size(); ++k) {
+    std::vector<BoardDetection> row(nc);
+    if (sets[k].has_frames) {
+      const std::vector<cv::Mat> images = rec.images(sets[k], problems);
+      tbb::parallel_for(size_t{0}, nc, [&](size_t c) {
+        if (images[c].empty()) return;
+        row[c] = board.detect(toGray(images[c]));
+      });
+      for (size_t c = 0; c < nc; ++c) {
+        if (images[c].empty()) continue;
+        auto& slot = obs.cameras[c];
+        if (slot.width == 0) {
+          slot.width = images[c].cols;
+          slot.height = images[c].rows;
+        } else if (slot.width != images[c].cols || slot.height != images[c].rows) {
+          throw std::invalid_argument(
+              rec.folder().string() + ": " + slot.name + ": frame set " + std::to_string(k) +
+              " is " + std::to_string(images[c].cols) + "x" + std::to_string(images[c].rows) +
+              ", the rig says " + std::to_string(slot.width) + "x" + std::to_string(slot.height));
+        }
+      }
+    } else if (problems) {
+      problems->push_back("frame set " + std::to_string(sets[k].seq) + ": no frames (" +
+                          sets[k].cause + ")");
+    }
+    obs.detections.push_back(std::move(row));
+    if (progress) progress(static_cast<int>(k + 1), static_cast<int>(sets.size()));
+  }
+  return obs;
+}
+
+}  // namespace handscan::calib

@@ -1,0 +1,114 @@
+#include "processing/calibration/record.h"
+
+#include <chrono>
+#include <ctime>
+#include <fstream>
+
+namespace handscan::calib {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::string utcNow() {
+  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+json calibrationJson(const CalibrationResult& r, const CalibrationObservations& obs,
+                     const CalibrationMeta& meta) {
+  json cams = json::array();
+  for (size_t c = 0; c < r.cameras.size(); ++c) {
+    const auto& q = r.cameras[c];
+    json map = json::array();
+    for (int y = 0; y < q.coverage_map.rows; ++y) {
+      json row = json::array();
+      for (int x = 0; x < q.coverage_map.cols; ++x) row.push_back(q.coverage_map.at<int>(y, x));
+      map.push_back(row);
+    }
+    json cam = {{"name", q.name},
+                {"role", toString(obs.cameras[c].role)},
+                {"width", obs.cameras[c].width},
+                {"height", obs.cameras[c].height},
+                {"calibrated", q.calibrated},
+                {"problem", q.problem},
+                {"views", q.views},
+                {"corners", q.corners},
+                {"dropped", q.dropped},
+                {"rms_px", q.rms_px},
+                {"coverage", q.coverage},
+                {"sigma_center_mm", q.sigma_center_mm},
+                {"sigma_rotation_deg", q.sigma_rotation_deg},
+                {"coverage_map", map}};
+    const int i = r.rig.cameraIndex(q.name);
+    if (i >= 0) {
+      const auto& k = r.rig.cameras[static_cast<size_t>(i)];
+      const Eigen::Vector3d C = k.center();
+      cam["center_mm"] = {C.x(), C.y(), C.z()};
+      cam["fx"] = k.K(0, 0);
+      cam["fy"] = k.K(1, 1);
+      cam["cx"] = k.K(0, 2);
+      cam["cy"] = k.K(1, 2);
+      cam["dist"] = {k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]};
+    }
+    cams.push_back(cam);
+  }
+  int calibrated = 0;
+  for (const auto& q : r.cameras) calibrated += q.calibrated;
+  return {{"format", "handscan-calibration/1"},
+          {"date", meta.date.empty() ? utcNow() : meta.date},
+          {"tool", "handscan calibrate"},
+          {"input", meta.input},
+          {"board", obs.board.toString()},
+          {"table_frame_set", obs.table_frame_set},
+          {"table_origin_mm",
+           {obs.table_origin_mm.x(), obs.table_origin_mm.y(), obs.table_origin_mm.z()}},
+          {"frame_sets", obs.detections.size()},
+          {"frame_sets_used", r.frame_sets_used.size()},
+          {"observations", r.observations},
+          {"dropped", r.dropped},
+          {"iterations", r.iterations},
+          {"rms_px", r.rms_px},
+          {"cameras_calibrated", calibrated},
+          {"cameras_total", r.cameras.size()},
+          {"complete", r.complete()},
+          {"projector", meta.projector_note},
+          {"warnings", r.warnings},
+          {"cameras", cams}};
+}
+
+void writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projector,
+                        const json& record, const fs::path& rig_yaml) {
+  RigCalibration rig = r.rig;
+  rig.projector = projector;
+  const fs::path tmp = rig_yaml.string() + ".partial.yaml";
+  saveRig(rig, tmp, [&](cv::FileStorage& f) {
+    f << "calibration"
+      << "{";
+    f << "date" << record.at("date").get<std::string>();
+    f << "tool" << record.at("tool").get<std::string>();
+    f << "input" << record.at("input").get<std::string>();
+    f << "board" << record.at("board").get<std::string>();
+    f << "frame_sets_used" << static_cast<int>(r.frame_sets_used.size());
+    f << "observations" << r.observations;
+    f << "rms_px" << r.rms_px;
+    f << "projector" << record.at("projector").get<std::string>();
+    f << "cameras"
+      << "[";
+    for (const auto& q : r.cameras) {
+      if (!q.calibrated) continue;
+      f << "{"
+        << "name" << q.name << "views" << q.views << "corners" << q.corners << "rms_px"
+        << q.rms_px << "coverage" << q.coverage << "sigma_center_mm" << q.sigma_center_mm
+        << "sigma_rotation_deg" << q.sigma_rotation_deg << "}";
+    }
+    f << "]"
+      << "}";
+  });
+  loadRig(tmp);  // what the rest of the system will read must read back
+  fs::rename(tmp, rig_yaml);
+}
+
+}  // namespace handscan::calib

@@ -1,0 +1,31 @@
+// What a calibration writes: rig.yaml with a `calibration` record (date, input, board and the
+// figures per camera) that loadRig ignores, and calibration.json with the same figures, the
+// warnings and each camera's corner coverage map for the report.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "processing/calibration/rig_solver.h"
+
+namespace handscan::calib {
+
+struct CalibrationMeta {
+  std::string input;           // the clip or session calibrated from
+  std::string projector_note;  // where the projector's calibration came from
+  std::string date;            // ISO 8601 UTC; now when empty
+};
+
+nlohmann::json calibrationJson(const CalibrationResult& result,
+                               const CalibrationObservations& observations,
+                               const CalibrationMeta& meta);
+
+// Writes `rig_yaml` (through a temporary file renamed into place) with `projector` and the
+// record. The cameras are those `result.rig` calibrated.
+void writeCalibratedRig(const CalibrationResult& result, const PinholeModel& projector,
+                        const nlohmann::json& record, const std::filesystem::path& rig_yaml);
+
+std::string utcNow();
+
+}  // namespace handscan::calib

@@ -1,0 +1,6 @@
+add_executable(charuco_test charuco_test.cpp)
+target_link_libraries(charuco_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main handscan_warnings)
+gtest_discover_tests(charuco_test DISCOVERY_TIMEOUT 60)
+add_executable(rig_solver_test rig_solver_test.cpp)
+target_link_libraries(rig_solver_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main handscan_warnings)
+gtest_discover_tests(rig_solver_test DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,145 @@
+// The ChArUco board: its specification's errors, and its corners as rendered by the simulator
+// and detected, against OpenCV's own projectPoints of the true corners.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/calib3d.hpp>
+
+#include "drivers/sim/calibration_clip.h"
+#include "drivers/sim/rig_layout.h"
+#include "processing/calibration/board.h"
+#include "processing/calibration/capture.h"
+
+namespace handscan::calib {
+namespace {
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+std::string specError(const std::string& text) {
+  try {
+    parseBoardSpec(text);
+  } catch (const BoardSpecError& e) {
+    return e.what();
+  }
+  return "(accepted)";
+}
+
+TEST(BoardSpec, ParsesTheCompactForm) {
+  const BoardSpec b = parseBoardSpec("charuco:11x8:15:11.5:DICT_4X4_100");
+  EXPECT_EQ(b.squares_x, 11);
+  EXPECT_EQ(b.squares_y, 8);
+  EXPECT_DOUBLE_EQ(b.square_mm, 15);
+  EXPECT_DOUBLE_EQ(b.marker_mm, 11.5);
+  EXPECT_EQ(b.dictionary, "DICT_4X4_100");
+  EXPECT_EQ(parseBoardSpec(b.toString()).toString(), b.toString());
+  EXPECT_EQ(b.corners(), 70);
+}
+
+TEST(BoardSpec, CorruptedSpecificationsNameTheField) {
+  EXPECT_THAT(specError("charuco:9x7:20:25"), HasSubstr("marker_mm"));
+  EXPECT_THAT(specError("charuco:9x7:20:25"), HasSubstr("25"));
+  EXPECT_THAT(specError("charuco:9xseven:20:15"), HasSubstr("squares_y"));
+  EXPECT_THAT(specError("charuco:9x7:2O:15"), HasSubstr("square_mm"));
+  EXPECT_THAT(specError("charuco:9x7:20:15:DICT_FOO"), HasSubstr("unknown 'DICT_FOO'"));
+  EXPECT_THAT(specError("charuco:40x40:20:15:DICT_4X4_50"), HasSubstr("the board needs 800"));
+  EXPECT_THAT(specError("charuco:2x7:20:15"), HasSubstr("squares_x"));
+  EXPECT_THAT(specError("chessboard:9x7:20:15"), HasSubstr("type"));
+  EXPECT_THAT(specError("charuco:9x7:20"), HasSubstr("format"));
+}
+
+TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
+  const fs::path dir = fs::temp_directory_path() / ("charuco_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name) << text;
+    return (dir / name).string();
+  };
+  const std::string missing = write("a.yaml", "type: charuco\nsquares_x: 9\nsquare_mm: 20\n");
+  EXPECT_THAT(specError(missing), HasSubstr(missing));
+  EXPECT_THAT(specError(missing), HasSubstr("squares_y: missing"));
+  const std::string typed = write(
+      "b.yaml", "type: charuco\nsquares_x: nine\nsquares_y: 7\nsquare_mm: 20\nmarker_mm: 15\n");
+  EXPECT_THAT(specError(typed), HasSubstr("squares_x: not a valid value: 'nine'"));
+  const std::string broken = write("c.yaml", "type: charuco\nsquares_x: [9\n");
+  EXPECT_THAT(specError(broken), HasSubstr(broken));
+  // A target file: the board's fields and the table's.
+  const std::string target = write("target.yaml",
+                                   "target: charuco\nboard: {type: charuco, squares_x: 9, "
+                                   "squares_y: 7, square_mm: 20, marker_mm: 15}\n"
+                                   "table: {frame_set: 0, origin_mm: [1, 2]}\n");
+  try {
+    loadTarget(target);
+    ADD_FAILURE() << "accepted a two-element origin";
+  } catch (const BoardSpecError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("table.origin_mm"));
+  }
+  const std::string board = write("target2.yaml",
+                                  "target: charuco\nboard: {type: charuco, squares_x: 9, "
+                                  "squares_y: 7, square_mm: 20, marker_mm: 21}\n");
+  try {
+    loadTarget(board);
+    ADD_FAILURE() << "accepted a marker larger than its square";
+  } catch (const BoardSpecError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("board: marker_mm"));
+  }
+  fs::remove_all(dir);
+}
+
+// Rendered with noise and blur, detected, against cv::projectPoints of the true corners with
+// the true camera: no bias, and a spread well inside the calibration's goal.
+TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
+  sim::RigOptions ro;
+  const RigCalibration rig = sim::makeRig(ro);
+  const BoardSpec spec;
+  const CharucoBoard board(spec);
+  const cv::Mat texture = board.draw(20);
+  sim::RenderOptions opt;
+  double sum_dx = 0, sum_dy = 0, sum2 = 0;
+  int n = 0, views = 0;
+  for (int k = 1; k <= 6; ++k) {
+    const Eigen::Isometry3d T = sim::calibrationBoardPose(rig, spec, k, 3);
+    const auto& cam = rig.cameras[static_cast<size_t>(k - 1)];
+    opt.noise_seed = static_cast<uint64_t>(k);
+    const cv::Mat image = sim::renderBoardView(cam, board, texture, 20, T, opt);
+    const BoardDetection d = board.detect(toGray(image));
+    if (d.ids.size() < 20) continue;
+    ++views;
+    std::vector<cv::Point3f> world;
+    for (int id : d.ids) {
+      const Eigen::Vector3d p = T * board.corner(id);
+      world.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()),
+                         static_cast<float>(p.z()));
+    }
+    cv::Mat K(3, 3, CV_64F), dist(1, 5, CV_64F), R(3, 3, CV_64F), rvec, tvec(3, 1, CV_64F);
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        K.at<double>(i, j) = cam.K(i, j);
+        R.at<double>(i, j) = cam.R(i, j);
+      }
+      tvec.at<double>(i) = cam.t(i);
+    }
+    for (int i = 0; i < 5; ++i) dist.at<double>(i) = cam.dist[i];
+    cv::Rodrigues(R, rvec);
+    std::vector<cv::Point2f> expected;
+    cv::projectPoints(world, rvec, tvec, K, dist, expected);
+    for (size_t i = 0; i < d.ids.size(); ++i) {
+      const double dx = d.pixels[i].x() - expected[i].x, dy = d.pixels[i].y() - expected[i].y;
+      sum_dx += dx;
+      sum_dy += dy;
+      sum2 += dx * dx + dy * dy;
+      ++n;
+    }
+  }
+  ASSERT_GE(views, 4);
+  const double rms = std::sqrt(sum2 / n), bx = sum_dx / n, by = sum_dy / n;
+  std::printf("detection against projectPoints: %d corners in %d views, bias (%.4f, %.4f) px, "
+              "RMS %.4f px\n",
+              n, views, bx, by, rms);
+  EXPECT_LT(std::abs(bx), 0.03);
+  EXPECT_LT(std::abs(by), 0.03);
+  EXPECT_LT(rms, 0.12);
+}
+
+}  // namespace
+}  // namespace handscan::calib
