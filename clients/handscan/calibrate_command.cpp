@@ -3,10 +3,12 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "processing/calibration/bump_check.h"
 #include "processing/calibration/capture.h"
 #include "processing/calibration/record.h"
 #include "processing/calibration/rig_compare.h"
@@ -23,6 +25,13 @@ struct CalibrateArgs {
   int min_views = 6;
   double max_rms = 0.3;
   bool allow_partial = false, force = false, json = false, no_uncertainty = false;
+};
+
+struct CheckArgs {
+  std::string input, rig;
+  int sets = 20;
+  double flag_px = 1.0;
+  bool json = false;
 };
 
 struct CompareArgs {
@@ -182,6 +191,53 @@ void runCompare(const CompareArgs& a) {
   for (const auto& m : d.missing) std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
 }
 
+// Exit status 3 when a camera has moved: scripts can tell it from a failure (1).
+void runCheck(const CheckArgs& a) {
+  const store::Recording rec(a.input);
+  const fs::path rig_path = a.rig.empty() ? rec.calibrationPath() : fs::path(a.rig);
+  const RigCalibration rig = loadRig(rig_path);
+  calib::BumpOptions o;
+  o.max_sets = a.sets;
+  o.flag_px = a.flag_px;
+  const bool tty = ::isatty(STDERR_FILENO);
+  const calib::BumpReport r = calib::checkBumpedCameras(rec, rig, o, [tty](int done, int total) {
+    std::fprintf(stderr, "%scalibrate check: frame set %d/%d%s", tty ? "\r" : "", done, total,
+                 tty ? (done == total ? "\n" : "   ") : "\n");
+  });
+  json cams = json::array();
+  for (const auto& c : r.cameras)
+    cams.push_back({{"name", c.name},
+                    {"matches", c.matches},
+                    {"offset_px", {c.offset_px.x(), c.offset_px.y()}},
+                    {"offset_norm_px", c.offset_px.norm()},
+                    {"spread_px", c.spread_px},
+                    {"judged", c.judged},
+                    {"moved", c.moved}});
+  const json j = {{"recording", rec.folder().string()}, {"calibration", rig_path.string()},
+                  {"sets", r.sets},  {"markers", r.markers},
+                  {"rig_median_px", r.rig_median_px}, {"flag_px", o.flag_px},
+                  {"moved", r.moved}, {"cameras", cams}};
+  if (a.json) {
+    std::printf("%s\n", j.dump(2).c_str());
+  } else {
+    std::printf("%s against %s: %d frame sets, %d markers, rig median offset %.3f px\n",
+                rec.folder().c_str(), rig_path.c_str(), r.sets, r.markers, r.rig_median_px);
+    std::printf("  %-8s %8s %16s %10s %10s\n", "camera", "matches", "offset px", "|offset|",
+                "spread px");
+    for (const auto& c : r.cameras)
+      std::printf("  %-8s %8d  (%6.2f, %6.2f) %10.3f %10.3f%s\n", c.name.c_str(), c.matches,
+                  c.offset_px.x(), c.offset_px.y(), c.offset_px.norm(), c.spread_px,
+                  c.moved ? "  MOVED: recalibrate" : (c.judged ? "" : "  (too few markers)"));
+    if (r.moved.empty())
+      std::printf("  no camera has moved\n");
+    else
+      std::printf("  %zu camera(s) moved since %s was made; nothing was changed\n",
+                  r.moved.size(), rig_path.c_str());
+  }
+  std::fflush(stdout);
+  if (!r.moved.empty()) std::exit(3);
+}
+
 }  // namespace
 
 void addCalibrateCommand(CLI::App& app) {
@@ -223,8 +279,26 @@ void addCalibrateCommand(CLI::App& app) {
   c->add_flag("--json", cmp->json, "Print the comparison as one JSON document");
   c->callback([cmp] { runCompare(*cmp); });
 
+  auto chk = std::make_shared<CheckArgs>();
+  CLI::App* k = cal->add_subcommand(
+      "check", "Has a camera moved? Marker residuals of an ordinary recording against a "
+               "calibration (exit 3 when one has)");
+  k->add_option("input", chk->input, "Clip or session with the hand's markers")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  k->add_option("--rig", chk->rig, "Calibration to check (default: the recording's)")
+      ->check(CLI::ExistingFile);
+  k->add_option("--sets", chk->sets, "Frame sets to read, spread over the recording")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  k->add_option("--flag-px", chk->flag_px, "Marker offset (px) above which a camera has moved")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  k->add_flag("--json", chk->json, "Print the check as one JSON document");
+  k->callback([chk] { runCheck(*chk); });
+
   cal->callback([args, cal] {
-    if (cal->got_subcommand("compare")) return;
+    if (cal->got_subcommand("compare") || cal->got_subcommand("check")) return;
     if (args->input.empty()) throw CLI::RequiredError("input");
     if (args->out.empty()) throw CLI::RequiredError("--out");
     runCalibrate(*args);

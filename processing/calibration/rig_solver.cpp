@@ -104,6 +104,22 @@ double largestSigma(const Eigen::Matrix3d& cov) {
   return std::sqrt(std::max(es.eigenvalues().maxCoeff(), 0.0));
 }
 
+// Corners in a line, or bunched in one square, fix no camera pose: the view is left out unless
+// its corners spread over at least a square in both directions of the board.
+bool spansTheBoard(const CharucoBoard& board, const BoardDetection& d) {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (int id : d.ids) mean += board.corner(id).head<2>();
+  mean /= static_cast<double>(d.ids.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (int id : d.ids) {
+    const Eigen::Vector2d e = board.corner(id).head<2>() - mean;
+    cov += e * e.transpose();
+  }
+  cov /= static_cast<double>(d.ids.size());
+  const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvalues()(0);
+  return std::sqrt(std::max(smallest, 0.0)) >= 0.5 * board.spec().square_mm;
+}
+
 }  // namespace
 
 Eigen::Matrix3d tableUp() { return Eigen::Vector3d(1, -1, -1).asDiagonal(); }
@@ -139,7 +155,7 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
     q.name = obs.cameras[static_cast<size_t>(c)].name;
     for (int k = 0; k < nf; ++k) {
       const auto& d = obs.detections[static_cast<size_t>(k)][static_cast<size_t>(c)];
-      if (static_cast<int>(d.ids.size()) >= o.min_corners)
+      if (static_cast<int>(d.ids.size()) >= o.min_corners && spansTheBoard(board, d))
         views[static_cast<size_t>(c)].push_back({c, k, &d, {}, {}});
     }
     q.views = static_cast<int>(views[static_cast<size_t>(c)].size());
@@ -229,6 +245,12 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
         grew = true;
       }
     }
+  }
+  if (std::none_of(res.cameras.begin(), res.cameras.end(),
+                   [](const CameraQuality& q) { return q.calibrated; })) {
+    std::string why;
+    for (const auto& q : res.cameras) why += "\n  " + q.name + ": " + q.problem;
+    throw std::invalid_argument("no camera could be calibrated:" + why);
   }
   if (std::none_of(camera_known.begin(), camera_known.end(), [](bool b) { return b; }))
     throw std::invalid_argument(

@@ -38,7 +38,7 @@ Eigen::Matrix3d tableUp();
 
 struct CalibrationOptions {
   int min_views = 6;          // a camera needs this many views of ≥ min_corners corners
-  int min_corners = 8;        // corners for a view to count
+  int min_corners = 8;        // corners for a view to count (spread over ≥ a square each way)
   double max_rms_px = 0.3;    // a camera above is flagged
   double outlier_px = 1.5;    // observations further off after the first solve are dropped
   bool fix_k3 = true;         // k3 stays 0 unless asked for (rarely observable)

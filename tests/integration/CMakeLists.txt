@@ -47,3 +47,11 @@ target_link_libraries(analysis_test PRIVATE handscan_analysis GTest::gmock_main
 target_compile_definitions(analysis_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
 add_dependencies(analysis_test handscan)
 gtest_discover_tests(analysis_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# handscan calibrate end to end, and the bumped-camera check.
+add_executable(calibration_test calibration_test.cpp)
+target_link_libraries(calibration_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main
+  nlohmann_json::nlohmann_json handscan_warnings)
+target_compile_definitions(calibration_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
+add_dependencies(calibration_test handscan)
+gtest_discover_tests(calibration_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -20,6 +20,7 @@
 #include "processing/analysis/study.h"
 #include "processing/core/hand_model.h"
 #include "processing/core/npy.h"
+#include "tests/support/run_command.h"
 
 namespace handscan {
 namespace {
@@ -28,27 +29,9 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using ::testing::HasSubstr;
 
-struct Printed {
-  int status = -1;
-  std::string out, err;
-};
-
-std::string readAll(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-Printed run(const std::string& cmd) {
-  const fs::path base = fs::temp_directory_path() / ("analysis_test_" + std::to_string(::getpid()));
-  const fs::path out = base.string() + ".out", err = base.string() + ".err";
-  const int s = std::system((cmd + " >" + out.string() + " 2>" + err.string()).c_str());
-  Printed p{WIFEXITED(s) ? WEXITSTATUS(s) : -1, readAll(out), readAll(err)};
-  fs::remove(out);
-  fs::remove(err);
-  return p;
-}
+using testing::Printed;
+using testing::readAll;
+using testing::run;
 
 const std::string kTool = HANDSCAN_PATH;
 

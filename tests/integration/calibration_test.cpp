@@ -1,0 +1,177 @@
+// `handscan calibrate` end to end on small simulated captures: a ChArUco clip calibrated
+// against its truth, the errors a user meets, and the bumped-camera check on an ordinary clip
+// with one camera's calibration moved by 1 mm or by 0.1°.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "drivers/sim/calibration_clip.h"
+#include "drivers/sim/clip.h"
+#include "processing/calibration/bump_check.h"
+#include "processing/calibration/rig_compare.h"
+#include "tests/support/run_command.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using ::testing::HasSubstr;
+using testing::run;
+
+const std::string kTool = HANDSCAN_PATH;
+
+fs::path scratch() {
+  static const fs::path dir = [] {
+    const fs::path d = fs::temp_directory_path() / ("calibration_test_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+// 8 cameras at 800×600, 40 board poses: every camera gets enough views.
+const fs::path& boardClip() {
+  static const fs::path clip = [] {
+    sim::CalibrationClipOptions o;
+    o.out = scratch() / "board";
+    o.cameras = 8;
+    o.width = 800;
+    o.height = 600;
+    o.poses = 40;
+    sim::generateCalibrationClip(o);
+    return o.out;
+  }();
+  return clip;
+}
+
+TEST(Calibrate, RecoversTheSimulatedRig) {
+  const fs::path out = scratch() / "est" / "rig.yaml";
+  const auto r = run(kTool + " calibrate " + boardClip().string() + " --out " + out.string() +
+                     " --projector-from " + (boardClip() / "truth" / "rig.yaml").string() +
+                     " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_TRUE(j.at("complete").get<bool>());
+  // At half the rig's resolution and with 40 poses; the full-size figures are in
+  // docs/calibration.md.
+  EXPECT_LT(j.at("rms_px").get<double>(), 0.25);
+  for (const auto& c : j.at("cameras")) {
+    EXPECT_LT(c.at("rms_px").get<double>(), 0.3) << c.at("name");
+    EXPECT_GE(c.at("views").get<int>(), 6) << c.at("name");
+  }
+  // What the rest of the system reads, in the world frame of the table board.
+  const RigCalibration est = loadRig(out), truth = loadRig(boardClip() / "truth" / "rig.yaml");
+  const calib::RigDifference d = calib::compareRigs(est, truth, false);
+  std::printf("8 cameras 800x600, 40 poses: RMS %.3f px, centres worst %.3f mm, orientation "
+              "worst %.4f deg\n",
+              j.at("rms_px").get<double>(), d.worst_center_mm, d.worst_rotation_deg);
+  EXPECT_TRUE(d.missing.empty());
+  EXPECT_LT(d.worst_center_mm, 1.0);
+  EXPECT_LT(d.worst_rotation_deg, 0.15);
+  EXPECT_TRUE(fs::exists(scratch() / "est" / "rig_calibration.json"));
+  // The record travels in rig.yaml.
+  EXPECT_THAT(testing::readAll(out), HasSubstr("calibration:"));
+  // compare prints the same figures.
+  const auto c = run(kTool + " calibrate compare " + out.string() + " " +
+                     (boardClip() / "truth" / "rig.yaml").string() + " --no-align --json");
+  ASSERT_EQ(c.status, 0) << c.err;
+  EXPECT_NEAR(json::parse(c.out).at("worst_center_mm").get<double>(), d.worst_center_mm, 1e-9);
+}
+
+TEST(Calibrate, ErrorsNameWhatIsWrong) {
+  const std::string clip = boardClip().string();
+  const fs::path out = scratch() / "bad" / "rig.yaml";
+  auto r = run(kTool + " calibrate " + clip + " --out " + out.string() +
+               " --board charuco:11x9:20:25");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("marker_mm"));
+  // Too few views for every camera: refused, nothing written, the cameras named. (One camera
+  // short of views is refused with status 1 unless --allow-partial: rig_solver_test.)
+  r = run(kTool + " calibrate " + clip + " --out " + out.string() + " --min-views 1000");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("cam_07: too few views"));
+  EXPECT_THAT(r.err, HasSubstr("too few views"));
+  EXPECT_FALSE(fs::exists(out));
+  // An existing output is kept.
+  fs::create_directories(out.parent_path());
+  { std::ofstream(out) << "keep\n"; }
+  r = run(kTool + " calibrate " + clip + " --out " + out.string());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--force"));
+  EXPECT_EQ(testing::readAll(out), "keep\n");
+}
+
+// An ordinary clip and its calibration with one camera moved: the camera that moved is
+// flagged, the others are not, and an unmoved calibration flags none.
+TEST(BumpCheck, FlagsTheMovedCameraOnly) {
+  sim::ClipOptions o;
+  o.out = scratch() / "hand";
+  o.poses = 3;
+  o.width = 800;
+  o.height = 600;
+  o.surface_truth = false;
+  sim::generateClip(o);
+  const store::Recording rec(o.out);
+  const RigCalibration rig = loadRig(o.out / "rig.yaml");
+  const calib::BumpReport clean = calib::checkBumpedCameras(rec, rig);
+  EXPECT_TRUE(clean.moved.empty()) << clean.moved.front();
+  int judged = 0;
+  double worst = 0;
+  for (const auto& c : clean.cameras) {
+    judged += c.judged;
+    if (c.judged) worst = std::max(worst, c.offset_px.norm());
+  }
+  EXPECT_GE(judged, 25);
+  std::printf("unmoved: %d cameras judged, worst offset %.3f px\n", judged, worst);
+
+  const int moved = rig.cameraIndex("cam_05");
+  ASSERT_GE(moved, 0);
+  auto check = [&](const Eigen::Isometry3d& motion, const char* what) {
+    RigCalibration bumped = rig;
+    auto& cam = bumped.cameras[static_cast<size_t>(moved)];
+    // The camera's calibration moved by `motion` in the camera's own frame.
+    const Eigen::Isometry3d cam_from_world = [&] {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() = cam.R;
+      T.translation() = cam.t;
+      return T;
+    }();
+    const Eigen::Isometry3d next = motion * cam_from_world;
+    cam.R = next.linear();
+    cam.t = next.translation();
+    const calib::BumpReport r = calib::checkBumpedCameras(rec, bumped);
+    std::printf("%s: cam_05 offset %.3f px\n", what,
+                r.cameras[static_cast<size_t>(moved)].offset_px.norm());
+    EXPECT_THAT(r.moved, ::testing::ElementsAre("cam_05")) << what;
+  };
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(1, 0, 0);  // 1 mm across the view
+  check(shift, "moved 1 mm");
+  Eigen::Isometry3d turn = Eigen::Isometry3d::Identity();
+  turn.linear() = Eigen::AngleAxisd(0.1 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  check(turn, "turned 0.1 deg");
+  // The CLI says so with exit status 3.
+  const fs::path bumped_yaml = scratch() / "bumped.yaml";
+  {
+    RigCalibration b = rig;
+    b.cameras[static_cast<size_t>(moved)].t += Eigen::Vector3d(1, 0, 0);
+    saveRig(b, bumped_yaml);
+  }
+  const auto r = run(kTool + " calibrate check " + o.out.string() + " --rig " +
+                     bumped_yaml.string() + " --json");
+  EXPECT_EQ(r.status, 3) << r.err;
+  EXPECT_EQ(json::parse(r.out).at("moved"), json::array({"cam_05"}));
+}
+
+class RemoveScratch : public ::testing::Environment {
+ public:
+  void TearDown() override { fs::remove_all(scratch()); }
+};
+const auto* const kRemoveScratch = ::testing::AddGlobalTestEnvironment(new RemoveScratch);
+
+}  // namespace
+}  // namespace handscan
