@@ -3,7 +3,6 @@
 // progress, writes the folder and runs the Python report for the figures.
 #include "clients/handscan/analyze_command.h"
 
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <charconv>
@@ -15,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "clients/handscan/python_report.h"
 #include "drivers/sim/analysis_truth.h"
 #include "processing/analysis/analysis.h"
 #include "processing/analysis/compare.h"
@@ -87,26 +87,7 @@ json readJson(const fs::path& p) {
 
 // The figures and report.html, drawn by the Python package (matplotlib).
 int runReport(const fs::path& out, bool quiet) {
-  std::string pythonpath;
-#ifdef HANDSCAN_PYTHON_SOURCE_DIR
-  if (fs::exists(fs::path(HANDSCAN_PYTHON_SOURCE_DIR) / "handscan" / "analysis_report.py"))
-    pythonpath = HANDSCAN_PYTHON_SOURCE_DIR;
-#endif
-  if (const char* env = std::getenv("PYTHONPATH"); env && *env)
-    pythonpath += (pythonpath.empty() ? "" : ":") + std::string(env);
-  const pid_t pid = ::fork();
-  if (pid < 0) return -1;
-  if (pid == 0) {
-    if (!pythonpath.empty()) ::setenv("PYTHONPATH", pythonpath.c_str(), 1);
-    if (quiet) ::dup2(STDERR_FILENO, STDOUT_FILENO);  // stdout holds our JSON only
-    ::execl("/usr/bin/python3", "python3", "-m", "handscan.analysis_report", out.c_str(),
-            static_cast<char*>(nullptr));
-    std::perror("analyze: /usr/bin/python3");
-    ::_exit(127);
-  }
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+  return runPythonReport("handscan.analysis_report", out, quiet);
 }
 
 // The summary on stdout: JSON, or a table for people.

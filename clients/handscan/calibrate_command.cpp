@@ -8,6 +8,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "clients/handscan/python_report.h"
 #include "processing/calibration/bump_check.h"
 #include "processing/calibration/capture.h"
 #include "processing/calibration/record.h"
@@ -24,7 +25,9 @@ struct CalibrateArgs {
   std::vector<double> table_origin;
   int min_views = 6;
   double max_rms = 0.3;
+  double max_incidence = 60;
   bool allow_partial = false, force = false, json = false, no_uncertainty = false;
+  bool no_report = false;
 };
 
 struct CheckArgs {
@@ -86,6 +89,7 @@ void runCalibrate(const CalibrateArgs& a) {
   calib::CalibrationOptions o;
   o.min_views = a.min_views;
   o.max_rms_px = a.max_rms;
+  o.max_incidence_deg = a.max_incidence;
   o.uncertainty = !a.no_uncertainty;
   o.progress = [](const std::string& stage, int done, int total) {
     if (done == 0) std::fprintf(stderr, "calibrate: %s...\n", stage.c_str());
@@ -95,6 +99,7 @@ void runCalibrate(const CalibrateArgs& a) {
   calib::CalibrationMeta meta;
   meta.input = rec.folder().string();
   meta.projector_note = "not calibrated: copied from " + projector_file.string();
+  meta.max_rms_px = a.max_rms;
   json record = calib::calibrationJson(r, obs, meta);
 
   if (!r.complete() && !a.allow_partial) {
@@ -114,9 +119,15 @@ void runCalibrate(const CalibrateArgs& a) {
     f << record.dump(1) << "\n";
     if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
   }
+  const int report = a.no_report ? 0 : runPythonReport("handscan.calibration_report", json_path, true);
+  const fs::path html = out.parent_path() / "calibration_report.html";
+  if (report != 0)
+    std::fprintf(stderr, "calibrate: the report was not drawn (python3 exit %d); rig.yaml and %s "
+                         "are complete\n", report, json_path.c_str());
   if (a.json) {
     record["rig_yaml"] = out.string();
     record["report_json"] = json_path.string();
+    record["report"] = !a.no_report && report == 0 ? json(html.string()) : json(nullptr);
     std::printf("%s\n", record.dump(2).c_str());
     return;
   }
@@ -138,6 +149,7 @@ void runCalibrate(const CalibrateArgs& a) {
   for (const auto& w : r.warnings) std::printf("  warning: %s\n", w.c_str());
   std::printf("  projector: %s\n", meta.projector_note.c_str());
   std::printf("  figures: %s\n", json_path.c_str());
+  if (!a.no_report && report == 0) std::printf("  report: %s\n", html.c_str());
 }
 
 void runCompare(const CompareArgs& a) {
@@ -262,6 +274,10 @@ void addCalibrateCommand(CLI::App& app) {
   cal->add_option("--min-views", args->min_views, "Views a camera needs to be calibrated")
       ->capture_default_str()
       ->check(CLI::Range(3, 10000));
+  cal->add_option("--max-incidence", args->max_incidence,
+                  "Views of the board steeper than this (degrees from face on) are left out")
+      ->capture_default_str()
+      ->check(CLI::Range(10.0, 89.0));
   cal->add_option("--max-rms", args->max_rms, "Reprojection RMS (px) above which a camera is flagged")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -269,6 +285,9 @@ void addCalibrateCommand(CLI::App& app) {
                 "Write rig.yaml even when some cameras could not be calibrated (they are left out)");
   cal->add_flag("--no-uncertainty", args->no_uncertainty, "Skip the extrinsics' standard deviations");
   cal->add_flag("--force", args->force, "Replace an existing --out");
+  cal->add_flag("--no-report", args->no_report,
+                "Skip calibration_report.html and its figures (python3 -m "
+                "handscan.calibration_report <stem>_calibration.json draws them later)");
   cal->add_flag("--json", args->json, "Print the calibration record as one JSON document");
 
   auto cmp = std::make_shared<CompareArgs>();

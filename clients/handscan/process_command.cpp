@@ -31,6 +31,7 @@ struct ProcessArgs {
   fs::path input;
   fs::path out;
   fs::path hand;  // default: the input's hand.yaml
+  fs::path rig;   // default: the input's calibration
   int sets = 0;   // 0: all
   bool force = false;
   bool json = false;
@@ -129,9 +130,13 @@ void runProcess(const ProcessArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const store::Recording rec(a.input);
   const bool clip = rec.kind() == store::RecordingKind::kClip;
-  if (!fs::exists(rec.calibrationPath()))
-    throw std::invalid_argument(rec.calibrationPath().string() +
-                                ": missing; the session was recorded without a calibration");
+  const fs::path rig_file = !a.rig.empty() ? a.rig : rec.calibrationPath();
+  if (!a.rig.empty() && !fs::exists(rig_file))
+    throw std::invalid_argument("--rig: " + rig_file.string() + " does not exist");
+  if (!fs::exists(rig_file))
+    throw std::invalid_argument(rig_file.string() +
+                                ": missing; the session was recorded without a calibration (give "
+                                "one with --rig)");
   const fs::path hand_file = !a.hand.empty() ? a.hand : rec.handModelPath();
   if (!fs::exists(hand_file))
     throw std::invalid_argument("--hand: " + hand_file.string() +
@@ -150,7 +155,7 @@ void runProcess(const ProcessArgs& a) {
                              (clip ? ": clip has no frames"
                                    : ": session has no recorded frames (record it with --raw)"));
 
-  const RigCalibration rig = loadRig(rec.calibrationPath());
+  const RigCalibration rig = loadRig(rig_file);
   const HandModel model = HandModel::load(hand_file);
   MarkerPipeline pipeline(rig, model);
   // The recording's cameras by the calibration's names (the rig's order).
@@ -160,7 +165,7 @@ void runProcess(const ProcessArgs& a) {
     for (size_t r = 0; r < rec.cameras().size(); ++r)
       if (rec.cameras()[r] == rig.cameras[c].name) source[c] = static_cast<int>(r), ++matched;
   if (matched == 0)
-    throw std::invalid_argument(rec.calibrationPath().string() +
+    throw std::invalid_argument(rig_file.string() +
                                 ": cameras: no camera name matches the recording's (first '" +
                                 (rec.cameras().empty() ? "" : rec.cameras()[0]) + "')");
 
@@ -172,7 +177,7 @@ void runProcess(const ProcessArgs& a) {
   const bool with_truth = a.truth && !truth_clip.empty() && sim::hasClipTruth(truth_clip);
   // A processed folder is self-contained for `handscan analyze`: the calibration and hand model
   // it was made with, and where it came from (and the clip whose truth judges it).
-  fs::copy_file(rec.calibrationPath(), folder.path() / "rig.yaml");
+  fs::copy_file(rig_file, folder.path() / "rig.yaml");
   fs::copy_file(hand_file, folder.path() / "hand.yaml");
   {
     std::ofstream f(folder.path() / "source.json");
@@ -287,6 +292,9 @@ void addProcessCommand(CLI::App& app) {
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->out, "Output folder (must not exist unless --force)")->required();
   cmd->add_flag("--force", a->force, "Replace an existing --out once the new results are complete");
+  cmd->add_option("--rig", a->rig,
+                  "Calibration (rig.yaml) to process with, e.g. a newer one from handscan "
+                  "calibrate; default: the input's");
   cmd->add_option("--hand", a->hand,
                   "Hand model (hand.yaml with the reference pose); default: the input's")
       ->check(CLI::ExistingFile);

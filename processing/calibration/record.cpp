@@ -35,6 +35,7 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
                 {"calibrated", q.calibrated},
                 {"problem", q.problem},
                 {"views", q.views},
+                {"steep_views", q.steep_views},
                 {"corners", q.corners},
                 {"dropped", q.dropped},
                 {"rms_px", q.rms_px},
@@ -47,6 +48,7 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
       const auto& k = r.rig.cameras[static_cast<size_t>(i)];
       const Eigen::Vector3d C = k.center();
       cam["center_mm"] = {C.x(), C.y(), C.z()};
+      cam["axis"] = {k.R(2, 0), k.R(2, 1), k.R(2, 2)};  // viewing direction, world
       cam["fx"] = k.K(0, 0);
       cam["fy"] = k.K(1, 1);
       cam["cx"] = k.K(0, 2);
@@ -71,6 +73,7 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
           {"dropped", r.dropped},
           {"iterations", r.iterations},
           {"rms_px", r.rms_px},
+          {"max_rms_px", meta.max_rms_px},
           {"cameras_calibrated", calibrated},
           {"cameras_total", r.cameras.size()},
           {"complete", r.complete()},

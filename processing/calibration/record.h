@@ -15,6 +15,7 @@ struct CalibrationMeta {
   std::string input;           // the clip or session calibrated from
   std::string projector_note;  // where the projector's calibration came from
   std::string date;            // ISO 8601 UTC; now when empty
+  double max_rms_px = 0;       // the flagging threshold the calibration used
 };
 
 nlohmann::json calibrationJson(const CalibrationResult& result,

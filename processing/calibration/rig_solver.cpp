@@ -191,7 +191,31 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
         intr[static_cast<size_t>(c)] = fromCv(K, dist);
         for (size_t v = 0; v < vs.size(); ++v)
           vs[v].camera_from_board = fromRvec(rvecs[v], tvecs[v]);
-        q.calibrated = true;
+        // Corners of a board seen at a grazing angle are localised worst (and with a bias along
+        // the compressed side): such views are left out of the adjustment.
+        std::vector<View> kept;
+        for (auto& v : vs) {
+          const Eigen::Vector3d centre =
+              v.camera_from_board *
+              Eigen::Vector3d(0.5 * obs.board.widthMm(), 0.5 * obs.board.heightMm(), 0);
+          const Eigen::Vector3d normal = v.camera_from_board.linear().col(2);
+          const double incidence =
+              std::acos(std::clamp(normal.dot(centre.normalized()), -1.0, 1.0)) * kRadToDeg;
+          if (incidence <= o.max_incidence_deg)
+            kept.push_back(v);
+          else
+            ++q.steep_views;
+        }
+        vs = kept;
+        q.views = static_cast<int>(vs.size());
+        if (q.views < o.min_views)
+          q.problem = "too few views: " + std::to_string(q.views) + " frame sets with at least " +
+                      std::to_string(o.min_corners) + " corners seen within " +
+                      std::to_string(static_cast<int>(o.max_incidence_deg)) + "° of face on (" +
+                      std::to_string(q.steep_views) + " more at steeper angles), " +
+                      std::to_string(o.min_views) + " needed";
+        else
+          q.calibrated = true;
       } catch (const cv::Exception& e) {
         q.problem = std::string("intrinsics failed: ") + e.what();
       }

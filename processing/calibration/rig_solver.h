@@ -39,6 +39,7 @@ Eigen::Matrix3d tableUp();
 struct CalibrationOptions {
   int min_views = 6;          // a camera needs this many views of ≥ min_corners corners
   int min_corners = 8;        // corners for a view to count (spread over ≥ a square each way)
+  double max_incidence_deg = 60;  // views of the board steeper than this are left out
   double max_rms_px = 0.3;    // a camera above is flagged
   double outlier_px = 1.5;    // observations further off after the first solve are dropped
   bool fix_k3 = true;         // k3 stays 0 unless asked for (rarely observable)
@@ -51,7 +52,8 @@ struct CameraQuality {
   std::string name;
   bool calibrated = false;
   std::string problem;            // why it was left out, or a warning; empty when fine
-  int views = 0;                  // frame sets with ≥ min_corners corners
+  int views = 0;                  // frame sets with ≥ min_corners corners, within max_incidence
+  int steep_views = 0;            // views left out as steeper than max_incidence_deg
   int corners = 0;                // observations used
   int dropped = 0;                // observations dropped as outliers
   double rms_px = 0;              // reprojection RMS after the adjustment

@@ -105,7 +105,7 @@ TEST(RigSolver, RecoversTheRigFromOpenCvProjections) {
 }
 
 TEST(RigSolver, CameraWithTooFewViewsIsReportedNotIncluded) {
-  Scene s = makeScene(8, 30);
+  Scene s = makeScene(8, 48);
   int kept = 0;
   for (auto& row : s.obs.detections)
     if (!row[3].ids.empty() && ++kept > 3) row[3] = {};
@@ -124,7 +124,7 @@ TEST(RigSolver, CameraWithTooFewViewsIsReportedNotIncluded) {
 }
 
 TEST(RigSolver, BoardSeenByOneCameraOnly) {
-  Scene s = makeScene(8, 30);
+  Scene s = makeScene(8, 48);
   // Frame sets seen by camera 0 alone still count for its intrinsics.
   int alone = 0;
   for (size_t k = 1; k < s.obs.detections.size() && alone < 5; ++k) {
@@ -138,7 +138,7 @@ TEST(RigSolver, BoardSeenByOneCameraOnly) {
   EXPECT_TRUE(r.complete());
   EXPECT_LT(compareRigs(r.rig, s.rig, false).worst_center_mm, 0.3);
   // A camera whose every view is of a board no other camera saw cannot be placed.
-  Scene t = makeScene(8, 30);
+  Scene t = makeScene(8, 48);
   for (size_t k = 0; k < t.obs.detections.size(); ++k) {
     auto& row = t.obs.detections[k];
     if (row[5].ids.empty()) continue;

@@ -1,0 +1,36 @@
+#include "clients/handscan/python_report.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+
+namespace handscan::cli {
+
+int runPythonReport(const std::string& module, const std::filesystem::path& arg, bool quiet) {
+  std::string pythonpath;
+#ifdef HANDSCAN_PYTHON_SOURCE_DIR
+  if (std::filesystem::exists(std::filesystem::path(HANDSCAN_PYTHON_SOURCE_DIR) / "handscan"))
+    pythonpath = HANDSCAN_PYTHON_SOURCE_DIR;
+#endif
+  if (const char* env = std::getenv("PYTHONPATH"); env && *env) {
+    if (!pythonpath.empty()) pythonpath += ':';
+    pythonpath += env;
+  }
+  const pid_t pid = ::fork();
+  if (pid < 0) return -1;
+  if (pid == 0) {
+    if (!pythonpath.empty()) ::setenv("PYTHONPATH", pythonpath.c_str(), 1);
+    if (quiet) ::dup2(STDERR_FILENO, STDOUT_FILENO);
+    ::execl("/usr/bin/python3", "python3", "-m", module.c_str(), arg.c_str(),
+            static_cast<char*>(nullptr));
+    std::perror("/usr/bin/python3");
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+}
+
+}  // namespace handscan::cli
