@@ -48,15 +48,21 @@ void runCalibrate(const CalibrateArgs& a) {
     throw std::invalid_argument("--out: " + a.out + " exists (pass --force to replace it)");
   const store::Recording rec(a.input);
 
-  // The target: target.yaml in the recording, or --target FILE, then --board / --table-*.
+  // The target: --target FILE, or the recording's (target.yaml, a session's metadata), then
+  // --board / --table-* over it.
   calib::CalibrationTarget target;
-  const fs::path target_file = a.target.empty() ? rec.folder() / "target.yaml" : fs::path(a.target);
-  if (fs::exists(target_file))
-    target = calib::loadTarget(target_file);
-  else if (!a.target.empty())
-    throw std::invalid_argument("--target: " + a.target + " does not exist");
-  else if (a.board.empty())
-    throw std::invalid_argument("--board: the recording has no target.yaml; say which board it shows (charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>])");
+  if (!a.target.empty()) {
+    if (!fs::exists(a.target))
+      throw std::invalid_argument("--target: " + a.target + " does not exist");
+    target = calib::loadTarget(a.target);
+  } else if (const auto t = calib::recordingTarget(rec)) {
+    target = *t;
+  } else if (a.board.empty()) {
+    throw std::invalid_argument(
+        "--board: " + rec.folder().string() +
+        " names no calibration target (no target.yaml, no metadata board); say which board it "
+        "shows: charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>]");
+  }
   if (!a.board.empty()) target.board = calib::parseBoardSpec(a.board);
   if (a.table_set >= 0) target.table_frame_set = a.table_set;
   if (!a.table_origin.empty()) {

@@ -3,7 +3,10 @@
 #include <tbb/parallel_for.h>
 #include <yaml-cpp/yaml.h>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 #include <stdexcept>
 
 namespace handscan::calib {
@@ -65,6 +68,52 @@ CalibrationTarget loadTarget(const fs::path& yaml) {
         }
       }
     }
+  }
+  return t;
+}
+
+std::optional<CalibrationTarget> recordingTarget(const store::Recording& rec) {
+  if (fs::exists(rec.folder() / "target.yaml")) return loadTarget(rec.folder() / "target.yaml");
+  const fs::path manifest = rec.folder() / "manifest.json";
+  if (rec.kind() != store::RecordingKind::kSession || !fs::exists(manifest)) return std::nullopt;
+  nlohmann::json m;
+  try {
+    std::ifstream f(manifest);
+    m = nlohmann::json::parse(f);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(manifest.string() + ": " + e.what());
+  }
+  const auto md = m.find("metadata");
+  if (md == m.end() || !md->is_object() || !md->contains("board")) return std::nullopt;
+  const std::string where = manifest.string() + ": metadata.";
+  auto text = [&](const char* key) {
+    const auto& v = (*md)[key];
+    if (!v.is_string()) throw BoardSpecError(where + key + ": expected a string");
+    return v.get<std::string>();
+  };
+  CalibrationTarget t;
+  const std::string spec = text("board");
+  try {
+    t.board = parseBoardSpec(spec);
+  } catch (const BoardSpecError& e) {
+    throw BoardSpecError(where + "board: " + e.what());
+  }
+  if (md->contains("table_set")) {
+    const std::string v = text("table_set");
+    try {
+      t.table_frame_set = std::stoi(v);
+    } catch (const std::exception&) {
+      throw BoardSpecError(where + "table_set: expected a frame set number, got '" + v + "'");
+    }
+  }
+  if (md->contains("table_origin_mm")) {
+    const std::string v = text("table_origin_mm");
+    std::istringstream in(v);
+    char c1 = 0, c2 = 0;
+    if (!(in >> t.table_origin_mm.x() >> c1 >> t.table_origin_mm.y() >> c2 >>
+          t.table_origin_mm.z()) ||
+        c1 != ',' || c2 != ',')
+      throw BoardSpecError(where + "table_origin_mm: expected x,y,z in mm, got '" + v + "'");
   }
   return t;
 }

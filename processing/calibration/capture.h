@@ -24,6 +24,11 @@ struct CalibrationTarget {
 // Throws BoardSpecError naming the file and the field.
 CalibrationTarget loadTarget(const std::filesystem::path& yaml);
 
+// The target a recording names: its target.yaml (a simulated clip), or a session's manifest
+// metadata `board` (handscanctl session start --purpose calibration --meta board=SPEC), with
+// optional `table_set` and `table_origin_mm` ("x,y,z"). Nothing when it names none.
+std::optional<CalibrationTarget> recordingTarget(const store::Recording& recording);
+
 // Detects the board in every set with frames, cameras in parallel. Camera names, roles and
 // sizes come from the recording's calibration file when it has one (its geometry is not used);
 // the sizes must match the images. `progress(done, total)` after each set.

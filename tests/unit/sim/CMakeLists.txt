@@ -18,3 +18,8 @@ target_link_libraries(marker_session_test PRIVATE handscan_sim handscan_daemon h
 target_compile_definitions(marker_session_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
 add_dependencies(marker_session_test handscan)
 gtest_discover_tests(marker_session_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+add_executable(calibration_session_test calibration_session_test.cpp)
+target_link_libraries(calibration_session_test PRIVATE handscan_sim handscan_calibration handscan_daemon handscan_store GTest::gtest_main handscan_warnings)
+target_compile_definitions(calibration_session_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
+add_dependencies(calibration_session_test handscan)
+gtest_discover_tests(calibration_session_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -1,0 +1,83 @@
+// A calibration capture recorded as an ordinary session: sim cameras serving a rendered ChArUco
+// clip, the daemon recording every frame set with the board named in the session's metadata
+// (as `handscanctl session start --purpose calibration --meta board=SPEC` does), then
+// `handscan calibrate SESSION` reading the session store, against the clip's true calibration.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "daemon/daemon_config.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
+#include "drivers/sim/calibration_clip.h"
+#include "processing/calibration/rig_compare.h"
+#include "tests/support/sim_session.h"
+
+namespace handscan {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("handscan_calibration_session_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  sim::CalibrationClipOptions o;
+  o.out = dir / "clip";
+  o.cameras = 8;
+  o.width = 800;
+  o.height = 600;
+  o.poses = 40;
+  sim::generateCalibrationClip(o);
+  fs::remove(o.out / "target.yaml");  // the session's metadata must name the board
+
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", o.poses);
+  cfg.stages = {};
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "calibration";
+  spec.frames = static_cast<uint64_t>(o.poses);
+  spec.rate_hz = 5;
+  spec.raw_frames = true;
+  spec.metadata = {{"purpose", "calibration"},
+                   {"board", o.board.toString()},
+                   {"table_origin_mm", [&] {
+                      const Eigen::Vector3d t = sim::tableBoardPose(o.board).translation();
+                      std::ostringstream os;
+                      os.precision(17);
+                      os << t.x() << ',' << t.y() << ',' << t.z();
+                      return os.str();
+                    }()}};
+  s.start(spec);
+  ASSERT_TRUE(s.waitTriggers(60000));
+  s.stop();
+  ASSERT_EQ(s.counts().complete, static_cast<uint64_t>(o.poses));
+
+  const fs::path out = dir / "est" / "rig.yaml";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " calibrate " + s.dir().string() +
+                          " --out " + out.string() + " --projector-from " +
+                          (o.out / "truth" / "rig.yaml").string() + " --no-report --json > " +
+                          (dir / "calibrate.json").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream f(dir / "calibrate.json");
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_TRUE(j.at("complete").get<bool>());
+  EXPECT_EQ(j.at("frame_sets").get<int>(), o.poses);
+  EXPECT_EQ(j.at("input").get<std::string>(), s.dir().string());
+  // In the world frame the metadata's table origin sets, as from the clip (calibration_test).
+  const calib::RigDifference d =
+      calib::compareRigs(loadRig(out), loadRig(o.out / "truth" / "rig.yaml"), false);
+  EXPECT_TRUE(d.missing.empty());
+  EXPECT_LT(d.worst_center_mm, 1.0);
+  EXPECT_LT(d.worst_rotation_deg, 0.15);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace handscan
