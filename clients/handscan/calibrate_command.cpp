@@ -69,7 +69,8 @@ void runCalibrate(const CalibrateArgs& a) {
     if (a.table_origin.size() != 3)
       throw std::invalid_argument("--table-origin: expected x,y,z in mm, got " +
                                   std::to_string(a.table_origin.size()) + " values");
-    target.table_origin_mm = Eigen::Vector3d(a.table_origin[0], a.table_origin[1], a.table_origin[2]);
+    target.table_origin_mm =
+        Eigen::Vector3d(a.table_origin[0], a.table_origin[1], a.table_origin[2]);
   }
 
   // The projector is not calibrated here yet: it is carried over, and the record says from where.
@@ -90,7 +91,8 @@ void runCalibrate(const CalibrateArgs& a) {
                        tty ? "\r" : "", done, total, tty ? (done == total ? "\n" : "   ") : "\n");
       },
       &problems);
-  for (const auto& p : problems) std::fprintf(stderr, "calibrate: %s\n", p.c_str());
+  for (const auto& p : problems)
+    std::fprintf(stderr, "calibrate: %s\n", p.c_str());
 
   calib::CalibrationOptions o;
   o.min_views = a.min_views;
@@ -125,11 +127,14 @@ void runCalibrate(const CalibrateArgs& a) {
     f << record.dump(1) << "\n";
     if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
   }
-  const int report = a.no_report ? 0 : runPythonReport("handscan.calibration_report", json_path, true);
+  const int report =
+      a.no_report ? 0 : runPythonReport("handscan.calibration_report", json_path, true);
   const fs::path html = out.parent_path() / "calibration_report.html";
   if (report != 0)
-    std::fprintf(stderr, "calibrate: the report was not drawn (python3 exit %d); rig.yaml and %s "
-                         "are complete\n", report, json_path.c_str());
+    std::fprintf(stderr,
+                 "calibrate: the report was not drawn (python3 exit %d); rig.yaml and %s "
+                 "are complete\n",
+                 report, json_path.c_str());
   if (a.json) {
     record["rig_yaml"] = out.string();
     record["report_json"] = json_path.string();
@@ -141,8 +146,8 @@ void runCalibrate(const CalibrateArgs& a) {
   std::printf("  board %s, %zu of %zu frame sets used, %d corners (%d dropped), RMS %.3f px\n",
               obs.board.toString().c_str(), r.frame_sets_used.size(), obs.detections.size(),
               r.observations, r.dropped, r.rms_px);
-  std::printf("  %-8s %6s %7s %8s %8s %9s %9s\n", "camera", "views", "corners", "RMS px",
-              "cover", "σC mm", "σR deg");
+  std::printf("  %-8s %6s %7s %8s %8s %9s %9s\n", "camera", "views", "corners", "RMS px", "cover",
+              "σC mm", "σR deg");
   for (const auto& q : r.cameras) {
     if (!q.calibrated) {
       std::printf("  %-8s %6d  not calibrated: %s\n", q.name.c_str(), q.views, q.problem.c_str());
@@ -152,7 +157,8 @@ void runCalibrate(const CalibrateArgs& a) {
                 q.corners, q.rms_px, 100 * q.coverage, q.sigma_center_mm, q.sigma_rotation_deg,
                 q.problem.empty() ? "" : "  ! ", q.problem.c_str());
   }
-  for (const auto& w : r.warnings) std::printf("  warning: %s\n", w.c_str());
+  for (const auto& w : r.warnings)
+    std::printf("  warning: %s\n", w.c_str());
   std::printf("  projector: %s\n", meta.projector_note.c_str());
   std::printf("  figures: %s\n", json_path.c_str());
   if (!a.no_report && report == 0) std::printf("  report: %s\n", html.c_str());
@@ -170,7 +176,8 @@ void runCompare(const CompareArgs& a) {
                 {"reprojection_px", x.reprojection_px}};
   };
   json cams = json::array();
-  for (const auto& c : d.cameras) cams.push_back(dev(c));
+  for (const auto& c : d.cameras)
+    cams.push_back(dev(c));
   const Eigen::AngleAxisd align(d.b_from_a.linear());
   const json j = {{"a", a.a},
                   {"b", a.b},
@@ -200,13 +207,15 @@ void runCompare(const CompareArgs& a) {
     std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", c.name.c_str(), c.center_mm,
                 c.rotation_deg, c.focal_px, c.principal_px, c.reprojection_px);
   const auto& p = d.projector;
-  std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", "projector", p.center_mm,
-              p.rotation_deg, p.focal_px, p.principal_px, p.reprojection_px);
-  std::printf("  cameras: centre worst %.4f mm (median %.4f), orientation worst %.5f deg (median "
-              "%.5f), reprojection worst %.3f px\n",
-              d.worst_center_mm, d.median_center_mm, d.worst_rotation_deg, d.median_rotation_deg,
-              d.worst_reprojection_px);
-  for (const auto& m : d.missing) std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
+  std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", "projector", p.center_mm, p.rotation_deg,
+              p.focal_px, p.principal_px, p.reprojection_px);
+  std::printf(
+      "  cameras: centre worst %.4f mm (median %.4f), orientation worst %.5f deg (median "
+      "%.5f), reprojection worst %.3f px\n",
+      d.worst_center_mm, d.median_center_mm, d.worst_rotation_deg, d.median_rotation_deg,
+      d.worst_reprojection_px);
+  for (const auto& m : d.missing)
+    std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
 }
 
 // Exit status 3 when a camera has moved: scripts can tell it from a failure (1).
@@ -231,10 +240,14 @@ void runCheck(const CheckArgs& a) {
                     {"spread_px", c.spread_px},
                     {"judged", c.judged},
                     {"moved", c.moved}});
-  const json j = {{"recording", rec.folder().string()}, {"calibration", rig_path.string()},
-                  {"sets", r.sets},  {"markers", r.markers},
-                  {"rig_median_px", r.rig_median_px}, {"flag_px", o.flag_px},
-                  {"moved", r.moved}, {"cameras", cams}};
+  const json j = {{"recording", rec.folder().string()},
+                  {"calibration", rig_path.string()},
+                  {"sets", r.sets},
+                  {"markers", r.markers},
+                  {"rig_median_px", r.rig_median_px},
+                  {"flag_px", o.flag_px},
+                  {"moved", r.moved},
+                  {"cameras", cams}};
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
   } else {
@@ -249,8 +262,8 @@ void runCheck(const CheckArgs& a) {
     if (r.moved.empty())
       std::printf("  no camera has moved\n");
     else
-      std::printf("  %zu camera(s) moved since %s was made; nothing was changed\n",
-                  r.moved.size(), rig_path.c_str());
+      std::printf("  %zu camera(s) moved since %s was made; nothing was changed\n", r.moved.size(),
+                  rig_path.c_str());
   }
   std::fflush(stdout);
   if (!r.moved.empty()) std::exit(3);
@@ -262,8 +275,7 @@ void addCalibrateCommand(CLI::App& app) {
   auto args = std::make_shared<CalibrateArgs>();
   CLI::App* cal = app.add_subcommand(
       "calibrate", "Calibrate the rig's cameras from a ChArUco capture (a clip or a session)");
-  cal->add_option("input", args->input, "Clip or session folder")
-      ->check(CLI::ExistingDirectory);
+  cal->add_option("input", args->input, "Clip or session folder")->check(CLI::ExistingDirectory);
   cal->add_option("--out", args->out, "The rig.yaml to write (beside it: <stem>_calibration.json)");
   cal->add_option("--board", args->board,
                   "The board, charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>] or a board YAML "
@@ -284,12 +296,15 @@ void addCalibrateCommand(CLI::App& app) {
                   "Views of the board steeper than this (degrees from face on) are left out")
       ->capture_default_str()
       ->check(CLI::Range(10.0, 89.0));
-  cal->add_option("--max-rms", args->max_rms, "Reprojection RMS (px) above which a camera is flagged")
+  cal->add_option("--max-rms", args->max_rms,
+                  "Reprojection RMS (px) above which a camera is flagged")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cal->add_flag("--allow-partial", args->allow_partial,
-                "Write rig.yaml even when some cameras could not be calibrated (they are left out)");
-  cal->add_flag("--no-uncertainty", args->no_uncertainty, "Skip the extrinsics' standard deviations");
+  cal->add_flag(
+      "--allow-partial", args->allow_partial,
+      "Write rig.yaml even when some cameras could not be calibrated (they are left out)");
+  cal->add_flag("--no-uncertainty", args->no_uncertainty,
+                "Skip the extrinsics' standard deviations");
   cal->add_flag("--force", args->force, "Replace an existing --out");
   cal->add_flag("--no-report", args->no_report,
                 "Skip calibration_report.html and its figures (python3 -m "
@@ -298,16 +313,19 @@ void addCalibrateCommand(CLI::App& app) {
 
   auto cmp = std::make_shared<CompareArgs>();
   CLI::App* c = cal->add_subcommand("compare", "Two rig.yaml files of the same rig side by side");
-  c->add_option("a", cmp->a, "rig.yaml (e.g. the estimated one)")->required()->check(CLI::ExistingFile);
+  c->add_option("a", cmp->a, "rig.yaml (e.g. the estimated one)")
+      ->required()
+      ->check(CLI::ExistingFile);
   c->add_option("b", cmp->b, "rig.yaml (e.g. the truth)")->required()->check(CLI::ExistingFile);
   c->add_flag("--no-align", cmp->no_align, "Compare in the files' own world frames");
   c->add_flag("--json", cmp->json, "Print the comparison as one JSON document");
   c->callback([cmp] { runCompare(*cmp); });
 
   auto chk = std::make_shared<CheckArgs>();
-  CLI::App* k = cal->add_subcommand(
-      "check", "Has a camera moved? Marker residuals of an ordinary recording against a "
-               "calibration (exit 3 when one has)");
+  CLI::App* k =
+      cal->add_subcommand("check",
+                          "Has a camera moved? Marker residuals of an ordinary recording against a "
+                          "calibration (exit 3 when one has)");
   k->add_option("input", chk->input, "Clip or session with the hand's markers")
       ->required()
       ->check(CLI::ExistingDirectory);

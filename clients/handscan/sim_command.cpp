@@ -71,12 +71,11 @@ void runCalibrationTarget(const GenerateArgs& a,
   o.force = a.clip.force;
   if (!a.board.empty()) o.board = calib::parseBoardSpec(a.board);
   const sim::ClipSummary s = sim::generateCalibrationClip(o, progress);
-  const json j = {{"clip", s.dir.string()},   {"target", "charuco"},
-                  {"board", o.board.toString()}, {"poses", s.poses},
-                  {"seed", o.seed},             {"cameras", s.cameras},
-                  {"width", o.width},           {"height", o.height},
-                  {"pixel_format", toString(o.format)}, {"files", s.files},
-                  {"seconds", s.seconds}};
+  const json j = {
+      {"clip", s.dir.string()}, {"target", "charuco"}, {"board", o.board.toString()},
+      {"poses", s.poses},       {"seed", o.seed},      {"cameras", s.cameras},
+      {"width", o.width},       {"height", o.height},  {"pixel_format", toString(o.format)},
+      {"files", s.files},       {"seconds", s.seconds}};
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
@@ -84,9 +83,10 @@ void runCalibrationTarget(const GenerateArgs& a,
   std::printf("calibration clip: %s\n", s.dir.c_str());
   std::printf("  %d board poses (pose 0 on the table), board %s, %d cameras %dx%d\n", s.poses,
               o.board.toString().c_str(), s.cameras, o.width, o.height);
-  std::printf("  %zu files in %.1f s: target.yaml rig.yaml (nominal) clip.yaml frames/ "
-              "truth/{rig.yaml,board_poses.csv}\n",
-              s.files, s.seconds);
+  std::printf(
+      "  %zu files in %.1f s: target.yaml rig.yaml (nominal) clip.yaml frames/ "
+      "truth/{rig.yaml,board_poses.csv}\n",
+      s.files, s.seconds);
 }
 
 void runGenerate(GenerateArgs& a) {
@@ -116,8 +116,7 @@ void runGenerate(GenerateArgs& a) {
   }
   if (a.target != "hand")
     throw CLI::ValidationError("--target", "expected hand or charuco, got '" + a.target + "'");
-  if (!a.board.empty())
-    throw CLI::ValidationError("--board", "only for --target charuco");
+  if (!a.board.empty()) throw CLI::ValidationError("--board", "only for --target charuco");
   const sim::ClipSummary s = sim::generateClip(a.clip, progress);
   const json j = {{"clip", s.dir.string()},
                   {"poses", s.poses},

@@ -81,10 +81,9 @@ Eigen::Isometry3d calibrationBoardPose(const RigCalibration& rig, const calib::B
   if (k == 0) return tableBoardPose(board);
   std::mt19937_64 rng(seed * 7919 + static_cast<uint64_t>(k));
   std::uniform_real_distribution<double> uni(-1, 1);
-  // Face the camera whose turn it is, tilted by 20–65° in a seeded direction (the perspective that separates
-  // the principal point from the camera's orientation), somewhere in
-  // its view so that the corners reach the edges of its image; the other cameras see the board
-  // obliquely, or its back.
+  // Face the camera whose turn it is, tilted by 20–65° in a seeded direction (the perspective that
+  // separates the principal point from the camera's orientation), somewhere in its view so that the
+  // corners reach the edges of its image; the other cameras see the board obliquely, or its back.
   const auto& cam = rig.cameras[static_cast<size_t>(k - 1) % rig.cameras.size()];
   const Eigen::Vector3d ax = cam.R.row(0).transpose(), ay = cam.R.row(1).transpose(),
                         az = cam.R.row(2).transpose();
@@ -104,8 +103,8 @@ Eigen::Isometry3d calibrationBoardPose(const RigCalibration& rig, const calib::B
 }
 
 cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& board,
-                        const cv::Mat& texture, double ppm, const Eigen::Isometry3d& world_from_board,
-                        const RenderOptions& options) {
+                        const cv::Mat& texture, double ppm,
+                        const Eigen::Isometry3d& world_from_board, const RenderOptions& options) {
   const int W = cam.width, H = cam.height;
   const Eigen::Matrix3d Rcb = cam.R * world_from_board.linear();
   const Eigen::Vector3d oc = cam.R * world_from_board.translation() + cam.t;

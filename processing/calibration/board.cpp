@@ -21,14 +21,22 @@ struct DictionaryInfo {
 const std::map<std::string, DictionaryInfo>& dictionaries() {
   using namespace cv::aruco;
   static const std::map<std::string, DictionaryInfo> d = {
-      {"DICT_4X4_50", {DICT_4X4_50, 50}},       {"DICT_4X4_100", {DICT_4X4_100, 100}},
-      {"DICT_4X4_250", {DICT_4X4_250, 250}},    {"DICT_4X4_1000", {DICT_4X4_1000, 1000}},
-      {"DICT_5X5_50", {DICT_5X5_50, 50}},       {"DICT_5X5_100", {DICT_5X5_100, 100}},
-      {"DICT_5X5_250", {DICT_5X5_250, 250}},    {"DICT_5X5_1000", {DICT_5X5_1000, 1000}},
-      {"DICT_6X6_50", {DICT_6X6_50, 50}},       {"DICT_6X6_100", {DICT_6X6_100, 100}},
-      {"DICT_6X6_250", {DICT_6X6_250, 250}},    {"DICT_6X6_1000", {DICT_6X6_1000, 1000}},
-      {"DICT_7X7_50", {DICT_7X7_50, 50}},       {"DICT_7X7_100", {DICT_7X7_100, 100}},
-      {"DICT_7X7_250", {DICT_7X7_250, 250}},    {"DICT_7X7_1000", {DICT_7X7_1000, 1000}},
+      {"DICT_4X4_50", {DICT_4X4_50, 50}},
+      {"DICT_4X4_100", {DICT_4X4_100, 100}},
+      {"DICT_4X4_250", {DICT_4X4_250, 250}},
+      {"DICT_4X4_1000", {DICT_4X4_1000, 1000}},
+      {"DICT_5X5_50", {DICT_5X5_50, 50}},
+      {"DICT_5X5_100", {DICT_5X5_100, 100}},
+      {"DICT_5X5_250", {DICT_5X5_250, 250}},
+      {"DICT_5X5_1000", {DICT_5X5_1000, 1000}},
+      {"DICT_6X6_50", {DICT_6X6_50, 50}},
+      {"DICT_6X6_100", {DICT_6X6_100, 100}},
+      {"DICT_6X6_250", {DICT_6X6_250, 250}},
+      {"DICT_6X6_1000", {DICT_6X6_1000, 1000}},
+      {"DICT_7X7_50", {DICT_7X7_50, 50}},
+      {"DICT_7X7_100", {DICT_7X7_100, 100}},
+      {"DICT_7X7_250", {DICT_7X7_250, 250}},
+      {"DICT_7X7_1000", {DICT_7X7_1000, 1000}},
       {"DICT_ARUCO_ORIGINAL", {DICT_ARUCO_ORIGINAL, 1024}}};
   return d;
 }
@@ -195,10 +203,9 @@ struct CharucoBoard::Impl {
 CharucoBoard::CharucoBoard(const BoardSpec& spec) : spec_(spec), impl_(std::make_unique<Impl>()) {
   checkBoardSpec(spec, "board");
   impl_->dictionary = cv::aruco::getPredefinedDictionary(dictionaries().at(spec.dictionary).id);
-  impl_->board = cv::aruco::CharucoBoard::create(spec.squares_x, spec.squares_y,
-                                                 static_cast<float>(spec.square_mm),
-                                                 static_cast<float>(spec.marker_mm),
-                                                 impl_->dictionary);
+  impl_->board = cv::aruco::CharucoBoard::create(
+      spec.squares_x, spec.squares_y, static_cast<float>(spec.square_mm),
+      static_cast<float>(spec.marker_mm), impl_->dictionary);
   impl_->params = cv::aruco::DetectorParameters::create();
   impl_->params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
   // OpenCV's chessboard corners are (x, y) = (i + 1, j + 1) squares, row-major over x; the
@@ -233,8 +240,8 @@ BoardDetection CharucoBoard::detect(const cv::Mat& gray) const {
   if (marker_ids.size() < 2) return d;
   std::vector<cv::Point2f> corners;
   std::vector<int> ids;
-  cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, impl_->board, corners,
-                                       ids, cv::noArray(), cv::noArray(), 2);
+  cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, impl_->board, corners, ids,
+                                       cv::noArray(), cv::noArray(), 2);
   if (corners.empty()) return d;
   // The interpolation's own refinement starts from a homography guess; refine again with a
   // window fitted to the local square size so that every corner converges on its saddle.

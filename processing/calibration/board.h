@@ -22,10 +22,10 @@ class BoardSpecError : public std::invalid_argument {
 };
 
 struct BoardSpec {
-  int squares_x = 11;        // squares along x
-  int squares_y = 9;         // squares along y
-  double square_mm = 20;     // side of one chessboard square
-  double marker_mm = 15;     // side of the ArUco marker inside a white square
+  int squares_x = 11;     // squares along x
+  int squares_y = 9;      // squares along y
+  double square_mm = 20;  // side of one chessboard square
+  double marker_mm = 15;  // side of the ArUco marker inside a white square
   std::string dictionary = "DICT_5X5_100";
 
   int corners() const { return (squares_x - 1) * (squares_y - 1); }

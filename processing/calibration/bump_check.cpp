@@ -39,8 +39,10 @@ BumpReport checkBumpedCameras(const store::Recording& rec, const RigCalibration&
   std::vector<store::RecordingSet> sets;
   for (const auto& s : rec.sets())
     if (s.has_frames) sets.push_back(s);
-  if (sets.empty()) throw std::invalid_argument(rec.folder().string() + ": no frame set has frames");
-  const size_t step = std::max<size_t>(1, sets.size() / static_cast<size_t>(std::max(1, o.max_sets)));
+  if (sets.empty())
+    throw std::invalid_argument(rec.folder().string() + ": no frame set has frames");
+  const size_t step =
+      std::max<size_t>(1, sets.size() / static_cast<size_t>(std::max(1, o.max_sets)));
   std::vector<store::RecordingSet> picked;
   for (size_t k = 0; k < sets.size() && picked.size() < static_cast<size_t>(o.max_sets); k += step)
     picked.push_back(sets[k]);
@@ -110,7 +112,8 @@ BumpReport checkBumpedCameras(const store::Recording& rec, const RigCalibration&
   };
   auto axisMedian = [](const std::vector<Eigen::Vector2d>& r) {
     std::vector<double> x, y;
-    for (const auto& v : r) x.push_back(v.x()), y.push_back(v.y());
+    for (const auto& v : r)
+      x.push_back(v.x()), y.push_back(v.y());
     return Eigen::Vector2d(median(x), median(y));
   };
   std::vector<double> offsets;
@@ -123,7 +126,8 @@ BumpReport checkBumpedCameras(const store::Recording& rec, const RigCalibration&
     b.matches = static_cast<int>(narrow.size());
     b.offset_px = axisMedian(narrow);
     std::vector<double> spread;
-    for (const auto& r : narrow) spread.push_back((r - b.offset_px).norm());
+    for (const auto& r : narrow)
+      spread.push_back((r - b.offset_px).norm());
     b.spread_px = median(spread);
     b.judged = b.matches >= o.min_matches;
     if (b.judged) offsets.push_back(b.offset_px.norm());

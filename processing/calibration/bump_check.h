@@ -16,11 +16,11 @@
 namespace handscan::calib {
 
 struct BumpOptions {
-  int max_sets = 20;           // frame sets read, spread over the recording
-  double gate_px = 15;         // first pass: the nearest detection, if twice as near as the next
-  double narrow_gate_px = 2;   // second pass, around the predictions moved by the first offset
-  double flag_px = 1.0;        // an offset larger than this flags the camera
-  int min_matches = 10;        // fewer matched markers: the camera is not judged
+  int max_sets = 20;          // frame sets read, spread over the recording
+  double gate_px = 15;        // first pass: the nearest detection, if twice as near as the next
+  double narrow_gate_px = 2;  // second pass, around the predictions moved by the first offset
+  double flag_px = 1.0;       // an offset larger than this flags the camera
+  int min_matches = 10;       // fewer matched markers: the camera is not judged
 };
 
 struct CameraBump {
@@ -28,7 +28,7 @@ struct CameraBump {
   int matches = 0;
   Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();  // per-axis median of detected − predicted
   double spread_px = 0;                                 // median distance from that offset
-  bool judged = false;                       // enough matches to say
+  bool judged = false;                                  // enough matches to say
   bool moved = false;
 };
 
@@ -36,7 +36,7 @@ struct BumpReport {
   std::vector<CameraBump> cameras;  // rig order
   double rig_median_px = 0;         // median of the judged cameras' |offset|
   int sets = 0, markers = 0;
-  std::vector<std::string> moved;   // names of the flagged cameras
+  std::vector<std::string> moved;  // names of the flagged cameras
 };
 
 BumpReport checkBumpedCameras(const store::Recording& recording, const RigCalibration& rig,

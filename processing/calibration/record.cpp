@@ -25,7 +25,8 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
     json map = json::array();
     for (int y = 0; y < q.coverage_map.rows; ++y) {
       json row = json::array();
-      for (int x = 0; x < q.coverage_map.cols; ++x) row.push_back(q.coverage_map.at<int>(y, x));
+      for (int x = 0; x < q.coverage_map.cols; ++x)
+        row.push_back(q.coverage_map.at<int>(y, x));
       map.push_back(row);
     }
     json cam = {{"name", q.name},
@@ -58,7 +59,8 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
     cams.push_back(cam);
   }
   int calibrated = 0;
-  for (const auto& q : r.cameras) calibrated += q.calibrated;
+  for (const auto& q : r.cameras)
+    calibrated += q.calibrated;
   return {{"format", "handscan-calibration/1"},
           {"date", meta.date.empty() ? utcNow() : meta.date},
           {"tool", "handscan calibrate"},
@@ -103,8 +105,8 @@ void writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projecto
     for (const auto& q : r.cameras) {
       if (!q.calibrated) continue;
       f << "{"
-        << "name" << q.name << "views" << q.views << "corners" << q.corners << "rms_px"
-        << q.rms_px << "coverage" << q.coverage << "sigma_center_mm" << q.sigma_center_mm
+        << "name" << q.name << "views" << q.views << "corners" << q.corners << "rms_px" << q.rms_px
+        << "coverage" << q.coverage << "sigma_center_mm" << q.sigma_center_mm
         << "sigma_rotation_deg" << q.sigma_rotation_deg << "}";
     }
     f << "]"

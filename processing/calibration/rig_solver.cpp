@@ -46,14 +46,16 @@ struct CornerResidual {
   Eigen::Vector2d px;
 
   template <typename T>
-  bool operator()(const T* intr, const T* cam_q, const T* cam_t, const T* board_q,
-                  const T* board_t, T* r) const {
+  bool operator()(const T* intr, const T* cam_q, const T* cam_t, const T* board_q, const T* board_t,
+                  T* r) const {
     const T xb[3] = {T(X.x()), T(X.y()), T(X.z())};
     T xw[3], xc[3];
     ceres::QuaternionRotatePoint(board_q, xb, xw);
-    for (int i = 0; i < 3; ++i) xw[i] += board_t[i];
+    for (int i = 0; i < 3; ++i)
+      xw[i] += board_t[i];
     ceres::QuaternionRotatePoint(cam_q, xw, xc);
-    for (int i = 0; i < 3; ++i) xc[i] += cam_t[i];
+    for (int i = 0; i < 3; ++i)
+      xc[i] += cam_t[i];
     const T x = xc[0] / xc[2], y = xc[1] / xc[2];
     const T r2 = x * x + y * y;
     const T radial = T(1) + intr[4] * r2 + intr[5] * r2 * r2 + intr[8] * r2 * r2 * r2;
@@ -78,7 +80,8 @@ Intrinsics fromCv(const cv::Mat& K, const cv::Mat& dist) {
   in[1] = K.at<double>(1, 1);
   in[2] = K.at<double>(0, 2);
   in[3] = K.at<double>(1, 2);
-  for (int i = 0; i < 5; ++i) in[static_cast<size_t>(4 + i)] = dist.at<double>(i);
+  for (int i = 0; i < 5; ++i)
+    in[static_cast<size_t>(4 + i)] = dist.at<double>(i);
   return in;
 }
 
@@ -87,7 +90,8 @@ Eigen::Isometry3d fromRvec(const cv::Mat& rvec, const cv::Mat& tvec) {
   cv::Rodrigues(rvec, R);
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) T.linear()(i, j) = R.at<double>(i, j);
+    for (int j = 0; j < 3; ++j)
+      T.linear()(i, j) = R.at<double>(i, j);
     T.translation()(i) = tvec.at<double>(i);
   }
   return T;
@@ -108,7 +112,8 @@ double largestSigma(const Eigen::Matrix3d& cov) {
 // its corners spread over at least a square in both directions of the board.
 bool spansTheBoard(const CharucoBoard& board, const BoardDetection& d) {
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (int id : d.ids) mean += board.corner(id).head<2>();
+  for (int id : d.ids)
+    mean += board.corner(id).head<2>();
   mean /= static_cast<double>(d.ids.size());
   Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
   for (int id : d.ids) {
@@ -122,7 +127,9 @@ bool spansTheBoard(const CharucoBoard& board, const BoardDetection& d) {
 
 }  // namespace
 
-Eigen::Matrix3d tableUp() { return Eigen::Vector3d(1, -1, -1).asDiagonal(); }
+Eigen::Matrix3d tableUp() {
+  return Eigen::Vector3d(1, -1, -1).asDiagonal();
+}
 
 bool CalibrationResult::complete() const {
   return std::all_of(cameras.begin(), cameras.end(),
@@ -186,8 +193,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
       cv::Mat K, dist;
       std::vector<cv::Mat> rvecs, tvecs;
       try {
-        cv::calibrateCamera(object, image, cv::Size(slot.width, slot.height), K, dist, rvecs,
-                            tvecs, o.fix_k3 ? cv::CALIB_FIX_K3 : 0);
+        cv::calibrateCamera(object, image, cv::Size(slot.width, slot.height), K, dist, rvecs, tvecs,
+                            o.fix_k3 ? cv::CALIB_FIX_K3 : 0);
         intr[static_cast<size_t>(c)] = fromCv(K, dist);
         for (size_t v = 0; v < vs.size(); ++v)
           vs[v].camera_from_board = fromRvec(rvecs[v], tvecs[v]);
@@ -249,7 +256,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
     }
     if (best) {
       camera_from_world[static_cast<size_t>(best->camera)] =
-          best->camera_from_board * world_from_board[static_cast<size_t>(best->frame_set)].inverse();
+          best->camera_from_board *
+          world_from_board[static_cast<size_t>(best->frame_set)].inverse();
       camera_known[static_cast<size_t>(best->camera)] = true;
       grew = true;
     }
@@ -273,7 +281,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
   if (std::none_of(res.cameras.begin(), res.cameras.end(),
                    [](const CameraQuality& q) { return q.calibrated; })) {
     std::string why;
-    for (const auto& q : res.cameras) why += "\n  " + q.name + ": " + q.problem;
+    for (const auto& q : res.cameras)
+      why += "\n  " + q.name + ": " + q.problem;
     throw std::invalid_argument("no camera could be calibrated:" + why);
   }
   if (std::none_of(camera_known.begin(), camera_known.end(), [](bool b) { return b; }))
@@ -291,10 +300,13 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
 
   // 3. Bundle adjustment of every camera and board pose together.
   std::vector<Pose> cam_pose(static_cast<size_t>(nc)), board_pose(static_cast<size_t>(nf));
-  for (int c = 0; c < nc; ++c) cam_pose[static_cast<size_t>(c)] = Pose::from(camera_from_world[static_cast<size_t>(c)]);
-  for (int k = 0; k < nf; ++k) board_pose[static_cast<size_t>(k)] = Pose::from(world_from_board[static_cast<size_t>(k)]);
   for (int c = 0; c < nc; ++c)
-    for (auto& v : views[static_cast<size_t>(c)]) v.inlier.assign(v.detection->ids.size(), true);
+    cam_pose[static_cast<size_t>(c)] = Pose::from(camera_from_world[static_cast<size_t>(c)]);
+  for (int k = 0; k < nf; ++k)
+    board_pose[static_cast<size_t>(k)] = Pose::from(world_from_board[static_cast<size_t>(k)]);
+  for (int c = 0; c < nc; ++c)
+    for (auto& v : views[static_cast<size_t>(c)])
+      v.inlier.assign(v.detection->ids.size(), true);
 
   auto build = [&](ceres::Problem& problem, bool robust) {
     int n = 0;
@@ -335,7 +347,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_SCHUR;
   so.max_num_iterations = 200;
-  so.num_threads = o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
+  so.num_threads =
+      o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
   so.function_tolerance = 1e-12;
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-12;
@@ -344,8 +357,7 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
     const auto& cp = cam_pose[static_cast<size_t>(c)];
     const auto& bp = board_pose[static_cast<size_t>(v.frame_set)];
     CornerResidual{board.corner(v.detection->ids[i]), v.detection->pixels[i]}(
-        intr[static_cast<size_t>(c)].data(), cp.q.data(), cp.t.data(), bp.q.data(), bp.t.data(),
-        r);
+        intr[static_cast<size_t>(c)].data(), cp.q.data(), cp.t.data(), bp.q.data(), bp.t.data(), r);
     return std::hypot(r[0], r[1]);
   };
   {
@@ -441,13 +453,15 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
         const Eigen::Matrix3d Jq = -2 * T.linear().transpose() * skew(T.translation());
         const Eigen::Matrix3d Jt = -T.linear().transpose();
         const Eigen::Matrix3d Scc = Jq * Sqq * Jq.transpose() + Jq * Sqt * Jt.transpose() +
-                                    Jt * Sqt.transpose() * Jq.transpose() + Jt * Stt * Jt.transpose();
+                                    Jt * Sqt.transpose() * Jq.transpose() +
+                                    Jt * Stt * Jt.transpose();
         q.sigma_center_mm = largestSigma(variance * Scc);
         q.sigma_rotation_deg = 2 * largestSigma(variance * Sqq) * kRadToDeg;
       }
     } else {
-      res.warnings.push_back("the extrinsics' uncertainty could not be computed (rank-deficient "
-                             "problem); the standard deviations are not reported");
+      res.warnings.push_back(
+          "the extrinsics' uncertainty could not be computed (rank-deficient "
+          "problem); the standard deviations are not reported");
     }
     progress("uncertainty", 1, 1);
   }

@@ -37,14 +37,14 @@ struct CalibrationObservations {
 Eigen::Matrix3d tableUp();
 
 struct CalibrationOptions {
-  int min_views = 6;          // a camera needs this many views of ≥ min_corners corners
-  int min_corners = 8;        // corners for a view to count (spread over ≥ a square each way)
+  int min_views = 6;              // a camera needs this many views of ≥ min_corners corners
+  int min_corners = 8;            // corners for a view to count (spread over ≥ a square each way)
   double max_incidence_deg = 60;  // views of the board steeper than this are left out
-  double max_rms_px = 0.3;    // a camera above is flagged
-  double outlier_px = 1.5;    // observations further off after the first solve are dropped
-  bool fix_k3 = true;         // k3 stays 0 unless asked for (rarely observable)
-  bool uncertainty = true;    // extrinsics' standard deviations (Ceres covariance)
-  int threads = 0;            // 0: all cores
+  double max_rms_px = 0.3;        // a camera above is flagged
+  double outlier_px = 1.5;        // observations further off after the first solve are dropped
+  bool fix_k3 = true;             // k3 stays 0 unless asked for (rarely observable)
+  bool uncertainty = true;        // extrinsics' standard deviations (Ceres covariance)
+  int threads = 0;                // 0: all cores
   std::function<void(const std::string& stage, int done, int total)> progress;
 };
 
@@ -64,7 +64,7 @@ struct CameraQuality {
 };
 
 struct CalibrationResult {
-  RigCalibration rig;  // the calibrated cameras (projector untouched: the caller's)
+  RigCalibration rig;                  // the calibrated cameras (projector untouched: the caller's)
   std::vector<CameraQuality> cameras;  // every slot, in input order
   std::vector<int> frame_sets_used;    // frame sets whose board pose was solved
   std::vector<Eigen::Isometry3d> world_from_board;  // per frame set; identity if unused

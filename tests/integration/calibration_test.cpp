@@ -25,7 +25,8 @@ const std::string kTool = HANDSCAN_PATH;
 
 fs::path scratch() {
   static const fs::path dir = [] {
-    const fs::path d = fs::temp_directory_path() / ("calibration_test_" + std::to_string(::getpid()));
+    const fs::path d =
+        fs::temp_directory_path() / ("calibration_test_" + std::to_string(::getpid()));
     fs::remove_all(d);
     fs::create_directories(d);
     return d;
@@ -50,9 +51,9 @@ const fs::path& boardClip() {
 
 TEST(Calibrate, RecoversTheSimulatedRig) {
   const fs::path out = scratch() / "est" / "rig.yaml";
-  const auto r = run(kTool + " calibrate " + boardClip().string() + " --out " + out.string() +
-                     " --projector-from " + (boardClip() / "truth" / "rig.yaml").string() +
-                     " --json");
+  const auto r =
+      run(kTool + " calibrate " + boardClip().string() + " --out " + out.string() +
+          " --projector-from " + (boardClip() / "truth" / "rig.yaml").string() + " --json");
   ASSERT_EQ(r.status, 0) << r.err;
   const json j = json::parse(r.out);
   EXPECT_TRUE(j.at("complete").get<bool>());
@@ -66,9 +67,10 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
   // What the rest of the system reads, in the world frame of the table board.
   const RigCalibration est = loadRig(out), truth = loadRig(boardClip() / "truth" / "rig.yaml");
   const calib::RigDifference d = calib::compareRigs(est, truth, false);
-  std::printf("8 cameras 800x600, 40 poses: RMS %.3f px, centres worst %.3f mm, orientation "
-              "worst %.4f deg\n",
-              j.at("rms_px").get<double>(), d.worst_center_mm, d.worst_rotation_deg);
+  std::printf(
+      "8 cameras 800x600, 40 poses: RMS %.3f px, centres worst %.3f mm, orientation "
+      "worst %.4f deg\n",
+      j.at("rms_px").get<double>(), d.worst_center_mm, d.worst_rotation_deg);
   EXPECT_TRUE(d.missing.empty());
   EXPECT_LT(d.worst_center_mm, 1.0);
   EXPECT_LT(d.worst_rotation_deg, 0.15);
@@ -85,8 +87,8 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
 TEST(Calibrate, ErrorsNameWhatIsWrong) {
   const std::string clip = boardClip().string();
   const fs::path out = scratch() / "bad" / "rig.yaml";
-  auto r = run(kTool + " calibrate " + clip + " --out " + out.string() +
-               " --board charuco:11x9:20:25");
+  auto r =
+      run(kTool + " calibrate " + clip + " --out " + out.string() + " --board charuco:11x9:20:25");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("marker_mm"));
   // Too few views for every camera: refused, nothing written, the cameras named. (One camera

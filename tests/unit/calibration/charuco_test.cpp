@@ -119,7 +119,8 @@ TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
       }
       tvec.at<double>(i) = cam.t(i);
     }
-    for (int i = 0; i < 5; ++i) dist.at<double>(i) = cam.dist[i];
+    for (int i = 0; i < 5; ++i)
+      dist.at<double>(i) = cam.dist[i];
     cv::Rodrigues(R, rvec);
     std::vector<cv::Point2f> expected;
     cv::projectPoints(world, rvec, tvec, K, dist, expected);
@@ -133,9 +134,10 @@ TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
   }
   ASSERT_GE(views, 4);
   const double rms = std::sqrt(sum2 / n), bx = sum_dx / n, by = sum_dy / n;
-  std::printf("detection against projectPoints: %d corners in %d views, bias (%.4f, %.4f) px, "
-              "RMS %.4f px\n",
-              n, views, bx, by, rms);
+  std::printf(
+      "detection against projectPoints: %d corners in %d views, bias (%.4f, %.4f) px, "
+      "RMS %.4f px\n",
+      n, views, bx, by, rms);
   EXPECT_LT(std::abs(bx), 0.03);
   EXPECT_LT(std::abs(by), 0.03);
   EXPECT_LT(rms, 0.12);

@@ -1,6 +1,8 @@
 // The rig calibration's solver on corners projected with OpenCV's projectPoints from the
 // simulated rig's true calibration, plus 0.1 px of noise: what it recovers, and how it reports
 // the cameras it cannot calibrate.
+#include "processing/calibration/rig_solver.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -10,7 +12,6 @@
 #include "drivers/sim/calibration_clip.h"
 #include "drivers/sim/rig_layout.h"
 #include "processing/calibration/rig_compare.h"
-#include "processing/calibration/rig_solver.h"
 
 namespace handscan::calib {
 namespace {
@@ -46,14 +47,14 @@ BoardDetection observe(const CameraCalibration& cam, const CharucoBoard& board,
     }
     tvec.at<double>(i) = cam.t(i);
   }
-  for (int i = 0; i < 5; ++i) dist.at<double>(i) = cam.dist[i];
+  for (int i = 0; i < 5; ++i)
+    dist.at<double>(i) = cam.dist[i];
   cv::Rodrigues(R, rvec);
   std::vector<cv::Point2f> px;
   cv::projectPoints(world, rvec, tvec, K, dist, px);
   std::normal_distribution<double> noise(0, kNoisePx);
   for (size_t i = 0; i < px.size(); ++i) {
-    if (px[i].x < 2 || px[i].y < 2 || px[i].x > cam.width - 3 || px[i].y > cam.height - 3)
-      continue;
+    if (px[i].x < 2 || px[i].y < 2 || px[i].x > cam.width - 3 || px[i].y > cam.height - 3) continue;
     d.ids.push_back(static_cast<int>(i));
     d.pixels.emplace_back(px[i].x + noise(rng), px[i].y + noise(rng));
   }
@@ -70,11 +71,13 @@ Scene makeScene(int cameras, int poses) {
   const CharucoBoard board(s.obs.board);
   std::mt19937_64 rng(11);
   s.obs.table_origin_mm = sim::tableBoardPose(s.obs.board).translation();
-  for (const auto& c : s.rig.cameras) s.obs.cameras.push_back({c.name, c.role, c.width, c.height});
+  for (const auto& c : s.rig.cameras)
+    s.obs.cameras.push_back({c.name, c.role, c.width, c.height});
   for (int k = 0; k < poses; ++k) {
     const Eigen::Isometry3d T = sim::calibrationBoardPose(s.rig, s.obs.board, k, 5);
     std::vector<BoardDetection> row;
-    for (const auto& c : s.rig.cameras) row.push_back(observe(c, board, T, rng));
+    for (const auto& c : s.rig.cameras)
+      row.push_back(observe(c, board, T, rng));
     s.obs.detections.push_back(row);
   }
   return s;
@@ -93,9 +96,10 @@ TEST(RigSolver, RecoversTheRigFromOpenCvProjections) {
   EXPECT_NEAR(r.rms_px, std::sqrt(2) * kNoisePx, 0.01);  // |residual|, two axes
   // In the world frame the table board sets, without any alignment.
   const RigDifference d = compareRigs(r.rig, s.rig, false);
-  std::printf("39 cameras, 80 poses, %.2f px noise: RMS %.4f px, centres worst %.4f mm, "
-              "orientation worst %.5f deg, reprojection worst %.3f px\n",
-              kNoisePx, r.rms_px, d.worst_center_mm, d.worst_rotation_deg, d.worst_reprojection_px);
+  std::printf(
+      "39 cameras, 80 poses, %.2f px noise: RMS %.4f px, centres worst %.4f mm, "
+      "orientation worst %.5f deg, reprojection worst %.3f px\n",
+      kNoisePx, r.rms_px, d.worst_center_mm, d.worst_rotation_deg, d.worst_reprojection_px);
   EXPECT_LT(d.worst_center_mm, 0.2);
   EXPECT_LT(d.worst_rotation_deg, 0.02);
   for (const auto& q : r.cameras) {
@@ -117,7 +121,8 @@ TEST(RigSolver, CameraWithTooFewViewsIsReportedNotIncluded) {
   EXPECT_EQ(r.rig.cameraIndex(s.rig.cameras[3].name), -1);
   EXPECT_EQ(r.rig.cameras.size(), 7u);
   bool warned = false;
-  for (const auto& w : r.warnings) warned |= w.find(s.rig.cameras[3].name) != std::string::npos;
+  for (const auto& w : r.warnings)
+    warned |= w.find(s.rig.cameras[3].name) != std::string::npos;
   EXPECT_TRUE(warned);
   // The others are unaffected.
   EXPECT_LT(compareRigs(r.rig, s.rig, false).worst_center_mm, 0.3);
@@ -130,7 +135,8 @@ TEST(RigSolver, BoardSeenByOneCameraOnly) {
   for (size_t k = 1; k < s.obs.detections.size() && alone < 5; ++k) {
     auto& row = s.obs.detections[k];
     if (row[0].ids.empty()) continue;
-    for (size_t c = 1; c < row.size(); ++c) row[c] = {};
+    for (size_t c = 1; c < row.size(); ++c)
+      row[c] = {};
     ++alone;
   }
   ASSERT_EQ(alone, 5);
@@ -152,7 +158,8 @@ TEST(RigSolver, BoardSeenByOneCameraOnly) {
 
 TEST(RigSolver, TableBoardUnseenIsAnError) {
   Scene s = makeScene(6, 12);
-  for (auto& d : s.obs.detections[0]) d = {};
+  for (auto& d : s.obs.detections[0])
+    d = {};
   try {
     calibrateRig(s.obs, quiet());
     ADD_FAILURE() << "calibrated without the table board";
