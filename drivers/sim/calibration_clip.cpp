@@ -36,22 +36,12 @@ double bilinear(const cv::Mat& tex, double x, double y) {
          fy * ((1 - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
 }
 
-void writeImage(const fs::path& path, const cv::Mat& image) {
-  if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 1}))
-    throw std::runtime_error(path.string() + ": cannot write image");
-}
-
 void validate(const CalibrationClipOptions& o) {
   auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
   if (o.out.empty()) bad("--out: an output folder is required");
   if (o.poses < 2 || o.poses > 10000)
     bad("--poses: a calibration clip needs 2..10000 poses, got " + std::to_string(o.poses));
-  if (o.width < 64 || o.width > 8192 || o.width % 2)
-    bad("--width: must be even, 64..8192, got " + std::to_string(o.width));
-  if (o.height < 48 || o.height > 8192 || o.height % 2)
-    bad("--height: must be even, 48..8192, got " + std::to_string(o.height));
-  if (o.cameras < 2 || o.cameras > 200)
-    bad("--cameras: must be 2..200, got " + std::to_string(o.cameras));
+  checkCameraOptions(o.width, o.height, o.cameras);
   calib::CharucoBoard check(o.board);  // throws BoardSpecError naming the field
 }
 
@@ -294,8 +284,8 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
       ropt.effects.defocus = o.defocus;
       ropt.noise_seed = (o.seed * 1000003ull + static_cast<uint64_t>(k)) * 257 + c + 17;
       const auto& cam = rig.cameras[c];
-      writeImage(frames / (cam.name + ".png"),
-                 renderBoardView(cam, board, texture, kTexturePxPerMm, T, ropt));
+      writeFramePng(frames / (cam.name + ".png"),
+                    renderBoardView(cam, board, texture, kTexturePxPerMm, T, ropt));
     });
     sum.files += rig.cameras.size();
     if (progress) progress({"render", k + 1, o.poses, elapsed()});

@@ -24,21 +24,34 @@ namespace fs = std::filesystem;
 namespace {
 
 void writeImage(const fs::path& path, const cv::Mat& image) {
+  writeFramePng(path, image);
+}
+
+}  // namespace
+
+void writeFramePng(const fs::path& path, const cv::Mat& image) {
   if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 1}))
     throw std::runtime_error(path.string() + ": cannot write image");
 }
+
+void checkCameraOptions(int width, int height, int cameras) {
+  auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (width < 64 || width > 8192 || width % 2)
+    bad("--width: must be even, 64..8192, got " + std::to_string(width));
+  if (height < 48 || height > 8192 || height % 2)
+    bad("--height: must be even, 48..8192, got " + std::to_string(height));
+  if (cameras < 2 || cameras > 200)
+    bad("--cameras: must be 2..200, got " + std::to_string(cameras));
+}
+
+namespace {
 
 void validate(const ClipOptions& o) {
   auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
   if (o.out.empty()) bad("--out: an output folder is required");
   if (o.poses < 1 || o.poses > 100000)
     bad("--poses: must be 1..100000, got " + std::to_string(o.poses));
-  if (o.width < 64 || o.width > 8192 || o.width % 2)
-    bad("--width: must be even, 64..8192, got " + std::to_string(o.width));
-  if (o.height < 48 || o.height > 8192 || o.height % 2)
-    bad("--height: must be even, 48..8192, got " + std::to_string(o.height));
-  if (o.cameras < 2 || o.cameras > 200)
-    bad("--cameras: must be 2..200, got " + std::to_string(o.cameras));
+  checkCameraOptions(o.width, o.height, o.cameras);
   if (!isMotionName(o.motion))
     bad("--motion: unknown '" + o.motion + "' (known: " + motionNameList() + ")");
   if (o.detail < 1 || o.detail > 4) bad("--detail: must be 1..4, got " + std::to_string(o.detail));

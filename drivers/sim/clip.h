@@ -54,6 +54,12 @@ struct ClipSummary {
 // `pose_NNNN`: the folder of one pose under frames/ and truth/{depth,lit}/ (docs/sim.md).
 std::string poseDir(int pose);
 
+// A frame as clips store it: PNG, fast compression. Throws std::runtime_error naming the file.
+void writeFramePng(const std::filesystem::path& path, const cv::Mat& image);
+
+// Throws std::invalid_argument naming --width, --height or --cameras when out of range.
+void checkCameraOptions(int width, int height, int cameras);
+
 ClipSummary generateClip(const ClipOptions& options,
                          const std::function<void(const ClipProgress&)>& progress = {});
 

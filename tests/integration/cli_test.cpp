@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "drivers/trigger/wire_trigger_line.h"
+#include "tests/support/run_command.h"
 
 namespace handscan {
 namespace {
@@ -48,27 +49,12 @@ Outcome run(const std::string& cmd) {
   return {WIFEXITED(s) ? WEXITSTATUS(s) : -1, ss.str()};
 }
 
-std::string readAll(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-struct Printed {
-  int status = -1;
-  std::string out, err;
-};
+using testing::Printed;
+using testing::readAll;
 
 // Runs `cmd` with stdout and stderr each kept.
 Printed runKeepingStdout(const std::string& cmd) {
-  const fs::path base = fs::temp_directory_path() / ("cli_test_" + std::to_string(::getpid()));
-  const fs::path out = base.string() + ".out", err = base.string() + ".err";
-  const int s = std::system((cmd + " >" + out.string() + " 2>" + err.string()).c_str());
-  Printed p{WIFEXITED(s) ? WEXITSTATUS(s) : -1, readAll(out), readAll(err)};
-  fs::remove(out);
-  fs::remove(err);
-  return p;
+  return testing::run(cmd);
 }
 
 // A fresh folder under the temp directory, removed with the object.

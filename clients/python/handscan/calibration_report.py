@@ -17,22 +17,11 @@ import time
 
 import numpy as np
 
+from . import _report
+
 PROG = "handscan.calibration_report"
 
-CSS = """
-body { font: 15px/1.45 -apple-system, "Segoe UI", "DejaVu Sans", sans-serif; color: #222;
-       max-width: 1180px; margin: 2em auto; padding: 0 1.2em; }
-h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { font-size: 1.25em; margin-top: 1.8em;
-     border-bottom: 1px solid #ddd; padding-bottom: 0.2em; }
-table { border-collapse: collapse; margin: 0.6em 0 1em; font-size: 0.93em; }
-th, td { border: 1px solid #d4d4d4; padding: 0.25em 0.6em; text-align: right; }
-th { background: #f1f3f5; } td.l, th.l { text-align: left; }
-tr.bad td { background: #fdecea; } tr.warn td { background: #fff8e1; }
-figure { margin: 1.2em 0 2em; } figure img { max-width: 100%; border: 1px solid #e2e2e2; }
-figcaption { font-size: 0.92em; color: #444; margin-top: 0.4em; }
-.note { background: #f7f7ef; border-left: 4px solid #c9b458; padding: 0.6em 1em; }
-.muted { color: #777; } code { font-size: 0.92em; }
-"""
+CSS = _report.CSS
 
 CAMERA_FIELDS = ("name", "role", "calibrated", "problem", "views", "corners", "dropped",
                  "rms_px", "coverage", "sigma_center_mm", "sigma_rotation_deg", "coverage_map")
@@ -250,31 +239,11 @@ def write_report(record_path, log=_log):
 
 
 def main(argv=None):
-    import argparse
-    p = argparse.ArgumentParser(prog="python3 -m " + PROG,
-                                description="Figures and calibration_report.html of a "
-                                "handscan calibrate record, written beside it")
-    p.add_argument("record", help="the <stem>_calibration.json handscan calibrate wrote")
-    p.add_argument("--json", action="store_true",
-                   help='print only {"report": PATH, "figures": [PATHS]} on stdout')
-    args = p.parse_args(argv)
-    try:
-        report, figures = write_report(args.record)
-    except CalibrationReportError as e:
-        print("%s: %s" % (PROG, e), file=sys.stderr)
-        return 1
-    except OSError as e:
-        print("%s: %s: cannot write (%s)" % (PROG, e.filename or args.record,
-                                             e.strerror or e), file=sys.stderr)
-        return 1
-    if args.json:
-        json.dump({"report": report, "figures": figures}, sys.stdout)
-        print()
-    else:
-        print(report)
-        for f in figures:
-            print(f)
-    return 0
+    return _report.report_main(
+        argv, PROG,
+        "Figures and calibration_report.html of a handscan calibrate record, written beside it",
+        "record", "the <stem>_calibration.json handscan calibrate wrote", write_report,
+        CalibrationReportError)
 
 
 if __name__ == "__main__":

@@ -4,12 +4,12 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
-#include <opencv2/calib3d.hpp>
 
 #include "drivers/sim/calibration_clip.h"
 #include "drivers/sim/rig_layout.h"
 #include "processing/calibration/board.h"
 #include "processing/calibration/capture.h"
+#include "tests/support/opencv_projection.h"
 
 namespace handscan::calib {
 namespace {
@@ -105,25 +105,10 @@ TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
     const BoardDetection d = board.detect(toGray(image));
     if (d.ids.size() < 20) continue;
     ++views;
-    std::vector<cv::Point3f> world;
-    for (int id : d.ids) {
-      const Eigen::Vector3d p = T * board.corner(id);
-      world.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()),
-                         static_cast<float>(p.z()));
-    }
-    cv::Mat K(3, 3, CV_64F), dist(1, 5, CV_64F), R(3, 3, CV_64F), rvec, tvec(3, 1, CV_64F);
-    for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) {
-        K.at<double>(i, j) = cam.K(i, j);
-        R.at<double>(i, j) = cam.R(i, j);
-      }
-      tvec.at<double>(i) = cam.t(i);
-    }
-    for (int i = 0; i < 5; ++i)
-      dist.at<double>(i) = cam.dist[i];
-    cv::Rodrigues(R, rvec);
-    std::vector<cv::Point2f> expected;
-    cv::projectPoints(world, rvec, tvec, K, dist, expected);
+    std::vector<Eigen::Vector3d> world;
+    for (int id : d.ids)
+      world.push_back(T * board.corner(id));
+    const std::vector<cv::Point2f> expected = testing::projectWithOpenCv(cam, world);
     for (size_t i = 0; i < d.ids.size(); ++i) {
       const double dx = d.pixels[i].x() - expected[i].x, dy = d.pixels[i].y() - expected[i].y;
       sum_dx += dx;

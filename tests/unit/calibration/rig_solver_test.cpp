@@ -6,12 +6,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <opencv2/calib3d.hpp>
 #include <random>
 
 #include "drivers/sim/calibration_clip.h"
 #include "drivers/sim/rig_layout.h"
 #include "processing/calibration/rig_compare.h"
+#include "tests/support/opencv_projection.h"
 
 namespace handscan::calib {
 namespace {
@@ -33,25 +33,10 @@ BoardDetection observe(const CameraCalibration& cam, const CharucoBoard& board,
   const Eigen::Vector3d normal_towards = -(T.linear().col(2));
   const Eigen::Vector3d to_camera = (cam.center() - T.translation()).normalized();
   if (normal_towards.dot(to_camera) < std::cos(70 * M_PI / 180)) return d;
-  std::vector<cv::Point3f> world;
-  for (const auto& c : board.corners()) {
-    const Eigen::Vector3d p = T * c;
-    world.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()),
-                       static_cast<float>(p.z()));
-  }
-  cv::Mat K(3, 3, CV_64F), dist(1, 5, CV_64F), R(3, 3, CV_64F), rvec, tvec(3, 1, CV_64F);
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) {
-      K.at<double>(i, j) = cam.K(i, j);
-      R.at<double>(i, j) = cam.R(i, j);
-    }
-    tvec.at<double>(i) = cam.t(i);
-  }
-  for (int i = 0; i < 5; ++i)
-    dist.at<double>(i) = cam.dist[i];
-  cv::Rodrigues(R, rvec);
-  std::vector<cv::Point2f> px;
-  cv::projectPoints(world, rvec, tvec, K, dist, px);
+  std::vector<Eigen::Vector3d> world;
+  for (const auto& c : board.corners())
+    world.push_back(T * c);
+  const std::vector<cv::Point2f> px = testing::projectWithOpenCv(cam, world);
   std::normal_distribution<double> noise(0, kNoisePx);
   for (size_t i = 0; i < px.size(); ++i) {
     if (px[i].x < 2 || px[i].y < 2 || px[i].x > cam.width - 3 || px[i].y > cam.height - 3) continue;
