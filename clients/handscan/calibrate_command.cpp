@@ -283,7 +283,8 @@ void addCalibrateCommand(CLI::App& app) {
   cal->add_option("--target", args->target, "A target.yaml other than the recording's");
   cal->add_option("--table-set", args->table_set,
                   "Frame set with the board lying on the table (sets the world frame; default "
-                  "the target's, else 0)");
+                  "the target's, else 0)")
+      ->check(CLI::NonNegativeNumber);
   cal->add_option("--table-origin", args->table_origin,
                   "World coordinates (mm) of the table board's origin corner: x,y,z")
       ->delimiter(',');

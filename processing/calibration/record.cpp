@@ -112,7 +112,12 @@ void writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projecto
     f << "]"
       << "}";
   });
-  loadRig(tmp);  // what the rest of the system will read must read back
+  try {
+    loadRig(tmp);  // what the rest of the system will read must read back
+  } catch (...) {
+    fs::remove(tmp);
+    throw;
+  }
   fs::rename(tmp, rig_yaml);
 }
 

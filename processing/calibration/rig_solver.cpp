@@ -171,7 +171,7 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
   // 1. Intrinsics of each camera on its own (OpenCV's planar calibration), which also gives
   // each view's board pose in that camera.
   std::vector<Intrinsics> intr(static_cast<size_t>(nc));
-  std::atomic<int> done{0};
+  progress("intrinsics", 0, nc);
   tbb::parallel_for(0, nc, [&](int c) {
     auto& q = res.cameras[static_cast<size_t>(c)];
     auto& vs = views[static_cast<size_t>(c)];
@@ -227,8 +227,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
         q.problem = std::string("intrinsics failed: ") + e.what();
       }
     }
-    progress("intrinsics", ++done, nc);
   });
+  progress("intrinsics", nc, nc);
 
   // 2. Chain the cameras and boards to the table board: each step places the camera (or
   // board) reached through the view with the most corners.
@@ -432,7 +432,12 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
       blocks.emplace_back(cp.q.data(), cp.t.data());
       blocks.emplace_back(cp.t.data(), cp.t.data());
     }
-    const int params = problem.NumParameters() - problem.NumParameterBlocks();  // rough dof
+    // Degrees of freedom: residuals less the free parameters (tangent sizes).
+    std::vector<double*> blocks_all;
+    problem.GetParameterBlocks(&blocks_all);
+    int params = 0;
+    for (double* b : blocks_all)
+      if (!problem.IsParameterBlockConstant(b)) params += problem.ParameterBlockTangentSize(b);
     const double dof = std::max(1, 2 * res.observations - params);
     const double variance = 2 * res.observations * res.rms_px * res.rms_px / (2 * dof);
     if (cov.Compute(blocks, &problem)) {

@@ -45,6 +45,8 @@ struct CalibrationOptions {
   bool fix_k3 = true;             // k3 stays 0 unless asked for (rarely observable)
   bool uncertainty = true;        // extrinsics' standard deviations (Ceres covariance)
   int threads = 0;                // 0: all cores
+  // Called on the calling thread at the start and end of each stage (intrinsics, adjust,
+  // uncertainty).
   std::function<void(const std::string& stage, int done, int total)> progress;
 };
 
