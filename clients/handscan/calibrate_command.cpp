@@ -4,7 +4,6 @@
 
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -99,9 +98,8 @@ void runCalibrate(const CalibrateArgs& a) {
   o.max_rms_px = a.max_rms;
   o.max_incidence_deg = a.max_incidence;
   o.uncertainty = !a.no_uncertainty;
-  o.progress = [](const std::string& stage, int done, int total) {
+  o.progress = [](const std::string& stage, int done, int) {
     if (done == 0) std::fprintf(stderr, "calibrate: %s...\n", stage.c_str());
-    (void)total;
   };
   const calib::CalibrationResult r = calib::calibrateRig(obs, o);
   calib::CalibrationMeta meta;
@@ -120,13 +118,7 @@ void runCalibrate(const CalibrateArgs& a) {
         "without them");
   }
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
-  calib::writeCalibratedRig(r, projector, record, out);
-  const fs::path json_path = out.parent_path() / (out.stem().string() + "_calibration.json");
-  {
-    std::ofstream f(json_path);
-    f << record.dump(1) << "\n";
-    if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
-  }
+  const fs::path json_path = calib::writeCalibratedRig(r, projector, record, out);
   const int report =
       a.no_report ? 0 : runPythonReport("handscan.calibration_report", json_path, true);
   const fs::path html = out.parent_path() / "calibration_report.html";

@@ -225,14 +225,8 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     YAML::Emitter y;
     y << YAML::BeginMap;
     y << YAML::Key << "target" << YAML::Value << "charuco";
-    y << YAML::Key << "board" << YAML::Value << YAML::BeginMap;
-    y << YAML::Key << "type" << YAML::Value << "charuco";
-    y << YAML::Key << "squares_x" << YAML::Value << o.board.squares_x;
-    y << YAML::Key << "squares_y" << YAML::Value << o.board.squares_y;
-    y << YAML::Key << "square_mm" << YAML::Value << o.board.square_mm;
-    y << YAML::Key << "marker_mm" << YAML::Value << o.board.marker_mm;
-    y << YAML::Key << "dictionary" << YAML::Value << o.board.dictionary;
-    y << YAML::EndMap;
+    y << YAML::Key << "board" << YAML::Value;
+    calib::emitBoard(y, o.board);
     y << YAML::Key << "table" << YAML::Value << YAML::BeginMap;
     y << YAML::Key << "frame_set" << YAML::Value << 0;
     y << YAML::Key << "origin_mm" << YAML::Value << YAML::Flow << YAML::BeginSeq

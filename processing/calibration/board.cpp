@@ -3,7 +3,6 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
-#include <fstream>
 #include <map>
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/imgproc.hpp>
@@ -151,14 +150,7 @@ BoardSpec parseBoardSpec(const std::string& text) {
   return b;
 }
 
-BoardSpec loadBoardSpec(const fs::path& yaml) {
-  const std::string where = yaml.string();
-  YAML::Node n;
-  try {
-    n = YAML::LoadFile(yaml.string());
-  } catch (const YAML::Exception& e) {
-    bad(where, "YAML", e.what());
-  }
+BoardSpec boardFromYaml(const YAML::Node& n, const std::string& where) {
   if (!n.IsMap()) bad(where, "board", "expected a mapping of the board's fields");
   const std::string type = n["type"] ? n["type"].as<std::string>("") : "";
   if (type != "charuco") bad(where, "type", "expected 'charuco', got '" + type + "'");
@@ -180,18 +172,23 @@ BoardSpec loadBoardSpec(const fs::path& yaml) {
   return b;
 }
 
-void saveBoardSpec(const BoardSpec& b, const fs::path& yaml) {
-  YAML::Emitter y;
+BoardSpec loadBoardSpec(const fs::path& yaml) {
+  YAML::Node n;
+  try {
+    n = YAML::LoadFile(yaml.string());
+  } catch (const YAML::Exception& e) {
+    bad(yaml.string(), "YAML", e.what());
+  }
+  return boardFromYaml(n, yaml.string());
+}
+
+void emitBoard(YAML::Emitter& y, const BoardSpec& b) {
   y << YAML::BeginMap << YAML::Key << "type" << YAML::Value << "charuco";
   y << YAML::Key << "squares_x" << YAML::Value << b.squares_x;
   y << YAML::Key << "squares_y" << YAML::Value << b.squares_y;
   y << YAML::Key << "square_mm" << YAML::Value << b.square_mm;
   y << YAML::Key << "marker_mm" << YAML::Value << b.marker_mm;
-  y << YAML::Key << "dictionary" << YAML::Value << b.dictionary;
-  y << YAML::Key << "spec" << YAML::Value << b.toString() << YAML::EndMap;
-  std::ofstream f(yaml);
-  f << y.c_str() << "\n";
-  if (!f) throw std::runtime_error(yaml.string() + ": cannot write");
+  y << YAML::Key << "dictionary" << YAML::Value << b.dictionary << YAML::EndMap;
 }
 
 struct CharucoBoard::Impl {
@@ -243,8 +240,9 @@ BoardDetection CharucoBoard::detect(const cv::Mat& gray) const {
   cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, impl_->board, corners, ids,
                                        cv::noArray(), cv::noArray(), 2);
   if (corners.empty()) return d;
-  // The interpolation's own refinement starts from a homography guess; refine again with a
-  // window fitted to the local square size so that every corner converges on its saddle.
+  // The interpolation's own refinement starts from a homography guess; refine again on the
+  // saddle with a 9 × 9 window (inside the white margin of the default board's squares
+  // wherever views within 60° of face on put them).
   cv::cornerSubPix(gray, corners, cv::Size(4, 4), cv::Size(-1, -1),
                    cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
   for (size_t k = 0; k < corners.size(); ++k) {

@@ -13,6 +13,11 @@
 #include <string>
 #include <vector>
 
+namespace YAML {
+class Node;
+class Emitter;
+}  // namespace YAML
+
 namespace handscan::calib {
 
 // Thrown for a bad board specification; what() names the field and the value.
@@ -43,7 +48,10 @@ BoardSpec parseBoardSpec(const std::string& text);
 // Throws BoardSpecError "<where>: <field>: ..." for a field out of range.
 void checkBoardSpec(const BoardSpec& spec, const std::string& where);
 BoardSpec loadBoardSpec(const std::filesystem::path& yaml);
-void saveBoardSpec(const BoardSpec& spec, const std::filesystem::path& yaml);
+// The board's fields in a YAML mapping (a board file, or target.yaml's `board:`): errors name
+// `<where>: <field>`. emitBoard writes the same mapping.
+BoardSpec boardFromYaml(const YAML::Node& node, const std::string& where);
+void emitBoard(YAML::Emitter& out, const BoardSpec& spec);
 
 // The corners found in one image: ids index ChArucoBoard::corners(), pixels are OpenCV style
 // (pixel centres at integers).

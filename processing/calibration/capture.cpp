@@ -24,26 +24,9 @@ CalibrationTarget loadTarget(const fs::path& yaml) {
   const std::string target = n["target"] ? n["target"].as<std::string>("") : "";
   if (target != "charuco")
     throw BoardSpecError(where + ": target: expected 'charuco', got '" + target + "'");
-  if (!n["board"] || !n["board"].IsMap())
+  if (!n["board"])
     throw BoardSpecError(where + ": board: missing (a mapping of the board's fields)");
-  YAML::Node b = n["board"];
-  BoardSpec spec;
-  auto field = [&](const char* key, auto& value) {
-    if (!b[key]) throw BoardSpecError(where + ": board." + key + ": missing");
-    try {
-      value = b[key].as<std::decay_t<decltype(value)>>();
-    } catch (const YAML::Exception&) {
-      throw BoardSpecError(where + ": board." + key + ": not a valid value: '" +
-                           b[key].as<std::string>("?") + "'");
-    }
-  };
-  field("squares_x", spec.squares_x);
-  field("squares_y", spec.squares_y);
-  field("square_mm", spec.square_mm);
-  field("marker_mm", spec.marker_mm);
-  if (b["dictionary"]) field("dictionary", spec.dictionary);
-  checkBoardSpec(spec, where + ": board");
-  t.board = spec;
+  t.board = boardFromYaml(n["board"], where + ": board");
   if (const YAML::Node table = n["table"]) {
     if (table["frame_set"]) {
       try {

@@ -84,8 +84,8 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
           {"cameras", cams}};
 }
 
-void writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projector,
-                        const json& record, const fs::path& rig_yaml) {
+fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projector,
+                            const json& record, const fs::path& rig_yaml) {
   RigCalibration rig = r.rig;
   rig.projector = projector;
   const fs::path tmp = rig_yaml.string() + ".partial.yaml";
@@ -119,6 +119,12 @@ void writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projecto
     throw;
   }
   fs::rename(tmp, rig_yaml);
+  const fs::path json_path =
+      rig_yaml.parent_path() / (rig_yaml.stem().string() + "_calibration.json");
+  std::ofstream f(json_path);
+  f << record.dump(1) << "\n";
+  if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
+  return json_path;
 }
 
 }  // namespace handscan::calib

@@ -23,9 +23,12 @@ nlohmann::json calibrationJson(const CalibrationResult& result,
                                const CalibrationMeta& meta);
 
 // Writes `rig_yaml` (through a temporary file renamed into place) with `projector` and the
-// record. The cameras are those `result.rig` calibrated.
-void writeCalibratedRig(const CalibrationResult& result, const PinholeModel& projector,
-                        const nlohmann::json& record, const std::filesystem::path& rig_yaml);
+// record, then the record beside it as `<stem>_calibration.json`, whose path it returns. The
+// cameras are those `result.rig` calibrated.
+std::filesystem::path writeCalibratedRig(const CalibrationResult& result,
+                                         const PinholeModel& projector,
+                                         const nlohmann::json& record,
+                                         const std::filesystem::path& rig_yaml);
 
 std::string utcNow();
 

@@ -501,12 +501,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
       res.warnings.push_back(q.name + ": " + q.problem);
     }
   }
-  res.world_from_board.resize(static_cast<size_t>(nf), Eigen::Isometry3d::Identity());
-  for (int k = 0; k < nf; ++k) {
-    if (!board_known[static_cast<size_t>(k)]) continue;
-    res.frame_sets_used.push_back(k);
-    res.world_from_board[static_cast<size_t>(k)] = board_pose[static_cast<size_t>(k)].iso();
-  }
+  for (int k = 0; k < nf; ++k)
+    if (board_known[static_cast<size_t>(k)]) res.frame_sets_used.push_back(k);
   return res;
 }
 

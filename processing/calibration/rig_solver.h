@@ -69,7 +69,6 @@ struct CalibrationResult {
   RigCalibration rig;                  // the calibrated cameras (projector untouched: the caller's)
   std::vector<CameraQuality> cameras;  // every slot, in input order
   std::vector<int> frame_sets_used;    // frame sets whose board pose was solved
-  std::vector<Eigen::Isometry3d> world_from_board;  // per frame set; identity if unused
   double rms_px = 0;
   int observations = 0;
   int dropped = 0;

@@ -24,7 +24,8 @@ inline std::vector<cv::Point2f> projectWithOpenCv(const PinholeModel& cam,
     }
     tvec.at<double>(i) = cam.t(i);
   }
-  for (int i = 0; i < 5; ++i) dist.at<double>(i) = cam.dist[i];
+  for (int i = 0; i < 5; ++i)
+    dist.at<double>(i) = cam.dist[i];
   cv::Rodrigues(R, rvec);
   std::vector<cv::Point2f> px;
   cv::projectPoints(points, rvec, tvec, K, dist, px);
