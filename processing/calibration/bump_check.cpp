@@ -1,11 +1,9 @@
 #include "processing/calibration/bump_check.h"
 
-#include <tbb/parallel_for.h>
-
 #include <algorithm>
 #include <stdexcept>
 
-#include "processing/markers/detect.h"
+#include "processing/markers/marker_pipeline.h"
 #include "processing/markers/triangulate.h"
 
 namespace handscan::calib {
@@ -56,12 +54,15 @@ BumpReport checkBumpedCameras(const store::Recording& rec, const RigCalibration&
   const Triangulator triangulator(rig);
   for (size_t k = 0; k < picked.size(); ++k) {
     const std::vector<cv::Mat> images = rec.images(picked[k]);
-    std::vector<std::vector<Blob2D>> blobs(nc);
-    tbb::parallel_for(size_t{0}, nc, [&](size_t c) {
+    std::vector<MarkerImage> views(nc);
+    for (size_t c = 0; c < nc; ++c) {
       const cv::Mat& im = images[static_cast<size_t>(column[c])];
-      if (im.empty()) return;
-      blobs[c] = detectMarkers(im.data, im.cols, im.rows, formatOf(im), DetectOptions{}).blobs;
-    });
+      if (!im.empty()) views[c] = {im.data, im.cols, im.rows, formatOf(im)};
+    }
+    std::vector<std::vector<Blob2D>> blobs(nc);
+    const std::vector<Detections> detections = detectAll(rig, views, MarkerOptions{});
+    for (size_t c = 0; c < nc; ++c)
+      blobs[c] = detections[c].blobs;
     const std::vector<Marker3D> markers = triangulator.solve(blobs);
     report.markers += static_cast<int>(markers.size());
     for (const auto& m : markers) {
