@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -132,6 +133,9 @@ void Recording::openClip() {
   calibration_file_ = "rig.yaml";
   const fs::path yaml = folder_ / "clip.yaml";
   int poses = -1;
+  // Which poses the projector lit: listed (a calibration clip), else all of them or none.
+  bool all_lit = false;
+  std::set<int> lit;
   try {
     const YAML::Node y = YAML::LoadFile(yaml.string());
     if (y["poses"]) {
@@ -139,6 +143,14 @@ void Recording::openClip() {
       if (poses < 0)
         throw std::invalid_argument(yaml.string() + ": poses: expected a count >= 0 (got '" +
                                     std::to_string(poses) + "')");
+    }
+    if (const YAML::Node p = y["projector_lit"]) {
+      if (!p.IsSequence())
+        throw std::invalid_argument(yaml.string() + ": projector_lit: expected a list of poses");
+      for (const auto& k : p)
+        lit.insert(k.as<int>());
+    } else if (y["effects"] && y["effects"]["projector"]) {
+      all_lit = y["effects"]["projector"].as<bool>();
     }
   } catch (const YAML::Exception& e) {
     throw std::invalid_argument(yaml.string() + ": " + e.what());
@@ -156,6 +168,7 @@ void Recording::openClip() {
     RecordingSet s;
     s.seq = static_cast<uint64_t>(k);
     s.outcome = "complete";
+    s.projector_lit = all_lit || lit.count(k) > 0;
     const fs::path dir = folder_ / "frames" / poseDirName(s.seq);
     if (fs::is_directory(dir))
       for (const auto& name : cameras_)
@@ -204,7 +217,8 @@ void Recording::openSession() {
   // source knows more of a set than the one before.
   CsvTable triggers;
   if (readCsv(folder_ / "triggers.csv", &triggers)) {
-    const int seq = triggers.column("seq"), t = triggers.column("actual_ns");
+    const int seq = triggers.column("seq"), t = triggers.column("actual_ns"),
+              lit = triggers.column("projector");
     for (size_t i = 0; seq >= 0 && i < triggers.rows.size(); ++i) {
       const auto& row = triggers.rows[i];
       RecordingSet s;
@@ -216,6 +230,8 @@ void Recording::openSession() {
       }
       if (t >= 0 && static_cast<size_t>(t) < row.size())
         parseI64(row[static_cast<size_t>(t)], &s.trigger_ns);
+      if (lit >= 0 && static_cast<size_t>(lit) < row.size())
+        s.projector_lit = row[static_cast<size_t>(lit)] == "1";
       s.cause = kNoFrameSet;
       sets[s.seq] = s;
     }

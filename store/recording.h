@@ -44,11 +44,13 @@ const char* toString(RecordingKind kind);
 
 struct RecordingSet {
   uint64_t seq = 0;
-  int64_t trigger_ns = 0;   // CLOCK_MONOTONIC of the pulse, ns; 0 when unknown (a clip)
-  std::string outcome;      // complete | partial | dropped, as the assembler made it
-  bool has_frames = false;  // at least one camera's frame can be read
-  std::string cause;        // no frames: why (one of the causes above)
-  int cameras = 0;          // cameras with a frame
+  int64_t trigger_ns = 0;      // CLOCK_MONOTONIC of the pulse, ns; 0 when unknown (a clip)
+  std::string outcome;         // complete | partial | dropped, as the assembler made it
+  bool has_frames = false;     // at least one camera's frame can be read
+  std::string cause;           // no frames: why (one of the causes above)
+  int cameras = 0;             // cameras with a frame
+  bool projector_lit = false;  // the projector was lit: a session's triggers.csv `projector`;
+                               // a clip's `projector_lit` poses, else its effects.projector
 };
 
 // \context Const functions are thread-safe.

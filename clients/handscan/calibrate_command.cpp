@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
@@ -27,6 +28,7 @@ struct CalibrateArgs {
   double max_incidence = 60;
   bool allow_partial = false, force = false, json = false, no_uncertainty = false;
   bool no_report = false;
+  bool projector = false, no_projector = false;
 };
 
 struct CheckArgs {
@@ -72,13 +74,23 @@ void runCalibrate(const CalibrateArgs& a) {
         Eigen::Vector3d(a.table_origin[0], a.table_origin[1], a.table_origin[2]);
   }
 
-  // The projector is not calibrated here yet: it is carried over, and the record says from where.
+  // The nominal projector: where its calibration starts, what the stripes cannot show, and what
+  // is carried over when it is not calibrated.
   const fs::path projector_file =
       a.projector_from.empty() ? rec.calibrationPath() : fs::path(a.projector_from);
   if (!fs::exists(projector_file))
-    throw std::invalid_argument("--projector-from: no rig file to take the projector from (" +
+    throw std::invalid_argument("--projector-from: no rig file with the nominal projector (" +
                                 projector_file.string() + ")");
-  const PinholeModel projector = loadRig(projector_file).projector;
+  PinholeModel projector = loadRig(projector_file).projector;
+  const bool has_lit = std::any_of(rec.sets().begin(), rec.sets().end(),
+                                   [](const store::RecordingSet& s) { return s.projector_lit; });
+  if (a.projector && a.no_projector)
+    throw std::invalid_argument("--projector and --no-projector: pass one of them");
+  if (a.projector && !has_lit)
+    throw std::invalid_argument(
+        "--projector: " + rec.folder().string() +
+        " has no projector-lit frame sets; record the board facing the projector, each place in "
+        "the room's light and then lit (handscanctl session start --projector every:2)");
 
   const bool tty = ::isatty(STDERR_FILENO);
   std::vector<std::string> problems;
@@ -104,9 +116,52 @@ void runCalibrate(const CalibrateArgs& a) {
   const calib::CalibrationResult r = calib::calibrateRig(obs, o);
   calib::CalibrationMeta meta;
   meta.input = rec.folder().string();
-  meta.projector_note = "not calibrated: copied from " + projector_file.string();
   meta.max_rms_px = a.max_rms;
+  json projector_json = nullptr;
+  if (a.no_projector) {
+    meta.projector_note = "not calibrated (--no-projector): copied from " + projector_file.string();
+  } else if (!has_lit) {
+    meta.projector_note =
+        "not calibrated (no projector-lit frame sets): copied from " + projector_file.string();
+  } else {
+    try {
+      const StripePattern pattern;
+      const calib::ProjectorCapture capture = calib::collectProjectorObservations(
+          rec, obs.board, r, projector, pattern, {}, [tty](int done, int total) {
+            std::fprintf(stderr, "%scalibrate: decoding the projector's stripes, frame set %d/%d%s",
+                         tty ? "\r" : "", done, total, tty ? (done == total ? "\n" : "   ") : "\n");
+          });
+      for (const auto& s : capture.sets)
+        if (!s.problem.empty())
+          std::fprintf(stderr, "calibrate: projector: frame set %d: %s\n", s.frame_set,
+                       s.problem.c_str());
+      std::fprintf(stderr, "calibrate: projector...\n");
+      calib::ProjectorCalibrationOptions po;
+      po.uncertainty = !a.no_uncertainty;
+      const calib::ProjectorCalibration pc = calib::calibrateProjector(capture, projector, po);
+      projector = pc.projector;
+      projector_json = calib::projectorJson(capture, pc, projector_file.string());
+      char buf[240];
+      if (pc.rows)
+        std::snprintf(buf, sizeof buf,
+                      "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f "
+                      "px), %d points of the pattern's edges (RMS %.3f rows); ",
+                      projector_json["frame_sets_used"].get<int>(), pc.observations, pc.rms_px,
+                      pc.edge_points, pc.edge_rms_rows);
+      else
+        std::snprintf(buf, sizeof buf,
+                      "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f "
+                      "px); ",
+                      projector_json["frame_sets_used"].get<int>(), pc.observations, pc.rms_px);
+      meta.projector_note = buf + ("held at " + projector_file.string() + "'s: " + pc.held);
+    } catch (const std::invalid_argument& e) {
+      if (a.projector) throw;
+      meta.projector_note =
+          std::string("not calibrated (") + e.what() + "): copied from " + projector_file.string();
+    }
+  }
   json record = calib::calibrationJson(r, obs, meta);
+  record["projector_calibration"] = projector_json;
 
   if (!r.complete() && !a.allow_partial) {
     std::string names;
@@ -152,6 +207,14 @@ void runCalibrate(const CalibrateArgs& a) {
   for (const auto& w : r.warnings)
     std::printf("  warning: %s\n", w.c_str());
   std::printf("  projector: %s\n", meta.projector_note.c_str());
+  if (projector_json.is_object()) {
+    std::printf("    σ centre%s %.4f mm, σ orientation %.5f deg\n",
+                projector_json["rows"].get<bool>() ? "" : " across the stripes",
+                projector_json["sigma_center_mm"].get<double>(),
+                projector_json["sigma_rotation_deg"].get<double>());
+    for (const auto& w : projector_json["warnings"])
+      std::printf("  warning: %s\n", w.get<std::string>().c_str());
+  }
   std::printf("  figures: %s\n", json_path.c_str());
   if (!a.no_report && report == 0) std::printf("  report: %s\n", html.c_str());
 }
@@ -165,7 +228,10 @@ void runCompare(const CompareArgs& a) {
                 {"rotation_deg", x.rotation_deg},
                 {"focal_px", x.focal_px},
                 {"principal_px", x.principal_px},
-                {"reprojection_px", x.reprojection_px}};
+                {"reprojection_px", x.reprojection_px},
+                {"center_along_mm", x.center_along_mm},
+                {"center_across_mm", x.center_across_mm},
+                {"column_px", x.column_px}};
   };
   json cams = json::array();
   for (const auto& c : d.cameras)
@@ -201,6 +267,10 @@ void runCompare(const CompareArgs& a) {
   const auto& p = d.projector;
   std::printf("  %-9s %10.4f %11.5f %9.3f %9.3f %10.3f\n", "projector", p.center_mm, p.rotation_deg,
               p.focal_px, p.principal_px, p.reprojection_px);
+  std::printf(
+      "  projector: centre across its stripes %.4f mm, along them %.4f mm; columns over the "
+      "volume differ by %.3f px at most\n",
+      p.center_across_mm, p.center_along_mm, p.column_px);
   std::printf(
       "  cameras: centre worst %.4f mm (median %.4f), orientation worst %.5f deg (median "
       "%.5f), reprojection worst %.3f px\n",
@@ -281,7 +351,14 @@ void addCalibrateCommand(CLI::App& app) {
                   "World coordinates (mm) of the table board's origin corner: x,y,z")
       ->delimiter(',');
   cal->add_option("--projector-from", args->projector_from,
-                  "rig.yaml whose projector is carried over (default: the recording's)");
+                  "rig.yaml with the nominal projector: the calibration's start, the values the "
+                  "stripes cannot show, and the projector carried over when it is not "
+                  "calibrated (default: the recording's)");
+  cal->add_flag("--projector", args->projector,
+                "Require the projector's calibration (an error when the recording has no "
+                "projector-lit frame sets or too few); by default it is calibrated when it can be");
+  cal->add_flag("--no-projector", args->no_projector,
+                "Do not calibrate the projector: carry over --projector-from's");
   cal->add_option("--min-views", args->min_views, "Views a camera needs to be calibrated")
       ->capture_default_str()
       ->check(CLI::Range(3, 10000));

@@ -25,6 +25,7 @@ struct GenerateArgs {
   std::string target = "hand";
   std::string board;
   bool poses_given = false;
+  int projector_poses = sim::CalibrationClipOptions{}.projector_poses;
   bool json = false;
 };
 
@@ -61,6 +62,7 @@ void runCalibrationTarget(const GenerateArgs& a,
   sim::CalibrationClipOptions o;
   o.out = a.clip.out;
   o.poses = a.poses_given ? a.clip.poses : o.poses;
+  o.projector_poses = a.projector_poses;
   o.width = a.clip.width;
   o.height = a.clip.height;
   o.cameras = a.clip.cameras;
@@ -71,18 +73,28 @@ void runCalibrationTarget(const GenerateArgs& a,
   o.force = a.clip.force;
   if (!a.board.empty()) o.board = calib::parseBoardSpec(a.board);
   const sim::ClipSummary s = sim::generateCalibrationClip(o, progress);
-  const json j = {
-      {"clip", s.dir.string()}, {"target", "charuco"}, {"board", o.board.toString()},
-      {"poses", s.poses},       {"seed", o.seed},      {"cameras", s.cameras},
-      {"width", o.width},       {"height", o.height},  {"pixel_format", toString(o.format)},
-      {"files", s.files},       {"seconds", s.seconds}};
+  const json j = {{"clip", s.dir.string()},
+                  {"target", "charuco"},
+                  {"board", o.board.toString()},
+                  {"poses", s.poses},
+                  {"camera_poses", o.poses},
+                  {"projector_poses", o.projector_poses},
+                  {"seed", o.seed},
+                  {"cameras", s.cameras},
+                  {"width", o.width},
+                  {"height", o.height},
+                  {"pixel_format", toString(o.format)},
+                  {"files", s.files},
+                  {"seconds", s.seconds}};
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
   }
   std::printf("calibration clip: %s\n", s.dir.c_str());
-  std::printf("  %d board poses (pose 0 on the table), board %s, %d cameras %dx%d\n", s.poses,
-              o.board.toString().c_str(), s.cameras, o.width, o.height);
+  std::printf(
+      "  %d board poses (pose 0 on the table), then %d for the projector (room-lit, then "
+      "projector-lit), board %s, %d cameras %dx%d\n",
+      o.poses, o.projector_poses, o.board.toString().c_str(), s.cameras, o.width, o.height);
   std::printf(
       "  %zu files in %.1f s: target.yaml rig.yaml (nominal) clip.yaml frames/ "
       "truth/{rig.yaml,board_poses.csv}\n",
@@ -182,9 +194,15 @@ void addSimCommand(CLI::App& app) {
                   "What the rig sees: hand, or charuco (a calibration board moved through the "
                   "volume, for handscan calibrate)")
       ->capture_default_str();
-  gen->add_option("--board", args->board,
-                  "--target charuco: the board, charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>] "
-                  "or a board YAML file (default charuco:11x9:20:15:DICT_5X5_100)");
+  gen->add_option(
+      "--board", args->board,
+      "--target charuco: the board, charuco:<x>x<y>:<square_mm>:<marker_mm>[:<dict>[:<margin>]] "
+      "or a board YAML file (default " +
+          calib::BoardSpec{}.toString() + ")");
+  gen->add_option("--projector-poses", args->projector_poses,
+                  "--target charuco: board poses facing the projector, each recorded twice (room "
+                  "light, then the projector's pattern)")
+      ->capture_default_str();
   gen->add_option("--width", args->clip.width, "Camera width (px)")->capture_default_str();
   gen->add_option("--height", args->clip.height, "Camera height (px)")->capture_default_str();
   gen->add_option("--cameras", args->clip.cameras, "Number of cameras")->capture_default_str();

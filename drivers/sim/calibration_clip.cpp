@@ -22,7 +22,10 @@ namespace {
 // The volume centre of the simulated rig (rig_layout.cpp) and the table's height below it.
 const Eigen::Vector3d kVolumeCenter(-15, 0, 0);
 constexpr double kTableZ = -30;
-constexpr double kTexturePxPerMm = 20;  // ≈ 4 texels per camera pixel at the dome's distance
+constexpr double kTexturePxPerMm = 20;   // ≈ 4 texels per camera pixel at the dome's distance
+constexpr double kDimRoom = 0.08;        // the room's light while the projector casts
+constexpr double kProjectorPower = 0.9;  // irradiance of a white projector pixel, face on, at
+                                         // the board's distance
 
 double bilinear(const cv::Mat& tex, double x, double y) {
   const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
@@ -41,6 +44,8 @@ void validate(const CalibrationClipOptions& o) {
   if (o.out.empty()) bad("--out: an output folder is required");
   if (o.poses < 2 || o.poses > 10000)
     bad("--poses: a calibration clip needs 2..10000 poses, got " + std::to_string(o.poses));
+  if (o.projector_poses < 0 || o.projector_poses > 1000)
+    bad("--projector-poses: must be 0..1000, got " + std::to_string(o.projector_poses));
   checkCameraOptions(o.width, o.height, o.cameras);
   calib::CharucoBoard check(o.board);  // throws BoardSpecError naming the field
 }
@@ -92,30 +97,80 @@ Eigen::Isometry3d calibrationBoardPose(const RigCalibration& rig, const calib::B
   return boardFrame(center, spin * any.normalized(), -facing, board);
 }
 
+PinholeModel nominalProjector(PinholeModel p, uint64_t seed) {
+  std::mt19937_64 rng(seed * 31 + 7);
+  std::uniform_real_distribution<double> uni(-1, 1);
+  const Eigen::Vector3d c = p.center() + 3 * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
+  const Eigen::Vector3d axis = Eigen::Vector3d(uni(rng), uni(rng), uni(rng)).normalized();
+  p.R = Eigen::AngleAxisd(0.5 * M_PI / 180 * uni(rng), axis).toRotationMatrix() * p.R;
+  p.t = -p.R * c;
+  p.K(0, 0) *= 1 + 0.015 * uni(rng);
+  p.K(1, 1) = p.K(0, 0);
+  p.K(0, 2) += 8 * uni(rng);
+  p.K(1, 2) += 8 * uni(rng);
+  p.dist.setZero();
+  return p;
+}
+
+Eigen::Isometry3d projectorBoardPose(const RigCalibration& rig, const calib::BoardSpec& board,
+                                     int j, uint64_t seed) {
+  std::mt19937_64 rng(seed * 104729 + static_cast<uint64_t>(j));
+  std::uniform_real_distribution<double> uni(-1, 1);
+  const PinholeModel& p = rig.projector;
+  const Eigen::Vector3d px = p.R.row(0).transpose(), py = p.R.row(1).transpose(),
+                        pz = p.R.row(2).transpose();
+  // Across the light and through the depth of the volume, so that the light surfaces are seen
+  // over the depth they are used in.
+  const Eigen::Vector3d center =
+      kVolumeCenter + 50 * uni(rng) * px + 35 * uni(rng) * py + 80 * uni(rng) * pz;
+  const Eigen::Vector3d towards = (p.center() - center).normalized();
+  const double tilt = (8 + 27 * std::abs(uni(rng))) * M_PI / 180;
+  Eigen::Vector3d perp = towards.cross(px).normalized();
+  perp = Eigen::AngleAxisd(M_PI * uni(rng), towards) * perp;
+  const Eigen::Vector3d facing = (std::cos(tilt) * towards + std::sin(tilt) * perp).normalized();
+  const Eigen::AngleAxisd spin(M_PI * uni(rng), facing);
+  return boardFrame(center, spin * facing.cross(py).normalized(), -facing, board);
+}
+
 cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& board,
                         const cv::Mat& texture, double ppm,
-                        const Eigen::Isometry3d& world_from_board, const RenderOptions& options) {
+                        const Eigen::Isometry3d& world_from_board, const RenderOptions& options,
+                        const BoardLighting& light) {
   const int W = cam.width, H = cam.height;
   const Eigen::Matrix3d Rcb = cam.R * world_from_board.linear();
   const Eigen::Vector3d oc = cam.R * world_from_board.translation() + cam.t;
   const Eigen::Vector3d bx = Rcb.col(0), by = Rcb.col(1), bz = Rcb.col(2);
   const double bw = board.spec().widthMm(), bh = board.spec().heightMm();
-  const bool front = oc.dot(bz) > 0;  // the camera is on the printed side
-  constexpr float kBackground = 0.08f, kBack = 0.35f;
-  cv::Mat radiance(H, W, CV_32FC3, cv::Scalar::all(kBackground));
+  const double m = board.spec().margin_mm;  // white paper around the squares
+  const bool front = oc.dot(bz) > 0;        // the camera is on the printed side
+  constexpr float kBackground = 0.08f, kBack = 0.35f, kWhite = 0.86f;
+  const double room = light.room ? 1.0 : kDimRoom;
+  cv::Mat radiance(H, W, CV_32FC3, cv::Scalar::all(kBackground * room));
 
-  // The board's outline in the image bounds the pixels worth sampling.
+  // The projector, in the board's frame: its light reaches the printed side only.
+  const PinholeModel* proj =
+      light.projector != nullptr && light.pattern != nullptr ? light.projector : nullptr;
+  Eigen::Matrix3d Rpb = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d opb = Eigen::Vector3d::Zero();
+  if (proj != nullptr) {
+    Rpb = proj->R * world_from_board.linear();
+    opb = proj->R * world_from_board.translation() + proj->t;
+    if (opb.dot(Rpb.col(2)) <= 0) proj = nullptr;
+  }
+
+  // The paper's outline in the image bounds the pixels worth sampling.
   int x0 = W, y0 = H, x1 = -1, y1 = -1;
   bool behind = false;
   constexpr int kEdge = 24;
   for (int e = 0; e < 4; ++e)
     for (int i = 0; i <= kEdge; ++i) {
       const double s = double(i) / kEdge;
-      const Eigen::Vector2d ab = e == 0   ? Eigen::Vector2d(s * bw, 0)
-                                 : e == 1 ? Eigen::Vector2d(bw, s * bh)
-                                 : e == 2 ? Eigen::Vector2d((1 - s) * bw, bh)
-                                          : Eigen::Vector2d(0, (1 - s) * bh);
-      const Eigen::Vector3d p = oc + ab.x() * bx + ab.y() * by;
+      const double pw = bw + 2 * m, ph = bh + 2 * m;
+      const Eigen::Vector2d ab = e == 0   ? Eigen::Vector2d(s * pw, 0)
+                                 : e == 1 ? Eigen::Vector2d(pw, s * ph)
+                                 : e == 2 ? Eigen::Vector2d((1 - s) * pw, ph)
+                                          : Eigen::Vector2d(0, (1 - s) * ph);
+      const Eigen::Vector3d p = oc + (ab.x() - m) * bx + (ab.y() - m) * by;
       const auto px = cam.projectCamera(p);
       if (!px) {
         behind = true;
@@ -145,10 +200,11 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
     });
     constexpr int kSub = 3;
     const double plane = bz.dot(oc);
+    const double proj_distance = proj != nullptr ? opb.norm() : 1;
     tbb::parallel_for(y0, y1 + 1, [&](int y) {
       auto* row = radiance.ptr<cv::Vec3f>(y);
       for (int x = x0; x <= x1; ++x) {
-        double sum = 0;
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
         for (int sj = 0; sj < kSub; ++sj)
           for (int si = 0; si < kSub; ++si) {
             const double u = x + (si + 0.5) / kSub - 0.5, v = y + (sj + 0.5) / kSub - 0.5;
@@ -164,26 +220,44 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
                 (1 - fv) * ((1 - fu) * g00 + fu * g10) + fv * ((1 - fu) * g01 + fu * g11);
             const Eigen::Vector3d d(n.x(), n.y(), 1);
             const double denom = bz.dot(d);
-            double value = kBackground;
+            Eigen::Vector3d value = Eigen::Vector3d::Constant(kBackground * room);
             if (std::abs(denom) > 1e-9) {
               const double s = plane / denom;
               if (s > 0) {
                 const Eigen::Vector3d q = s * d - oc;
                 const double a = bx.dot(q), b = by.dot(q);
-                if (a >= 0 && a < bw && b >= 0 && b < bh) {
+                if (a >= -m && a < bw + m && b >= -m && b < bh + m) {
+                  const bool squares = a >= 0 && a < bw && b >= 0 && b < bh;
                   // Matte paper lit from around the cameras: brighter when seen face on.
                   const double shade = 0.55 + 0.45 * std::abs(denom) / d.norm();
                   const double refl =
-                      front ? 0.06 + 0.8 * bilinear(texture, a * ppm - 0.5, b * ppm - 0.5) / 255.0
-                            : kBack;
-                  value = refl * shade;
+                      !front ? kBack
+                      : squares
+                          ? 0.06 + 0.8 * bilinear(texture, a * ppm - 0.5, b * ppm - 0.5) / 255.0
+                          : kWhite;
+                  value.setConstant(refl * shade * room);
+                  if (proj != nullptr && front) {
+                    // The pattern where the projector's pixel lands, inverse-square and
+                    // Lambert falloff.
+                    const Eigen::Vector3d pc = opb + a * Rpb.col(0) + b * Rpb.col(1);
+                    const auto up = proj->projectCamera(pc);
+                    if (up && up->x() >= -0.5 && up->y() >= -0.5 && up->x() <= proj->width - 0.5 &&
+                        up->y() <= proj->height - 0.5) {
+                      const double dist = pc.norm();
+                      const double cos_i = std::abs(Rpb.col(2).dot(pc)) / dist;
+                      const double e = kProjectorPower * std::pow(proj_distance / dist, 2) * cos_i;
+                      const auto rgb = light.pattern->rgb(up->x());
+                      value += refl * e * Eigen::Vector3d(rgb[2], rgb[1], rgb[0]);  // BGR
+                    }
+                  }
                 }
               }
             }
             sum += value;
           }
-        const float r = static_cast<float>(sum / (kSub * kSub));
-        row[x] = cv::Vec3f(r, r, r);
+        sum /= kSub * kSub;
+        row[x] = cv::Vec3f(static_cast<float>(sum.x()), static_cast<float>(sum.y()),
+                           static_cast<float>(sum.z()));
       }
     });
   }
@@ -215,7 +289,9 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     RigOptions nominal = ro;
     nominal.seed = o.seed + 1000;
     nominal.distortion = false;
-    saveRig(makeRig(nominal), tmp / "rig.yaml");
+    RigCalibration design = makeRig(nominal);
+    design.projector = nominalProjector(design.projector, o.seed);
+    saveRig(design, tmp / "rig.yaml");
   }
 
   const calib::CharucoBoard board(o.board);
@@ -244,7 +320,11 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     y << YAML::Key << "format" << YAML::Value << "handscan-clip/1";
     y << YAML::Key << "generator" << YAML::Value << "handscan sim generate --target charuco";
     y << YAML::Key << "target" << YAML::Value << "charuco";
-    y << YAML::Key << "poses" << YAML::Value << o.poses;
+    y << YAML::Key << "poses" << YAML::Value << o.poses + 2 * o.projector_poses;
+    y << YAML::Key << "projector_lit" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (int j = 0; j < o.projector_poses; ++j)
+      y << o.poses + 2 * j + 1;
+    y << YAML::EndSeq;
     y << YAML::Key << "cameras" << YAML::Value << o.cameras;
     y << YAML::Key << "width" << YAML::Value << o.width;
     y << YAML::Key << "height" << YAML::Value << o.height;
@@ -263,14 +343,28 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
   poses_csv << "pose,qw,qx,qy,qz,tx,ty,tz\n";
   poses_csv.precision(12);
   ClipSummary sum;
-  for (int k = 0; k < o.poses; ++k) {
-    const Eigen::Isometry3d T = calibrationBoardPose(rig, o.board, k, o.seed);
+  const StripePattern pattern;
+  const int total = o.poses + 2 * o.projector_poses;
+  for (int k = 0; k < total; ++k) {
+    // The cameras' poses, then the projector's: each twice, in the room's light, then lit by
+    // the projector in a dim room.
+    const bool for_projector = k >= o.poses;
+    const bool lit = for_projector && (k - o.poses) % 2 == 1;
+    const Eigen::Isometry3d T = for_projector
+                                    ? projectorBoardPose(rig, o.board, (k - o.poses) / 2, o.seed)
+                                    : calibrationBoardPose(rig, o.board, k, o.seed);
     const Eigen::Quaterniond q = canonical(Eigen::Quaterniond(T.linear()));
     poses_csv << k << ',' << q.w() << ',' << q.x() << ',' << q.y() << ',' << q.z() << ','
               << T.translation().x() << ',' << T.translation().y() << ',' << T.translation().z()
               << '\n';
     const fs::path frames = tmp / "frames" / poseDir(k);
     fs::create_directories(frames);
+    BoardLighting light;
+    if (lit) {
+      light.room = false;
+      light.projector = &rig.projector;
+      light.pattern = &pattern;
+    }
     tbb::parallel_for(size_t{0}, rig.cameras.size(), [&](size_t c) {
       RenderOptions ropt;
       ropt.format = o.format;
@@ -279,17 +373,17 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
       ropt.noise_seed = (o.seed * 1000003ull + static_cast<uint64_t>(k)) * 257 + c + 17;
       const auto& cam = rig.cameras[c];
       writeFramePng(frames / (cam.name + ".png"),
-                    renderBoardView(cam, board, texture, kTexturePxPerMm, T, ropt));
+                    renderBoardView(cam, board, texture, kTexturePxPerMm, T, ropt, light));
     });
     sum.files += rig.cameras.size();
-    if (progress) progress({"render", k + 1, o.poses, elapsed()});
+    if (progress) progress({"render", k + 1, total, elapsed()});
   }
   poses_csv.close();
   if (!poses_csv) throw std::runtime_error("cannot write truth/board_poses.csv");
   sum.files += 4;
   folder.commit();
   sum.dir = folder.out();
-  sum.poses = o.poses;
+  sum.poses = total;
   sum.cameras = static_cast<int>(rig.cameras.size());
   for (const auto& c : rig.cameras)
     sum.scanners += c.role == CameraRole::kScanner;

@@ -69,6 +69,8 @@ void checkBoardSpec(const BoardSpec& b, const std::string& where) {
       known += (known.empty() ? "" : ", ") + name;
     bad(where, "dictionary", "unknown '" + b.dictionary + "' (known: " + known + ")");
   }
+  if (!(b.margin_mm >= 0 && b.margin_mm <= 500))
+    bad(where, "margin_mm", "must be 0..500 mm, got " + num(b.margin_mm));
   const int markers = b.squares_x * b.squares_y / 2;
   if (markers > it->second.size)
     bad(where, "dictionary",
@@ -122,7 +124,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 std::string BoardSpec::toString() const {
   return "charuco:" + std::to_string(squares_x) + "x" + std::to_string(squares_y) + ":" +
-         num(square_mm) + ":" + num(marker_mm) + ":" + dictionary;
+         num(square_mm) + ":" + num(marker_mm) + ":" + dictionary + ":" + num(margin_mm);
 }
 
 BoardSpec parseBoardSpec(const std::string& text) {
@@ -132,11 +134,12 @@ BoardSpec parseBoardSpec(const std::string& text) {
   const auto parts = split(text, ':');
   if (parts.empty() || parts[0] != "charuco")
     bad(where, "type",
-        "expected 'charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>]' or a "
-        "board YAML file");
-  if (parts.size() < 4 || parts.size() > 5)
+        "expected 'charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>[:<margin_"
+        "mm>]]' or a board YAML file");
+  if (parts.size() < 4 || parts.size() > 6)
     bad(where, "format",
-        "expected 'charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>]', got " +
+        "expected 'charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>[:<margin_"
+        "mm>]]', got " +
             std::to_string(parts.size()) + " fields");
   const auto dims = split(parts[1], 'x');
   if (dims.size() != 2) bad(where, "squares", "expected <x>x<y>, got '" + parts[1] + "'");
@@ -145,7 +148,8 @@ BoardSpec parseBoardSpec(const std::string& text) {
   b.squares_y = parseInt(dims[1], where, "squares_y");
   b.square_mm = parseDouble(parts[2], where, "square_mm");
   b.marker_mm = parseDouble(parts[3], where, "marker_mm");
-  if (parts.size() == 5) b.dictionary = parts[4];
+  if (parts.size() >= 5) b.dictionary = parts[4];
+  if (parts.size() == 6) b.margin_mm = parseDouble(parts[5], where, "margin_mm");
   checkBoardSpec(b, where);
   return b;
 }
@@ -168,6 +172,7 @@ BoardSpec boardFromYaml(const YAML::Node& n, const std::string& where) {
   field("square_mm", b.square_mm);
   field("marker_mm", b.marker_mm);
   if (n["dictionary"]) field("dictionary", b.dictionary);
+  if (n["margin_mm"]) field("margin_mm", b.margin_mm);
   checkBoardSpec(b, where);
   return b;
 }
@@ -188,7 +193,8 @@ void emitBoard(YAML::Emitter& y, const BoardSpec& b) {
   y << YAML::Key << "squares_y" << YAML::Value << b.squares_y;
   y << YAML::Key << "square_mm" << YAML::Value << b.square_mm;
   y << YAML::Key << "marker_mm" << YAML::Value << b.marker_mm;
-  y << YAML::Key << "dictionary" << YAML::Value << b.dictionary << YAML::EndMap;
+  y << YAML::Key << "dictionary" << YAML::Value << b.dictionary;
+  y << YAML::Key << "margin_mm" << YAML::Value << b.margin_mm << YAML::EndMap;
 }
 
 struct CharucoBoard::Impl {

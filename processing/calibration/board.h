@@ -32,18 +32,22 @@ struct BoardSpec {
   double square_mm = 20;  // side of one chessboard square
   double marker_mm = 15;  // side of the ArUco marker inside a white square
   std::string dictionary = "DICT_5X5_100";
+  double margin_mm = 40;  // plain white paper around the squares on every side, where the
+                          // projector's stripes are decoded (projector calibration)
 
   int corners() const { return (squares_x - 1) * (squares_y - 1); }
   double widthMm() const { return squares_x * square_mm; }
   double heightMm() const { return squares_y * square_mm; }
-  // "charuco:11x9:20:15:DICT_5X5_100", the form --board takes and board.yaml's `spec`.
+  // "charuco:11x9:20:15:DICT_5X5_100:40", the form --board takes and board.yaml's `spec`.
   std::string toString() const;
 };
 
-// Parses "charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>]" or, when
+// Parses "charuco:<squares_x>x<squares_y>:<square_mm>:<marker_mm>[:<dictionary>[:<margin_mm>]]"
+// or, when
 // `text` names an existing file, a YAML file with the same fields (docs/calibration.md).
 // Checks every field (counts 3..40, marker smaller than its square, dictionary known and large
-// enough for the board's markers). Throws BoardSpecError naming the field and the value.
+// enough for the board's markers, margin 0..500 mm). Throws BoardSpecError naming the field and the
+// value.
 BoardSpec parseBoardSpec(const std::string& text);
 // Throws BoardSpecError "<where>: <field>: ..." for a field out of range.
 void checkBoardSpec(const BoardSpec& spec, const std::string& where);

@@ -145,7 +145,8 @@ CalibrationObservations detectObservations(const store::Recording& rec,
   const size_t nc = obs.cameras.size();
   for (size_t k = 0; k < sets.size(); ++k) {
     std::vector<BoardDetection> row(nc);
-    if (sets[k].has_frames) {
+    // Sets lit by the projector are for its calibration: the stripes disturb the board's.
+    if (sets[k].has_frames && !sets[k].projector_lit) {
       const std::vector<cv::Mat> images = rec.images(sets[k], problems);
       tbb::parallel_for(size_t{0}, nc, [&](size_t c) {
         if (images[c].empty()) return;
@@ -164,7 +165,7 @@ CalibrationObservations detectObservations(const store::Recording& rec,
               ", the rig says " + std::to_string(slot.width) + "x" + std::to_string(slot.height));
         }
       }
-    } else if (problems) {
+    } else if (problems && !sets[k].has_frames) {
       problems->push_back("frame set " + std::to_string(sets[k].seq) + ": no frames (" +
                           sets[k].cause + ")");
     }

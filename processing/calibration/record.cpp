@@ -84,6 +84,51 @@ json calibrationJson(const CalibrationResult& r, const CalibrationObservations& 
           {"cameras", cams}};
 }
 
+json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& r,
+                   const std::string& nominal_source) {
+  json sets = json::array();
+  for (const auto& s : capture.sets) {
+    json j = {{"frame_set", s.frame_set},  {"board_set", s.board_set},     {"views", s.views},
+              {"decoded", s.observations}, {"edge_points", s.edge_points}, {"problem", s.problem}};
+    for (const auto& f : r.sets)
+      if (f.frame_set == s.frame_set) {
+        j["observations"] = f.observations;
+        j["rms_px"] = f.rms_px;
+        j["used"] = f.used;
+      }
+    sets.push_back(j);
+  }
+  const auto& p = r.projector;
+  const Eigen::Vector3d C = p.center();
+  int used = 0;
+  for (const auto& f : r.sets)
+    used += f.used;
+  return {{"lit_frame_sets", capture.sets.size()},
+          {"frame_sets_used", used},
+          {"observations", r.observations},
+          {"dropped", r.dropped},
+          {"rms_px", r.rms_px},
+          {"rows", r.rows},
+          {"edge_points", r.edge_points},
+          {"edge_sets", r.edge_sets},
+          {"edge_dropped", r.edge_dropped},
+          {"edge_rms_rows", r.edge_rms_rows},
+          {"sigma_center_mm", r.sigma_center_mm},
+          {"sigma_rotation_deg", r.sigma_rotation_deg},
+          {"held", r.held},
+          {"nominal", nominal_source},
+          {"center_mm", {C.x(), C.y(), C.z()}},
+          {"axis", {p.R(2, 0), p.R(2, 1), p.R(2, 2)}},
+          {"stripes", {p.R(1, 0), p.R(1, 1), p.R(1, 2)}},
+          {"fx", p.K(0, 0)},
+          {"cx", p.K(0, 2)},
+          {"fy", p.K(1, 1)},
+          {"cy", p.K(1, 2)},
+          {"dist", {p.dist[0], p.dist[1], p.dist[2], p.dist[3], p.dist[4]}},
+          {"warnings", r.warnings},
+          {"sets", sets}};
+}
+
 fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projector,
                             const json& record, const fs::path& rig_yaml) {
   RigCalibration rig = r.rig;
@@ -100,6 +145,13 @@ fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& proj
     f << "observations" << r.observations;
     f << "rms_px" << r.rms_px;
     f << "projector" << record.at("projector").get<std::string>();
+    if (record.contains("projector_calibration") && record["projector_calibration"].is_object()) {
+      const json& pc = record["projector_calibration"];
+      f << "projector_frame_sets_used" << pc.at("frame_sets_used").get<int>();
+      f << "projector_observations" << pc.at("observations").get<int>();
+      f << "projector_rms_px" << pc.at("rms_px").get<double>();
+      f << "projector_held" << pc.at("held").get<std::string>();
+    }
     f << "cameras"
       << "[";
     for (const auto& q : r.cameras) {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "processing/calibration/projector_solver.h"
 #include "processing/calibration/rig_solver.h"
 
 namespace handscan::calib {
@@ -21,6 +22,11 @@ struct CalibrationMeta {
 nlohmann::json calibrationJson(const CalibrationResult& result,
                                const CalibrationObservations& observations,
                                const CalibrationMeta& meta);
+
+// The projector's calibration for the record's `projector_calibration`: its figures, each
+// projector-lit frame set's, what was held at `nominal_source`'s values, and the model.
+nlohmann::json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& result,
+                             const std::string& nominal_source);
 
 // Writes `rig_yaml` (through a temporary file renamed into place) with `projector` and the
 // record, then the record beside it as `<stem>_calibration.json`, whose path it returns. The

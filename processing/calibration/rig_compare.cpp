@@ -24,7 +24,11 @@ DeviceDifference difference(const PinholeModel& a, const PinholeModel& b,
   moved.R = a.R * inv.linear();
   moved.t = a.R * inv.translation() + a.t;
   DeviceDifference d;
-  d.center_mm = (moved.center() - b.center()).norm();
+  const Eigen::Vector3d dc = moved.center() - b.center();
+  const Eigen::Vector3d y = b.R.row(1).transpose();
+  d.center_mm = dc.norm();
+  d.center_along_mm = std::abs(dc.dot(y));
+  d.center_across_mm = (dc - dc.dot(y) * y).norm();
   const Eigen::AngleAxisd rel(moved.R * b.R.transpose());
   d.rotation_deg = std::abs(rel.angle()) * kRadToDeg;
   d.focal_px = std::max(std::abs(a.K(0, 0) - b.K(0, 0)), std::abs(a.K(1, 1) - b.K(1, 1)));
@@ -36,6 +40,7 @@ DeviceDifference difference(const PinholeModel& a, const PinholeModel& b,
         const auto pa = moved.project(p), pb = b.project(p);
         if (!pa || !pb) continue;
         d.reprojection_px = std::max(d.reprojection_px, (*pa - *pb).norm());
+        d.column_px = std::max(d.column_px, std::abs(pa->x() - pb->x()));
       }
   return d;
 }

@@ -20,6 +20,11 @@ struct DeviceDifference {
   // Largest pixel distance between where the two calibrations project points of the volume
   // (a 9³ grid of ±90 mm around `volume_center`), after the alignment.
   double reprojection_px = 0;
+  // The centre's difference along b's y axis (for the projector: its stripes, which no stripe
+  // measures) and across it; the largest column difference over the volume (what the one-shot
+  // decoder's light surfaces depend on).
+  double center_along_mm = 0, center_across_mm = 0;
+  double column_px = 0;
 };
 
 struct RigDifference {

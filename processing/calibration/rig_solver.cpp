@@ -12,33 +12,17 @@
 #include <stdexcept>
 #include <thread>
 
+#include "processing/calibration/pose_parameters.h"
+
 namespace handscan::calib {
 namespace {
+using detail::Pose;
 
 constexpr int kGridX = 16, kGridY = 12;
 constexpr double kRadToDeg = 180.0 / M_PI;
 
 // fx fy cx cy k1 k2 p1 p2 k3, the order of rig.yaml's K and dist.
 using Intrinsics = std::array<double, 9>;
-
-struct Pose {
-  std::array<double, 4> q{1, 0, 0, 0};  // Ceres order (w, x, y, z), target ← source
-  std::array<double, 3> t{0, 0, 0};
-
-  static Pose from(const Eigen::Isometry3d& T) {
-    Pose p;
-    const Eigen::Quaterniond q(T.linear());
-    p.q = {q.w(), q.x(), q.y(), q.z()};
-    p.t = {T.translation().x(), T.translation().y(), T.translation().z()};
-    return p;
-  }
-  Eigen::Isometry3d iso() const {
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
-    T.translation() = Eigen::Vector3d(t[0], t[1], t[2]);
-    return T;
-  }
-};
 
 // The pixel of a board corner: board → world → camera → OpenCV distortion → pixel.
 struct CornerResidual {
@@ -95,17 +79,6 @@ Eigen::Isometry3d fromRvec(const cv::Mat& rvec, const cv::Mat& tvec) {
     T.translation()(i) = tvec.at<double>(i);
   }
   return T;
-}
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-double largestSigma(const Eigen::Matrix3d& cov) {
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
-  return std::sqrt(std::max(es.eigenvalues().maxCoeff(), 0.0));
 }
 
 // Corners in a line, or bunched in one square, fix no camera pose: the view is left out unless
@@ -453,15 +426,8 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
         Sqt = buf;
         cov.GetCovarianceBlockInTangentSpace(cp.t.data(), cp.t.data(), buf.data());
         Stt = buf;
-        // Ceres' quaternion tangent δ turns by 2|δ|; C = −Rᵀt moves by −2Rᵀ[t]× δ − Rᵀ dt.
-        const Eigen::Isometry3d T = cp.iso();
-        const Eigen::Matrix3d Jq = -2 * T.linear().transpose() * skew(T.translation());
-        const Eigen::Matrix3d Jt = -T.linear().transpose();
-        const Eigen::Matrix3d Scc = Jq * Sqq * Jq.transpose() + Jq * Sqt * Jt.transpose() +
-                                    Jt * Sqt.transpose() * Jq.transpose() +
-                                    Jt * Stt * Jt.transpose();
-        q.sigma_center_mm = largestSigma(variance * Scc);
-        q.sigma_rotation_deg = 2 * largestSigma(variance * Sqq) * kRadToDeg;
+        detail::poseSigmas(cp.iso(), Sqq, Sqt, Stt, variance, &q.sigma_center_mm,
+                           &q.sigma_rotation_deg);
       }
     } else {
       res.warnings.push_back(
@@ -502,7 +468,10 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
     }
   }
   for (int k = 0; k < nf; ++k)
-    if (board_known[static_cast<size_t>(k)]) res.frame_sets_used.push_back(k);
+    if (board_known[static_cast<size_t>(k)]) {
+      res.frame_sets_used.push_back(k);
+      res.world_from_board[k] = board_pose[static_cast<size_t>(k)].iso();
+    }
   return res;
 }
 

@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <functional>
+#include <map>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -69,6 +70,7 @@ struct CalibrationResult {
   RigCalibration rig;                  // the calibrated cameras (projector untouched: the caller's)
   std::vector<CameraQuality> cameras;  // every slot, in input order
   std::vector<int> frame_sets_used;    // frame sets whose board pose was solved
+  std::map<int, Eigen::Isometry3d> world_from_board;  // and that pose, by frame set
   double rms_px = 0;
   int observations = 0;
   int dropped = 0;

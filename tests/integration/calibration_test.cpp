@@ -1,10 +1,12 @@
-// `handscan calibrate` end to end on small simulated captures: a ChArUco clip calibrated
-// against its truth, the errors a user meets, and the bumped-camera check on an ordinary clip
-// with one camera's calibration moved by 1 mm or by 0.1°.
+// `handscan calibrate` end to end on small simulated captures: a ChArUco clip (the board moved
+// for the cameras, then held facing the projector) calibrated against its truth, the errors a
+// user meets, and the bumped-camera check on an ordinary clip with one camera's calibration
+// moved by 1 mm or by 0.1°.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "drivers/sim/calibration_clip.h"
@@ -34,7 +36,8 @@ fs::path scratch() {
   return dir;
 }
 
-// 8 cameras at 800×600, 40 board poses: every camera gets enough views.
+// 8 cameras at 800×600 (all of them scanners), 40 board poses: every camera gets enough views;
+// then 12 for the projector.
 const fs::path& boardClip() {
   static const fs::path clip = [] {
     sim::CalibrationClipOptions o;
@@ -51,9 +54,9 @@ const fs::path& boardClip() {
 
 TEST(Calibrate, RecoversTheSimulatedRig) {
   const fs::path out = scratch() / "est" / "rig.yaml";
-  const auto r =
-      run(kTool + " calibrate " + boardClip().string() + " --out " + out.string() +
-          " --projector-from " + (boardClip() / "truth" / "rig.yaml").string() + " --json");
+  // From the clip's nominal rig.yaml, the projector a few mm and tenths of a degree off.
+  const auto r = run(kTool + " calibrate " + boardClip().string() + " --out " + out.string() +
+                     " --projector --json");
   ASSERT_EQ(r.status, 0) << r.err;
   const json j = json::parse(r.out);
   EXPECT_TRUE(j.at("complete").get<bool>());
@@ -74,6 +77,26 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
   EXPECT_TRUE(d.missing.empty());
   EXPECT_LT(d.worst_center_mm, 1.0);
   EXPECT_LT(d.worst_rotation_deg, 0.15);
+  // The projector, from its stripes and the pattern's edges on the board's margin.
+  const json& pj = j.at("projector_calibration");
+  const calib::DeviceDifference nominal =
+      calib::compareRigs(loadRig(boardClip() / "rig.yaml"), truth, false).projector;
+  std::printf(
+      "projector: %d stripe centres RMS %.3f px, %d edge points RMS %.3f rows; centre %.3f mm "
+      "(along the stripes %.3f), %.4f deg, columns %.3f px (nominal: %.3f mm, %.3f deg, %.2f "
+      "px)\n",
+      pj.at("observations").get<int>(), pj.at("rms_px").get<double>(),
+      pj.at("edge_points").get<int>(), pj.at("edge_rms_rows").get<double>(), d.projector.center_mm,
+      d.projector.center_along_mm, d.projector.rotation_deg, d.projector.column_px,
+      nominal.center_mm, nominal.rotation_deg, nominal.column_px);
+  EXPECT_EQ(pj.at("frame_sets_used").get<int>(), 12);
+  EXPECT_TRUE(pj.at("rows").get<bool>());
+  EXPECT_LT(pj.at("rms_px").get<double>(), 0.3);
+  EXPECT_GT(nominal.center_mm, 1.0);
+  EXPECT_LT(d.projector.center_mm, 0.5);
+  EXPECT_LT(d.projector.rotation_deg, 0.05);
+  EXPECT_LT(d.projector.column_px, 0.3);
+  EXPECT_THAT(j.at("projector").get<std::string>(), HasSubstr("calibrated from 12"));
   EXPECT_TRUE(fs::exists(scratch() / "est" / "rig_calibration.json"));
   // The record travels in rig.yaml.
   EXPECT_THAT(testing::readAll(out), HasSubstr("calibration:"));
@@ -105,6 +128,35 @@ TEST(Calibrate, ErrorsNameWhatIsWrong) {
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("--force"));
   EXPECT_EQ(testing::readAll(out), "keep\n");
+  fs::remove(out);
+  r = run(kTool + " calibrate " + clip + " --out " + out.string() + " --projector --no-projector");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("pass one of them"));
+  // The same capture without its projector-lit sets: --projector refuses, nothing written;
+  // without it the nominal projector is carried over, and the record says so.
+  const fs::path cams_only = scratch() / "cameras_only";
+  fs::remove_all(cams_only);
+  fs::create_directories(cams_only / "frames");
+  for (const char* f : {"rig.yaml", "target.yaml"})
+    fs::copy(boardClip() / f, cams_only / f);
+  for (int k = 0; k < 40; ++k)
+    fs::create_directory_symlink(boardClip() / "frames" / sim::poseDir(k),
+                                 cams_only / "frames" / sim::poseDir(k));
+  std::ofstream(cams_only / "clip.yaml") << "format: handscan-clip/1\nposes: 40\n";
+  r = run(kTool + " calibrate " + cams_only.string() + " --out " + out.string() + " --projector");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("no projector-lit frame sets"));
+  EXPECT_FALSE(fs::exists(out));
+  r = run(kTool + " calibrate " + cams_only.string() + " --out " + out.string() +
+          " --no-report --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_THAT(j.at("projector").get<std::string>(),
+              HasSubstr("not calibrated (no projector-lit frame sets)"));
+  EXPECT_TRUE(j.at("projector_calibration").is_null());
+  const PinholeModel kept = loadRig(out).projector, nominal = loadRig(clip + "/rig.yaml").projector;
+  EXPECT_TRUE(kept.R.isApprox(nominal.R, 1e-9));
+  EXPECT_TRUE(kept.t.isApprox(nominal.t, 1e-9));
 }
 
 // An ordinary clip and its calibration with one camera moved: the camera that moved is

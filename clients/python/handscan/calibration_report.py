@@ -144,10 +144,18 @@ def figure_layout(rec, out):
                         color="#999", lw=0.7)
             ax.text(q[0], q[1], q[2], c["name"].replace("cam_", ""), fontsize=6)
         fig.colorbar(sc, ax=ax, shrink=0.6, label="RMS (px)")
+    pc = rec.get("projector_calibration")
+    if isinstance(pc, dict) and "center_mm" in pc:
+        q = np.asarray(pc["center_mm"])
+        a = np.asarray(pc["axis"]) * 150
+        ax.scatter([q[0]], [q[1]], [q[2]], marker="^", color="#8e44ad", s=60, label="projector")
+        ax.plot([q[0], q[0] + a[0]], [q[1], q[1] + a[1]], [q[2], q[2] + a[2]], color="#8e44ad",
+                lw=1)
     o = rec.get("table_origin_mm")
     if o:
         ax.scatter([o[0]], [o[1]], [o[2]], marker="s", color="#c0392b", s=40,
                    label="table board origin")
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=8)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
@@ -194,6 +202,7 @@ def build_html(rec, figures):
                ("reprojection RMS", "%.3f px" % rec["rms_px"]),
                ("all cameras calibrated", _fmt(rec["complete"])),
                ("projector", rec["projector"])]
+    projector = _projector_html(rec.get("projector_calibration"))
     parts = ["<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
              "<title>%s</title><style>%s</style></head><body>" % (_e(title), CSS),
              "<h1>%s</h1><p class=muted>Written %s by <code>python3 -m %s</code> from the "
@@ -204,7 +213,8 @@ def build_html(rec, figures):
              ("<div class=note><b>Warnings</b><ul>%s</ul></div>" % warnings) if warnings else "",
              "<h2>Cameras</h2><table><tr>%s</tr>%s</table>" % (head, "".join(rows)),
              "<p class=muted>σ: the largest standard deviation of the camera's centre and "
-             "orientation from the bundle adjustment's covariance, scaled by the residuals.</p>"]
+             "orientation from the bundle adjustment's covariance, scaled by the residuals.</p>",
+             projector]
     captions = {"calibration_rms.png": "Reprojection RMS per camera; red: not calibrated, "
                                        "amber: flagged.",
                 "calibration_coverage.png": "Board corners per image cell: where the distortion "
@@ -218,6 +228,44 @@ def build_html(rec, figures):
                      % (_e(name), _e(name), _e(captions.get(name, ""))))
     parts.append("</body></html>\n")
     return "\n".join(p for p in parts if p)
+
+
+def _projector_html(pc):
+    """The projector's section: its figures and each projector-lit frame set's."""
+    if not isinstance(pc, dict):
+        return ""
+    rows = []
+    for s in pc.get("sets", []):
+        used = s.get("used", False)
+        cls = "" if used else ("bad" if s.get("problem") else "warn")
+        cells = [_fmt(s["frame_set"]), _fmt(s["board_set"]), _fmt(s["views"]),
+                 _fmt(s.get("observations", 0)),
+                 _fmt(s["rms_px"]) if "rms_px" in s else "—", _fmt(used),
+                 _e(s.get("problem", ""))]
+        rows.append('<tr class="%s">' % cls + "".join(
+            ('<td class="l">%s</td>' if i == 6 else "<td>%s</td>") % x
+            for i, x in enumerate(cells)) + "</tr>")
+    head = "".join("<th>%s</th>" % h for h in ["lit set", "room-lit set", "views", "centres",
+                                                  "RMS px", "used", "problem"])
+    warnings = "".join("<li>%s</li>" % _e(w) for w in pc.get("warnings", []))
+    summary = [("frame sets used", "%d of %d projector-lit" % (pc["frame_sets_used"],
+                                                                pc["lit_frame_sets"])),
+               ("stripe centres", "%d (%d dropped as outliers)" % (pc["observations"],
+                                                                   pc["dropped"])),
+               ("column RMS", "%.3f px" % pc["rms_px"]),
+               ("σ centre across the stripes", "%.4f mm" % pc["sigma_center_mm"]),
+               ("σ orientation", "%.5f °" % pc["sigma_rotation_deg"]),
+               ("fx, cx", "%.2f, %.2f px" % (pc["fx"], pc["cx"])),
+               ("held at the nominal", "%s (from %s)" % (pc["held"], pc["nominal"]))]
+    return "".join([
+        "<h2>Projector</h2><table>",
+        "".join("<tr><th class=l>%s</th><td class=l>%s</td></tr>" % (_e(k), _e(v))
+                for k, v in summary),
+        "</table>",
+        ("<div class=note><b>Warnings</b><ul>%s</ul></div>" % warnings) if warnings else "",
+        "<table><tr>%s</tr>%s</table>" % (head, "".join(rows)),
+        "<p class=muted>The stripes give the projector column only: the projector's position "
+        "along its stripes, fy and cy change no light surface and are the nominal's.</p>"])
 
 
 def write_report(record_path, log=_log):

@@ -45,6 +45,21 @@ RECORD = {
                 camera("cam_02", calibrated=False, problem="too few views: 2 frame sets")]}
 
 
+PROJECTOR = {
+    "lit_frame_sets": 3, "frame_sets_used": 2, "observations": 30000, "dropped": 12,
+    "rms_px": 0.061, "sigma_center_mm": 0.007, "sigma_rotation_deg": 0.0006,
+    "held": "the centre's position along the stripes (projector y), fy, cy, p1, p2, k3",
+    "nominal": "/tmp/cal80/rig.yaml", "center_mm": [60.0, -110.0, 530.0],
+    "axis": [-0.1, 0.2, -0.97], "stripes": [0.0, 1.0, 0.0], "fx": 2001.0, "cx": 640.0,
+    "dist": [-0.02, 0.005, 0.0, 0.0, 0.0], "warnings": [],
+    "sets": [{"frame_set": 81, "board_set": 80, "views": 8, "decoded": 15000, "problem": "",
+              "observations": 15000, "rms_px": 0.06, "used": True},
+             {"frame_set": 83, "board_set": 82, "views": 8, "decoded": 15000, "problem": "",
+              "observations": 15000, "rms_px": 0.062, "used": True},
+             {"frame_set": 85, "board_set": -1, "views": 0, "decoded": 0,
+              "problem": "no room-lit frame set just before it"}]}
+
+
 class CalibrationReportTest(unittest.TestCase):
     def setUp(self):
         self.dir = tempfile.mkdtemp(prefix="calibration_report_")
@@ -69,6 +84,22 @@ class CalibrationReportTest(unittest.TestCase):
                      "reprojection RMS 0.4 px", "charuco:11x9:20:15", "not calibrated: copied",
                      'class="bad"', 'class="warn"', "calibration_coverage.png"):
             self.assertIn(text, page)
+
+    @needs_mpl
+    def test_the_projector_section(self):
+        record = copy.deepcopy(RECORD)
+        record["projector"] = "calibrated from 2 projector-lit frame sets"
+        record["projector_calibration"] = PROJECTOR
+        self.write(record)
+        report, _ = cr.write_report(self.path, log=lambda m: None)
+        page = open(report, encoding="utf-8").read()
+        for text in ("<h2>Projector</h2>", "2 of 3 projector-lit", "30000 (12 dropped",
+                     "0.0070 mm", "no room-lit frame set just before it",
+                     "along the stripes (projector y)", "/tmp/cal80/rig.yaml"):
+            self.assertIn(text, page)
+        self.write(RECORD)  # none: no section
+        report, _ = cr.write_report(self.path, log=lambda m: None)
+        self.assertNotIn("<h2>Projector</h2>", open(report, encoding="utf-8").read())
 
     def test_bad_records_name_the_field_and_write_nothing(self):
         cases = []

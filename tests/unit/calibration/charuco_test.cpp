@@ -32,7 +32,9 @@ TEST(BoardSpec, ParsesTheCompactForm) {
   EXPECT_DOUBLE_EQ(b.square_mm, 15);
   EXPECT_DOUBLE_EQ(b.marker_mm, 11.5);
   EXPECT_EQ(b.dictionary, "DICT_4X4_100");
+  EXPECT_DOUBLE_EQ(b.margin_mm, BoardSpec{}.margin_mm);
   EXPECT_EQ(parseBoardSpec(b.toString()).toString(), b.toString());
+  EXPECT_DOUBLE_EQ(parseBoardSpec("charuco:11x8:15:11.5:DICT_4X4_100:25").margin_mm, 25);
   EXPECT_EQ(b.corners(), 70);
 }
 
@@ -46,6 +48,8 @@ TEST(BoardSpec, CorruptedSpecificationsNameTheField) {
   EXPECT_THAT(specError("charuco:2x7:20:15"), HasSubstr("squares_x"));
   EXPECT_THAT(specError("chessboard:9x7:20:15"), HasSubstr("type"));
   EXPECT_THAT(specError("charuco:9x7:20"), HasSubstr("format"));
+  EXPECT_THAT(specError("charuco:9x7:20:15:DICT_5X5_100:-3"), HasSubstr("margin_mm"));
+  EXPECT_THAT(specError("charuco:9x7:20:15:DICT_5X5_100:wide"), HasSubstr("margin_mm"));
 }
 
 TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
