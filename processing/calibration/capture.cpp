@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -142,6 +143,17 @@ CalibrationObservations detectObservations(const store::Recording& rec,
     throw std::invalid_argument("table frame set: " + std::to_string(target.table_frame_set) +
                                 " is not in " + rec.folder().string() + " (" +
                                 std::to_string(sets.size()) + " frame sets)");
+  const auto framed = std::count_if(sets.begin(), sets.end(),
+                                    [](const store::RecordingSet& s) { return s.has_frames; });
+  const auto lit = std::count_if(sets.begin(), sets.end(), [](const store::RecordingSet& s) {
+    return s.has_frames && s.projector_lit;
+  });
+  if (framed > 0 && lit == framed)
+    throw std::invalid_argument(
+        rec.folder().string() +
+        ": every frame set was lit by the projector, whose stripes hide the board from the "
+        "cameras: record the calibration with --projector off (or every:2 for the projector's "
+        "part)");
   const size_t nc = obs.cameras.size();
   for (size_t k = 0; k < sets.size(); ++k) {
     std::vector<BoardDetection> row(nc);

@@ -226,7 +226,7 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
       ps.problem =
           "no room-lit frame set just before it with the board's pose solved (the board must be "
           "recorded in the room's light, then held still while the projector casts)";
-    } else if (o.decode.min_level <= 0 || board.margin_mm < 2 * c + 10) {
+    } else if (board.margin_mm < 2 * c + 10) {
       ps.problem = "the board's margin (" + std::to_string(board.margin_mm) +
                    " mm) is too narrow to decode stripes on";
     } else {
@@ -234,7 +234,8 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
       const Eigen::Isometry3d T = board_it->second;
       const Eigen::Isometry3d board_from_world = T.inverse();
       const Eigen::Vector3d normal = T.linear().col(2), origin = T.translation();
-      const std::vector<cv::Mat> images = rec.images(sets[static_cast<size_t>(k)]);
+      std::vector<std::string> unreadable;  // a torn or corrupt record: that camera is skipped
+      const std::vector<cv::Mat> images = rec.images(sets[static_cast<size_t>(k)], &unreadable);
       std::vector<std::vector<ProjectorObservation>> found(scanners.size());
       std::vector<std::vector<ProjectorEdgePoint>> edges(scanners.size());
       tbb::parallel_for(size_t{0}, scanners.size(), [&](size_t si) {
@@ -309,6 +310,10 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
       }
       if (ps.observations == 0)
         ps.problem = "no scanner camera decoded stripes on the board's margin";
+      for (const auto& u : unreadable) {
+        if (!ps.problem.empty()) ps.problem.append("; ");
+        ps.problem.append(u);
+      }
     }
     out.sets.push_back(ps);
     if (progress) progress(static_cast<int>(n + 1), static_cast<int>(lit.size()));

@@ -77,7 +77,12 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
   EXPECT_TRUE(d.missing.empty());
   EXPECT_LT(d.worst_center_mm, 1.0);
   EXPECT_LT(d.worst_rotation_deg, 0.15);
-  // The projector, from its stripes and the pattern's edges on the board's margin.
+  // The projector, from its stripes and the pattern's edges on the board's margin: the clip
+  // lists its lit sets, each after the room-lit set of the same board pose.
+  const store::Recording rec(boardClip());
+  ASSERT_EQ(rec.sets().size(), 64u);
+  for (const auto& set : rec.sets())
+    EXPECT_EQ(set.projector_lit, set.seq >= 40 && set.seq % 2 == 1) << set.seq;
   const json& pj = j.at("projector_calibration");
   const calib::DeviceDifference nominal =
       calib::compareRigs(loadRig(boardClip() / "rig.yaml"), truth, false).projector;
@@ -170,6 +175,8 @@ TEST(BumpCheck, FlagsTheMovedCameraOnly) {
   o.surface_truth = false;
   sim::generateClip(o);
   const store::Recording rec(o.out);
+  for (const auto& set : rec.sets())  // a hand clip is lit throughout
+    EXPECT_TRUE(set.projector_lit) << set.seq;
   const RigCalibration rig = loadRig(o.out / "rig.yaml");
   const calib::BumpReport clean = calib::checkBumpedCameras(rec, rig);
   EXPECT_TRUE(clean.moved.empty()) << clean.moved.front();

@@ -33,6 +33,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   o.width = 800;
   o.height = 600;
   o.poses = 40;
+  o.projector_poses = 0;  // the cameras' half: the simulated rig serves poses whatever is lit
   sim::generateCalibrationClip(o);
   fs::remove(o.out / "target.yaml");  // the session's metadata must name the board
 
@@ -45,6 +46,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   spec.frames = static_cast<uint64_t>(o.poses);
   spec.rate_hz = 5;
   spec.raw_frames = true;
+  spec.projector = ProjectorMode::kOff;
   spec.metadata = {{"purpose", "calibration"},
                    {"board", o.board.toString()},
                    {"table_origin_mm", [&] {

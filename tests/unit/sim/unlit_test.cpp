@@ -97,6 +97,9 @@ TEST(UnlitFrames, TheProjectorPatternShowsOnlyOnLitTriggers) {
     const cv::Mat got = recording.images(recording.sets()[static_cast<size_t>(k)])[cam];
     ASSERT_FALSE(got.empty()) << set;
     const bool was_lit = k % 2 == 0;
+    // The recording knows which sets were lit (triggers.csv): the projector's calibration
+    // pairs them with the room-lit ones.
+    EXPECT_EQ(recording.sets()[static_cast<size_t>(k)].projector_lit, was_lit) << set;
     EXPECT_EQ(cv::norm(got, source.frame(0, 0, was_lit), cv::NORM_INF), 0) << set;
     EXPECT_GT(cv::norm(got, source.frame(0, 0, !was_lit), cv::NORM_INF), 0) << set;
   }
