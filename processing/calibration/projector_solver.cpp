@@ -63,8 +63,24 @@ cv::Mat marginMask(const PinholeModel& cam, const Eigen::Isometry3d& world_from_
   return mask;
 }
 
-// The projector column of a world point: world → projector → OpenCV distortion → column.
-// fy, cy play no part; p1, p2, k3 are the nominal's.
+// A world point's distorted normalised coordinates in the projector (pose q, t; radial k1, k2
+// and the nominal's p1, p2, k3), OpenCV's model.
+template <typename T>
+void projectorDistorted(const Eigen::Vector3d& X, const T* q, const T* t, const T* k, double p1,
+                        double p2, double k3, T* xd, T* yd) {
+  const T xw[3] = {T(X.x()), T(X.y()), T(X.z())};
+  T xp[3];
+  ceres::QuaternionRotatePoint(q, xw, xp);
+  for (int i = 0; i < 3; ++i)
+    xp[i] += t[i];
+  const T x = xp[0] / xp[2], y = xp[1] / xp[2];
+  const T r2 = x * x + y * y;
+  const T radial = T(1) + k[0] * r2 + k[1] * r2 * r2 + T(k3) * r2 * r2 * r2;
+  *xd = x * radial + T(2 * p1) * x * y + T(p2) * (r2 + T(2) * x * x);
+  *yd = y * radial + T(p1) * (r2 + T(2) * y * y) + T(2 * p2) * x * y;
+}
+
+// The projector column of a world point; fy, cy play no part.
 struct ColumnResidual {
   Eigen::Vector3d X;
   double column;
@@ -72,15 +88,8 @@ struct ColumnResidual {
 
   template <typename T>
   bool operator()(const T* q, const T* t, const T* f, const T* c, const T* k, T* r) const {
-    const T xw[3] = {T(X.x()), T(X.y()), T(X.z())};
-    T xp[3];
-    ceres::QuaternionRotatePoint(q, xw, xp);
-    for (int i = 0; i < 3; ++i)
-      xp[i] += t[i];
-    const T x = xp[0] / xp[2], y = xp[1] / xp[2];
-    const T r2 = x * x + y * y;
-    const T radial = T(1) + k[0] * r2 + k[1] * r2 * r2 + T(k3) * r2 * r2 * r2;
-    const T xd = x * radial + T(2 * p1) * x * y + T(p2) * (r2 + T(2) * x * x);
+    T xd, yd;
+    projectorDistorted(X, q, t, k, p1, p2, k3, &xd, &yd);
     r[0] = f[0] * xd + c[0] - T(column);
     return true;
   }
@@ -94,15 +103,8 @@ struct RowResidual {
 
   template <typename T>
   bool operator()(const T* q, const T* t, const T* f, const T* cy, const T* k, T* r) const {
-    const T xw[3] = {T(X.x()), T(X.y()), T(X.z())};
-    T xp[3];
-    ceres::QuaternionRotatePoint(q, xw, xp);
-    for (int i = 0; i < 3; ++i)
-      xp[i] += t[i];
-    const T x = xp[0] / xp[2], y = xp[1] / xp[2];
-    const T r2 = x * x + y * y;
-    const T radial = T(1) + k[0] * r2 + k[1] * r2 * r2 + T(k3) * r2 * r2 * r2;
-    const T yd = y * radial + T(p1) * (r2 + T(2) * y * y) + T(2 * p2) * x * y;
+    T xd, yd;
+    projectorDistorted(X, q, t, k, p1, p2, k3, &xd, &yd);
     r[0] = T(aspect) * f[0] * yd + cy[0] - T(row);
     return true;
   }
