@@ -147,7 +147,7 @@ std::optional<Eigen::Vector2d> stripeEnd(const cv::Mat& img, const cv::Mat& mask
   if (dir.norm() < 2) return std::nullopt;
   dir.normalize();
   const Eigen::Vector2d p0(end.u, end.v);
-  constexpr double kStep = 0.25, kFrom = -8, kTo = 12;
+  constexpr double kStep = 0.25, kFrom = -10, kTo = 16;
   std::vector<double> s, value;
   for (double t = kFrom; t <= kTo; t += kStep) {
     const Eigen::Vector2d p = p0 + t * dir;
@@ -159,21 +159,47 @@ std::optional<Eigen::Vector2d> stripeEnd(const cv::Mat& img, const cv::Mat& mask
     s.push_back(t);
     value.push_back(c);
   }
+  // The steepest fall past the last centre, then the lit and dark levels on either side of it
+  // (the curve may end a line or two before the light does).
+  const int n = static_cast<int>(s.size()), w = static_cast<int>(2 / kStep);
+  int fall = -1;
+  double steepest = 0;
+  for (int i = w; i + w < n; ++i)
+    if (s[static_cast<size_t>(i)] > -2 &&
+        value[static_cast<size_t>(i - w)] - value[static_cast<size_t>(i + w)] > steepest) {
+      steepest = value[static_cast<size_t>(i - w)] - value[static_cast<size_t>(i + w)];
+      fall = i;
+    }
+  if (fall < 0) return std::nullopt;
+  const double sf = s[static_cast<size_t>(fall)];
   std::vector<double> lit, dark;
-  for (size_t i = 0; i < s.size(); ++i) {
-    if (s[i] <= -2) lit.push_back(value[i]);
-    if (s[i] >= 6) dark.push_back(value[i]);
+  for (int i = 0; i < n; ++i) {
+    const double d = s[static_cast<size_t>(i)] - sf;
+    if (d >= -7 && d <= -3) lit.push_back(value[static_cast<size_t>(i)]);
+    if (d >= 3 && d <= 7) dark.push_back(value[static_cast<size_t>(i)]);
   }
+  if (lit.size() < 8 || dark.size() < 8) return std::nullopt;
   const double top = median(lit), low = median(dark);
   if (top - low < 30 || low > 0.3 * top) return std::nullopt;
   const double half = 0.5 * (top + low);
-  for (size_t i = 1; i < s.size(); ++i) {
-    if (s[i] <= -2 || value[i] >= half) continue;
-    if (value[i - 1] < half) return std::nullopt;  // fell below before the lit part ended
-    const double t = s[i - 1] + kStep * (value[i - 1] - half) / (value[i - 1] - value[i]);
-    for (size_t j = i; j < s.size(); ++j)  // and stays dark beyond
-      if (s[j] > t + 2 && value[j] > half) return std::nullopt;
-    return p0 + t * dir;
+  for (int i = 0; i < n; ++i) {
+    const double d = s[static_cast<size_t>(i)] - sf;
+    if (d >= 3 && value[static_cast<size_t>(i)] > half) return std::nullopt;  // lit again
+  }
+  // The half-way crossing nearest the fall.
+  for (int i = fall; i > 0 && s[static_cast<size_t>(i)] - sf > -3; --i) {
+    const double hi = value[static_cast<size_t>(i - 1)], lo = value[static_cast<size_t>(i)];
+    if (hi >= half && lo < half) {
+      const double t = s[static_cast<size_t>(i - 1)] + kStep * (hi - half) / (hi - lo);
+      return p0 + t * dir;
+    }
+  }
+  for (int i = fall + 1; i < n && s[static_cast<size_t>(i)] - sf < 3; ++i) {
+    const double hi = value[static_cast<size_t>(i - 1)], lo = value[static_cast<size_t>(i)];
+    if (hi >= half && lo < half) {
+      const double t = s[static_cast<size_t>(i - 1)] + kStep * (hi - half) / (hi - lo);
+      return p0 + t * dir;
+    }
   }
   return std::nullopt;
 }
