@@ -154,10 +154,12 @@ void runCalibrate(const CalibrateArgs& a) {
                       "px); ",
                       projector_json["frame_sets_used"].get<int>(), pc.observations, pc.rms_px);
       meta.projector_note = buf + ("held at " + projector_file.string() + "'s: " + pc.held);
-    } catch (const std::invalid_argument& e) {
+    } catch (const std::exception& e) {
+      // The cameras' calibration is kept: only --projector makes the projector's failure fatal.
       if (a.projector) throw;
       meta.projector_note =
           std::string("not calibrated (") + e.what() + "): copied from " + projector_file.string();
+      std::fprintf(stderr, "calibrate: projector: %s\n", meta.projector_note.c_str());
     }
   }
   json record = calib::calibrationJson(r, obs, meta);
