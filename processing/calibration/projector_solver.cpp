@@ -95,17 +95,19 @@ struct ColumnResidual {
   }
 };
 
-// The projector row of a world point, for the pattern's edges: fy is fx × `aspect`.
+// The projector row of a world point, for the pattern's edges: fy is fx × `aspect` × `s` (s
+// stays 1 unless both edges are seen).
 struct RowResidual {
   Eigen::Vector3d X;
   double row;
   double aspect, p1, p2, k3;
 
   template <typename T>
-  bool operator()(const T* q, const T* t, const T* f, const T* cy, const T* k, T* r) const {
+  bool operator()(const T* q, const T* t, const T* f, const T* cy, const T* k, const T* s,
+                  T* r) const {
     T xd, yd;
     projectorDistorted(X, q, t, k, p1, p2, k3, &xd, &yd);
-    r[0] = T(aspect) * f[0] * yd + cy[0] - T(row);
+    r[0] = T(aspect) * f[0] * s[0] * yd + cy[0] - T(row);
     return true;
   }
 };
@@ -369,6 +371,8 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
                                            Eigen::Quaterniond(nominal.R).normalized()));
   double f = nominal.K(0, 0), cx = nominal.K(0, 2), cy = nominal.K(1, 2);
   const double aspect = nominal.K(1, 1) / nominal.K(0, 0);
+  double fy_scale = 1;
+  bool fit_fy = false;  // both edges seen: fy is fitted too
   std::array<double, 2> k{nominal.dist(0), nominal.dist(1)};
   const double p1 = nominal.dist(2), p2 = nominal.dist(3), k3 = nominal.dist(4);
   std::vector<bool> inlier(obs.size(), true);
@@ -392,11 +396,13 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
     if (rows)
       for (size_t i = 0; i < edges.size(); ++i) {
         if (!std::isfinite(edge_row[i])) continue;
-        auto* cost = new ceres::AutoDiffCostFunction<RowResidual, 1, 4, 3, 1, 1, 2>(
+        auto* cost = new ceres::AutoDiffCostFunction<RowResidual, 1, 4, 3, 1, 1, 2, 1>(
             new RowResidual{edges[i].world, edge_row[i], aspect, p1, p2, k3});
         problem.AddResidualBlock(cost, robust ? new ceres::HuberLoss(0.5) : nullptr, pose.q.data(),
-                                 pose.t.data(), &f, &cy, k.data());
+                                 pose.t.data(), &f, &cy, k.data(), &fy_scale);
       }
+    if (rows && !fit_fy && problem.HasParameterBlock(&fy_scale))
+      problem.SetParameterBlockConstant(&fy_scale);
     problem.SetManifold(pose.q.data(), new ceres::QuaternionManifold);
     // Without rows the centre's position along the stripes is not observable: t.y stays.
     if (!rows) problem.SetManifold(pose.t.data(), new ceres::SubsetManifold(3, {1}));
@@ -411,7 +417,7 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
   auto edgeResidual = [&](size_t i, double row) {
     double r = 0;
     RowResidual{edges[i].world, row, aspect, p1, p2, k3}(pose.q.data(), pose.t.data(), &f, &cy,
-                                                         k.data(), &r);
+                                                         k.data(), &fy_scale, &r);
     return r;
   };
   ceres::Solver::Options so;
@@ -492,6 +498,11 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
     return n;
   };
   res.rows = classify(o.edge_window_rows) >= o.min_edge_points && res.edge_sets >= o.min_edge_sets;
+  // Both edges, each well seen: fy is fitted too (one edge fixes only cy and the centre).
+  auto onEach = [&](double row) {
+    return std::count(edge_row.begin(), edge_row.end(), row) >= o.min_edge_points / 2;
+  };
+  fit_fy = res.rows && onEach(top) && onEach(bottom);
   if (res.rows) {
     {
       ceres::Problem problem;
@@ -521,7 +532,8 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
     for (size_t i = 0; i < edges.size(); ++i)
       if (std::isfinite(edge_row[i])) e2 += std::pow(edgeResidual(i, edge_row[i]), 2);
     res.edge_rms_rows = std::sqrt(e2 / res.edge_points);
-    res.held = "fy (fx × the nominal's aspect ratio), p1, p2, k3";
+    res.fy_fitted = fit_fy;
+    res.held = fit_fy ? "p1, p2, k3" : "fy (fx × the nominal's aspect ratio), p1, p2, k3";
   } else {
     build(problem, false, false);
     res.edge_points = 0;
@@ -566,7 +578,7 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
   p.R = T.linear();
   p.t = T.translation();
   p.K(0, 0) = f;
-  p.K(1, 1) = f * aspect;
+  p.K(1, 1) = f * aspect * fy_scale;
   p.K(0, 2) = cx;
   if (res.rows) p.K(1, 2) = cy;
   p.dist(0) = k[0];
@@ -605,7 +617,7 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
         }
       }
       const int n = res.observations + res.edge_points;
-      const int params = (res.rows ? 3 + 3 + 1 + 2 + 2 : 3 + 2 + 1 + 1 + 2);
+      const int params = (res.rows ? 3 + 3 + 1 + 2 + 2 + (fit_fy ? 1 : 0) : 3 + 2 + 1 + 1 + 2);
       double s2 = res.rms_px * res.rms_px * res.observations;
       if (res.rows) s2 += res.edge_rms_rows * res.edge_rms_rows * res.edge_points;
       const double variance = s2 / std::max(1, n - params);

@@ -8,8 +8,9 @@
 // cx and the radial distortion. Moving the centre along the stripes (the projector's y) changes
 // no light surface, and fy, cy only place rows. Rows come from the pattern's top and bottom
 // edges, where every stripe ends (rows −0.5 and height − 0.5): where the board catches them,
-// the centre along the stripes and cy are fitted too, fy following fx at the nominal's aspect
-// ratio. Without them those stay the nominal's, and the result says so.
+// the centre along the stripes and cy are fitted too, and fy when both edges are seen (else it
+// follows fx at the nominal's aspect ratio). Without them those stay the nominal's, and the
+// result says so.
 #pragma once
 
 #include <Eigen/Core>
@@ -101,6 +102,7 @@ struct ProjectorCalibration {
   int dropped = 0;         // as outliers
   double rms_px = 0;       // projector columns
   bool rows = false;       // the pattern's edges fitted the centre along the stripes and cy
+  bool fy_fitted = false;  // and fy, both edges being seen (else fy = fx × nominal aspect)
   int edge_points = 0;     // used; from edge_sets frame sets
   int edge_sets = 0;
   int edge_dropped = 0;

@@ -109,6 +109,7 @@ json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& 
           {"dropped", r.dropped},
           {"rms_px", r.rms_px},
           {"rows", r.rows},
+          {"fy_fitted", r.fy_fitted},
           {"edge_points", r.edge_points},
           {"edge_sets", r.edge_sets},
           {"edge_dropped", r.edge_dropped},

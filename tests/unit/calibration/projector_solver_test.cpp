@@ -124,7 +124,11 @@ TEST(ProjectorSolver, ThePatternsEdgesFixTheRest) {
   EXPECT_LT(d.rotation_deg, 0.02);
   EXPECT_LT(d.column_px, 0.1);
   EXPECT_LT(std::abs(r.projector.K(1, 2) - s.truth.K(1, 2)), 1.0);
+  // Both edges seen: fy is fitted too, no longer the nominal's (1.5 % off).
+  EXPECT_TRUE(r.fy_fitted);
+  EXPECT_LT(std::abs(r.projector.K(1, 1) - s.truth.K(1, 1)), 1.0);
   EXPECT_THAT(r.held, ::testing::Not(HasSubstr("along the stripes")));
+  EXPECT_THAT(r.held, ::testing::Not(HasSubstr("fy")));
 }
 
 TEST(ProjectorSolver, MisreadStripesAndAMovedBoardAreLeftOut) {
