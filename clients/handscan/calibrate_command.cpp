@@ -141,19 +141,7 @@ void runCalibrate(const CalibrateArgs& a) {
       const calib::ProjectorCalibration pc = calib::calibrateProjector(capture, projector, po);
       projector = pc.projector;
       projector_json = calib::projectorJson(capture, pc, projector_file.string());
-      char buf[240];
-      if (pc.rows)
-        std::snprintf(buf, sizeof buf,
-                      "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f "
-                      "px), %d points of the pattern's edges (RMS %.3f rows); ",
-                      projector_json["frame_sets_used"].get<int>(), pc.observations, pc.rms_px,
-                      pc.edge_points, pc.edge_rms_rows);
-      else
-        std::snprintf(buf, sizeof buf,
-                      "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f "
-                      "px); ",
-                      projector_json["frame_sets_used"].get<int>(), pc.observations, pc.rms_px);
-      meta.projector_note = buf + ("held at " + projector_file.string() + "'s: " + pc.held);
+      meta.projector_note = calib::projectorNote(pc, projector_file.string());
     } catch (const std::exception& e) {
       // The cameras' calibration is kept: only --projector makes the projector's failure fatal.
       if (a.projector) throw;

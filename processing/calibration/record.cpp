@@ -1,6 +1,8 @@
 #include "processing/calibration/record.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <ctime>
 #include <fstream>
 
@@ -128,6 +130,24 @@ json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& 
           {"dist", {p.dist[0], p.dist[1], p.dist[2], p.dist[3], p.dist[4]}},
           {"warnings", r.warnings},
           {"sets", sets}};
+}
+
+std::string projectorNote(const ProjectorCalibration& r, const std::string& nominal_source) {
+  const int used = static_cast<int>(
+      std::count_if(r.sets.begin(), r.sets.end(), [](const ProjectorSetFit& f) { return f.used; }));
+  char buf[240];
+  if (r.rows)
+    std::snprintf(buf, sizeof buf,
+                  "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f px), "
+                  "%d points of the pattern's edges (RMS %.3f rows); ",
+                  used, r.observations, r.rms_px, r.edge_points, r.edge_rms_rows);
+  else
+    std::snprintf(buf, sizeof buf,
+                  "calibrated from %d projector-lit frame sets: %d stripe centres (RMS %.3f px); ",
+                  used, r.observations, r.rms_px);
+  std::string note = buf;
+  note.append("held at ").append(nominal_source).append("'s: ").append(r.held);
+  return note;
 }
 
 fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& projector,

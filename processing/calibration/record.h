@@ -28,6 +28,10 @@ nlohmann::json calibrationJson(const CalibrationResult& result,
 nlohmann::json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& result,
                              const std::string& nominal_source);
 
+// The record's one-line account of a calibrated projector: sets, centres, edge points and their
+// RMS, and what was held at `nominal_source`'s values.
+std::string projectorNote(const ProjectorCalibration& result, const std::string& nominal_source);
+
 // Writes `rig_yaml` (through a temporary file renamed into place) with `projector` and the
 // record, then the record beside it as `<stem>_calibration.json`, whose path it returns. The
 // cameras are those `result.rig` calibrated.
