@@ -3,18 +3,13 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "processing/calibration/statistics.h"
 #include "processing/markers/marker_pipeline.h"
 #include "processing/markers/triangulate.h"
 
 namespace handscan::calib {
 namespace {
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
+using detail::median;
 
 PixelFormat formatOf(const cv::Mat& image) {
   return image.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8;

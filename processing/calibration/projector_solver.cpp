@@ -14,16 +14,12 @@
 #include <thread>
 
 #include "processing/calibration/pose_parameters.h"
+#include "processing/calibration/statistics.h"
 
 namespace handscan::calib {
 namespace {
+using detail::median;
 using detail::Pose;
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
 
 // The rectangle [lo, hi]² of the board's plane (board frame, mm) as an image polygon, its
 // edges sampled so that the camera's distortion bends them. False when a point is behind.

@@ -4,17 +4,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "processing/calibration/statistics.h"
+
 namespace handscan::calib {
 namespace {
+using detail::median;
 
 constexpr double kRadToDeg = 180.0 / M_PI;
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // a's device moved by b_from_a, compared with b's.
 DeviceDifference difference(const PinholeModel& a, const PinholeModel& b,
