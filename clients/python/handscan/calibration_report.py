@@ -252,11 +252,20 @@ def _projector_html(pc):
                                                                 pc["lit_frame_sets"])),
                ("stripe centres", "%d (%d dropped as outliers)" % (pc["observations"],
                                                                    pc["dropped"])),
-               ("column RMS", "%.3f px" % pc["rms_px"]),
-               ("σ centre across the stripes", "%.4f mm" % pc["sigma_center_mm"]),
-               ("σ orientation", "%.5f °" % pc["sigma_rotation_deg"]),
-               ("fx, cx", "%.2f, %.2f px" % (pc["fx"], pc["cx"])),
-               ("held at the nominal", "%s (from %s)" % (pc["held"], pc["nominal"]))]
+               ("column RMS", "%.3f px" % pc["rms_px"])]
+    rows_fitted = bool(pc.get("rows"))
+    if rows_fitted:
+        summary.append(("the pattern's edges", "%d points (%d dropped), RMS %.2f rows"
+                        % (pc["edge_points"], pc.get("edge_dropped", 0), pc["edge_rms_rows"])))
+    summary += [("σ centre" if rows_fitted else "σ centre across the stripes",
+                 "%.4f mm" % pc["sigma_center_mm"]),
+                ("σ orientation", "%.5f °" % pc["sigma_rotation_deg"])]
+    if "fy" in pc:
+        summary.append(("fx, fy, cx, cy", "%.2f, %.2f, %.2f, %.2f px"
+                        % (pc["fx"], pc["fy"], pc["cx"], pc["cy"])))
+    else:
+        summary.append(("fx, cx", "%.2f, %.2f px" % (pc["fx"], pc["cx"])))
+    summary.append(("held at the nominal", "%s (from %s)" % (pc["held"], pc["nominal"])))
     return "".join([
         "<h2>Projector</h2><table>",
         "".join("<tr><th class=l>%s</th><td class=l>%s</td></tr>" % (_e(k), _e(v))
@@ -264,8 +273,9 @@ def _projector_html(pc):
         "</table>",
         ("<div class=note><b>Warnings</b><ul>%s</ul></div>" % warnings) if warnings else "",
         "<table><tr>%s</tr>%s</table>" % (head, "".join(rows)),
-        "<p class=muted>The stripes give the projector column only: the projector's position "
-        "along its stripes, fy and cy change no light surface and are the nominal's.</p>"])
+        "<p class=muted>The stripes give the projector column only; the projector's position "
+        "along its stripes, fy and cy change no light surface and come from the pattern's top "
+        "and bottom edges, where the board caught them, else from the nominal.</p>"])
 
 
 def write_report(record_path, log=_log):

@@ -47,8 +47,10 @@ RECORD = {
 
 PROJECTOR = {
     "lit_frame_sets": 3, "frame_sets_used": 2, "observations": 30000, "dropped": 12,
-    "rms_px": 0.061, "sigma_center_mm": 0.007, "sigma_rotation_deg": 0.0006,
-    "held": "the centre's position along the stripes (projector y), fy, cy, p1, p2, k3",
+    "rms_px": 0.061, "rows": True, "fy_fitted": True, "edge_points": 6024, "edge_sets": 2,
+    "edge_dropped": 40, "edge_rms_rows": 0.52, "fy": 2001.2, "cy": 399.96,
+    "sigma_center_mm": 0.007, "sigma_rotation_deg": 0.0006,
+    "held": "p1, p2, k3",
     "nominal": "/tmp/cal80/rig.yaml", "center_mm": [60.0, -110.0, 530.0],
     "axis": [-0.1, 0.2, -0.97], "stripes": [0.0, 1.0, 0.0], "fx": 2001.0, "cx": 640.0,
     "dist": [-0.02, 0.005, 0.0, 0.0, 0.0], "warnings": [],
@@ -94,9 +96,20 @@ class CalibrationReportTest(unittest.TestCase):
         report, _ = cr.write_report(self.path, log=lambda m: None)
         page = open(report, encoding="utf-8").read()
         for text in ("<h2>Projector</h2>", "2 of 3 projector-lit", "30000 (12 dropped",
-                     "0.0070 mm", "no room-lit frame set just before it",
-                     "along the stripes (projector y)", "/tmp/cal80/rig.yaml"):
+                     "6024 points (40 dropped), RMS 0.52 rows", "σ centre</th>", "0.0070 mm",
+                     "2001.20", "no room-lit frame set just before it", "/tmp/cal80/rig.yaml"):
             self.assertIn(text, page)
+        # Without the edges: the centre's σ is across the stripes only.
+        stripes_only = copy.deepcopy(record)
+        pc = stripes_only["projector_calibration"]
+        pc.update({"rows": False, "fy_fitted": False, "edge_points": 0,
+                   "held": "the centre's position along the stripes (projector y), fy, cy"})
+        self.write(stripes_only)
+        report, _ = cr.write_report(self.path, log=lambda m: None)
+        page = open(report, encoding="utf-8").read()
+        self.assertIn("σ centre across the stripes", page)
+        self.assertNotIn("the pattern&#x27;s edges</th>", page)
+        self.assertIn("along the stripes (projector y)", page)
         self.write(RECORD)  # none: no section
         report, _ = cr.write_report(self.path, log=lambda m: None)
         self.assertNotIn("<h2>Projector</h2>", open(report, encoding="utf-8").read())
