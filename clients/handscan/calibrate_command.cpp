@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -42,6 +43,17 @@ struct CompareArgs {
   std::string a, b;
   bool no_align = false, json = false;
 };
+
+// Progress of a stage over frame sets on stderr: redrawn in place on a terminal, else a whole
+// line every `every` sets and at the end.
+std::function<void(int, int)> setProgress(std::string what, int every = 1) {
+  const bool tty = ::isatty(STDERR_FILENO);
+  return [tty, every, what = std::move(what)](int done, int total) {
+    if (tty || done == total || done % every == 0)
+      std::fprintf(stderr, "%s%s frame set %d/%d%s", tty ? "\r" : "", what.c_str(), done, total,
+                   tty ? (done == total ? "\n" : "   ") : "\n");
+  };
+}
 
 void runCalibrate(const CalibrateArgs& a) {
   const fs::path out(a.out);
@@ -92,16 +104,9 @@ void runCalibrate(const CalibrateArgs& a) {
         " has no projector-lit frame sets; record the board facing the projector, each place in "
         "the room's light and then lit (handscanctl session start --projector every:2)");
 
-  const bool tty = ::isatty(STDERR_FILENO);
   std::vector<std::string> problems;
   const calib::CalibrationObservations obs = calib::detectObservations(
-      rec, target,
-      [tty](int done, int total) {
-        if (tty || done == total || done % 10 == 0)
-          std::fprintf(stderr, "%scalibrate: detecting the board, frame set %d/%d%s",
-                       tty ? "\r" : "", done, total, tty ? (done == total ? "\n" : "   ") : "\n");
-      },
-      &problems);
+      rec, target, setProgress("calibrate: detecting the board,", 10), &problems);
   for (const auto& p : problems)
     std::fprintf(stderr, "calibrate: %s\n", p.c_str());
 
@@ -127,10 +132,8 @@ void runCalibrate(const CalibrateArgs& a) {
     try {
       const StripePattern pattern;
       const calib::ProjectorCapture capture = calib::collectProjectorObservations(
-          rec, obs.board, r, projector, pattern, {}, [tty](int done, int total) {
-            std::fprintf(stderr, "%scalibrate: decoding the projector's stripes, frame set %d/%d%s",
-                         tty ? "\r" : "", done, total, tty ? (done == total ? "\n" : "   ") : "\n");
-          });
+          rec, obs.board, r, projector, pattern, {},
+          setProgress("calibrate: decoding the projector's stripes,"));
       for (const auto& s : capture.sets)
         if (!s.problem.empty())
           std::fprintf(stderr, "calibrate: projector: frame set %d: %s\n", s.frame_set,
@@ -278,11 +281,8 @@ void runCheck(const CheckArgs& a) {
   calib::BumpOptions o;
   o.max_sets = a.sets;
   o.flag_px = a.flag_px;
-  const bool tty = ::isatty(STDERR_FILENO);
-  const calib::BumpReport r = calib::checkBumpedCameras(rec, rig, o, [tty](int done, int total) {
-    std::fprintf(stderr, "%scalibrate check: frame set %d/%d%s", tty ? "\r" : "", done, total,
-                 tty ? (done == total ? "\n" : "   ") : "\n");
-  });
+  const calib::BumpReport r =
+      calib::checkBumpedCameras(rec, rig, o, setProgress("calibrate check:"));
   json cams = json::array();
   for (const auto& c : r.cameras)
     cams.push_back({{"name", c.name},

@@ -161,26 +161,19 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
   // The paper's outline in the image bounds the pixels worth sampling.
   int x0 = W, y0 = H, x1 = -1, y1 = -1;
   bool behind = false;
-  constexpr int kEdge = 24;
-  for (int e = 0; e < 4; ++e)
-    for (int i = 0; i <= kEdge; ++i) {
-      const double s = double(i) / kEdge;
-      const double pw = bw + 2 * m, ph = bh + 2 * m;
-      const Eigen::Vector2d ab = e == 0   ? Eigen::Vector2d(s * pw, 0)
-                                 : e == 1 ? Eigen::Vector2d(pw, s * ph)
-                                 : e == 2 ? Eigen::Vector2d((1 - s) * pw, ph)
-                                          : Eigen::Vector2d(0, (1 - s) * ph);
-      const Eigen::Vector3d p = oc + (ab.x() - m) * bx + (ab.y() - m) * by;
-      const auto px = cam.projectCamera(p);
-      if (!px) {
-        behind = true;
-        continue;
-      }
-      x0 = std::min(x0, static_cast<int>(std::floor(px->x())) - 4);
-      y0 = std::min(y0, static_cast<int>(std::floor(px->y())) - 4);
-      x1 = std::max(x1, static_cast<int>(std::ceil(px->x())) + 4);
-      y1 = std::max(y1, static_cast<int>(std::ceil(px->y())) + 4);
+  for (const Eigen::Vector2d& ab : calib::rectangleOutline(Eigen::Vector2d::Constant(-m),
+                                                           Eigen::Vector2d(bw + m, bh + m), 24)) {
+    const Eigen::Vector3d p = oc + ab.x() * bx + ab.y() * by;
+    const auto px = cam.projectCamera(p);
+    if (!px) {
+      behind = true;
+      continue;
     }
+    x0 = std::min(x0, static_cast<int>(std::floor(px->x())) - 4);
+    y0 = std::min(y0, static_cast<int>(std::floor(px->y())) - 4);
+    x1 = std::max(x1, static_cast<int>(std::ceil(px->x())) + 4);
+    y1 = std::max(y1, static_cast<int>(std::ceil(px->y())) + 4);
+  }
   if (behind) x0 = 0, y0 = 0, x1 = W - 1, y1 = H - 1;
   x0 = std::max(x0, 0);
   y0 = std::max(y0, 0);
@@ -294,6 +287,11 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     saveRig(design, tmp / "rig.yaml");
   }
 
+  // The cameras' poses, then the projector's: each twice, in the room's light, then lit by the
+  // projector in a dim room.
+  const int total = o.poses + 2 * o.projector_poses;
+  auto lit = [&](int k) { return k >= o.poses && (k - o.poses) % 2 == 1; };
+
   const calib::CharucoBoard board(o.board);
   const cv::Mat texture = board.draw(kTexturePxPerMm);
   const Eigen::Isometry3d table = tableBoardPose(o.board);
@@ -322,8 +320,8 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     y << YAML::Key << "target" << YAML::Value << "charuco";
     y << YAML::Key << "poses" << YAML::Value << o.poses + 2 * o.projector_poses;
     y << YAML::Key << "projector_lit" << YAML::Value << YAML::Flow << YAML::BeginSeq;
-    for (int j = 0; j < o.projector_poses; ++j)
-      y << o.poses + 2 * j + 1;
+    for (int k = o.poses; k < total; ++k)
+      if (lit(k)) y << k;
     y << YAML::EndSeq;
     y << YAML::Key << "cameras" << YAML::Value << o.cameras;
     y << YAML::Key << "width" << YAML::Value << o.width;
@@ -344,12 +342,8 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
   poses_csv.precision(12);
   ClipSummary sum;
   const StripePattern pattern;
-  const int total = o.poses + 2 * o.projector_poses;
   for (int k = 0; k < total; ++k) {
-    // The cameras' poses, then the projector's: each twice, in the room's light, then lit by
-    // the projector in a dim room.
     const bool for_projector = k >= o.poses;
-    const bool lit = for_projector && (k - o.poses) % 2 == 1;
     const Eigen::Isometry3d T = for_projector
                                     ? projectorBoardPose(rig, o.board, (k - o.poses) / 2, o.seed)
                                     : calibrationBoardPose(rig, o.board, k, o.seed);
@@ -360,7 +354,7 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     const fs::path frames = tmp / "frames" / poseDir(k);
     fs::create_directories(frames);
     BoardLighting light;
-    if (lit) {
+    if (lit(k)) {
       light.room = false;
       light.projector = &rig.projector;
       light.pattern = &pattern;

@@ -197,6 +197,16 @@ void emitBoard(YAML::Emitter& y, const BoardSpec& b) {
   y << YAML::Key << "margin_mm" << YAML::Value << b.margin_mm << YAML::EndMap;
 }
 
+std::vector<Eigen::Vector2d> rectangleOutline(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi,
+                                              int per_edge) {
+  const Eigen::Vector2d corners[5] = {lo, {hi.x(), lo.y()}, hi, {lo.x(), hi.y()}, lo};
+  std::vector<Eigen::Vector2d> out;
+  for (int e = 0; e < 4; ++e)
+    for (int i = 0; i < per_edge; ++i)
+      out.push_back(corners[e] + (corners[e + 1] - corners[e]) * (double(i) / per_edge));
+  return out;
+}
+
 struct CharucoBoard::Impl {
   cv::Ptr<cv::aruco::Dictionary> dictionary;
   cv::Ptr<cv::aruco::CharucoBoard> board;

@@ -57,6 +57,11 @@ BoardSpec loadBoardSpec(const std::filesystem::path& yaml);
 BoardSpec boardFromYaml(const YAML::Node& node, const std::string& where);
 void emitBoard(YAML::Emitter& out, const BoardSpec& spec);
 
+// The outline of the rectangle [lo, hi] of the board's plane (mm), `per_edge` points along each
+// edge, going round from lo: what bounds the board, or a part of it, in an image.
+std::vector<Eigen::Vector2d> rectangleOutline(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi,
+                                              int per_edge);
+
 // The corners found in one image: ids index ChArucoBoard::corners(), pixels are OpenCV style
 // (pixel centres at integers).
 struct BoardDetection {

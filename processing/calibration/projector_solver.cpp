@@ -21,24 +21,18 @@ namespace {
 using detail::median;
 using detail::Pose;
 
-// The rectangle [lo, hi]² of the board's plane (board frame, mm) as an image polygon, its
-// edges sampled so that the camera's distortion bends them. False when a point is behind.
+// The rectangle [lo, hi] of the board's plane (board frame, mm) as an image polygon, its edges
+// sampled so that the camera's distortion bends them. False when a point is behind.
 bool boardPolygon(const PinholeModel& cam, const Eigen::Isometry3d& world_from_board,
-                  Eigen::Vector2d lo, Eigen::Vector2d hi, std::vector<cv::Point>* out) {
-  constexpr int kEdge = 32;
+                  const Eigen::Vector2d& lo, const Eigen::Vector2d& hi,
+                  std::vector<cv::Point>* out) {
   out->clear();
-  for (int e = 0; e < 4; ++e)
-    for (int i = 0; i < kEdge; ++i) {
-      const double s = double(i) / kEdge;
-      const Eigen::Vector2d ab = e == 0   ? Eigen::Vector2d(lo.x() + s * (hi.x() - lo.x()), lo.y())
-                                 : e == 1 ? Eigen::Vector2d(hi.x(), lo.y() + s * (hi.y() - lo.y()))
-                                 : e == 2 ? Eigen::Vector2d(hi.x() - s * (hi.x() - lo.x()), hi.y())
-                                          : Eigen::Vector2d(lo.x(), hi.y() - s * (hi.y() - lo.y()));
-      const auto px = cam.project(world_from_board * Eigen::Vector3d(ab.x(), ab.y(), 0));
-      if (!px) return false;
-      out->emplace_back(static_cast<int>(std::lround(px->x() * 16)),
-                        static_cast<int>(std::lround(px->y() * 16)));
-    }
+  for (const Eigen::Vector2d& ab : rectangleOutline(lo, hi, 32)) {
+    const auto px = cam.project(world_from_board * Eigen::Vector3d(ab.x(), ab.y(), 0));
+    if (!px) return false;
+    out->emplace_back(static_cast<int>(std::lround(px->x() * 16)),
+                      static_cast<int>(std::lround(px->y() * 16)));
+  }
   return true;
 }
 
@@ -184,21 +178,16 @@ std::optional<Eigen::Vector2d> stripeEnd(const cv::Mat& img, const cv::Mat& mask
     const double d = s[static_cast<size_t>(i)] - sf;
     if (d >= 3 && value[static_cast<size_t>(i)] > half) return std::nullopt;  // lit again
   }
-  // The half-way crossing nearest the fall.
-  for (int i = fall; i > 0 && s[static_cast<size_t>(i)] - sf > -3; --i) {
+  // The half-way crossing nearest the fall: back from it, else on from it, within 3 px.
+  auto crossing = [&](int i) -> std::optional<Eigen::Vector2d> {
     const double hi = value[static_cast<size_t>(i - 1)], lo = value[static_cast<size_t>(i)];
-    if (hi >= half && lo < half) {
-      const double t = s[static_cast<size_t>(i - 1)] + kStep * (hi - half) / (hi - lo);
-      return p0 + t * dir;
-    }
-  }
-  for (int i = fall + 1; i < n && s[static_cast<size_t>(i)] - sf < 3; ++i) {
-    const double hi = value[static_cast<size_t>(i - 1)], lo = value[static_cast<size_t>(i)];
-    if (hi >= half && lo < half) {
-      const double t = s[static_cast<size_t>(i - 1)] + kStep * (hi - half) / (hi - lo);
-      return p0 + t * dir;
-    }
-  }
+    if (hi < half || lo >= half) return std::nullopt;
+    return p0 + (s[static_cast<size_t>(i - 1)] + kStep * (hi - half) / (hi - lo)) * dir;
+  };
+  for (int i = fall; i > 0 && s[static_cast<size_t>(i)] - sf > -3; --i)
+    if (const auto p = crossing(i)) return p;
+  for (int i = fall + 1; i < n && s[static_cast<size_t>(i)] - sf < 3; ++i)
+    if (const auto p = crossing(i)) return p;
   return std::nullopt;
 }
 
@@ -212,6 +201,14 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
                                               const std::function<void(int, int)>& progress) {
   ProjectorCapture out;
   const auto& sets = rec.sets();
+  std::vector<size_t> lit;
+  for (size_t k = 0; k < sets.size(); ++k)
+    if (sets[k].projector_lit) lit.push_back(k);
+  if (lit.empty()) return out;
+  const double m = board.margin_mm, c = o.clearance_mm;
+  const std::string narrow = m < 2 * c + 10 ? "the board's margin (" + std::to_string(m) +
+                                                  " mm) is too narrow to decode stripes on"
+                                            : "";
   // The scanner cameras that were calibrated, and where the recording keeps their frames.
   struct Scanner {
     int rig_index = 0;
@@ -230,10 +227,6 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
     s.decoder = std::make_unique<StripeDecoder>(c, projector, pattern, o.decode);
     scanners.push_back(std::move(s));
   }
-  std::vector<size_t> lit;
-  for (size_t k = 0; k < sets.size(); ++k)
-    if (sets[k].projector_lit) lit.push_back(k);
-  const double m = board.margin_mm, c = o.clearance_mm;
   const double bw = board.widthMm(), bh = board.heightMm();
   auto inMargin = [&](double a, double b) {
     const bool paper = a >= -m + c && a <= bw + m - c && b >= -m + c && b <= bh + m - c;
@@ -252,9 +245,8 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
       ps.problem =
           "no room-lit frame set just before it with the board's pose solved (the board must be "
           "recorded in the room's light, then held still while the projector casts)";
-    } else if (board.margin_mm < 2 * c + 10) {
-      ps.problem = "the board's margin (" + std::to_string(board.margin_mm) +
-                   " mm) is too narrow to decode stripes on";
+    } else if (!narrow.empty()) {
+      ps.problem = narrow;
     } else {
       ps.board_set = k - 1;
       const Eigen::Isometry3d T = board_it->second;
@@ -347,6 +339,11 @@ ProjectorCapture collectProjectorObservations(const store::Recording& rec, const
   return out;
 }
 
+int ProjectorCalibration::setsUsed() const {
+  return static_cast<int>(
+      std::count_if(sets.begin(), sets.end(), [](const ProjectorSetFit& f) { return f.used; }));
+}
+
 ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
                                         const PinholeModel& nominal,
                                         const ProjectorCalibrationOptions& o) {
@@ -436,20 +433,32 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
     build(problem, true, false);
     solve(problem, "the first solve");
   }
+  // Every centre's residual, and the inliers' sum of squares and count per set.
+  auto residuals = [&] {
+    std::vector<double> r(obs.size());
+    for (size_t i = 0; i < obs.size(); ++i)
+      r[i] = residual(i);
+    return r;
+  };
+  auto perSet = [&](const std::vector<double>& r) {
+    std::map<int, std::pair<double, int>> sums;
+    for (size_t i = 0; i < obs.size(); ++i) {
+      if (!inlier[i]) continue;
+      auto& s = sums[obs[i].frame_set];
+      s.first += r[i] * r[i];
+      ++s.second;
+    }
+    return sums;
+  };
   // Outliers (a stripe read as its neighbour is a period off), then sets that fit badly as a
   // whole: the board moved between its room-lit and its projector-lit frame set.
-  std::map<int, std::pair<double, int>> set_sum;
-  for (size_t i = 0; i < obs.size(); ++i) {
-    const double r = residual(i);
-    if (std::abs(r) > o.outlier_px) {
+  const std::vector<double> robust = residuals();
+  for (size_t i = 0; i < obs.size(); ++i)
+    if (std::abs(robust[i]) > o.outlier_px) {
       inlier[i] = false;
       ++res.dropped;
-      continue;
     }
-    auto& s = set_sum[obs[i].frame_set];
-    s.first += r * r;
-    ++s.second;
-  }
+  const auto set_sum = perSet(robust);
   std::vector<double> set_rms;
   for (const auto& [s, sum] : set_sum)
     set_rms.push_back(std::sqrt(sum.first / std::max(sum.second, 1)));
@@ -499,6 +508,10 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
     return std::count(edge_row.begin(), edge_row.end(), row) >= o.min_edge_points / 2;
   };
   fit_fy = res.rows && onEach(top) && onEach(bottom);
+  // What the columns alone gave, for when too few edge points survive their outliers.
+  const Pose column_pose = pose;
+  const double column_f = f, column_cx = cx;
+  const std::array<double, 2> column_k = k;
   if (res.rows) {
     {
       ceres::Problem problem;
@@ -519,6 +532,15 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
       }
     res.edge_sets = static_cast<int>(sets.size());
     res.rows = res.edge_points >= o.min_edge_points && res.edge_sets >= o.min_edge_sets;
+    if (!res.rows) {  // back to the columns' fit: t.y, cy and fy stay the nominal's
+      pose = column_pose;
+      f = column_f;
+      cx = column_cx;
+      k = column_k;
+      cy = nominal.K(1, 2);
+      fy_scale = 1;
+      fit_fy = false;
+    }
   }
   ceres::Problem problem;
   if (res.rows) {
@@ -545,16 +567,10 @@ ProjectorCalibration calibrateProjector(const ProjectorCapture& capture,
   }
 
   // Figures per set and overall.
-  std::map<int, std::pair<double, int>> fit;
+  const auto fit = perSet(residuals());
   double sum2 = 0;
-  for (size_t i = 0; i < obs.size(); ++i) {
-    if (!inlier[i]) continue;
-    const double r = residual(i);
-    auto& s = fit[obs[i].frame_set];
-    s.first += r * r;
-    ++s.second;
-    if (set_used[obs[i].frame_set]) sum2 += r * r;
-  }
+  for (const auto& [set, sum] : fit)
+    if (set_used[set]) sum2 += sum.first;
   res.rms_px = std::sqrt(sum2 / std::max(res.observations, 1));
   for (const auto& [s, n] : per_set) {
     ProjectorSetFit sf;

@@ -113,6 +113,8 @@ struct ProjectorCalibration {
   std::vector<ProjectorSetFit> sets;
   std::vector<std::string> warnings;
   std::string held;  // what is the nominal's
+
+  int setsUsed() const;  // sets whose centres are in the fit
 };
 
 // Fits the projector to the stripe centres, then with the pattern's edges where there are

@@ -1,6 +1,5 @@
 #include "processing/calibration/record.h"
 
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -102,11 +101,8 @@ json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& 
   }
   const auto& p = r.projector;
   const Eigen::Vector3d C = p.center();
-  int used = 0;
-  for (const auto& f : r.sets)
-    used += f.used;
   return {{"lit_frame_sets", capture.sets.size()},
-          {"frame_sets_used", used},
+          {"frame_sets_used", r.setsUsed()},
           {"observations", r.observations},
           {"dropped", r.dropped},
           {"rms_px", r.rms_px},
@@ -133,8 +129,7 @@ json projectorJson(const ProjectorCapture& capture, const ProjectorCalibration& 
 }
 
 std::string projectorNote(const ProjectorCalibration& r, const std::string& nominal_source) {
-  const int used = static_cast<int>(
-      std::count_if(r.sets.begin(), r.sets.end(), [](const ProjectorSetFit& f) { return f.used; }));
+  const int used = r.setsUsed();
   char buf[240];
   if (r.rows)
     std::snprintf(buf, sizeof buf,
