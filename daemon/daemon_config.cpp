@@ -2,11 +2,22 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
+#include <cstdio>
+#include <map>
 #include <set>
+#include <type_traits>
 
 namespace handscan {
 namespace fs = std::filesystem;
 namespace {
+
+// A number as the messages show it: 1e+12, 0.5, -3 (not std::to_string's six decimals).
+std::string show(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
 
 class Reader {
  public:
@@ -25,13 +36,65 @@ class Reader {
            "wrong type (got '" + (v.IsScalar() ? v.Scalar() : std::string("a map or list")) + "')");
     }
   }
+  // A number within [lo, hi] (finite): "must be LO..HI UNIT (got V)".
+  template <typename T>
+  T number(const YAML::Node& n, const std::string& key, const std::string& field, T fallback, T lo,
+           T hi, const char* unit = "") const {
+    const YAML::Node v = n[key];
+    if (!v) return fallback;
+    double d = 0;
+    try {
+      d = v.as<double>();
+    } catch (const YAML::Exception&) {
+      fail(field,
+           "wrong type (got '" + (v.IsScalar() ? v.Scalar() : std::string("a map or list")) + "')");
+    }
+    const std::string range = show(static_cast<double>(lo)) + ".." + show(static_cast<double>(hi)) +
+                              (*unit ? " " : "") + unit;
+    if (!std::isfinite(d) || d < static_cast<double>(lo) || d > static_cast<double>(hi))
+      fail(field, "must be " + range + " (got " + v.Scalar() + ")");
+    if constexpr (std::is_integral_v<T>) {
+      if (d != std::floor(d))
+        fail(field, "must be a whole number, " + range + " (got " + v.Scalar() + ")");
+    }
+    return static_cast<T>(d);
+  }
   void known(const YAML::Node& n, const std::string& prefix,
              const std::set<std::string>& keys) const {
     if (!n || !n.IsMap()) return;
     for (const auto& kv : n) {
-      const std::string k = kv.first.as<std::string>();
+      const std::string k = kv.first.Scalar();
       if (!keys.count(k)) fail(prefix + k, "unknown key");
     }
+  }
+  // Every map of the document: keys are names, each once. yaml-cpp keeps duplicates and reads
+  // the first, so a second `exposure_us:` further down would be ignored silently.
+  void keysUnique(const YAML::Node& n, const std::string& path) const {
+    if (n.IsMap()) {
+      std::map<std::string, int> seen;  // key → line
+      for (const auto& kv : n) {
+        const std::string at = path.empty() ? "" : path + ".";
+        if (!kv.first.IsScalar())
+          fail(path.empty() ? "(top level)" : path,
+               "a key must be a name (got a map or list at line " +
+                   std::to_string(kv.first.Mark().line + 1) + ")");
+        const std::string& k = kv.first.Scalar();
+        const int line = kv.first.Mark().line + 1;
+        if (const auto [it, fresh] = seen.emplace(k, line); !fresh)
+          fail(at + k, "duplicate key (lines " + std::to_string(it->second) + " and " +
+                           std::to_string(line) + ")");
+        keysUnique(kv.second, at + k);
+      }
+    } else if (n.IsSequence()) {
+      for (size_t i = 0; i < n.size(); ++i)
+        keysUnique(n[i], path + "[" + std::to_string(i) + "]");
+    }
+  }
+  // A scalar list item: "FIELD[i]: expected a name (got a map or list)".
+  std::string scalarItem(const YAML::Node& item, const std::string& field,
+                         const std::string& what) const {
+    if (!item.IsScalar()) fail(field, "expected " + what + " (got a map or list)");
+    return item.Scalar();
   }
 
  private:
@@ -75,28 +138,23 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
     e.role = CameraRole::kMarker;
   else
     r.fail(p + "role", "expected scanner or marker (got '" + role + "')");
-  c.width = r.get<int>(n, "width", p + "width", c.width);
-  c.height = r.get<int>(n, "height", p + "height", c.height);
-  if (c.width <= 0 || c.height <= 0)
-    r.fail(p + "width", "size must be positive (got " + std::to_string(c.width) + "x" +
-                            std::to_string(c.height) + ")");
-  c.offset_x = r.get<int>(n, "offset_x", p + "offset_x", c.offset_x);
-  c.offset_y = r.get<int>(n, "offset_y", p + "offset_y", c.offset_y);
+  c.width = r.number<int>(n, "width", p + "width", c.width, 1, 16384, "px");
+  c.height = r.number<int>(n, "height", p + "height", c.height, 1, 16384, "px");
+  c.offset_x = r.number<int>(n, "offset_x", p + "offset_x", c.offset_x, 0, 16384, "px");
+  c.offset_y = r.number<int>(n, "offset_y", p + "offset_y", c.offset_y, 0, 16384, "px");
   const std::string pf =
       r.get<std::string>(n, "pixel_format", p + "pixel_format", toString(c.pixel_format));
   if (!parsePixelFormat(pf, &c.pixel_format))
     r.fail(p + "pixel_format", "expected Mono8, BayerRG8 or RGB8 (got '" + pf + "')");
-  c.exposure_us = r.get<double>(n, "exposure_us", p + "exposure_us", c.exposure_us);
-  if (!(c.exposure_us > 0))
-    r.fail(p + "exposure_us", "must be positive (got " + std::to_string(c.exposure_us) + ")");
-  c.gain_db = r.get<double>(n, "gain_db", p + "gain_db", c.gain_db);
-  c.white_balance_red =
-      r.get<double>(n, "white_balance_red", p + "white_balance_red", c.white_balance_red);
-  c.white_balance_blue =
-      r.get<double>(n, "white_balance_blue", p + "white_balance_blue", c.white_balance_blue);
-  for (const auto& [key, v] : {std::pair{"white_balance_red", c.white_balance_red},
-                               std::pair{"white_balance_blue", c.white_balance_blue}})
-    if (!(v >= 0.1 && v <= 10)) r.fail(p + key, "must be 0.1..10 (got " + std::to_string(v) + ")");
+  // A second at most: the frame set's deadline (pipeline.set_timeout_ms) is checked against
+  // it once the whole file is read.
+  c.exposure_us =
+      r.number<double>(n, "exposure_us", p + "exposure_us", c.exposure_us, 1, 1e6, "us");
+  c.gain_db = r.number<double>(n, "gain_db", p + "gain_db", c.gain_db, -20, 60, "dB");
+  c.white_balance_red = r.number<double>(n, "white_balance_red", p + "white_balance_red",
+                                         c.white_balance_red, 0.1, 10);
+  c.white_balance_blue = r.number<double>(n, "white_balance_blue", p + "white_balance_blue",
+                                          c.white_balance_blue, 0.1, 10);
   const std::string trig = r.get<std::string>(n, "trigger", p + "trigger", toString(c.trigger));
   if (trig == "line")
     c.trigger = TriggerSource::kLine;
@@ -105,28 +163,31 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
   else
     r.fail(p + "trigger", "expected line or software (got '" + trig + "')");
   c.trigger_line = r.get<std::string>(n, "trigger_line", p + "trigger_line", c.trigger_line);
-  c.buffers = r.get<int>(n, "buffers", p + "buffers", c.buffers);
-  if (c.buffers < 2 || c.buffers > 256)
-    r.fail(p + "buffers", "must be 2..256 (got " + std::to_string(c.buffers) + ")");
+  c.buffers = r.number<int>(n, "buffers", p + "buffers", c.buffers, 2, 256);
   c.packet_socket = r.get<bool>(n, "packet_socket", p + "packet_socket", c.packet_socket);
   c.packet_resend = r.get<bool>(n, "packet_resend", p + "packet_resend", c.packet_resend);
-  c.packet_size = r.get<int>(n, "packet_size", p + "packet_size", c.packet_size);
-  c.packet_delay = r.get<int>(n, "packet_delay", p + "packet_delay", c.packet_delay);
+  c.packet_size =
+      r.number<int>(n, "packet_size", p + "packet_size", c.packet_size, 0, 16384, "bytes");
+  c.packet_delay =
+      r.number<int>(n, "packet_delay", p + "packet_delay", c.packet_delay, 0, 1000000000, "ns");
   if (const YAML::Node f = n["faults"]) {
     const std::string fp = p + "faults.";
     r.known(f, fp,
             {"drop", "corrupt", "seed", "lost_from", "lost_until", "stall_from", "stall_until",
              "stall_ms"});
     SimFaults& s = e.faults;
-    s.drop_probability = r.get<double>(f, "drop", fp + "drop", s.drop_probability);
-    if (s.drop_probability < 0 || s.drop_probability > 1) r.fail(fp + "drop", "must be 0..1");
-    s.corrupt_probability = r.get<double>(f, "corrupt", fp + "corrupt", s.corrupt_probability);
+    s.drop_probability = r.number<double>(f, "drop", fp + "drop", s.drop_probability, 0, 1);
+    s.corrupt_probability =
+        r.number<double>(f, "corrupt", fp + "corrupt", s.corrupt_probability, 0, 1);
     s.seed = r.get<uint64_t>(f, "seed", fp + "seed", s.seed);
-    s.lost_from = r.get<int64_t>(f, "lost_from", fp + "lost_from", s.lost_from);
-    s.lost_until = r.get<int64_t>(f, "lost_until", fp + "lost_until", s.lost_until);
-    s.stall_from = r.get<int64_t>(f, "stall_from", fp + "stall_from", s.stall_from);
-    s.stall_until = r.get<int64_t>(f, "stall_until", fp + "stall_until", s.stall_until);
-    s.stall_ms = r.get<double>(f, "stall_ms", fp + "stall_ms", s.stall_ms);
+    // Trigger numbers of the session; -1: never.
+    constexpr int64_t kMaxSeq = int64_t{1} << 40;
+    s.lost_from = r.number<int64_t>(f, "lost_from", fp + "lost_from", s.lost_from, -1, kMaxSeq);
+    s.lost_until = r.number<int64_t>(f, "lost_until", fp + "lost_until", s.lost_until, -1, kMaxSeq);
+    s.stall_from = r.number<int64_t>(f, "stall_from", fp + "stall_from", s.stall_from, -1, kMaxSeq);
+    s.stall_until =
+        r.number<int64_t>(f, "stall_until", fp + "stall_until", s.stall_until, -1, kMaxSeq);
+    s.stall_ms = r.number<double>(f, "stall_ms", fp + "stall_ms", s.stall_ms, 0, 60000, "ms");
   }
 }
 
@@ -169,9 +230,26 @@ fs::path handModelPath(const DaemonConfig& c) {
   return c.sim_clip.empty() ? fs::path() : c.sim_clip / "hand.yaml";
 }
 
+namespace {
+DaemonConfig readDaemonConfig(const fs::path& path);
+}
+
 DaemonConfig loadDaemonConfig(const fs::path& path) {
+  try {
+    return readDaemonConfig(path);
+  } catch (const YAML::Exception& e) {
+    // What the checks above did not foresee still names the file and the place in it.
+    throw ConfigError(path.string() + ": " + e.what());
+  }
+}
+
+namespace {
+DaemonConfig readDaemonConfig(const fs::path& path) {
   const std::string file = path.string();
   YAML::Node root;
+  std::error_code ec;
+  if (fs::is_directory(path, ec))
+    throw ConfigError(file + ": is a folder, not a configuration file");
   try {
     root = YAML::LoadFile(file);
   } catch (const YAML::BadFile&) {
@@ -181,6 +259,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   }
   const Reader r(file);
   if (!root.IsMap()) r.fail("(top level)", "expected a map of settings");
+  r.keysUnique(root, "");
   r.known(root, "",
           {"storage", "store", "calibration", "trigger", "projector", "sim", "pipeline", "cameras",
            "hand_model", "service"});
@@ -211,23 +290,15 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
         r.get<std::string>(s, "codec", "store.codec", store::toString(c.store_codec));
     if (!store::parseCodec(codec, &c.store_codec))
       r.fail("store.codec", "expected raw or lz4 (got '" + codec + "')");
-    const int seg = r.get<int>(s, "segment_mb", "store.segment_mb", 1024);
-    if (seg < 16 || seg > 1 << 20)
-      r.fail("store.segment_mb", "must be 16..1048576 (got " + std::to_string(seg) + ")");
-    c.store_segment_mb = static_cast<uint64_t>(seg);
-    const int budget = r.get<int>(s, "budget_mb", "store.budget_mb", 2048);
-    if (budget < 16 || budget > 1 << 20)
-      r.fail("store.budget_mb", "must be 16..1048576 (got " + std::to_string(budget) + ")");
-    c.store_budget_mb = static_cast<uint64_t>(budget);
-    c.store_compress_threads =
-        r.get<int>(s, "compress_threads", "store.compress_threads", c.store_compress_threads);
-    if (c.store_compress_threads < 0 || c.store_compress_threads > 256)
-      r.fail("store.compress_threads",
-             "must be 0..256 (got " + std::to_string(c.store_compress_threads) + ")");
+    c.store_segment_mb =
+        r.number<uint64_t>(s, "segment_mb", "store.segment_mb", 1024, 16, 1 << 20, "MB");
+    c.store_budget_mb =
+        r.number<uint64_t>(s, "budget_mb", "store.budget_mb", 2048, 16, 1 << 20, "MB");
+    c.store_compress_threads = r.number<int>(s, "compress_threads", "store.compress_threads",
+                                             c.store_compress_threads, 0, 256);
     c.store_direct_io = r.get<bool>(s, "direct_io", "store.direct_io", c.store_direct_io);
-    c.store_sync_ms = r.get<int>(s, "sync_ms", "store.sync_ms", c.store_sync_ms);
-    if (c.store_sync_ms < 0 || c.store_sync_ms > 3600000)
-      r.fail("store.sync_ms", "must be 0..3600000 (got " + std::to_string(c.store_sync_ms) + ")");
+    c.store_sync_ms =
+        r.number<int>(s, "sync_ms", "store.sync_ms", c.store_sync_ms, 0, 3600000, "ms");
   }
   c.calibration = resolve(r.get<std::string>(root, "calibration", "calibration", ""));
   c.hand_model = resolve(r.get<std::string>(root, "hand_model", "hand_model", ""));
@@ -242,13 +313,12 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
              "expected sim, wire, gpiod or software (got '" + c.trigger_driver + "')");
     c.wire_socket = r.get<std::string>(t, "socket", "trigger.socket", c.wire_socket);
     c.gpiod.chip = r.get<std::string>(t, "chip", "trigger.chip", c.gpiod.chip);
-    c.gpiod.camera_line = r.get<int>(t, "camera_line", "trigger.camera_line", c.gpiod.camera_line);
-    c.gpiod.projector_line =
-        r.get<int>(t, "projector_line", "trigger.projector_line", c.gpiod.projector_line);
-    c.gpiod.pulse_us = r.get<int>(t, "pulse_us", "trigger.pulse_us", c.gpiod.pulse_us);
-    if (c.gpiod.pulse_us < 1 || c.gpiod.pulse_us > 100000)
-      r.fail("trigger.pulse_us",
-             "must be 1..100000 (got " + std::to_string(c.gpiod.pulse_us) + ")");
+    c.gpiod.camera_line =
+        r.number<int>(t, "camera_line", "trigger.camera_line", c.gpiod.camera_line, -1, 4095);
+    c.gpiod.projector_line = r.number<int>(t, "projector_line", "trigger.projector_line",
+                                           c.gpiod.projector_line, -1, 4095);
+    c.gpiod.pulse_us =
+        r.number<int>(t, "pulse_us", "trigger.pulse_us", c.gpiod.pulse_us, 1, 100000, "us");
     c.gpiod.active_low = r.get<bool>(t, "active_low", "trigger.active_low", c.gpiod.active_low);
     if (c.trigger_driver == "gpiod" && c.gpiod.camera_line < 0)
       r.fail("trigger.camera_line", "required for the gpiod driver");
@@ -258,20 +328,20 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     const std::string m = r.get<std::string>(p, "mode", "projector.mode", toString(c.projector));
     if (!parseProjectorMode(m, &c.projector))
       r.fail("projector.mode", "expected off, always, strobed or every_nth (got '" + m + "')");
-    c.projector_every = r.get<int>(p, "every", "projector.every", c.projector_every);
-    if (c.projector_every < 1) r.fail("projector.every", "must be >= 1");
+    c.projector_every = r.number<int>(p, "every", "projector.every", c.projector_every, 1, 1000000);
   }
   if (const YAML::Node s = root["sim"]) {
     r.known(s, "sim.", {"clip", "poses", "link", "readout_us", "width", "height"});
     c.sim_clip = resolve(r.get<std::string>(s, "clip", "sim.clip", ""));
-    c.sim_poses = r.get<int>(s, "poses", "sim.poses", c.sim_poses);
-    if (c.sim_poses < 1) r.fail("sim.poses", "must be >= 1");
+    c.sim_poses_set = static_cast<bool>(s["poses"]);
+    c.sim_poses = r.number<int>(s, "poses", "sim.poses", c.sim_poses, 1, 100000);
     const std::string link = r.get<std::string>(s, "link", "sim.link", toString(c.sim_link));
     if (!parseSimLink(link, &c.sim_link))
       r.fail("sim.link", "expected gige, 10gige or none (got '" + link + "')");
-    c.sim_readout_us = r.get<double>(s, "readout_us", "sim.readout_us", c.sim_readout_us);
-    c.sim_width = r.get<int>(s, "width", "sim.width", c.sim_width);
-    c.sim_height = r.get<int>(s, "height", "sim.height", c.sim_height);
+    c.sim_readout_us =
+        r.number<double>(s, "readout_us", "sim.readout_us", c.sim_readout_us, 0, 1e6, "us");
+    c.sim_width = r.number<int>(s, "width", "sim.width", c.sim_width, 16, 16384, "px");
+    c.sim_height = r.number<int>(s, "height", "sim.height", c.sim_height, 16, 16384, "px");
   }
   if (const YAML::Node p = root["pipeline"]) {
     r.known(p, "pipeline.",
@@ -281,25 +351,23 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
         r.fail("pipeline.stages", "expected a list of stages: frame-stats, markers, oneshot");
       c.stages.clear();
       for (size_t i = 0; i < st.size(); ++i) {
-        const std::string name = st[i].as<std::string>();
+        const std::string name =
+            r.scalarItem(st[i], "pipeline.stages[" + std::to_string(i) + "]", "a stage name");
         if (name != "frame-stats" && name != "markers" && name != "oneshot")
           r.fail("pipeline.stages[" + std::to_string(i) + "]",
                  "unknown stage '" + name + "' (known: frame-stats, markers, oneshot)");
         c.stages.push_back(name);
       }
     }
-    c.arm_ms = r.get<int>(p, "arm_ms", "pipeline.arm_ms", c.arm_ms);
-    if (c.arm_ms < 0 || c.arm_ms > 60000)
-      r.fail("pipeline.arm_ms", "must be 0..60000 (got " + std::to_string(c.arm_ms) + ")");
-    c.threads = r.get<size_t>(p, "threads", "pipeline.threads", c.threads);
-    c.max_in_flight = r.get<size_t>(p, "max_in_flight", "pipeline.max_in_flight", c.max_in_flight);
-    c.set_timeout_ms = r.get<int>(p, "set_timeout_ms", "pipeline.set_timeout_ms", c.set_timeout_ms);
-    c.ring_capacity = r.get<size_t>(p, "ring", "pipeline.ring", c.ring_capacity);
+    c.arm_ms = r.number<int>(p, "arm_ms", "pipeline.arm_ms", c.arm_ms, 0, 60000, "ms");
+    c.threads = r.number<size_t>(p, "threads", "pipeline.threads", c.threads, 1, 256);
+    c.max_in_flight =
+        r.number<size_t>(p, "max_in_flight", "pipeline.max_in_flight", c.max_in_flight, 1, 4096);
+    c.set_timeout_ms = r.number<int>(p, "set_timeout_ms", "pipeline.set_timeout_ms",
+                                     c.set_timeout_ms, 1, 60000, "ms");
+    // Frames per camera waiting for the assembler: each ring is allocated whole at start.
+    c.ring_capacity = r.number<size_t>(p, "ring", "pipeline.ring", c.ring_capacity, 2, 65536);
     c.realtime = r.get<bool>(p, "realtime", "pipeline.realtime", c.realtime);
-    if (c.threads < 1 || c.threads > 256) r.fail("pipeline.threads", "must be 1..256");
-    if (c.max_in_flight < 1) r.fail("pipeline.max_in_flight", "must be >= 1");
-    if (c.set_timeout_ms < 1) r.fail("pipeline.set_timeout_ms", "must be >= 1");
-    if (c.ring_capacity < 2) r.fail("pipeline.ring", "must be >= 2");
   }
   if (const YAML::Node sv = root["service"]) {
     r.known(sv, "service.", {"listen", "socket_group", "tls", "tokens", "metrics", "max_streams"});
@@ -318,9 +386,7 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
     }
     o.tokens = resolve(r.get<std::string>(sv, "tokens", "service.tokens", ""));
     o.metrics = r.get<std::string>(sv, "metrics", "service.metrics", "");
-    o.max_streams = r.get<int>(sv, "max_streams", "service.max_streams", o.max_streams);
-    if (o.max_streams < 1 || o.max_streams > 1024)
-      r.fail("service.max_streams", "must be 1..1024 (got " + std::to_string(o.max_streams) + ")");
+    o.max_streams = r.number<int>(sv, "max_streams", "service.max_streams", o.max_streams, 1, 1024);
   }
   const YAML::Node cams = root["cameras"];
   if (!cams)
@@ -348,7 +414,27 @@ DaemonConfig loadDaemonConfig(const fs::path& path) {
   } else {
     r.fail("cameras", "expected a list of cameras");
   }
+  // Files named here must be there now: a session would copy a missing calibration as ''
+  // and `handscan process` would fail on it long after the recording.
+  for (const auto& [key, f] :
+       {std::pair{"calibration", c.calibration}, std::pair{"hand_model", c.hand_model}})
+    if (!f.empty() && !fs::is_regular_file(f, ec)) r.fail(key, "no such file '" + f.string() + "'");
+  // A frame that cannot arrive before its set's deadline leaves every set without it.
+  auto deadline = [&](const CameraEntry& e, const std::string& field) {
+    const double arrive_us = e.config.exposure_us + (e.driver == "sim" ? c.sim_readout_us : 0);
+    if (arrive_us >= c.set_timeout_ms * 1000.0)
+      r.fail(field,
+             show(e.config.exposure_us) + " us" +
+                 (e.driver == "sim" ? " plus sim.readout_us " + show(c.sim_readout_us) + " us"
+                                    : std::string()) +
+                 " is longer than pipeline.set_timeout_ms " + std::to_string(c.set_timeout_ms) +
+                 " ms: every frame set would leave without this camera's frame");
+  };
+  if (c.cameras_from_clip) deadline(c.camera_prototype, "cameras.exposure_us");
+  for (size_t i = 0; i < c.cameras.size(); ++i)
+    deadline(c.cameras[i], "cameras[" + std::to_string(i) + "].exposure_us");
   return c;
 }
+}  // namespace
 
 }  // namespace handscan

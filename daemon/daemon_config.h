@@ -61,6 +61,7 @@ struct DaemonConfig {
   // The simulated rig (sim cameras).
   std::filesystem::path sim_clip;  // empty: synthetic frames
   int sim_poses = 4;
+  bool sim_poses_set = false;  // sim.poses given: a clip with fewer is warned of
   SimLink sim_link = SimLink::kGigE;
   double sim_readout_us = 1000;
   int sim_width = 640, sim_height = 480;  // synthetic frames only

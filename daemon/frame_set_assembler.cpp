@@ -55,6 +55,15 @@ void FrameSetAssembler::stop() {
 }
 
 void FrameSetAssembler::onFrame(FrameRef&& f) {
+  // A buffer that is not the size its header says cannot be recorded readably: refused here,
+  // counted, and its set leaves without it (partial), never recorded at the wrong size.
+  if (const PooledBuffer* b = f.buffer.get();
+      b && b->size != static_cast<size_t>(b->width) * static_cast<size_t>(b->height) *
+                          static_cast<size_t>(bytesPerPixel(b->format))) {
+    camera_counters_[static_cast<size_t>(f.camera)]->malformed.fetch_add(1,
+                                                                         std::memory_order_relaxed);
+    return;
+  }
   // Capture edge: never blocks, never allocates; a full ring drops the frame (counted).
   if (!rings_[static_cast<size_t>(f.camera)]->try_enqueue(std::move(f))) {
     camera_counters_[static_cast<size_t>(f.camera)]->dropped.fetch_add(1,

@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -27,8 +28,21 @@
 
 namespace {
 std::atomic<int> g_signal{0};
+std::atomic<bool> g_hup{false};
 void onSignal(int sig) {
   g_signal = sig;
+}
+// SIGHUP: reload what can be reloaded (the tokens), never stop (systemd's ExecReload sends it).
+void onHangup(int) {
+  g_hup = true;
+}
+
+// The tokens file's change time, to reload it when it is renewed; 0 when absent.
+int64_t changedNs(const std::filesystem::path& p) {
+  struct stat st {};
+  if (p.empty() || ::stat(p.c_str(), &st) != 0) return 0;
+  return static_cast<int64_t>(st.st_ctim.tv_sec) * 1000000000 + st.st_ctim.tv_nsec +
+         static_cast<int64_t>(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
 }
 
 // Serves the rig until a signal: the gRPC service, the metrics page, systemd's notifications.
@@ -60,8 +74,24 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
   spdlog::info("handscand: serving {} cameras on {} (SIGTERM stops)", cameras, where);
   const bool tty = ::isatty(STDERR_FILENO);
   int64_t next_status = monotonicNowNs();
+  int64_t tokens_changed = changedNs(config.service.tokens);
+  int64_t next_tokens_check = monotonicNowNs();
   while (!g_signal.load()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    // A renewed or revoked token counts within 2 s of the file's change, or at once on SIGHUP.
+    const bool hup = g_hup.exchange(false);
+    if (hup || (!config.service.tokens.empty() && monotonicNowNs() >= next_tokens_check)) {
+      next_tokens_check = monotonicNowNs() + 2'000'000'000;
+      const int64_t changed = changedNs(config.service.tokens);
+      if (hup || changed != tokens_changed) {
+        tokens_changed = changed;
+        try {
+          spdlog::info("handscand: {}{}", hup ? "SIGHUP: " : "", server->reloadTokens());
+        } catch (const std::exception& e) {
+          spdlog::error("handscand: {}", e.what());
+        }
+      }
+    }
     if (monotonicNowNs() < next_status) continue;
     next_status = monotonicNowNs() + 5'000'000'000;
     if (!rig.sessionRunning()) continue;
@@ -111,6 +141,17 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return handscan::cli::exitCode(app, e);
   }
+  struct sigaction hup {};
+  hup.sa_handler = onHangup;
+  sigaction(SIGHUP, &hup, nullptr);
+  // `--session ""` is a mistake, not a request for the service.
+  const bool headless = app.count("--session") > 0;
+  if (headless) {
+    if (const std::string why = handscan::sessionNameProblem(session); !why.empty()) {
+      std::fprintf(stderr, "handscand: --session: %s\n", why.c_str());
+      return handscan::cli::kExitUsage;
+    }
+  }
   // Logs on stderr; stdout holds the session's summary only. Our messages name the file and
   // the field; OpenCV's own log lines would only repeat them first.
   spdlog::set_default_logger(spdlog::stderr_color_mt("handscand"));
@@ -155,7 +196,7 @@ int main(int argc, char** argv) {
   sa.sa_handler = onSignal;
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
-  if (session.empty()) return serve(std::move(config), std::move(rig));
+  if (!headless) return serve(std::move(config), std::move(rig));
   if (rate <= 0) {
     std::fprintf(stderr, "handscand: --rate: a headless session needs its trigger rate (Hz > 0)\n");
     return handscan::cli::kExitUsage;
@@ -183,6 +224,8 @@ int main(int argc, char** argv) {
   int64_t next_status = handscan::monotonicNowNs() + every_ns;
   const int64_t started = handscan::monotonicNowNs();
   while (!g_signal.load() && !s.waitTriggers(100)) {
+    if (g_hup.exchange(false))
+      spdlog::info("handscand: SIGHUP: a headless session has nothing to reload; it goes on");
     if (handscan::monotonicNowNs() < next_status) continue;
     next_status += every_ns;
     const auto k = s.counts();
@@ -212,10 +255,10 @@ int main(int argc, char** argv) {
               u(c.complete), u(c.partial));
   std::printf("  processed by the live stages: %llu (%llu skipped while they were busy)\n",
               u(c.processed()), u(c.skipped));
-  bool incomplete = false;
+  if (c.missed > 0)
+    std::printf("  trigger deadlines missed: %llu (skipped, not fired late)\n", u(c.missed));
   if (const auto* st = s.store()) {
     const auto k = st->stats();
-    incomplete = k.recorded != c.pulses;
     std::printf(
         "  frames recorded: %llu of %llu sets; dropped %llu (store_backlog %llu, storage_failed "
         "%llu, write_failed %llu); %.1f MB at %.0f MB/s, %s%s\n",
@@ -228,15 +271,20 @@ int main(int argc, char** argv) {
                "x")
                   .c_str()
             : "");
-    if (incomplete)
-      std::printf(
-          "  THE RECORDING IS INCOMPLETE: %llu of %llu frame sets are not recorded "
-          "(framesets.csv and manifest.json say which and why)\n",
-          u(c.pulses - k.recorded), u(c.pulses));
   } else {
     std::printf("  frames not recorded (--raw records them)\n");
   }
+  // Every set not taken or not recorded whole says so, with its cause, and fails the run.
+  const auto losses = s.losses();
+  if (!losses.empty()) {
+    std::printf(
+        "  THE RECORDING IS INCOMPLETE (framesets.csv and manifest.json say which "
+        "sets):\n");
+    for (const auto& l : losses)
+      std::printf("    %s\n", l.why.c_str());
+  }
   std::printf("  written to %s\n", s.dir().c_str());
-  return s.state() == handscan::SessionState::kFinished && !incomplete ? 0
-                                                                       : handscan::cli::kExitFailed;
+  return s.state() == handscan::SessionState::kFinished && losses.empty()
+             ? 0
+             : handscan::cli::kExitFailed;
 }

@@ -39,6 +39,11 @@ std::unique_ptr<RigDevices> buildRig(DaemonConfig& cfg) {
     } catch (const std::runtime_error& e) {
       throw ConfigError(file + ": sim.clip: " + e.what());
     }
+    // sim.poses is the most served (deploy/sim-rig.yaml says 4 for any clip): fewer is said.
+    if (cfg.sim_poses_set && !cfg.sim_clip.empty() && rig->sim_source->poses() < cfg.sim_poses)
+      spdlog::warn("{}: sim.poses: {} but the clip {} has {} poses: the cameras serve {}", file,
+                   cfg.sim_poses, cfg.sim_clip.string(), rig->sim_source->poses(),
+                   rig->sim_source->poses());
     const bool dark_triggers =
         cfg.projector == ProjectorMode::kOff ||
         (cfg.projector == ProjectorMode::kEveryNth && cfg.projector_every > 1);

@@ -4,12 +4,14 @@
 #include <sys/statvfs.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <ctime>
 
 #include "daemon/marker_stage.h"
 #include "daemon/oneshot_stage.h"
+#include "processing/core/printable.h"
 
 namespace handscan {
 namespace fs = std::filesystem;
@@ -37,10 +39,21 @@ const char* toString(SessionState s) {
   return "?";
 }
 
+std::string sessionNameProblem(const std::string& name) {
+  const std::string rule = "letters, digits and . _ - (1..128, not starting with . _ -) (got '" +
+                           printable(name, 64) + "')";
+  if (name.empty() || name.size() > 128) return rule;
+  if (name[0] == '.' || name[0] == '_' || name[0] == '-') return rule;
+  for (const char ch : name)
+    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '.' && ch != '_' && ch != '-')
+      return rule;
+  return "";
+}
+
 CameraCounts read(const CameraCounters& c) {
   return {c.completed.load(), c.missing_packets.load(), c.resends.load(),
           c.timeouts.load(),  c.underruns.load(),       c.late.load(),
-          c.dropped.load(),   c.reconnects.load()};
+          c.dropped.load(),   c.reconnects.load(),      c.malformed.load()};
 }
 
 Session::Session(const DaemonConfig& config, RigDevices* rig) : config_(config), rig_(rig) {}
@@ -51,7 +64,8 @@ CameraCounts Session::cameraCounters(size_t i) const {
   return {now.completed - t0.completed, now.missing_packets - t0.missing_packets,
           now.resends - t0.resends,     now.timeouts - t0.timeouts,
           now.underruns - t0.underruns, now.late - t0.late,
-          now.dropped - t0.dropped,     now.reconnects - t0.reconnects};
+          now.dropped - t0.dropped,     now.reconnects - t0.reconnects,
+          now.malformed - t0.malformed};
 }
 
 Session::~Session() {
@@ -70,6 +84,15 @@ void Session::start(const SessionSpec& spec) {
   spec_ = spec;
   state_ = SessionState::kStarting;
   const size_t n = rig_->cameras.size();
+  if (const std::string why = sessionNameProblem(spec.name); spec.record && !why.empty()) {
+    fail("name: " + why);
+    throw SessionError(error_);
+  }
+  if (const std::string why = rig_->trigger->unready(); !why.empty()) {
+    fail(why);
+    throw SessionError(error_);
+  }
+  trigger_failed_at_start_ = rig_->trigger->failed();
   // The store holds frames by reference while the disks catch up: the camera pools grow by the
   // sets its budget holds, so a slow disk shows up as store drops, never as capture underruns.
   if (spec.record && spec.raw_frames) {
@@ -99,11 +122,6 @@ void Session::start(const SessionSpec& spec) {
     counters_at_start_.push_back(read(cam.counters()));
   }
   if (spec.record) {
-    if (spec.name.empty() || spec.name.find('/') != std::string::npos || spec.name == "." ||
-        spec.name == "..") {
-      fail("name: '" + spec.name + "' is not a valid session name");
-      throw SessionError(error_);
-    }
     dir_ = config_.storage_root / "sessions" / spec.name;
     if (fs::exists(dir_)) {
       fail("name: session '" + spec.name + "' already exists at " + dir_.string());
@@ -196,6 +214,9 @@ void Session::start(const SessionSpec& spec) {
   assembler_ = std::make_unique<FrameSetAssembler>(
       ao,
       [this](FrameSet&& s) {
+        if (std::none_of(s.frames.begin(), s.frames.end(),
+                         [](const FrameRef& f) { return static_cast<bool>(f.buffer); }))
+          empty_++;
         if (store_) store_->submit(s);
         if (std::unique_lock lock(latest_mutex_, std::try_to_lock); lock.owns_lock())
           for (size_t c = 0; c < s.frames.size() && c < latest_frames_.size(); ++c)
@@ -230,7 +251,11 @@ void Session::start(const SessionSpec& spec) {
   rate_hz_ = spec.rate_hz;
   state_ = SessionState::kRunning;
   if (recorder_) {
-    recorder_->writeManifest(manifest());
+    try {
+      recorder_->writeManifest(manifest());
+    } catch (const std::exception& e) {
+      spdlog::warn("session {}: {} (written again every second)", spec_.name, e.what());
+    }
     monitor_ = std::thread([this] { monitor(); });
   }
   spdlog::info("session {}: running, {} cameras, {} Hz, trigger {}", spec.name, n, spec.rate_hz,
@@ -335,6 +360,17 @@ void Session::trigger() {
 
 void Session::setRate(double hz) {
   if (state_ != SessionState::kRunning || !scheduler_) return;
+  if (spec_.duration_s > 0) {
+    // A session of a duration keeps it: the pulses still to come are the time left at the new
+    // rate (none timed at rate 0, when the controller ends it by the clock).
+    const int64_t end_ns = started_ns_ + static_cast<int64_t>(config_.arm_ms) * 1000000 +
+                           static_cast<int64_t>(spec_.duration_s * 1e9);
+    const double left_s = std::max<double>(0, (end_ns - monotonicNowNs()) / 1e9);
+    const uint64_t sent = scheduler_->pulses();
+    // (a count already reached ends the session: its time is up)
+    scheduler_->setCount(
+        hz > 0 ? std::max<uint64_t>(1, sent + static_cast<uint64_t>(std::floor(left_s * hz))) : 0);
+  }
   scheduler_->setRate(hz);
   rate_hz_ = hz;
   spdlog::info("session {}: trigger rate {} Hz", spec_.name, hz);
@@ -439,8 +475,22 @@ void Session::stop() {
   final_state_ = state_ == SessionState::kStopping ? SessionState::kFinished : state_.load();
   bus_.closeAll();
   if (recorder_) {
+    // The space held back since the start takes the last tables' lines and the manifest even
+    // when the frames filled the disk.
+    recorder_->releaseReserve();
     recorder_->finish();
-    recorder_->writeManifest(manifest());
+    try {
+      recorder_->writeManifest(manifest());
+    } catch (const std::exception& e) {
+      // Never out of stop(): what was recorded stays, and the error says why the manifest lags.
+      if (error_.empty()) error_ = e.what();
+      final_state_ = SessionState::kFailed;
+      spdlog::error("session {}: {}", spec_.name, e.what());
+      try {
+        recorder_->writeManifest(manifest());  // smaller now? one more try, with the error
+      } catch (const std::exception&) {
+      }
+    }
   }
   state_ = *final_state_;
   const SessionCounts c = counts();
@@ -501,6 +551,8 @@ void Session::onResult(FrameSetResult&& r) {
 SessionCounts Session::counts() const {
   SessionCounts c;
   c.pulses = scheduler_ ? scheduler_->pulses() : 0;
+  c.missed = scheduler_ ? scheduler_->missed() : 0;
+  c.empty = empty_;
   c.complete = complete_;
   c.partial = partial_;
   c.skipped = skipped_;
@@ -511,6 +563,76 @@ SessionCounts Session::counts() const {
     c.store_dropped = st.dropped();
   }
   return c;
+}
+
+std::vector<SessionLoss> Session::losses() const {
+  std::vector<SessionLoss> out;
+  const SessionCounts c = counts();
+  if (c.missed > 0)
+    out.push_back({c.missed, "trigger_missed",
+                   fmt::format("{} trigger deadlines missed: the trigger thread was held past them "
+                               "(a stopped process or a stalled machine) and no frame set was "
+                               "taken for them",
+                               c.missed)});
+  if (const uint64_t f = rig_->trigger ? rig_->trigger->failed() - trigger_failed_at_start_ : 0)
+    out.push_back(
+        {f, "trigger_failed",
+         fmt::format("{} trigger pulses could not be sent on {}", f, rig_->trigger->describe())});
+  const SessionState now = state_.load();
+  const bool over = now == SessionState::kFinished || now == SessionState::kFailed;
+  if (over && c.complete + c.partial < c.pulses)
+    out.push_back({c.pulses - c.complete - c.partial, "not_assembled",
+                   fmt::format("{} triggers left no frame set (the session stopped before their "
+                               "deadline passed)",
+                               c.pulses - c.complete - c.partial)});
+  if (c.partial > 0) {
+    // Which cameras were missing, and what their drivers counted.
+    std::string who;
+    size_t named = 0, more = 0;
+    for (size_t i = 0; i < rig_->cameras.size() && assembler_; ++i) {
+      const uint64_t sets = c.complete + c.partial,
+                     got = assembler_->framesMatched(static_cast<int>(i));
+      if (got >= sets) continue;
+      if (named == 8) {
+        ++more;
+        continue;
+      }
+      const CameraCounts k = cameraCounters(i);
+      std::string causes;
+      for (const auto& [n, v] :
+           {std::pair{"timeouts", k.timeouts}, std::pair{"missing_packets", k.missing_packets},
+            std::pair{"underruns", k.underruns}, std::pair{"dropped", k.dropped},
+            std::pair{"late", k.late}, std::pair{"malformed", k.malformed}})
+        if (v > 0) causes += fmt::format("{}{} {}", causes.empty() ? "" : ", ", v, n);
+      if (rig_->cameras[i]->state() == CameraState::kLost)
+        causes += causes.empty() ? "lost" : ", lost";
+      who +=
+          fmt::format("{}{} missing from {}{}", named ? "; " : "", config_.cameras[i].config.name,
+                      sets - got, causes.empty() ? "" : " (" + causes + ")");
+      ++named;
+    }
+    if (more) who += fmt::format("; and {} more cameras", more);
+    out.push_back({c.partial, "partial",
+                   fmt::format("{} frame sets partial{}: {}", c.partial,
+                               c.empty ? fmt::format(" ({} without any frame)", c.empty) : "",
+                               who.empty() ? "frames missing" : who)});
+  }
+  if (store_) {
+    const store::StoreStats st = store_->stats();
+    for (const auto& [cause, n] : {std::pair{store::kDropBacklog, st.dropped_backlog},
+                                   std::pair{store::kDropFailed, st.dropped_failed},
+                                   std::pair{store::kDropWrite, st.dropped_write}})
+      if (n > 0)
+        out.push_back({n, cause,
+                       fmt::format("{} frame sets not recorded by the store: {}{}", n, cause,
+                                   st.failure.empty() ? "" : " (" + st.failure + ")")});
+    const uint64_t fated = st.recorded + st.dropped();
+    if (over && fated < st.submitted)
+      out.push_back({st.submitted - fated, "store_unknown",
+                     fmt::format("{} frame sets submitted to the store have no fate yet",
+                                 st.submitted - fated)});
+  }
+  return out;
 }
 
 std::vector<double> Session::latenciesMs() const {
@@ -559,14 +681,24 @@ nlohmann::json Session::manifest() const {
   if (scheduler_) {
     const LatenessStats l = scheduler_->lateness();
     m["trigger"]["pulses"] = c.pulses;
+    m["trigger"]["missed_deadlines"] = c.missed;
+    m["trigger"]["failed_pulses"] =
+        rig_->trigger ? rig_->trigger->failed() - trigger_failed_at_start_ : 0;
     m["trigger"]["realtime"] = scheduler_->realtime();
     m["trigger"]["lateness_us"] = {{"p50", l.p50_us}, {"p99", l.p99_us}, {"max", l.max_us}};
   }
   m["frame_sets"] = {{"complete", c.complete},
                      {"partial", c.partial},
+                     {"without_frames", c.empty},
                      {"processed", c.processed()},
                      {"skipped_by_stages", c.skipped}};
   if (store_) m["store"] = storeManifest();
+  // Every set not taken or not recorded whole, by cause: what the exit status stands on.
+  json losses = json::array();
+  for (const SessionLoss& l : this->losses())
+    losses.push_back({{"sets", l.sets}, {"cause", l.cause}, {"why", l.why}});
+  m["incomplete"] = !losses.empty();
+  m["losses"] = losses;
   if (assembler_) {
     const auto& a = assembler_->counters();
     m["frames"] = {{"matched", a.frames_matched.load()},
@@ -596,7 +728,8 @@ nlohmann::json Session::manifest() const {
            {"underruns", k.underruns},
            {"late", k.late},
            {"dropped", k.dropped},
-           {"reconnects", k.reconnects}}}});
+           {"reconnects", k.reconnects},
+           {"malformed", k.malformed}}}});
   }
   m["cameras"] = cams;
   m["files"] = {{"triggers", "triggers.csv"},

@@ -38,6 +38,11 @@ class SessionError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// What is wrong with a session name (a folder under <storage>/sessions), or empty: 1..128
+// letters, digits and . _ -, not starting with . _ or -. The daemon's headless --session and
+// StartSession both hold to it.
+std::string sessionNameProblem(const std::string& name);
+
 struct SessionSpec {
   std::string name;                   // folder name under <storage>/sessions; must not exist yet
   uint64_t frames = 0;                // trigger count, 0: until stopped
@@ -59,7 +64,7 @@ struct SessionSpec {
 // they come from Session::cameraCounters.
 struct CameraCounts {
   uint64_t completed = 0, missing_packets = 0, resends = 0, timeouts = 0, underruns = 0, late = 0,
-           dropped = 0, reconnects = 0;
+           dropped = 0, reconnects = 0, malformed = 0;
 };
 CameraCounts read(const CameraCounters& c);
 
@@ -72,7 +77,9 @@ struct StageLatency {
 
 struct SessionCounts {
   uint64_t pulses = 0;
+  uint64_t missed = 0;                 // trigger deadlines skipped (held past them), no set
   uint64_t complete = 0, partial = 0;  // what the assembler made of the triggers
+  uint64_t empty = 0;                  // of the partial sets, those without any frame
   uint64_t skipped = 0;                // sets the live stages did not process (still recorded)
   uint64_t results = 0;
   // With frames recorded: sets the store recorded, and dropped (store_dropped by cause in the
@@ -80,6 +87,13 @@ struct SessionCounts {
   uint64_t recorded = 0, store_dropped = 0;
 
   uint64_t processed() const { return complete + partial - skipped; }
+};
+
+// Frame sets that were not taken or not recorded whole, for one cause.
+struct SessionLoss {
+  uint64_t sets = 0;
+  std::string cause;  // a short name: trigger_missed, trigger_failed, partial, store_backlog...
+  std::string why;    // a sentence for the operator, naming cameras and counters
 };
 
 // \context All public functions from one control thread, except state(), counts() and
@@ -105,6 +119,11 @@ class Session {
 
   SessionState state() const { return state_.load(); }
   SessionCounts counts() const;
+  // What kept frame sets from being taken or recorded whole, one entry per cause; empty when
+  // every planned trigger's set is complete (and recorded, with frames recorded). A session
+  // with any loss is incomplete: handscand exits 1, the service says incomplete.
+  // \threadsafe
+  std::vector<SessionLoss> losses() const;
   const std::filesystem::path& dir() const { return dir_; }
   const std::string& error() const { return error_; }
   const SessionSpec& spec() const { return spec_; }
@@ -165,7 +184,8 @@ class Session {
   std::unique_ptr<TriggerScheduler> scheduler_;
   ResultBus bus_;
   ResultBus* daemon_bus_ = nullptr;
-  std::atomic<uint64_t> complete_{0}, partial_{0}, skipped_{0}, results_{0};
+  std::atomic<uint64_t> complete_{0}, partial_{0}, skipped_{0}, results_{0}, empty_{0};
+  uint64_t trigger_failed_at_start_ = 0;
   uint64_t logged_drops_ = 0;  // store drops already logged (monitor thread)
   mutable std::mutex latency_mutex_;
   std::vector<double> latencies_ms_;

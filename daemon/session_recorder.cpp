@@ -1,8 +1,13 @@
 #include "daemon/session_recorder.h"
 
 #include <fcntl.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
+#include <algorithm>
+
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <stdexcept>
 
@@ -27,6 +32,22 @@ SessionRecorder::SessionRecorder(RecorderOptions options) : options_(std::move(o
                "emitted_ns,processed_ns,latency_ms\n");
   stats_ = open(options_.dir / "results" / "frame_stats.csv",
                 "seq,camera,status,mean_level,green_dots\n");
+  // Held back from the frames for the last writes (a disk that fills up must still take the
+  // final manifest); a disk already too full for it just goes without.
+  if (const int fd = ::open((options_.dir / "reserve.bin").c_str(),
+                            O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+      fd >= 0) {
+    struct statvfs v {};
+    const uint64_t free =
+        ::statvfs(options_.dir.c_str(), &v) == 0 ? static_cast<uint64_t>(v.f_bavail) * v.f_frsize : 0;
+    const uint64_t bytes = std::min<uint64_t>(kReserveBytes, free / 16);
+    if (bytes < 4096 || ::fallocate(fd, 0, 0, static_cast<off_t>(bytes)) != 0) {
+      ::close(fd);
+      fs::remove(options_.dir / "reserve.bin");
+    } else {
+      ::close(fd);
+    }
+  }
   thread_ = std::thread([this] { run(); });
 }
 
@@ -152,19 +173,38 @@ void SessionRecorder::finish() {
     }
 }
 
+void SessionRecorder::releaseReserve() {
+  std::error_code ec;
+  fs::remove(options_.dir / "reserve.bin", ec);
+}
+
 void SessionRecorder::writeManifest(const nlohmann::json& manifest) {
   const fs::path tmp = options_.dir / "manifest.json.tmp";
-  {
-    std::ofstream f(tmp);
-    f << manifest.dump(2) << "\n";
-    if (!f) throw std::runtime_error(tmp.string() + ": cannot write");
+  const std::string text = manifest.dump(2) + "\n";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error(tmp.string() + ": cannot create: " + std::strerror(errno));
+  size_t off = 0;
+  int err = 0;
+  while (off < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + off, text.size() - off);
+    if (n > 0) {
+      off += static_cast<size_t>(n);
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
+      err = n < 0 ? errno : ENOSPC;
+      break;
+    }
   }
-  const int fd = ::open(tmp.c_str(), O_RDONLY);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
+  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  ::close(fd);
+  std::error_code ec;
+  if (err == 0) fs::rename(tmp, options_.dir / "manifest.json", ec);
+  if (err != 0 || ec) {
+    fs::remove(tmp, ec);  // the previous manifest stays whole
+    throw std::runtime_error((options_.dir / "manifest.json").string() +
+                             ": cannot write: " + (err ? std::strerror(err) : ec.message()));
   }
-  fs::rename(tmp, options_.dir / "manifest.json");
 }
 
 }  // namespace handscan

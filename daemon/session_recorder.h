@@ -38,8 +38,14 @@ class SessionRecorder {
   void record(const ResultPtr& result);
   // Waits until every recorded result is on disk, then closes the files.
   void finish();
-  // Replaces manifest.json atomically (write to a temporary file, fsync, rename).
+  // Replaces manifest.json atomically (write to a temporary file, fsync, rename). Throws
+  // std::runtime_error naming the file when it cannot (disk full); the temporary file is gone
+  // and the previous manifest stays.
   void writeManifest(const nlohmann::json& manifest);
+  // Gives back the space held since the start for the session's last writes (reserve.bin):
+  // on a disk the frames filled, the final tables and manifest still fit.
+  void releaseReserve();
+  static constexpr uint64_t kReserveBytes = 2ull << 20;
 
   uint64_t written() const { return written_.load(); }
 

@@ -51,6 +51,7 @@ TriggerScheduler::~TriggerScheduler() {
 void TriggerScheduler::start(const TriggerPlan& plan) {
   if (thread_.joinable()) throw std::logic_error("TriggerScheduler::start: already running");
   plan_ = plan;
+  count_ = plan.count;
   stop_ = false;
   finished_ = false;
   thread_ = std::thread([this] { run(); });
@@ -126,7 +127,10 @@ void TriggerScheduler::run() {
   int64_t t0 = monotonicNowNs() + plan_.arm_ns;
   int64_t last_planned = 0;
   uint64_t k = 0;
-  auto done = [&] { return plan_.count > 0 && pulses_.load() >= plan_.count; };
+  auto done = [&] {
+    const uint64_t n = count_.load();
+    return n > 0 && pulses_.load() >= n;
+  };
   while (!stop_ && !done()) {
     if (const int64_t p = new_period_ns_.exchange(-1); p >= 0) {
       // A new rate: its first pulse one new period after the last timed one (or from now).
@@ -151,6 +155,14 @@ void TriggerScheduler::run() {
     }
     const int64_t planned = t0 + static_cast<int64_t>(k) * period;
     const int64_t now = monotonicNowNs();
+    if (now - planned > period / 2) {
+      // Held past the deadline: skip to the first deadline no more than half a period gone.
+      const uint64_t next = static_cast<uint64_t>((now - period / 2 - t0 + period - 1) / period);
+      const uint64_t skipped = std::max<uint64_t>(1, next - k);
+      missed_ += skipped;
+      k += skipped;
+      continue;
+    }
     if (planned - now > kSleepSliceNs) {
       const int64_t until = now + kSleepSliceNs;
       timespec ts{static_cast<time_t>(until / 1000000000), static_cast<long>(until % 1000000000)};
@@ -160,6 +172,7 @@ void TriggerScheduler::run() {
     timespec ts{static_cast<time_t>(planned / 1000000000), static_cast<long>(planned % 1000000000)};
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
+    if (monotonicNowNs() - planned > period / 2) continue;  // stopped in the sleep: skipped above
     fire(planned);
     last_planned = planned;
     ++k;

@@ -1,5 +1,11 @@
 // Raises trigger pulses on absolute deadlines (clock_nanosleep on CLOCK_MONOTONIC), at any
 // rate including none (manual triggers only), and keeps the trigger log.
+//
+// A deadline the thread reaches more than half a period late (the process was stopped, the
+// machine stalled) is skipped and counted in missed(), never fired late: catching up would send
+// the missed pulses in a burst microseconds apart, which real cameras cannot take. Pulses keep
+// the period's grid; a plan's `count` is of pulses sent, so a session with missed deadlines
+// ends later by them.
 #pragma once
 
 #include <atomic>
@@ -57,6 +63,12 @@ class TriggerScheduler {
   void trigger();
   // A new rate from the next pulse on, one period after the last (0: manual triggers only).
   void setRate(double hz);
+  // Pulses to send in all from now on (0: until stopped), e.g. when a rate change keeps a
+  // session's duration. A count already reached ends the plan at once.
+  void setCount(uint64_t count) {
+    count_ = count;
+    wake_.notify_all();
+  }
   // Stops after the current pulse; returns once the thread has ended.
   void stop();
   // True once `count` pulses went out (or after stop()).
@@ -64,6 +76,8 @@ class TriggerScheduler {
   void waitFinished();
 
   uint64_t pulses() const { return pulses_.load(); }
+  // Deadlines skipped because they were reached more than half a period late.
+  uint64_t missed() const { return missed_.load(); }
   bool realtime() const { return realtime_.load(); }
   LatenessStats lateness() const;
 
@@ -79,6 +93,8 @@ class TriggerScheduler {
   std::atomic<bool> finished_{false};
   std::atomic<bool> realtime_{false};
   std::atomic<uint64_t> pulses_{0};
+  std::atomic<uint64_t> missed_{0};
+  std::atomic<uint64_t> count_{0};  // the plan's count, or setCount's
   std::atomic<uint64_t> manual_{0};
   std::atomic<int64_t> new_period_ns_{-1};  // -1: no change pending
   std::mutex mutex_;

@@ -2,8 +2,10 @@
 # Installs the Debian 12 packages that handscan's build, tests and demo need.
 # Idempotent: when every package is present it only checks (well under a second).
 # Works as root or through sudo. HANDSCAN_SKIP_DEPS=1 skips it entirely.
-# --tsan also installs clang and its ThreadSanitizer runtime (make tsan); --bench the references
-# the analysis benchmark compares with (make bench): Open3D's Python module and CGAL's headers.
+# --tsan also installs clang and its ThreadSanitizer runtime (make tsan); --asan clang and its
+# AddressSanitizer/UBSan runtimes (make asan); --fuzz those and libFuzzer (make fuzz); --bench
+# the references the analysis benchmark compares with (make bench): Open3D's Python module and
+# CGAL's headers.
 set -euo pipefail
 
 PACKAGES=(
@@ -27,13 +29,18 @@ PACKAGES=(
   libcpp-httplib-dev                               # the Prometheus metrics page
   openssl                                          # deploy/make-credentials.sh (CA, certificates)
   tmux                                             # handscanctl monitor's screen test
+  prometheus                                       # promtool check metrics on the served page
 )
 
 for arg in "$@"; do
   case "$arg" in
-    --tsan) PACKAGES+=(clang libclang-rt-14-dev) ;;
+    --tsan | --asan) PACKAGES+=(clang libclang-rt-14-dev) ;;
+    --fuzz) PACKAGES+=(clang libclang-rt-14-dev libfuzzer-14-dev) ;;
     --bench) PACKAGES+=(python3-open3d libcgal-dev) ;;
-    *) echo "install-deps: unknown option '$arg' (known: --tsan, --bench)" >&2; exit 2 ;;
+    *)
+      echo "install-deps: unknown option '$arg' (known: --tsan, --asan, --fuzz, --bench)" >&2
+      exit 2
+      ;;
   esac
 done
 

@@ -57,6 +57,11 @@ struct LogRead {
 LogRead readLog(const fs::path& session) {
   LogRead r;
   const fs::path p = session / "sets.jsonl";
+  std::error_code ec;
+  if (fs::is_directory(p, ec)) {
+    r.problems.push_back(p.string() + ": a folder, not the commit log (no set can be read)");
+    return r;
+  }
   std::ifstream f(p, std::ios::binary);
   if (!f) {
     r.problems.push_back(p.string() + ": missing (no set was committed)");
@@ -170,6 +175,12 @@ bool SessionReader::read(const SetLine& set, size_t camera, StoredFrame* frame) 
     throw StoreError(where(path, it->offset) + ": the record is of set " + std::to_string(h.seq) +
                      " camera " + std::to_string(h.camera) + ", the log says set " +
                      std::to_string(set.seq) + " camera " + std::to_string(camera));
+  // Before anything is allocated for it: the record must fit in its file.
+  struct stat st {};
+  if (::fstat(fd.fd, &st) != 0 ||
+      it->offset + kHeaderBytes + h.payload_bytes > static_cast<uint64_t>(st.st_size))
+    throw StoreError(where(path, it->offset) + ": torn record: the payload (" +
+                     std::to_string(h.payload_bytes) + " bytes) runs past the end of the file");
   std::vector<uint8_t> stored;
   frame->pixels.resize(h.raw_bytes);
   uint8_t* dst = h.codec == Codec::kRaw ? frame->pixels.data()
@@ -320,6 +331,28 @@ RepairReport repairSession(const fs::path& session,
     added += encodeSetLine(line);
     ++rep.recovered;
   }
+  // The space a killed daemon held back for its last writes (session_recorder.h).
+  {
+    std::error_code ec;
+    const uint64_t held = fs::file_size(session / "reserve.bin", ec);
+    if (!ec && fs::remove(session / "reserve.bin", ec)) rep.released_bytes += held;
+  }
+  // A killed writer left its segments' reservations (fallocate KEEP_SIZE) allocated past their
+  // ends: a truncate to each one's length gives them back to the disk.
+  for (size_t c = 0; c < layout.cameras.size(); ++c)
+    for (uint32_t k = 0;; ++k) {
+      const fs::path seg = layout.segmentPath(session, c, k);
+      const int fd = ::open(seg.c_str(), O_WRONLY | O_CLOEXEC);
+      if (fd < 0) break;
+      struct stat st {};
+      if (::fstat(fd, &st) == 0 && static_cast<uint64_t>(st.st_blocks) * 512 >
+                                       static_cast<uint64_t>(st.st_size) + 4096 * 2) {
+        if (::ftruncate(fd, st.st_size) == 0)
+          rep.released_bytes +=
+              static_cast<uint64_t>(st.st_blocks) * 512 - static_cast<uint64_t>(st.st_size);
+      }
+      ::close(fd);
+    }
   if (!added.empty() || !log.clean_end) {
     std::string text;
     for (const auto& [line, t] : log.lines)
@@ -333,14 +366,26 @@ RepairReport repairSession(const fs::path& session,
     nlohmann::json m;
     try {
       m = nlohmann::json::parse(f);
+      if (!m.is_object()) throw std::invalid_argument("not a JSON object");
     } catch (const std::exception& e) {
-      throw StoreError(mp.string() + ": not JSON: " + e.what());
+      // The log is repaired all the same; the manifest is left as it is, and said so.
+      rep.problems.push_back(mp.string() + ": unreadable, left as it is: " + e.what());
+      return rep;
     }
-    rep.previous_state = m.value("state", "");
+    rep.previous_state = m.contains("state") && m["state"].is_string()
+                             ? m["state"].get<std::string>()
+                             : std::string();
     const bool unfinished = rep.previous_state == "starting" || rep.previous_state == "running" ||
                             rep.previous_state == "stopping";
     if (unfinished || rep.log_rewritten) {
       if (unfinished) m["state"] = "interrupted";
+      // The counts the killed daemon last wrote lag behind its log: the log's count now.
+      if (m.contains("store") && m["store"].is_object()) {
+        size_t recorded = rep.recovered;
+        for (const auto& [line, t] : log.lines)
+          recorded += line.dropped.empty() ? 1 : 0;
+        m["store"]["sets_recorded"] = recorded;
+      }
       const std::time_t now = std::time(nullptr);
       char buf[32];
       std::strftime(buf, sizeof buf, "%FT%TZ", std::gmtime(&now));

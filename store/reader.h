@@ -79,7 +79,8 @@ struct RepairReport {
   size_t incomplete = 0;   // uncommitted sets with some records missing: left out (records kept)
   size_t bad_records = 0;  // records skipped for a bad CRC or a torn tail
   bool log_rewritten = false;
-  std::string previous_state;  // the manifest's state before repair
+  uint64_t released_bytes = 0;  // reserved past the segments' ends by the killed writer, freed
+  std::string previous_state;   // the manifest's state before repair
   std::vector<std::string> problems;
 };
 

@@ -79,6 +79,7 @@ T get(const uint8_t* in, size_t offset) {
 }
 
 constexpr size_t kPayloadCrcAt = 136, kHeaderCrcAt = 140;
+constexpr uint32_t kMaxSide = 16384;  // a camera's largest width or height (daemon_config)
 
 bool bayerPlanes(PixelFormat f, int w, int h) {
   return f == PixelFormat::kBayerRG8 && w % 2 == 0 && h % 2 == 0;
@@ -152,6 +153,12 @@ HeaderCheck decodeHeader(const uint8_t* in, RecordHeader* h, std::string* why) {
   h->format = static_cast<PixelFormat>(format);
   h->width = get<uint32_t>(in, 68);
   h->height = get<uint32_t>(in, 72);
+  // As large as a camera may be configured: a crafted header cannot make a reader allocate
+  // gigabytes before it finds the record does not fit its file.
+  if (h->width > kMaxSide || h->height > kMaxSide)
+    return bad(HeaderCheck::kBadField,
+               "size: at most " + std::to_string(kMaxSide) + "x" + std::to_string(kMaxSide) +
+                   " (got " + std::to_string(h->width) + "x" + std::to_string(h->height) + ")");
   const uint32_t codec = get<uint32_t>(in, 76);
   if (codec > static_cast<uint32_t>(Codec::kLz4))
     return bad(HeaderCheck::kBadField, "codec: " + std::to_string(codec));
@@ -164,10 +171,27 @@ HeaderCheck decodeHeader(const uint8_t* in, RecordHeader* h, std::string* why) {
   if (h->raw_bytes != expect_raw)
     return bad(HeaderCheck::kBadField, "raw bytes: expected " + std::to_string(expect_raw) +
                                            " (got " + std::to_string(h->raw_bytes) + ")");
+  if (h->codec == Codec::kRaw && h->payload_bytes != h->raw_bytes)
+    return bad(HeaderCheck::kBadField, "payload bytes: a raw record stores its " +
+                                           std::to_string(h->raw_bytes) + " raw bytes (got " +
+                                           std::to_string(h->payload_bytes) + ")");
+  if (h->codec == Codec::kLz4 &&
+      h->payload_bytes > static_cast<uint64_t>(LZ4_compressBound(static_cast<int>(h->raw_bytes))))
+    return bad(HeaderCheck::kBadField, "payload bytes: more than lz4 makes of " +
+                                           std::to_string(h->raw_bytes) + " bytes (got " +
+                                           std::to_string(h->payload_bytes) + ")");
   if (h->record_bytes != recordBytes(h->payload_bytes))
     return bad(HeaderCheck::kBadField, "record bytes: " + std::to_string(h->record_bytes));
   const char* name = reinterpret_cast<const char*>(in + 104);
   h->camera_name.assign(name, strnlen(name, 31));
+  // The rest of the name field and bytes 144..511 are zero when written: the CRC does not cover
+  // the latter, so they are checked here (a record changed there is not the one written).
+  for (size_t i = 104 + h->camera_name.size(); i < 136; ++i)
+    if (in[i] != 0) return bad(HeaderCheck::kBadField, "camera name: bytes after its end not zero");
+  for (size_t i = kHeaderCrcAt + 4; i < kHeaderBytes; ++i)
+    if (in[i] != 0)
+      return bad(HeaderCheck::kBadField,
+                 "reserved bytes 144..511: byte " + std::to_string(i) + " is not zero");
   h->payload_crc = get<uint32_t>(in, kPayloadCrcAt);
   return HeaderCheck::kOk;
 }

@@ -157,8 +157,10 @@ void Recording::openClip() {
   }
   if (!fs::exists(calibrationPath()))
     throw std::invalid_argument(calibrationPath().string() + ": missing; a clip carries its rig");
-  for (const auto& c : loadRig(calibrationPath()).cameras)
+  for (const auto& c : loadRig(calibrationPath()).cameras) {
     cameras_.push_back(c.name);
+    clip_sizes_.emplace_back(c.width, c.height);
+  }
   if (poses < 0) {  // an older clip.yaml: the pose folders from 0 on
     poses = 0;
     while (fs::is_directory(folder_ / "frames" / poseDirName(static_cast<uint64_t>(poses))))
@@ -183,11 +185,16 @@ void Recording::openSession() {
   const fs::path mpath = folder_ / "manifest.json";
   nlohmann::json m;
   {
+    // A damaged manifest costs its facts (the rate, the clip), not the recording: the store and
+    // the tables are read without it, as the Python reader does.
     std::ifstream f(mpath);
     try {
       m = nlohmann::json::parse(f);
-    } catch (const nlohmann::json::exception& e) {
-      throw std::invalid_argument(mpath.string() + ": not JSON (" + e.what() + ")");
+      if (!m.is_object()) throw std::invalid_argument("not a JSON object");
+    } catch (const std::exception& e) {
+      problems_.push_back(mpath.string() + ": unreadable (" + e.what() +
+                          "): the session is read without it");
+      m = nlohmann::json::object();
     }
   }
   calibration_file_ = "calibration.yaml";
@@ -237,9 +244,11 @@ void Recording::openSession() {
     }
   }
   CsvTable framesets;
+  std::vector<uint64_t> said_recorded;  // framesets.csv's recorded = 1
   if (readCsv(folder_ / "framesets.csv", &framesets)) {
     const int seq = framesets.column("seq"), outcome = framesets.column("outcome"),
-              t = framesets.column("trigger_ns"), drop = framesets.column("drop_cause");
+              t = framesets.column("trigger_ns"), drop = framesets.column("drop_cause"),
+              recorded = framesets.column("recorded");
     for (size_t i = 0; seq >= 0 && i < framesets.rows.size(); ++i) {
       const auto& row = framesets.rows[i];
       uint64_t k = 0;
@@ -260,6 +269,9 @@ void Recording::openSession() {
       const bool said = drop >= 0 && static_cast<size_t>(drop) < row.size() &&
                         !row[static_cast<size_t>(drop)].empty();
       s.cause = said ? row[static_cast<size_t>(drop)] : kNotRecorded;
+      if (recorded >= 0 && static_cast<size_t>(recorded) < row.size() &&
+          row[static_cast<size_t>(recorded)] == "1")
+        said_recorded.push_back(k);
     }
   }
 
@@ -275,6 +287,12 @@ void Recording::openSession() {
       s.cameras = 0;
       s.cause = d.cause;
     }
+    // The manifest's cameras are the rig's: a layout with fewer lost some.
+    if (m.contains("cameras") && m["cameras"].is_array() && m["cameras"].size() != cameras_.size())
+      contradictions_.push_back(
+          (folder_ / "store.json").string() + " lists " + std::to_string(cameras_.size()) +
+          " cameras where manifest.json has " + std::to_string(m["cameras"].size()) +
+          ": the store's layout is damaged (frames of the others are not read)");
     const auto& lines = reader_->sets();
     for (size_t i = 0; i < lines.size(); ++i) {
       const SetLine& l = lines[i];
@@ -289,6 +307,30 @@ void Recording::openSession() {
       s.cause = s.has_frames ? "" : kNoCameras;
       store_line_[l.seq] = i;
     }
+    // Sets the daemon saw recorded that the log does not hold (nor drops).
+    std::set<uint64_t> logged;
+    for (const auto& l : lines)
+      logged.insert(l.seq);
+    for (const auto& d : reader_->dropped())
+      logged.insert(d.seq);
+    std::vector<uint64_t> lost;
+    for (uint64_t k : said_recorded)
+      if (!logged.count(k)) lost.push_back(k);
+    if (!lost.empty()) {
+      std::string seqs;
+      for (size_t i = 0; i < lost.size() && i < 8; ++i)
+        seqs += (i ? " " : "") + std::to_string(lost[i]);
+      contradictions_.push_back(
+          std::to_string(lost.size()) + " sets framesets.csv says were recorded have no line in " +
+          (folder_ / "sets.jsonl").string() + " (seq " + seqs + (lost.size() > 8 ? " ..." : "") +
+          "): the commit log is cut short or replaced; `handscan session repair " +
+          folder_.string() + "` recovers the sets whose records are whole");
+    }
+  } else if (!said_recorded.empty() && m.contains("store")) {
+    contradictions_.push_back(std::to_string(said_recorded.size()) +
+                              " sets framesets.csv says were recorded, but " +
+                              (folder_ / "store.json").string() +
+                              " is missing: the store's layout is gone (no frame can be read)");
   } else {
     // Before the store: frames/set_NNNNNN/<camera>.png, or no frames at all.
     if (m.contains("cameras") && m["cameras"].is_array())
@@ -342,10 +384,22 @@ size_t Recording::setsWithFrames() const {
 
 cv::Mat Recording::image(const RecordingSet& set, size_t camera) const {
   if (camera >= cameras_.size() || !set.has_frames) return {};
-  if (kind_ == RecordingKind::kClip)
-    return cv::imread(
-        (folder_ / "frames" / poseDirName(set.seq) / (cameras_[camera] + ".png")).string(),
-        cv::IMREAD_UNCHANGED);
+  if (kind_ == RecordingKind::kClip) {
+    // A clip holds every camera's frame of every pose: one missing, unreadable or not the size
+    // rig.yaml gives is a damaged clip, said, never an image quietly left out.
+    const fs::path f = folder_ / "frames" / poseDirName(set.seq) / (cameras_[camera] + ".png");
+    if (!fs::exists(f)) throw StoreError(f.string() + ": missing");
+    cv::Mat img = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
+    if (img.empty()) throw StoreError(f.string() + ": not a readable PNG (truncated?)");
+    const cv::Size want = clip_sizes_[camera];
+    if (img.size() != want)
+      throw StoreError(f.string() + ": " + std::to_string(img.cols) + "x" +
+                       std::to_string(img.rows) + " where rig.yaml gives " + cameras_[camera] +
+                       " " + std::to_string(want.width) + "x" + std::to_string(want.height));
+    if (img.depth() != CV_8U)
+      throw StoreError(f.string() + ": not 8-bit (the cameras record 8-bit frames)");
+    return img;
+  }
   if (!reader_)
     return cv::imread(
         (folder_ / "frames" / setDirName(set.seq) / (cameras_[camera] + ".png")).string(),
@@ -373,6 +427,37 @@ std::vector<cv::Mat> Recording::images(const RecordingSet& set,
     if (!problems) throw StoreError(e);
     problems->push_back(e);
   }
+  return out;
+}
+
+std::vector<std::string> incompleteness(const Recording& rec, const std::vector<RecordingSet>& sets,
+                                        size_t unreadable) {
+  std::vector<std::string> out;
+  std::map<std::string, size_t> without;
+  size_t none = 0, partial = 0;
+  for (const auto& s : sets) {
+    if (!s.has_frames) {
+      ++none;
+      ++without[s.cause.empty() ? "unknown" : s.cause];
+    } else if (s.outcome == "partial" || static_cast<size_t>(s.cameras) < rec.cameras().size()) {
+      ++partial;
+    }
+  }
+  if (none > 0) {
+    std::string causes;
+    for (const auto& [cause, n] : without)
+      causes += (causes.empty() ? "" : ", ") + std::to_string(n) + " " + cause;
+    out.push_back(std::to_string(none) + " of " + std::to_string(sets.size()) +
+                  " sets without frames (" + causes + ")");
+  }
+  if (partial > 0)
+    out.push_back(std::to_string(partial) + " of " + std::to_string(sets.size()) +
+                  " sets partial (a camera's frame missing)");
+  if (unreadable > 0)
+    out.push_back(std::to_string(unreadable) +
+                  " camera frames could not be read (bad records or files; listed above)");
+  for (const auto& c : rec.contradictions())
+    out.push_back(c);
   return out;
 }
 

@@ -40,6 +40,16 @@ inline constexpr const char* kNoCameras = "no_cameras";          // recorded, no
 inline constexpr const char* kMissingFolder = "missing_folder";  // a clip's pose folder is absent
 
 enum class RecordingKind { kClip, kSession };
+
+struct RecordingSet;
+// What keeps `sets` of `recording` from being whole, one sentence per cause: sets without
+// frames (by cause), partial sets (a camera's frame missing), `unreadable` frames that could not
+// be read, and the recording's contradictions. Empty when every set is whole. Offline tools
+// exit 1 when it is not (the rule of the recording itself: every set recorded, or counted with
+// its cause, and the exit status says so).
+class Recording;
+std::vector<std::string> incompleteness(const Recording& recording,
+                                        const std::vector<RecordingSet>& sets, size_t unreadable);
 const char* toString(RecordingKind kind);
 
 struct RecordingSet {
@@ -83,6 +93,12 @@ class Recording {
   size_t setsWithFrames() const;
   // What could not be read while opening (a torn log line, a bad CSV row), each naming the file.
   const std::vector<std::string>& problems() const { return problems_; }
+  // Where the session's own files disagree on what was recorded: sets framesets.csv says the
+  // store recorded that its commit log does not hold (a log cut short, deleted or replaced),
+  // cameras the manifest names that store.json does not. Each names the files and ends with
+  // what recovers it (`handscan session repair`). A session with any is not to be trusted as
+  // complete: `session show --verify`, `export` and `process` exit 1.
+  const std::vector<std::string>& contradictions() const { return contradictions_; }
   // The store's reader, for a session with a store (nullptr otherwise).
   const SessionReader* reader() const { return reader_.get(); }
 
@@ -105,6 +121,8 @@ class Recording {
   std::vector<std::string> cameras_;
   std::vector<RecordingSet> sets_;
   std::vector<std::string> problems_;
+  std::vector<std::string> contradictions_;
+  std::vector<cv::Size> clip_sizes_;  // a clip's cameras' sizes, from rig.yaml
   std::unique_ptr<SessionReader> reader_;
   std::map<uint64_t, size_t> store_line_;  // seq → index in reader_->sets()
   std::string calibration_file_;           // relative to the folder

@@ -134,6 +134,7 @@ SessionStore::SessionStore(StoreOptions options) : options_(std::move(options)) 
   const fs::path log = options_.session / "sets.jsonl";
   log_fd_ = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (log_fd_ < 0) throw StoreError(log.string() + ": cannot create: " + errnoText(errno));
+  reserveLog();
   opened_ns_ = monotonicNowNs();
   for (auto& r : roots_) {
     Root* root = r.get();
@@ -168,6 +169,18 @@ bool SessionStore::submit(const FrameSet& set) {
     commit(line, false, kDropFailed);
     return false;
   }
+  // A frame whose buffer is not its header's size would be written unreadable: the assembler
+  // refuses such frames, and should one come here all the same the set is dropped and counted
+  // (its records could not be read back), never recorded at the wrong size.
+  for (const FrameRef& f : set.frames)
+    if (const PooledBuffer* b = f.buffer.get();
+        b && b->size != static_cast<size_t>(b->width) * static_cast<size_t>(b->height) *
+                            static_cast<size_t>(bytesPerPixel(b->format))) {
+      dropped_write_++;
+      line.dropped = kDropWrite;
+      commit(line, false, kDropWrite);
+      return false;
+    }
   const uint64_t bytes = setBytes(set);
   const uint64_t held = held_bytes_.load();
   if (held + bytes > options_.budget_bytes && held > 0) {
@@ -421,22 +434,51 @@ void SessionStore::recordDone(const std::shared_ptr<SetJob>& job, bool ok) {
   SetLine& line = job->line;
   for (const auto& r : job->refs)
     if (r.camera >= 0) line.records.push_back(r);
-  recorded_++;
-  commit(line, true, "");
+  // Recorded only once its line is in the log: records without one are not a recorded set
+  // (repair may still recover them from the segments).
+  if (commit(line, true, ""))
+    recorded_++;
+  else
+    dropped_write_++;
 }
 
-void SessionStore::commit(const SetLine& line, bool recorded, const std::string& cause) {
+void SessionStore::reserveLog() {
+  // Room for the log's next lines, reserved ahead (the file's length stays what was written):
+  // when the segments fill the disk, the lines that say which sets were recorded or dropped
+  // still fit. At most 1/64 of the free space, so that a small disk keeps room for frames.
+  const uint64_t want =
+      std::clamp<uint64_t>(freeBytes(options_.session) / 64 / 4096 * 4096, 4096, kLogReserveBytes);
+  if (::fallocate(log_fd_, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(log_reserved_),
+                  static_cast<off_t>(want)) == 0)
+    log_reserved_ += want;
+}
+
+bool SessionStore::commit(const SetLine& line, bool recorded, const std::string& cause) {
   const std::string text = encodeSetLine(line);
   std::lock_guard<std::mutex> lock(commit_mutex_);
+  bool written = log_fd_ >= 0;
   if (log_fd_ >= 0) {
+    if (log_size_ + text.size() + 2048 > log_reserved_) reserveLog();
     // One write() per line: after kill -9 the log ends on a whole line or a torn one, which
     // readers skip.
-    if (::write(log_fd_, text.data(), text.size()) != static_cast<ssize_t>(text.size()) &&
-        failure_.empty())
-      failure_ = "sets.jsonl: write: " + errnoText(errno);
+    const ssize_t n = ::write(log_fd_, text.data(), text.size());
+    if (n == static_cast<ssize_t>(text.size())) {
+      log_size_ += text.size();
+    } else {
+      // A line cut short (disk full) is cut off again: the next line appended to it would
+      // merge with it and hide both sets from every reader.
+      const int err = n < 0 ? errno : ENOSPC;
+      if (n > 0 && ::ftruncate(log_fd_, static_cast<off_t>(log_size_)) != 0 && failure_.empty())
+        failure_ = "sets.jsonl: cannot cut back a torn line: " + errnoText(errno);
+      if (failure_.empty()) failure_ = "sets.jsonl: write: " + errnoText(err);
+      failed_ = true;  // later sets could not be committed either: dropped as storage_failed
+      written = false;
+    }
   }
-  fates_[line.seq] = SetFate{true, recorded, cause};
+  const bool ok = recorded && written;
+  fates_[line.seq] = SetFate{true, ok, ok || !recorded ? cause : std::string(kDropWrite)};
   fate_ready_.notify_all();
+  return written;
 }
 
 void SessionStore::failRoot(Root& root, const std::string& why) {
@@ -467,6 +509,10 @@ void SessionStore::finish() {
     if (r->thread.joinable()) r->thread.join();
   std::lock_guard<std::mutex> lock(commit_mutex_);
   if (log_fd_ >= 0) {
+    // The reservation past the last line goes back (a truncate to the length frees it).
+    if (log_reserved_ > log_size_ && ::ftruncate(log_fd_, static_cast<off_t>(log_size_)) != 0 &&
+        failure_.empty())
+      failure_ = "sets.jsonl: truncate: " + errnoText(errno);
     ::fdatasync(log_fd_);
     ::close(log_fd_);
     log_fd_ = -1;

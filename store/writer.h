@@ -126,7 +126,10 @@ class SessionStore {
   void writeLoop(Root& root);
   void writeItem(Root& root, Item& item);
   void recordDone(const std::shared_ptr<SetJob>& job, bool ok);
-  void commit(const SetLine& line, bool recorded, const std::string& cause);
+  // Appends the set's line; false when the log could not take it (the set is then not
+  // recorded: its fate says write_failed).
+  bool commit(const SetLine& line, bool recorded, const std::string& cause);
+  void reserveLog();  // under commit_mutex_
   void failRoot(Root& root, const std::string& why);
   Root& writerOf(size_t camera);  // the writer thread of a camera
   void release(uint64_t bytes);
@@ -155,6 +158,9 @@ class SessionStore {
   mutable std::mutex commit_mutex_;
   std::condition_variable fate_ready_;
   int log_fd_ = -1;
+  uint64_t log_size_ = 0;      // bytes of whole lines in the log
+  uint64_t log_reserved_ = 0;  // bytes fallocated for it (KEEP_SIZE)
+  static constexpr uint64_t kLogReserveBytes = 4ull << 20;
   int lock_fd_ = -1;
   std::map<uint64_t, SetFate> fates_;
   std::string failure_;

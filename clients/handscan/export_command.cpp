@@ -49,6 +49,7 @@ void runExport(const ExportArgs& a) {
   const bool tty = ::isatty(STDERR_FILENO);
   json without = json::array();
   std::vector<std::string> problems = rec.problems();
+  const size_t opening_problems = problems.size();  // the rest: frames that could not be read
   size_t done = 0, frames = 0, missing = 0;
   uint64_t bytes = 0;
   auto last_line = std::chrono::steady_clock::now() - std::chrono::seconds(10);
@@ -91,6 +92,8 @@ void runExport(const ExportArgs& a) {
   if (tty && done > 0) std::fprintf(stderr, "\n");
   for (const auto& p : problems)
     std::fprintf(stderr, "export: %s\n", p.c_str());
+  const std::vector<std::string> incomplete =
+      store::incompleteness(rec, sets, problems.size() - opening_problems);
 
   json j;
   j["input"] = a.input.string();
@@ -103,6 +106,7 @@ void runExport(const ExportArgs& a) {
   j["bytes"] = bytes;
   j["sets_without_frames"] = without;
   j["problems"] = problems;
+  j["incomplete"] = incomplete;
   j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   {
     std::ofstream f(folder.path() / "export.json");
@@ -112,6 +116,7 @@ void runExport(const ExportArgs& a) {
   folder.commit();
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
+    throwIfIncomplete("export", a.input, incomplete);
     return;
   }
   std::printf("export: %zu sets, %zu frames (%.1f MB) -> %s/set_NNNNNN/<camera>.png in %.1f s\n",
@@ -120,6 +125,7 @@ void runExport(const ExportArgs& a) {
     std::printf("  %zu set%s without frames (listed on stderr and in export.json)\n",
                 without.size(), without.size() == 1 ? "" : "s");
   if (missing) std::printf("  %zu camera frames missing from exported sets\n", missing);
+  throwIfIncomplete("export", a.input, incomplete);
 }
 
 }  // namespace

@@ -205,6 +205,7 @@ void runProcess(const ProcessArgs& a) {
   const bool tty = ::isatty(STDERR_FILENO);
   json without = json::array();
   std::vector<std::string> problems = rec.problems();
+  const size_t opening_problems = problems.size();  // the rest: frames that could not be read
   double detect_ms = 0;
   int done = 0;
   for (const auto& set : sets) {
@@ -247,6 +248,8 @@ void runProcess(const ProcessArgs& a) {
   if (!a.json && tty) std::fprintf(stderr, "\n");
   for (const auto& p : problems)
     std::fprintf(stderr, "process: %s\n", p.c_str());
+  const std::vector<std::string> incomplete =
+      store::incompleteness(rec, sets, problems.size() - opening_problems);
   tables.finish();
 
   json j;
@@ -255,6 +258,7 @@ void runProcess(const ProcessArgs& a) {
   j["sets"] = done;
   j["sets_without_frames"] = without;
   j["problems"] = problems;
+  j["incomplete"] = incomplete;
   j["output"] = a.out.string();
   j["c3d"] = {{"frames", tables.c3dFrames()},
               {"first_seq", tables.firstSeq().value_or(0)},
@@ -277,6 +281,7 @@ void runProcess(const ProcessArgs& a) {
     std::printf("%s\n", j.dump(2).c_str());
   else
     printSummary(j, a);
+  throwIfIncomplete("process", a.input, incomplete);
 }
 
 }  // namespace

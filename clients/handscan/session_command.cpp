@@ -124,6 +124,7 @@ void runShow(const SessionArgs& a) {
     cams.push_back({{"name", rec.cameras()[c]}, {"records", records[c]}});
   j["cameras"] = cams;
   j["problems"] = rec.problems();
+  j["contradictions"] = rec.contradictions();
 
   size_t checked = 0;
   json bad = json::array();
@@ -189,6 +190,8 @@ void runShow(const SessionArgs& a) {
     }
     for (const auto& p : rec.problems())
       std::printf("  problem: %s\n", p.c_str());
+    for (const auto& p : rec.contradictions())
+      std::printf("  CONTRADICTION: %s\n", p.c_str());
     if (a.verify && reader) {
       std::printf("  verify: %zu records read, %zu bad\n", checked, bad.size());
       for (const auto& b : bad)
@@ -196,9 +199,10 @@ void runShow(const SessionArgs& a) {
                     b["camera"].get<std::string>().c_str(), b["error"].get<std::string>().c_str());
     }
   }
-  if (!bad.empty())
+  if (a.verify && (!bad.empty() || !rec.contradictions().empty()))
     throw std::runtime_error("session show --verify: " + std::to_string(bad.size()) +
-                             " bad records in " + a.session.string());
+                             " bad records, " + std::to_string(rec.contradictions().size()) +
+                             " contradictions in " + a.session.string());
 }
 
 }  // namespace

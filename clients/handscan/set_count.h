@@ -1,9 +1,14 @@
-// The `--sets N` option of the commands that read a recording: 0 (all) or more. A negative
-// count is a usage error, not "all".
+// What the commands that read a recording share: the `--sets N` option, 0 (all) or more (a
+// negative count is a usage error, not "all"), and their exit status on a recording that is not
+// whole.
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace handscan::cli {
 
@@ -15,6 +20,18 @@ inline CLI::Validator setCount() {
                    : "expected a count of sets >= 0, 0 for all (got '" + v + "')";
       },
       "N>=0");
+}
+
+// After the outputs are written: a recording with sets not whole (store::incompleteness) says
+// how many and why on stderr and ends the command with exit status 1.
+inline void throwIfIncomplete(const char* command, const std::filesystem::path& input,
+                              const std::vector<std::string>& incomplete) {
+  if (incomplete.empty()) return;
+  for (const auto& why : incomplete)
+    std::fprintf(stderr, "%s: incomplete: %s\n", command, why.c_str());
+  throw std::runtime_error(
+      input.string() + ": the recording is incomplete (" + std::to_string(incomplete.size()) +
+      (incomplete.size() == 1 ? " cause" : " causes") + " above); what it holds was written");
 }
 
 }  // namespace handscan::cli

@@ -23,7 +23,9 @@ void addConnectionOptions(CLI::App* app, ConnectionOptions& o) {
                     std::string(kDefaultTarget) + ")");
   g->add_option("--token-file", o.token_file,
                 "File with the bearer token on its first line (env HANDSCAN_TOKEN_FILE)");
-  g->add_option("--operator", o.operator_name, "Who holds control (default $USER@hostname)");
+  g->add_option("--operator", o.operator_name,
+                "Who holds control (default $USER@hostname; with a token, the token's name)")
+      ->each([&o](const std::string&) { o.operator_given = true; });
   g->add_option("--ca", o.ca, "CA of the server's certificate (PEM; needed for HOST:PORT)");
   g->add_option("--cert", o.cert, "Client certificate (PEM), with --key");
   g->add_option("--key", o.key, "Client certificate's private key (PEM)");

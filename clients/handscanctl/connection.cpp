@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -83,6 +84,12 @@ Connection::Connection(const ConnectionOptions& options) : options_(options) {
     throw std::invalid_argument("--operator: expected printable ASCII (got '" +
                                 options_.operator_name + "')");
   if (!options_.token_file.empty()) token_ = readTokenFile(options_.token_file);
+  // The daemon names the caller after the token: say so rather than drop --operator silently.
+  if (!token_.empty() && options_.operator_given)
+    std::fprintf(stderr,
+                 "handscanctl: --operator '%s' is not sent with a token: the daemon names you "
+                 "after the token\n",
+                 options_.operator_name.c_str());
   if (options_.cert.empty() != options_.key.empty())
     throw std::invalid_argument(options_.cert.empty()
                                     ? "--key: needs --cert (the client certificate)"

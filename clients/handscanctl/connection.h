@@ -27,6 +27,7 @@ struct ConnectionOptions {
   std::string target = kDefaultTarget;  // env HANDSCAN_TARGET
   std::string token_file;               // env HANDSCAN_TOKEN_FILE
   std::string operator_name;            // $USER@hostname
+  bool operator_given = false;          // --operator on the command line
   std::string ca, cert, key;            // PEM files, TCP targets only
   std::string server_name;              // checked against the server's certificate
   double timeout_s = 10;                // deadline of a unary call

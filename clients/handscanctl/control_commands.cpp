@@ -41,7 +41,7 @@ void addControlCommands(CLI::App& app, Invocation& inv) {
           })
       ->add_option("--count", *count, "Pulses")
       ->capture_default_str()
-      ->check(CLI::Range(1u, 1000000u));
+      ->check(CLI::Range(1u, 100u));  // the daemon's limit per call
 
   CLI::App* rate = app.add_subcommand("rate", "The running session's trigger rate");
   rate->require_subcommand(1);

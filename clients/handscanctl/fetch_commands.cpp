@@ -115,7 +115,7 @@ void addFetchCommands(CLI::App& app, Invocation& inv) {
   pv->add_option("--quality", p->quality, "JPEG quality 1..100 (default: the daemon's, 85)")
       ->check(CLI::Range(1, 100));
   pv->add_option("--max-width", p->max_width, "Scale down to at most this width (px)")
-      ->check(CLI::Range(16, 65536));
+      ->check(CLI::Range(16, 16384));  // the daemon's limits
 
   auto m = std::make_shared<MeshArgs>();
   CLI::App* me = addLeaf(&app, inv, "mesh", "The fused one-shot mesh of a recent frame set, as PLY",

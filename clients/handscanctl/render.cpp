@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "clients/handscanctl/format.h"
+#include "processing/core/printable.h"
 
 namespace handscan::ctl {
 namespace {
@@ -30,8 +31,9 @@ std::string metadataText(const v1::SessionInfo& s) {
   std::vector<std::pair<std::string, std::string>> kv(s.metadata().begin(), s.metadata().end());
   std::sort(kv.begin(), kv.end());
   std::vector<std::string> parts;
+  // Values as the operator typed them, but never as terminal control sequences.
   for (const auto& [k, v] : kv)
-    parts.push_back(k + "=" + v);
+    parts.push_back(printable(k, 64) + "=" + printable(v, 4096));
   return join(parts, ", ");
 }
 
@@ -160,20 +162,23 @@ std::string renderControl(const v1::ControlHolder& c) {
 }
 
 std::string renderSession(const v1::SessionInfo& s) {
-  std::string o = line("session", s.name() + "  " + sessionStateName(s.state()));
-  if (!s.error().empty()) o += line("error", s.error());
-  if (!s.path().empty()) o += line("path", s.path());
+  std::string o = line("session", printable(s.name(), 128) + "  " + sessionStateName(s.state()));
+  if (!s.error().empty()) o += line("error", printable(s.error(), 4096));
+  if (!s.path().empty()) o += line("path", printable(s.path(), 4096));
   o += line("started", localTime(s.started_unix_ns()) +
-                           (s.started_by().empty() ? "" : " by " + s.started_by()) + ", " +
-                           durationText(s.duration_s()));
+                           (s.started_by().empty() ? "" : " by " + printable(s.started_by(), 128)) +
+                           ", " + durationText(s.duration_s()));
   o += line("trigger",
             rateText(s.rate_hz()) + (s.frames() > 0 ? ", " + number(s.frames()) + " planned" : ""));
   o += line("frames", s.raw_frames() ? "recorded, " + codecName(s.codec()) : "not recorded");
   if (s.stages_size() > 0) o += line("stages", join({s.stages().begin(), s.stages().end()}, ", "));
   if (!s.metadata().empty()) o += line("metadata", metadataText(s));
   o += line("counts", countsText(s));
-  if (s.incomplete())
-    o += line("", "INCOMPLETE: raw frames were asked for and some sets are not recorded");
+  if (s.incomplete()) {
+    o += line("", "INCOMPLETE: some frame sets were not taken or not recorded whole");
+    for (const auto& l : s.losses())
+      o += line("", "  " + printable(l, 4096));
+  }
   return o;
 }
 
@@ -182,11 +187,12 @@ std::string renderSessionList(const v1::ListSessionsReply& r) {
   Table t({"session", "state", "started", "by", "rate", "duration", "triggers", "complete",
            "partial", "recorded", "frames"});
   for (const auto& s : r.sessions())
-    t.add({s.name(), sessionStateName(s.state()) + (s.incomplete() ? " (incomplete)" : ""),
-           localTime(s.started_unix_ns()), s.started_by().empty() ? "-" : s.started_by(),
-           rateText(s.rate_hz()), durationText(s.duration_s()), number(s.triggers()),
-           number(s.complete()), number(s.partial()), number(s.recorded()),
-           s.raw_frames() ? codecName(s.codec()) : "-"});
+    t.add({printable(s.name(), 128),
+           sessionStateName(s.state()) + (s.incomplete() ? " (incomplete)" : ""),
+           localTime(s.started_unix_ns()),
+           s.started_by().empty() ? "-" : printable(s.started_by(), 128), rateText(s.rate_hz()),
+           durationText(s.duration_s()), number(s.triggers()), number(s.complete()),
+           number(s.partial()), number(s.recorded()), s.raw_frames() ? codecName(s.codec()) : "-"});
   return t.render();
 }
 

@@ -157,6 +157,10 @@ void cameraFamilies(Exposition& e, const v1::Status& s) {
       {"handscan_camera_missing_in_sets_total",
        "Frame sets that left without this camera's frame, since the session started.",
        &v1::CameraStatus::missing_in_sets},
+      {"handscan_camera_malformed_frames_total",
+       "Frames refused because their buffer was not width x height x pixel format, since the "
+       "session started.",
+       &v1::CameraStatus::malformed},
   };
   for (const Counter& k : kCounters) {
     e.family(k.name, "counter", k.help);
@@ -192,11 +196,13 @@ void sessionFamilies(Exposition& e, const v1::Status& s) {
 void triggerFamilies(Exposition& e, const v1::Status& s) {
   e.single("handscan_trigger_rate_hertz", "gauge", "Trigger rate.", s.trigger_rate_hz());
   const v1::Lateness& l = s.trigger_lateness();
-  e.family("handscan_trigger_lateness_seconds", "gauge",
+  // Quantiles make a summary (a gauge may not carry a quantile label); its _count is the pulses.
+  e.family("handscan_trigger_lateness_seconds", "summary",
            "Lateness of trigger pulses behind their schedule (quantile 1 is the maximum).");
   e.sample("handscan_trigger_lateness_seconds", {{"quantile", "0.5"}}, l.p50_us() / 1e6);
   e.sample("handscan_trigger_lateness_seconds", {{"quantile", "0.99"}}, l.p99_us() / 1e6);
   e.sample("handscan_trigger_lateness_seconds", {{"quantile", "1"}}, l.max_us() / 1e6);
+  e.sample("handscan_trigger_lateness_seconds_count", {}, l.count());
   e.single("handscan_trigger_lateness_pulses_total", "counter",
            "Trigger pulses the lateness quantiles are over.", l.count());
 }
@@ -207,13 +213,14 @@ void pipelineFamilies(Exposition& e, const v1::Status& s) {
   e.single("handscan_graph_in_flight_sets", "gauge", "Frame sets in the live stages.",
            s.graph_in_flight());
   if (s.stages().empty()) return;
-  e.family("handscan_stage_latency_seconds", "gauge",
+  e.family("handscan_stage_latency_seconds", "summary",
            "Trigger-to-result latency of a live stage over its window of sets.");
   for (const auto& st : s.stages()) {
     e.sample("handscan_stage_latency_seconds", {{"stage", st.stage()}, {"quantile", "0.5"}},
              st.p50_ms() / 1e3);
     e.sample("handscan_stage_latency_seconds", {{"stage", st.stage()}, {"quantile", "0.99"}},
              st.p99_ms() / 1e3);
+    e.sample("handscan_stage_latency_seconds_count", {{"stage", st.stage()}}, st.count());
   }
   e.family("handscan_stage_window_sets", "gauge",
            "Frame sets in a stage's latency window (the last 256 processed).");
@@ -277,9 +284,14 @@ std::string prometheusText(const v1::Status& s) {
 
 MetricsPage::MetricsPage(const std::string& host, int port, std::function<v1::Status()> status)
     : status_(std::move(status)), server_(std::make_unique<httplib::Server>()) {
-  // Two threads are plenty for a scrape every few seconds (httplib's default is one per core,
-  // at least 8).
-  server_->new_task_queue = [] { return new httplib::ThreadPool(2); };
+  // httplib gives each connection a thread while it reads: a few clients that connect and send
+  // nothing (half-open, a port scan) must not hold the scrapes off. Eight threads, and a
+  // connection that says nothing for a second is closed.
+  server_->new_task_queue = [] { return new httplib::ThreadPool(8); };
+  server_->set_read_timeout(1, 0);
+  server_->set_write_timeout(2, 0);
+  server_->set_keep_alive_timeout(1);
+  server_->set_keep_alive_max_count(16);
   // httplib's default also sets SO_REUSEPORT, with which a second daemon binds the same port
   // without an error and takes half the scrapes. SO_REUSEADDR alone: a restart can rebind at
   // once, a port in use is an error.

@@ -12,17 +12,19 @@
 //                     recorded_sets,store_dropped_sets}_total   counters of the current (or
 //                                                  last) session; absent before the first one
 //   handscan_trigger_rate_hertz                    gauge
-//   handscan_trigger_lateness_seconds{quantile}    gauge, quantile 0.5, 0.99 and 1 (the max)
+//   handscan_trigger_lateness_seconds{quantile}    summary, quantile 0.5, 0.99 and 1 (the max);
+//                                                  _count: the pulses they are over
 //   handscan_trigger_lateness_pulses_total         counter: pulses the quantiles are over
 //   handscan_camera_state{camera,role,state}       gauge 0/1, one series per state
 //   handscan_camera_fps{camera,role}               gauge, completed frames/s, last second
 //   handscan_camera_<status>_total{camera,role}    counters since the session started:
 //                                                  frames_completed, missing_packets, resends,
 //                                                  timeouts, underruns, late_frames,
-//                                                  dropped_frames, reconnects, missing_in_sets
+//                                                  dropped_frames, reconnects, missing_in_sets,
+//                                                  malformed_frames
 //   handscan_assembler_pending_sets, handscan_graph_in_flight_sets   gauges
-//   handscan_stage_latency_seconds{stage,quantile} gauge, quantile 0.5 and 0.99 over the
-//                                                  stage's window (the last 256 sets)
+//   handscan_stage_latency_seconds{stage,quantile} summary, quantile 0.5 and 0.99 over the
+//                                                  stage's window (the last 256 sets; _count)
 //   handscan_stage_window_sets{stage}              gauge: sets in that window
 //   handscan_store_recording                       gauge 0/1
 //   handscan_store_recorded_sets_total             counter

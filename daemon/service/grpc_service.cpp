@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <regex>
 #include <sstream>
@@ -25,6 +26,7 @@
 #include "handscan/v1/control.grpc.pb.h"
 #include "handscan/v1/monitor.grpc.pb.h"
 #include "handscan/v1/results.grpc.pb.h"
+#include "processing/core/printable.h"
 
 namespace handscan::service {
 namespace fs = std::filesystem;
@@ -153,29 +155,60 @@ class ControlThread {
 struct Shared {
   RigController& rig;
   const ServiceConfig& config;
-  std::optional<TokenTable> tokens;
+  // With service.tokens: the table in force, replaced whole by reloadTokens() (a renewed or
+  // revoked token counts from the next call on). Null: no tokens configured.
+  std::shared_ptr<const TokenTable> tokens;
+  mutable std::mutex tokens_mutex;
+  std::shared_ptr<const TokenTable> currentTokens() const {
+    std::lock_guard lock(tokens_mutex);
+    return tokens;
+  }
+  // Failed authentications, logged at most once a second with how many since the last line.
+  mutable std::atomic<uint64_t> auth_failures{0};
+  mutable std::atomic<int64_t> auth_logged_ns{0};
+  mutable std::atomic<uint64_t> auth_failures_logged{0};
+  void logAuthFailure(const CallbackServerContext* ctx, const char* why) const {
+    const uint64_t n = ++auth_failures;
+    const int64_t now = monotonicNowNs();
+    int64_t last = auth_logged_ns.load();
+    if (now - last < 1'000'000'000) return;
+    if (!auth_logged_ns.compare_exchange_strong(last, now)) return;
+    const uint64_t before = auth_failures_logged.exchange(n);
+    spdlog::warn("service: authentication refused: {} (from {}; {} refused since the last line)",
+                 why, printable(ctx->peer(), 64), n - before);
+  }
   ControlThread control;
   ControlThread reads;  // heavy read-only calls (previews, meshes, the session listing)
   std::atomic<int> streams{0};
+  std::mutex slots_mutex;
+  std::map<std::string, int> slots_by_caller;  // under slots_mutex
   std::atomic<bool> stopping{false};
 
   // The caller, or the status that refuses it.
   Status authorize(const CallbackServerContext* ctx, bool need_operator, Caller* who) const {
-    if (!tokens) {
+    const auto table = currentTokens();
+    if (!table) {
       who->name = metadata(ctx, "handscan-operator");
       if (who->name.empty()) who->name = "anonymous";
       who->role = Role::kOperator;
       return Status::OK;
     }
     const std::string auth = metadata(ctx, "authorization");
-    if (auth.empty())
+    if (auth.empty()) {
+      logAuthFailure(ctx, "no token");
       return Status(StatusCode::UNAUTHENTICATED,
                     "no token: send 'authorization: Bearer TOKEN' (handscanctl --token-file)");
-    if (auth.rfind("Bearer ", 0) != 0)
+    }
+    if (auth.rfind("Bearer ", 0) != 0) {
+      logAuthFailure(ctx, "not a bearer token");
       return Status(StatusCode::UNAUTHENTICATED,
                     "authorization: expected 'Bearer TOKEN' (got another scheme)");
-    const auto c = tokens->find(auth.substr(7));
-    if (!c) return Status(StatusCode::UNAUTHENTICATED, "authorization: the token is not known");
+    }
+    const auto c = table->find(auth.substr(7));
+    if (!c) {
+      logAuthFailure(ctx, "unknown token");
+      return Status(StatusCode::UNAUTHENTICATED, "authorization: the token is not known");
+    }
     if (need_operator && c->role != Role::kOperator)
       return Status(StatusCode::PERMISSION_DENIED,
                     c->name + " is a viewer: Control needs an operator's token");
@@ -184,16 +217,47 @@ struct Shared {
   }
 };
 
-// A stream's slot among service.max_streams.
+// A stream's slot among service.max_streams. No caller may hold more than half of them, and
+// viewers leave the last quarter to operators: a wall screen's idle streams never lock the
+// operator's `monitor` out.
 class StreamSlot {
  public:
-  explicit StreamSlot(Shared& s) : s_(s), ok_(++s.streams <= s.config.max_streams) {}
-  ~StreamSlot() { --s_.streams; }
+  StreamSlot(Shared& s, const Caller& who) : s_(s), name_(who.name) {
+    const int max = s.config.max_streams;
+    const int per_caller = std::max(1, max / 2);
+    const int for_viewers = who.role == Role::kOperator ? max : std::max(1, max - max / 4);
+    std::lock_guard lock(s.slots_mutex);
+    int& mine = s.slots_by_caller[name_];
+    if (s.streams.load() >= max) {
+      why_ = "too many streams open (service.max_streams " + std::to_string(max) + ")";
+    } else if (mine >= per_caller) {
+      why_ = printable(name_, 64) + " holds " + std::to_string(mine) +
+             " streams already, the most one caller may (half of service.max_streams " +
+             std::to_string(max) + ")";
+    } else if (s.streams.load() >= for_viewers) {
+      why_ = "the last " + std::to_string(max - for_viewers) +
+             " streams are kept for operators (service.max_streams " + std::to_string(max) + ")";
+    } else {
+      ++mine;
+      ++s.streams;
+      ok_ = true;
+    }
+    if (!ok_ && mine == 0) s.slots_by_caller.erase(name_);
+  }
+  ~StreamSlot() {
+    if (!ok_) return;
+    std::lock_guard lock(s_.slots_mutex);
+    --s_.streams;
+    if (--s_.slots_by_caller[name_] == 0) s_.slots_by_caller.erase(name_);
+  }
   bool ok() const { return ok_; }
+  const std::string& why() const { return why_; }
 
  private:
   Shared& s_;
-  bool ok_;
+  std::string name_;
+  bool ok_ = false;
+  std::string why_;
 };
 
 // A server stream written by its own thread, one write in flight. `next` fills the next
@@ -202,11 +266,10 @@ template <typename Message>
 class StreamWriter : public grpc::ServerWriteReactor<Message> {
  public:
   using Next = std::function<bool(Message*, const std::function<bool()>& cancelled)>;
-  StreamWriter(Shared& shared, Next next) : slot_(shared), shared_(shared), next_(std::move(next)) {
+  StreamWriter(Shared& shared, const Caller& who, Next next)
+      : slot_(shared, who), shared_(shared), next_(std::move(next)) {
     if (!slot_.ok()) {
-      this->Finish(Status(StatusCode::RESOURCE_EXHAUSTED,
-                          "too many streams open (service.max_streams " +
-                              std::to_string(shared.config.max_streams) + ")"));
+      this->Finish(Status(StatusCode::RESOURCE_EXHAUSTED, slot_.why()));
       return;
     }
     thread_ = std::thread([this] { run(); });
@@ -389,7 +452,7 @@ class MonitorService final : public v1::Monitor::CallbackService {
         std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
     auto skipped = std::make_shared<uint64_t>(0);
     return new StreamWriter<v1::Status>(
-        s_, [this, period, next, skipped](v1::Status* m, const std::function<bool()>& stop) {
+        s_, who, [this, period, next, skipped](v1::Status* m, const std::function<bool()>& stop) {
           // Updates due while the last write was in flight are skipped, and counted.
           auto now = std::chrono::steady_clock::now();
           while (*next + period <= now) {
@@ -487,8 +550,9 @@ class ResultsService final : public v1::Results::CallbackService {
     std::shared_ptr<Unsubscribe> guard(new Unsubscribe{s_.rig.results(), sub});
     const auto cameras = s_.rig.cameraNames();
     return new StreamWriter<v1::FrameSetResult>(
-        s_, [sub, guard, every, processed_only, k, cameras](v1::FrameSetResult* m,
-                                                            const std::function<bool()>& stop) {
+        s_, who,
+        [sub, guard, every, processed_only, k, cameras](v1::FrameSetResult* m,
+                                                        const std::function<bool()>& stop) {
           ResultPtr r;
           for (;;) {
             if (stop()) return false;
@@ -555,7 +619,12 @@ GrpcServer::GrpcServer(RigController& rig, const ServiceConfig& config)
   ListenAddress a = parseListenAddress(config.listen, "service.listen");
   if (!config.tokens.empty()) {
     try {
-      impl_->shared.tokens = TokenTable::load(config.tokens);
+      impl_->shared.tokens = std::make_shared<const TokenTable>(TokenTable::load(config.tokens));
+      if (impl_->shared.tokens->size() == 0)
+        spdlog::warn(
+            "service.tokens: {} holds no token: every call will be refused until one "
+            "is added (deploy/make-credentials.sh; handscand reloads it on SIGHUP)",
+            config.tokens.string());
     } catch (const TokenError& e) {
       throw ConfigError(std::string("service.tokens: ") + e.what());
     }
@@ -646,6 +715,24 @@ void GrpcServer::shutdown() {
     std::error_code ec;
     fs::remove(impl_->address.path, ec);
   }
+}
+
+std::string GrpcServer::reloadTokens() {
+  Shared& s = impl_->shared;
+  if (s.config.tokens.empty()) return "no service.tokens configured: nothing to reload";
+  std::shared_ptr<const TokenTable> fresh;
+  try {
+    fresh = std::make_shared<const TokenTable>(TokenTable::load(s.config.tokens));
+  } catch (const TokenError& e) {
+    throw ConfigError(std::string("service.tokens: ") + e.what() + " (the previous tokens stay)");
+  }
+  const size_t n = fresh->size();
+  {
+    std::lock_guard lock(s.tokens_mutex);
+    s.tokens = std::move(fresh);
+  }
+  return fmt::format("service.tokens: {} reloaded, {} tokens{}", s.config.tokens.string(), n,
+                     n == 0 ? " (every call will be refused)" : "");
 }
 
 std::string GrpcServer::address() const {

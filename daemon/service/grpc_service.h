@@ -44,6 +44,10 @@ class GrpcServer {
   GrpcServer(RigController& rig, const ServiceConfig& config);
   ~GrpcServer();
   void shutdown();
+  // Reads service.tokens again: from the next call on only its tokens are accepted (a renewed
+  // token works, a removed one no longer does). Throws ConfigError naming the file and line when
+  // it is bad, and the tokens in force stay. Returns what it did, for the log. \threadsafe
+  std::string reloadTokens();
   // The bound address (with the port chosen for HOST:0).
   std::string address() const;
   int port() const;

@@ -13,8 +13,13 @@
 
 #include "daemon/service/preflight.h"
 #include "daemon/service/result_encoding.h"
+#include "processing/core/printable.h"
 
 namespace handscan::service {
+namespace {
+constexpr int kMaxMetadataKeys = 64;
+constexpr size_t kMaxMetadataBytes = 16384;
+}  // namespace
 namespace fs = std::filesystem;
 
 namespace {
@@ -115,7 +120,17 @@ std::optional<v1::SessionInfo> infoFromManifest(const fs::path& dir) {
     i.set_recorded(m["store"].value("sets_recorded", uint64_t{0}));
     i.set_store_dropped(m["store"].value("sets_dropped", uint64_t{0}));
   }
-  i.set_incomplete(i.raw_frames() && i.recorded() != i.triggers());
+  if (m.contains("incomplete") && m["incomplete"].is_boolean()) {
+    i.set_incomplete(m["incomplete"].get<bool>());
+    if (m.contains("losses") && m["losses"].is_array())
+      for (const auto& l : m["losses"])
+        if (l.is_object() && l.contains("why") && l["why"].is_string())
+          i.add_losses(l["why"].get<std::string>());
+  } else {  // a manifest from before the losses were written
+    i.set_incomplete(i.raw_frames() && i.recorded() != i.triggers());
+  }
+  if (m.contains("trigger") && m["trigger"].is_object())
+    i.set_missed_deadlines(m["trigger"].value("missed_deadlines", uint64_t{0}));
   return i;
 }
 
@@ -221,7 +236,9 @@ void RigController::housekeeping() {
     if (ending_.load()) continue;
     std::unique_lock lock(control_mutex_, std::try_to_lock);
     if (!lock.owns_lock() || !session_ || session_->state() != SessionState::kRunning) continue;
-    const double duration = session_->spec().rate_hz > 0 ? 0 : session_->spec().duration_s;
+    // A session of a duration at rate 0 (manual, or set to 0) ends by the clock; at a rate its
+    // pulse count says when (Session::setRate keeps it to the duration).
+    const double duration = session_->rate() > 0 ? 0 : session_->spec().duration_s;
     if (session_->waitTriggers(0) || (duration > 0 && session_->elapsedSeconds() >= duration)) {
       if (ender_.joinable()) ender_.join();
       ending_ = true;
@@ -329,10 +346,7 @@ v1::Rig RigController::rig() const {
 v1::SessionInfo RigController::startSession(const std::string& who,
                                             const v1::StartSessionRequest& q) {
   // Every argument first: a refused request changes nothing, control included.
-  static const std::regex name_re("[A-Za-z0-9][A-Za-z0-9._-]{0,127}");
-  if (!std::regex_match(q.name(), name_re))
-    invalid("name",
-            "letters, digits and . _ - (1..128, not starting with . _ -) (got '" + q.name() + "')");
+  if (const std::string why = sessionNameProblem(q.name()); !why.empty()) invalid("name", why);
   if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
       (q.rate_hz() > 0 && q.rate_hz() < 0.01))
     invalid("rate_hz",
@@ -372,13 +386,29 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   if (q.projector() != v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() != 0)
     invalid("projector_every",
             "only with PROJECTOR_MODE_EVERY_NTH (got " + std::to_string(q.projector_every()) + ")");
+  // Bounded as a whole: every session's metadata travels in ListSessions, whose reply must stay
+  // far below a default client's 4 MB.
   static const std::regex key_re("[A-Za-z0-9_.-]{1,64}");
+  if (q.metadata_size() > kMaxMetadataKeys)
+    invalid("metadata", "at most " + std::to_string(kMaxMetadataKeys) + " keys (got " +
+                            std::to_string(q.metadata_size()) + ")");
+  size_t metadata_bytes = 0;
   for (const auto& [k, v] : q.metadata()) {
     if (!std::regex_match(k, key_re))
-      invalid("metadata", "keys: letters, digits and _ . - (1..64) (got '" + k + "')");
+      invalid("metadata", "keys: letters, digits and _ . - (1..64) (got '" + printable(k) + "')");
     if (v.size() > 4096)
       invalid("metadata[" + k + "]", "at most 4096 bytes (got " + std::to_string(v.size()) + ")");
+    for (const char ch : v)
+      if ((static_cast<unsigned char>(ch) < 0x20 && ch != '\t' && ch != '\n') || ch == 0x7f)
+        invalid("metadata[" + k + "]",
+                "control characters other than tab and newline are not "
+                "kept (got '" +
+                    printable(v) + "')");
+    metadata_bytes += k.size() + v.size();
   }
+  if (metadata_bytes > kMaxMetadataBytes)
+    invalid("metadata", "at most " + std::to_string(kMaxMetadataBytes) + " bytes in all (got " +
+                            std::to_string(metadata_bytes) + ")");
 
   SessionSpec spec;
   spec.name = q.name();
@@ -487,10 +517,16 @@ v1::TriggerReply RigController::trigger(const std::string& who, const v1::Trigge
                                       (link > 0 ? bytes * 8 / link * 1e9 : 0));
   }
   const auto gap = std::chrono::nanoseconds(static_cast<int64_t>(frame_ns * 1.25) + 1000000);
-  for (uint32_t i = 0; i < std::max<uint32_t>(1, q.count()); ++i) {
+  const uint32_t n = std::max<uint32_t>(1, q.count());
+  const uint64_t before = session_->counts().pulses;
+  for (uint32_t i = 0; i < n; ++i) {
     if (i > 0) std::this_thread::sleep_for(gap);
     session_->trigger();
   }
+  // The reply counts this call's pulses: the trigger thread raises them within its sleep slice.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+  while (session_->counts().pulses < before + n && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   v1::TriggerReply r;
   r.set_triggers(session_->counts().pulses);
   return r;
@@ -624,9 +660,13 @@ v1::SessionInfo RigController::infoOf(const Session& s) const {
   i.set_skipped(c.skipped);
   i.set_recorded(c.recorded);
   i.set_store_dropped(c.store_dropped);
-  i.set_incomplete(sp.raw_frames &&
-                   (st == SessionState::kFinished || st == SessionState::kFailed) &&
-                   c.recorded != c.pulses);
+  i.set_missed_deadlines(c.missed);
+  if (st == SessionState::kFinished || st == SessionState::kFailed) {
+    const auto losses = s.losses();
+    i.set_incomplete(!losses.empty());
+    for (const auto& l : losses)
+      i.add_losses(l.why);
+  }
   return i;
 }
 
@@ -668,7 +708,7 @@ v1::SessionInfo RigController::session(const std::string& name) const {
   }
   if (live && live->spec().name == name) return infoOf(*live);
   if (name.find('/') != std::string::npos || name == "." || name == "..")
-    invalid("name", "not a session name (got '" + name + "')");
+    invalid("name", "not a session name (got '" + printable(name, 64) + "')");
   if (auto i = infoFromManifest(config_.storage_root / "sessions" / name)) return *i;
   throw ServiceError(ErrorCode::kNotFound, "name: no session '" + name + "' in " +
                                                (config_.storage_root / "sessions").string());
@@ -755,6 +795,7 @@ v1::Status RigController::status() const {
     cs->set_late(k.late);
     cs->set_dropped(k.dropped);
     cs->set_reconnects(k.reconnects);
+    cs->set_malformed(k.malformed);
     if (s && s->assembler()) {
       const uint64_t sets = c.complete + c.partial,
                      got = s->assembler()->framesMatched(static_cast<int>(i));
@@ -818,8 +859,10 @@ v1::Status RigController::status() const {
 v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
   if (q.quality() < 0 || q.quality() > 100)
     invalid("quality", "must be 1..100, or 0 for 85 (got " + std::to_string(q.quality()) + ")");
-  if (q.max_width() < 0 || q.max_width() > 16384)
-    invalid("max_width", "must be 0..16384 (got " + std::to_string(q.max_width()) + ")");
+  // Below 16 px a preview shows nothing, and OpenCV refuses to scale a Bayer image so far.
+  if (q.max_width() != 0 && (q.max_width() < 16 || q.max_width() > 16384))
+    invalid("max_width", "must be 16..16384 px, or 0 for the full width (got " +
+                             std::to_string(q.max_width()) + ")");
   const int c = cameraIndex(q.camera(), "camera");
   std::shared_ptr<Session> s;
   {

@@ -1,12 +1,17 @@
 #include "daemon/service/tokens.h"
 
 #include <openssl/sha.h>
+#include <sys/stat.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <regex>
 #include <set>
 #include <sstream>
+
+#include "processing/core/printable.h"
 
 namespace handscan::service {
 
@@ -24,6 +29,17 @@ std::string sha256Hex(const std::string& data) {
 }
 
 TokenTable TokenTable::load(const std::filesystem::path& file) {
+  struct stat st {};
+  if (::stat(file.c_str(), &st) != 0)
+    throw TokenError(file.string() + ": cannot read the tokens file: " + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) throw TokenError(file.string() + ": not a regular file");
+  // Whoever may write the file may add an operator: only its owner (and root) may.
+  if (st.st_mode & (S_IWGRP | S_IWOTH)) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    throw TokenError(file.string() + ": mode " + mode +
+                     " lets others write it (and add their own operator): chmod 600 or 640");
+  }
   std::ifstream in(file);
   if (!in) throw TokenError(file.string() + ": cannot read the tokens file");
   TokenTable t;
@@ -37,18 +53,18 @@ TokenTable TokenTable::load(const std::filesystem::path& file) {
     if (!(ls >> name)) continue;
     const std::string at = file.string() + ":" + std::to_string(n) + ": ";
     if (!(ls >> role >> digest) || (ls >> extra))
-      throw TokenError(at + "expected NAME ROLE SHA256HEX (got '" + line + "')");
+      throw TokenError(at + "expected NAME ROLE SHA256HEX (got '" + printable(line) + "')");
     if (!std::regex_match(name, name_re))
-      throw TokenError(at + "name: letters, digits and ._@- only (got '" + name + "')");
+      throw TokenError(at + "name: letters, digits and ._@- only (got '" + printable(name) + "')");
     if (!names.insert(name).second) throw TokenError(at + "name: duplicate '" + name + "'");
     Entry e{name, Role::kViewer, digest};
     if (role == "operator")
       e.role = Role::kOperator;
     else if (role != "viewer")
-      throw TokenError(at + "role: expected operator or viewer (got '" + role + "')");
+      throw TokenError(at + "role: expected operator or viewer (got '" + printable(role) + "')");
     if (!std::regex_match(digest, hash_re))
       throw TokenError(at + "hash: expected 64 lowercase hex digits, the token's SHA-256 (got '" +
-                       digest + "')");
+                       printable(digest) + "')");
     t.entries_.push_back(std::move(e));
   }
   return t;

@@ -47,6 +47,9 @@ struct CameraCounters {
   std::atomic<uint64_t> late{0};       // arrived after its frame set was emitted
   std::atomic<uint64_t> dropped{0};    // queue to the assembler full
   std::atomic<uint64_t> reconnects{0};
+  // Frames whose buffer is not width × height × pixel format: refused by the assembler (a
+  // frame of the wrong size would be recorded unreadable), their sets left without them.
+  std::atomic<uint64_t> malformed{0};
 };
 
 // Receives frames on the driver's thread. Must return quickly and never block.

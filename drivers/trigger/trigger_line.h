@@ -21,6 +21,11 @@ class TriggerLine {
   virtual ~TriggerLine() = default;
   virtual void pulse(const TriggerPulse& p) = 0;
   virtual std::string describe() const = 0;
+  // Why the line cannot carry pulses now (a wire's socket missing), or empty. Called before a
+  // session starts. \context any thread
+  virtual std::string unready() const { return ""; }
+  // Pulses the line could not send. \threadsafe
+  virtual uint64_t failed() const { return 0; }
 };
 
 }  // namespace handscan

@@ -1,6 +1,7 @@
 #include "drivers/trigger/wire_trigger_line.h"
 
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/un.h>
 #include <unistd.h>
 
@@ -20,6 +21,15 @@ WireTriggerLine::WireTriggerLine(std::string path) : path_(std::move(path)) {
 
 WireTriggerLine::~WireTriggerLine() {
   if (fd_ >= 0) ::close(fd_);
+}
+
+std::string WireTriggerLine::unready() const {
+  struct stat st {};
+  if (::stat(path_.c_str(), &st) != 0)
+    return "trigger.socket: " + path_ + ": " + std::strerror(errno) +
+           " (is `handscan simrig` running?)";
+  if (!S_ISSOCK(st.st_mode)) return "trigger.socket: " + path_ + ": not a socket";
+  return "";
 }
 
 void WireTriggerLine::pulse(const TriggerPulse& p) {

@@ -3,6 +3,7 @@
 // never triggers cameras over the network.
 #pragma once
 
+#include <atomic>
 #include <string>
 
 #include "drivers/trigger/trigger_line.h"
@@ -23,12 +24,13 @@ class WireTriggerLine : public TriggerLine {
   ~WireTriggerLine() override;
   void pulse(const TriggerPulse& p) override;  // never blocks: a full socket drops the pulse
   std::string describe() const override { return "wire " + path_; }
-  uint64_t failed() const { return failed_; }
+  std::string unready() const override;
+  uint64_t failed() const override { return failed_.load(); }
 
  private:
   std::string path_;
   int fd_ = -1;
-  uint64_t failed_ = 0;
+  std::atomic<uint64_t> failed_{0};
 };
 
 }  // namespace handscan

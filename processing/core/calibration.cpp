@@ -87,6 +87,8 @@ class RigReader {
     if (!n.isInt()) fail(field, "expected an integer");
     const int v = static_cast<int>(n);
     if (v <= 0) fail(field, "must be positive, got " + std::to_string(v));
+    // No camera is wider: a typo of 64000 would have tools allocate gigabytes per image.
+    if (v > 16384) fail(field, "must be at most 16384, got " + std::to_string(v));
     return v;
   }
 

@@ -83,8 +83,12 @@ TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::s
       else if (fmt != "ascii")
         fail("unsupported format '" + fmt + "'");
     } else if (w == "element") {
-      size_t n;
-      s >> element >> n;
+      std::string count;
+      s >> element >> count;
+      if (count.empty() || count.size() > 12 ||
+          count.find_first_not_of("0123456789") != std::string::npos)
+        fail("element " + element + ": expected a count (got '" + count.substr(0, 20) + "')");
+      const size_t n = std::stoull(count);
       if (element == "vertex") nv = n;
       if (element == "face") nf = n;
     } else if (w == "property" && element == "vertex") {
@@ -105,6 +109,27 @@ TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::s
     fail("unsupported property type '" + t + "'");
     return 0;
   };
+  {
+    // The counts must fit in what follows the header before anything is allocated for them: a
+    // binary vertex takes its stride, a face 13 bytes; an ASCII one at least 6 and 8 bytes.
+    size_t stride = 0;
+    for (const auto& t : vprops)
+      stride += size(t);
+    const auto here = f.tellg();
+    f.seekg(0, std::ios::end);
+    const auto end = f.tellg();
+    f.seekg(here);
+    const double rest = here >= 0 && end >= here ? static_cast<double>(end - here) : 0;
+    const double need = binary ? static_cast<double>(nv) * static_cast<double>(stride) +
+                                     static_cast<double>(nf) * 13.0
+                               : static_cast<double>(nv) * 6.0 + static_cast<double>(nf) * 8.0;
+    if (need > rest)
+      fail(std::to_string(nv) + " vertices and " + std::to_string(nf) +
+           " faces do not fit in the " + std::to_string(static_cast<uint64_t>(rest)) +
+           " bytes after the header (truncated, or a wrong count)");
+    if (binary && (vprops[0] != "float" && vprops[0] != "float32"))
+      fail("binary vertices: x, y, z must be float (got '" + vprops[0] + "')");
+  }
   TriangleMesh mesh;
   mesh.vertices.resize(nv);
   mesh.triangles.resize(nf);
@@ -153,11 +178,14 @@ TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::s
     for (size_t i = 0; i < nv; ++i) {
       std::getline(f, line);
       std::istringstream s(line);
-      s >> mesh.vertices[i].x() >> mesh.vertices[i].y() >> mesh.vertices[i].z();
+      if (!(s >> mesh.vertices[i].x() >> mesh.vertices[i].y() >> mesh.vertices[i].z()))
+        fail("vertex " + std::to_string(i) + ": expected x y z");
     }
     for (size_t i = 0; i < nf; ++i) {
-      int n;
-      f >> n >> mesh.triangles[i].x() >> mesh.triangles[i].y() >> mesh.triangles[i].z();
+      int n = 0;
+      if (!(f >> n >> mesh.triangles[i].x() >> mesh.triangles[i].y() >> mesh.triangles[i].z()) &&
+          n == 3)
+        fail("face " + std::to_string(i) + ": expected 3 vertex indices");
       if (n != 3) fail("face " + std::to_string(i) + " is not a triangle");
     }
   }

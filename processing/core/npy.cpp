@@ -40,16 +40,33 @@ FloatImage readNpy(const std::filesystem::path& path) {
   if (!f.read(magic, 8) || std::string(magic, 6) != "\x93NUMPY" || magic[6] != 1)
     throw std::runtime_error(file + ": not a version-1 .npy file");
   unsigned char l[2];
-  f.read(reinterpret_cast<char*>(l), 2);
+  if (!f.read(reinterpret_cast<char*>(l), 2)) throw std::runtime_error(file + ": truncated header");
   std::string header(l[0] | (l[1] << 8), '\0');
-  f.read(header.data(), static_cast<std::streamsize>(header.size()));
+  if (!f.read(header.data(), static_cast<std::streamsize>(header.size())))
+    throw std::runtime_error(file + ": truncated header");
   std::smatch m;
   if (header.find("'<f4'") == std::string::npos || header.find("False") == std::string::npos ||
       !std::regex_search(header, m, std::regex(R"(\((\d+), (\d+)\))")))
     throw std::runtime_error(file + ": expected a 2-D little-endian float32 C-order array");
+  // The shape is checked against the file before anything is allocated for it.
+  auto dim = [&](const std::string& text, const char* which) {
+    if (text.size() > 9)
+      throw std::runtime_error(file + ": shape: " + which + " " + text.substr(0, 20) +
+                               " is too large");
+    return std::stoi(text);
+  };
   FloatImage img;
-  img.rows = std::stoi(m[1]);
-  img.cols = std::stoi(m[2]);
+  img.rows = dim(m[1], "rows");
+  img.cols = dim(m[2], "columns");
+  const uint64_t bytes = static_cast<uint64_t>(img.rows) * static_cast<uint64_t>(img.cols) * 4;
+  std::error_code ec;
+  const uint64_t have = std::filesystem::file_size(path, ec);
+  const uint64_t at = 10 + header.size();
+  if (ec || have < at + bytes)
+    throw std::runtime_error(file + ": shape (" + std::to_string(img.rows) + ", " +
+                             std::to_string(img.cols) + ") needs " + std::to_string(bytes) +
+                             " bytes of data, the file has " +
+                             std::to_string(have > at ? have - at : 0));
   img.data.resize(static_cast<size_t>(img.rows) * img.cols);
   if (!f.read(reinterpret_cast<char*>(img.data.data()),
               static_cast<std::streamsize>(img.data.size() * sizeof(float))))

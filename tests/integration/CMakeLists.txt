@@ -19,6 +19,16 @@ target_compile_definitions(record_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:han
 add_dependencies(record_test handscand)
 gtest_discover_tests(record_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
+# handscand as a hostile user and machine would try it (bad names and configurations, lost
+# frames, SIGSTOP, SIGHUP, a full tmpfs): real daemons on synthetic sim cameras, seconds each.
+add_executable(hostile_test hostile_test.cpp)
+target_link_libraries(hostile_test PRIVATE handscan_daemon handscan_store ${OpenCV_LIBS} GTest::gmock_main
+  nlohmann_json::nlohmann_json handscan_warnings)
+target_include_directories(hostile_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(hostile_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>")
+add_dependencies(hostile_test handscand)
+gtest_discover_tests(hostile_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+
 # The programs' command lines: exit codes and messages for bad options.
 add_executable(cli_test cli_test.cpp)
 target_link_libraries(cli_test PRIVATE GTest::gmock_main nlohmann_json::nlohmann_json handscan_warnings)

@@ -180,6 +180,52 @@ TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
   EXPECT_THAT(r.err, HasSubstr("rendered pose 1/1")) << "progress belongs on stderr";
 }
 
+// A damaged clip is said, file by file, and the exit status is 1: a missing or truncated PNG, a
+// frame of another size than rig.yaml gives, a rig.yaml width no camera has (issue 21).
+TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
+  const TempDir dir("damaged_clip");
+  const fs::path clip = dir.path / "clip";
+  ASSERT_EQ(run(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
+  const fs::path pose = clip / "frames" / "pose_0000";
+  ASSERT_EQ(run(kTool + " export " + clip.string() + " --out " + (dir.path / "ok").string()).status,
+            0)
+      << "the intact clip exports";
+  const std::string cam0 = (pose / "cam_00.png").string(), cam1 = (pose / "cam_01.png").string(),
+                    cam2 = (pose / "cam_02.png").string();
+  const std::string png = readAll(cam1);
+  fs::remove(cam0);                                                       // missing
+  std::ofstream(cam1, std::ios::trunc) << png.substr(0, png.size() / 2);  // truncated
+  ASSERT_EQ(run("cp " + cam2 + " " + cam2 + ".keep").status, 0);
+  // cam_02 as a 320x240 PNG (a valid image of the wrong size).
+  const std::string convert =
+      "/usr/bin/python3 -c \"import numpy,sys;"
+      "from PIL import Image;Image.fromarray(numpy.zeros((240,320),"
+      "numpy.uint8)).save(sys.argv[1])\" " +
+      cam2;
+  if (run(convert).status != 0) GTEST_SKIP() << "needs python3-pil and numpy";
+  for (const char* cmd : {"export", "process"}) {
+    const fs::path out = dir.path / (std::string(cmd) + "_out");
+    const Printed r =
+        runKeepingStdout(kTool + " " + cmd + " " + clip.string() + " --out " + out.string() +
+                         (std::string(cmd) == "process" ? " --no-truth --no-oneshot" : ""));
+    EXPECT_EQ(r.status, 1) << cmd << "\n" << r.err;
+    EXPECT_THAT(r.err, HasSubstr("cam_00.png: missing")) << cmd;
+    EXPECT_THAT(r.err, HasSubstr("cam_01.png: not a readable PNG")) << cmd;
+    EXPECT_THAT(r.err, HasSubstr("cam_02.png: 320x240 where rig.yaml gives cam_02 160x120")) << cmd;
+    EXPECT_THAT(r.err, HasSubstr("the recording is incomplete")) << cmd;
+  }
+  // rig.yaml with a width no camera has is refused by the field before any image is made.
+  const std::string rig = readAll(clip / "rig.yaml");
+  const size_t at = rig.find("width: 160");
+  ASSERT_NE(at, std::string::npos);
+  std::ofstream(clip / "rig.yaml", std::ios::trunc)
+      << rig.substr(0, at) << "width: 64000" << rig.substr(at + 10);
+  const Printed r = runKeepingStdout(kTool + " export " + clip.string() + " --out " +
+                                     (dir.path / "wide").string());
+  EXPECT_NE(r.status, 0);
+  EXPECT_THAT(r.err, HasSubstr("width: must be at most 16384, got 64000"));
+}
+
 TEST(CommandLine, SimContactSheetWithJsonPrintsTheSheetAsOneJsonDocument) {
   const TempDir dir("contact_sheet");
   const fs::path clip = dir.path / "clip", png = dir.path / "sheet.png";

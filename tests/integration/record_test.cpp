@@ -257,9 +257,13 @@ TEST_F(RecordTest, ADiskThatFallsBehindDropsWholeSetsCountedWithTheirCause) {
     EXPECT_EQ(r[5], "store_backlog") << "set " << r[0];
   }
   EXPECT_EQ(csv_dropped, dropped);
-  // The daemon's own verdict: exit status 1 and a plain sentence when anything is missing.
-  EXPECT_EQ(status, dropped > 0 ? 1 : 0) << out;
-  EXPECT_EQ(out.find("THE RECORDING IS INCOMPLETE") != std::string::npos, dropped > 0) << out;
+  // The daemon's own verdict: exit status 1 and a plain sentence when anything is missing (a
+  // set the store dropped, or one a loaded machine left partial).
+  const uint64_t partial = m["frame_sets"]["partial"];
+  const bool whole = dropped == 0 && partial == 0;
+  EXPECT_EQ(status, whole ? 0 : 1) << out;
+  EXPECT_EQ(out.find("THE RECORDING IS INCOMPLETE") != std::string::npos, !whole) << out;
+  EXPECT_EQ(m["incomplete"].get<bool>(), !whole);
   std::printf("[          ] 240 triggers at 60 Hz, 16 MB budget: %llu recorded, %llu dropped\n",
               static_cast<unsigned long long>(recorded), static_cast<unsigned long long>(dropped));
   fs::remove_all(data);

@@ -20,6 +20,7 @@
 
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
+#include "daemon/service/tokens.h"
 #include "drivers/sim/clip.h"
 #include "handscan/v1/control.grpc.pb.h"
 #include "handscan/v1/monitor.grpc.pb.h"
@@ -258,8 +259,13 @@ TEST_F(ServiceTest, ManualTriggersRateChangesPreviewsAndSettings) {
   t.set_count(3);
   v1::TriggerReply tr;
   ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::Trigger, t, &tr).ok());
+  EXPECT_EQ(tr.triggers(), 3u) << "the reply counts this call's pulses";
   std::this_thread::sleep_for(500ms);
   EXPECT_EQ(c.status().session().complete(), 3u);
+  t.set_count(1);
+  ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::Trigger, t, &tr).ok());
+  EXPECT_EQ(tr.triggers(), 4u);
+  std::this_thread::sleep_for(300ms);
 
   v1::GetPreviewRequest pq;
   pq.set_camera(cfg_.cameras[2].config.name);
@@ -278,8 +284,8 @@ TEST_F(ServiceTest, ManualTriggersRateChangesPreviewsAndSettings) {
   ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::SetTriggerRate, rq).ok());
   std::this_thread::sleep_for(1s);
   const uint64_t at20 = c.status().session().triggers();
-  EXPECT_GE(at20, 3u + 15u);
-  EXPECT_LE(at20, 3u + 25u);
+  EXPECT_GE(at20, 4u + 15u);
+  EXPECT_LE(at20, 4u + 25u);
   rq.set_rate_hz(0);
   ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::SetTriggerRate, rq).ok());
   std::this_thread::sleep_for(200ms);
@@ -340,6 +346,26 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   q = timed("meta", 10, 10);
   (*q.mutable_metadata())["bad key"] = "x";
   expectInvalid(q, "metadata");
+  // Metadata is bounded as a whole (ListSessions carries every session's), and keeps no
+  // terminal control sequences.
+  q = timed("manykeys", 10, 10);
+  for (int i = 0; i < 65; ++i)
+    (*q.mutable_metadata())["k" + std::to_string(i)] = "v";
+  expectInvalid(q, "metadata");
+  q = timed("bigmeta", 10, 10);
+  for (int i = 0; i < 5; ++i)
+    (*q.mutable_metadata())["k" + std::to_string(i)] = std::string(4000, 'x');
+  expectInvalid(q, "metadata");
+  q = timed("escape", 10, 10);
+  (*q.mutable_metadata())["subject"] = "a\x1b[2Jb";
+  expectInvalid(q, "metadata[subject]");
+  // A long name is refused and echoed short: the reply does not carry 10,000 characters.
+  {
+    const grpc::Status s = c.start(timed(std::string(10000, 'n'), 10, 10));
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_LT(s.error_message().size(), 300u) << s.error_message().substr(0, 300);
+    EXPECT_NE(s.error_message().find("(10000 bytes)"), std::string::npos);
+  }
   EXPECT_FALSE(fs::exists(test_dir_ / "data" / "sessions")) << "no folder for a refused session";
   EXPECT_EQ(c.status().control_holder(), "") << "a refused call takes no control";
 
@@ -362,6 +388,15 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   pq.set_camera("99999999999999999999");
   s = c.call(c.results.get(), &v1::Results::Stub::GetPreview, pq);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+  // A width no preview can have is the caller's error, never OpenCV's assertion as INTERNAL.
+  pq.set_camera(cfg_.cameras[0].config.name);
+  for (int w : {1, 15, -4, 16385}) {
+    pq.set_max_width(w);
+    s = c.call(c.results.get(), &v1::Results::Stub::GetPreview, pq);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << w << ": " << s.error_message();
+    EXPECT_EQ(s.error_message().rfind("max_width:", 0), 0u) << s.error_message();
+  }
+  pq.set_max_width(0);
   // A stream with a bad argument ends at once with the status.
   grpc::ClientContext sctx;
   c.prepare(&sctx);
@@ -395,6 +430,75 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   EXPECT_EQ(again.error_code(), grpc::StatusCode::ALREADY_EXISTS);
   EXPECT_NE(again.error_message().find("'once'"), std::string::npos);
   EXPECT_EQ(c.session("once").state(), v1::SESSION_STATE_FINISHED) << "the first one is untouched";
+}
+
+// A session of a duration keeps its duration when the rate changes: a rate is not a count.
+TEST_F(ServiceTest, ADurationIsKeptWhenTheRateChanges) {
+  serve();
+  const Client c = unixClient();
+  v1::StartSessionRequest q;
+  q.set_name("lasting");
+  q.set_rate_hz(10);
+  q.set_duration_s(3);
+  q.set_transient(true);
+  q.add_stages("frame-stats");
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(c.start(q).ok());
+  std::this_thread::sleep_for(1s);
+  v1::SetTriggerRateRequest rq;
+  rq.set_rate_hz(30);
+  ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::SetTriggerRate, rq).ok());
+  const v1::SessionInfo done = c.waitEnded("lasting");
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_GT(s, 2.6) << "ended early: the 10 Hz count was spent at 30 Hz";
+  EXPECT_LT(s, 4.5);
+  // About 1 s at 10 Hz and 2 s at 30 Hz.
+  EXPECT_GE(done.triggers(), 55u);
+  EXPECT_LE(done.triggers(), 80u);
+}
+
+// No caller may hold every stream slot: a viewer's idle streams leave room for the operator.
+TEST_F(ServiceTest, OneCallersStreamsCannotLockEveryoneElseOut) {
+  cfg_.service.max_streams = 8;
+  serve();
+  const Client wall = unixClient();
+  Client wall_client = unixClient();
+  wall_client.operator_name = "wall";
+  std::vector<std::unique_ptr<grpc::ClientContext>> ctxs;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::Status>>> streams;
+  int refused = 0;
+  for (int i = 0; i < 8; ++i) {
+    ctxs.push_back(std::make_unique<grpc::ClientContext>());
+    wall_client.prepare(ctxs.back().get(), 30s);
+    v1::WatchStatusRequest wq;
+    wq.set_rate_hz(1);
+    streams.push_back(wall_client.monitor->WatchStatus(ctxs.back().get(), wq));
+    v1::Status st;
+    if (!streams.back()->Read(&st)) {
+      const grpc::Status s = streams.back()->Finish();
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+      EXPECT_NE(s.error_message().find("the most one caller may"), std::string::npos)
+          << s.error_message();
+      ++refused;
+      streams.pop_back();
+      ctxs.pop_back();
+    }
+  }
+  EXPECT_EQ(refused, 4) << "half of 8 for one caller";
+  // Another operator still gets a stream.
+  grpc::ClientContext mine;
+  wall.prepare(&mine, 10s);
+  v1::WatchStatusRequest wq;
+  wq.set_rate_hz(1);
+  auto r = wall.monitor->WatchStatus(&mine, wq);
+  v1::Status st;
+  EXPECT_TRUE(r->Read(&st)) << "the operator's monitor was locked out";
+  mine.TryCancel();
+  r->Finish();
+  for (auto& ctx : ctxs)
+    ctx->TryCancel();
+  for (auto& sr : streams)
+    sr->Finish();
 }
 
 TEST_F(ServiceTest, ControlIsHeldByOneOperatorAtATime) {
@@ -486,6 +590,59 @@ TEST_F(ServiceTest, TlsLoopbackWithTokensAndRoles) {
   grpc::ClientContext pctx;
   pctx.set_deadline(std::chrono::system_clock::now() + 3s);
   EXPECT_FALSE(plain.monitor->GetStatus(&pctx, v1::GetStatusRequest{}, &st).ok());
+}
+
+// A leaked token must be revocable without a restart: the file is read again on reload (SIGHUP,
+// or handscand's watch of the file), and a bad file keeps the tokens in force.
+TEST_F(ServiceTest, ARenewedTokenCountsAtOnceAndARevokedOneNoLongerWorks) {
+  if (!makeCredentials()) GTEST_SKIP() << "deploy/make-credentials.sh failed (openssl?)";
+  cfg_.service.listen = "127.0.0.1:0";
+  cfg_.service.tls_cert = creds_ / "server.crt";
+  cfg_.service.tls_key = creds_ / "server.key";
+  cfg_.service.tokens = creds_ / "tokens";
+  serve();
+  auto status = [&](const std::string& t) {
+    Client c = tlsClient(false);
+    c.token = t;
+    return c.call(c.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{})
+        .error_code();
+  };
+  const std::string old = token("wall"), renewed(64, 'b');
+  EXPECT_EQ(status(old), grpc::StatusCode::OK);
+  // wall's token renewed: the file now holds only the new one's hash.
+  const std::string ops = slurp(creds_ / "tokens");
+  std::string kept;
+  std::istringstream lines(ops);
+  for (std::string l; std::getline(lines, l);)
+    if (l.rfind("wall ", 0) != 0) kept += l + "\n";
+  std::ofstream(creds_ / "tokens") << kept << "wall viewer " << service::sha256Hex(renewed) << "\n";
+  EXPECT_EQ(status(renewed), grpc::StatusCode::UNAUTHENTICATED) << "not reloaded yet";
+  {
+    const std::string said = server_->reloadTokens();
+    EXPECT_NE(said.find("reloaded"), std::string::npos) << said;
+  }
+  EXPECT_EQ(status(old), grpc::StatusCode::UNAUTHENTICATED) << "the old token is revoked";
+  EXPECT_EQ(status(renewed), grpc::StatusCode::OK);
+  EXPECT_EQ(status(token("op")), grpc::StatusCode::OK);
+  // A file others may write is refused, and the tokens in force stay.
+  fs::permissions(creds_ / "tokens", fs::perms::others_write, fs::perm_options::add);
+  try {
+    server_->reloadTokens();
+    ADD_FAILURE() << "a world-writable tokens file was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("lets others write it"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("the previous tokens stay"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(status(renewed), grpc::StatusCode::OK);
+  fs::permissions(creds_ / "tokens", fs::perms::others_write, fs::perm_options::remove);
+  // An empty file is legal (everyone locked out) and said so.
+  std::ofstream(creds_ / "tokens", std::ios::trunc) << "# nobody\n";
+  {
+    const std::string said = server_->reloadTokens();
+    EXPECT_NE(said.find("every call will be refused"), std::string::npos) << said;
+  }
+  EXPECT_EQ(status(renewed), grpc::StatusCode::UNAUTHENTICATED);
 }
 
 TEST_F(ServiceTest, ClientCertificatesWhenTheConfigAsksForThem) {
@@ -588,8 +745,10 @@ TEST_F(ServiceTest, ASubscriberThatStopsReadingFor10sAt60HzCostsNoFrameSet) {
   wq.set_queue(16);
   auto reader = reader_client.results->WatchResults(&wctx, wq);
   std::this_thread::sleep_for(200ms);
+  // Frames are not recorded: 39 × 640×480 at 60 Hz is 730 MB/s, more than some of these
+  // machines' disks hold, and a store that honestly drops sets on a slow disk says nothing of
+  // subscribers (record_test measures the store; this test must not depend on the disk).
   v1::StartSessionRequest q = timed("slowreader", 60, 720);  // 12 s
-  q.set_record_frames(true);
   ASSERT_TRUE(c.start(q).ok());
   v1::FrameSetResult r;
   ASSERT_TRUE(reader->Read(&r));
@@ -607,8 +766,6 @@ TEST_F(ServiceTest, ASubscriberThatStopsReadingFor10sAt60HzCostsNoFrameSet) {
   const v1::SessionInfo done = c.waitEnded("slowreader");
   EXPECT_EQ(done.triggers(), 720u);
   EXPECT_EQ(done.complete(), 720u) << "capture did not wait for the reader";
-  EXPECT_EQ(done.recorded(), 720u);
-  EXPECT_EQ(done.store_dropped(), 0u);
   EXPECT_EQ(last_seq, 719u);
   // What the reader missed is counted in its own stream, and in the daemon's drops.
   EXPECT_GT(dropped, 0u);
@@ -617,7 +774,7 @@ TEST_F(ServiceTest, ASubscriberThatStopsReadingFor10sAt60HzCostsNoFrameSet) {
   EXPECT_EQ(gaps, dropped) << "the sets missing from the stream are the ones counted";
   std::printf(
       "[          ] slow reader: %llu results delivered, %llu dropped (%llu missing from "
-      "the stream), 720 sets recorded\n",
+      "the stream), 720 sets complete\n",
       static_cast<unsigned long long>(got), static_cast<unsigned long long>(dropped),
       static_cast<unsigned long long>(gaps));
 }
@@ -702,6 +859,10 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   }
   EXPECT_TRUE(ready) << "READY=1 once serving";
   EXPECT_GE(watchdogs, 2) << "the watchdog is fed";
+  // SIGHUP (systemd's reload) reloads what it can and never ends the daemon.
+  ::kill(pid, SIGHUP);
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(::waitpid(pid, nullptr, WNOHANG), 0) << "SIGHUP ended the daemon";
   // A session running when SIGTERM comes is stopped and kept.
   const Client c(grpc::CreateChannel(listen, grpc::InsecureChannelCredentials()));
   ASSERT_TRUE(c.start(timed("sigterm", 30, 0)).ok());

@@ -2,6 +2,8 @@
 // on stdout and on stderr, each kept apart.
 #pragma once
 
+#include <fcntl.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -10,6 +12,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace handscan::testing {
 
@@ -35,5 +38,61 @@ inline Printed run(const std::string& cmd) {
   fs::remove(err);
   return p;
 }
+
+// A program started in the background (no shell), its stdout and stderr each to a file, for
+// tests that signal it while it runs.
+class Child {
+ public:
+  explicit Child(const std::vector<std::string>& argv) {
+    namespace fs = std::filesystem;
+    static int n = 0;
+    const fs::path base = fs::temp_directory_path() /
+                          ("child_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
+    out_ = base.string() + ".out";
+    err_ = base.string() + ".err";
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const int o = ::open(out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      const int e = ::open(err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      ::dup2(o, 1);
+      ::dup2(e, 2);
+      std::vector<char*> args;
+      for (const auto& a : argv)
+        args.push_back(const_cast<char*>(a.c_str()));
+      args.push_back(nullptr);
+      ::execv(args[0], args.data());
+      ::_exit(127);
+    }
+  }
+  ~Child() {
+    if (pid_ > 0 && !waited_) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+    std::error_code ec;
+    std::filesystem::remove(out_, ec);
+    std::filesystem::remove(err_, ec);
+  }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  pid_t pid() const { return pid_; }
+  void signal(int sig) const { ::kill(pid_, sig); }
+  // What stderr holds so far.
+  std::string err() const { return readAll(err_); }
+  // Waits for it to end: its exit status (128 + the signal when a signal ended it), stdout and
+  // stderr.
+  Printed wait() {
+    int s = 0;
+    ::waitpid(pid_, &s, 0);
+    waited_ = true;
+    return {WIFEXITED(s) ? WEXITSTATUS(s) : 128 + WTERMSIG(s), readAll(out_), readAll(err_)};
+  }
+
+ private:
+  pid_t pid_ = -1;
+  bool waited_ = false;
+  std::filesystem::path out_, err_;
+};
 
 }  // namespace handscan::testing

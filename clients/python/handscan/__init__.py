@@ -27,8 +27,9 @@ __all__ = ["open_session", "Session", "RecordedSet", "RecordRef", "Timestamps", 
            "open_analysis", "Analysis"]
 
 
-def open_session(path, verify=False):
-    """Opens a recorded session's store; see handscan.session.open_session."""
+def open_session(path, verify=True):
+    """Opens a recorded session's store; see handscan.session.open_session. verify=True (the
+    default) checks each frame's payload CRC32C; verify=False skips it for speed."""
     from .session import open_session as _open
     return _open(path, verify=verify)
 

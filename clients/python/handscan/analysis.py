@@ -36,6 +36,9 @@ import numpy as np
 from . import ply as plyio
 
 POSE_COLUMNS = ("qw", "qx", "qy", "qz", "tx", "ty", "tz")
+INT_LIMIT = 2 ** 53       # the largest integer a CSV cell (read as a double) holds exactly
+POSE_LIMIT = 2 ** 31 - 1  # pose numbers are ints in handscan analyze (pose_%04d)
+POSE_COUNT_LIMIT = 10 ** 6  # 28 h at 10 Hz; the (poses, joints, 7) arrays are made whole
 
 
 class AnalysisError(ValueError):
@@ -71,7 +74,7 @@ def read_csv(path, columns):
     """{column: array} of a CSV file with a header. columns: {name: "int" | "float" | "str"};
     empty float cells become NaN, empty int cells are an error. Extra columns are ignored."""
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
     except FileNotFoundError:
         raise AnalysisError("%s: missing" % path) from None
@@ -108,9 +111,13 @@ def read_csv(path, columns):
             i = next(i for i, c in enumerate(filled) if not _parses(c))
             raise _bad(path, "line %d: %s" % (i + 2, col), "a number", cells[i]) from None
         if kind == "int":
-            if not np.all(np.isfinite(v)) or np.any(v != np.round(v)):
-                i = int(np.flatnonzero(~np.isfinite(v) | (v != np.round(v)))[0])
-                raise _bad(path, "line %d: %s" % (i + 2, col), "an integer", cells[i])
+            # Past 2^53 a double no longer holds every integer: such a cell is refused rather
+            # than read as a neighbour (or wrapped round by int64).
+            wrong = ~np.isfinite(v) | (v != np.round(v)) | (np.abs(v) > INT_LIMIT)
+            if wrong.any():
+                i = int(np.flatnonzero(wrong)[0])
+                raise _bad(path, "line %d: %s" % (i + 2, col),
+                           "an integer (at most 2^53 in size)", cells[i])
             v = v.astype(np.int64)
         out[col] = v
     return out
@@ -142,15 +149,20 @@ def _load_npy(path):
     try:
         with open(path, "rb") as f:
             magic = f.read(6)
-        if magic != b"\x93NUMPY":
-            raise AnalysisError("%s: not a .npy file (no \\x93NUMPY magic)" % path)
-        return np.load(path, mmap_mode="r", allow_pickle=False)
     except FileNotFoundError:
         raise AnalysisError("%s: missing" % path) from None
     except OSError as e:
         raise AnalysisError("%s: cannot read (%s)" % (path, e.strerror or e)) from None
-    except ValueError as e:
-        raise AnalysisError("%s: not a .npy array (%s)" % (path, e)) from None
+    if magic != b"\x93NUMPY":
+        raise AnalysisError("%s: not a .npy file (no \\x93NUMPY magic)" % path)
+    try:
+        return np.load(path, mmap_mode="r", allow_pickle=False)
+    except OSError as e:
+        raise AnalysisError("%s: cannot read (%s)" % (path, e.strerror or e)) from None
+    except Exception as e:  # noqa: BLE001 - numpy's header parser raises ValueError,
+        # OverflowError (a huge shape), tokenize.TokenError (a cut header), RecursionError
+        raise AnalysisError("%s: not a .npy array (%s: %s)"
+                            % (path, type(e).__name__, e)) from None
 
 
 class Analysis:
@@ -175,21 +187,26 @@ class Analysis:
     def _read_summary(self):
         path = self.file("summary.json")
         try:
-            with open(path) as f:
-                s = json.load(f)
+            with open(path, "rb") as f:
+                s = json.loads(f.read())
         except FileNotFoundError:
             raise AnalysisError("%s: missing (not a handscan analyze output folder?)"
                                 % path) from None
         except OSError as e:
             raise AnalysisError("%s: cannot read (%s)" % (path, e.strerror or e)) from None
-        except ValueError as e:
+        except ValueError as e:  # UnicodeDecodeError too
             raise AnalysisError("%s: not JSON (%s)" % (path, e)) from None
+        except RecursionError:
+            raise AnalysisError("%s: not JSON (nested too deeply)" % path) from None
         if not isinstance(s, dict):
             raise _bad(path, "top level", "an object", type(s).__name__)
         p = s.get("poses")
         if not (isinstance(p, list) and len(p) == 2 and all(_is_int(v) for v in p)
                 and p[1] > p[0] >= 0):
-            raise _bad(path, "poses", "[first, end] with end > first >= 0", json.dumps(p))
+            raise _bad(path, "poses", "[first, end] with end > first >= 0", json.dumps(p)[:80])
+        if p[1] > POSE_LIMIT or p[1] - p[0] > POSE_COUNT_LIMIT:
+            raise _bad(path, "poses", "[first, end] with end <= %d and at most %d poses"
+                       % (POSE_LIMIT, POSE_COUNT_LIMIT), json.dumps(p))
         if "pose_count" in s and s["pose_count"] != p[1] - p[0]:
             raise _bad(path, "pose_count", "%d (end - first of poses)" % (p[1] - p[0]),
                        json.dumps(s["pose_count"]))
@@ -206,12 +223,15 @@ class Analysis:
             field = "segments[%d]" % i
             if not isinstance(g, dict):
                 raise _bad(path, field, "an object", json.dumps(g)[:80])
-            if not (isinstance(g.get("name"), str) and g["name"]) or g["name"] in names:
-                raise _bad(path, field + ".name", "a new segment name",
-                           json.dumps(g.get("name")))
+            name = g.get("name")
+            if not (isinstance(name, str) and name not in ("", ".", "..") and "/" not in name
+                    and "\0" not in name) or name in names:
+                raise _bad(path, field + ".name", "a new segment name (a file name: "
+                           "segments/NAME.ply)", json.dumps(name)[:80])
             names.add(g["name"])
-            if not (_is_int(g.get("points")) and g["points"] >= 0):
-                raise _bad(path, field + ".points", "a count >= 0", json.dumps(g.get("points")))
+            if not (_is_int(g.get("points")) and 0 <= g["points"] <= INT_LIMIT):
+                raise _bad(path, field + ".points", "a count >= 0",
+                           json.dumps(g.get("points"))[:80])
             if "first_point" in g and g["first_point"] != first:
                 raise _bad(path, field + ".first_point",
                            "%d (the points of the segments before)" % first,

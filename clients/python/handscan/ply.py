@@ -67,8 +67,11 @@ def _header(path, f):
         elif key in ("comment", "obj_info"):
             comments.append(raw.decode("utf-8", "replace").rstrip("\r\n")[len(key) + 1:])
         elif key == "element":
-            if len(words) != 3 or not words[2].isdigit():
-                raise PlyError("%s: bad element line '%s'" % (path, " ".join(words)))
+            if len(words) != 3 or not (words[2].isascii() and words[2].isdigit()):
+                raise PlyError("%s: element: expected 'element NAME COUNT' (got '%s')"
+                               % (path, " ".join(words)[:80]))
+            if any(e[0] == words[1] for e in elements):
+                raise PlyError("%s: element %s: listed twice" % (path, words[1]))
             elements.append((words[1], int(words[2]), []))
         elif key == "property":
             if not elements:
@@ -76,15 +79,24 @@ def _header(path, f):
             if len(words) == 5 and words[1] == "list":
                 if words[2] not in TYPES or words[3] not in TYPES:
                     raise PlyError("%s: element %s: unknown list type in '%s'"
-                                   % (path, elements[-1][0], " ".join(words)))
-                elements[-1][2].append((words[4], TYPES[words[2]], TYPES[words[3]]))
+                                   % (path, elements[-1][0], " ".join(words)[:80]))
+                if np.dtype(TYPES[words[2]]).kind not in "iu":
+                    raise PlyError("%s: element %s: property %s: count type: expected an "
+                                   "integer type (got '%s')"
+                                   % (path, elements[-1][0], words[4], words[2]))
+                prop = (words[4], TYPES[words[2]], TYPES[words[3]])
             elif len(words) == 3 and words[1] in TYPES:
-                elements[-1][2].append((words[2], TYPES[words[1]], None))
+                prop = (words[2], TYPES[words[1]], None)
             else:
                 raise PlyError("%s: element %s: unknown property '%s'"
-                               % (path, elements[-1][0], " ".join(words)))
+                               % (path, elements[-1][0], " ".join(words)[:80]))
+            if any(q[0] == prop[0] or "_n_" + q[0] == prop[0] or q[0] == "_n_" + prop[0]
+                   for q in elements[-1][2]):
+                raise PlyError("%s: element %s: property %s: listed twice"
+                               % (path, elements[-1][0], prop[0]))
+            elements[-1][2].append(prop)
         else:
-            raise PlyError("%s: unknown header line '%s'" % (path, " ".join(words)))
+            raise PlyError("%s: unknown header line '%s'" % (path, " ".join(words)[:80]))
     if fmt is None:
         raise PlyError("%s: no format line in the header" % path)
     return elements, comments
@@ -93,6 +105,18 @@ def _header(path, f):
 def _read_element(path, name, count, props, buf, pos):
     """Returns (array, new position). Fixed-size rows are one frombuffer; an element with
     list properties is read as fixed-size when every row has the first row's list lengths."""
+    if count and not props:
+        raise PlyError("%s: element %s: %d rows but no property" % (path, name, count))
+    # The fewest bytes a row can take (lists empty): a count the file cannot hold fails here,
+    # before anything is allocated for it.
+    least = sum(np.dtype(p[1]).itemsize for p in props)
+    if pos + least * count > len(buf):
+        if all(p[2] is None for p in props):
+            raise PlyError("%s: element %s: file ends after %d of %d rows"
+                           % (path, name, (len(buf) - pos) // max(least, 1), count))
+        raise PlyError("%s: element %s: file ends before row %d of %d (a row takes at least "
+                       "%d bytes, %d are left)" % (path, name, (len(buf) - pos) // least,
+                                                   count, least, len(buf) - pos))
     if all(p[2] is None for p in props):
         dt = np.dtype([(p[0], p[1]) for p in props])
         end = pos + dt.itemsize * count
@@ -112,6 +136,11 @@ def _read_element(path, name, count, props, buf, pos):
             if p + np.dtype(t).itemsize > len(buf):
                 raise PlyError("%s: element %s: file ends in its first row" % (path, name))
             n = int(np.frombuffer(buf, t, 1, p)[0])
+            if n < 0:
+                raise PlyError("%s: element %s: row 0: %s: expected a list length >= 0 "
+                               "(got %d)" % (path, name, pname, n))
+            if p + np.dtype(t).itemsize + n * np.dtype(item).itemsize > len(buf):
+                raise PlyError("%s: element %s: file ends in its first row" % (path, name))
             fields.append(("_n_" + pname, t))
             fields.append((pname, item, (n,)))
             p += np.dtype(t).itemsize + n * np.dtype(item).itemsize
@@ -133,6 +162,9 @@ def _read_element(path, name, count, props, buf, pos):
             pos += size
             if item is not None:
                 n, isize = int(v), np.dtype(item).itemsize
+                if n < 0:
+                    raise PlyError("%s: element %s: row %d: %s: expected a list length >= 0 "
+                                   "(got %d)" % (path, name, r, pname, n))
                 if pos + n * isize > len(buf):
                     raise PlyError("%s: element %s: file ends in row %d of %d"
                                    % (path, name, r, count))
@@ -162,19 +194,24 @@ def read_ply(path):
     faces = None
     if "face" in out:
         face = out["face"]
-        key = next((n for n in ("vertex_indices", "vertex_index") if n in face.dtype.names),
-                   None)
-        if key is None:
+        face_props = {p[0]: p for e in elements if e[0] == "face" for p in e[2]}
+        key = next((n for n in ("vertex_indices", "vertex_index") if n in face_props), None)
+        if key is None or face_props[key][2] is None:
             raise PlyError("%s: face element has no vertex_indices list" % path)
+        if np.dtype(face_props[key][2]).kind not in "iu":
+            raise PlyError("%s: element face: property %s: expected integer indices (got %s)"
+                           % (path, key, np.dtype(face_props[key][2]).name))
         col = face[key]
         if col.dtype == object:
             faces = [np.asarray(v, np.int64) for v in col]
         else:
             faces = np.asarray(col, np.int64).reshape(len(face), -1)
-        top = max((int(np.max(v)) for v in (faces if isinstance(faces, list) else [faces])
-                   if np.size(v)), default=-1)
-        if top >= len(vertex):
-            raise PlyError("%s: face refers to vertex %d of %d" % (path, top, len(vertex)))
+        parts = [v for v in (faces if isinstance(faces, list) else [faces]) if np.size(v)]
+        top = max((int(np.max(v)) for v in parts), default=-1)
+        low = min((int(np.min(v)) for v in parts), default=0)
+        if top >= len(vertex) or low < 0:
+            raise PlyError("%s: face refers to vertex %d of %d" % (
+                path, top if top >= len(vertex) else low, len(vertex)))
     return Ply(vertex, faces, out, comments)
 
 

@@ -30,6 +30,7 @@ PAYLOAD_CRC_AT = 136
 PIXEL_FORMATS = ("Mono8", "BayerRG8", "RGB8")  # index = the header's pixel format code
 STATUSES = ("ok", "missing_packets", "timeout", "corrupt", "late", "dropped")
 CODECS = ("raw", "lz4")
+LZ4_MAX_DECODED = (1 << 31) - 1  # python-lz4's uncompressed_size is a C int
 
 # The header as a numpy record (little-endian, fixed offsets): view any 512 header bytes as it.
 HEADER_DTYPE = np.dtype({
@@ -173,11 +174,21 @@ def uses_planes(header):
 
 
 def check_payload(header, payload, path, offset):
-    """Compares the payload's CRC32C with the header's (the slow path of verify=True)."""
+    """Compares the payload's CRC32C with the header's (verify=True, the reader's default).
+
+    Raises ValueError("FILE @ OFFSET: payload_crc: expected 0x... (got 0x... over N bytes)"):
+    expected is the header's, got the CRC32C of the payload bytes on disk."""
     got = crc32c_large(payload)
     if got != header["payload_crc"]:
-        raise ValueError("%s: payload CRC: expected 0x%08x (got 0x%08x over %d bytes)"
+        raise ValueError("%s: payload_crc: expected 0x%08x (got 0x%08x over the %d payload "
+                         "bytes): the record is corrupt"
                          % (_where(path, offset), header["payload_crc"], got, len(payload)))
+
+
+def lz4_max_decoded(payload_bytes):
+    """An upper bound of what an LZ4 block of `payload_bytes` can decode to: a match grows by
+    at most 255 bytes per input byte."""
+    return 255 * payload_bytes + 1024
 
 
 def decode_payload(header, payload, path, offset):
@@ -194,12 +205,17 @@ def decode_payload(header, payload, path, offset):
         import lz4.block
     except ImportError as e:
         raise ImportError("handscan: lz4 records need python-lz4 (Debian: python3-lz4)") from e
+    if header["raw_bytes"] > min(lz4_max_decoded(len(payload)), LZ4_MAX_DECODED):
+        raise ValueError("%s: raw bytes: expected at most %d (what %d bytes of lz4 can decode "
+                         "to) (got %d)" % (_where(path, offset),
+                                           min(lz4_max_decoded(len(payload)), LZ4_MAX_DECODED),
+                                           len(payload), header["raw_bytes"]))
     try:
         data = lz4.block.decompress(payload.tobytes() if isinstance(payload, np.ndarray)
                                     else bytes(payload),
                                     uncompressed_size=header["raw_bytes"],
                                     return_bytearray=True)
-    except lz4.block.LZ4BlockError as e:
+    except (lz4.block.LZ4BlockError, OverflowError, MemoryError) as e:
         raise ValueError("%s: lz4 payload: does not decode to %d bytes (%s)"
                          % (_where(path, offset), header["raw_bytes"], e)) from None
     if len(data) != header["raw_bytes"]:

@@ -5,16 +5,19 @@
     s.cameras                     # ['cam_00', 'cam_01', ...], rig order
     s.sets                        # recorded sets, seq order: RecordedSet(seq, outcome, ...)
     s.dropped                     # {seq: cause} of the sets that were not recorded
-    s.problems                    # log lines that could not be read (a torn tail), each with why
+    s.problems                    # what could not be read (a torn log tail, a bad manifest.json)
     img = s.frame(12, "cam_03")   # H x W uint8 (Mono8, BayerRG8) or H x W x 3 (RGB8)
     s.header(12, 3)               # the record header as a dict
     t = s.timestamps              # numpy arrays: seq, trigger_ns, host_ns, camera_ns, ...
 
 Raw records come back as ``np.memmap`` views of the segment files (no copy, read-only); lz4
 records are decoded (python3-lz4) into new arrays. Every record read is checked: magic, header
-CRC32C, the header's fields, that it is the record the log says (seq, camera), and with
-``verify=True`` the payload CRC32C too. A bad record raises ValueError("FILE @ OFFSET: FIELD:
-..."); a bad store.json raises ValueError("FILE: FIELD: expected X (got 'Y')").
+CRC32C, the header's fields, that it is the record the log says (seq, camera), and the payload
+CRC32C (``verify=True``, the default; ``verify=False`` skips it for speed and may hand back
+corrupt pixels). A bad record raises ValueError("FILE @ OFFSET: FIELD: ..."); a bad or
+unreadable store.json or sets.jsonl raises ValueError("FILE: FIELD: expected X (got 'Y')").
+Bad lines of sets.jsonl and an unreadable manifest.json do not stop the store from opening:
+they are listed in ``problems`` (and ``manifest_problem``).
 
 \\context A Session is not thread-safe (it caches the segment maps); open one per thread.
 
@@ -33,6 +36,10 @@ from . import record as rec
 
 STORE_FORMAT = "handscan-store/1"
 DROP_CAUSES = ("store_backlog", "storage_failed", "write_failed")
+U64_END = 1 << 64        # seqs are u64 in the record header
+SEGMENT_END = 1 << 32    # segment numbers are u32 (store::RecordRef)
+OFFSET_END = 1 << 63     # a file offset (off_t)
+I64_MIN, I64_END = -(1 << 63), 1 << 63
 
 
 class RecordRef(NamedTuple):
@@ -75,8 +82,23 @@ class Timestamps(NamedTuple):
 
 
 def _bad(path, field, expected, got):
-    return ValueError("%s: %s: expected %s (got '%s')" % (path, field, expected,
-                                                          json.dumps(got)))
+    got = json.dumps(got)
+    if len(got) > 200:
+        got = got[:200] + "..."
+    return ValueError("%s: %s: expected %s (got '%s')" % (path, field, expected, got))
+
+
+def _parse_json(text):
+    """json.loads that raises ValueError (not RecursionError) on absurdly nested input."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
+def _folder_name(v):
+    """A string usable as one folder name (a camera's frames/<name>/)."""
+    return isinstance(v, str) and v not in ("", ".", "..") and "/" not in v and "\0" not in v
 
 
 def _load_layout(session):
@@ -86,9 +108,9 @@ def _load_layout(session):
             text = f.read()
     except OSError as e:
         raise ValueError("%s: cannot read (is this a session recorded with frames?): %s"
-                         % (path, e.strerror)) from None
+                         % (path, e.strerror or e)) from None
     try:
-        j = json.loads(text)
+        j = _parse_json(text)
     except ValueError as e:
         raise ValueError("%s: not JSON: %s" % (path, e)) from None
     if not isinstance(j, dict):
@@ -108,11 +130,14 @@ def _load_layout(session):
     if j.get("record_align", rec.RECORD_ALIGN) != rec.RECORD_ALIGN:
         raise _bad(path, "record_align", rec.RECORD_ALIGN, j["record_align"])
     cams = j["cameras"]
-    if not isinstance(cams, list) or not cams or \
-            not all(isinstance(c, str) and c for c in cams):
+    if not isinstance(cams, list) or not cams or not all(_folder_name(c) for c in cams):
         raise _bad(path, "cameras", "a list of camera names", cams)
+    twice = next((c for i, c in enumerate(cams) if c in cams[:i]), None)
+    if twice is not None:
+        raise _bad(path, "cameras", "distinct camera names", twice)
     roots = j["roots"]
-    if not isinstance(roots, list) or not roots or not all(isinstance(r, str) for r in roots):
+    if not isinstance(roots, list) or not roots or \
+            not all(isinstance(r, str) and "\0" not in r for r in roots):
         raise _bad(path, "roots", "a list of folders", roots)
     return j
 
@@ -120,8 +145,8 @@ def _load_layout(session):
 def _decode_line(j, cameras):
     """A parsed log line as ("dropped", seq, cause) or ("set", RecordedSet); raises ValueError
     with why for a line that is not a valid set line."""
-    def uint(v):
-        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+    def uint(v, end=U64_END):
+        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < end
 
     if not isinstance(j, dict) or not uint(j.get("seq")):
         raise ValueError("seq: missing or not a non-negative integer")
@@ -133,15 +158,17 @@ def _decode_line(j, cameras):
     if not isinstance(j.get("outcome"), str):
         raise ValueError("outcome: missing")
     trigger_ns = j.get("trigger_ns", 0)
-    if not isinstance(trigger_ns, int) or isinstance(trigger_ns, bool):
-        trigger_ns = 0
+    if not isinstance(trigger_ns, int) or isinstance(trigger_ns, bool) or \
+            not I64_MIN <= trigger_ns < I64_END:
+        trigger_ns = 0  # as store::decodeSetLine: not a 64-bit integer, no trigger time
     if not isinstance(j.get("records"), list):
         raise ValueError("records: missing")
     records = [None] * cameras
     for r in j["records"]:
-        if not (isinstance(r, list) and len(r) == 3 and all(uint(x) for x in r)):
+        if not (isinstance(r, list) and len(r) == 3 and uint(r[0]) and
+                uint(r[1], SEGMENT_END) and uint(r[2], OFFSET_END)):
             raise ValueError("records: expected [camera, segment, offset] (got %s)"
-                             % json.dumps(r))
+                             % json.dumps(r)[:200])
         if r[0] >= cameras:
             raise ValueError("records: camera %d: expected 0..%d" % (r[0], cameras - 1))
         if records[r[0]] is not None:
@@ -154,7 +181,7 @@ def _decode_line(j, cameras):
 class Session:
     """A recorded session's store, opened for reading. See the module's documentation."""
 
-    def __init__(self, path, verify=False):
+    def __init__(self, path, verify=True):
         self.path = os.path.abspath(os.fspath(path))
         self.name = os.path.basename(self.path.rstrip(os.sep))
         self.verify = verify
@@ -165,6 +192,7 @@ class Session:
         self.roots = [r if os.path.isabs(r) else os.path.normpath(os.path.join(self.path, r))
                       for r in self.layout["roots"]]
         self.problems = []
+        self.manifest_problem = None  # why manifest.json could not be read, or None
         self.manifest = self._load_manifest()
         self.sets, self.dropped = self._load_log()
         self._by_seq = {s.seq: s for s in self.sets}
@@ -174,15 +202,26 @@ class Session:
     # -- files -----------------------------------------------------------------------------
 
     def _load_manifest(self):
+        """manifest.json as a dict; {} when absent or unreadable. The store does not need it
+        (store.json and sets.jsonl are the store), so a bad one is a problem, not an error."""
         path = os.path.join(self.path, "manifest.json")
-        if not os.path.exists(path):
+        if not os.path.lexists(path):
             return {}
+        why = None
         try:
             with open(path, "rb") as f:
-                return json.loads(f.read())
-        except (OSError, ValueError) as e:
-            self.problems.append("%s: cannot read: %s" % (path, e))
-            return {}
+                j = _parse_json(f.read())
+        except OSError as e:
+            why = "cannot read: %s" % (e.strerror or e)
+        except ValueError as e:
+            why = "not JSON: %s" % e
+        else:
+            if isinstance(j, dict):
+                return j
+            why = "expected a JSON object (got %s)" % type(j).__name__
+        self.manifest_problem = "%s: %s (ignored: the store reads without it)" % (path, why)
+        self.problems.append(self.manifest_problem)
+        return {}
 
     def _load_log(self):
         path = os.path.join(self.path, "sets.jsonl")
@@ -192,6 +231,8 @@ class Session:
         except FileNotFoundError:
             self.problems.append("%s: missing (no set was committed)" % path)
             return [], {}
+        except OSError as e:
+            raise ValueError("%s: cannot read: %s" % (path, e.strerror or e)) from None
         lines = data.split(b"\n")
         clean_end = lines[-1] == b""  # the file ends with a newline (or is empty)
         if clean_end:
@@ -204,6 +245,8 @@ class Session:
             try:
                 try:
                     j = json.loads(line)
+                except RecursionError:
+                    raise ValueError("not a set line (JSON nested too deeply)") from None
                 except ValueError:
                     raise ValueError("not a whole JSON line") from None
                 kind, *rest = _decode_line(j, len(self.cameras))
@@ -237,11 +280,13 @@ class Session:
         if mm is None or len(mm) < need:
             try:
                 size = os.path.getsize(path)
+                mm = np.memmap(path, dtype=np.uint8, mode="r") if size else \
+                    np.zeros(0, dtype=np.uint8)
             except OSError as e:
-                raise ValueError("%s: segment file: cannot open: %s" % (path, e.strerror)) \
-                    from None
-            mm = np.memmap(path, dtype=np.uint8, mode="r") if size else \
-                np.zeros(0, dtype=np.uint8)
+                raise ValueError("%s: segment file: cannot open: %s"
+                                 % (path, e.strerror or e)) from None
+            except ValueError as e:  # emptied between the stat and the map
+                raise ValueError("%s: segment file: cannot open: %s" % (path, e)) from None
             self._maps[path] = mm
         return mm
 
@@ -309,7 +354,7 @@ class Session:
                              % (where, seq, h["seq"]))
         if h["camera"] != c:
             raise ValueError("%s: camera: expected %d (got %d)" % (where, c, h["camera"]))
-        if h["camera_name"] != self.cameras[c][:31]:
+        if h["camera_name"] != self.cameras[c].encode()[:31].decode("utf-8", "replace"):
             raise ValueError("%s: camera name: expected '%s' (got '%s')"
                              % (where, self.cameras[c], h["camera_name"]))
         start = offset + rec.HEADER_BYTES
@@ -333,7 +378,9 @@ class Session:
 
         H x W uint8 for Mono8 and BayerRG8 (the mosaic, R at (0, 0)), H x W x 3 for RGB8.
         Raw records: a read-only np.memmap view of the segment (no copy). lz4: a new array.
-        `verify` (default: the session's) also checks the payload CRC32C.
+        `verify` (default: the session's, True unless opened with verify=False) checks the
+        payload CRC32C: a mismatch raises ValueError("SEGMENT @ OFFSET: payload_crc: ...").
+        verify=False skips it (faster, but a corrupt payload comes back as wrong pixels).
         """
         h, payload, path, offset = self._read(seq, camera)
         if self.verify if verify is None else verify:
@@ -406,11 +453,13 @@ class Session:
             self.path, len(self.cameras), len(self.sets), len(self.dropped), self.codec)
 
 
-def open_session(path, verify=False):
+def open_session(path, verify=True):
     """Opens a recorded session's store (the folder holding store.json and sets.jsonl).
 
-    verify=True: every frame() also checks its payload CRC32C (slow path, ~15 ms per
-    1600x1200 frame). Raises ValueError naming the file when the folder has no valid store.
+    verify=True (the default): every frame() also checks its payload CRC32C, so that a
+    corrupt record raises instead of handing back wrong pixels (~15 ms per 1600x1200 frame);
+    verify=False skips that check for speed. Raises ValueError naming the file when the
+    folder has no valid store (store.json missing or bad, sets.jsonl unreadable).
     """
     return Session(path, verify=verify)
 

@@ -358,6 +358,52 @@ class PlyTest(unittest.TestCase):
         with self.assertRaisesRegex(plyio.PlyError, "binary_little_endian"):
             plyio.read_ply(path)
 
+    def test_hostile_headers_and_bodies_are_refused_naming_the_file(self):
+        path = os.path.join(self.dir, "h.ply")
+        head = "ply\nformat binary_little_endian 1.0\n"
+        xyz = "element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        verts = b"\0" * 36
+        cases = [
+            ("a property twice", head + "element vertex 1\nproperty float x\nproperty float x\n"
+             "end_header\n", b"\0" * 8, "element vertex: property x: listed twice"),
+            ("an element twice", head + xyz + xyz + "end_header\n", verts * 2,
+             "element vertex: listed twice"),
+            ("a negative list length", head + xyz + "element face 1\nproperty list char int "
+             "vertex_indices\nend_header\n", verts + struct.pack("<b", -3),
+             "element face: row 0: vertex_indices: expected a list length >= 0 (got -3)"),
+            ("a 4e9 list length", head + xyz + "element face 1\nproperty list uint int "
+             "vertex_indices\nend_header\n", verts + struct.pack("<I", 2 ** 32 - 1) + b"\0" * 8,
+             "element face: file ends in its first row"),
+            ("a float list length", head + xyz + "element face 1\nproperty list float int "
+             "vertex_indices\nend_header\n", verts + struct.pack("<f", 3.5),
+             "element face: property vertex_indices: count type: expected an integer type "
+             "(got 'float')"),
+            ("10^20 faces", head + xyz + "element face 100000000000000000000\nproperty list "
+             "uchar int vertex_indices\nend_header\n", verts + struct.pack("<B3i", 3, 0, 1, 2),
+             "element face: file ends before row 13 of 100000000000000000000 (a row takes at "
+             "least 1 bytes, 13 are left)"),
+            ("10^14 rows of nothing", head + "element vertex 100000000000000\nend_header\n",
+             b"", "element vertex: 100000000000000 rows but no property"),
+            ("a negative vertex index", head + xyz + "element face 1\nproperty list uchar int "
+             "vertex_indices\nend_header\n", verts + struct.pack("<B3i", 3, 0, 1, -1),
+             "face refers to vertex -1 of 3"),
+            ("float vertex indices", head + xyz + "element face 1\nproperty list uchar float "
+             "vertex_indices\nend_header\n", verts + struct.pack("<B3f", 3, 0, 1, 2),
+             "element face: property vertex_indices: expected integer indices (got float32)"),
+            ("scalar vertex indices", head + xyz + "element face 1\nproperty int "
+             "vertex_indices\nend_header\n", verts + struct.pack("<i", 1),
+             "face element has no vertex_indices list"),
+            ("a non-ASCII count", head + "element vertex \u00b2\nproperty float x\nend_header\n",
+             b"", "element: expected 'element NAME COUNT'"),
+        ]
+        for what, header, body, message in cases:
+            with self.subTest(what):
+                write_file(path, header.encode("utf-8") + body)
+                with self.assertRaises(plyio.PlyError) as e:
+                    plyio.read_ply(path)
+                self.assertEqual(str(e.exception)[:len(path) + 2 + len(message)],
+                                 path + ": " + message)
+
 
 @needs_mpl
 class ReportTest(Folder):
@@ -394,6 +440,102 @@ class ReportTest(Folder):
         self.assertEqual(r.stdout.split()[0], os.path.join(self.dir, "report.html"))
         with open(os.path.join(self.dir, "report.html"), encoding="utf-8") as f:
             self.assertNotIn("Against the truth", f.read())
+
+
+def npy_with_header(header, body=b""):
+    """A .npy file (format 1.0) whose header dict is the text given."""
+    h = header.encode("latin-1")
+    h += b" " * (63 - (10 + len(h)) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + len(h).to_bytes(2, "little") + h + body
+
+
+class HostileFolderTest(Folder):
+    """Damaged output folders as a hostile user makes them: each file's problem is an
+    AnalysisError (a ValueError) naming the file and the field, never MemoryError,
+    RecursionError, OverflowError or a value wrapped round. Needs no matplotlib."""
+
+    def path(self, name):
+        return os.path.join(self.dir, name)
+
+    def assert_error(self, get, name, message):
+        with self.assertRaises(an.AnalysisError) as e:
+            get()
+        self.assertEqual(str(e.exception)[:len(self.path(name)) + 2 + len(message)],
+                         self.path(name) + ": " + message)
+
+    def edit_summary(self, **kw):
+        s = json.loads(read_file(self.path("summary.json")))
+        s.update(kw)
+        write_file(self.path("summary.json"), json.dumps(s))
+
+    def edit_cell(self, name, line, column, value):
+        lines = read_file(self.path(name)).splitlines()
+        cells = lines[line - 1].split(",")
+        cells[column] = value
+        lines[line - 1] = ",".join(cells)
+        write_file(self.path(name), "\n".join(lines) + "\n")
+
+    def test_a_trillion_poses_in_summary_json_are_refused(self):
+        self.edit_summary(poses=[0, 10 ** 12], pose_count=10 ** 12)
+        self.assert_error(lambda: an.open_analysis(self.dir), "summary.json",
+                          "poses: expected [first, end] with end <= 2147483647 and at most "
+                          "1000000 poses (got '[0, 1000000000000]')")
+
+    def test_deeply_nested_summary_json_is_not_json(self):
+        write_file(self.path("summary.json"), "[" * 100000)
+        self.assert_error(lambda: an.open_analysis(self.dir), "summary.json",
+                          "not JSON (nested too deeply)")
+
+    def test_a_segment_name_that_leaves_the_folder_is_refused(self):
+        for name in ("../../etc/passwd", "..", "a\0b"):
+            with self.subTest(name):
+                self.edit_summary(segments=[{"name": name, "points": P}])
+                self.assert_error(lambda: an.open_analysis(self.dir), "summary.json",
+                                  "segments[0].name: expected a new segment name (a file name: "
+                                  "segments/NAME.ply)")
+
+    def test_integers_past_2_to_53_are_refused_not_wrapped(self):
+        a = an.open_analysis(self.dir)
+        self.edit_cell("point_stats.csv", 4, 4, "99999999999999999999")
+        self.assert_error(lambda: a.point_stats, "point_stats.csv",
+                          "line 4: count: expected an integer (at most 2^53 in size) (got "
+                          "'99999999999999999999')")
+        self.edit_cell("points.csv", 4, 0, "1e300")
+        self.assert_error(lambda: a.points, "points.csv", "line 4: point: expected an integer")
+        self.edit_cell("pose_params.csv", 4, 0, "-99999999999999999999")
+        self.assert_error(lambda: a.pose_params, "pose_params.csv",
+                          "line 4: pose: expected an integer")
+
+    def test_npy_headers_that_numpy_cannot_parse(self):
+        a = an.open_analysis(self.dir)
+        for what, data in (
+                ("a 10^22 x 2 shape", npy_with_header(
+                    "{'descr': '<f4', 'fortran_order': False, "
+                    "'shape': (10000000000000000000000, 2), }")),
+                ("a cut header", npy_with_header("{'descr': '<f4', 'fortran_")),
+                ("a negative shape", npy_with_header(
+                    "{'descr': '<f4', 'fortran_order': False, 'shape': (-1, 2), }")),
+                ("a nested shape", npy_with_header(
+                    "{'descr': '<f4', 'fortran_order': False, 'shape': " + "(" * 3000 +
+                    ")" * 3000 + ", }"))):
+            with self.subTest(what):
+                write_file(self.path("deformation.npy"), data)
+                a.__dict__.pop("deformation", None)
+                self.assert_error(lambda: a.deformation, "deformation.npy", "not a .npy array")
+
+    def test_files_that_are_folders(self):
+        a = an.open_analysis(self.dir)
+        for name, get in (("deformation.npy", lambda: a.deformation),
+                          ("points.csv", lambda: a.points),
+                          (os.path.join("segments", "T1.ply"), lambda: a.segment_shape("T1"))):
+            with self.subTest(name):
+                os.remove(self.path(name))
+                os.makedirs(self.path(name))
+                self.assert_error(get, name, "cannot read (Is a directory)")
+        os.remove(self.path("summary.json"))
+        os.makedirs(self.path("summary.json"))
+        self.assert_error(lambda: an.open_analysis(self.dir), "summary.json",
+                          "cannot read (Is a directory)")
 
 
 class BadInputTest(Folder):

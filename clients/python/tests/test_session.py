@@ -174,14 +174,26 @@ class RawStoreTest(TempDir):
         with self.assertRaisesRegex(ValueError, r"seg_000000.hsr @ 0: magic"):
             s.frame(1, 0)
 
-    def test_payload_crc_only_checked_when_verifying(self):
+    def test_a_corrupt_payload_raises_by_default_and_verify_false_skips_the_check(self):
         self.maker.patch(2, 0, 4096 + 512 + 100, b"\xff\x00")  # set 0 of cam_02
-        s = handscan.open_session(self.session)
-        s.frame(0, 2)
-        with self.assertRaisesRegex(ValueError, r"@ 4096: payload CRC"):
-            s.frame(0, 2, verify=True)
-        with self.assertRaisesRegex(ValueError, "payload CRC"):
-            handscan.open_session(self.session, verify=True).frame(0, 2)
+        path = os.path.normpath(self.maker.path(2, 0))
+        for s in (handscan.open_session(self.session), hs.Session(self.session),
+                  hs.open_session(self.session)):
+            with self.assertRaises(ValueError) as e:
+                s.frame(0, 2)
+            self.assertIn("%s @ 4096: payload_crc: expected 0x" % path, str(e.exception))
+            with self.assertRaisesRegex(ValueError, "@ 4096: payload_crc"):
+                s.frames(0)
+            np.testing.assert_array_equal(s.frame(0, 1), self.images[0][1])  # the rest reads
+        fast = handscan.open_session(self.session, verify=False)
+        self.assertFalse(np.array_equal(fast.frame(0, 2), self.images[0][2]))  # what it costs
+        with self.assertRaisesRegex(ValueError, "payload_crc"):
+            fast.frame(0, 2, verify=True)
+        handscan.open_session(self.session).frame(0, 2, verify=False)
+        bad = fast.check()
+        self.assertEqual(len(bad), 1, bad)
+        self.assertIn("set 0, cam_02: %s @ 4096: payload_crc" % path, bad[0])
+        self.assertEqual(fast.check(verify_payload=False), [])
 
     def test_record_of_another_set_is_refused(self):
         log = os.path.join(self.session, "sets.jsonl")
@@ -351,6 +363,258 @@ class Lz4StoreTest(TempDir):
         s = handscan.open_session(self.session)
         with self.assertRaisesRegex(ValueError, r"seg_000000.hsr @ 0: lz4 payload"):
             s.frame(0, 0)
+
+
+def replace_file(path, content):
+    """Puts `content` where `path` is: None removes it, "DIR" makes it a folder, else bytes."""
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path)
+    elif os.path.lexists(path):
+        os.remove(path)
+    if content == "DIR":
+        os.makedirs(path)
+    elif content is not None:
+        with open(path, "wb") as f:
+            f.write(content)
+
+
+class HostileStoreTest(TempDir):
+    """Each file of a store missing, empty, cut, garbage or a folder: the store opens with the
+    damage listed in `problems`, or open_session / frame raise ValueError naming the file;
+    check() lists bad records. Never a raw OSError, KeyError, OverflowError..."""
+
+    def setUp(self):
+        super().setUp()
+        self.maker = StoreMaker(self.session, CAMS)
+        self.images = {s: {c: image(s, c) for c in range(3)} for s in range(3)}
+        for seq in range(3):
+            self.maker.add_set(seq, self.images[seq])
+
+    def path(self, name):
+        return os.path.join(self.session, name)
+
+    def each_damage(self, where, skip=()):
+        """For each way of damage: a fresh store with the file where() damaged so; yields
+        (what, path)."""
+        for what, content in self.damaged(where()):
+            if what in skip:
+                continue
+            self.tearDown()
+            self.setUp()
+            path = where()
+            replace_file(path, content)
+            yield what, path
+
+    def damaged(self, path):
+        """(what, content) of the ways a file is found damaged."""
+        with open(path, "rb") as f:
+            data = f.read()
+        return [("missing", None), ("empty", b""), ("cut mid-line", data[:len(data) // 2 + 3]),
+                ("garbage bytes", b"\xff\xfe\x00\x80garbage\xc3\x28\n" * 3),
+                ("a folder", "DIR"), ("deeply nested", b"[" * 100000 + b"\n"),
+                ("a JSON list", b"[1, 2, 3]\n")]
+
+    def test_a_segment_file_that_is_a_folder_is_a_problem_of_check_naming_it(self):
+        seg = os.path.normpath(self.maker.path(1, 0))
+        replace_file(seg, "DIR")
+        s = handscan.open_session(self.session)
+        bad = s.check()
+        self.assertEqual(len(bad), 3, bad)
+        for seq, line in enumerate(bad):
+            self.assertIn("set %d, cam_01: %s: segment file: cannot open: Is a directory"
+                          % (seq, seg), line)
+        self.assertEqual(len(s.check(verify_payload=False)), 3)
+        with self.assertRaisesRegex(ValueError, "cam_01/seg_000000.hsr: segment file: cannot "
+                                    "open: Is a directory"):
+            s.frame(0, "cam_01")
+        with self.assertRaisesRegex(ValueError, "seg_000000.hsr: segment file"):
+            s.timestamps
+        np.testing.assert_array_equal(s.frame(2, 2), self.images[2][2])  # the rest reads
+        out = io.StringIO()
+        with redirect_stdout(out):
+            self.assertEqual(hs.main(["--verify", self.session]), 1)
+        self.assertIn("verify: 9 records checked, 3 bad", out.getvalue())
+
+    def test_sets_jsonl_that_is_a_folder_is_a_value_error_naming_it(self):
+        replace_file(self.path("sets.jsonl"), "DIR")
+        with self.assertRaises(ValueError) as e:
+            handscan.open_session(self.session)
+        self.assertEqual(str(e.exception), "%s: cannot read: Is a directory"
+                         % self.path("sets.jsonl"))
+        out = io.StringIO()
+        from contextlib import redirect_stderr
+        with redirect_stderr(out):
+            self.assertEqual(hs.main([self.session]), 2)
+        self.assertIn("sets.jsonl: cannot read: Is a directory", out.getvalue())
+
+    def test_damaged_sets_jsonl_is_listed_in_problems(self):
+        for what, log in self.each_damage(lambda: self.path("sets.jsonl"), skip=("a folder",)):
+            with self.subTest(what):  # a folder: above
+                s = handscan.open_session(self.session)
+                self.assertEqual(s.check(), [])
+                if what == "cut mid-line":
+                    self.assertEqual([x.seq for x in s.sets], [0])
+                else:
+                    self.assertEqual(s.sets, [])
+                if what == "empty":
+                    self.assertEqual(s.problems, [])
+                else:
+                    self.assertEqual(len(s.problems), 1 if what != "garbage bytes" else 3,
+                                     s.problems)
+                    self.assertTrue(s.problems[0].startswith(log), s.problems)
+                hs.summary(s, headers=True)
+
+    def test_damaged_store_json_is_a_value_error_naming_it(self):
+        for what, path in self.each_damage(lambda: self.path("store.json")):
+            with self.subTest(what):
+                with self.assertRaises(ValueError) as e:
+                    handscan.open_session(self.session)
+                self.assertTrue(str(e.exception).startswith(path + ": "), str(e.exception))
+
+    def test_deeply_nested_json_in_store_json_is_not_json(self):
+        replace_file(self.path("store.json"), b"[" * 100000)
+        with self.assertRaisesRegex(ValueError, r"store\.json: not JSON: nested too deeply"):
+            handscan.open_session(self.session)
+
+    def test_damaged_segment_files_are_bad_records_of_check(self):
+        for what, seg in self.each_damage(lambda: os.path.normpath(self.maker.path(0, 0))):
+            with self.subTest(what):
+                s = handscan.open_session(self.session)
+                bad = s.check()
+                want = 1 if what == "cut mid-line" else 3  # cut: 2 of the 3 records whole
+                self.assertEqual(len(bad), want, bad)
+                for line in bad:
+                    self.assertIn("cam_00: %s" % seg, line)
+                self.assertRaises(ValueError, lambda: s.timestamps)
+
+    def test_a_bad_manifest_does_not_stop_an_intact_store_from_opening(self):
+        for what, path in self.each_damage(lambda: self.path("manifest.json")):
+            with self.subTest(what):
+                s = handscan.open_session(self.session)
+                self.assertEqual([x.seq for x in s.sets], [0, 1, 2])
+                self.assertEqual(s.check(), [])
+                np.testing.assert_array_equal(s.frame(1, 2), self.images[1][2])
+                self.assertEqual(s.manifest, {})
+                if what == "missing":
+                    self.assertIsNone(s.manifest_problem)
+                    self.assertEqual(s.problems, [])
+                else:
+                    self.assertTrue(s.manifest_problem.startswith(path + ": "),
+                                    s.manifest_problem)
+                    self.assertIn("ignored: the store reads without it", s.manifest_problem)
+                    self.assertEqual(s.problems, [s.manifest_problem])
+                out = io.StringIO()
+                with redirect_stdout(out):
+                    self.assertEqual(hs.main([self.session]), 0)
+                self.assertIn("no manifest", out.getvalue())
+                with redirect_stdout(io.StringIO()):
+                    self.assertEqual(hs.main(["--json", self.session]), 0)
+
+    def test_a_missing_session_folder_names_it(self):
+        missing = os.path.join(self.dir, "nope")
+        with self.assertRaisesRegex(ValueError, "%s: cannot read .*No such file"
+                                    % os.path.join(missing, "store.json")):
+            handscan.open_session(missing)
+
+    def test_huge_and_negative_numbers_in_log_lines_are_skipped_with_why(self):
+        big = 10 ** 30
+        lines = [
+            {"seq": big, "outcome": "complete", "records": [[0, 0, 0]]},
+            {"seq": -3, "outcome": "complete", "records": []},
+            {"seq": 7, "outcome": "complete", "records": [[0, 0, 2 ** 63 + 4096]]},
+            {"seq": 8, "outcome": "complete", "records": [[0, big, 0]]},
+            {"seq": 9, "outcome": "complete", "records": [[big, 0, 0]]},
+            {"seq": 10, "outcome": "complete", "records": [[0, -1, 0]]},
+            {"seq": 11, "outcome": "complete", "records": [[0, 0, 0]], "trigger_ns": big},
+            {"seq": 12, "outcome": "complete", "records": [[0, 0, 2 ** 62]]},
+        ]
+        for j in lines:
+            self.maker.append(j)
+        self.maker.append_text('{"seq": 13, "outcome": "complete", "records": [' * 5000 +
+                               "\n")
+        s = handscan.open_session(self.session)
+        self.assertEqual([x.seq for x in s.sets], [0, 1, 2, 11, 12])
+        self.assertEqual(s.set(11).trigger_ns, 0)  # not a 64-bit integer: no trigger time
+        why = [p.split("sets.jsonl ", 1)[1] for p in s.problems]
+        self.assertEqual(len(why), 7, why)
+        self.assertIn("line 4: seq: missing or not a non-negative integer (skipped)", why[0])
+        self.assertIn("line 5: seq: missing", why[1])
+        for w in why[2:6]:
+            self.assertIn("records: expected [camera, segment, offset]", w)
+        self.assertIn("line 12: not a set line (JSON nested too deeply)", why[6])
+        self.assertEqual(s.seqs.tolist(), [0, 1, 2, 11, 12])
+        with self.assertRaisesRegex(ValueError, r"@ 4611686018427387904: torn record"):
+            s.frame(12, 0)
+        with self.assertRaisesRegex(ValueError, r"@ 4611686018427387904: torn record"):
+            s.timestamps
+        bad = s.check()
+        self.assertEqual(len(bad), 2, bad)  # set 11's record is set 0's; set 12's is past the end
+        self.assertIn("set 11, cam_00", bad[0])
+        self.assertIn("set seq: expected 11", bad[0])
+
+    def test_store_json_camera_names_that_cannot_be_folders_are_refused(self):
+        path = self.path("store.json")
+        with open(path) as f:
+            j = json.load(f)
+        for cams, want in ((["cam_00", "a\0b"], "cameras: expected a list of camera names"),
+                           (["cam_00", "../x"], "cameras: expected a list of camera names"),
+                           (["cam_00", ".."], "cameras: expected a list of camera names"),
+                           (["cam_00", "cam_00"], "cameras: expected distinct camera names "
+                                                  "(got '\"cam_00\"')"),
+                           (["x" * 10000], "cameras: expected a list of camera names (got "
+                                           "'[\"xxx")):
+            with self.subTest(cams[-1][:10]):
+                with open(path, "w") as f:
+                    json.dump(dict(j, cameras=cams if cams[0] != "x" * 10000 else 5), f)
+                with self.assertRaises(ValueError) as e:
+                    handscan.open_session(self.session)
+                self.assertIn(path + ": " + want.split(" (got")[0], str(e.exception))
+        with open(path, "w") as f:
+            json.dump(dict(j, roots=["a\0"]), f)
+        with self.assertRaisesRegex(ValueError, r"store\.json: roots: expected a list of "
+                                    "folders"):
+            handscan.open_session(self.session)
+        with open(path, "w") as f:
+            json.dump(dict(j, cameras=["c%05d" % i for i in range(5000)] + [7]), f)
+        with self.assertRaises(ValueError) as e:
+            handscan.open_session(self.session)
+        self.assertLess(len(str(e.exception)), 400, "a long value is cut in the message")
+
+    def test_a_camera_name_longer_than_the_header_keeps_its_records_readable(self):
+        shutil.rmtree(self.session)
+        name = "caméra_été_" * 3  # 39 bytes of UTF-8: the header keeps 31, cut in a letter
+        m = StoreMaker(self.session, [name])
+        frame = image(0, 0)
+        m.add_set(0, {0: frame})
+        # store_maker cuts names by characters; the C++ writer cuts the UTF-8 at 31 bytes.
+        from handscan import record
+        raw = np.frombuffer(frame.tobytes(), np.uint8)
+        head = record.encode_header({"seq": 0, "camera": 0, "camera_name": name,
+                                     "format": "BayerRG8", "width": 16, "height": 12,
+                                     "payload_bytes": 192, "raw_bytes": 192,
+                                     "payload_crc": crc.crc32c(raw), "frame_id": 65400})
+        m.patch(0, 0, 0, head.tobytes())
+        s = handscan.open_session(self.session)
+        np.testing.assert_array_equal(s.frame(0, 0), frame)
+        self.assertEqual(s.check(), [])
+
+    @needs_lz4
+    def test_an_lz4_header_claiming_a_huge_frame_is_refused_before_decoding(self):
+        shutil.rmtree(self.session)
+        m = StoreMaker(self.session, CAMS[:1], codec="lz4")
+        m.add_set(0, {0: image(0, 0)})
+        from store_maker import pack_header
+        payload = b"\x00" * 40
+        for w, h in ((1 << 20, 1 << 20), (32768, 65535)):  # 2^40 bytes; just under 2^31
+            with self.subTest(w=w):
+                head = pack_header(0, 0, "cam_00", "BayerRG8", w, h, "lz4", payload, w * h)
+                m.patch(0, 0, 0, bytes(head) + payload)
+                s = handscan.open_session(self.session)
+                with self.assertRaisesRegex(ValueError, r"seg_000000.hsr @ 0: raw bytes: "
+                                            r"expected at most 11224 \(what 40 bytes of lz4 "
+                                            r"can decode to\) \(got %d\)" % (w * h)):
+                    s.frame(0, 0, verify=False)
+                self.assertEqual(len(s.check()), 1)
 
 
 if __name__ == "__main__":

@@ -51,6 +51,18 @@ void AravisCamera::configure(const CameraConfig& c) {
   set(p + "width/height/offset", [&](GError** e) {
     arv_camera_set_region(camera_, c.offset_x, c.offset_y, c.width, c.height, e);
   });
+  {
+    // Frames of another size are refused one by one (malformed): a camera that rounds the
+    // region is said here, once.
+    gint x = 0, y = 0, w = 0, h = 0;
+    GError* e = nullptr;
+    arv_camera_get_region(camera_, &x, &y, &w, &h, &e);
+    if (e) throw std::invalid_argument(p + "width/height: " + takeError(e));
+    if (w != c.width || h != c.height)
+      throw std::invalid_argument(p + "width/height: the camera took " + std::to_string(w) + "x" +
+                                  std::to_string(h) + " (asked " + std::to_string(c.width) + "x" +
+                                  std::to_string(c.height) + ")");
+  }
   set(p + "pixel_format", [&](GError** e) {
     arv_camera_set_pixel_format_from_string(camera_, toString(c.pixel_format), e);
   });
@@ -202,6 +214,18 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
       self->counters_.timeouts++;
     else
       self->counters_.dropped++;
+    arv_stream_push_buffer(self->stream_, b);
+    return;
+  }
+  // A frame of another size than configured (a camera reconfigured behind our back, a
+  // payload cut short) would be read past its pixels or recorded unreadable: refused, counted.
+  size_t received = 0;
+  arv_buffer_get_data(b, &received);
+  const size_t w = arv_buffer_get_image_width(b), h = arv_buffer_get_image_height(b);
+  const size_t want = w * h * static_cast<size_t>(bytesPerPixel(self->config_.pixel_format));
+  if (static_cast<int>(w) != self->config_.width || static_cast<int>(h) != self->config_.height ||
+      received < want) {
+    self->counters_.malformed++;
     arv_stream_push_buffer(self->stream_, b);
     return;
   }

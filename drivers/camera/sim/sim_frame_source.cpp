@@ -11,13 +11,30 @@ namespace fs = std::filesystem;
 cv::Mat SimFrameSource::load(const fs::path& f, bool first) {
   cv::Mat img = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
   if (img.empty()) throw std::runtime_error(f.string() + ": missing or unreadable frame");
+  // The cameras serve 8-bit frames of one format: a 16-bit or a colour frame among Bayer ones
+  // would be recorded at the wrong size, unreadable afterwards.
+  auto kind = [](const cv::Mat& m) {
+    return std::to_string(m.channels()) + " channel" + (m.channels() == 1 ? "" : "s") + ", " +
+           (m.depth() == CV_8U    ? "8"
+            : m.depth() == CV_16U ? "16"
+                                  : "other ") +
+           "-bit";
+  };
+  if (img.depth() != CV_8U || (img.channels() != 1 && img.channels() != 3))
+    throw std::runtime_error(f.string() + ": " + kind(img) +
+                             "; the sim cameras serve 8-bit frames (1 channel: BayerRG8, 3: RGB8)");
   if (first) {
     width_ = img.cols;
     height_ = img.rows;
     format_ = img.channels() == 3 ? PixelFormat::kRGB8 : PixelFormat::kBayerRG8;
   }
   if (img.cols != width_ || img.rows != height_)
-    throw std::runtime_error(f.string() + ": size differs from the clip's other frames");
+    throw std::runtime_error(f.string() + ": " + std::to_string(img.cols) + "x" +
+                             std::to_string(img.rows) + " where the clip's other frames are " +
+                             std::to_string(width_) + "x" + std::to_string(height_));
+  if ((img.channels() == 3) != (format_ == PixelFormat::kRGB8))
+    throw std::runtime_error(f.string() + ": " + kind(img) + " where the clip's other frames are " +
+                             toString(format_));
   if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2RGB);  // RGB8 byte order
   return img;
 }

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 
 #include "processing/core/mesh.h"
@@ -65,6 +66,59 @@ TEST(Ply, RejectsTruncatedFile) {
   std::ofstream(p) << "ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\n"
                       "property float y\nproperty float z\nelement face 0\nend_header\n";
   EXPECT_THROW(readPly(p), std::runtime_error);
+  fs::remove(p);
+}
+
+std::string errorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Header counts are checked against the file before anything is allocated for them: the message
+// names the file and the count, never "std::bad_alloc", "stoi" or "vector::_M_default_append".
+TEST(Npy, AHugeOrOversizedShapeIsAnErrorNamingTheFileNotAnAllocation) {
+  const fs::path p = temp("huge.npy");
+  auto write = [&](const std::string& shape) {
+    std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': " + shape + ", }";
+    header.append((64 - (10 + header.size() + 1) % 64) % 64, ' ');
+    header.push_back('\n');
+    std::ofstream f(p, std::ios::binary);
+    f.write("\x93NUMPY\x01\x00", 8);
+    f.put(static_cast<char>(header.size() & 0xff)).put(static_cast<char>(header.size() >> 8));
+    f << header << std::string(16, '\0');
+  };
+  write("(100000, 100000)");
+  EXPECT_THAT(errorOf([&] { readNpy(p); }),
+              ::testing::HasSubstr("shape (100000, 100000) needs 40000000000 bytes of data, the "
+                                   "file has 16"));
+  write("(99999999999999999999, 2)");
+  EXPECT_THAT(errorOf([&] { readNpy(p); }),
+              ::testing::HasSubstr("shape: rows 99999999999999999999"));
+  EXPECT_THAT(errorOf([&] { readNpy(p); }), ::testing::HasSubstr(p.string()));
+  fs::remove(p);
+}
+
+TEST(Ply, HugeOrNegativeCountsAreErrorsNamingTheFileNotAllocations) {
+  const fs::path p = temp("counts.ply");
+  auto write = [&](const std::string& vertices, const std::string& format) {
+    std::ofstream(p) << "ply\nformat " << format << " 1.0\nelement vertex " << vertices
+                     << "\nproperty float x\nproperty float y\nproperty float z\n"
+                        "element face 0\nend_header\n0 0 0\n";
+  };
+  write("-5", "ascii");
+  EXPECT_THAT(errorOf([&] { readPly(p); }),
+              ::testing::HasSubstr("element vertex: expected a count (got '-5')"));
+  write("400000000000", "binary_little_endian");
+  EXPECT_THAT(errorOf([&] { readPly(p); }),
+              ::testing::HasSubstr("400000000000 vertices and 0 faces do not fit"));
+  write("99999999999999999999999", "ascii");
+  EXPECT_THAT(errorOf([&] { readPly(p); }), ::testing::HasSubstr("expected a count"));
+  write("3", "ascii");
+  EXPECT_THAT(errorOf([&] { readPly(p); }), ::testing::HasSubstr("do not fit"));
   fs::remove(p);
 }
 

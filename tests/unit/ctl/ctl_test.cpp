@@ -524,6 +524,10 @@ TEST_F(AgainstFake, BadUsageExitsWithTwoAndSendsNothing) {
       {"status", "--target", t, "--ca", "/etc/hostname"},  // TLS files for a Unix socket
       {"status", "--target", t, "--token-file", "/nonexistent/token"},
       {"status", "--target", t, "--timeout", "0"},
+      // The daemon's own limits, refused before a call is made.
+      {"trigger", "--count", "101", "--target", t},
+      {"preview", "cam_00", "--out", "/tmp/p.jpg", "--max-width", "15", "--target", t},
+      {"preview", "cam_00", "--out", "/tmp/p.jpg", "--max-width", "16385", "--target", t},
       {"no-such-command"},
   };
   for (const auto& args : bad) {

@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
+#include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -13,6 +14,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <regex>
 #include <set>
@@ -298,6 +300,14 @@ Page parsePage(const std::string& text) {
     } else {
       Sample s;
       EXPECT_TRUE(parseSample(line, &s)) << "malformed line: '" << line << "'";
+      // A summary's _count and _sum belong to its family.
+      for (const char* suffix : {"_count", "_sum"}) {
+        const size_t n = std::strlen(suffix);
+        if (s.name.size() > n && s.name.compare(s.name.size() - n, n, suffix) == 0) {
+          const auto base = p.types.find(s.name.substr(0, s.name.size() - n));
+          if (base != p.types.end() && base->second == "summary") p.types[s.name] = "summary";
+        }
+      }
       EXPECT_TRUE(p.types.count(s.name)) << "sample before (or without) its # TYPE: " << line;
       p.samples.push_back(s);
     }
@@ -396,6 +406,56 @@ TEST(MetricsPage, ServesTheStatusOnAnEphemeralPort) {
   auto missing = client.Get("/nothing");
   ASSERT_TRUE(missing);
   EXPECT_EQ(missing->status, 404);
+}
+
+// Prometheus's own checker on the page as served (Debian's prometheus package): quantiles are
+// summaries, never gauges, and the lint finds nothing.
+TEST(MetricsPage, PromtoolChecksTheServedPageClean) {
+  if (::access("/usr/bin/promtool", X_OK) != 0) GTEST_SKIP() << "no promtool (Debian: prometheus)";
+  MetricsPage page("127.0.0.1", 0, [] { return filledStatus(); });
+  httplib::Client client("127.0.0.1", page.port());
+  client.set_read_timeout(5);
+  auto res = client.Get("/metrics");
+  ASSERT_TRUE(res) << httplib::to_string(res.error());
+  const std::string file = ::testing::TempDir() + "metrics_" + std::to_string(::getpid()) + ".txt";
+  std::ofstream(file) << res->body;
+  FILE* p = ::popen(("/usr/bin/promtool check metrics < " + file + " 2>&1").c_str(), "r");
+  ASSERT_TRUE(p);
+  std::string said;
+  char buf[4096];
+  size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0)
+    said.append(buf, n);
+  const int status = ::pclose(p);
+  std::remove(file.c_str());
+  EXPECT_EQ(WEXITSTATUS(status), 0) << said;
+  EXPECT_EQ(said, "") << "promtool's lint";
+}
+
+// httplib gives each connection a thread while it reads: clients that connect and say nothing
+// (half-open, a port scan) must not hold the scrapes off.
+TEST(MetricsPage, HalfOpenConnectionsDoNotHoldOffAScrape) {
+  MetricsPage page("127.0.0.1", 0, [] { return filledStatus(); });
+  std::vector<int> idle;
+  for (int i = 0; i < 6; ++i) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<uint16_t>(page.port()));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    idle.push_back(fd);
+  }
+  httplib::Client client("127.0.0.1", page.port());
+  client.set_connection_timeout(2);
+  client.set_read_timeout(3);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto res = client.Get("/metrics");
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(res) << httplib::to_string(res.error()) << " after " << s << " s";
+  EXPECT_EQ(res->status, 200);
+  for (int fd : idle)
+    ::close(fd);
 }
 
 TEST(MetricsPage, AStatusThatThrowsIsA500NotACrash) {

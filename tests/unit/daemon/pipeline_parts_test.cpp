@@ -220,6 +220,92 @@ TEST(DaemonConfig, ErrorsNameTheKeyAndTheValue) {
   EXPECT_THAT(configError("[1, 2"), HasSubstr("not valid YAML"));
 }
 
+// Values that were accepted silently, or ended the daemon with an uncaught exception (issue 21).
+TEST(DaemonConfig, RefusesOutOfRangeNonFiniteAndDuplicateValuesNamingTheKey) {
+  const std::string cams = "cameras:\n  - {name: a, driver: sim}\n";
+  auto cam = [](const std::string& field) {
+    return "cameras:\n  - {name: a, driver: sim, " + field + "}\n";
+  };
+  EXPECT_THAT(configError(cam("exposure_us: 1e12")),
+              HasSubstr("cameras[0].exposure_us: must be 1..1e+06 us (got 1e12)"));
+  EXPECT_THAT(configError(cam("gain_db: .inf")),
+              HasSubstr("cameras[0].gain_db: must be -20..60 dB (got .inf)"));
+  EXPECT_THAT(configError(cam("gain_db: .nan")), HasSubstr("cameras[0].gain_db: must be"));
+  EXPECT_THAT(configError(cam("faults: {corrupt: 5}")),
+              HasSubstr("cameras[0].faults.corrupt: must be 0..1 (got 5)"));
+  EXPECT_THAT(configError(cam("faults: {stall_ms: -4}")),
+              HasSubstr("cameras[0].faults.stall_ms: must be 0..60000 ms (got -4)"));
+  EXPECT_THAT(configError(cam("width: 64000")),
+              HasSubstr("cameras[0].width: must be 1..16384 px (got 64000)"));
+  EXPECT_THAT(configError(cam("buffers: 2.5")),
+              HasSubstr("cameras[0].buffers: must be a whole number"));
+  EXPECT_THAT(configError("sim: {readout_us: -1e9}\n" + cams),
+              HasSubstr("sim.readout_us: must be 0..1e+06 us (got -1e9)"));
+  EXPECT_THAT(configError("pipeline: {ring: 4000000000}\n" + cams),
+              HasSubstr("pipeline.ring: must be 2..65536 (got 4000000000)"));
+  EXPECT_THAT(configError("pipeline: {stages: [{a: 1}]}\n" + cams),
+              HasSubstr("pipeline.stages[0]: expected a stage name (got a map or list)"));
+  EXPECT_THAT(configError("? [1, 2]\n: 3\n" + cams),
+              HasSubstr("(top level): a key must be a name (got a map or list at line 1)"));
+  EXPECT_THAT(configError("pipeline: {threads: 2, threads: 3}\n" + cams),
+              HasSubstr("pipeline.threads: duplicate key (lines 1 and 1)"));
+  EXPECT_THAT(configError("storage: {root: /a}\nstorage: {root: /b}\n" + cams),
+              HasSubstr("storage: duplicate key (lines 1 and 2)"));
+  EXPECT_THAT(configError("sim: {poses: 0}\n" + cams), HasSubstr("sim.poses: must be 1..100000"));
+  EXPECT_THAT(configError("calibration: /nonexistent/rig.yaml\n" + cams),
+              HasSubstr("calibration: no such file '/nonexistent/rig.yaml'"));
+  EXPECT_THAT(configError("hand_model: /nonexistent/hand.yaml\n" + cams),
+              HasSubstr("hand_model: no such file '/nonexistent/hand.yaml'"));
+  // An exposure its set's deadline cannot wait for would leave every set without the camera.
+  EXPECT_THAT(configError("pipeline: {set_timeout_ms: 50}\n" + cam("exposure_us: 60000")),
+              HasSubstr("cameras[0].exposure_us: 60000 us plus sim.readout_us 1000 us is longer "
+                        "than pipeline.set_timeout_ms 50 ms"));
+  EXPECT_EQ(configError("pipeline: {set_timeout_ms: 50}\n" + cam("exposure_us: 40000")), "");
+}
+
+// A frame whose buffer is not width × height × pixel format is refused by the assembler and
+// counted, its set left partial: recorded at the wrong size it would be unreadable.
+TEST(FrameSetAssembler, RefusesAFrameOfTheWrongSizeAndCountsIt) {
+  constexpr int kCams = 2;
+  std::vector<CameraCounters> counters(kCams);
+  std::vector<CameraCounters*> ptrs = {&counters[0], &counters[1]};
+  AssemblerOptions o;
+  o.cameras = kCams;
+  o.expected_latency_ns = {5'000'000, 5'000'000};
+  BufferPool pool(8, 3 * 8 * 4);
+  std::vector<FrameSet> sets;
+  FrameSetAssembler a(
+      o, [&](FrameSet&& s) { sets.push_back(std::move(s)); }, ptrs.data());
+  const int64_t t0 = monotonicNowNs() - 10'000'000'000;  // deadlines long gone
+  for (uint64_t k = 0; k < 3; ++k)
+    a.onTrigger({k, t0 + static_cast<int64_t>(k) * 100'000'000,
+                 t0 + static_cast<int64_t>(k) * 100'000'000, false});
+  for (int k = 0; k < 3; ++k)
+    for (int cam = 0; cam < kCams; ++cam) {
+      FrameRef f;
+      f.camera = cam;
+      f.frame_id = static_cast<uint64_t>(k);
+      f.camera_timestamp_ns = t0 + k * 100'000'000 + 1000;
+      f.host_timestamp_ns = t0 + k * 100'000'000 + 5'200'000;
+      f.buffer = pool.acquire();
+      PooledBuffer* b = f.buffer.get();
+      b->width = 8;
+      b->height = 4;
+      b->format = PixelFormat::kBayerRG8;
+      b->size = cam == 1 ? 3 * 8 * 4 : 8 * 4;  // camera 1 sends RGB bytes for a Bayer frame
+      a.onFrame(std::move(f));
+    }
+  a.poll();
+  EXPECT_EQ(counters[1].malformed.load(), 3u);
+  EXPECT_EQ(counters[0].malformed.load(), 0u);
+  ASSERT_GE(sets.size(), 2u);
+  for (const auto& set : sets) {
+    EXPECT_FALSE(set.missing[0]) << set.seq;
+    EXPECT_TRUE(set.missing[1]) << set.seq;
+    EXPECT_FALSE(set.frames[1].buffer) << set.seq;
+  }
+}
+
 TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
   const fs::path p = writeConfig("cameras:\n  - {name: a, exposure_us: -3}\n");
   const std::string cmd =
@@ -233,7 +319,7 @@ TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
   const int status = pclose(f);
   fs::remove(p);
   EXPECT_EQ(WEXITSTATUS(status), 2);
-  EXPECT_THAT(out, HasSubstr("cameras[0].exposure_us: must be positive"));
+  EXPECT_THAT(out, HasSubstr("cameras[0].exposure_us: must be 1..1e+06 us (got -3)"));
 }
 
 }  // namespace

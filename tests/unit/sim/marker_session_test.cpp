@@ -232,9 +232,18 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
   const std::string process = std::string(HANDSCAN_PATH) + " process " + s.dir().string() +
                               " --out " + out.string() + " --no-oneshot --json > " +
                               (dir / "process.json").string();
-  ASSERT_EQ(run(process), 0) << process;
+  // What it holds is processed; the exit status says the recording is not whole, and why.
+  ASSERT_EQ(run(process), 1) << process;
   const auto j = nlohmann::json::parse(slurp(dir / "process.json"));
   EXPECT_EQ(j["sets"], 4);
+  ASSERT_EQ(j["incomplete"].size(), 2u) << j["incomplete"].dump();
+  EXPECT_EQ(j["incomplete"][0], "2 of 6 sets without frames (1 not_recorded, 1 store_backlog)");
+  EXPECT_NE(j["incomplete"][1].get<std::string>().find(
+                "1 sets framesets.csv says were recorded have no line in"),
+            std::string::npos)
+      << j["incomplete"][1];
+  EXPECT_NE(j["incomplete"][1].get<std::string>().find("handscan session repair"),
+            std::string::npos);
   EXPECT_EQ(j["sets_without_frames"], nlohmann::json::parse(R"([{"seq":2,"cause":"store_backlog"},
                                       {"seq":4,"cause":"not_recorded"}])"));
   EXPECT_EQ(nlohmann::json::parse(slurp(out / "accuracy.json"))["sets_without_frames"],
@@ -255,6 +264,18 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
   for (const auto& r : csv(out / "segments.csv"))
     seqs.insert(r[0]);
   EXPECT_EQ(seqs, (std::set<std::string>{"0", "1", "3", "5"}));
+  // --verify sees set 4 recorded in framesets.csv and missing from the log, and names repair;
+  // repair recovers it from the segments, and then the session verifies.
+  const std::string show = std::string(HANDSCAN_PATH) + " session show " + s.dir().string() +
+                           " --verify > " + (dir / "show.txt").string() + " 2>&1";
+  EXPECT_EQ(run(show), 1) << slurp(dir / "show.txt");
+  EXPECT_NE(slurp(dir / "show.txt").find("CONTRADICTION: 1 sets framesets.csv says were recorded"),
+            std::string::npos)
+      << slurp(dir / "show.txt");
+  ASSERT_EQ(
+      run(std::string(HANDSCAN_PATH) + " session repair " + s.dir().string() + " > /dev/null 2>&1"),
+      0);
+  EXPECT_EQ(run(show), 0) << slurp(dir / "show.txt");
   fs::remove_all(dir);
 }
 

@@ -4,6 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sys/mount.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -11,8 +13,10 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <set>
+#include <sstream>
 
 #include "store/reader.h"
+#include "store/recording.h"
 #include "store/writer.h"
 
 namespace handscan::store {
@@ -344,6 +348,198 @@ TEST_F(StoreTest, RepairCommitsWhollyWrittenSetsMarksTheSessionInterruptedAndIsI
   EXPECT_EQ(again.recovered, 0u);
   EXPECT_FALSE(again.log_rewritten);
   EXPECT_EQ(again.previous_state, "interrupted");
+}
+
+// A crafted header (valid CRC, huge dimensions) must be refused by its fields, not make a
+// reader allocate gigabytes; bytes 144..511, outside the CRC, must be the zeros written.
+TEST_F(StoreTest, ACraftedHeaderIsRefusedByItsFieldsBeforeAnythingIsAllocated) {
+  RecordHeader h;
+  h.seq = 3;
+  h.width = 128;
+  h.height = 96;
+  h.raw_bytes = h.payload_bytes = 128 * 96;
+  h.record_bytes = recordBytes(h.payload_bytes);
+  h.camera_name = "cam_00";
+  std::vector<uint8_t> head(kHeaderBytes);
+  encodeHeader(h, head.data());
+  RecordHeader back;
+  std::string why;
+  ASSERT_EQ(decodeHeader(head.data(), &back, &why), HeaderCheck::kOk) << why;
+  auto crafted = [&](uint32_t w, uint32_t hgt, uint64_t payload) {
+    RecordHeader x = h;
+    x.width = w;
+    x.height = hgt;
+    x.raw_bytes = static_cast<uint64_t>(w) * hgt;
+    x.payload_bytes = payload;
+    x.record_bytes = recordBytes(payload);
+    std::vector<uint8_t> b(kHeaderBytes);
+    encodeHeader(x, b.data());
+    std::string w_why;
+    const HeaderCheck c = decodeHeader(b.data(), &back, &w_why);
+    return std::pair{c, w_why};
+  };
+  auto [c1, w1] = crafted(4000000000u, 4000000000u, 16);
+  EXPECT_EQ(c1, HeaderCheck::kBadField);
+  EXPECT_THAT(w1, HasSubstr("size: at most 16384x16384"));
+  auto [c2, w2] = crafted(128, 96, 1ull << 40);  // a raw payload other than its raw bytes
+  EXPECT_EQ(c2, HeaderCheck::kBadField);
+  EXPECT_THAT(w2, HasSubstr("payload bytes"));
+  head[300] = 1;  // outside the CRC
+  EXPECT_EQ(decodeHeader(head.data(), &back, &why), HeaderCheck::kBadField);
+  EXPECT_THAT(why, HasSubstr("reserved bytes 144..511: byte 300"));
+
+  // A record whose header claims more payload than its file holds: an error, not bad_alloc.
+  writeSession(dir_, 2);
+  const SessionReader r(dir_);
+  const fs::path seg = r.segmentPath(0, 0);
+  fs::resize_file(seg, r.sets()[1].records[0].offset + kHeaderBytes + 100);
+  StoredFrame f;
+  try {
+    r.read(r.sets()[1], 0, &f);
+    ADD_FAILURE() << "a cut record read as good";
+  } catch (const StoreError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("runs past the end of the file"));
+  }
+}
+
+// A killed writer leaves its segments' reservations allocated past their ends (2.5 GB for
+// 209 MB of data, seen); repair gives them back and brings the manifest's count up to the log.
+TEST_F(StoreTest, RepairGivesBackAKilledWritersReservationsAndCorrectsTheRecordedCount) {
+  std::ofstream(dir_ / "manifest.json")
+      << R"({"state": "running", "name": "t", "store": {"sets_recorded": 1}})";
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    FrameMaker maker(2, 128, 96);
+    StoreOptions o = options(2);
+    o.sync_interval_ms = 0;
+    auto* store = new SessionStore(o);  // never finished: the process dies with it
+    for (uint64_t s = 0; s < 6; ++s)
+      store->submit(maker.make(s));
+    // Every line written, then gone as by kill -9.
+    for (int i = 0; i < 500; ++i) {
+      if (store->stats().recorded == 6) break;
+      ::usleep(2000);
+    }
+    ::_exit(store->stats().recorded == 6 ? 0 : 3);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  ASSERT_EQ(WEXITSTATUS(status), 0);
+  const fs::path seg = dir_ / "frames" / "cam_00" / "seg_000000.hsr";
+  struct stat st {};
+  ASSERT_EQ(::stat(seg.c_str(), &st), 0);
+  const uint64_t allocated = static_cast<uint64_t>(st.st_blocks) * 512;
+  if (allocated < static_cast<uint64_t>(st.st_size) + (1 << 20))
+    GTEST_SKIP() << "this filesystem did not keep the reservation (" << allocated << " bytes)";
+  const RepairReport rep = repairSession(dir_);
+  EXPECT_GT(rep.released_bytes, 1u << 20);
+  ASSERT_EQ(::stat(seg.c_str(), &st), 0);
+  EXPECT_LE(static_cast<uint64_t>(st.st_blocks) * 512, static_cast<uint64_t>(st.st_size) + 8192);
+  std::ifstream mf(dir_ / "manifest.json");
+  const auto m = nlohmann::json::parse(mf);
+  EXPECT_EQ(m["state"], "interrupted");
+  EXPECT_EQ(m["store"]["sets_recorded"], 6) << "the log's count, not the last one written";
+}
+
+// A frame whose buffer is not width × height × format would be recorded unreadable: the set is
+// dropped and counted, never written.
+TEST_F(StoreTest, AFrameOfTheWrongSizeDropsItsSetAsAWriteFailure) {
+  FrameMaker maker(2, 128, 96);
+  {
+    SessionStore store(options(2));
+    FrameSet good = maker.make(0), bad = maker.make(1);
+    bad.frames[1].buffer.get()->size = 3 * 128 * 96 / 2;  // not a Bayer frame's size
+    EXPECT_TRUE(store.submit(good));
+    EXPECT_FALSE(store.submit(bad));
+    store.finish();
+    const StoreStats st = store.stats();
+    EXPECT_EQ(st.recorded, 1u);
+    EXPECT_EQ(st.dropped_write, 1u);
+  }
+  const SessionReader r(dir_);
+  EXPECT_EQ(r.sets().size(), 1u);
+  ASSERT_EQ(r.dropped().size(), 1u);
+  EXPECT_EQ(r.dropped()[0].cause, kDropWrite);
+}
+
+// A commit log replaced by a folder is named, not read as an empty log.
+TEST_F(StoreTest, ACommitLogThatIsAFolderIsAProblemNamingIt) {
+  writeSession(dir_, 2);
+  fs::remove(dir_ / "sets.jsonl");
+  fs::create_directory(dir_ / "sets.jsonl");
+  const SessionReader r(dir_);
+  EXPECT_TRUE(r.sets().empty());
+  ASSERT_EQ(r.problems().size(), 1u);
+  EXPECT_THAT(r.problems()[0], HasSubstr("sets.jsonl: a folder, not the commit log"));
+}
+
+// Sets the daemon saw recorded (framesets.csv) that the commit log no longer holds are a
+// contradiction naming the files and `repair`, never a quietly shorter session.
+TEST_F(StoreTest, ALogThatLostCommittedSetsContradictsFramesetsAndNamesRepair) {
+  writeSession(dir_, 4);
+  std::ofstream(dir_ / "manifest.json")
+      << R"({"name": "t", "state": "finished", "spec": {"rate_hz": 10}, "store": {},
+             "cameras": [{"name": "cam_00"}, {"name": "cam_01"}]})";
+  {
+    std::ofstream f(dir_ / "framesets.csv");
+    f << "seq,outcome,cameras_present,missing,recorded,drop_cause,processed,trigger_ns,"
+         "emitted_ns,processed_ns,latency_ms\n";
+    for (int k = 0; k < 4; ++k)
+      f << k << ",complete,2,,1,,1,0,0,0,0\n";
+  }
+  EXPECT_TRUE(Recording(dir_).contradictions().empty());
+  const std::string log = [&] {
+    std::ifstream f(dir_ / "sets.jsonl");
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  }();
+  // Cut to its first two lines and a torn third.
+  std::ofstream(dir_ / "sets.jsonl", std::ios::trunc)
+      << log.substr(0, log.find('\n', log.find('\n') + 1) + 1) << "{\"seq\":2,\"outc";
+  {
+    const Recording rec(dir_);
+    ASSERT_EQ(rec.contradictions().size(), 1u);
+    EXPECT_THAT(rec.contradictions()[0],
+                HasSubstr("2 sets framesets.csv says were recorded have no line in"));
+    EXPECT_THAT(rec.contradictions()[0], HasSubstr("(seq 2 3)"));
+    EXPECT_THAT(rec.contradictions()[0], HasSubstr("handscan session repair"));
+    EXPECT_EQ(incompleteness(rec, rec.sets(), 0).back(), rec.contradictions()[0]);
+  }
+  // Deleted, or replaced by a folder: all four.
+  fs::remove(dir_ / "sets.jsonl");
+  EXPECT_THAT(Recording(dir_).contradictions().at(0), HasSubstr("4 sets framesets.csv says"));
+  fs::create_directory(dir_ / "sets.jsonl");
+  EXPECT_THAT(Recording(dir_).contradictions().at(0), HasSubstr("4 sets framesets.csv says"));
+  fs::remove(dir_ / "sets.jsonl");
+  std::ofstream(dir_ / "sets.jsonl") << log;
+  // A layout that lists fewer cameras than the manifest.
+  nlohmann::json layout;
+  {
+    std::ifstream f(dir_ / "store.json");
+    layout = nlohmann::json::parse(f);
+  }
+  layout["cameras"] = {"cam_00"};
+  std::ofstream(dir_ / "store.json", std::ios::trunc) << layout.dump();
+  const Recording rec(dir_);
+  ASSERT_FALSE(rec.contradictions().empty());
+  EXPECT_THAT(rec.contradictions()[0], HasSubstr("lists 1 cameras where manifest.json has 2"));
+}
+
+// A damaged manifest costs its facts, not the recording (the Python reader opens it too).
+TEST_F(StoreTest, ABadManifestStillOpensAnIntactStore) {
+  writeSession(dir_, 3);
+  std::ofstream(dir_ / "manifest.json") << "{\"name\": \"t\", \"sta";
+  const Recording rec(dir_);
+  EXPECT_EQ(rec.setsWithFrames(), 3u);
+  EXPECT_THAT(rec.problems().at(0), HasSubstr("manifest.json: unreadable"));
+  const std::vector<cv::Mat> imgs = rec.images(rec.sets()[1]);
+  ASSERT_EQ(imgs.size(), 2u);
+  EXPECT_EQ(imgs[1].cols, 128);
+  // And repair still repairs the log, leaving the manifest as it is.
+  const RepairReport rep = repairSession(dir_);
+  EXPECT_THAT(rep.problems.back(), HasSubstr("manifest.json: unreadable, left as it is"));
 }
 
 TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
