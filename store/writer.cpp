@@ -381,12 +381,16 @@ void SessionStore::writeItem(Root& root, Item& item) {
     }
     if (n < 0 && errno == EINTR) continue;
     if (n < 0 && errno == ENOSPC && root.preallocate > 0) {
-      // Full, perhaps only of our own reservations: give them back and try once more.
+      // Full, perhaps only of our own reservations: give them back and try once more. This
+      // segment is cut to its last whole record too, so the record is written again from its
+      // start (the part already written is gone: continuing at `off` would commit a record
+      // whose header is a hole of zeros).
       for (auto& [c, other] : root.segments) {
         if (::ftruncate(other.fd, static_cast<off_t>(other.size)) == 0)
           other.allocated = other.size;
       }
       root.preallocate = 0;
+      off = 0;
       continue;
     }
     if (n < 0 && errno == EINVAL && s.direct) {
