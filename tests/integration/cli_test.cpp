@@ -187,8 +187,10 @@ TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
   const fs::path clip = dir.path / "clip";
   ASSERT_EQ(run(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
   const fs::path pose = clip / "frames" / "pose_0000";
-  ASSERT_EQ(run(kTool + " export " + clip.string() + " --out " + (dir.path / "ok").string()).status,
-            0)
+  ASSERT_EQ(
+      run(kTool + " export " + clip.string() + " --frames png --out " + (dir.path / "ok").string())
+          .status,
+      0)
       << "the intact clip exports";
   const std::string cam0 = (pose / "cam_00.png").string(), cam1 = (pose / "cam_01.png").string(),
                     cam2 = (pose / "cam_02.png").string();
@@ -205,9 +207,9 @@ TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
   if (run(convert).status != 0) GTEST_SKIP() << "needs python3-pil and numpy";
   for (const char* cmd : {"export", "process"}) {
     const fs::path out = dir.path / (std::string(cmd) + "_out");
-    const Printed r =
-        runKeepingStdout(kTool + " " + cmd + " " + clip.string() + " --out " + out.string() +
-                         (std::string(cmd) == "process" ? " --no-truth --no-oneshot" : ""));
+    const Printed r = runKeepingStdout(
+        kTool + " " + cmd + " " + clip.string() + " --out " + out.string() +
+        (std::string(cmd) == "process" ? " --no-truth --no-oneshot" : " --frames png"));
     EXPECT_EQ(r.status, 1) << cmd << "\n" << r.err;
     EXPECT_THAT(r.err, HasSubstr("cam_00.png: missing")) << cmd;
     EXPECT_THAT(r.err, HasSubstr("cam_01.png: not a readable PNG")) << cmd;
@@ -220,7 +222,7 @@ TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
   ASSERT_NE(at, std::string::npos);
   std::ofstream(clip / "rig.yaml", std::ios::trunc)
       << rig.substr(0, at) << "width: 64000" << rig.substr(at + 10);
-  const Printed r = runKeepingStdout(kTool + " export " + clip.string() + " --out " +
+  const Printed r = runKeepingStdout(kTool + " export " + clip.string() + " --frames png --out " +
                                      (dir.path / "wide").string());
   EXPECT_NE(r.status, 0);
   EXPECT_THAT(r.err, HasSubstr("width: must be at most 16384, got 64000"));
