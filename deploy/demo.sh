@@ -52,7 +52,15 @@ echo "Session files: $(ls "$session" | tr '\n' ' ')"
 "$handscan" session show "$session"
 echo
 echo "== marker pipeline and one-shot scan on the recorded session: labelled 3-D markers, segment motions, range images and meshes, against the truth of the clip its cameras served =="
-"$handscan" process "$session" --out "$out/processed" --force
+# A recording this disk could not keep whole (sets the store dropped, said above) is processed
+# all the same; process then exits 1 and says why. Any other failure ends the demo.
+rm -rf "$out/processed"
+status=0
+"$handscan" process "$session" --out "$out/processed" || status=$?
+if [[ $status -ne 0 ]]; then
+  [[ $status -eq 1 && -f "$out/processed/accuracy.json" ]] || exit "$status"
+  echo "(the recorded session is incomplete, as said above: its sets with frames were processed)"
+fi
 echo "Output files:  $out/processed/ ($(ls "$out/processed" | tr '\n' ' '))"
 echo "Meshes:        $out/processed/meshes/set_000000/ ($(ls "$out/processed/meshes/set_000000" | tr '\n' ' '))"
 echo

@@ -2,7 +2,7 @@
 # make-credentials.sh: the TLS certificates and bearer tokens of handscand's gRPC service
 # (service.tls.*, service.tokens in handscand.yaml), made with the openssl command line.
 #
-#   make-credentials.sh --out DIR [--host NAME]... [--ip ADDR]... [--token NAME:ROLE]...
+#   make-credentials.sh --out DIR [--host NAME]... [--ip ADDR]... [--token NAME:ROLE[:CLIENT]]...
 #                       [--client NAME]... [--force]
 #
 # DIR/ca.crt, ca.key        a private CA (EC P-256, 10 years); kept when present unless --force
@@ -13,7 +13,9 @@
 # DIR/clients/NAME.crt,.key a client certificate (clientAuth, CN=NAME) per --client
 # DIR/tokens.d/NAME.token   a new random token per --token (32 bytes, 64 hex characters)
 # DIR/tokens                `NAME ROLE SHA256HEX` per token (service.tokens): the SHA-256 of
-#                           the token's 64 characters; a token given again replaces its line
+#                           the token's 64 characters; a token given again replaces its line.
+#                           NAME:ROLE:CLIENT adds `client=CLIENT`: the token is then accepted
+#                           only with the client certificate CLIENT (service.tls.client_ca)
 #
 # Keys and tokens are mode 0600. Everything is checked before anything is written: a bad
 # option changes nothing. Run it as root, then let the daemon read what it needs
@@ -81,17 +83,25 @@ for a in "${ips[@]}"; do
   [[ "$a" =~ $IPV4_RE || ("$a" =~ $IPV6_RE && "$a" == *:*) ]] ||
     die "--ip: expected an IPv4 or IPv6 address (got '$a')"
 done
-declare -A token_role=()
+declare -A token_role=() token_client=()
 token_names=()
 for t in "${tokens[@]}"; do
-  [[ "$t" == *:* ]] || die "--token: expected NAME:ROLE (got '$t')"
+  [[ "$t" == *:* ]] || die "--token: expected NAME:ROLE[:CLIENT] (got '$t')"
   name="${t%%:*}"
   role="${t#*:}"
+  client=""
+  if [[ "$role" == *:* ]]; then
+    client="${role#*:}"
+    role="${role%%:*}"
+    [[ "$client" =~ $NAME_RE ]] ||
+      die "--token $t: CLIENT must be [A-Za-z0-9._-]+, a --client name (got '$client')"
+  fi
   [[ "$name" =~ $NAME_RE ]] || die "--token: NAME must be [A-Za-z0-9._-]+ (got '$name')"
   [[ "$role" == operator || "$role" == viewer ]] ||
     die "--token $t: ROLE must be operator or viewer (got '$role')"
   [[ -z "${token_role[$name]+x}" ]] || die "--token: '$name' given twice"
   token_role[$name]="$role"
+  token_client[$name]="$client"
   token_names+=("$name")
 done
 for c in "${clients[@]}"; do
@@ -197,7 +207,13 @@ EOF
     (umask 077 && printf '%s\n' "$token" >"$stage/tokens.d/$name.token")
     digest="$(printf %s "$token" | openssl dgst -sha256 -r | cut -d' ' -f1)"
     awk -v n="$name" '$1 != n' "$stage/tokens" >"$stage/tokens.new"
-    printf '%s %s %s\n' "$name" "${token_role[$name]}" "$digest" >>"$stage/tokens.new"
+    if [[ -n "${token_client[$name]}" ]]; then
+      # Bound: accepted only with the client certificate of that name (service.tls.client_ca).
+      printf '%s %s %s client=%s\n' "$name" "${token_role[$name]}" "$digest" \
+        "${token_client[$name]}" >>"$stage/tokens.new"
+    else
+      printf '%s %s %s\n' "$name" "${token_role[$name]}" "$digest" >>"$stage/tokens.new"
+    fi
     mv "$stage/tokens.new" "$stage/tokens"
     written+=("tokens.d/$name.token")
   done

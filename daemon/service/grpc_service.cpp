@@ -209,6 +209,20 @@ struct Shared {
       logAuthFailure(ctx, "unknown token");
       return Status(StatusCode::UNAUTHENTICATED, "authorization: the token is not known");
     }
+    if (!c->client.empty()) {
+      // A token bound to a client certificate: the peer's verified certificate must be it.
+      std::string cn;
+      if (const auto auth_ctx = ctx->auth_context())
+        for (const auto& v : auth_ctx->FindPropertyValues("x509_common_name"))
+          cn.assign(v.data(), v.size());
+      if (cn != c->client) {
+        logAuthFailure(ctx, "token used without its client certificate");
+        return Status(StatusCode::UNAUTHENTICATED,
+                      "authorization: this token is bound to the client certificate '" + c->client +
+                          "' (got " +
+                          (cn.empty() ? std::string("none") : "'" + printable(cn, 64) + "'") + ")");
+      }
+    }
     if (need_operator && c->role != Role::kOperator)
       return Status(StatusCode::PERMISSION_DENIED,
                     c->name + " is a viewer: Control needs an operator's token");

@@ -49,15 +49,24 @@ TokenTable TokenTable::load(const std::filesystem::path& file) {
   for (int n = 1; std::getline(in, line); ++n) {
     if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
     std::istringstream ls(line);
-    std::string name, role, digest, extra;
+    std::string name, role, digest, bound, extra;
     if (!(ls >> name)) continue;
     const std::string at = file.string() + ":" + std::to_string(n) + ": ";
-    if (!(ls >> role >> digest) || (ls >> extra))
-      throw TokenError(at + "expected NAME ROLE SHA256HEX (got '" + printable(line) + "')");
+    if (!(ls >> role >> digest) || ((ls >> bound) && (ls >> extra)))
+      throw TokenError(at + "expected NAME ROLE SHA256HEX [client=CN] (got '" + printable(line) +
+                       "')");
+    std::string client;
+    if (!bound.empty()) {
+      if (bound.rfind("client=", 0) != 0 || bound.size() == 7 ||
+          !std::regex_match(bound.substr(7), name_re))
+        throw TokenError(at + "expected client=CN, the client certificate's common name (got '" +
+                         printable(bound) + "')");
+      client = bound.substr(7);
+    }
     if (!std::regex_match(name, name_re))
       throw TokenError(at + "name: letters, digits and ._@- only (got '" + printable(name) + "')");
     if (!names.insert(name).second) throw TokenError(at + "name: duplicate '" + name + "'");
-    Entry e{name, Role::kViewer, digest};
+    Entry e{name, Role::kViewer, digest, client};
     if (role == "operator")
       e.role = Role::kOperator;
     else if (role != "viewer")
@@ -77,7 +86,7 @@ std::optional<Caller> TokenTable::find(const std::string& token) const {
     unsigned diff = 0;
     for (size_t i = 0; i < h.size(); ++i)
       diff |= static_cast<unsigned>(h[i] ^ e.sha256_hex[i]);
-    if (diff == 0) return Caller{e.name, e.role};
+    if (diff == 0) return Caller{e.name, e.role, e.client};
   }
   return std::nullopt;
 }

@@ -1,5 +1,8 @@
 // Bearer tokens and their roles, from the file `service.tokens` names (written by
-// deploy/make-credentials.sh). One token per line: `NAME ROLE SHA256HEX`, `#` starts a comment;
+// deploy/make-credentials.sh). One token per line: `NAME ROLE SHA256HEX [client=CN]`, `#`
+// starts a comment; with `client=CN` the token is only accepted with a verified client
+// certificate whose common name is CN (service.tls.client_ca), so a token copied off one lab PC
+// does not work from another;
 // ROLE is operator (every service) or viewer (Monitor and Results). The file holds only the
 // SHA-256 of each token: tokens are 32 random bytes (64 hex characters), too many to guess, so
 // a fast hash is enough and a leaked file gives nobody a token. Clients send
@@ -20,6 +23,7 @@ const char* toString(Role role);
 struct Caller {
   std::string name;  // the token's name; without tokens, what the client says it is
   Role role = Role::kOperator;
+  std::string client;  // the client certificate the token is bound to (empty: none)
 };
 
 class TokenError : public std::runtime_error {
@@ -41,6 +45,7 @@ class TokenTable {
     std::string name;
     Role role;
     std::string sha256_hex;
+    std::string client;
   };
   std::vector<Entry> entries_;
 };

@@ -11,6 +11,7 @@
 #include <signal.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -54,8 +55,8 @@ class HostileTest : public ::testing::Test {
     const bool pipeline = extra.find("pipeline:") != std::string::npos;
     std::string text = "storage: {root: " + (data.empty() ? dir_ / "data" : data).string() +
                        (pipeline ? "}\n" : "}\npipeline: {realtime: false}\n") +
-                       "sim: {width: " + std::to_string(w) +
-                       ", height: " + std::to_string(h) + "}\n" + extra + "\ncameras:\n";
+                       "sim: {width: " + std::to_string(w) + ", height: " + std::to_string(h) +
+                       "}\n" + extra + "\ncameras:\n";
     for (int c = 0; c < cameras; ++c)
       text += "  - {name: cam_" + std::to_string(c) + ", width: " + std::to_string(w) +
               ", height: " + std::to_string(h) + "}\n";
@@ -63,8 +64,10 @@ class HostileTest : public ::testing::Test {
     std::ofstream(p) << text;
     return p;
   }
+  // $HANDSCAND runs another build's daemon (an older one, to see these tests fail on it).
   static std::vector<std::string> daemon(const fs::path& cfg, std::vector<std::string> args) {
-    args.insert(args.begin(), {HANDSCAND_PATH, "--config", cfg.string()});
+    const char* other = std::getenv("HANDSCAND");
+    args.insert(args.begin(), {other && *other ? other : HANDSCAND_PATH, "--config", cfg.string()});
     return args;
   }
   static testing::Printed run(const fs::path& cfg, const std::vector<std::string>& args) {

@@ -348,13 +348,19 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   expectInvalid(q, "metadata");
   // Metadata is bounded as a whole (ListSessions carries every session's), and keeps no
   // terminal control sequences.
+  std::vector<std::string> keys;
+  for (char a = 'a'; a < 'a' + 13; ++a)
+    for (char b = 'a'; b < 'a' + 5; ++b)
+      keys.push_back(std::string(1, a) + b);
   q = timed("manykeys", 10, 10);
+  // (a std::string assigned, not a literal: GCC 12's -Wrestrict misfires on the latter here)
+  const std::string v = "v";
   for (int i = 0; i < 65; ++i)
-    (*q.mutable_metadata())["k" + std::to_string(i)] = "v";
+    (*q.mutable_metadata())[keys[static_cast<size_t>(i)]] = v;
   expectInvalid(q, "metadata");
   q = timed("bigmeta", 10, 10);
   for (int i = 0; i < 5; ++i)
-    (*q.mutable_metadata())["k" + std::to_string(i)] = std::string(4000, 'x');
+    (*q.mutable_metadata())[keys[static_cast<size_t>(i)]] = std::string(4000, 'x');
   expectInvalid(q, "metadata");
   q = timed("escape", 10, 10);
   (*q.mutable_metadata())["subject"] = "a\x1b[2Jb";
@@ -664,6 +670,23 @@ TEST_F(ServiceTest, ClientCertificatesWhenTheConfigAsksForThem) {
   with.token = token("wall");
   EXPECT_TRUE(
       with.call(with.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).ok());
+  // A token bound to a client certificate works only with that certificate: copied to a PC
+  // with another lab certificate, it is refused.
+  const std::string bound(64, 'c'), elsewhere(64, 'd');
+  std::ofstream(creds_ / "tokens", std::ios::app)
+      << "bench viewer " << service::sha256Hex(bound) << " client=lab-pc\n"
+      << "desk viewer " << service::sha256Hex(elsewhere) << " client=other-pc\n";
+  server_->reloadTokens();
+  with.token = bound;
+  EXPECT_TRUE(
+      with.call(with.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{}).ok());
+  with.token = elsewhere;
+  const grpc::Status s =
+      with.call(with.monitor.get(), &v1::Monitor::Stub::GetStatus, v1::GetStatusRequest{});
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_NE(s.error_message().find("bound to the client certificate 'other-pc' (got 'lab-pc')"),
+            std::string::npos)
+      << s.error_message();
 }
 
 TEST_F(ServiceTest, HealthAndReflectionAnswer) {

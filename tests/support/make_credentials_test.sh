@@ -78,6 +78,16 @@ check "tokens: alice's line holds the SHA-256 of her token" token_line_ok alice 
 check "tokens: wall's line holds the SHA-256 of its token" token_line_ok wall viewer
 check "tokens starts with a comment header" bash -c 'head -1 "$1" | grep -q "^#"' _ "$out/tokens"
 
+# NAME:ROLE:CLIENT binds the token to the client certificate CLIENT.
+bash "$script" --out "$out" --token bench:viewer:alice 2>"$work/stderr" ||
+  fail "--token bench:viewer:alice failed: $(cat "$work/stderr")"
+check "tokens: bench's line is bound to client alice" \
+  bash -c 'grep -qE "^bench viewer [0-9a-f]{64} client=alice$" "$1"' _ "$out/tokens"
+if bash "$script" --out "$out" --token desk:viewer:'a b' 2>"$work/stderr3"; then
+  fail "--token desk:viewer:'a b' was accepted"
+fi
+check "the bad client's message names it" grep -qF "'a b'" "$work/stderr3"
+
 # A bad role (or name) fails naming it and changes nothing.
 before="$(snapshot)"
 if bash "$script" --out "$out" --token bob:admin --client carol --force 2>"$work/stderr"; then
