@@ -42,7 +42,9 @@ ctl session start --name demo --rate 30 --raw --stages frame-stats,markers --sub
 echo "\$ handscanctl results watch --every 15 --duration 2.5"
 ctl results watch --every 15 --duration 2.5
 echo "\$ handscanctl session stop"
-ctl session stop
+# Exit 1: the session is incomplete (this disk could not keep every set; it says why). The
+# demo goes on with what was recorded.
+ctl session stop || [[ $? -eq 1 ]]
 kill -TERM "$daemon"
 wait "$daemon" || { echo "handscand did not stop cleanly:" >&2; cat "$out/handscand.log" >&2; exit 1; }
 trap - EXIT

@@ -6,9 +6,22 @@
 #include "clients/handscanctl/requests.h"
 #include "clients/handscanctl/session_wait.h"
 #include "daemon/cli_checks.h"
+#include "processing/core/printable.h"
 
 namespace handscan::ctl {
 namespace {
+
+// A session that ended without every set taken and recorded whole: exit 1, and why on stderr.
+int incompleteStatus(Io& io, const char* command, const v1::SessionInfo& s) {
+  if (!s.incomplete()) return 0;
+  io.err << "handscanctl: " << command << ": session " << printable(s.name(), 128)
+         << " is incomplete:\n";
+  for (const auto& l : s.losses())
+    io.err << "  " << printable(l, 4096) << "\n";
+  if (s.losses_size() == 0)
+    io.err << "  " << s.store_dropped() << " frame sets dropped by the store\n";
+  return cli::kExitFailed;
+}
 
 struct StartArgs : SessionStartArgs {
   bool wait = false;
@@ -29,13 +42,7 @@ int startSession(Connection& c, Io& io, const StartArgs& a) {
            << (s.error().empty() ? "" : ": " + s.error()) << "\n";
     return cli::kExitFailed;
   }
-  if (s.incomplete()) {
-    io.err << "handscanctl: session start: session " << s.name()
-           << " is incomplete: some frame sets were not recorded (" << s.store_dropped()
-           << " dropped by the store)\n";
-    return cli::kExitFailed;
-  }
-  return 0;
+  return incompleteStatus(io, "session start", s);
 }
 
 }  // namespace
@@ -72,12 +79,13 @@ void addSessionCommands(CLI::App& app, Invocation& inv) {
       "Wait until the session ended, showing progress on stderr; exit 1 if it failed or "
       "is incomplete");
 
-  addLeaf(session, inv, "stop", "Stop the running session (waits for its last frame sets)",
+  addLeaf(session, inv, "stop",
+          "Stop the running session (waits for its last frame sets); exit 1 if it is incomplete",
           [](Connection& c, Io& io) {
             const auto s = c.call(c.control(), &v1::Control::Stub::StopSession,
                                   v1::StopSessionRequest{}, c.longTimeout());
             print(io, c, s, renderSession(s));
-            return 0;
+            return incompleteStatus(io, "session stop", s);
           });
   addLeaf(session, inv, "list", "The sessions the daemon knows, oldest first",
           [](Connection& c, Io& io) {
