@@ -23,6 +23,7 @@
 #include "processing/core/mesh.h"
 #include "processing/markers/c3d.h"
 #include "store/layout.h"
+#include "store/record.h"
 #include "tests/support/csv.h"
 #include "tests/support/sim_session.h"
 
@@ -276,6 +277,22 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
       run(std::string(HANDSCAN_PATH) + " session repair " + s.dir().string() + " > /dev/null 2>&1"),
       0);
   EXPECT_EQ(run(show), 0) << slurp(dir / "show.txt");
+  // A record whose payload no longer matches its CRC: export writes the rest, names the record
+  // and exits 1 (it used to exit 0 with one line on stderr).
+  {
+    const fs::path seg = s.dir() / "frames" / cfg.cameras[3].config.name / "seg_000000.hsr";
+    std::fstream f(seg, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(store::kHeaderBytes + 64));
+    f.put('\x5a');
+  }
+  const std::string damaged = std::string(HANDSCAN_PATH) + " export " + s.dir().string() +
+                              " --frames png --out " + (dir / "png2").string() +
+                              " > /dev/null 2> " + (dir / "export.err").string();
+  EXPECT_EQ(run(damaged), 1) << slurp(dir / "export.err");
+  EXPECT_NE(slurp(dir / "export.err").find("payload CRC mismatch"), std::string::npos)
+      << slurp(dir / "export.err");
+  EXPECT_NE(slurp(dir / "export.err").find("1 camera frames could not be read"), std::string::npos)
+      << slurp(dir / "export.err");
   fs::remove_all(dir);
 }
 
