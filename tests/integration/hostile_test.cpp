@@ -72,7 +72,7 @@ class HostileTest : public ::testing::Test {
   }
   static testing::Printed run(const fs::path& cfg, const std::vector<std::string>& args) {
     testing::Child c(daemon(cfg, args));
-    return c.wait();
+    return c.wait(60);
   }
 
   fs::path dir_;

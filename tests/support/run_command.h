@@ -7,11 +7,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace handscan::testing {
@@ -81,10 +83,21 @@ class Child {
   // What stderr holds so far.
   std::string err() const { return readAll(err_); }
   // Waits for it to end: its exit status (128 + the signal when a signal ended it), stdout and
-  // stderr.
-  Printed wait() {
+  // stderr. One that runs past `timeout_s` is killed and gives 124 (as timeout(1)): a test of a
+  // program that should have ended fails, never hangs.
+  Printed wait(int timeout_s = 120) {
     int s = 0;
-    ::waitpid(pid_, &s, 0);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
+    while (::waitpid(pid_, &s, WNOHANG) == 0) {
+      if (std::chrono::steady_clock::now() > until) {
+        ::kill(pid_, SIGKILL);
+        ::waitpid(pid_, &s, 0);
+        waited_ = true;
+        return {124, readAll(out_), readAll(err_) + "\n(killed after " +
+                                        std::to_string(timeout_s) + " s)"};
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
     waited_ = true;
     return {WIFEXITED(s) ? WEXITSTATUS(s) : 128 + WTERMSIG(s), readAll(out_), readAll(err_)};
   }
