@@ -15,6 +15,27 @@ set(HANDSCAN_SANITIZE "" CACHE STRING "Build with a sanitizer: thread, address o
 if(HANDSCAN_SANITIZE)
   add_compile_options(-fsanitize=${HANDSCAN_SANITIZE} -g -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${HANDSCAN_SANITIZE})
+  # A UBSan report fails the test that caused it instead of scrolling past (`make asan`).
+  if(HANDSCAN_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
+# libFuzzer targets of the parsers of outside input (tests/fuzz, `make fuzz`): all our code is
+# instrumented for coverage and checked by ASan and UBSan; only the fuzz targets link libFuzzer's
+# main (-fsanitize=fuzzer), so the libraries stay ordinary ones.
+option(HANDSCAN_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
+if(HANDSCAN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "HANDSCAN_FUZZ: libFuzzer needs clang (got ${CMAKE_CXX_COMPILER_ID}); "
+                        "configure with CC=clang CXX=clang++")
+  endif()
+  if(HANDSCAN_SANITIZE)
+    message(FATAL_ERROR "HANDSCAN_FUZZ: already builds with address,undefined; "
+                        "leave HANDSCAN_SANITIZE empty (got '${HANDSCAN_SANITIZE}')")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -g -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 # Warnings for our targets only (third-party headers are SYSTEM includes).
@@ -69,6 +90,9 @@ if(HANDSCAN_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   find_package(benchmark REQUIRED)
-  add_subdirectory(tests)
+  add_subdirectory(tests)  # tests/fuzz among them
+elseif(HANDSCAN_FUZZ)
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 include(cmake/install.cmake)

@@ -11,7 +11,16 @@ DEMO_DIR ?= /tmp/handscan-demo
 TSAN_DIR ?= build-tsan
 TSAN_TESTS = tests/unit/daemon/daemon_test tests/integration/capture_test tests/unit/store/store_test
 
-.PHONY: all deps configure build test tsan demo bench clean format
+ASAN_DIR ?= build-asan
+
+FUZZ_DIR ?= build-fuzz
+FUZZ_WORK ?= $(FUZZ_DIR)/fuzz-work
+FUZZ_SECONDS ?= 600
+FUZZ_PARALLEL ?= 1
+FUZZ_TARGETS = fuzz_daemon_config fuzz_rig_yaml fuzz_hand_yaml fuzz_board_spec fuzz_record_header \
+  fuzz_commit_log fuzz_session_folder fuzz_ply fuzz_npy fuzz_c3d fuzz_rpc
+
+.PHONY: all deps configure build test tsan asan fuzz demo bench clean format
 
 all: build
 
@@ -39,6 +48,27 @@ tsan:
 	  TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp exitcode=66 $(TSAN_OPTIONS)" \
 	    $(TSAN_DIR)/$$t --gtest_brief=1 || exit 1; \
 	done
+
+# The whole suite under AddressSanitizer and UndefinedBehaviorSanitizer (clang); a UBSan report
+# fails its test (-fno-sanitize-recover, set by the CMake option).
+asan:
+	@./deploy/install-deps.sh --asan
+	@CC=clang CXX=clang++ cmake -S . -B $(ASAN_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DHANDSCAN_SANITIZE=address,undefined $(CMAKE_FLAGS) >/dev/null
+	@cmake --build $(ASAN_DIR) -j $(JOBS)
+	@cd $(ASAN_DIR) && ASAN_OPTIONS="detect_leaks=1:abort_on_error=1 $(ASAN_OPTIONS)" \
+	  UBSAN_OPTIONS="print_stacktrace=1 $(UBSAN_OPTIONS)" \
+	  ctest --output-on-failure -j $(JOBS) --timeout 1800
+
+# libFuzzer on every parser of outside input (tests/fuzz/README.md): FUZZ_SECONDS each,
+# FUZZ_PARALLEL at a time; fails when any target found an input (kept in $(FUZZ_WORK)).
+fuzz:
+	@./deploy/install-deps.sh --fuzz
+	@CC=clang CXX=clang++ cmake -S . -B $(FUZZ_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DHANDSCAN_FUZZ=ON -DHANDSCAN_BUILD_TESTS=OFF $(CMAKE_FLAGS) >/dev/null
+	@cmake --build $(FUZZ_DIR) -j $(JOBS) --target $(FUZZ_TARGETS)
+	@./tests/fuzz/run_fuzzers.sh $(abspath $(FUZZ_DIR)) $(abspath $(FUZZ_WORK)) $(FUZZ_SECONDS) \
+	  $(FUZZ_PARALLEL) $(FUZZ_TARGETS)
 
 demo: build
 	@./deploy/demo.sh $(BUILD_DIR) $(DEMO_DIR)

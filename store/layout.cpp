@@ -3,6 +3,8 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <climits>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -119,22 +121,31 @@ std::optional<SetLine> decodeSetLine(const std::string& text, std::string* why) 
   SetLine s;
   s.seq = j["seq"].get<uint64_t>();
   if (j.contains("dropped")) {
-    if (!j["dropped"].is_string()) return fail("dropped: expected a cause");
+    // An empty cause would read as a recorded set without records.
+    if (!j["dropped"].is_string() || j["dropped"].get<std::string>().empty())
+      return fail("dropped: expected a cause (got " + j["dropped"].dump() + ")");
     s.dropped = j["dropped"].get<std::string>();
     return s;
   }
   if (!j.contains("outcome") || !j["outcome"].is_string()) return fail("outcome: missing");
   s.outcome = j["outcome"].get<std::string>();
-  if (j.contains("trigger_ns") && j["trigger_ns"].is_number_integer())
+  // Informational: a time that is no integer, or past int64, reads as unknown (0).
+  if (j.contains("trigger_ns") && j["trigger_ns"].is_number_integer() &&
+      (!j["trigger_ns"].is_number_unsigned() ||
+       j["trigger_ns"].get<uint64_t>() <= static_cast<uint64_t>(INT64_MAX)))
     s.trigger_ns = j["trigger_ns"].get<int64_t>();
   if (!j.contains("records") || !j["records"].is_array()) return fail("records: missing");
   for (const auto& r : j["records"]) {
+    // A camera past int or a segment past u32 would be read as another one, not refused.
     if (!r.is_array() || r.size() != 3 || !r[0].is_number_unsigned() ||
-        !r[1].is_number_unsigned() || !r[2].is_number_unsigned())
+        !r[1].is_number_unsigned() || !r[2].is_number_unsigned() ||
+        r[0].get<uint64_t>() > static_cast<uint64_t>(INT_MAX) || r[1].get<uint64_t>() > UINT32_MAX)
       return fail("records: expected [camera, segment, offset] (got " + r.dump() + ")");
     s.records.push_back({r[0].get<int>(), r[1].get<uint32_t>(), r[2].get<uint64_t>()});
   }
-  s.recovered = j.value("recovered", false);
+  // Informational too: anything but true or false reads as false.
+  s.recovered =
+      j.contains("recovered") && j["recovered"].is_boolean() && j["recovered"].get<bool>();
   return s;
 }
 

@@ -222,6 +222,15 @@ SegmentScan scanSegments(const fs::path& session, const StoreLayout& layout, boo
         const bool read = preadAll(fd.fd, head, kHeaderBytes, offset);
         if (read && decodeHeader(head, &r.header, &why) == HeaderCheck::kOk &&
             offset + r.header.record_bytes <= size) {
+          // A record of another camera where the layout puts this one's (store.json's cameras
+          // changed or reordered): not this camera's frame, and no index of the layout's.
+          if (r.header.camera != c) {
+            out.problems.push_back(where(path, offset) + ": set " + std::to_string(r.header.seq) +
+                                   ": a record of camera " + std::to_string(r.header.camera) +
+                                   " in " + layout.cameras[c] + "'s segments (skipped)");
+            offset += r.header.record_bytes;
+            continue;
+          }
           r.ref = {static_cast<int>(c), seg, offset};
           if (verify_payload && !verifyPayload(path, r, &why)) {
             r.payload_ok = false;

@@ -154,11 +154,15 @@ HeaderCheck decodeHeader(const uint8_t* in, RecordHeader* h, std::string* why) {
   h->width = get<uint32_t>(in, 68);
   h->height = get<uint32_t>(in, 72);
   // As large as a camera may be configured: a crafted header cannot make a reader allocate
-  // gigabytes before it finds the record does not fit its file.
+  // gigabytes before it finds the record does not fit its file. The writer stores no frame of
+  // no pixels (a missing camera has no record), so neither side is 0.
   if (h->width > kMaxSide || h->height > kMaxSide)
     return bad(HeaderCheck::kBadField,
                "size: at most " + std::to_string(kMaxSide) + "x" + std::to_string(kMaxSide) +
                    " (got " + std::to_string(h->width) + "x" + std::to_string(h->height) + ")");
+  if (h->width == 0 || h->height == 0)
+    return bad(HeaderCheck::kBadField, "size: at least 1x1 (got " + std::to_string(h->width) + "x" +
+                                           std::to_string(h->height) + ")");
   const uint32_t codec = get<uint32_t>(in, 76);
   if (codec > static_cast<uint32_t>(Codec::kLz4))
     return bad(HeaderCheck::kBadField, "codec: " + std::to_string(codec));

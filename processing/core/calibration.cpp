@@ -1,6 +1,8 @@
 #include "processing/core/calibration.h"
 
+#include <cctype>
 #include <cmath>
+#include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <sstream>
@@ -75,6 +77,8 @@ class RigReader {
 
   cv::FileNode require(const cv::FileNode& parent, const std::string& key,
                        const std::string& field) const {
+    // FileNode::operator[] asserts (cv::Exception) on anything but a map.
+    if (!parent.isMap()) fail(field, "missing field (where it belongs is not a map)");
     cv::FileNode n = parent[key];
     if (n.empty() || n.isNone()) fail(field, "missing field");
     return n;
@@ -95,6 +99,19 @@ class RigReader {
   cv::Mat matrix(const cv::FileNode& parent, const std::string& key, const std::string& field,
                  int rows, int cols, bool allowTransposed = false) const {
     cv::FileNode n = require(parent, key, field);
+    // cv::read allocates rows × cols before it looks at the data: a typo of a size asks for
+    // gigabytes. The declared shape is checked first.
+    const auto wrongShape = [&](int r, int c) {
+      std::ostringstream s;
+      s << "wrong shape " << r << "x" << c << ", expected " << rows << "x" << cols;
+      fail(field, s.str());
+    };
+    if (!n.isMap() || !n["rows"].isInt() || !n["cols"].isInt()) fail(field, "not an opencv-matrix");
+    const int declared_rows = static_cast<int>(n["rows"]),
+              declared_cols = static_cast<int>(n["cols"]);
+    if (!(declared_rows == rows && declared_cols == cols) &&
+        !(allowTransposed && declared_rows == cols && declared_cols == rows))
+      wrongShape(declared_rows, declared_cols);
     cv::Mat m;
     try {
       n >> m;
@@ -102,13 +119,13 @@ class RigReader {
       fail(field, "not an opencv-matrix");
     }
     if (m.empty()) fail(field, "not an opencv-matrix");
+    // A matrix of several channels has the shape but not the values (cv2eigen asserts on it).
+    if (m.channels() != 1)
+      fail(field, "expected one value per element (got dt with " + std::to_string(m.channels()) +
+                      " channels)");
     const bool ok =
         (m.rows == rows && m.cols == cols) || (allowTransposed && m.rows == cols && m.cols == rows);
-    if (!ok) {
-      std::ostringstream s;
-      s << "wrong shape " << m.rows << "x" << m.cols << ", expected " << rows << "x" << cols;
-      fail(field, s.str());
-    }
+    if (!ok) wrongShape(m.rows, m.cols);
     m.convertTo(m, CV_64F);
     for (int i = 0; i < m.rows; ++i)
       for (int j = 0; j < m.cols; ++j)
@@ -158,17 +175,50 @@ void writePinhole(cv::FileStorage& fs, const PinholeModel& p) {
      << t;
 }
 
+// OpenCV 4.6's YAML parser loops forever when text follows a first collection that ended
+// early (a line indented less than its first key, a "..." line, a flow collection at the top):
+// after such a collection it skips three characters and waits, without advancing, for a
+// "---" at a lone '-'. The layout saveRig writes, one block map with its keys at the start of
+// a line, is checked before OpenCV parses the file.
+void checkLayout(const std::string& file) {
+  std::ifstream f(file, std::ios::binary);
+  if (!f) throw CalibrationError(file + ": cannot open rig calibration");
+  std::string line;
+  bool content = false;
+  for (int n = 1; std::getline(f, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();  // a file saved on Windows
+    const size_t first = line.find_first_not_of(' ');
+    if (first == std::string::npos || line[first] == '#') continue;
+    const bool marker = line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0;
+    if (marker && (content || line.find_first_not_of(' ', 3) != std::string::npos))
+      throw CalibrationError(file + ": line " + std::to_string(n) +
+                             ": expected one YAML document, its keys on lines of their own (got '" +
+                             line.substr(0, 20) + "')");
+    if (content || marker || line[0] == '%') continue;
+    const unsigned char c = static_cast<unsigned char>(line[0]);
+    if (!std::isalnum(c) && c != '_')
+      throw CalibrationError(file + ": line " + std::to_string(n) +
+                             ": expected a top-level key at the start of the line (got '" +
+                             line.substr(0, 20) + "')");
+    content = true;
+  }
+}
+
 }  // namespace
 
 RigCalibration loadRig(const std::filesystem::path& path) {
   const std::string file = path.string();
   RigReader reader(file);
+  checkLayout(file);
   cv::FileStorage fs;
   try {
     if (!fs.open(file, cv::FileStorage::READ | cv::FileStorage::FORMAT_YAML))
       throw CalibrationError(file + ": cannot open rig calibration");
   } catch (const cv::Exception& e) {
     throw CalibrationError(file + ": not a readable cv::FileStorage YAML file (" + e.err + ")");
+  } catch (const std::exception& e) {
+    // OpenCV's YAML parser lets its own slips out too (a std::length_error for a key of colons).
+    throw CalibrationError(file + ": not a readable cv::FileStorage YAML file (" + e.what() + ")");
   }
   RigCalibration rig;
   cv::FileNode cams = reader.require(fs.root(), "cameras", "cameras");

@@ -63,6 +63,9 @@ HandModel HandModel::load(const std::filesystem::path& path) {
   auto fail = [&](const std::string& field, const std::string& what) {
     throw HandModelError(file + ": " + field + ": " + what);
   };
+  // Every node is checked for its kind before it is subscripted or converted: yaml-cpp throws
+  // its own exceptions (operator[] on a scalar) where a field's message is due.
+  if (!root.IsMap()) fail("segments", "missing (the file is not a map)");
   const YAML::Node segs = root["segments"];
   if (!segs || !segs.IsSequence() || segs.size() == 0)
     fail("segments", "missing or not a non-empty sequence");
@@ -71,9 +74,13 @@ HandModel HandModel::load(const std::filesystem::path& path) {
     const std::string prefix = "segments[" + std::to_string(i) + "].";
     const YAML::Node s = segs[i];
     SegmentSpec spec;
+    if (!s.IsMap())
+      fail("segments[" + std::to_string(i) + "]", "expected a map of name, parent, markers");
     if (!s["name"] || !s["name"].IsScalar()) fail(prefix + "name", "missing field");
     spec.name = s["name"].as<std::string>();
     const YAML::Node parent = s["parent"];
+    if (parent && !parent.IsNull() && !parent.IsScalar())
+      fail(prefix + "parent", "expected a segment name (got a map or list)");
     if (parent && !parent.IsNull() && parent.as<std::string>() != "") {
       const std::string pname = parent.as<std::string>();
       for (size_t j = 0; j < out.size(); ++j)
@@ -86,7 +93,11 @@ HandModel HandModel::load(const std::filesystem::path& path) {
       for (size_t m = 0; m < markers.size(); ++m) {
         const std::string mp = prefix + "markers[" + std::to_string(m) + "].";
         MarkerSpec marker;
+        if (!markers[m].IsMap())
+          fail(prefix + "markers[" + std::to_string(m) + "]", "expected a map of name, position");
         if (!markers[m]["name"]) fail(mp + "name", "missing field");
+        if (!markers[m]["name"].IsScalar())
+          fail(mp + "name", "expected a name (got a map or list)");
         marker.name = markers[m]["name"].as<std::string>();
         const YAML::Node pos = markers[m]["position"];
         if (!pos || !pos.IsSequence() || pos.size() != 3)
@@ -101,6 +112,7 @@ HandModel HandModel::load(const std::filesystem::path& path) {
       }
     }
     if (const YAML::Node ref = s["reference"]) {
+      if (!ref.IsMap()) fail(prefix + "reference", "expected a map of rotation, translation");
       const YAML::Node q = ref["rotation"], t = ref["translation"];
       if (!q || !q.IsSequence() || q.size() != 4)
         fail(prefix + "reference.rotation", "expected a quaternion [w, x, y, z]");

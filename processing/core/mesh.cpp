@@ -127,8 +127,11 @@ TriangleMesh readPly(const std::filesystem::path& path, const std::vector<std::s
       fail(std::to_string(nv) + " vertices and " + std::to_string(nf) +
            " faces do not fit in the " + std::to_string(static_cast<uint64_t>(rest)) +
            " bytes after the header (truncated, or a wrong count)");
-    if (binary && (vprops[0] != "float" && vprops[0] != "float32"))
-      fail("binary vertices: x, y, z must be float (got '" + vprops[0] + "')");
+    // All three: the rows are read as 12 bytes of x, y, z, so a narrower one would be read past.
+    for (size_t k = 0; binary && k < 3; ++k)
+      if (vprops[k] != "float" && vprops[k] != "float32")
+        fail("binary vertices: property " + std::to_string(k) + " ('" + vnames[k] +
+             "'): x, y, z must be float (got '" + vprops[k] + "')");
   }
   TriangleMesh mesh;
   mesh.vertices.resize(nv);

@@ -2,7 +2,6 @@
 
 #include <cstdint>
 #include <fstream>
-#include <regex>
 #include <stdexcept>
 #include <string>
 
@@ -32,6 +31,31 @@ void writeNpy(const std::filesystem::path& path, const FloatImage& image) {
                 image.data.data(), sizeof(float));
 }
 
+namespace {
+
+// The first "(R, C)" of the header, as std::regex_search(R"(\((\d+), (\d+)\))") finds it, but
+// scanned: libstdc++'s regex recurses once per character and overflows the stack on a header of
+// thousands of digits (a header may be 65535 bytes).
+bool findShape(const std::string& h, std::string* rows, std::string* cols) {
+  const auto digits = [&](size_t i) {
+    while (i < h.size() && h[i] >= '0' && h[i] <= '9')
+      ++i;
+    return i;
+  };
+  for (size_t at = h.find('('); at != std::string::npos; at = h.find('(', at + 1)) {
+    const size_t r = at + 1, r_end = digits(r);
+    if (r_end == r || h.compare(r_end, 2, ", ") != 0) continue;
+    const size_t c = r_end + 2, c_end = digits(c);
+    if (c_end == c || c_end >= h.size() || h[c_end] != ')') continue;
+    *rows = h.substr(r, r_end - r);
+    *cols = h.substr(c, c_end - c);
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 FloatImage readNpy(const std::filesystem::path& path) {
   const std::string file = path.string();
   std::ifstream f(path, std::ios::binary);
@@ -44,9 +68,9 @@ FloatImage readNpy(const std::filesystem::path& path) {
   std::string header(l[0] | (l[1] << 8), '\0');
   if (!f.read(header.data(), static_cast<std::streamsize>(header.size())))
     throw std::runtime_error(file + ": truncated header");
-  std::smatch m;
+  std::string rows, cols;
   if (header.find("'<f4'") == std::string::npos || header.find("False") == std::string::npos ||
-      !std::regex_search(header, m, std::regex(R"(\((\d+), (\d+)\))")))
+      !findShape(header, &rows, &cols))
     throw std::runtime_error(file + ": expected a 2-D little-endian float32 C-order array");
   // The shape is checked against the file before anything is allocated for it.
   auto dim = [&](const std::string& text, const char* which) {
@@ -56,8 +80,8 @@ FloatImage readNpy(const std::filesystem::path& path) {
     return std::stoi(text);
   };
   FloatImage img;
-  img.rows = dim(m[1], "rows");
-  img.cols = dim(m[2], "columns");
+  img.rows = dim(rows, "rows");
+  img.cols = dim(cols, "columns");
   const uint64_t bytes = static_cast<uint64_t>(img.rows) * static_cast<uint64_t>(img.cols) * 4;
   std::error_code ec;
   const uint64_t have = std::filesystem::file_size(path, ec);

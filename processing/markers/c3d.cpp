@@ -579,9 +579,16 @@ C3dTrajectories readC3d(const fs::path& path) {
     throw error(e.what());
   }
 
+  // A count from a parameter of any type: a float one may hold anything (NaN, 1e30, -3), which
+  // no cast to size_t survives. 16 bits at most, as the header's words hold them.
+  const auto count = [&](const char* key, double v) {
+    if (!(v >= 0 && v <= 65535) || v != std::floor(v))
+      throw error(std::string(key) + " is " + str(v) + ", expected a whole number 0..65535");
+    return static_cast<size_t>(v);
+  };
   // The parameters are the master copy; the header only when one is missing.
   const size_t points =
-      static_cast<size_t>(number(find(params, "POINT:USED")).value_or(getU16(&header[2])));
+      count("POINT:USED", number(find(params, "POINT:USED")).value_or(getU16(&header[2])));
   const double scale = number(find(params, "POINT:SCALE")).value_or(getF32(&header[12]));
   if (!(scale < 0))
     throw error("POINT:SCALE is " + str(scale) +
@@ -589,8 +596,9 @@ C3dTrajectories readC3d(const fs::path& path) {
   const double rate = number(find(params, "POINT:RATE")).value_or(getF32(&header[20]));
   if (!(rate > 0) || !std::isfinite(rate))
     throw error("POINT:RATE is " + str(rate) + ", expected > 0");
-  const double data_start = number(find(params, "POINT:DATA_START")).value_or(getU16(&header[16]));
-  if (data_start < 2) throw error("POINT:DATA_START is " + str(data_start));
+  const size_t data_start = count(
+      "POINT:DATA_START", number(find(params, "POINT:DATA_START")).value_or(getU16(&header[16])));
+  if (data_start < 2) throw error("POINT:DATA_START is " + std::to_string(data_start));
 
   double frames = 0;
   if (const Parameter* p = find(params, "POINT:FRAMES")) {
@@ -607,13 +615,13 @@ C3dTrajectories readC3d(const fs::path& path) {
     throw error("POINT:FRAMES is " + str(frames));
 
   size_t analog_values = 0;  // per frame, skipped
-  if (const size_t channels = static_cast<size_t>(number(find(params, "ANALOG:USED")).value_or(0));
+  if (const size_t channels = count("ANALOG:USED", number(find(params, "ANALOG:USED")).value_or(0));
       channels > 0) {
     const std::optional<double> analog_rate = number(find(params, "ANALOG:RATE"));
     const double per_frame = analog_rate && *analog_rate > 0
                                  ? std::round(*analog_rate / rate)
                                  : static_cast<double>(getU16(&header[18]));
-    analog_values = channels * static_cast<size_t>(per_frame);
+    analog_values = channels * count("ANALOG:RATE / POINT:RATE", per_frame);
   }
 
   C3dTrajectories out;
@@ -641,7 +649,8 @@ C3dTrajectories readC3d(const fs::path& path) {
                 std::to_string(held) + " frames");
   in.seekg(static_cast<std::streamoff>(start));
   const auto abs_scale = std::abs(scale);
-  std::vector<uint8_t> buf(stride);
+  // Without frames the stride was checked against nothing: no buffer for it.
+  std::vector<uint8_t> buf(n_frames > 0 ? stride : 0);
   out.frames.resize(n_frames);
   for (size_t f = 0; f < n_frames; ++f) {
     if (!read(buf.data(), buf.size()))

@@ -1,22 +1,40 @@
 // The session store's set commit log (sets.jsonl, layout.h): decodeSetLine on each line of the
 // input. It throws nothing (a line that is not a whole set line gives nothing and a reason), and
-// a line it accepts says the same when encoded again and read back.
+// a line it accepts encodes to the values it was written with.
+#include <cstdint>
+#include <nlohmann/json.hpp>
+
 #include "store/layout.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace {
 
-bool same(const handscan::store::SetLine& a, const handscan::store::SetLine& b) {
-  if (a.seq != b.seq || a.dropped != b.dropped) return false;
-  if (!a.dropped.empty()) return true;  // a drop line holds nothing else
-  if (a.outcome != b.outcome || a.trigger_ns != b.trigger_ns || a.recovered != b.recovered ||
-      a.records.size() != b.records.size())
-    return false;
-  for (size_t i = 0; i < a.records.size(); ++i)
-    if (a.records[i].camera != b.records[i].camera ||
-        a.records[i].segment != b.records[i].segment || a.records[i].offset != b.records[i].offset)
-      return false;
-  return true;
+using nlohmann::json;
+
+// What the line said, in the fields decodeSetLine reads, against what its SetLine encodes to: a
+// value it cannot hold (a camera past int, a segment past u32, a time past i64) must be refused,
+// never read as another.
+void sameAsWritten(const std::string& text, const std::string& encoded) {
+  const json in = json::parse(text), out = json::parse(encoded);
+  auto differ = [&](const char* field) {
+    handscan::fuzz::finding("decodeSetLine", std::string(field) + " read otherwise: '" + text +
+                                                 "' → '" + encoded + "'");
+  };
+  if (in["seq"] != out["seq"]) differ("seq");
+  if (in.contains("dropped")) {
+    if (!out.contains("dropped") || in["dropped"] != out["dropped"]) differ("dropped");
+    return;
+  }
+  if (in["outcome"] != out["outcome"]) differ("outcome");
+  if (in["records"] != out["records"]) differ("records");
+  // The informational fields read as absent when they are no int64 / no boolean.
+  const bool time = in.contains("trigger_ns") && in["trigger_ns"].is_number_integer() &&
+                    (!in["trigger_ns"].is_number_unsigned() ||
+                     in["trigger_ns"].get<uint64_t>() <= static_cast<uint64_t>(INT64_MAX));
+  if (out["trigger_ns"] != (time ? in["trigger_ns"] : json(0))) differ("trigger_ns");
+  const bool recovered =
+      in.contains("recovered") && in["recovered"].is_boolean() && in["recovered"].get<bool>();
+  if (out.value("recovered", false) != recovered) differ("recovered");
 }
 
 void line(const std::string& text) {
@@ -30,10 +48,9 @@ void line(const std::string& text) {
     }
     std::string encoded = store::encodeSetLine(*l);
     encoded.pop_back();  // its newline
-    const auto back = store::decodeSetLine(encoded, &why);
-    if (!back) fuzz::finding("decodeSetLine", "its own encoding refused: " + why + ": " + encoded);
-    if (!same(*l, *back))
-      fuzz::finding("decodeSetLine", "reads back otherwise: '" + text + "' → '" + encoded + "'");
+    if (!store::decodeSetLine(encoded, &why))
+      fuzz::finding("decodeSetLine", "its own encoding refused: " + why + ": " + encoded);
+    sameAsWritten(text, encoded);
   });
 }
 

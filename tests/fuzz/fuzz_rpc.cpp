@@ -10,9 +10,11 @@
 //   4 GetPreviewRequest        on the live session, which has had a frame
 //   5 GetSessionRequest
 //   6 WatchResultsRequest      the gRPC reactor's checks, then a subscription to the results
+#include <google/protobuf/stubs/logging.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <deque>
 #include <thread>
 
 #include "daemon/rig_factory.h"
@@ -31,6 +33,14 @@ constexpr const char* kWho = "fuzz";
 RigController* rig = nullptr;  // never destroyed: libFuzzer may exit from any thread
 DaemonConfig config;
 bool live = false;
+// The inputs before this one: the controller keeps state from input to input, so a finding may
+// need them. Written out (rpc-history-N.bin, oldest first) when the harness's own calls fail.
+std::deque<std::string> history;
+
+void saveHistory() {
+  for (size_t i = 0; i < history.size(); ++i)
+    fuzz::writeFile("rpc-history-" + std::to_string(i) + ".bin", history[i]);
+}
 
 fs::path storage() {
   return fuzz::scratch() / "storage";
@@ -42,6 +52,7 @@ void must(const char* what, F&& call) {
   try {
     call();
   } catch (const ServiceError& e) {
+    saveHistory();
     fuzz::finding(what, e.what());
   }
 }
@@ -54,12 +65,14 @@ void startLive() {
   q.set_transient(true);
   must("starting the live session", [&] { rig->startSession(kWho, q); });
   live = true;
-  // A frame for the previews: one pulse, then until camera 0 has shown it.
-  must("a trigger of the live session", [&] { rig->trigger(kWho, v1::TriggerRequest{}); });
+  // A frame for the previews: a pulse every 100 ms until camera 0 has shown one (with no arming
+  // time, arm_ms 0, the first may reach a camera before it streams).
   v1::GetPreviewRequest p;
   p.set_camera("0");
   p.set_max_width(16);
-  for (int i = 0; i < 1000; ++i) {
+  for (int i = 0; i < 3000; ++i) {
+    if (i % 100 == 0)
+      must("a trigger of the live session", [&] { rig->trigger(kWho, v1::TriggerRequest{}); });
     try {
       rig->preview(p);
       return;
@@ -67,7 +80,8 @@ void startLive() {
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
   }
-  fuzz::finding("live session", "no preview within 1 s of a trigger");
+  saveHistory();
+  fuzz::finding("live session", "no preview within 3 s of 30 triggers");
 }
 
 void stopLive() {
@@ -200,8 +214,17 @@ void request(uint8_t kind, const uint8_t* data, size_t size) {
 
 }  // namespace
 
+// No LeakSanitizer here: sessions run across inputs with frame sets in flight and TBB keeps
+// its queues and scheduler observers in tbbmalloc's pools, which LeakSanitizer does not scan, so
+// libFuzzer's check after an input (and the one at exit) would report them as leaks. The
+// sessions' own teardown is checked by the daemon and store tests under `make asan`.
+extern "C" const char* __asan_default_options() {
+  return "detect_leaks=0";
+}
+
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  spdlog::set_level(spdlog::level::warn);  // a started session is no news here
+  google::protobuf::SetLogHandler(nullptr);  // invalid UTF-8 in a string field: no parse, no log
+  spdlog::set_level(spdlog::level::warn);    // a started session is no news here
   config.source = "fuzz";
   config.storage_root = storage();
   config.sim_width = 64;
@@ -239,5 +262,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   fuzz::expectOnly<ServiceError>("", [&] { request(data[0], data + 1, size - 1); });
+  history.emplace_back(reinterpret_cast<const char*>(data), size);
+  if (history.size() > 8) history.pop_front();
   return 0;
 }

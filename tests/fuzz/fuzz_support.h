@@ -31,8 +31,8 @@ namespace handscan::fuzz {
 // -fork and -jobs run several processes, each with its own.
 inline const std::filesystem::path& scratch() {
   static const std::filesystem::path dir = [] {
-    std::filesystem::path d = std::filesystem::temp_directory_path() /
-                              ("handscan_fuzz_" + std::to_string(::getpid()));
+    std::filesystem::path d =
+        std::filesystem::temp_directory_path() / ("handscan_fuzz_" + std::to_string(::getpid()));
     std::filesystem::remove_all(d);
     std::filesystem::create_directories(d);
     std::atexit([] {

@@ -2,6 +2,7 @@
 // file of the folders (or files) given, in name order, so that ctest replays the seeds and the
 // crash inputs kept in tests/fuzz/corpus/<target>/ without libFuzzer. A finding aborts, which
 // fails the test; the input is named first on stderr.
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -26,6 +27,7 @@ int main(int argc, char** argv) {
   LLVMFuzzerInitialize(&argc, &argv);
   std::vector<fs::path> inputs;
   for (int i = 1; i < argc; ++i) {
+    if (argv[i][0] == '-') continue;  // a libFuzzer flag (a target's own, say): not an input
     const fs::path p = argv[i];
     std::error_code ec;
     if (fs::is_directory(p, ec)) {

@@ -170,7 +170,8 @@ TEST_F(HostileTest, SetsWithFramesMissingMakeTheRecordingIncompleteWithTheCamera
                      << "}\npipeline: {realtime: false}\nsim: {width: 64, height: 48}\n"
                      << "cameras:\n  - {name: cam_0, width: 64, height: 48}\n"
                      << "  - {name: cam_1, width: 64, height: 48, faults: {drop: 0.3, seed: 7}}\n";
-  const auto p = run(cfg, {"--session", "s", "--frames", "60", "--rate", "100", "--raw"});
+  // 20 Hz: a loaded machine holds its deadlines (half a period, 25 ms) here.
+  const auto p = run(cfg, {"--session", "s", "--frames", "60", "--rate", "20", "--raw"});
   EXPECT_EQ(p.status, 1) << p.out << p.err;
   EXPECT_THAT(p.out, HasSubstr("THE RECORDING IS INCOMPLETE"));
   EXPECT_THAT(p.out, HasSubstr("frame sets partial"));
@@ -179,11 +180,15 @@ TEST_F(HostileTest, SetsWithFramesMissingMakeTheRecordingIncompleteWithTheCamera
   const auto m = readJson(dir_ / "data" / "sessions" / "s" / "manifest.json");
   EXPECT_TRUE(m["incomplete"].get<bool>());
   ASSERT_FALSE(m["losses"].empty());
-  EXPECT_EQ(m["losses"][0]["cause"], "partial");
-  EXPECT_EQ(m["losses"][0]["sets"], m["frame_sets"]["partial"]);
+  bool partial = false;
+  for (const auto& l : m["losses"])
+    if (l["cause"] == "partial") {
+      partial = true;
+      EXPECT_EQ(l["sets"], m["frame_sets"]["partial"]);
+    }
+  EXPECT_TRUE(partial) << m["losses"].dump();
   // The same rig without the fault records everything and exits 0.
-  const auto q =
-      run(config(""), {"--session", "clean", "--frames", "60", "--rate", "100", "--raw"});
+  const auto q = run(config(""), {"--session", "clean", "--frames", "60", "--rate", "20", "--raw"});
   EXPECT_EQ(q.status, 0) << q.out << q.err;
   EXPECT_THAT(q.out, Not(HasSubstr("INCOMPLETE")));
 }
@@ -217,13 +222,13 @@ TEST_F(HostileTest, AStoppedDaemonSkipsTheTriggerDeadlinesItMissedInsteadOfFirin
 }
 
 TEST_F(HostileTest, SighupNeverEndsAHeadlessSession) {
-  testing::Child d(daemon(config(""), {"--session", "s", "--frames", "100", "--rate", "50"}));
+  testing::Child d(daemon(config(""), {"--session", "s", "--frames", "40", "--rate", "20"}));
   std::this_thread::sleep_for(std::chrono::milliseconds(800));
   d.signal(SIGHUP);
   const auto p = d.wait();
   EXPECT_EQ(p.status, 0) << p.out << p.err;
   EXPECT_THAT(p.out, HasSubstr("session s: finished"));
-  EXPECT_THAT(p.out, HasSubstr("100 triggers"));
+  EXPECT_THAT(p.out, HasSubstr("40 triggers"));
   EXPECT_THAT(p.err, HasSubstr("SIGHUP"));
 }
 

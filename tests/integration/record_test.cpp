@@ -259,8 +259,8 @@ TEST_F(RecordTest, ADiskThatFallsBehindDropsWholeSetsCountedWithTheirCause) {
   EXPECT_EQ(csv_dropped, dropped);
   // The daemon's own verdict: exit status 1 and a plain sentence when anything is missing (a
   // set the store dropped, or one a loaded machine left partial).
-  const uint64_t partial = m["frame_sets"]["partial"];
-  const bool whole = dropped == 0 && partial == 0;
+  const uint64_t partial = m["frame_sets"]["partial"], missed = m["trigger"]["missed_deadlines"];
+  const bool whole = dropped == 0 && partial == 0 && missed == 0;
   EXPECT_EQ(status, whole ? 0 : 1) << out;
   EXPECT_EQ(out.find("THE RECORDING IS INCOMPLETE") != std::string::npos, !whole) << out;
   EXPECT_EQ(m["incomplete"].get<bool>(), !whole);
