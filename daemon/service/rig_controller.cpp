@@ -72,16 +72,30 @@ v1::Codec codecOf(store::Codec c) {
   return c == store::Codec::kLz4 ? v1::CODEC_LZ4 : v1::CODEC_RAW;
 }
 
-// A session folder's manifest as the service reports it.
+v1::SessionInfo infoFromJson(const nlohmann::json& m, const fs::path& dir);
+
+// A session folder's manifest as the service reports it. A manifest that is not JSON, or whose
+// fields have other types than the daemon writes, gives the session with an error saying so,
+// never an exception out of ListSessions.
 std::optional<v1::SessionInfo> infoFromManifest(const fs::path& dir) {
   std::ifstream f(dir / "manifest.json");
   if (!f) return std::nullopt;
   nlohmann::json m;
   try {
     m = nlohmann::json::parse(f);
-  } catch (const std::exception&) {
-    return std::nullopt;
+    if (!m.is_object()) throw std::invalid_argument("not a JSON object");
+    return infoFromJson(m, dir);
+  } catch (const std::exception& e) {
+    v1::SessionInfo i;
+    i.set_name(dir.filename().string());
+    i.set_path(dir.string());
+    i.set_state(stateOf(""));
+    i.set_error((dir / "manifest.json").string() + ": unreadable: " + printable(e.what(), 200));
+    return i;
   }
+}
+
+v1::SessionInfo infoFromJson(const nlohmann::json& m, const fs::path& dir) {
   v1::SessionInfo i;
   i.set_name(m.value("name", dir.filename().string()));
   i.set_state(stateOf(m.value("state", "")));

@@ -438,6 +438,26 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
   EXPECT_EQ(c.session("once").state(), v1::SESSION_STATE_FINISHED) << "the first one is untouched";
 }
 
+// A manifest on disk with fields of other types than the daemon writes (hand-edited, another
+// tool's) is listed with its error; ListSessions never fails on it.
+TEST_F(ServiceTest, AManifestOfTheWrongShapeIsListedWithItsErrorNotAFailedCall) {
+  fs::create_directories(test_dir_ / "data" / "sessions" / "weird");
+  std::ofstream(test_dir_ / "data" / "sessions" / "weird" / "manifest.json")
+      << R"({"name": 5, "state": [], "spec": "fast", "trigger": {"pulses": "many"}})";
+  fs::create_directories(test_dir_ / "data" / "sessions" / "list");
+  std::ofstream(test_dir_ / "data" / "sessions" / "list" / "manifest.json") << "[1, 2]";
+  serve();
+  const Client c = unixClient();
+  v1::ListSessionsReply r;
+  ASSERT_TRUE(
+      c.call(c.control.get(), &v1::Control::Stub::ListSessions, v1::ListSessionsRequest{}, &r)
+          .ok());
+  ASSERT_EQ(r.sessions_size(), 2);
+  for (const auto& s : r.sessions())
+    EXPECT_NE(s.error().find("manifest.json: unreadable"), std::string::npos) << s.error();
+  EXPECT_EQ(c.session("weird").name(), "weird");
+}
+
 // A session of a duration keeps its duration when the rate changes: a rate is not a count.
 TEST_F(ServiceTest, ADurationIsKeptWhenTheRateChanges) {
   serve();
