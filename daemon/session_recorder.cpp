@@ -5,10 +5,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-
-#include <cerrno>
-#include <cstring>
-#include <fstream>
 #include <stdexcept>
 
 #include "processing/core/rigid.h"
@@ -38,8 +34,9 @@ SessionRecorder::SessionRecorder(RecorderOptions options) : options_(std::move(o
                             O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
       fd >= 0) {
     struct statvfs v {};
-    const uint64_t free =
-        ::statvfs(options_.dir.c_str(), &v) == 0 ? static_cast<uint64_t>(v.f_bavail) * v.f_frsize : 0;
+    const uint64_t free = ::statvfs(options_.dir.c_str(), &v) == 0
+                              ? static_cast<uint64_t>(v.f_bavail) * v.f_frsize
+                              : 0;
     const uint64_t bytes = std::min<uint64_t>(kReserveBytes, free / 16);
     if (bytes < 4096 || ::fallocate(fd, 0, 0, static_cast<off_t>(bytes)) != 0) {
       ::close(fd);
@@ -179,31 +176,10 @@ void SessionRecorder::releaseReserve() {
 }
 
 void SessionRecorder::writeManifest(const nlohmann::json& manifest) {
-  const fs::path tmp = options_.dir / "manifest.json.tmp";
-  const std::string text = manifest.dump(2) + "\n";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error(tmp.string() + ": cannot create: " + std::strerror(errno));
-  size_t off = 0;
-  int err = 0;
-  while (off < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + off, text.size() - off);
-    if (n > 0) {
-      off += static_cast<size_t>(n);
-    } else if (n < 0 && errno == EINTR) {
-      continue;
-    } else {
-      err = n < 0 ? errno : ENOSPC;
-      break;
-    }
-  }
-  if (err == 0 && ::fsync(fd) != 0) err = errno;
-  ::close(fd);
-  std::error_code ec;
-  if (err == 0) fs::rename(tmp, options_.dir / "manifest.json", ec);
-  if (err != 0 || ec) {
-    fs::remove(tmp, ec);  // the previous manifest stays whole
-    throw std::runtime_error((options_.dir / "manifest.json").string() +
-                             ": cannot write: " + (err ? std::strerror(err) : ec.message()));
+  try {
+    store::writeFileAtomic(options_.dir / "manifest.json", manifest.dump(2) + "\n");
+  } catch (const store::StoreError& e) {
+    throw std::runtime_error(e.what());
   }
 }
 

@@ -3,9 +3,11 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <climits>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -147,6 +149,34 @@ std::optional<SetLine> decodeSetLine(const std::string& text, std::string* why) 
   s.recovered =
       j.contains("recovered") && j["recovered"].is_boolean() && j["recovered"].get<bool>();
   return s;
+}
+
+void writeFileAtomic(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw StoreError(tmp.string() + ": cannot create: " + std::strerror(errno));
+  size_t off = 0;
+  int err = 0;
+  while (off < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + off, text.size() - off);
+    if (n > 0) {
+      off += static_cast<size_t>(n);
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
+      err = n < 0 ? errno : ENOSPC;
+      break;
+    }
+  }
+  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  ::close(fd);
+  std::error_code ec;
+  if (err == 0) fs::rename(tmp, path, ec);
+  if (err != 0 || ec) {
+    fs::remove(tmp, ec);  // the previous file stays whole
+    throw StoreError(path.string() +
+                     ": cannot write: " + (err ? std::strerror(err) : ec.message()));
+  }
 }
 
 }  // namespace handscan::store

@@ -36,6 +36,12 @@ struct StoreLayout {
 
 // store.json. load() throws StoreError("FILE: field: expected X (got 'Y')").
 void saveLayout(const std::filesystem::path& session, const StoreLayout& layout);
+
+// Replaces `path` with `text` atomically: written to path.tmp, fsynced, renamed. Throws
+// StoreError naming the file and the errno when it cannot (a full disk): the temporary file is
+// gone and the previous file stays whole. The store's log repair and the session's manifest
+// both write through it.
+void writeFileAtomic(const std::filesystem::path& path, const std::string& text);
 StoreLayout loadLayout(const std::filesystem::path& session);
 
 // Where one camera's record of a set is.

@@ -93,22 +93,6 @@ LogRead readLog(const fs::path& session) {
   return r;
 }
 
-void writeFileAtomic(const fs::path& p, const std::string& text) {
-  const fs::path tmp = p.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    f.flush();
-    if (!f) throw StoreError(tmp.string() + ": cannot write");
-  }
-  const int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
-  }
-  fs::rename(tmp, p);
-}
-
 bool verifyPayload(const fs::path& path, const ScannedRecord& r, std::string* why) {
   Fd fd(path);
   std::vector<uint8_t> payload(r.header.payload_bytes);

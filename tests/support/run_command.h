@@ -93,8 +93,8 @@ class Child {
         ::kill(pid_, SIGKILL);
         ::waitpid(pid_, &s, 0);
         waited_ = true;
-        return {124, readAll(out_), readAll(err_) + "\n(killed after " +
-                                        std::to_string(timeout_s) + " s)"};
+        return {124, readAll(out_),
+                readAll(err_) + "\n(killed after " + std::to_string(timeout_s) + " s)"};
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
