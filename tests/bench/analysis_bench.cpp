@@ -93,14 +93,6 @@ Scene& scene() {
   return s;
 }
 
-// Indices of `n` queries spread evenly over the pose's points (their order is the shape's).
-std::vector<size_t> sample(size_t total, size_t n) {
-  std::vector<size_t> idx(std::min(n, total));
-  for (size_t t = 0; t < idx.size(); ++t)
-    idx[t] = t * total / idx.size();
-  return idx;
-}
-
 // One pose, ours: BVH build + every point. Returns the number of values.
 size_t oursPose(const sim::DeformationPose& pose, std::vector<float>& distance,
                 std::vector<uint8_t>& feature) {
@@ -144,6 +136,14 @@ const sim::Open3dBaseline& open3dAnchor() {
 }
 
 #ifdef HANDSCAN_HAVE_CGAL
+// Indices of `n` queries spread evenly over the pose's points (their order is the shape's).
+std::vector<size_t> sample(size_t total, size_t n) {
+  std::vector<size_t> idx(std::min(n, total));
+  for (size_t t = 0; t < idx.size(); ++t)
+    idx[t] = t * total / idx.size();
+  return idx;
+}
+
 using Kernel = CGAL::Simple_cartesian<double>;
 using CgalTriangles = std::vector<Kernel::Triangle_3>;
 using CgalTree = CGAL::AABB_tree<CGAL::AABB_traits<
