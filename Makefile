@@ -20,7 +20,7 @@ FUZZ_PARALLEL ?= 1
 FUZZ_TARGETS = fuzz_daemon_config fuzz_rig_yaml fuzz_hand_yaml fuzz_board_spec fuzz_record_header \
   fuzz_commit_log fuzz_session_folder fuzz_ply fuzz_npy fuzz_c3d fuzz_rpc
 
-.PHONY: all deps configure build test tsan asan fuzz demo bench clean format
+.PHONY: all deps configure build test check tsan asan fuzz demo bench clean format
 
 all: build
 
@@ -35,6 +35,11 @@ build: configure
 
 test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+# A developer's inner loop: the unit tier (tests/CMakeLists.txt: no clip rendered, no server),
+# about a minute. `ctest -L integration` and `ctest -L slow` are the other two tiers.
+check: build
+	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) -L unit
 
 # The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for
 # it; Debian's uninstrumented libtbb is suppressed). Any report fails the run.

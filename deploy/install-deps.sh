@@ -21,6 +21,7 @@ PACKAGES=(
   libopencv-contrib-dev libceres-dev               # calibration: ChArUco (aruco), bundle adjustment
   liblz4-dev                                       # the session store's lz4 codec
   python3-numpy python3-lz4 python3-pil            # clients/python: session reader and its tests
+  python3-yaml                                     # tests/tools/check_pose_params.py (hand.yaml)
   python3-matplotlib                               # clients/python: handscan.analysis_report figures
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # the gRPC service

@@ -21,6 +21,7 @@
 #include "processing/core/hand_model.h"
 #include "processing/core/npy.h"
 #include "tests/support/run_command.h"
+#include "tests/support/shared_inputs.h"
 
 namespace handscan {
 namespace {
@@ -45,6 +46,8 @@ std::pair<std::string, std::pair<size_t, size_t>> npyShape(const fs::path& p) {
   return {s.substr(d, s.find('\'', d) - d), {a, b}};
 }
 
+// The clip, its processed recording and its truth analysis are made once per ctest run (the
+// Analyze.Inputs fixture) and only read; what a test writes goes to its own `root`.
 class Analyze : public ::testing::Test {
  protected:
   static fs::path root, clip, processed, truth;
@@ -52,21 +55,34 @@ class Analyze : public ::testing::Test {
     root = fs::temp_directory_path() / ("analysis_test_" + std::to_string(::getpid()));
     fs::remove_all(root);
     fs::create_directories(root);
-    clip = root / "clip";
-    processed = root / "processed";
-    truth = root / "truth";
-    const Printed g = run(kTool + " sim generate --out " + clip.string() +
-                          " --poses 6 --width 800 --height 600 --detail 1 --motion survey");
-    ASSERT_EQ(g.status, 0) << g.err;
-    const Printed p = run(kTool + " process " + clip.string() + " --out " + processed.string());
-    ASSERT_EQ(p.status, 0) << p.err;
-    const Printed t = run(kTool + " analyze " + clip.string() + " --from-truth --out " +
-                          truth.string() + " --json");
-    ASSERT_EQ(t.status, 0) << t.err;
+    inputs.prepare([](const fs::path& dir) {
+      const Printed g = run(kTool + " sim generate --out " + (dir / "clip").string() +
+                            " --poses 6 --width 800 --height 600 --detail 1 --motion survey");
+      ASSERT_EQ(g.status, 0) << g.err;
+      const Printed p = run(kTool + " process " + (dir / "clip").string() + " --out " +
+                            (dir / "processed").string());
+      ASSERT_EQ(p.status, 0) << p.err;
+      const Printed t = run(kTool + " analyze " + (dir / "clip").string() + " --from-truth --out " +
+                            (dir / "truth").string() + " --json");
+      ASSERT_EQ(t.status, 0) << t.err;
+    });
+    clip = inputs.dir() / "clip";
+    processed = inputs.dir() / "processed";
+    truth = inputs.dir() / "truth";
   }
   static void TearDownTestSuite() { fs::remove_all(root); }
+  static testing::SharedInputs inputs;
 };
+testing::SharedInputs Analyze::inputs("analysis_test");
 fs::path Analyze::root, Analyze::clip, Analyze::processed, Analyze::truth;
+
+// The fixture ctest runs first: the inputs every other case reads are complete.
+TEST_F(Analyze, Inputs) {
+  EXPECT_TRUE(inputs.complete());
+  EXPECT_TRUE(fs::exists(clip / "rig.yaml"));
+  EXPECT_TRUE(fs::is_directory(processed) && !fs::is_empty(processed));
+  EXPECT_TRUE(fs::exists(truth / "summary.json"));
+}
 
 TEST_F(Analyze, TheMeasuredRunWritesEveryFileWithConsistentShapes) {
   const fs::path out = root / "measured";

@@ -14,6 +14,7 @@
 #include "processing/calibration/bump_check.h"
 #include "processing/calibration/rig_compare.h"
 #include "tests/support/run_command.h"
+#include "tests/support/shared_inputs.h"
 
 namespace handscan {
 namespace {
@@ -36,20 +37,34 @@ fs::path scratch() {
   return dir;
 }
 
+// The board clip is made once per ctest run (the Calibrate.Inputs fixture) and only read.
+testing::SharedInputs& boardInputs() {
+  static testing::SharedInputs inputs("calibration_test");
+  return inputs;
+}
+
 // 8 cameras at 800×600 (all of them scanners), 40 board poses: every camera gets enough views;
 // then 12 for the projector.
 const fs::path& boardClip() {
   static const fs::path clip = [] {
-    sim::CalibrationClipOptions o;
-    o.out = scratch() / "board";
-    o.cameras = 8;
-    o.width = 800;
-    o.height = 600;
-    o.poses = 40;
-    sim::generateCalibrationClip(o);
-    return o.out;
+    boardInputs().prepare([](const fs::path& dir) {
+      sim::CalibrationClipOptions o;
+      o.out = dir / "board";
+      o.cameras = 8;
+      o.width = 800;
+      o.height = 600;
+      o.poses = 40;
+      sim::generateCalibrationClip(o);
+    });
+    return boardInputs().dir() / "board";
   }();
   return clip;
+}
+
+// The fixture ctest runs first: the board clip every Calibrate case reads is complete.
+TEST(Calibrate, Inputs) {
+  EXPECT_TRUE(fs::exists(boardClip() / "truth" / "rig.yaml"));
+  EXPECT_TRUE(boardInputs().complete());
 }
 
 TEST(Calibrate, RecoversTheSimulatedRig) {

@@ -23,6 +23,7 @@
 #include "drivers/sim/clip.h"
 #include "store/reader.h"
 #include "tests/support/csv.h"
+#include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 
 namespace handscan {
@@ -44,32 +45,37 @@ double freeGb(const fs::path& p) {
   return ::statvfs(p.c_str(), &v) == 0 ? static_cast<double>(v.f_bavail) * v.f_frsize / 1e9 : 0;
 }
 
-// One 2-pose 800×600 clip for the whole suite, and its frames in memory for comparisons.
+// One 2-pose 800×600 clip for the whole suite (made once per ctest run: RecordTest.Inputs), and
+// its frames in memory for comparisons; what a test writes goes under its own `dir_`.
 class RecordTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = fs::temp_directory_path() / ("handscan_record_test_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
-    sim::ClipOptions o;
-    o.out = dir_ / "clip";
-    o.poses = 2;
-    o.width = 800;
-    o.height = 600;
-    o.surface_truth = false;
-    o.force = true;
-    sim::generateClip(o);
-    const RigCalibration rig = loadRig(o.out / "rig.yaml");
+    fs::create_directories(dir_);
+    inputs_.prepare([](const fs::path& dir) {
+      sim::ClipOptions o;
+      o.out = dir / "clip";
+      o.poses = 2;
+      o.width = 800;
+      o.height = 600;
+      o.surface_truth = false;
+      o.force = true;
+      sim::generateClip(o);
+    });
+    const fs::path clip = inputs_.dir() / "clip";
+    const RigCalibration rig = loadRig(clip / "rig.yaml");
     for (int k = 0; k < 2; ++k) {
       char pose[32];
       std::snprintf(pose, sizeof pose, "pose_%04d", k);
       frames_.emplace_back();
       for (const auto& cam : rig.cameras)
-        frames_.back().push_back(cv::imread(
-            (o.out / "frames" / pose / (cam.name + ".png")).string(), cv::IMREAD_UNCHANGED));
+        frames_.back().push_back(cv::imread((clip / "frames" / pose / (cam.name + ".png")).string(),
+                                            cv::IMREAD_UNCHANGED));
     }
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
-  static fs::path clip() { return dir_ / "clip"; }
+  static fs::path clip() { return inputs_.dir() / "clip"; }
 
   // Every recorded set complete, every frame the clip frame its camera served (pose seq % 2).
   static size_t expectIdentical(const store::SessionReader& r) {
@@ -90,10 +96,18 @@ class RecordTest : public ::testing::Test {
   }
 
   static fs::path dir_;
+  static testing::SharedInputs inputs_;
   static std::vector<std::vector<cv::Mat>> frames_;  // [pose][camera]
 };
 fs::path RecordTest::dir_;
+testing::SharedInputs RecordTest::inputs_("record_test");
 std::vector<std::vector<cv::Mat>> RecordTest::frames_;
+
+// The fixture ctest runs first: the clip every other case reads is complete.
+TEST_F(RecordTest, Inputs) {
+  EXPECT_TRUE(inputs_.complete());
+  EXPECT_TRUE(fs::exists(clip() / "rig.yaml"));
+}
 
 TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
   // 600 × 39 × 800×600 is 11.3 GB on disk.

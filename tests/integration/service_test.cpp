@@ -25,6 +25,7 @@
 #include "handscan/v1/control.grpc.pb.h"
 #include "handscan/v1/monitor.grpc.pb.h"
 #include "handscan/v1/results.grpc.pb.h"
+#include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 
 namespace handscan {
@@ -108,27 +109,32 @@ v1::StartSessionRequest timed(const std::string& name, double hz, uint64_t frame
   return q;
 }
 
-// One 2-pose 640×480 clip for the suite, and a server per test.
+// One 2-pose 640×480 clip for the suite (made once per ctest run: ServiceTest.Inputs), and a
+// server per test.
 class ServiceTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = fs::temp_directory_path() / ("handscan_service_test_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
-    sim::ClipOptions o;
-    o.out = dir_ / "clip";
-    o.poses = 2;
-    o.width = 640;
-    o.height = 480;
-    o.surface_truth = false;
-    o.force = true;
-    sim::generateClip(o);
+    fs::create_directories(dir_);
+    inputs_.prepare([](const fs::path& dir) {
+      sim::ClipOptions o;
+      o.out = dir / "clip";
+      o.poses = 2;
+      o.width = 640;
+      o.height = 480;
+      o.surface_truth = false;
+      o.force = true;
+      sim::generateClip(o);
+    });
+    clip_ = inputs_.dir() / "clip";
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 
   void SetUp() override {
     test_dir_ = dir_ / ::testing::UnitTest::GetInstance()->current_test_info()->name();
     fs::create_directories(test_dir_);
-    cfg_ = testing::simClipConfig(dir_ / "clip", test_dir_ / "data", 2);
+    cfg_ = testing::simClipConfig(clip_, test_dir_ / "data", 2);
     cfg_.sim_link = SimLink::kNone;
     cfg_.stages = {"frame-stats"};
     cfg_.service.listen = "unix:" + (test_dir_ / "hs.sock").string();
@@ -174,13 +180,21 @@ class ServiceTest : public ::testing::Test {
                                       grpc::SslCredentials(o)));
   }
 
-  static fs::path dir_;
+  static fs::path dir_, clip_;
+  static testing::SharedInputs inputs_;
   fs::path test_dir_, creds_;
   DaemonConfig cfg_;
   std::unique_ptr<service::RigController> rig_;
   std::unique_ptr<service::GrpcServer> server_;
 };
-fs::path ServiceTest::dir_;
+fs::path ServiceTest::dir_, ServiceTest::clip_;
+testing::SharedInputs ServiceTest::inputs_("service_test");
+
+// The fixture ctest runs first: the clip every other case reads is complete.
+TEST_F(ServiceTest, Inputs) {
+  EXPECT_TRUE(inputs_.complete());
+  EXPECT_TRUE(fs::exists(clip_ / "rig.yaml"));
+}
 
 TEST_F(ServiceTest, AWholeSessionOverTheUnixSocket) {
   serve();
@@ -189,7 +203,7 @@ TEST_F(ServiceTest, AWholeSessionOverTheUnixSocket) {
   ASSERT_TRUE(c.call(c.control.get(), &v1::Control::Stub::GetRig, v1::GetRigRequest{}, &rig).ok());
   ASSERT_EQ(rig.cameras_size(), 39);
   EXPECT_EQ(rig.cameras(0).name(), cfg_.cameras[0].config.name);
-  EXPECT_EQ(rig.calibration_file(), (dir_ / "clip" / "rig.yaml").string());
+  EXPECT_EQ(rig.calibration_file(), (clip_ / "rig.yaml").string());
   EXPECT_GT(rig.calibration_unix_ns(), 0);
   EXPECT_EQ(fs::status(test_dir_ / "hs.sock").permissions() & fs::perms::all,
             fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read |
@@ -882,7 +896,7 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
     const int devnull = ::open("/dev/null", O_WRONLY);
     ::dup2(devnull, 1);
     ::dup2(devnull, 2);
-    const std::string clip = (dir_ / "clip").string(), data = (test_dir_ / "data").string();
+    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
     ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
             "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
     ::_exit(127);
@@ -953,7 +967,7 @@ TEST_F(ServiceTest, HandscanctlDrivesAWholeSessionAgainstTheDaemon) {
     const int devnull = ::open("/dev/null", O_WRONLY);
     ::dup2(devnull, 1);
     ::dup2(devnull, 2);
-    const std::string clip = (dir_ / "clip").string(), data = (test_dir_ / "data").string();
+    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
     ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
             "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
     ::_exit(127);

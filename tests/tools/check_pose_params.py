@@ -2,7 +2,10 @@
 # Usage: check_pose_params.py CLIP ANALYSIS_DIR (the analysis run with --from-truth on CLIP).
 # Needs python3-numpy and python3-yaml.
 # Independent check of pose_params.csv (eqs. 1-3) from truth/markers.csv with numpy's SVD (Kabsch).
+# Exits 1 when a value differs by more than 1e-6 or there is none (ctest tools.check_pose_params).
 import csv, sys, numpy as np, yaml
+if len(sys.argv) != 3:
+    sys.exit("usage: check_pose_params.py CLIP ANALYSIS_DIR")
 clip, out = sys.argv[1], sys.argv[2]
 hand = yaml.safe_load(open(f"{clip}/hand.yaml"))
 segs = hand["segments"]; parent = {s["name"]: s.get("parent") for s in segs}
@@ -28,3 +31,4 @@ for r in csv.DictReader(open(f"{out}/pose_params.csv")):
     want = np.concatenate([quat(R2), t2]); got = np.array([float(r[f]) for f in "qw qx qy qz tx ty tz".split()])
     worst = max(worst, np.abs(want - got).max()); n += 1
 print(f"{n} joint values, largest difference from numpy's Kabsch: {worst:.2e}")
+sys.exit(0 if n > 0 and worst <= 1e-6 else 1)

@@ -1,4 +1,4 @@
 add_executable(core_test calibration_test.cpp hand_model_test.cpp files_test.cpp partial_folder_test.cpp)
 target_link_libraries(core_test PRIVATE handscan_core ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
 target_include_directories(core_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-gtest_discover_tests(core_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(core_test unit)

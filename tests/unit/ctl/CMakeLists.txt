@@ -2,4 +2,4 @@
 # output against an in-process fake of the three services.
 add_executable(ctl_test ctl_test.cpp)
 target_link_libraries(ctl_test PRIVATE handscan_ctl GTest::gmock_main handscan_warnings)
-gtest_discover_tests(ctl_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(ctl_test unit)

@@ -1,11 +1,11 @@
 add_executable(pattern_test pattern_test.cpp)
 target_link_libraries(pattern_test PRIVATE handscan_pattern GTest::gtest_main handscan_warnings)
-gtest_discover_tests(pattern_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(pattern_test unit)
 
 add_executable(decode_test decode_test.cpp)
 target_link_libraries(decode_test PRIVATE handscan_oneshot GTest::gtest_main handscan_warnings)
-gtest_discover_tests(decode_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(decode_test unit)
 
 add_executable(range_mesh_test range_mesh_test.cpp)
 target_link_libraries(range_mesh_test PRIVATE handscan_oneshot GTest::gtest_main handscan_warnings)
-gtest_discover_tests(range_mesh_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(range_mesh_test unit)

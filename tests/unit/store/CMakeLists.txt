@@ -1,3 +1,3 @@
 add_executable(store_test store_test.cpp)
 target_link_libraries(store_test PRIVATE handscan_store GTest::gmock_main handscan_warnings)
-gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60)
+handscan_gtest(store_test unit)
