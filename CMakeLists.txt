@@ -77,12 +77,17 @@ add_library(handscan_openvdb INTERFACE)
 target_include_directories(handscan_openvdb SYSTEM INTERFACE ${OPENVDB_INCLUDE_DIR})
 target_link_libraries(handscan_openvdb INTERFACE ${OPENVDB_LIBRARY} ${IMATH_LIBRARY} TBB::tbb)
 
-set(HANDSCAN_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/drivers/sim/data)
+set(HANDSCAN_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/simulator/data)
 
 add_subdirectory(proto)
+add_subdirectory(core)
 add_subdirectory(processing)
 add_subdirectory(store)
+add_subdirectory(recording)
 add_subdirectory(drivers)
+add_subdirectory(simulator)
+add_subdirectory(evaluation)
+add_subdirectory(bench)
 add_subdirectory(daemon)
 add_subdirectory(clients)
 

@@ -6,11 +6,11 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration.h"
 #include "daemon/trigger_scheduler.h"
 #include "drivers/camera/camera_device.h"
 #include "drivers/camera/sim/sim_camera.h"
 #include "drivers/trigger/gpiod/gpiod_options.h"
-#include "processing/core/calibration.h"
 #include "store/record.h"
 
 namespace handscan {

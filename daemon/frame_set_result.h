@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/frame.h"
+#include "core/frame.h"
 #include "processing/markers/labeller.h"
 #include "processing/oneshot/range_mesh.h"
 

@@ -16,7 +16,7 @@
 #include <opencv2/core/utils/logger.hpp>
 #include <thread>
 
-#include "daemon/cli_checks.h"
+#include "cli/checks.h"
 #include "daemon/daemon_config.h"
 #include "daemon/ops/metrics_page.h"
 #include "daemon/ops/systemd_notify.h"

@@ -7,9 +7,9 @@
 #include <memory>
 #include <string>
 
+#include "core/calibration.h"
+#include "core/hand_model.h"
 #include "daemon/processing_graph.h"
-#include "processing/core/calibration.h"
-#include "processing/core/hand_model.h"
 #include "processing/markers/marker_pipeline.h"
 
 namespace handscan {

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration.h"
 #include "daemon/processing_graph.h"
-#include "processing/core/calibration.h"
 #include "processing/oneshot/decode.h"
 #include "processing/oneshot/range_mesh.h"
 

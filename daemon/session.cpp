@@ -9,9 +9,9 @@
 #include <cmath>
 #include <ctime>
 
+#include "core/printable.h"
 #include "daemon/marker_stage.h"
 #include "daemon/oneshot_stage.h"
-#include "processing/core/printable.h"
 
 namespace handscan {
 namespace fs = std::filesystem;

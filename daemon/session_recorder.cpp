@@ -7,7 +7,7 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "processing/core/rigid.h"
+#include "core/rigid.h"
 
 namespace handscan {
 namespace fs = std::filesystem;

@@ -11,8 +11,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "processing/core/enum_names.h"
-#include "processing/core/frame.h"
+#include "core/enum_names.h"
+#include "core/frame.h"
 
 namespace handscan {
 namespace {

@@ -25,4 +25,3 @@ if(ARAVIS_FOUND)
   target_compile_definitions(handscan_aravis PUBLIC HANDSCAN_HAVE_ARAVIS)
 endif()
 
-add_subdirectory(sim)

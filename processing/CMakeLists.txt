@@ -1,4 +1,3 @@
-add_subdirectory(core)
 add_subdirectory(oneshot)
 add_subdirectory(markers)
 add_subdirectory(analysis)

@@ -8,7 +8,7 @@
 #include <nmmintrin.h>
 #endif
 
-#include "processing/core/enum_names.h"
+#include "core/enum_names.h"
 
 namespace handscan::store {
 

@@ -36,7 +36,7 @@
 #include <thread>
 #include <vector>
 
-#include "processing/core/frame.h"
+#include "core/frame.h"
 #include "store/layout.h"
 
 namespace handscan::store {

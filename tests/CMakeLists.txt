@@ -98,3 +98,12 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_compare_process.py)
   set_tests_properties(tools.compare_process PROPERTIES TIMEOUT 60 LABELS unit)
 endif()
+
+# Every path the README and docs/ name exists (the architecture map among them).
+if(EXISTS /usr/bin/python3)
+  file(GLOB handscan_docs RELATIVE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/docs/*.md)
+  add_test(NAME doc_paths
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_doc_paths.py
+                   ${PROJECT_SOURCE_DIR} README.md ${handscan_docs})
+  set_tests_properties(doc_paths PROPERTIES TIMEOUT 60 LABELS unit)
+endif()

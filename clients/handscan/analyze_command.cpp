@@ -15,7 +15,7 @@
 #include <string>
 
 #include "clients/handscan/python_report.h"
-#include "drivers/sim/analysis_truth.h"
+#include "evaluation/analysis_truth.h"
 #include "processing/analysis/analysis.h"
 #include "processing/analysis/compare.h"
 

@@ -13,9 +13,9 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "cli/checks.h"
 #include "clients/handscan/deformation_bench.h"
 #include "clients/handscan/record_bench.h"
-#include "daemon/cli_checks.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 

@@ -1,5 +1,5 @@
 // `handscan bench deformation`: the deformation stage (processing/analysis/deformation.h) at the
-// paper's scale on synthetic poses (drivers/sim/deformation_scene.h): per pose the BVH over an
+// paper's scale on synthetic poses (bench/deformation_scene.h): per pose the BVH over an
 // observed mesh of ≈ 60k triangles and the 155,106 shape points under the 15 mm rule. In the same
 // invocation, what a researcher would write today on the same poses: Open3D's RaycastingScene
 // (tests/bench/open3d_closest_points.py, through /usr/bin/python3, on files written here). Prints
@@ -21,8 +21,8 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
-#include "daemon/cli_checks.h"
-#include "drivers/sim/deformation_scene.h"
+#include "bench/deformation_scene.h"
+#include "cli/checks.h"
 #include "processing/analysis/deformation.h"
 
 namespace handscan::cli {
@@ -41,7 +41,7 @@ struct DeformationArgs {
   int points = 155106;
   double radius = 15;
   std::string python = "/usr/bin/python3";
-  std::string script = sim::defaultOpen3dScript().string();
+  std::string script = bench::defaultOpen3dScript().string();
   bool json = false;
 };
 
@@ -60,14 +60,14 @@ json run(const DeformationArgs& a) {
   const int threads = a.threads > 0 ? a.threads : tbb::info::default_concurrency();
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism,
                             static_cast<size_t>(threads));
-  sim::DeformationSceneOptions scene;
+  bench::DeformationSceneOptions scene;
   scene.points = static_cast<size_t>(a.points);
   const auto radius = static_cast<float>(a.radius);
 
-  std::vector<sim::DeformationPose> poses;
+  std::vector<bench::DeformationPose> poses;
   double triangles = 0;
   for (int p = 0; p < a.poses; ++p) {
-    poses.push_back(sim::makeDeformationPose(p, scene));
+    poses.push_back(bench::makeDeformationPose(p, scene));
     triangles += static_cast<double>(poses.back().observed.triangles.size()) / a.poses;
   }
 
@@ -122,9 +122,9 @@ json run(const DeformationArgs& a) {
     const fs::path dir =
         fs::temp_directory_path() / ("handscan-deformation-" + std::to_string(getpid()));
     for (int p = 0; p < n; ++p)
-      sim::writeDeformationPose(dir, p, poses[p]);
-    const sim::Open3dBaseline o =
-        sim::runOpen3dBaseline(dir, n, a.repeats, radius, pose0, a.python, a.script);
+      bench::writeDeformationPose(dir, p, poses[p]);
+    const bench::Open3dBaseline o =
+        bench::runOpen3dBaseline(dir, n, a.repeats, radius, pose0, a.python, a.script);
     fs::remove_all(dir);
     if (o.ran)
       j["open3d"] = {{"version", o.version},

@@ -14,8 +14,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "clients/handscan/set_count.h"
-#include "processing/core/partial_folder.h"
-#include "store/recording.h"
+#include "core/partial_folder.h"
+#include "recording/recording.h"
 
 namespace handscan::cli {
 namespace {

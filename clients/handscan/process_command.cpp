@@ -12,14 +12,14 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
+#include "cli/checks.h"
 #include "clients/handscan/set_count.h"
-#include "daemon/cli_checks.h"
-#include "drivers/sim/clip_truth.h"
-#include "drivers/sim/oneshot_evaluation.h"
-#include "processing/core/partial_folder.h"
+#include "core/partial_folder.h"
+#include "evaluation/clip_truth.h"
+#include "evaluation/oneshot_evaluation.h"
 #include "processing/markers/marker_pipeline.h"
 #include "processing/markers/marker_tables.h"
-#include "store/recording.h"
+#include "recording/recording.h"
 
 namespace handscan::cli {
 namespace {

@@ -1,6 +1,6 @@
 // `handscan bench record`: simulated frames → the session store → disk at a trigger rate, through
 // a real Session (sim cameras, trigger scheduler, assembler, store; `--feed session`, the
-// default) or straight into SessionStore::submit (`--feed store`, store/paced_feed.h), and in the
+// default) or straight into SessionStore::submit (`--feed store`, bench/paced_feed.h), and in the
 // same invocation the storage roots' own sequential write bandwidth with blocks of one record's
 // size (store/disk_bandwidth.h). Prints the store's
 // sustained rate, its ratio to the disk's, sets recorded and dropped, the store's CPU per frame,
@@ -20,12 +20,12 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "bench/paced_feed.h"
+#include "core/calibration.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 #include "drivers/camera/sim/sim_frame_source.h"
-#include "processing/core/calibration.h"
 #include "store/disk_bandwidth.h"
-#include "store/paced_feed.h"
 #include "store/writer.h"
 
 namespace handscan::cli {
@@ -184,7 +184,7 @@ void checkSpace(const RecordArgs& a, const Frames& f, double max_rate) {
 
 struct Run {
   double rate_hz = 0;
-  store::PacedFeedResult feed;  // with --feed session: the same figures, from the session
+  bench::PacedFeedResult feed;  // with --feed session: the same figures, from the session
   uint64_t partial = 0;         // sets the assembler emitted with cameras missing
   double process_cpu_s = 0;
   std::vector<store::RootStats> roots;
@@ -309,7 +309,7 @@ Run runStore(const RecordArgs& a, const Frames& f, store::Codec codec, double ra
   o.compress_threads = a.compress_threads;
   o.direct_io = !a.buffered;
 
-  store::PacedFeedOptions po;
+  bench::PacedFeedOptions po;
   po.cameras = f.names.size();
   po.rate_hz = rate;
   po.seconds = a.seconds;
@@ -322,9 +322,9 @@ Run runStore(const RecordArgs& a, const Frames& f, store::Codec codec, double ra
   {
     store::SessionStore st(o);
     const double cpu0 = processCpuSeconds();
-    r.feed = store::runPacedFeed(st, po, [&](size_t camera, uint64_t seq) {
+    r.feed = bench::runPacedFeed(st, po, [&](size_t camera, uint64_t seq) {
       const cv::Mat& m = f.source->frame(static_cast<int>(camera % f.loaded), seq);
-      return store::FeedImage{m.data, m.total() * m.elemSize(), m.cols, m.rows, f.source->format()};
+      return bench::FeedImage{m.data, m.total() * m.elemSize(), m.cols, m.rows, f.source->format()};
     });
     r.process_cpu_s = processCpuSeconds() - cpu0;
     r.roots = r.feed.stats.roots;

@@ -11,7 +11,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
-#include "store/recording.h"
+#include "recording/recording.h"
 
 namespace handscan::cli {
 namespace {

@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "drivers/sim/calibration_clip.h"
-#include "drivers/sim/clip.h"
-#include "drivers/sim/motion.h"
+#include "simulator/calibration_clip.h"
+#include "simulator/clip.h"
+#include "simulator/motion.h"
 
 namespace handscan::cli {
 namespace {

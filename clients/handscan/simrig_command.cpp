@@ -10,7 +10,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
-#include "drivers/sim/fake_gige_host.h"
+#include "simulator/gige/fake_gige_host.h"
 
 namespace handscan::cli {
 namespace {

@@ -1,11 +1,11 @@
 // `check` (Control.Check, the preflight) and `ratetest` (a sweep of transient sessions).
 #include <memory>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/ratetest.h"
 #include "clients/handscanctl/render.h"
 #include "clients/handscanctl/requests.h"
-#include "daemon/cli_checks.h"
 
 namespace handscan::ctl {
 namespace {

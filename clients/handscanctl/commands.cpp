@@ -4,10 +4,10 @@
 
 #include <cstdlib>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/errors.h"
 #include "clients/handscanctl/json.h"
-#include "daemon/cli_checks.h"
 
 #ifndef HANDSCANCTL_VERSION
 #define HANDSCANCTL_VERSION "unknown"

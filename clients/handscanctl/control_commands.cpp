@@ -2,11 +2,11 @@
 // rig and need control.
 #include <memory>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/format.h"
 #include "clients/handscanctl/render.h"
 #include "clients/handscanctl/requests.h"
-#include "daemon/cli_checks.h"
 
 namespace handscan::ctl {
 

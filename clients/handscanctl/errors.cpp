@@ -1,6 +1,6 @@
 #include "clients/handscanctl/errors.h"
 
-#include "daemon/cli_checks.h"
+#include "cli/checks.h"
 
 namespace handscan::ctl {
 namespace {

@@ -7,9 +7,9 @@
 #include <fstream>
 #include <memory>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/json.h"
-#include "daemon/cli_checks.h"
 
 namespace handscan::ctl {
 namespace {

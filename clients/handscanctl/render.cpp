@@ -5,7 +5,7 @@
 #include <cstdio>
 
 #include "clients/handscanctl/format.h"
-#include "processing/core/printable.h"
+#include "core/printable.h"
 
 namespace handscan::ctl {
 namespace {

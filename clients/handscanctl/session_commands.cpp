@@ -1,12 +1,12 @@
 // `session start|stop|list|show`.
 #include <memory>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/render.h"
 #include "clients/handscanctl/requests.h"
 #include "clients/handscanctl/session_wait.h"
-#include "daemon/cli_checks.h"
-#include "processing/core/printable.h"
+#include "core/printable.h"
 
 namespace handscan::ctl {
 namespace {

@@ -2,12 +2,12 @@
 // Ctrl-C, --count or --duration.
 #include <memory>
 
+#include "cli/checks.h"
 #include "clients/handscanctl/command_parts.h"
 #include "clients/handscanctl/interrupt.h"
 #include "clients/handscanctl/json.h"
 #include "clients/handscanctl/render.h"
 #include "clients/handscanctl/requests.h"
-#include "daemon/cli_checks.h"
 
 namespace handscan::ctl {
 namespace {

@@ -21,12 +21,12 @@
 #include <sstream>
 #include <thread>
 
+#include "core/printable.h"
 #include "daemon/service/result_encoding.h"
 #include "daemon/service/tokens.h"
 #include "handscan/v1/control.grpc.pb.h"
 #include "handscan/v1/monitor.grpc.pb.h"
 #include "handscan/v1/results.grpc.pb.h"
-#include "processing/core/printable.h"
 
 namespace handscan::service {
 namespace fs = std::filesystem;

@@ -13,7 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "processing/core/mesh.h"
+#include "core/mesh.h"
 #include "processing/oneshot/range_mesh.h"
 
 namespace handscan::service {

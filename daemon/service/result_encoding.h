@@ -5,11 +5,11 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration.h"
 #include "daemon/frame_set_result.h"
 #include "daemon/session.h"
 #include "drivers/camera/camera_device.h"
 #include "handscan/v1/results.pb.h"
-#include "processing/core/calibration.h"
 
 namespace handscan::service {
 

@@ -11,9 +11,9 @@
 #include <regex>
 #include <set>
 
+#include "core/printable.h"
 #include "daemon/service/preflight.h"
 #include "daemon/service/result_encoding.h"
-#include "processing/core/printable.h"
 
 namespace handscan::service {
 namespace {

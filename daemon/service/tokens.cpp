@@ -11,7 +11,7 @@
 #include <set>
 #include <sstream>
 
-#include "processing/core/printable.h"
+#include "core/printable.h"
 
 namespace handscan::service {
 

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <string>
 
-#include "processing/core/frame.h"
+#include "core/frame.h"
 
 namespace handscan {
 

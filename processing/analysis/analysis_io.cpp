@@ -6,8 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "core/partial_folder.h"
 #include "processing/analysis/analysis.h"
-#include "processing/core/partial_folder.h"
 
 namespace handscan {
 

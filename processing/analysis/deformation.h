@@ -23,8 +23,8 @@
 #include <memory>
 #include <vector>
 
+#include "core/mesh.h"
 #include "processing/analysis/point_triangle.h"
-#include "processing/core/mesh.h"
 
 namespace handscan {
 

@@ -18,7 +18,7 @@
 #include <Eigen/Geometry>
 #include <vector>
 
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 
 namespace handscan {
 

@@ -33,8 +33,8 @@
 #include <unordered_map>
 #include <vector>
 
+#include "core/calibration.h"
 #include "processing/analysis/study.h"
-#include "processing/core/calibration.h"
 
 namespace handscan {
 

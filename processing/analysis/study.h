@@ -4,7 +4,7 @@
 //
 // Two sources give one: a folder written by `handscan process` (openProcessedStudy: range
 // images, segments.csv, markers.csv and the rig.yaml/hand.yaml it copies), and a simulated
-// clip's truth (drivers/sim/analysis_truth.h), so the method can be judged apart from the
+// clip's truth (evaluation/analysis_truth.h), so the method can be judged apart from the
 // measurement. Range images are read pose by pose, when a stage asks for them: a study of
 // thousands of poses does not fit in memory.
 #pragma once
@@ -18,10 +18,10 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration.h"
+#include "core/hand_model.h"
+#include "core/npy.h"
 #include "processing/analysis/pose_params.h"
-#include "processing/core/calibration.h"
-#include "processing/core/hand_model.h"
-#include "processing/core/npy.h"
 
 namespace handscan {
 

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/calibration.h"
-#include "store/recording.h"
+#include "core/calibration.h"
+#include "recording/recording.h"
 
 namespace handscan::calib {
 

@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "processing/calibration/rig_solver.h"
-#include "store/recording.h"
+#include "recording/recording.h"
 
 namespace handscan::calib {
 

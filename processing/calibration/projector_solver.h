@@ -22,7 +22,7 @@
 #include "processing/calibration/rig_solver.h"
 #include "processing/oneshot/decode.h"
 #include "processing/oneshot/pattern/stripe_pattern.h"
-#include "store/recording.h"
+#include "recording/recording.h"
 
 namespace handscan::calib {
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/calibration.h"
+#include "core/calibration.h"
 
 namespace handscan::calib {
 

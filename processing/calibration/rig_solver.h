@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration.h"
 #include "processing/calibration/board.h"
-#include "processing/core/calibration.h"
 
 namespace handscan::calib {
 

@@ -12,7 +12,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "processing/core/frame.h"
+#include "core/frame.h"
 
 namespace handscan {
 

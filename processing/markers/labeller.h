@@ -14,7 +14,7 @@
 #include <Eigen/Geometry>
 #include <vector>
 
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 #include "processing/markers/triangulate.h"
 
 namespace handscan {

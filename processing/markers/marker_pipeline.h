@@ -5,8 +5,8 @@
 
 #include <vector>
 
-#include "processing/core/calibration.h"
-#include "processing/core/hand_model.h"
+#include "core/calibration.h"
+#include "core/hand_model.h"
 #include "processing/markers/detect.h"
 #include "processing/markers/labeller.h"
 #include "processing/markers/triangulate.h"

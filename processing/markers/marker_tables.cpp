@@ -3,7 +3,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "processing/core/rigid.h"
+#include "core/rigid.h"
 
 namespace handscan {
 namespace fs = std::filesystem;

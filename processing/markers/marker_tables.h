@@ -15,7 +15,7 @@
 #include <fstream>
 #include <optional>
 
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 #include "processing/markers/c3d.h"
 #include "processing/markers/marker_pipeline.h"
 

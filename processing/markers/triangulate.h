@@ -13,7 +13,7 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "processing/core/calibration.h"
+#include "core/calibration.h"
 #include "processing/markers/detect.h"
 
 namespace handscan {

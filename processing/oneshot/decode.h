@@ -55,8 +55,8 @@
 #include <opencv2/core.hpp>
 #include <optional>
 
-#include "processing/core/calibration.h"
-#include "processing/core/frame.h"
+#include "core/calibration.h"
+#include "core/frame.h"
 #include "processing/oneshot/pattern/stripe_pattern.h"
 
 namespace handscan {

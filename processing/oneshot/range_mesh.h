@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/calibration.h"
-#include "processing/core/mesh.h"
+#include "core/calibration.h"
+#include "core/mesh.h"
 #include "processing/oneshot/decode.h"
 
 namespace handscan {

@@ -6,7 +6,7 @@ target_link_libraries(handscan_bench PRIVATE handscan_sim handscan_daemon handsc
 # CGAL benchmark skips.
 find_package(CGAL QUIET)
 add_executable(handscan_analysis_bench analysis_bench.cpp)
-target_link_libraries(handscan_analysis_bench PRIVATE handscan_sim handscan_analysis TBB::tbb benchmark::benchmark handscan_warnings)
+target_link_libraries(handscan_analysis_bench PRIVATE handscan_benchlib handscan_sim handscan_analysis TBB::tbb benchmark::benchmark handscan_warnings)
 if(CGAL_FOUND)
   target_link_libraries(handscan_analysis_bench PRIVATE CGAL::CGAL)
   target_compile_definitions(handscan_analysis_bench PRIVATE HANDSCAN_HAVE_CGAL)

@@ -3,7 +3,7 @@
 // PPP carving (processing/analysis/ppp.h), against issue 13's goal of 15 minutes for the study:
 // BM_PppCarvingPaperScale runs a ShapeCarver on the simulated rig (10 scanner cameras of 39,
 // 1600 × 1200, f ≈ 2667 px, 520 mm from the volume centre) and the simulator's 18-segment hand
-// (drivers/sim/carving_scene.h): observe() on kCarveSample poses, candidates() once, carve() on
+// (bench/carving_scene.h): observe() on kCarveSample poses, candidates() once, carve() on
 // the same poses, each call timed, projected to 2,298 poses. The depth maps are a bank of
 // kCarveBank poses rendered once before the timing and cycled (pose p is bank pose p % bank), as
 // rendering is not what is measured. voxel_mm is the Arg (µm), chosen so that the survivors are
@@ -13,7 +13,7 @@
 //
 // The deformation stage (processing/analysis/deformation.h) at the paper's scale: per pose, the
 // BVH over an observed mesh of ≈ 60k triangles and the 155,106 shape points measured with the
-// 15 mm rule (drivers/sim/deformation_scene.h: a synthetic hand, a different mesh per pose),
+// 15 mm rule (bench/deformation_scene.h: a synthetic hand, a different mesh per pose),
 // beside what a researcher would write today on the same input, timed in the same run:
 //  * Open3D's RaycastingScene + compute_closest_points, the radius rule in numpy
 //    (tests/bench/open3d_closest_points.py, run by /usr/bin/python3 on files this writes);
@@ -39,8 +39,8 @@
 #include <limits>
 #include <optional>
 
-#include "drivers/sim/carving_scene.h"
-#include "drivers/sim/deformation_scene.h"
+#include "bench/carving_scene.h"
+#include "bench/deformation_scene.h"
 #include "processing/analysis/deformation.h"
 #include "processing/analysis/ppp.h"
 
@@ -79,11 +79,11 @@ double minutesForStudy(double ms_per_pose) {
 }
 
 struct Scene {
-  std::vector<sim::DeformationPose> poses;
+  std::vector<bench::DeformationPose> poses;
   double triangles = 0;  // mean per pose
   Scene() {
     for (int p = 0; p < kPoses; ++p) {
-      poses.push_back(sim::makeDeformationPose(p));
+      poses.push_back(bench::makeDeformationPose(p));
       triangles += static_cast<double>(poses.back().observed.triangles.size()) / kPoses;
     }
   }
@@ -94,7 +94,7 @@ Scene& scene() {
 }
 
 // One pose, ours: BVH build + every point. Returns the number of values.
-size_t oursPose(const sim::DeformationPose& pose, std::vector<float>& distance,
+size_t oursPose(const bench::DeformationPose& pose, std::vector<float>& distance,
                 std::vector<uint8_t>& feature) {
   const ObservedSurface surface(pose.observed);
   distance.resize(pose.points.size());
@@ -110,7 +110,7 @@ size_t oursPose(const sim::DeformationPose& pose, std::vector<float>& distance,
 struct Figures {
   std::optional<double> ours_ms[2];  // 1 thread, all threads
   int threads = 0;
-  std::optional<sim::Open3dBaseline> open3d;
+  std::optional<bench::Open3dBaseline> open3d;
   std::string cgal_skipped;
   std::optional<double> cgal_ms, cgal_build_ms, cgal_us_per_query, cgal_max_difference_mm;
 };
@@ -120,17 +120,17 @@ Figures& figures() {
 }
 
 // Open3D on the same poses, once per run.
-const sim::Open3dBaseline& open3dAnchor() {
+const bench::Open3dBaseline& open3dAnchor() {
   Figures& f = figures();
   if (f.open3d) return *f.open3d;
   const std::filesystem::path dir = std::filesystem::temp_directory_path() /
                                     ("handscan-deformation-bench-" + std::to_string(getpid()));
   for (int p = 0; p < kPoses; ++p)
-    sim::writeDeformationPose(dir, p, scene().poses[p]);
+    bench::writeDeformationPose(dir, p, scene().poses[p]);
   std::vector<float> d;
   std::vector<uint8_t> code;
   oursPose(scene().poses[0], d, code);
-  f.open3d = sim::runOpen3dBaseline(dir, kPoses, kRepeats, kRadius, d);
+  f.open3d = bench::runOpen3dBaseline(dir, kPoses, kRepeats, kRadius, d);
   std::filesystem::remove_all(dir);
   return *f.open3d;
 }
@@ -157,7 +157,7 @@ struct CgalPose {
 
 // A researcher's CGAL version of one pose on `queries`: the tree (degenerate triangles left
 // out, as CGAL's distance code requires) and the closest point of each, the 15 mm rule after.
-CgalPose cgalPose(const sim::DeformationPose& pose, const std::vector<size_t>& queries,
+CgalPose cgalPose(const bench::DeformationPose& pose, const std::vector<size_t>& queries,
                   const std::vector<float>* ours_distance) {
   CgalPose r;
   const auto t0 = Clock::now();
@@ -243,7 +243,7 @@ void BM_DeformationPose(benchmark::State& state) {
   size_t pose = 0, wrong = 0;
   for (auto _ : state) {
     const size_t k = pose++ % s.poses.size();
-    const sim::DeformationPose& p = s.poses[k];
+    const bench::DeformationPose& p = s.poses[k];
     const auto t0 = Clock::now();
     const size_t values = oursPose(p, distance, feature);
     best[k] = std::min(best[k], msSince(t0));
@@ -279,7 +279,7 @@ BENCHMARK(BM_DeformationPose)
 
 // Open3D's figure as a benchmark row (the script's median per pose as the iteration time).
 void BM_Open3dRaycastingScene(benchmark::State& state) {
-  const sim::Open3dBaseline& o = open3dAnchor();
+  const bench::Open3dBaseline& o = open3dAnchor();
   if (!o.ran) {
     state.SkipWithError(o.error.c_str());
     return;
@@ -309,7 +309,7 @@ void BM_CgalAabbClosestPoints(benchmark::State& state) {
   std::vector<uint8_t> code;
   for (auto _ : state) {
     const size_t k = pose++ % s.poses.size();
-    const sim::DeformationPose& p = s.poses[k];
+    const bench::DeformationPose& p = s.poses[k];
     const std::vector<size_t> idx = sample(p.points.size(), kCgalSample);
     const CgalPose r = cgalPose(p, idx, nullptr);
     cgal[k] = std::min(cgal[k], r.build_ms + r.query_ms);
@@ -358,11 +358,11 @@ constexpr int kCarveSample = 48;     // poses of each pass timed: the bank twice
 constexpr int kCarveVoxelUm = 900;   // 150k survivors: the paper has 155,106
 constexpr double kGoalMinutes = 15;  // issue 13, both passes of the 2,298 poses
 
-const sim::CarvingScene& carvingScene() {
-  static const sim::CarvingScene s = [] {
-    sim::CarvingSceneOptions o;
+const bench::CarvingScene& carvingScene() {
+  static const bench::CarvingScene s = [] {
+    bench::CarvingSceneOptions o;
     o.bank_poses = kCarveBank;
-    return sim::CarvingScene(o);
+    return bench::CarvingScene(o);
   }();
   return s;
 }
@@ -372,8 +372,8 @@ const sim::CarvingScene& carvingScene() {
 double observedPointsPerPose(const CarveOptions& options) {
   static std::optional<double> n;
   if (n) return *n;
-  const sim::CarvingScene& scene = carvingScene();
-  sim::CarvingViews views;
+  const bench::CarvingScene& scene = carvingScene();
+  bench::CarvingViews views;
   double total = 0;
   for (int p = 0; p < scene.bankPoses(); ++p) {
     scene.load(p, views);
@@ -413,7 +413,7 @@ struct CarvingRun {
 // Both passes over `poses` study poses of the scene; only the carver's calls are timed (loading
 // a pose's depth maps into the views is not).
 CarvingRun runCarving(int poses, double voxel_mm) {
-  const sim::CarvingScene& scene = carvingScene();
+  const bench::CarvingScene& scene = carvingScene();
   CarvingRun r;
   r.poses = poses;
   r.voxel_mm = voxel_mm;
@@ -421,7 +421,7 @@ CarvingRun runCarving(int poses, double voxel_mm) {
   options.voxel_mm = voxel_mm;
   ShapeCarver carver(scene.rig(), scene.model(), segmentBones(scene.model(), scene.motions(0)),
                      options);
-  sim::CarvingViews views;
+  bench::CarvingViews views;
   for (int p = 0; p < poses; ++p) {
     scene.load(p, views);
     const double c0 = cpuMs();
@@ -524,7 +524,7 @@ void BM_PppCarvingFull2298(benchmark::State& state) {
 void printCarvingTable() {
   const CarvingFigures& f = carvingFigures();
   if (!f.sample && !f.full) return;
-  const sim::CarvingScene& scene = carvingScene();
+  const bench::CarvingScene& scene = carvingScene();
   int scanners = 0;
   for (const auto& c : scene.rig().cameras)
     scanners += c.role == CameraRole::kScanner;

@@ -13,14 +13,14 @@
 #include <emmintrin.h>
 #endif
 
-#include "drivers/sim/hand_geometry.h"
-#include "drivers/sim/motion.h"
-#include "drivers/sim/renderer.h"
-#include "drivers/sim/rig_layout.h"
-#include "drivers/sim/skin.h"
 #include "processing/markers/marker_pipeline.h"
 #include "processing/oneshot/cross_check.h"
 #include "processing/oneshot/decode.h"
+#include "simulator/hand_geometry.h"
+#include "simulator/motion.h"
+#include "simulator/renderer.h"
+#include "simulator/rig_layout.h"
+#include "simulator/skin.h"
 
 namespace handscan::sim {
 namespace {

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """The deformation stage as a researcher would write it today with Open3D, timed per pose.
 
-Reads the synthetic poses the C++ benchmark wrote (drivers/sim/deformation_scene.h:
+Reads the synthetic poses the C++ benchmark wrote (bench/deformation_scene.h:
 DIR/pose_NNNN_{vertices,triangles,points}.npy) and, per pose, builds an
 o3d.t.geometry.RaycastingScene over the observed mesh, asks compute_closest_points for every
 shape point and applies the paper's 15 mm rule in numpy (NaN beyond the radius). File reading

@@ -2,11 +2,11 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
-#include "drivers/sim/hand_geometry.h"
-#include "drivers/sim/motion.h"
-#include "drivers/sim/renderer.h"
-#include "drivers/sim/rig_layout.h"
-#include "drivers/sim/skin.h"
+#include "simulator/hand_geometry.h"
+#include "simulator/motion.h"
+#include "simulator/renderer.h"
+#include "simulator/rig_layout.h"
+#include "simulator/skin.h"
 
 namespace handscan::sim {
 namespace {

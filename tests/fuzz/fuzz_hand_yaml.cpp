@@ -1,6 +1,6 @@
 // A hand model (hand.yaml): the input is the file, read by HandModel::load. Only HandModelError
 // may come out, its message naming the file.
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 #include "tests/fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -1,6 +1,6 @@
 // A NumPy array file (.npy): the input is the file, read by readNpy. Only std::runtime_error
 // naming the file may come out; an image it returns holds rows × cols values.
-#include "processing/core/npy.h"
+#include "core/npy.h"
 #include "tests/fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -1,7 +1,7 @@
 // A mesh file (.ply, binary or ASCII): the input is the file, read by readPly, once for the
 // mesh and once asking for named vertex properties. Only std::runtime_error naming the file may
 // come out; a mesh it returns has every face index in range.
-#include "processing/core/mesh.h"
+#include "core/mesh.h"
 #include "tests/fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -1,6 +1,6 @@
 // A rig calibration (rig.yaml, cv::FileStorage YAML): the input is the file, read by loadRig.
 // calibration.h: CalibrationError naming the file and the field, for any bad input.
-#include "processing/core/calibration.h"
+#include "core/calibration.h"
 #include "tests/fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -9,8 +9,8 @@
 #include <string_view>
 #include <vector>
 
+#include "recording/recording.h"
 #include "store/reader.h"
-#include "store/recording.h"
 #include "store/writer.h"
 #include "tests/fuzz/fuzz_support.h"
 

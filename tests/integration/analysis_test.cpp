@@ -17,9 +17,9 @@
 #include <sstream>
 #include <string>
 
+#include "core/hand_model.h"
+#include "core/npy.h"
 #include "processing/analysis/study.h"
-#include "processing/core/hand_model.h"
-#include "processing/core/npy.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
 

@@ -9,10 +9,10 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "drivers/sim/calibration_clip.h"
-#include "drivers/sim/clip.h"
 #include "processing/calibration/bump_check.h"
 #include "processing/calibration/rig_compare.h"
+#include "simulator/calibration_clip.h"
+#include "simulator/clip.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
 

@@ -1,6 +1,5 @@
 // The live data path on 39 in-process simulated cameras: real threads, real timing, real files.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -11,6 +10,7 @@
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -60,12 +60,6 @@ struct CaptureRun {
 
 class Capture : public ::testing::Test {
  protected:
-  void SetUp() override {
-    storage_ = fs::temp_directory_path() / ("handscan_capture_" + std::to_string(::getpid()));
-    fs::remove_all(storage_);
-  }
-  void TearDown() override { fs::remove_all(storage_); }
-
   // Runs `frames` triggers at `rate` Hz and collects every result from the bus.
   CaptureRun run(DaemonConfig cfg, const std::string& name, uint64_t frames, double rate) {
     CaptureRun r;
@@ -84,7 +78,8 @@ class Capture : public ::testing::Test {
       r.results.push_back(res);
     return r;
   }
-  fs::path storage_;
+  testing::TempDir tmp_{"handscan_capture"};
+  const fs::path& storage_ = tmp_.path();
 };
 
 TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {

@@ -25,6 +25,7 @@
 
 #include "drivers/trigger/wire_trigger_line.h"
 #include "tests/support/run_command.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -57,16 +58,7 @@ Printed runKeepingStdout(const std::string& cmd) {
   return testing::run(cmd);
 }
 
-// A fresh folder under the temp directory, removed with the object.
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name)
-      : path(fs::temp_directory_path() / ("cli_test_" + name + "_" + std::to_string(::getpid()))) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using testing::TempDir;
 
 const std::string kDaemon = std::string(HANDSCAND_PATH) + " --config " + HANDSCAN_SOURCE_DIR +
                             "/deploy/sim-rig.yaml --session x ";
@@ -158,8 +150,8 @@ const std::string kTinyClip =
     " --poses 1 --width 160 --height 120 --cameras 3 --detail 1 --no-surface";
 
 TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
-  const TempDir dir("sim_generate");
-  const fs::path clip = dir.path / "clip";
+  const TempDir dir("cli_test_sim_generate");
+  const fs::path clip = dir.path() / "clip";
   const Printed r =
       runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip + " --json");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -183,14 +175,14 @@ TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
 // A damaged clip is said, file by file, and the exit status is 1: a missing or truncated PNG, a
 // frame of another size than rig.yaml gives, a rig.yaml width no camera has (issue 21).
 TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
-  const TempDir dir("damaged_clip");
-  const fs::path clip = dir.path / "clip";
+  const TempDir dir("cli_test_damaged_clip");
+  const fs::path clip = dir.path() / "clip";
   ASSERT_EQ(run(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
   const fs::path pose = clip / "frames" / "pose_0000";
-  ASSERT_EQ(
-      run(kTool + " export " + clip.string() + " --frames png --out " + (dir.path / "ok").string())
-          .status,
-      0)
+  ASSERT_EQ(run(kTool + " export " + clip.string() + " --frames png --out " +
+                (dir.path() / "ok").string())
+                .status,
+            0)
       << "the intact clip exports";
   const std::string cam0 = (pose / "cam_00.png").string(), cam1 = (pose / "cam_01.png").string(),
                     cam2 = (pose / "cam_02.png").string();
@@ -206,7 +198,7 @@ TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
       cam2;
   if (run(convert).status != 0) GTEST_SKIP() << "needs python3-pil and numpy";
   for (const char* cmd : {"export", "process"}) {
-    const fs::path out = dir.path / (std::string(cmd) + "_out");
+    const fs::path out = dir.path() / (std::string(cmd) + "_out");
     const Printed r = runKeepingStdout(
         kTool + " " + cmd + " " + clip.string() + " --out " + out.string() +
         (std::string(cmd) == "process" ? " --no-truth --no-oneshot" : " --frames png"));
@@ -223,14 +215,14 @@ TEST(CommandLine, ExportAndProcessOfADamagedClipSayWhatIsWrongAndExitOne) {
   std::ofstream(clip / "rig.yaml", std::ios::trunc)
       << rig.substr(0, at) << "width: 64000" << rig.substr(at + 10);
   const Printed r = runKeepingStdout(kTool + " export " + clip.string() + " --frames png --out " +
-                                     (dir.path / "wide").string());
+                                     (dir.path() / "wide").string());
   EXPECT_NE(r.status, 0);
   EXPECT_THAT(r.err, HasSubstr("width: must be at most 16384, got 64000"));
 }
 
 TEST(CommandLine, SimContactSheetWithJsonPrintsTheSheetAsOneJsonDocument) {
-  const TempDir dir("contact_sheet");
-  const fs::path clip = dir.path / "clip", png = dir.path / "sheet.png";
+  const TempDir dir("cli_test_contact_sheet");
+  const fs::path clip = dir.path() / "clip", png = dir.path() / "sheet.png";
   ASSERT_EQ(runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
   const Printed r = runKeepingStdout(kTool + " sim contact-sheet " + clip.string() +
                                      " --tile 64 --out " + png.string() + " --json");
@@ -309,8 +301,9 @@ TEST(CommandLine, SimrigWithJsonPrintsOneLineWhenUpAndOneWithItsCountersWhenStop
   if (!onAnInterface(address))
     GTEST_SKIP() << address << " is not on an interface (as root: ip addr add " << address
                  << "/8 dev lo)";
-  const TempDir dir("simrig");
-  const fs::path clip = dir.path / "clip", sock = dir.path / "wire.sock", err = dir.path / "err";
+  const TempDir dir("cli_test_simrig");
+  const fs::path clip = dir.path() / "clip", sock = dir.path() / "wire.sock",
+                 err = dir.path() / "err";
   ASSERT_EQ(runKeepingStdout(kTool + " sim generate --out " + clip.string() + kTinyClip).status, 0);
   int out[2];
   ASSERT_EQ(::pipe(out), 0);

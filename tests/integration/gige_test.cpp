@@ -15,8 +15,8 @@
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
-#include "drivers/sim/clip.h"
-#include "drivers/sim/fake_gige_host.h"
+#include "simulator/clip.h"
+#include "simulator/gige/fake_gige_host.h"
 
 namespace handscan {
 namespace {

@@ -24,6 +24,7 @@
 #include "tests/support/csv.h"
 #include "tests/support/run_command.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -39,15 +40,6 @@ nlohmann::json readJson(const fs::path& p) {
 
 class HostileTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("handscan_hostile_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   // A rig of `cameras` synthetic sim cameras of w×h, storage under dir_/data, plus `extra` YAML.
   fs::path config(const std::string& extra, int cameras = 2, int w = 64, int h = 48,
                   const fs::path& data = {}) const {
@@ -75,7 +67,8 @@ class HostileTest : public ::testing::Test {
     return c.wait(60);
   }
 
-  fs::path dir_;
+  testing::TempDir tmp_{"handscan_hostile"};
+  const fs::path& dir_ = tmp_.path();
   mutable int n_ = 0;
 };
 

@@ -20,7 +20,7 @@
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
-#include "drivers/sim/clip.h"
+#include "simulator/clip.h"
 #include "store/reader.h"
 #include "tests/support/csv.h"
 #include "tests/support/shared_inputs.h"

@@ -21,10 +21,10 @@
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/service/tokens.h"
-#include "drivers/sim/clip.h"
 #include "handscan/v1/control.grpc.pb.h"
 #include "handscan/v1/monitor.grpc.pb.h"
 #include "handscan/v1/results.grpc.pb.h"
+#include "simulator/clip.h"
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 

@@ -6,7 +6,7 @@
 #include <opencv2/calib3d.hpp>
 #include <vector>
 
-#include "processing/core/calibration.h"
+#include "core/calibration.h"
 
 namespace handscan::testing {
 

@@ -12,7 +12,7 @@ frame() needs Pillow (python3-pil), rig() PyYAML (python3-yaml); both are import
 A file that is there but cannot be used (not UTF-8, not YAML, a field missing or of the wrong
 type or shape, a cut PNG or .npy) raises ValueError("FILE: FIELD: expected X (got 'Y')"); a
 missing file raises FileNotFoundError naming it. rig() checks what loadRig (C++:
-processing/core/calibration.cpp) checks of the layout: cameras (non-empty, distinct names,
+core/calibration.cpp) checks of the layout: cameras (non-empty, distinct names,
 role scanner or marker) and the projector, each with width, height > 0 and finite K 3x3, dist
 5, R 3x3, t 3.
 """

@@ -185,7 +185,7 @@ def make_analysis(root, truth=True):
                                                         "seconds": 30.25}],
     }
     if truth:
-        # Shaped as handscan analyze writes it (drivers/sim/analysis_truth.cpp), but the
+        # Shaped as handscan analyze writes it (evaluation/analysis_truth.cpp), but the
         # report must render whatever keys are there.
         summary["truth"] = {"segments": [{"segment": "T1", "rigid_p95_mm": 0.21,
                                           "correlation": 0.93},

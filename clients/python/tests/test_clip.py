@@ -1,5 +1,5 @@
 """handscan.open_clip on clips written by hand: rig.yaml as cv::FileStorage writes it
-(processing/core/calibration.cpp saveRig), the PNG frames and the depth maps, then each of them
+(core/calibration.cpp saveRig), the PNG frames and the depth maps, then each of them
 damaged. A damaged file raises ValueError naming the file and the field, a missing one
 FileNotFoundError naming it; never KeyError, TypeError, IndexError or UnicodeDecodeError.
 Needs no C++ tool."""

@@ -6,7 +6,7 @@
 #include <queue>
 #include <stdexcept>
 
-#include "processing/core/enum_names.h"
+#include "core/enum_names.h"
 
 namespace handscan {
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "processing/core/frame.h"
+#include "core/frame.h"
 
 namespace handscan {
 

@@ -3,11 +3,12 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -17,10 +18,10 @@ using ::testing::HasSubstr;
 
 class ProcessedFolder : public ::testing::Test {
  protected:
-  fs::path dir = fs::temp_directory_path() / ("study_test_" + std::to_string(::getpid()));
+  testing::TempDir tmp{"study_test"};
+  const fs::path& dir = tmp.path();
 
   void SetUp() override {
-    fs::remove_all(dir);
     fs::create_directories(dir / "range" / "set_000000");
     fs::create_directories(dir / "range" / "set_000007");
     RigCalibration rig;
@@ -54,7 +55,6 @@ class ProcessedFolder : public ::testing::Test {
     writeNpy(dir / "range" / "set_000000" / "cam_00.npy", d);
     writeNpy(dir / "range" / "set_000007" / "cam_00.npy", d);
   }
-  void TearDown() override { fs::remove_all(dir); }
   void write(const std::string& name, const std::string& text) {
     std::ofstream(dir / name) << text;
   }

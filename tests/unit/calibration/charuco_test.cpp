@@ -5,15 +5,15 @@
 
 #include <fstream>
 
-#include "drivers/sim/calibration_clip.h"
-#include "drivers/sim/rig_layout.h"
 #include "processing/calibration/board.h"
 #include "processing/calibration/capture.h"
+#include "simulator/calibration_clip.h"
+#include "simulator/rig_layout.h"
 #include "tests/support/opencv_projection.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan::calib {
 namespace {
-namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
 std::string specError(const std::string& text) {
@@ -53,8 +53,7 @@ TEST(BoardSpec, CorruptedSpecificationsNameTheField) {
 }
 
 TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
-  const fs::path dir = fs::temp_directory_path() / ("charuco_test_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const testing::TempDir dir("charuco_test");
   auto write = [&](const std::string& name, const std::string& text) {
     std::ofstream(dir / name) << text;
     return (dir / name).string();
@@ -87,7 +86,6 @@ TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
   } catch (const BoardSpecError& e) {
     EXPECT_THAT(e.what(), HasSubstr("board: marker_mm"));
   }
-  fs::remove_all(dir);
 }
 
 // Rendered with noise and blur, detected, against cv::projectPoints of the true corners with

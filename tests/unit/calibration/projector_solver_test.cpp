@@ -8,9 +8,9 @@
 
 #include <random>
 
-#include "drivers/sim/calibration_clip.h"
-#include "drivers/sim/rig_layout.h"
 #include "processing/calibration/rig_compare.h"
+#include "simulator/calibration_clip.h"
+#include "simulator/rig_layout.h"
 #include "tests/support/opencv_projection.h"
 
 namespace handscan::calib {

@@ -1,8 +1,7 @@
-#include "processing/core/calibration.h"
+#include "core/calibration.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -11,6 +10,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <random>
+
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -45,14 +46,9 @@ RigCalibration exampleRig() {
   return rig;
 }
 
-fs::path tempFile(const std::string& name) {
-  return fs::temp_directory_path() / ("handscan_test_" + std::to_string(::getpid()) + "_" + name);
-}
-
 // Writes rig.yaml with cv::FileStorage directly, letting a test break one field.
 using Mutator = std::function<bool(int camera, const std::string& key, cv::FileStorage&)>;
-fs::path writeRigWith(const std::string& name, const Mutator& mutate) {
-  const fs::path path = tempFile(name);
+fs::path writeRigWith(const fs::path& path, const Mutator& mutate) {
   const RigCalibration rig = exampleRig();
   cv::FileStorage f(path.string(), cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
   auto writeDevice = [&](int cam, const PinholeModel& p) {
@@ -103,7 +99,8 @@ std::string loadError(const fs::path& path) {
 
 TEST(Calibration, RoundTripKeepsEveryField) {
   const RigCalibration rig = exampleRig();
-  const fs::path path = tempFile("rig.yaml");
+  const testing::TempDir tmp("handscan_test");
+  const fs::path path = tmp / "rig.yaml";
   saveRig(rig, path);
   const RigCalibration back = loadRig(path);
   fs::remove(path);
@@ -121,14 +118,16 @@ TEST(Calibration, RoundTripKeepsEveryField) {
 }
 
 TEST(Calibration, RejectsMissingField) {
-  const auto path = writeRigWith("missing.yaml", [](int cam, const std::string& key, auto&) {
+  const testing::TempDir tmp("handscan_test");
+  const auto path = writeRigWith(tmp / "missing.yaml", [](int cam, const std::string& key, auto&) {
     return cam == 1 && key == "t";
   });
   EXPECT_THAT(loadError(path), HasSubstr("cameras[1].t: missing field"));
 }
 
 TEST(Calibration, RejectsWrongShape) {
-  const auto path = writeRigWith("shape.yaml", [](int cam, const std::string& key, auto& f) {
+  const testing::TempDir tmp("handscan_test");
+  const auto path = writeRigWith(tmp / "shape.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 2 || key != "K") return false;
     f << "K" << cv::Mat(cv::Mat::eye(2, 3, CV_64F));
     return true;
@@ -137,7 +136,8 @@ TEST(Calibration, RejectsWrongShape) {
 }
 
 TEST(Calibration, RejectsDistortionOfWrongLength) {
-  const auto path = writeRigWith("dist.yaml", [](int cam, const std::string& key, auto& f) {
+  const testing::TempDir tmp("handscan_test");
+  const auto path = writeRigWith(tmp / "dist.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 0 || key != "dist") return false;
     f << "dist" << cv::Mat(cv::Mat::zeros(1, 4, CV_64F));
     return true;
@@ -146,7 +146,8 @@ TEST(Calibration, RejectsDistortionOfWrongLength) {
 }
 
 TEST(Calibration, RejectsNonRotation) {
-  const auto path = writeRigWith("rot.yaml", [](int cam, const std::string& key, auto& f) {
+  const testing::TempDir tmp("handscan_test");
+  const auto path = writeRigWith(tmp / "rot.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 1 || key != "R") return false;
     f << "R" << cv::Mat(cv::Mat::eye(3, 3, CV_64F) * 1.1);
     return true;
@@ -155,7 +156,8 @@ TEST(Calibration, RejectsNonRotation) {
 }
 
 TEST(Calibration, RejectsReflection) {
-  const auto path = writeRigWith("refl.yaml", [](int cam, const std::string& key, auto& f) {
+  const testing::TempDir tmp("handscan_test");
+  const auto path = writeRigWith(tmp / "refl.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != -1 || key != "R") return false;
     cv::Mat R = cv::Mat::eye(3, 3, CV_64F);
     R.at<double>(2, 2) = -1;
@@ -166,7 +168,8 @@ TEST(Calibration, RejectsReflection) {
 }
 
 TEST(Calibration, RejectsBadRoleAndSize) {
-  auto path = writeRigWith("role.yaml", [](int cam, const std::string& key, auto& f) {
+  const testing::TempDir tmp("handscan_test");
+  auto path = writeRigWith(tmp / "role.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 0 || key != "role") return false;
     f << "role"
       << "camera";
@@ -174,7 +177,7 @@ TEST(Calibration, RejectsBadRoleAndSize) {
   });
   EXPECT_THAT(loadError(path),
               HasSubstr("cameras[0].role: expected scanner or marker, got 'camera'"));
-  path = writeRigWith("width.yaml", [](int cam, const std::string& key, auto& f) {
+  path = writeRigWith(tmp / "width.yaml", [](int cam, const std::string& key, auto& f) {
     if (cam != 2 || key != "width") return false;
     f << "width" << -5;
     return true;
@@ -183,7 +186,8 @@ TEST(Calibration, RejectsBadRoleAndSize) {
 }
 
 TEST(Calibration, RejectsUnreadableFile) {
-  const fs::path path = tempFile("garbage.yaml");
+  const testing::TempDir tmp("handscan_test");
+  const fs::path path = tmp / "garbage.yaml";
   {
     std::ofstream f(path);
     f << "%YAML:1.0\ncameras: [ {name: a, \n";

@@ -1,6 +1,5 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -8,24 +7,22 @@
 #include <functional>
 #include <limits>
 
-#include "processing/core/mesh.h"
-#include "processing/core/npy.h"
+#include "core/mesh.h"
+#include "core/npy.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
 
 namespace fs = std::filesystem;
 
-fs::path temp(const std::string& name) {
-  return fs::temp_directory_path() / ("handscan_files_" + std::to_string(::getpid()) + name);
-}
-
 TEST(Npy, RoundTripAndNumpyHeader) {
   FloatImage img{3, 5, {}};
   for (int i = 0; i < 15; ++i)
     img.data.push_back(i * 0.25f);
   img.data[7] = std::numeric_limits<float>::quiet_NaN();
-  const fs::path p = temp("a.npy");
+  const testing::TempDir tmp("handscan_files");
+  const fs::path p = tmp / "a.npy";
   writeNpy(p, img);
   std::ifstream f(p, std::ios::binary);
   std::string head(128, '\0');
@@ -49,7 +46,8 @@ TEST(Ply, RoundTripOfAClosedTetrahedron) {
   m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
   m.triangles = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
   EXPECT_EQ(countBoundaryOrNonManifoldEdges(m), 0u);
-  const fs::path p = temp("t.ply");
+  const testing::TempDir tmp("handscan_files");
+  const fs::path p = tmp / "t.ply";
   writePly(p, m, {{"deform_mm", {0.f, 1.f, 2.f, 3.f}}}, {{"segment", {1, 2, 3, 4}}});
   const TriangleMesh back = readPly(p);
   fs::remove(p);
@@ -62,7 +60,8 @@ TEST(Ply, RoundTripOfAClosedTetrahedron) {
 }
 
 TEST(Ply, RejectsTruncatedFile) {
-  const fs::path p = temp("bad.ply");
+  const testing::TempDir tmp("handscan_files");
+  const fs::path p = tmp / "bad.ply";
   std::ofstream(p) << "ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\n"
                       "property float y\nproperty float z\nelement face 0\nend_header\n";
   EXPECT_THROW(readPly(p), std::runtime_error);
@@ -81,7 +80,8 @@ std::string errorOf(const std::function<void()>& f) {
 // Header counts are checked against the file before anything is allocated for them: the message
 // names the file and the count, never "std::bad_alloc", "stoi" or "vector::_M_default_append".
 TEST(Npy, AHugeOrOversizedShapeIsAnErrorNamingTheFileNotAnAllocation) {
-  const fs::path p = temp("huge.npy");
+  const testing::TempDir tmp("handscan_files");
+  const fs::path p = tmp / "huge.npy";
   auto write = [&](const std::string& shape) {
     std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': " + shape + ", }";
     header.append((64 - (10 + header.size() + 1) % 64) % 64, ' ');
@@ -103,7 +103,8 @@ TEST(Npy, AHugeOrOversizedShapeIsAnErrorNamingTheFileNotAnAllocation) {
 }
 
 TEST(Ply, HugeOrNegativeCountsAreErrorsNamingTheFileNotAllocations) {
-  const fs::path p = temp("counts.ply");
+  const testing::TempDir tmp("handscan_files");
+  const fs::path p = tmp / "counts.ply";
   auto write = [&](const std::string& vertices, const std::string& format) {
     std::ofstream(p) << "ply\nformat " << format << " 1.0\nelement vertex " << vertices
                      << "\nproperty float x\nproperty float y\nproperty float z\n"

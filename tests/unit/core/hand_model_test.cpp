@@ -1,11 +1,12 @@
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -13,15 +14,14 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-fs::path writeText(const std::string& name, const std::string& text) {
-  const fs::path p =
-      fs::temp_directory_path() / ("handscan_hm_" + std::to_string(::getpid()) + name);
+fs::path writeText(const fs::path& p, const std::string& text) {
   std::ofstream(p) << text;
   return p;
 }
 
 std::string loadError(const std::string& text) {
-  const fs::path p = writeText("bad.yaml", text);
+  const testing::TempDir tmp("handscan_hm");
+  const fs::path p = writeText(tmp / "bad.yaml", text);
   try {
     HandModel::load(p);
   } catch (const HandModelError& e) {
@@ -37,7 +37,8 @@ TEST(HandModel, RoundTripKeepsTreeAndMarkers) {
                                    {"P1", 0, {{"P1_1", {4, 5, 6}}, {"P1_2", {-1, 0.5, 2}}}},
                                    {"I3", 1, {}}};
   const HandModel hand(segs);
-  const fs::path p = writeText("hand.yaml", "");
+  const testing::TempDir tmp("handscan_hm");
+  const fs::path p = writeText(tmp / "hand.yaml", "");
   hand.save(p);
   const HandModel back = HandModel::load(p);
   fs::remove(p);

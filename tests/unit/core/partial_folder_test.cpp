@@ -1,6 +1,6 @@
 // PartialFolder: an output folder appears only complete, an existing one is kept unless forced,
 // and what an interrupted run leaves is cleaned up (by its signal handler, or by the next run).
-#include "processing/core/partial_folder.h"
+#include "core/partial_folder.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -10,6 +10,8 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "tests/support/temp_dir.h"
+
 namespace handscan {
 namespace {
 
@@ -17,18 +19,13 @@ namespace fs = std::filesystem;
 
 class PartialFolderTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("handscan_partial_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   static void touch(const fs::path& p, const std::string& text = "x") { std::ofstream(p) << text; }
   static std::string read(const fs::path& p) {
     std::ifstream f(p);
     return {std::istreambuf_iterator<char>(f), {}};
   }
-  fs::path dir_;
+  testing::TempDir tmp_{"handscan_partial"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 TEST_F(PartialFolderTest, TheOutputAppearsOnlyAtCommit) {

@@ -1,7 +1,6 @@
 #include "processing/markers/c3d.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <bit>
 #include <cmath>
@@ -14,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/support/temp_dir.h"
+
 namespace handscan {
 namespace {
 
@@ -23,9 +24,6 @@ using Point = C3dTrajectories::Point;
 constexpr double kPositionTolMm = 1e-4;  // float32 of coordinates below 1 m
 constexpr double kResidualTolMm = 0.01;  // half a residual step (|POINT:SCALE|) here
 
-fs::path temp(const std::string& name) {
-  return fs::temp_directory_path() / ("handscan_c3d_" + std::to_string(::getpid()) + "_" + name);
-}
 fs::path partialOf(const fs::path& p) {
   return fs::path(p.string() + ".partial");
 }
@@ -129,7 +127,8 @@ std::string rawString(const std::vector<uint8_t>& b, const RawParameter& p, size
 
 TEST(C3d, RoundTripKeepsLabelsRatePositionsAndMissingPoints) {
   const C3dTrajectories d = sample();
-  const fs::path p = temp("roundtrip.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "roundtrip.c3d";
   writeC3d(p, d);
   const C3dTrajectories back = readC3d(p);
   fs::remove(p);
@@ -163,7 +162,8 @@ TEST(C3d, RoundTripKeepsLabelsRatePositionsAndMissingPoints) {
 
 TEST(C3d, FileLayoutFollowsTheGuide) {
   const C3dTrajectories d = sample();
-  const fs::path p = temp("layout.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "layout.c3d";
   writeC3d(p, d);
   const std::vector<uint8_t> b = slurp(p);
   fs::remove(p);
@@ -243,7 +243,8 @@ TEST(C3d, FileLayoutFollowsTheGuide) {
 }
 
 void expectRejected(const C3dTrajectories& d, const std::string& field) {
-  const fs::path p = temp("bad.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "bad.c3d";
   try {
     writeC3d(p, d);
     ADD_FAILURE() << "accepted bad " << field;
@@ -300,7 +301,8 @@ TEST(C3d, BadInputNamesTheField) {
 }
 
 TEST(C3d, PartialFileNeverRemains) {
-  const fs::path p = temp("partial.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "partial.c3d";
   writeC3d(p, sample());
   EXPECT_TRUE(fs::exists(p));
   EXPECT_FALSE(fs::exists(partialOf(p)));
@@ -315,7 +317,7 @@ TEST(C3d, PartialFileNeverRemains) {
   fs::remove(p);
 
   // The target is a directory: the data are written, the rename fails.
-  const fs::path dir = temp("is_a_dir.c3d");
+  const fs::path dir = tmp / "is_a_dir.c3d";
   fs::create_directories(dir / "child");
   try {
     writeC3d(dir, sample());
@@ -328,7 +330,7 @@ TEST(C3d, PartialFileNeverRemains) {
   fs::remove_all(dir);
 
   // The folder does not exist: the .partial cannot even be created.
-  const fs::path nowhere = temp("missing_dir") / "out.c3d";
+  const fs::path nowhere = tmp / "missing_dir" / "out.c3d";
   try {
     writeC3d(nowhere, sample());
     ADD_FAILURE() << "wrote into a missing folder";
@@ -348,7 +350,8 @@ TEST(C3d, MoreThan255PointsContinueInLabels2) {
   for (int i = 0; i < 300; ++i)
     frame[i] = {1.0 * i, 2.0, 3.0, 0.5, true, 1};
   d.frames = {frame, frame};
-  const fs::path p = temp("labels2.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "labels2.c3d";
   writeC3d(p, d);
   const std::vector<uint8_t> b = slurp(p);
   const C3dTrajectories back = readC3d(p);
@@ -374,7 +377,8 @@ TEST(C3d, LongRecordingStoresFrameCountAsFloat) {
   d.frames.resize(kFrames, std::vector<Point>(1));
   for (size_t f = 0; f < kFrames; ++f)
     d.frames[f][0] = {0.01 * f, 0, 0, 0.1, f % 1000 != 0, 0};
-  const fs::path p = temp("long.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "long.c3d";
   writeC3d(p, d);
   const std::vector<uint8_t> b = slurp(p);
   const C3dTrajectories back = readC3d(p);
@@ -395,7 +399,8 @@ TEST(C3d, ZeroResidualMeansInterpolatedAndTinyResidualStaysMeasured) {
   C3dTrajectories d = sample();
   d.frames[0][0].residual = 0;     // interpolated or filtered in C3D terms
   d.frames[0][1].residual = 1e-6;  // far below one step, but measured
-  const fs::path p = temp("residual.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "residual.c3d";
   writeC3d(p, d);
   const C3dTrajectories back = readC3d(p);
   fs::remove(p);
@@ -409,7 +414,8 @@ TEST(C3d, ReaderSkipsAnalogSamplesBetweenFrames) {
   // Other writers interleave analog samples after each frame's points; mimic one with two
   // channels at twice the point rate (4 floats per frame).
   const C3dTrajectories d = sample();
-  const fs::path p = temp("analog.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "analog.c3d";
   writeC3d(p, d);
   std::vector<uint8_t> b = slurp(p);
   const RawParameters params = walkParameters(b);
@@ -448,7 +454,8 @@ void expectReadError(const fs::path& p, const std::string& what) {
 }
 
 TEST(C3d, ReadErrorsNameTheFileAndTheProblem) {
-  const fs::path p = temp("broken.c3d");
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / "broken.c3d";
   expectReadError(p, "cannot open");
 
   writeC3d(p, sample());

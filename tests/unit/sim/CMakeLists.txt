@@ -1,5 +1,5 @@
 add_executable(sim_test hand_test.cpp motion_test.cpp render_test.cpp clip_test.cpp truth_surface_test.cpp)
-target_link_libraries(sim_test PRIVATE handscan_sim ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
+target_link_libraries(sim_test PRIVATE handscan_sim handscan_evaluation ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
 target_include_directories(sim_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # Unit tests one process each; the clip tests share one rendered clip in a single process.
 handscan_gtest(sim_test unit FILTER "-SimClip.*")
@@ -8,7 +8,7 @@ set_tests_properties(sim_clip PROPERTIES TIMEOUT 900 LABELS slow)
 
 # The projector strobe end to end: an --unlit clip through sim cameras and a session.
 add_executable(unlit_test unlit_test.cpp)
-target_link_libraries(unlit_test PRIVATE handscan_sim handscan_daemon ${OpenCV_LIBS} GTest::gtest_main handscan_warnings)
+target_link_libraries(unlit_test PRIVATE handscan_sim handscan_recording handscan_daemon ${OpenCV_LIBS} GTest::gtest_main handscan_warnings)
 target_include_directories(unlit_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 handscan_gtest(unlit_test integration)
 

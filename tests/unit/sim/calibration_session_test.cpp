@@ -4,7 +4,6 @@
 // `handscan calibrate SESSION` reading the session store, against the clip's true calibration.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -14,9 +13,10 @@
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
-#include "drivers/sim/calibration_clip.h"
 #include "processing/calibration/rig_compare.h"
+#include "simulator/calibration_clip.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -24,9 +24,7 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_calibration_session_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const testing::TempDir dir("handscan_calibration_session");
   sim::CalibrationClipOptions o;
   o.out = dir / "clip";
   o.cameras = 8;
@@ -78,7 +76,6 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   EXPECT_TRUE(d.missing.empty());
   EXPECT_LT(d.worst_center_mm, 1.0);
   EXPECT_LT(d.worst_rotation_deg, 0.15);
-  fs::remove_all(dir);
 }
 
 }  // namespace

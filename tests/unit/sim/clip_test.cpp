@@ -1,6 +1,6 @@
 // End-to-end checks of a generated clip, run in one process (ctest: sim_clip) so the clip is
 // rendered once. The independent references: OpenCV's own FileStorage and projectPoints.
-#include "drivers/sim/clip.h"
+#include "simulator/clip.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -17,10 +17,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "drivers/sim/motion.h"
-#include "processing/core/hand_model.h"
-#include "processing/core/npy.h"
+#include "core/hand_model.h"
+#include "core/npy.h"
 #include "sim_fixture.h"
+#include "simulator/motion.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan::sim {
 namespace {
@@ -315,9 +316,8 @@ TEST_F(SimClip, DepthMapsLieOnTheTruthSurface) {
 }
 
 TEST(SimClipOptions, RefusesToOverwriteAndNamesBadOptions) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_exists_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const handscan::testing::TempDir tmp("handscan_exists");
+  const fs::path& dir = tmp.path();
   std::ofstream(dir / "keep.txt") << "recorded";
   ClipOptions o;
   o.out = dir;
@@ -342,7 +342,6 @@ TEST(SimClipOptions, RefusesToOverwriteAndNamesBadOptions) {
       },
       std::invalid_argument);
   EXPECT_FALSE(fs::exists(dir / "new"));
-  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
-#include "drivers/sim/motion.h"
-#include "processing/core/hand_model.h"
+#include "core/hand_model.h"
 #include "sim_fixture.h"
+#include "simulator/motion.h"
 
 namespace handscan::sim {
 namespace {

@@ -6,7 +6,6 @@
 // `handscan export` (the frames the cameras served).
 #include <gtest/gtest.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -16,16 +15,17 @@
 #include <set>
 #include <sstream>
 
+#include "core/mesh.h"
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
-#include "drivers/sim/clip.h"
-#include "processing/core/mesh.h"
 #include "processing/markers/c3d.h"
+#include "simulator/clip.h"
 #include "store/layout.h"
 #include "store/record.h"
 #include "tests/support/csv.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -55,8 +55,8 @@ std::string firstLine(const fs::path& p) {
 }
 
 TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_marker_session_" + std::to_string(::getpid()));
+  const testing::TempDir tmp("handscan_marker_session");
+  const fs::path& dir = tmp.path();
   sim::ClipOptions o;
   o.out = dir / "clip";
   o.poses = 1;
@@ -152,15 +152,13 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
   EXPECT_FALSE(fs::exists(out / "meshes")) << "a forced run replaces the folder, never mixes";
   for (const auto& e : fs::directory_iterator(dir))
     EXPECT_EQ(e.path().filename().string().find(".partial-"), std::string::npos) << e.path();
-  fs::remove_all(dir);
 }
 
 // A session recorded with lz4 from a two-pose clip: `handscan export` gives, for trigger seq s,
 // the clip frames of pose s % 2 pixel for pixel; with sets missing from the store,
 // `handscan process` lists them with their cause and keeps them as invalid C3D frames.
 TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_export_session_" + std::to_string(::getpid()));
+  const testing::TempDir dir("handscan_export_session");
   sim::ClipOptions o;
   o.out = dir / "clip";
   o.poses = 2;
@@ -293,13 +291,11 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
       << slurp(dir / "export.err");
   EXPECT_NE(slurp(dir / "export.err").find("1 camera frames could not be read"), std::string::npos)
       << slurp(dir / "export.err");
-  fs::remove_all(dir);
 }
 
 // RGB8 cameras: the store keeps RGB bytes, the export gives the colour PNG the clip holds.
 TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_rgb_session_" + std::to_string(::getpid()));
+  const testing::TempDir dir("handscan_rgb_session");
   sim::ClipOptions o;
   o.out = dir / "clip";
   o.poses = 1;
@@ -342,12 +338,10 @@ TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
       cv::absdiff(got, want, diff);
       EXPECT_EQ(cv::countNonZero(diff.reshape(1)), 0) << set << "/" << name << ": colours swapped?";
     }
-  fs::remove_all(dir);
 }
 
 TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("handscan_oneshot_session_" + std::to_string(::getpid()));
+  const testing::TempDir dir("handscan_oneshot_session");
   sim::ClipOptions o;
   o.out = dir / "clip";
   o.poses = 1;
@@ -391,13 +385,13 @@ TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
   EXPECT_EQ(meshes, 10);
   const fs::path set_dir = fs::directory_iterator(out / "meshes")->path();
   EXPECT_GT(readPly(set_dir / "fused.ply").triangles.size(), 10000u);
-  fs::remove_all(dir);
 }
 
 TEST(MarkerSession, AMarkerStageWithoutAHandModelFailsTheSessionNamingIt) {
+  const testing::TempDir tmp("handscan_nohand");
   DaemonConfig cfg;
   cfg.source = "marker_session_test";
-  cfg.storage_root = fs::temp_directory_path() / ("handscan_nohand_" + std::to_string(::getpid()));
+  cfg.storage_root = tmp.path();
   cfg.stages = {"markers"};
   cfg.hand_model = "/nonexistent/hand.yaml";
   cfg.calibration = "/nonexistent/rig.yaml";
@@ -423,7 +417,6 @@ TEST(MarkerSession, AMarkerStageWithoutAHandModelFailsTheSessionNamingIt) {
         << err.what();
   }
   EXPECT_EQ(s.state(), SessionState::kFailed);
-  fs::remove_all(cfg.storage_root);
 }
 
 }  // namespace

@@ -1,4 +1,4 @@
-#include "drivers/sim/motion.h"
+#include "simulator/motion.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -14,7 +14,7 @@ namespace {
 using testing::defaultSkin;
 
 constexpr double kDeg = M_PI / 180.0;
-// The dome and the projector aim here (drivers/sim/rig_layout.cpp).
+// The dome and the projector aim here (simulator/rig_layout.cpp).
 const Eigen::Vector3d kVolumeCentre(-15, 0, 0);
 
 // Roll about world x of the root's world motion (yaw · pitch · roll order), degrees.

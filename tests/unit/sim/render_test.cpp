@@ -5,9 +5,9 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 
-#include "drivers/sim/clip.h"
-#include "drivers/sim/renderer.h"
-#include "drivers/sim/rig_layout.h"
+#include "simulator/clip.h"
+#include "simulator/renderer.h"
+#include "simulator/rig_layout.h"
 
 namespace handscan::sim {
 namespace {

@@ -3,8 +3,8 @@
 
 #include <memory>
 
-#include "drivers/sim/hand_geometry.h"
-#include "drivers/sim/skin.h"
+#include "simulator/hand_geometry.h"
+#include "simulator/skin.h"
 
 namespace handscan::sim::testing {
 

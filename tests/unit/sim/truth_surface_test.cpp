@@ -1,6 +1,6 @@
 // The truth-surface distance that `handscan process` counts wrong one-shot points by, against
 // analytic planes (rays from OpenCV's own undistortPoints) and a brute-force triangle distance.
-#include "drivers/sim/truth_surface.h"
+#include "evaluation/truth_surface.h"
 
 #include <gtest/gtest.h>
 
@@ -10,7 +10,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <random>
 
-#include "drivers/sim/rig_layout.h"
+#include "simulator/rig_layout.h"
 
 namespace handscan::sim {
 namespace {
@@ -70,8 +70,11 @@ TEST(TruthSurface, DistanceOfPointsAlongTheRaysMatchesTheAnalyticPlaneAtAGrazing
   const View view;
   const PixelRays rays(view.cam);
   for (double grazing : {20.0, 75.0}) {
-    const auto [n, c] = plane(grazing);
-    const FloatImage depth = view.depth([&](int, int) { return std::pair(n, c); });
+    // A plane as (normal, offset); kept whole for the lambda (clang 14 cannot capture a
+    // structured binding).
+    const auto nc = plane(grazing);
+    const auto& [n, c] = nc;
+    const FloatImage depth = view.depth([&](int, int) { return nc; });
     const TruthSurface surface(rays, depth);
     std::mt19937 rng(3);
     std::uniform_int_distribution<int> ux(100, view.cam.width - 101),

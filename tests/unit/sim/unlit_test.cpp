@@ -2,25 +2,23 @@
 // a dark-projector frame, and a session that lights every second trigger records the pattern
 // on exactly those frames.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/calibration.h"
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
 #include "drivers/camera/sim/sim_frame_source.h"
-#include "drivers/sim/clip.h"
-#include "processing/core/calibration.h"
-#include "store/recording.h"
+#include "recording/recording.h"
+#include "simulator/clip.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
-
-namespace fs = std::filesystem;
 
 // Mean level of `img` where `mask` is set.
 double meanIn(const cv::Mat& img, const cv::Mat& mask) {
@@ -28,7 +26,7 @@ double meanIn(const cv::Mat& img, const cv::Mat& mask) {
 }
 
 TEST(UnlitFrames, TheProjectorPatternShowsOnlyOnLitTriggers) {
-  const fs::path dir = fs::temp_directory_path() / ("handscan_unlit_" + std::to_string(::getpid()));
+  const testing::TempDir dir("handscan_unlit");
   sim::ClipOptions o;
   o.out = dir / "clip";
   o.poses = 1;
@@ -103,7 +101,6 @@ TEST(UnlitFrames, TheProjectorPatternShowsOnlyOnLitTriggers) {
     EXPECT_EQ(cv::norm(got, source.frame(0, 0, was_lit), cv::NORM_INF), 0) << set;
     EXPECT_GT(cv::norm(got, source.frame(0, 0, !was_lit), cv::NORM_INF), 0) << set;
   }
-  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -15,8 +15,8 @@
 #include <set>
 #include <sstream>
 
+#include "recording/recording.h"
 #include "store/reader.h"
-#include "store/recording.h"
 #include "store/writer.h"
 
 namespace handscan::store {

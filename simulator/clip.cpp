@@ -1,0 +1,288 @@
+#include "simulator/clip.h"
+
+#include <tbb/task_group.h>
+#include <yaml-cpp/yaml.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+#include "core/npy.h"
+#include "core/partial_folder.h"
+#include "core/rigid.h"
+#include "simulator/hand_geometry.h"
+#include "simulator/motion.h"
+#include "simulator/rig_layout.h"
+#include "simulator/skin.h"
+
+namespace handscan::sim {
+namespace fs = std::filesystem;
+namespace {
+
+void writeImage(const fs::path& path, const cv::Mat& image) {
+  writeFramePng(path, image);
+}
+
+}  // namespace
+
+void writeFramePng(const fs::path& path, const cv::Mat& image) {
+  if (!cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 1}))
+    throw std::runtime_error(path.string() + ": cannot write image");
+}
+
+void checkCameraOptions(int width, int height, int cameras) {
+  auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (width < 64 || width > 8192 || width % 2)
+    bad("--width: must be even, 64..8192, got " + std::to_string(width));
+  if (height < 48 || height > 8192 || height % 2)
+    bad("--height: must be even, 48..8192, got " + std::to_string(height));
+  if (cameras < 2 || cameras > 200)
+    bad("--cameras: must be 2..200, got " + std::to_string(cameras));
+}
+
+namespace {
+
+void validate(const ClipOptions& o) {
+  auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (o.out.empty()) bad("--out: an output folder is required");
+  if (o.poses < 1 || o.poses > 100000)
+    bad("--poses: must be 1..100000, got " + std::to_string(o.poses));
+  checkCameraOptions(o.width, o.height, o.cameras);
+  if (!isMotionName(o.motion))
+    bad("--motion: unknown '" + o.motion + "' (known: " + motionNameList() + ")");
+  if (o.detail < 1 || o.detail > 4) bad("--detail: must be 1..4, got " + std::to_string(o.detail));
+  if (!(o.marker_radius_mm >= 0.5 && o.marker_radius_mm <= 5))
+    bad("--marker-radius: must be 0.5..5 mm, got " + std::to_string(o.marker_radius_mm));
+}
+
+void writeClipYaml(const fs::path& path, const ClipOptions& o, const StripePatternSpec& ps,
+                   int scanners) {
+  YAML::Emitter y;
+  y << YAML::BeginMap;
+  y << YAML::Key << "format" << YAML::Value << "handscan-clip/1";
+  y << YAML::Key << "generator" << YAML::Value << "handscan sim generate";
+  y << YAML::Key << "poses" << YAML::Value << o.poses;
+  y << YAML::Key << "cameras" << YAML::Value << o.cameras;
+  y << YAML::Key << "scanners" << YAML::Value << scanners;
+  y << YAML::Key << "width" << YAML::Value << o.width;
+  y << YAML::Key << "height" << YAML::Value << o.height;
+  y << YAML::Key << "seed" << YAML::Value << o.seed;
+  y << YAML::Key << "motion" << YAML::Value << o.motion;
+  y << YAML::Key << "detail" << YAML::Value << o.detail;
+  y << YAML::Key << "marker_radius_mm" << YAML::Value << o.marker_radius_mm;
+  y << YAML::Key << "pixel_format" << YAML::Value
+    << (o.format == PixelFormat::kBayerRG8 ? "BayerRG8" : "RGB8");
+  y << YAML::Key << "unlit_frames" << YAML::Value << o.unlit;
+  const auto& e = o.effects;
+  y << YAML::Key << "effects" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "projector" << YAML::Value << e.projector << YAML::Key << "shadows"
+    << YAML::Value << e.shadows << YAML::Key << "foreshortening" << YAML::Value << e.foreshortening
+    << YAML::Key << "ambient" << YAML::Value << e.ambient << YAML::Key << "markers" << YAML::Value
+    << e.markers << YAML::Key << "albedo_variation" << YAML::Value << e.albedo_variation
+    << YAML::Key << "subsurface" << YAML::Value << e.subsurface << YAML::Key << "defocus"
+    << YAML::Value << e.defocus << YAML::Key << "noise" << YAML::Value << e.noise;
+  y << YAML::EndMap;
+  y << YAML::Key << "pattern" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "type" << YAML::Value << "de Bruijn stripes" << YAML::Key << "alphabet"
+    << YAML::Value << ps.alphabet << YAML::Key << "window" << YAML::Value << ps.window << YAML::Key
+    << "period_px" << YAML::Value << ps.period << YAML::Key << "duty" << YAML::Value << ps.duty
+    << YAML::EndMap;
+  y << YAML::Key << "depth_maps" << YAML::Value
+    << "truth/depth/pose_NNNN/<camera>.npy: float32 HxW, z in the camera frame (mm), NaN = no "
+       "surface";
+  y << YAML::EndMap;
+  std::ofstream f(path);
+  f << y.c_str() << "\n";
+  if (!f) throw std::runtime_error(path.string() + ": cannot write");
+}
+
+}  // namespace
+
+cv::Mat toBgr(const cv::Mat& frame) {
+  if (frame.channels() == 3) return frame;
+  cv::Mat bgr;
+  // OpenCV names Bayer layouts by the second row: RGGB (R at (0,0)) is its "BayerBG".
+  cv::cvtColor(frame, bgr, cv::COLOR_BayerBG2BGR);
+  return bgr;
+}
+
+std::string poseDir(int pose) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "pose_%04d", pose);
+  return buf;
+}
+
+ClipSummary generateClip(const ClipOptions& o,
+                         const std::function<void(const ClipProgress&)>& progress) {
+  validate(o);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  PartialFolder folder(o.out, o.force);  // refuses an existing --out unless forced
+  const fs::path& tmp = folder.path();
+  fs::create_directories(tmp / "frames");
+  fs::create_directories(tmp / "truth" / "surface");
+  fs::create_directories(tmp / "truth" / "depth");
+  fs::create_directories(tmp / "truth" / "lit");
+
+  ClipSummary sum;
+  {
+    if (progress) progress({"mesh", 0, 1, elapsed()});
+    const HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
+    const SkinModel skin(hand, {voxelForDetail(o.detail), o.marker_radius_mm});
+    if (progress) progress({"mesh", 1, 1, elapsed()});
+
+    RigOptions ro;
+    ro.cameras = o.cameras;
+    ro.width = o.width;
+    ro.height = o.height;
+    ro.seed = o.seed;
+    const RigCalibration rig = makeRig(ro);
+    const StripePattern pattern;
+    saveRig(rig, tmp / "rig.yaml");
+    writeImage(tmp / "pattern.png", pattern.render());
+    skin.handModel().save(tmp / "hand.yaml");
+    int scanners = 0;
+    for (const auto& c : rig.cameras)
+      scanners += c.role == CameraRole::kScanner;
+    writeClipYaml(tmp / "clip.yaml", o, pattern.spec(), scanners);
+
+    std::ofstream seg_csv(tmp / "truth" / "segments.csv");
+    std::ofstream mk_csv(tmp / "truth" / "markers.csv");
+    std::ofstream jt_csv(tmp / "truth" / "joints.csv");
+    seg_csv << "pose,segment,qw,qx,qy,qz,tx,ty,tz\n";
+    mk_csv << "pose,segment,marker,x,y,z\n";
+    jt_csv << "pose,segment,flex_deg,abd_deg,twist_deg\n";
+    seg_csv.precision(9);
+    mk_csv.precision(9);
+    jt_csv.precision(6);
+
+    SceneRenderer renderer;
+    renderer.setProjector(rig.projector, &pattern);
+    RenderOptions ropt;
+    ropt.effects = o.effects;
+    ropt.format = o.format;
+    tbb::task_group writers;
+    for (int k = 0; k < o.poses; ++k) {
+      const HandPose pose = scriptedPose(hand, o.motion, k, o.poses, o.seed);
+      const PosedSkin posed = skin.pose(pose);
+      for (float d : posed.deform_mm)
+        sum.max_deform_mm = std::max(sum.max_deform_mm, std::abs(double(d)));
+      const auto& segs = hand.segments();
+      for (size_t s = 0; s < segs.size(); ++s) {
+        const Eigen::Isometry3d& T = pose.world_from_segment[s];
+        const Eigen::Quaterniond q = canonical(Eigen::Quaterniond(T.linear()));
+        seg_csv << k << ',' << segs[s].name << ',' << q.w() << ',' << q.x() << ',' << q.y() << ','
+                << q.z() << ',' << T.translation().x() << ',' << T.translation().y() << ','
+                << T.translation().z() << '\n';
+        const double r2d = 180.0 / M_PI;
+        jt_csv << k << ',' << segs[s].name << ',' << pose.angles[s][0] * r2d << ','
+               << pose.angles[s][1] * r2d << ',' << pose.angles[s][2] * r2d << '\n';
+      }
+      for (const auto& m : skin.markers()) {
+        const Eigen::Vector3d p = pose.world_from_segment[m.segment] * m.local_position;
+        mk_csv << k << ',' << segs[m.segment].name << ',' << m.name << ',' << p.x() << ',' << p.y()
+               << ',' << p.z() << '\n';
+      }
+      renderer.setScene(posed.mesh, posed.normals, skin.reference().vertices,
+                        o.effects.markers ? skin.markerDisks(pose) : std::vector<MarkerDisk>{});
+      const fs::path frames = tmp / "frames" / poseDir(k);
+      fs::create_directories(frames);
+      if (o.surface_truth) {
+        std::vector<int> seg_ids(skin.vertexSegment().begin(), skin.vertexSegment().end());
+        writePly(tmp / "truth" / "surface" / (poseDir(k) + ".ply"), posed.mesh,
+                 {{"deform_mm", posed.deform_mm}, {"nonrigid_mm", posed.nonrigid_mm}},
+                 {{"segment", seg_ids}});
+        ++sum.files;
+      }
+      for (size_t c = 0; c < rig.cameras.size(); ++c) {
+        const auto& cam = rig.cameras[c];
+        const bool truth = cam.role == CameraRole::kScanner;
+        ropt.noise_seed = (o.seed * 1000003ull + static_cast<uint64_t>(k)) * 257 + c;
+        auto view = std::make_shared<RenderedView>(renderer.render(cam, ropt, truth));
+        sum.rays += view->rays;
+        const fs::path depth_dir = tmp / "truth" / "depth" / poseDir(k);
+        const fs::path lit_dir = tmp / "truth" / "lit" / poseDir(k);
+        writers.run([view, frames, depth_dir, lit_dir, truth, name = cam.name] {
+          writeImage(frames / (name + ".png"), view->image);
+          if (truth) {
+            fs::create_directories(depth_dir);
+            fs::create_directories(lit_dir);
+            FloatImage d{view->depth.rows, view->depth.cols, {}};
+            d.data.assign(view->depth.begin<float>(), view->depth.end<float>());
+            writeNpy(depth_dir / (name + ".npy"), d);
+            writeImage(lit_dir / (name + ".png"), view->lit);
+          }
+        });
+        sum.files += truth ? 3 : 1;
+        if (o.unlit) {
+          // The same exposure with the projector dark: ambient light and the markers only.
+          RenderOptions dark = ropt;
+          dark.projector_on = false;
+          auto unlit = std::make_shared<RenderedView>(renderer.render(cam, dark, false));
+          sum.rays += unlit->rays;
+          writers.run([unlit, frames, name = cam.name] {
+            writeImage(frames / (name + "_unlit.png"), unlit->image);
+          });
+          ++sum.files;
+        }
+      }
+      writers.wait();
+      if (progress) progress({"render", k + 1, o.poses, elapsed()});
+    }
+    writers.wait();
+    seg_csv.close();
+    mk_csv.close();
+    jt_csv.close();
+    if (!seg_csv || !mk_csv || !jt_csv) throw std::runtime_error("cannot write truth CSV files");
+    sum.cameras = static_cast<int>(rig.cameras.size());
+    sum.scanners = scanners;
+    sum.markers = static_cast<int>(skin.markers().size());
+    sum.triangles = skin.reference().triangles.size();
+    sum.files += 8;
+  }
+  folder.commit();
+  sum.dir = folder.out();
+  sum.poses = o.poses;
+  sum.seconds = elapsed();
+  return sum;
+}
+
+int writeContactSheet(const fs::path& clip, int pose, const fs::path& out_png, int tile_width) {
+  const RigCalibration rig = loadRig(clip / "rig.yaml");
+  const fs::path frames = clip / "frames" / poseDir(pose);
+  if (!fs::is_directory(frames))
+    throw std::invalid_argument("--pose: " + std::to_string(pose) + " is not in " + clip.string() +
+                                " (no " + frames.string() + ")");
+  const int n = static_cast<int>(rig.cameras.size());
+  const int cols = static_cast<int>(std::ceil(std::sqrt(n * 1.5)));
+  const int rows = (n + cols - 1) / cols;
+  const auto& c0 = rig.cameras[0];
+  const int tw = tile_width, th = tile_width * c0.height / c0.width;
+  cv::Mat sheet(rows * th, cols * tw, CV_8UC3, cv::Scalar(24, 24, 24));
+  int placed = 0;
+  for (int i = 0; i < n; ++i) {
+    const auto& cam = rig.cameras[i];
+    const fs::path f = frames / (cam.name + ".png");
+    cv::Mat img = cv::imread(f.string(), cv::IMREAD_UNCHANGED);
+    if (img.empty()) continue;
+    cv::Mat tile;
+    cv::resize(toBgr(img), tile, cv::Size(tw, th), 0, 0, cv::INTER_AREA);
+    const std::string label = cam.name + (cam.role == CameraRole::kScanner ? " scanner" : "");
+    cv::putText(tile, label, {6, 18}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
+    tile.copyTo(sheet(cv::Rect((i % cols) * tw, (i / cols) * th, tw, th)));
+    ++placed;
+  }
+  if (placed == 0) throw std::runtime_error(frames.string() + ": no frames found");
+  if (!cv::imwrite(out_png.string(), sheet))
+    throw std::runtime_error(out_png.string() + ": cannot write");
+  return placed;
+}
+
+}  // namespace handscan::sim

@@ -1,0 +1,74 @@
+// Writes a simulated clip: calibration, hand model, rendered frames and ground truth.
+// Layout and formats: docs/sim.md.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+
+#include "simulator/renderer.h"
+
+namespace handscan::sim {
+
+struct ClipOptions {
+  std::filesystem::path out;
+  int poses = 20;
+  int width = 1600;
+  int height = 1200;
+  int cameras = 39;
+  uint64_t seed = 1;
+  std::string motion = "mixed";
+  int detail = 2;
+  double marker_radius_mm = 2.0;
+  PixelFormat format = PixelFormat::kBayerRG8;
+  RenderEffects effects;
+  bool surface_truth = true;  // truth/surface/pose_NNNN.ply
+  bool unlit = false;         // also frames with the projector off (cam_NN_unlit.png)
+  bool force = false;         // replace an existing clip at `out`
+};
+
+struct ClipProgress {
+  std::string stage;  // "mesh", "render"
+  int done = 0;
+  int total = 0;
+  double seconds = 0;
+};
+
+struct ClipSummary {
+  std::filesystem::path dir;
+  int poses = 0;
+  int cameras = 0;
+  int scanners = 0;
+  int markers = 0;
+  size_t triangles = 0;
+  size_t files = 0;
+  uint64_t rays = 0;
+  double seconds = 0;
+  double max_deform_mm = 0;
+};
+
+// Renders into a temporary folder beside `out` and renames it into place when complete, so
+// an interrupted run never leaves a half clip under the requested name. Throws
+// std::invalid_argument (naming the option) for bad options, std::runtime_error for I/O.
+// `pose_NNNN`: the folder of one pose under frames/ and truth/{depth,lit}/ (docs/sim.md).
+std::string poseDir(int pose);
+
+// A frame as clips store it: PNG, fast compression. Throws std::runtime_error naming the file.
+void writeFramePng(const std::filesystem::path& path, const cv::Mat& image);
+
+// Throws std::invalid_argument naming --width, --height or --cameras when out of range.
+void checkCameraOptions(int width, int height, int cameras);
+
+ClipSummary generateClip(const ClipOptions& options,
+                         const std::function<void(const ClipProgress&)>& progress = {});
+
+// One picture of all views of one pose, demosaicked and labelled, for people to look at.
+// Returns the number of views placed.
+int writeContactSheet(const std::filesystem::path& clip, int pose,
+                      const std::filesystem::path& out_png, int tile_width = 400);
+
+// Demosaics a BayerRG8 frame (R at (0,0)) to BGR; passes colour frames through.
+cv::Mat toBgr(const cv::Mat& frame);
+
+}  // namespace handscan::sim

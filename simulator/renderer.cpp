@@ -1,0 +1,325 @@
+#include "simulator/renderer.h"
+
+#include <embree3/rtcore.h>
+#include <spdlog/spdlog.h>
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+#include <random>
+#include <stdexcept>
+
+namespace handscan::sim {
+namespace {
+
+const Eigen::Vector3f kSkin(0.78f, 0.52f, 0.43f);        // linear RGB albedo
+const Eigen::Vector3f kMarkerGlow(0.08f, 0.92f, 0.06f);  // emitted under black light
+const Eigen::Vector3f kAmbient(0.05f, 0.05f, 0.07f);     // black light, slightly violet
+constexpr float kMarkerReflect = 0.25f;   // marker film reflects some projector light
+constexpr float kProjectorPower = 0.95f;  // irradiance at the reference distance
+constexpr double kShadowBias = 0.02;      // mm off the surface along the normal
+
+void embreeError(void*, RTCError code, const char* message) {
+  spdlog::error("embree error {}: {}", static_cast<int>(code), message ? message : "");
+}
+
+// Smooth value noise in [0, 1] (trilinear interpolation of hashed lattice values).
+float hash3(int x, int y, int z) {
+  uint32_t h = static_cast<uint32_t>(x) * 73856093u ^ static_cast<uint32_t>(y) * 19349663u ^
+               static_cast<uint32_t>(z) * 83492791u;
+  h ^= h >> 13;
+  h *= 0x5bd1e995u;
+  h ^= h >> 15;
+  return static_cast<float>(h & 0xffffff) / static_cast<float>(0xffffff);
+}
+float valueNoise(const Eigen::Vector3f& p) {
+  const Eigen::Vector3f f = p.array().floor();
+  const Eigen::Vector3f t = p - f;
+  const Eigen::Vector3f s = t.array() * t.array() * (3.f - 2.f * t.array());
+  const int x = static_cast<int>(f.x()), y = static_cast<int>(f.y()), z = static_cast<int>(f.z());
+  float acc = 0;
+  for (int c = 0; c < 8; ++c) {
+    const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
+    const float w = (dx ? s.x() : 1 - s.x()) * (dy ? s.y() : 1 - s.y()) * (dz ? s.z() : 1 - s.z());
+    acc += w * hash3(x + dx, y + dy, z + dz);
+  }
+  return acc;
+}
+
+}  // namespace
+
+struct SceneRenderer::Impl {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  std::vector<float> vertices;  // padded: Embree reads 16 bytes for the last vertex
+  std::vector<uint32_t> indices;
+  std::vector<Eigen::Vector3f> normals;
+  std::vector<Eigen::Vector3f> reference;
+  std::vector<float> disk_vertices;  // padded like `vertices`
+  std::vector<uint32_t> disk_indices;
+  std::vector<Eigen::Vector3f> disk_normals;  // per disk triangle
+  PinholeModel projector;
+  const StripePattern* pattern = nullptr;
+  Eigen::Vector3d projector_center = Eigen::Vector3d::Zero();
+  double projector_distance = 560;
+
+  bool occluded(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
+    const Eigen::Vector3d d = to - from;
+    const double len = d.norm();
+    RTCRay ray{};
+    ray.org_x = static_cast<float>(from.x());
+    ray.org_y = static_cast<float>(from.y());
+    ray.org_z = static_cast<float>(from.z());
+    ray.dir_x = static_cast<float>(d.x() / len);
+    ray.dir_y = static_cast<float>(d.y() / len);
+    ray.dir_z = static_cast<float>(d.z() / len);
+    ray.tnear = 0.f;
+    ray.tfar = static_cast<float>(len);
+    ray.mask = 0xffffffff;
+    ray.flags = 0;
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    rtcOccluded1(scene, &ctx, &ray);
+    return ray.tfar < 0;
+  }
+
+  // Casts one camera ray; returns false on a miss.
+  bool intersect(const Eigen::Vector3d& org, const Eigen::Vector3d& dir, RTCRayHit& rh,
+                 RTCIntersectContext& ctx) const {
+    rh.ray.org_x = static_cast<float>(org.x());
+    rh.ray.org_y = static_cast<float>(org.y());
+    rh.ray.org_z = static_cast<float>(org.z());
+    rh.ray.dir_x = static_cast<float>(dir.x());
+    rh.ray.dir_y = static_cast<float>(dir.y());
+    rh.ray.dir_z = static_cast<float>(dir.z());
+    rh.ray.tnear = 0.f;
+    rh.ray.tfar = std::numeric_limits<float>::infinity();
+    rh.ray.mask = 0xffffffff;
+    rh.ray.flags = 0;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(scene, &ctx, &rh);
+    return rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
+  }
+};
+
+SceneRenderer::SceneRenderer() : impl_(std::make_unique<Impl>()) {
+  impl_->device = rtcNewDevice(nullptr);
+  if (!impl_->device) throw std::runtime_error("embree: cannot create a device");
+  rtcSetDeviceErrorFunction(impl_->device, embreeError, nullptr);
+}
+
+SceneRenderer::~SceneRenderer() {
+  if (impl_->scene) rtcReleaseScene(impl_->scene);
+  rtcReleaseDevice(impl_->device);
+}
+
+namespace {
+constexpr int kDiskSides = 48;  // a regular polygon: its centroid is the disk centre
+constexpr unsigned kSkinGeometry = 0;
+
+void attachTriangles(RTCDevice device, RTCScene scene, const std::vector<float>& vertices,
+                     const std::vector<uint32_t>& indices) {
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices.data(), 0,
+                             3 * sizeof(float), (vertices.size() - 1) / 3);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices.data(), 0,
+                             3 * sizeof(uint32_t), indices.size() / 3);
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(scene, geom);
+  rtcReleaseGeometry(geom);
+}
+}  // namespace
+
+void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& normals,
+                             const std::vector<Eigen::Vector3f>& reference_positions,
+                             const std::vector<MarkerDisk>& markers) {
+  Impl& m = *impl_;
+  if (m.scene) rtcReleaseScene(m.scene);
+  m.vertices.assign(mesh.vertices.size() * 3 + 1, 0.f);
+  for (size_t i = 0; i < mesh.vertices.size(); ++i)
+    for (int k = 0; k < 3; ++k)
+      m.vertices[3 * i + k] = mesh.vertices[i][k];
+  m.indices.resize(mesh.triangles.size() * 3);
+  for (size_t i = 0; i < mesh.triangles.size(); ++i)
+    for (int k = 0; k < 3; ++k)
+      m.indices[3 * i + k] = static_cast<uint32_t>(mesh.triangles[i][k]);
+  m.normals = normals;
+  m.reference = reference_positions;
+  m.disk_vertices.clear();
+  m.disk_indices.clear();
+  m.disk_normals.clear();
+  for (const auto& d : markers) {
+    const Eigen::Vector3f u = d.normal.unitOrthogonal(), v = d.normal.cross(u);
+    const uint32_t base = static_cast<uint32_t>(m.disk_vertices.size() / 3);
+    auto push = [&](const Eigen::Vector3f& p) {
+      m.disk_vertices.insert(m.disk_vertices.end(), {p.x(), p.y(), p.z()});
+    };
+    push(d.center);
+    // Circumscribed polygon of the same area as the disk.
+    const float R =
+        d.radius *
+        std::sqrt(static_cast<float>(2 * M_PI / kDiskSides / std::sin(2 * M_PI / kDiskSides)));
+    for (int k = 0; k < kDiskSides; ++k) {
+      const float a = static_cast<float>(2 * M_PI * k / kDiskSides);
+      push(d.center + R * (std::cos(a) * u + std::sin(a) * v));
+    }
+    for (int k = 0; k < kDiskSides; ++k) {
+      m.disk_indices.insert(m.disk_indices.end(),
+                            {base, base + 1 + k, base + 1 + (k + 1) % kDiskSides});
+      m.disk_normals.push_back(d.normal);
+    }
+  }
+  m.disk_vertices.push_back(0.f);
+
+  m.scene = rtcNewScene(m.device);
+  rtcSetSceneBuildQuality(m.scene, RTC_BUILD_QUALITY_MEDIUM);
+  attachTriangles(m.device, m.scene, m.vertices, m.indices);  // geometry 0: skin
+  if (!markers.empty()) attachTriangles(m.device, m.scene, m.disk_vertices, m.disk_indices);
+  rtcCommitScene(m.scene);
+}
+
+void SceneRenderer::setProjector(const PinholeModel& projector, const StripePattern* pattern) {
+  impl_->projector = projector;
+  impl_->pattern = pattern;
+  impl_->projector_center = projector.center();
+  impl_->projector_distance = impl_->projector_center.norm();
+}
+
+bool SceneRenderer::visible(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
+  return !impl_->occluded(from, to);
+}
+
+RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptions& o,
+                                   bool with_truth) const {
+  const Impl& m = *impl_;
+  if (!m.scene) throw std::logic_error("SceneRenderer::render before setScene");
+  const int W = camera.width, H = camera.height;
+  const RenderEffects& fx = o.effects;
+  const bool projector = fx.projector && o.projector_on && m.pattern != nullptr;
+  cv::Mat proj(H, W, CV_32FC3, cv::Scalar::all(0));  // projector light, before subsurface blur
+  cv::Mat base(H, W, CV_32FC3, cv::Scalar::all(0));  // ambient and marker glow
+  RenderedView out;
+  if (with_truth) {
+    out.depth.create(H, W, CV_32F);
+    out.depth.setTo(std::numeric_limits<float>::quiet_NaN());
+    out.lit = cv::Mat::zeros(H, W, CV_8U);
+  }
+  const Eigen::Vector3d org = camera.center();
+  std::atomic<uint64_t> rays{0};
+  tbb::parallel_for(0, H, [&](int y) {
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    uint64_t row_rays = 0;
+    auto* prow = proj.ptr<cv::Vec3f>(y);
+    auto* brow = base.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < W; ++x) {
+      const Eigen::Vector3d dir = camera.pixelRay(x, y);
+      RTCRayHit rh{};
+      ++row_rays;
+      if (!m.intersect(org, dir, rh, ctx)) continue;
+      const Eigen::Vector3d p = org + static_cast<double>(rh.ray.tfar) * dir;
+      const bool on_marker = rh.hit.geomID != kSkinGeometry;
+      Eigen::Vector3f n, albedo = kSkin;
+      if (on_marker) {
+        n = m.disk_normals[rh.hit.primID];
+      } else {
+        const uint32_t* tri = &m.indices[3 * rh.hit.primID];
+        const float bu = rh.hit.u, bv = rh.hit.v, bw = 1.f - bu - bv;
+        n = (bw * m.normals[tri[0]] + bu * m.normals[tri[1]] + bv * m.normals[tri[2]]).normalized();
+        if (fx.albedo_variation) {
+          const Eigen::Vector3f ref =
+              bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
+          const float v = 0.65f * valueNoise(ref / 7.f) +
+                          0.35f * valueNoise(ref / 2.3f + Eigen::Vector3f::Constant(17.f));
+          albedo *= 0.82f + 0.36f * v;
+        }
+      }
+      if (n.cast<double>().dot(dir) > 0) n = -n;
+      if (with_truth) out.depth.at<float>(y, x) = static_cast<float>(camera.toCamera(p).z());
+      Eigen::Vector3f reflect = on_marker ? Eigen::Vector3f::Constant(kMarkerReflect) : albedo;
+      Eigen::Vector3f b = Eigen::Vector3f::Zero();
+      if (fx.ambient) b += reflect.cwiseProduct(kAmbient);
+      if (on_marker) b += kMarkerGlow;
+      brow[x] = cv::Vec3f(b.z(), b.y(), b.x());  // BGR
+
+      // Projector light: inside its image, facing it, and (with shadows) unoccluded.
+      const Eigen::Vector3d pc = m.projector.toCamera(p);
+      if (pc.z() <= 0) continue;
+      const auto uv = m.projector.project(p);
+      if (!uv || uv->x() < -0.5 || uv->y() < -0.5 || uv->x() > m.projector.width - 0.5 ||
+          uv->y() > m.projector.height - 0.5)
+        continue;
+      const Eigen::Vector3d to_light = m.projector_center - p;
+      const double dist = to_light.norm();
+      const double cos_i = n.cast<double>().dot(to_light / dist);
+      if (cos_i <= 0) continue;
+      if (fx.shadows) {
+        ++row_rays;
+        if (m.occluded(p + kShadowBias * n.cast<double>(), m.projector_center)) continue;
+      }
+      if (with_truth) out.lit.at<uint8_t>(y, x) = 255;
+      if (!projector) continue;
+      const auto rgb = m.pattern->rgb(uv->x());
+      double e = kProjectorPower * std::pow(m.projector_distance / dist, 2);
+      if (fx.foreshortening) e *= cos_i;
+      const Eigen::Vector3f l =
+          static_cast<float>(e) * reflect.cwiseProduct(Eigen::Vector3f(rgb[0], rgb[1], rgb[2]));
+      prow[x] = cv::Vec3f(l.z(), l.y(), l.x());
+    }
+    rays += row_rays;
+  });
+  out.rays = rays;
+  if (fx.subsurface && o.subsurface_sigma_px > 0)
+    cv::GaussianBlur(proj, proj, cv::Size(), o.subsurface_sigma_px);
+  out.image = exposeSensor(proj + base, o);
+  return out;
+}
+
+cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o) {
+  const int H = radiance.rows, W = radiance.cols;
+  cv::Mat image;
+  if (o.effects.defocus && o.defocus_sigma_px > 0)
+    cv::GaussianBlur(radiance, radiance, cv::Size(), o.defocus_sigma_px);
+
+  // Sensor: linear radiance → DN, noise, 8 bits, then the colour filter array.
+  std::mt19937_64 rng(o.noise_seed);
+  std::normal_distribution<float> gauss(0.f, 1.f);
+  const float gain = static_cast<float>(255.0 * o.exposure);
+  if (o.format == PixelFormat::kBayerRG8) {
+    image.create(H, W, CV_8U);
+    for (int y = 0; y < H; ++y) {
+      const auto* r = radiance.ptr<cv::Vec3f>(y);
+      auto* dst = image.ptr<uint8_t>(y);
+      for (int x = 0; x < W; ++x) {
+        // RGGB: R at (even, even), B at (odd, odd), G elsewhere. Channel index in BGR.
+        const int ch = (y % 2 == 0) ? (x % 2 == 0 ? 2 : 1) : (x % 2 == 0 ? 1 : 0);
+        float dn = gain * r[x][ch];
+        if (o.effects.noise)
+          dn += gauss(rng) * std::sqrt(static_cast<float>(o.shot_noise) * std::max(dn, 0.f) +
+                                       static_cast<float>(o.read_noise_dn * o.read_noise_dn));
+        dst[x] = cv::saturate_cast<uint8_t>(std::lround(dn));
+      }
+    }
+  } else {
+    image.create(H, W, CV_8UC3);
+    for (int y = 0; y < H; ++y) {
+      const auto* r = radiance.ptr<cv::Vec3f>(y);
+      auto* dst = image.ptr<cv::Vec3b>(y);
+      for (int x = 0; x < W; ++x)
+        for (int c = 0; c < 3; ++c) {
+          float dn = gain * r[x][c];
+          if (o.effects.noise)
+            dn += gauss(rng) * std::sqrt(static_cast<float>(o.shot_noise) * std::max(dn, 0.f) +
+                                         static_cast<float>(o.read_noise_dn * o.read_noise_dn));
+          dst[x][c] = cv::saturate_cast<uint8_t>(std::lround(dn));
+        }
+    }
+  }
+  return image;
+}
+
+}  // namespace handscan::sim
