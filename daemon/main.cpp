@@ -24,6 +24,7 @@
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/session.h"
+#include "store/manifest.h"
 #include "store/reader.h"
 
 namespace {
@@ -178,10 +179,9 @@ int main(int argc, char** argv) {
   for (const auto& e : std::filesystem::directory_iterator(config.storage_root / "sessions", ec)) {
     if (!std::filesystem::exists(e.path() / "store.json")) continue;
     try {
-      std::ifstream f(e.path() / "manifest.json");
-      const auto m = nlohmann::json::parse(f);
-      const std::string state = m.value("state", "");
-      if (state != "starting" && state != "running" && state != "stopping") continue;
+      const auto m = handscan::store::SessionManifest::read(e.path());
+      if (!m || !handscan::store::isUnfinished(m->state())) continue;
+      const std::string state = m->stateName();
       const auto rep = handscan::store::repairSession(e.path());
       spdlog::warn(
           "handscand: session {} was left {}: marked interrupted; {} sets recorded, {} recovered "

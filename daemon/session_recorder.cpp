@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "core/rigid.h"
+#include "store/manifest.h"
 
 namespace handscan {
 namespace fs = std::filesystem;
@@ -177,7 +178,7 @@ void SessionRecorder::releaseReserve() {
 
 void SessionRecorder::writeManifest(const nlohmann::json& manifest) {
   try {
-    store::writeFileAtomic(options_.dir / "manifest.json", manifest.dump(2) + "\n");
+    store::SessionManifest(manifest).write(options_.dir);
   } catch (const store::StoreError& e) {
     throw std::runtime_error(e.what());
   }

@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "core/calibration.h"
+#include "store/manifest.h"
 
 namespace handscan::store {
 namespace fs = std::filesystem;
@@ -182,20 +183,14 @@ void Recording::openClip() {
 }
 
 void Recording::openSession() {
-  const fs::path mpath = folder_ / "manifest.json";
-  nlohmann::json m;
-  {
-    // A damaged manifest costs its facts (the rate, the clip), not the recording: the store and
-    // the tables are read without it, as the Python reader does.
-    std::ifstream f(mpath);
-    try {
-      m = nlohmann::json::parse(f);
-      if (!m.is_object()) throw std::invalid_argument("not a JSON object");
-    } catch (const std::exception& e) {
-      problems_.push_back(mpath.string() + ": unreadable (" + e.what() +
-                          "): the session is read without it");
-      m = nlohmann::json::object();
-    }
+  const fs::path mpath = folder_ / kManifestFile;
+  nlohmann::json m = nlohmann::json::object();
+  // A damaged manifest costs its facts (the rate, the clip), not the recording: the store and
+  // the tables are read without it, as the Python reader does.
+  try {
+    if (auto read = SessionManifest::read(folder_)) m = std::move(read->json());
+  } catch (const ManifestError& e) {
+    problems_.push_back(std::string(e.what()) + ": the session is read without it");
   }
   calibration_file_ = "calibration.yaml";
   if (m.contains("calibration") && m["calibration"].is_string() &&

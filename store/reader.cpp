@@ -16,6 +16,8 @@
 #include <set>
 #include <sstream>
 
+#include "store/manifest.h"
+
 namespace handscan::store {
 namespace fs = std::filesystem;
 
@@ -354,24 +356,20 @@ RepairReport repairSession(const fs::path& session,
     rep.log_rewritten = true;
   }
 
-  const fs::path mp = session / "manifest.json";
-  if (std::ifstream f(mp); f) {
-    nlohmann::json m;
-    try {
-      m = nlohmann::json::parse(f);
-      if (!m.is_object()) throw std::invalid_argument("not a JSON object");
-    } catch (const std::exception& e) {
-      // The log is repaired all the same; the manifest is left as it is, and said so.
-      rep.problems.push_back(mp.string() + ": unreadable, left as it is: " + e.what());
-      return rep;
-    }
-    rep.previous_state = m.contains("state") && m["state"].is_string()
-                             ? m["state"].get<std::string>()
-                             : std::string();
-    const bool unfinished = rep.previous_state == "starting" || rep.previous_state == "running" ||
-                            rep.previous_state == "stopping";
+  std::optional<SessionManifest> manifest;
+  try {
+    manifest = SessionManifest::read(session);
+  } catch (const ManifestError& e) {
+    // The log is repaired all the same; the manifest is left as it is, and said so.
+    rep.problems.push_back(std::string(e.what()) + ": left as it is");
+    return rep;
+  }
+  if (manifest) {
+    nlohmann::json& m = manifest->json();
+    rep.previous_state = manifest->stateName();
+    const bool unfinished = isUnfinished(manifest->state());
     if (unfinished || rep.log_rewritten) {
-      if (unfinished) m["state"] = "interrupted";
+      if (unfinished) manifest->setState(ManifestState::kInterrupted);
       // The counts the killed daemon last wrote lag behind its log: the log's count now.
       if (m.contains("store") && m["store"].is_object()) {
         size_t recorded = rep.recovered;
@@ -388,7 +386,7 @@ RepairReport repairSession(const fs::path& session,
                      {"recovered", rep.recovered},
                      {"incomplete", rep.incomplete},
                      {"bad_records", rep.bad_records}};
-      writeFileAtomic(mp, m.dump(2) + "\n");
+      manifest->write(session);
     }
   }
   return rep;

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "recording/recording.h"
+#include "store/manifest.h"
 
 namespace handscan::cli {
 namespace {
@@ -46,14 +47,14 @@ std::string folderName(const fs::path& p) {
   return n.string();
 }
 
-json readManifest(const fs::path& session) {
-  std::ifstream f(session / "manifest.json");
-  if (!f) return json::object();
+// The manifest, or an empty one when it is missing or damaged (the Recording's problems say
+// which).
+store::SessionManifest readManifest(const fs::path& session) {
   try {
-    return json::parse(f);
-  } catch (const json::exception&) {
-    return json::object();
+    if (auto m = store::SessionManifest::read(session)) return std::move(*m);
+  } catch (const store::ManifestError&) {
   }
+  return store::SessionManifest();
 }
 
 void runRepair(const SessionArgs& a) {
@@ -80,14 +81,14 @@ void runShow(const SessionArgs& a) {
   const store::Recording rec(a.session);
   if (rec.kind() != store::RecordingKind::kSession)
     throw std::invalid_argument(a.session.string() + ": a clip, not a session (clip.yaml)");
-  const json m = readManifest(a.session);
+  const store::SessionManifest m = readManifest(a.session);
   const store::SessionReader* reader = rec.reader();
 
   json j;
   j["session"] = a.session.string();
-  j["name"] = m.value("name", a.session.filename().string());
-  j["state"] = m.value("state", "");
-  if (m.contains("error")) j["error"] = m["error"];
+  j["name"] = m.name(a.session.filename().string());
+  j["state"] = m.stateName();
+  if (m.json().contains("error")) j["error"] = m.json()["error"];
   j["rate_hz"] = rec.rateHz();
   j["store"] = reader != nullptr;
   // Sets: every trigger known, recorded or not and why.
@@ -164,7 +165,7 @@ void runShow(const SessionArgs& a) {
   } else {
     std::printf("session %s: %s%s\n", j["name"].get<std::string>().c_str(),
                 j["state"].get<std::string>().c_str(),
-                m.contains("error") ? (" (" + m["error"].dump() + ")").c_str() : "");
+                j.contains("error") ? (" (" + j["error"].dump() + ")").c_str() : "");
     std::printf("  %zu sets at %g Hz: %zu recorded (%zu partial), %zu without frames\n",
                 rec.sets().size(), rec.rateHz(), recorded, partial, rec.sets().size() - recorded);
     for (const auto& [cause, n] : by_cause) {

@@ -14,6 +14,7 @@
 #include "core/printable.h"
 #include "daemon/service/preflight.h"
 #include "daemon/service/result_encoding.h"
+#include "store/manifest.h"
 
 namespace handscan::service {
 namespace {
@@ -41,12 +42,22 @@ std::string num(double v) {
 }
 
 v1::SessionState stateOf(const std::string& s) {
-  if (s == "starting") return v1::SESSION_STATE_STARTING;
-  if (s == "running") return v1::SESSION_STATE_RUNNING;
-  if (s == "stopping") return v1::SESSION_STATE_STOPPING;
-  if (s == "finished") return v1::SESSION_STATE_FINISHED;
-  if (s == "failed") return v1::SESSION_STATE_FAILED;
-  if (s == "interrupted") return v1::SESSION_STATE_INTERRUPTED;
+  switch (store::parseManifestState(s)) {
+    case store::ManifestState::kStarting:
+      return v1::SESSION_STATE_STARTING;
+    case store::ManifestState::kRunning:
+      return v1::SESSION_STATE_RUNNING;
+    case store::ManifestState::kStopping:
+      return v1::SESSION_STATE_STOPPING;
+    case store::ManifestState::kFinished:
+      return v1::SESSION_STATE_FINISHED;
+    case store::ManifestState::kFailed:
+      return v1::SESSION_STATE_FAILED;
+    case store::ManifestState::kInterrupted:
+      return v1::SESSION_STATE_INTERRUPTED;
+    case store::ManifestState::kUnknown:
+      break;
+  }
   return v1::SESSION_STATE_UNSPECIFIED;
 }
 
@@ -78,19 +89,17 @@ v1::SessionInfo infoFromJson(const nlohmann::json& m, const fs::path& dir);
 // fields have other types than the daemon writes, gives the session with an error saying so,
 // never an exception out of ListSessions.
 std::optional<v1::SessionInfo> infoFromManifest(const fs::path& dir) {
-  std::ifstream f(dir / "manifest.json");
-  if (!f) return std::nullopt;
-  nlohmann::json m;
   try {
-    m = nlohmann::json::parse(f);
-    if (!m.is_object()) throw std::invalid_argument("not a JSON object");
-    return infoFromJson(m, dir);
+    const auto m = store::SessionManifest::read(dir);
+    if (!m) return std::nullopt;
+    return infoFromJson(m->json(), dir);
   } catch (const std::exception& e) {
     v1::SessionInfo i;
     i.set_name(dir.filename().string());
     i.set_path(dir.string());
-    i.set_state(stateOf(""));
-    i.set_error((dir / "manifest.json").string() + ": unreadable: " + printable(e.what(), 200));
+    i.set_state(v1::SESSION_STATE_UNSPECIFIED);
+    i.set_error((dir / store::kManifestFile).string() +
+                ": unreadable: " + printable(e.what(), 200));
     return i;
   }
 }

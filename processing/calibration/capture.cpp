@@ -10,6 +10,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "store/manifest.h"
+
 namespace handscan::calib {
 namespace fs = std::filesystem;
 
@@ -58,15 +60,11 @@ CalibrationTarget loadTarget(const fs::path& yaml) {
 
 std::optional<CalibrationTarget> recordingTarget(const store::Recording& rec) {
   if (fs::exists(rec.folder() / "target.yaml")) return loadTarget(rec.folder() / "target.yaml");
-  const fs::path manifest = rec.folder() / "manifest.json";
-  if (rec.kind() != store::RecordingKind::kSession || !fs::exists(manifest)) return std::nullopt;
-  nlohmann::json m;
-  try {
-    std::ifstream f(manifest);
-    m = nlohmann::json::parse(f);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::invalid_argument(manifest.string() + ": " + e.what());
-  }
+  const fs::path manifest = rec.folder() / store::kManifestFile;
+  if (rec.kind() != store::RecordingKind::kSession) return std::nullopt;
+  const auto read = store::SessionManifest::read(rec.folder());  // ManifestError: invalid_argument
+  if (!read) return std::nullopt;
+  const nlohmann::json& m = read->json();
   const auto md = m.find("metadata");
   if (md == m.end() || !md->is_object() || !md->contains("board")) return std::nullopt;
   const std::string where = manifest.string() + ": metadata.";

@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "recording/recording.h"
+#include "store/manifest.h"
 #include "store/reader.h"
 #include "store/writer.h"
 
@@ -528,6 +529,44 @@ TEST_F(StoreTest, ALogThatLostCommittedSetsContradictsFramesetsAndNamesRepair) {
 }
 
 // A damaged manifest costs its facts, not the recording (the Python reader opens it too).
+// The one reader of manifest.json: nothing for none, an error naming the file for a damaged
+// one, and typed fields that read a value of another type as missing.
+TEST_F(StoreTest, TheManifestHasOneReaderAndOneErrorPolicy) {
+  EXPECT_FALSE(SessionManifest::read(dir_).has_value()) << "no manifest";
+  const fs::path path = dir_ / "manifest.json";
+  for (const std::string bad : {"{\"name\": ", "[1, 2]", "\"text\"", ""}) {
+    std::ofstream(path) << bad;
+    try {
+      SessionManifest::read(dir_);
+      ADD_FAILURE() << "read '" << bad << "'";
+    } catch (const ManifestError& e) {
+      EXPECT_THAT(e.what(), ::testing::HasSubstr(path.string())) << bad;
+    }
+  }
+  std::ofstream(path) << R"({"name": 7, "state": "running", "error": ["x"], "rate_hz": 60,
+                             "metadata": {"board": "charuco:9x7:20:15"}, "store": 3})";
+  SessionManifest m = *SessionManifest::read(dir_);
+  EXPECT_EQ(m.name("fallback"), "fallback") << "a name that is not a string";
+  EXPECT_EQ(m.error(), "");
+  EXPECT_EQ(m.state(), ManifestState::kRunning);
+  EXPECT_TRUE(isUnfinished(m.state()));
+  EXPECT_EQ(m.integer("rate_hz"), 60);
+  EXPECT_EQ(m.integer("name", -1), 7);
+  ASSERT_NE(m.object("metadata"), nullptr);
+  EXPECT_EQ(m.object("store"), nullptr) << "3 is not an object";
+  m.setState(ManifestState::kInterrupted);
+  m.write(dir_);
+  const SessionManifest again = *SessionManifest::read(dir_);
+  EXPECT_EQ(again.stateName(), "interrupted");
+  EXPECT_FALSE(isUnfinished(again.state()));
+  EXPECT_EQ(again.json()["metadata"]["board"], "charuco:9x7:20:15");
+  EXPECT_FALSE(fs::exists(dir_ / "manifest.json.tmp"));
+  for (const char* s : {"starting", "running", "stopping", "finished", "failed", "interrupted"})
+    EXPECT_STREQ(toString(parseManifestState(s)), s);
+  EXPECT_EQ(parseManifestState("Running"), ManifestState::kUnknown);
+  EXPECT_EQ(parseManifestState(""), ManifestState::kUnknown);
+}
+
 TEST_F(StoreTest, ABadManifestStillOpensAnIntactStore) {
   writeSession(dir_, 3);
   std::ofstream(dir_ / "manifest.json") << "{\"name\": \"t\", \"sta";

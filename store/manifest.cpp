@@ -1,0 +1,103 @@
+#include "store/manifest.h"
+
+#include <fstream>
+
+#include "store/layout.h"
+
+namespace handscan::store {
+
+namespace fs = std::filesystem;
+
+const char* toString(ManifestState state) {
+  switch (state) {
+    case ManifestState::kUnknown:
+      return "";
+    case ManifestState::kStarting:
+      return "starting";
+    case ManifestState::kRunning:
+      return "running";
+    case ManifestState::kStopping:
+      return "stopping";
+    case ManifestState::kFinished:
+      return "finished";
+    case ManifestState::kFailed:
+      return "failed";
+    case ManifestState::kInterrupted:
+      return "interrupted";
+  }
+  return "";
+}
+
+ManifestState parseManifestState(std::string_view name) {
+  for (ManifestState s :
+       {ManifestState::kStarting, ManifestState::kRunning, ManifestState::kStopping,
+        ManifestState::kFinished, ManifestState::kFailed, ManifestState::kInterrupted})
+    if (name == toString(s)) return s;
+  return ManifestState::kUnknown;
+}
+
+bool isUnfinished(ManifestState state) {
+  return state == ManifestState::kStarting || state == ManifestState::kRunning ||
+         state == ManifestState::kStopping;
+}
+
+SessionManifest::SessionManifest(nlohmann::json doc) : doc_(std::move(doc)) {
+  if (!doc_.is_object()) throw ManifestError("a session manifest is a JSON object");
+}
+
+std::optional<SessionManifest> SessionManifest::read(const fs::path& session) {
+  const fs::path path = session / kManifestFile;
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return std::nullopt;
+  std::ifstream f(path);
+  if (!f) throw ManifestError(path.string() + ": cannot be read");
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(f);
+  } catch (const nlohmann::json::exception& e) {
+    throw ManifestError(path.string() + ": not JSON (" + e.what() + ")");
+  }
+  if (!doc.is_object()) throw ManifestError(path.string() + ": not a JSON object");
+  return SessionManifest(std::move(doc));
+}
+
+void SessionManifest::write(const fs::path& session) const {
+  writeFileAtomic(session / kManifestFile, doc_.dump(2) + "\n");
+}
+
+ManifestState SessionManifest::state() const {
+  return parseManifestState(stateName());
+}
+
+std::string SessionManifest::stateName() const {
+  return text("state");
+}
+
+void SessionManifest::setState(ManifestState state) {
+  doc_["state"] = toString(state);
+}
+
+std::string SessionManifest::name(const std::string& otherwise) const {
+  return text("name", otherwise);
+}
+
+std::string SessionManifest::error() const {
+  return text("error");
+}
+
+std::string SessionManifest::text(const char* key, const std::string& otherwise) const {
+  const auto it = doc_.find(key);
+  return it != doc_.end() && it->is_string() ? it->get<std::string>() : otherwise;
+}
+
+int64_t SessionManifest::integer(const char* key, int64_t otherwise) const {
+  const auto it = doc_.find(key);
+  return it != doc_.end() && it->is_number_integer() ? it->get<int64_t>() : otherwise;
+}
+
+const nlohmann::json* SessionManifest::object(const char* key) const {
+  const auto it = doc_.find(key);
+  return it != doc_.end() && it->is_object() ? &*it : nullptr;
+}
+
+}  // namespace handscan::store
