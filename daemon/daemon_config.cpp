@@ -8,6 +8,8 @@
 #include <set>
 #include <type_traits>
 
+#include "daemon/stages.h"
+
 namespace handscan {
 namespace fs = std::filesystem;
 namespace {
@@ -348,14 +350,14 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
             {"threads", "max_in_flight", "set_timeout_ms", "ring", "realtime", "arm_ms", "stages"});
     if (const YAML::Node st = p["stages"]) {
       if (!st.IsSequence() || st.size() == 0)
-        r.fail("pipeline.stages", "expected a list of stages: frame-stats, markers, oneshot");
+        r.fail("pipeline.stages", "expected a list of stages: " + stageNameList());
       c.stages.clear();
       for (size_t i = 0; i < st.size(); ++i) {
         const std::string name =
             r.scalarItem(st[i], "pipeline.stages[" + std::to_string(i) + "]", "a stage name");
-        if (name != "frame-stats" && name != "markers" && name != "oneshot")
+        if (!findStage(name))
           r.fail("pipeline.stages[" + std::to_string(i) + "]",
-                 "unknown stage '" + name + "' (known: frame-stats, markers, oneshot)");
+                 "unknown stage '" + name + "' (known: " + stageNameList() + ")");
         c.stages.push_back(name);
       }
     }

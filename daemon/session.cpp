@@ -12,6 +12,7 @@
 #include "core/printable.h"
 #include "daemon/marker_stage.h"
 #include "daemon/oneshot_stage.h"
+#include "daemon/stages.h"
 
 namespace handscan {
 namespace fs = std::filesystem;
@@ -84,14 +85,25 @@ void Session::start(const SessionSpec& spec) {
   spec_ = spec;
   state_ = SessionState::kStarting;
   const size_t n = rig_->cameras.size();
-  if (const std::string why = sessionNameProblem(spec.name); spec.record && !why.empty()) {
-    fail("name: " + why);
-    throw SessionError(error_);
-  }
-  if (const std::string why = rig_->trigger->unready(); !why.empty()) {
+  // start() is one transaction: when a step fails, what the steps before it set up is undone
+  // (the store and the recorder gone, a session folder it created removed: nothing was
+  // recorded yet; the cameras closed once it has configured them, except when only the name
+  // is refused), the session fails with the reason and start() throws it.
+  bool created = false, configured = false;
+  auto refuse = [&](const std::string& why, bool keep_cameras = false) {
+    recorder_.reset();
+    store_.reset();
+    std::error_code ec;
+    if (created) fs::remove_all(dir_, ec);
+    if (configured && !keep_cameras)
+      for (auto& c : rig_->cameras)
+        if (c->state() != CameraState::kClosed) c->close();
     fail(why);
     throw SessionError(error_);
-  }
+  };
+  if (const std::string why = sessionNameProblem(spec.name); spec.record && !why.empty())
+    refuse("name: " + why);
+  if (const std::string why = rig_->trigger->unready(); !why.empty()) refuse(why);
   trigger_failed_at_start_ = rig_->trigger->failed();
   // The store holds frames by reference while the disks catch up: the camera pools grow by the
   // sets its budget holds, so a slow disk shows up as store drops, never as capture underruns.
@@ -104,6 +116,7 @@ void Session::start(const SessionSpec& spec) {
         std::max<uint64_t>(1, (config_.store_budget_mb << 20) / std::max<uint64_t>(1, set_bytes));
   }
   // Devices first: a camera that refuses its settings fails the session before anything runs.
+  configured = true;  // from here a failure closes the cameras
   for (size_t i = 0; i < n; ++i) {
     CameraDevice& cam = *rig_->cameras[i];
     const CameraEntry& e = config_.cameras[i];
@@ -113,24 +126,19 @@ void Session::start(const SessionSpec& spec) {
       cc.buffers += static_cast<int>(std::min<uint64_t>(budget_sets_, 4096));
       cam.configure(cc);
     } catch (const std::exception& ex) {
-      for (auto& c : rig_->cameras)
-        if (c->state() != CameraState::kClosed) c->close();
-      fail("camera " + e.config.name + ": " + ex.what());
-      throw SessionError(error_);
+      refuse("camera " + e.config.name + ": " + ex.what());
     }
     camera_counters_.push_back(const_cast<CameraCounters*>(&cam.counters()));
     counters_at_start_.push_back(read(cam.counters()));
   }
   if (spec.record) {
     dir_ = config_.storage_root / "sessions" / spec.name;
-    if (fs::exists(dir_)) {
-      fail("name: session '" + spec.name + "' already exists at " + dir_.string());
-      throw SessionError(error_);
-    }
+    if (fs::exists(dir_))
+      refuse("name: session '" + spec.name + "' already exists at " + dir_.string(),
+             /*keep_cameras=*/true);
     std::vector<std::string> names;
     for (const auto& e : config_.cameras)
       names.push_back(e.config.name);
-    bool created = false;
     try {
       if (spec.raw_frames) checkStorage();  // before anything is created
       fs::create_directories(dir_);
@@ -146,15 +154,7 @@ void Session::start(const SessionSpec& spec) {
       const fs::path hand = handModelPath(config_);
       if (!hand.empty() && fs::exists(hand)) fs::copy_file(hand, dir_ / "hand.yaml");
     } catch (const std::exception& ex) {
-      // Nothing was recorded yet: a refused session leaves no folder behind.
-      recorder_.reset();
-      store_.reset();
-      std::error_code ec;
-      if (created) fs::remove_all(dir_, ec);
-      for (auto& c : rig_->cameras)
-        if (c->state() != CameraState::kClosed) c->close();
-      fail(std::string("storage: ") + ex.what());
-      throw SessionError(error_);
+      refuse(std::string("storage: ") + ex.what());
     }
   }
   AssemblerOptions ao;
@@ -172,33 +172,10 @@ void Session::start(const SessionSpec& spec) {
   }
   std::vector<std::unique_ptr<FrameSetStage>> stages;
   for (const auto& name : spec.stages.value_or(config_.stages)) {
-    if (name == "frame-stats") {
-      stages.push_back(std::make_unique<FrameStatsStage>());
-    } else if (name == "markers") {
-      const fs::path rig = calibrationPath(config_), hand = handModelPath(config_);
-      try {
-        if (rig.empty()) throw std::runtime_error("no calibration (set calibration: or sim.clip:)");
-        if (hand.empty()) throw std::runtime_error("no hand model (set hand_model: or sim.clip:)");
-        RigCalibration calibration = loadRig(rig);  // first: its error names the file
-        HandModel model = HandModel::load(hand);
-        stages.push_back(std::make_unique<MarkerStage>(std::move(calibration), std::move(model)));
-      } catch (const std::exception& e) {
-        for (auto& c : rig_->cameras)
-          if (c->state() != CameraState::kClosed) c->close();
-        fail(std::string("pipeline.stages: markers: ") + e.what());
-        throw SessionError(error_);
-      }
-    } else if (name == "oneshot") {
-      const fs::path rig = calibrationPath(config_);
-      try {
-        if (rig.empty()) throw std::runtime_error("no calibration (set calibration: or sim.clip:)");
-        stages.push_back(std::make_unique<OneshotStage>(loadRig(rig)));
-      } catch (const std::exception& e) {
-        for (auto& c : rig_->cameras)
-          if (c->state() != CameraState::kClosed) c->close();
-        fail(std::string("pipeline.stages: oneshot: ") + e.what());
-        throw SessionError(error_);
-      }
+    try {
+      stages.push_back(makeStage(name, calibrationPath(config_), handModelPath(config_)));
+    } catch (const std::exception& e) {
+      refuse("pipeline.stages: " + name + ": " + e.what());
     }
   }
   // Recording comes before live processing: the stages' workers yield to the store's writers.

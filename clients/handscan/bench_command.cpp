@@ -18,6 +18,7 @@
 #include "clients/handscan/record_bench.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
+#include "daemon/stages.h"
 
 namespace handscan::cli {
 namespace {
@@ -52,13 +53,13 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
     throw CLI::ValidationError("--link", "expected gige, 10gige or none, got '" + a.link + "'");
   cfg.sim_clip = a.clip;
   cfg.stages = a.stages;
+  for (const std::string& s : a.stages)
+    if (const StageKind* k = findStage(s); k && k->needs_calibration && a.clip.empty())
+      throw CLI::ValidationError("--stages", s + " needs --clip (calibration" +
+                                                 (k->needs_hand_model ? ", hand model" : "") +
+                                                 ", frames)");
   const bool markers = std::find(a.stages.begin(), a.stages.end(), "markers") != a.stages.end();
-  if (markers && a.clip.empty())
-    throw CLI::ValidationError("--stages",
-                               "markers needs --clip (calibration, hand model, frames)");
   const bool oneshot = std::find(a.stages.begin(), a.stages.end(), "oneshot") != a.stages.end();
-  if (oneshot && a.clip.empty())
-    throw CLI::ValidationError("--stages", "oneshot needs --clip (calibration, frames)");
   cfg.sim_width = a.width;
   cfg.sim_height = a.height;
   if (!a.clip.empty()) {
@@ -228,11 +229,17 @@ void addBenchCommand(CLI::App& app) {
                   "Run at each of these rates (Hz > 0) and report the highest zero-drop one")
       ->delimiter(',')
       ->check(positive());
-  cap->add_option("--stages", a->stages,
-                  "Processing stages: frame-stats, markers, oneshot (the last two need --clip)")
+  cap->add_option(
+         "--stages", a->stages,
+         "Processing stages: " + stageNameList() + " (those with a calibration need --clip)")
       ->delimiter(',')
       ->capture_default_str()
-      ->check(CLI::IsMember({"frame-stats", "markers", "oneshot"}));
+      ->check(CLI::IsMember([] {
+        std::vector<std::string> names;
+        for (const StageKind& k : stageKinds())
+          names.push_back(k.name);
+        return names;
+      }()));
   cap->add_flag("--json", a->json, "Machine-readable output");
   cap->callback([a, cap] {
     a->cameras_given = cap->count("--cameras") > 0;

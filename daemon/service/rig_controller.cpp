@@ -14,6 +14,7 @@
 #include "core/printable.h"
 #include "daemon/service/preflight.h"
 #include "daemon/service/result_encoding.h"
+#include "daemon/stages.h"
 #include "store/manifest.h"
 
 namespace handscan::service {
@@ -165,8 +166,6 @@ double freeGb(const fs::path& p) {
   if (::statvfs(at.c_str(), &v) != 0) return -1;
   return static_cast<double>(v.f_bavail) * v.f_frsize / 1e9;
 }
-
-const std::set<std::string> kStages = {"frame-stats", "markers", "oneshot"};
 
 }  // namespace
 
@@ -397,8 +396,8 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   for (int i = 0; i < q.stages_size(); ++i) {
     const std::string& st = q.stages(i);
     const std::string f = "stages[" + std::to_string(i) + "]";
-    if (!kStages.count(st))
-      invalid(f, "unknown stage '" + st + "' (known: frame-stats, markers, oneshot)");
+    if (!findStage(st))
+      invalid(f, "unknown stage '" + printable(st, 64) + "' (known: " + stageNameList() + ")");
     if (!seen.insert(st).second) invalid(f, "'" + st + "' twice");
   }
   if (!v1::ProjectorMode_IsValid(q.projector()))

@@ -11,6 +11,7 @@
 #include "daemon/frame_set_assembler.h"
 #include "daemon/processing_graph.h"
 #include "daemon/result_bus.h"
+#include "daemon/stages.h"
 
 namespace handscan {
 namespace {
@@ -196,6 +197,33 @@ std::string configError(const std::string& text) {
   }
   fs::remove(p);
   return "";
+}
+
+// The one list of stages: every kind makes the stage of its name, and a stage that needs a
+// calibration or a hand model says which is missing.
+TEST(Stages, EveryKindIsMadeUnderItsNameAndSaysWhatItNeeds) {
+  ASSERT_EQ(stageNameList(), "frame-stats, markers, oneshot");
+  EXPECT_EQ(makeStage("frame-stats", "", "")->name(), "frame-stats");
+  for (const StageKind& k : stageKinds()) {
+    EXPECT_EQ(findStage(k.name), &k);
+    if (!k.needs_calibration) continue;
+    try {
+      makeStage(k.name, "", "hand.yaml");
+      ADD_FAILURE() << k.name << " made without a calibration";
+    } catch (const std::runtime_error& e) {
+      EXPECT_THAT(e.what(), ::testing::HasSubstr("no calibration")) << k.name;
+    }
+  }
+  EXPECT_TRUE(findStage("markers")->needs_hand_model);
+  EXPECT_FALSE(findStage("oneshot")->needs_hand_model);
+  EXPECT_EQ(findStage("Markers"), nullptr);
+  EXPECT_THROW(makeStage("bogus", "", ""), std::invalid_argument);
+  try {
+    makeStage("markers", "/nonexistent/rig.yaml", "/nonexistent/hand.yaml");
+    ADD_FAILURE() << "markers made from files that do not exist";
+  } catch (const std::exception& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("/nonexistent/rig.yaml"));
+  }
 }
 
 TEST(DaemonConfig, ErrorsNameTheKeyAndTheValue) {
