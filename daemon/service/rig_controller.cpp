@@ -174,7 +174,7 @@ RigController::RigController(DaemonConfig config, std::unique_ptr<RigDevices> ri
   for (const auto& e : config_.cameras)
     camera_names_.push_back(e.config.name);
   housekeeping_beat_ns_ = monotonicNowNs();
-  housekeeping_ = std::thread([this] { housekeeping(); });
+  housekeeping_ = std::jthread([this](std::stop_token stop) { housekeeping(stop); });
 }
 
 RigController::~RigController() {
@@ -187,8 +187,7 @@ void RigController::shutdown() {
     if (session_) endSessionLocked();
   }
   if (ender_.joinable()) ender_.join();
-  quit_ = true;
-  wake_.notify_all();
+  housekeeping_.request_stop();
   if (housekeeping_.joinable()) housekeeping_.join();
   if (ender_.joinable()) ender_.join();
   results_.closeAll();
@@ -233,14 +232,14 @@ bool RigController::sessionRunning() const {
   return shown_ && shown_->state() == SessionState::kRunning;
 }
 
-void RigController::housekeeping() {
-  std::mutex m;
-  while (!quit_) {
+void RigController::housekeeping(std::stop_token stop) {
+  while (!stop.stop_requested()) {
     {
-      std::unique_lock lk(m);
-      wake_.wait_for(lk, std::chrono::milliseconds(100));
+      std::unique_lock lk(housekeeping_mutex_);
+      // Returns at the beat or at once when the stop is requested.
+      wake_.wait_for(lk, stop, std::chrono::milliseconds(100), [] { return false; });
     }
-    if (quit_) break;
+    if (stop.stop_requested()) break;
     housekeeping_beat_ns_ = monotonicNowNs();
     Sample s{std::chrono::steady_clock::now(), {}};
     for (const auto& c : rig_->cameras)

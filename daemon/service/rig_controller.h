@@ -19,6 +19,7 @@
 #include <mutex>
 #include <optional>
 #include <stdexcept>
+#include <stop_token>
 #include <string>
 #include <thread>
 #include <vector>
@@ -90,7 +91,7 @@ class RigController {
   bool sessionRunning() const;
 
  private:
-  void housekeeping();
+  void housekeeping(std::stop_token stop);
   void checkTriggerLiveness();  // housekeeping thread
   // Throws unless `who` may change things (taking control when nobody holds it).
   void requireControl(const std::string& who);
@@ -124,10 +125,12 @@ class RigController {
   ResultBus results_;
   mutable std::mutex calibration_mutex_;
   mutable std::optional<RigCalibration> calibration_;  // for GetMesh, loaded on first use
-  std::atomic<bool> quit_{false};
   std::atomic<int64_t> housekeeping_beat_ns_{0};
-  std::condition_variable wake_;
-  std::thread housekeeping_;
+  // The housekeeping thread sleeps on wake_ between beats; shutdown() requests its stop, which
+  // wakes it at once (no lost wake-up: condition_variable_any waits on the stop token).
+  std::mutex housekeeping_mutex_;
+  std::condition_variable_any wake_;
+  std::jthread housekeeping_;
   std::thread ender_;  // stops a session that ended by itself
   std::atomic<bool> ending_{false};
   // Trigger liveness (housekeeping thread; trigger_stalled_ read by healthy()).
