@@ -86,6 +86,15 @@ TEST(CommandLine, UsageErrorsExitWithTwo) {
   EXPECT_EQ(run(kTool + " process /nonexistent --out /tmp/x").status, 2);
 }
 
+TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
+  const TempDir dir("cli_test_cfg");
+  std::ofstream(dir / "bad.yaml") << "cameras:\n  - {name: a, exposure_us: -3}\n";
+  const Outcome r = run(std::string(HANDSCAND_PATH) + " --config " + (dir / "bad.yaml").string() +
+                        " --session x");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("cameras[0].exposure_us: must be 1..1e+06 us (got -3)"));
+}
+
 TEST(CommandLine, BenchCaptureRefusesATypoInAStageAndAZeroHertzSweepStep) {
   Outcome r = run(kTool + " bench capture --stages marker --seconds 1");
   EXPECT_EQ(r.status, 2);

@@ -1,7 +1,5 @@
 add_executable(daemon_test pipeline_parts_test.cpp)
 target_link_libraries(daemon_test PRIVATE handscan_daemon ${OpenCV_LIBS} GTest::gmock_main handscan_warnings)
-target_compile_definitions(daemon_test PRIVATE HANDSCAND_PATH="$<TARGET_FILE:handscand>")
-add_dependencies(daemon_test handscand)
 handscan_gtest(daemon_test unit)
 
 if(TARGET handscan_gpiod)

@@ -334,21 +334,5 @@ TEST(FrameSetAssembler, RefusesAFrameOfTheWrongSizeAndCountsIt) {
   }
 }
 
-TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
-  const fs::path p = writeConfig("cameras:\n  - {name: a, exposure_us: -3}\n");
-  const std::string cmd =
-      std::string(HANDSCAND_PATH) + " --config " + p.string() + " --session x 2>&1";
-  FILE* f = popen(cmd.c_str(), "r");
-  ASSERT_NE(f, nullptr);
-  char buf[512] = {0};
-  std::string out;
-  while (fgets(buf, sizeof buf, f))
-    out += buf;
-  const int status = pclose(f);
-  fs::remove(p);
-  EXPECT_EQ(WEXITSTATUS(status), 2);
-  EXPECT_THAT(out, HasSubstr("cameras[0].exposure_us: must be 1..1e+06 us (got -3)"));
-}
-
 }  // namespace
 }  // namespace handscan
