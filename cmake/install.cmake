@@ -77,3 +77,17 @@ foreach(config handscand.yaml sim-rig.yaml)
 endforeach()
 install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/make-credentials.sh
         DESTINATION ${CMAKE_INSTALL_DATADIR}/handscan)
+
+# The Python package whole (clients/python/handscan: the readers, the client, the reports) with
+# the gRPC stubs the build generated (build/python/handscan/v1), in <prefix>/share/handscan/python:
+# the installed `handscan analyze` and `calibrate` draw their reports from it
+# (clients/handscan/python_report.cpp); numpy users put it on PYTHONPATH, or install
+# clients/python with pip (pyproject.toml).
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/clients/python/handscan
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/handscan/python
+        PATTERN __pycache__ EXCLUDE)
+if(DEFINED HANDSCAN_PYTHON_STUBS)
+  install(DIRECTORY ${HANDSCAN_PYTHON_STUBS}/handscan/v1
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/handscan/python/handscan
+          PATTERN __pycache__ EXCLUDE)
+endif()

@@ -97,6 +97,9 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME tools.compare_process
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_compare_process.py)
   set_tests_properties(tools.compare_process PROPERTIES TIMEOUT 60 LABELS unit)
+  add_test(NAME tools.python_package
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_python_package.py)
+  set_tests_properties(tools.python_package PROPERTIES TIMEOUT 120 LABELS integration)
 endif()
 
 # Every path the README and docs/ name exists (the architecture map among them).

@@ -94,6 +94,7 @@ int runReport(const fs::path& out, bool quiet) {
 void printSummary(json summary, const fs::path& out, bool with_report, bool json_out) {
   summary["out"] = out.string();
   summary["report"] = with_report ? json((out / "report.html").string()) : json(nullptr);
+  if (with_report) summary["report_package"] = reportPackageDir().string();
   if (json_out) {
     std::printf("%s\n", summary.dump(2).c_str());
   } else {

@@ -8,12 +8,26 @@
 
 namespace handscan::cli {
 
-int runPythonReport(const std::string& module, const std::filesystem::path& arg, bool quiet) {
-  std::string pythonpath;
+namespace fs = std::filesystem;
+
+fs::path reportPackageDir() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    // Installed (cmake --install, any prefix or DESTDIR): <prefix>/bin/handscan beside
+    // <prefix>/share/handscan/python/handscan.
+    const fs::path installed = exe.parent_path().parent_path() / "share" / "handscan" / "python";
+    if (fs::exists(installed / "handscan" / "__init__.py", ec)) return installed;
+  }
 #ifdef HANDSCAN_PYTHON_SOURCE_DIR
-  if (std::filesystem::exists(std::filesystem::path(HANDSCAN_PYTHON_SOURCE_DIR) / "handscan"))
-    pythonpath = HANDSCAN_PYTHON_SOURCE_DIR;
+  if (fs::exists(fs::path(HANDSCAN_PYTHON_SOURCE_DIR) / "handscan" / "__init__.py", ec))
+    return HANDSCAN_PYTHON_SOURCE_DIR;
 #endif
+  return {};
+}
+
+int runPythonReport(const std::string& module, const std::filesystem::path& arg, bool quiet) {
+  std::string pythonpath = reportPackageDir().string();
   if (const char* env = std::getenv("PYTHONPATH"); env && *env) {
     if (!pythonpath.empty()) pythonpath += ':';
     pythonpath += env;

@@ -54,8 +54,9 @@ handscan_gtest(service_test integration TIMEOUT 300 SERIAL INPUTS ServiceTest.In
 add_executable(analysis_test analysis_test.cpp)
 target_link_libraries(analysis_test PRIVATE handscan_analysis GTest::gmock_main
   nlohmann_json::nlohmann_json handscan_warnings)
-target_compile_definitions(analysis_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>")
-add_dependencies(analysis_test handscan)
+target_compile_definitions(analysis_test PRIVATE HANDSCAN_PATH="$<TARGET_FILE:handscan>"
+  HANDSCAN_BUILD_DIR="${CMAKE_BINARY_DIR}" HANDSCAN_CMAKE="${CMAKE_COMMAND}")
+add_dependencies(analysis_test handscan handscand handscanctl)
 handscan_gtest(analysis_test slow TIMEOUT 600 INPUTS Analyze.Inputs)
 # numpy's Kabsch against the pose parameters of the suite's truth analysis (docs/analysis.md).
 if(EXISTS /usr/bin/python3)

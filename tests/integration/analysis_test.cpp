@@ -220,6 +220,32 @@ TEST_F(Analyze, RangesWithEarlierShapesMergeIntoTheWholeRun) {
   EXPECT_GT(cj["values"].get<size_t>(), 1000u);
 }
 
+// `cmake --install` puts the package beside the programs, and the installed tool draws its
+// report from there (not from this source tree), with no PYTHONPATH.
+TEST_F(Analyze, TheInstalledToolDrawsItsReportFromTheInstalledPackage) {
+  const fs::path prefix = root / "prefix";
+  const Printed i = run(std::string(HANDSCAN_CMAKE) + " --install " + HANDSCAN_BUILD_DIR +
+                        " --prefix " + prefix.string());
+  ASSERT_EQ(i.status, 0) << i.err;
+  ASSERT_TRUE(fs::exists(prefix / "share/handscan/python/handscan/analysis_report.py"));
+  EXPECT_TRUE(fs::exists(prefix / "share/handscan/python/handscan/v1/rig_pb2.py"))
+      << "the gRPC stubs go with the package";
+  const std::string tool = "env -u PYTHONPATH " + (prefix / "bin" / "handscan").string();
+  for (const char* r : {"0:3", "3:6"}) {
+    const Printed p = run(tool + " analyze " + clip.string() + " --from-truth --shapes " +
+                          truth.string() + " --poses " + r + " --out " +
+                          (root / (std::string("inst") + r[0])).string() + " --no-report");
+    ASSERT_EQ(p.status, 0) << p.err;
+  }
+  const Printed m =
+      run(tool + " analyze merge " + (root / "inst0").string() + " " + (root / "inst3").string() +
+          " --out " + (root / "inst").string() + " --json");
+  ASSERT_EQ(m.status, 0) << m.err;
+  EXPECT_EQ(json::parse(m.out).at("report_package").get<std::string>(),
+            (prefix / "share/handscan/python").string());
+  EXPECT_TRUE(fs::exists(root / "inst" / "report.html"));
+}
+
 TEST_F(Analyze, BadInputGetsOneClearMessageAndExitStatus2) {
   struct Case {
     std::string args, message;
