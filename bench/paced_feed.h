@@ -45,7 +45,7 @@ struct PacedFeedResult {
   double feed_cpu_s = 0;            // the feeding thread's CPU (building sets and submit())
   double submit_us_p50 = 0, submit_us_p99 = 0, submit_us_max = 0;
   double lateness_us_p50 = 0, lateness_us_p99 = 0, lateness_us_max = 0;
-  StoreStats stats;  // after finish()
+  store::StoreStats stats;  // after finish()
 };
 
 // Feeds `store` for options.seconds, then calls store.finish() and returns its figures.
