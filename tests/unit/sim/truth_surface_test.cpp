@@ -70,8 +70,11 @@ TEST(TruthSurface, DistanceOfPointsAlongTheRaysMatchesTheAnalyticPlaneAtAGrazing
   const View view;
   const PixelRays rays(view.cam);
   for (double grazing : {20.0, 75.0}) {
-    const auto [n, c] = plane(grazing);
-    const FloatImage depth = view.depth([&](int, int) { return std::pair(n, c); });
+    // A plane as (normal, offset); kept whole for the lambda (clang 14 cannot capture a
+    // structured binding).
+    const auto nc = plane(grazing);
+    const auto& [n, c] = nc;
+    const FloatImage depth = view.depth([&](int, int) { return nc; });
     const TruthSurface surface(rays, depth);
     std::mt19937 rng(3);
     std::uniform_int_distribution<int> ux(100, view.cam.width - 101),
