@@ -7,6 +7,8 @@
 #include <opencv2/core/eigen.hpp>
 #include <sstream>
 
+#include "processing/core/printable.h"
+
 namespace handscan {
 
 const char* toString(CameraRole role) {
@@ -176,30 +178,37 @@ void writePinhole(cv::FileStorage& fs, const PinholeModel& p) {
 }
 
 // OpenCV 4.6's YAML parser loops forever when text follows a first collection that ended
-// early (a line indented less than its first key, a "..." line, a flow collection at the top):
-// after such a collection it skips three characters and waits, without advancing, for a
-// "---" at a lone '-'. The layout saveRig writes, one block map with its keys at the start of
-// a line, is checked before OpenCV parses the file.
+// early (a line indented less than its first key, a "..." line, a flow collection at the top, a
+// top-level "-" after the map): after such a collection it skips three characters and waits,
+// without advancing, for a "---" at a lone '-'. The layout saveRig writes, one block map with
+// each top-level key at the start of a line of its own ("key:" or "key: value"), no control
+// characters, is checked before OpenCV parses the file.
 void checkLayout(const std::string& file) {
   std::ifstream f(file, std::ios::binary);
   if (!f) throw CalibrationError(file + ": cannot open rig calibration");
   std::string line;
   bool content = false;
+  auto refuse = [&](int n, const std::string& what) {
+    throw CalibrationError(file + ": line " + std::to_string(n) + ": " + what + " (got '" +
+                           printable(line.substr(0, 20), 20) + "')");
+  };
   for (int n = 1; std::getline(f, line); ++n) {
     if (!line.empty() && line.back() == '\r') line.pop_back();  // a file saved on Windows
+    for (const char ch : line)
+      if (static_cast<unsigned char>(ch) < 0x20 && ch != '\t') refuse(n, "a control character");
     const size_t first = line.find_first_not_of(' ');
     if (first == std::string::npos || line[first] == '#') continue;
     const bool marker = line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0;
     if (marker && (content || line.find_first_not_of(' ', 3) != std::string::npos))
-      throw CalibrationError(file + ": line " + std::to_string(n) +
-                             ": expected one YAML document, its keys on lines of their own (got '" +
-                             line.substr(0, 20) + "')");
-    if (content || marker || line[0] == '%') continue;
-    const unsigned char c = static_cast<unsigned char>(line[0]);
-    if (!std::isalnum(c) && c != '_')
-      throw CalibrationError(file + ": line " + std::to_string(n) +
-                             ": expected a top-level key at the start of the line (got '" +
-                             line.substr(0, 20) + "')");
+      refuse(n, "expected one YAML document, its keys on lines of their own");
+    if (marker || first > 0 || (!content && line[0] == '%')) continue;
+    // A line at the start: a top-level key, "name:" or "name: value".
+    size_t k = 0;
+    while (k < line.size() && (std::isalnum(static_cast<unsigned char>(line[k])) || line[k] == '_'))
+      ++k;
+    if (k == 0 || k >= line.size() || line[k] != ':' ||
+        (k + 1 < line.size() && line[k + 1] != ' '))
+      refuse(n, "expected a top-level key at the start of the line");
     content = true;
   }
 }

@@ -11,6 +11,9 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <random>
+#include <sstream>
+
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -227,6 +230,32 @@ TEST(Calibration, PixelRayInvertsProjection) {
       EXPECT_NEAR(p->x(), u, 1e-6);
       EXPECT_NEAR(p->y(), v, 1e-6);
     }
+}
+
+// What OpenCV 4.6's YAML parser would loop on is refused first, naming the line (the fuzzer's
+// timeout: a top-level '-' after a key, a NUL in the directive line).
+TEST(Calibration, RefusesALayoutOpenCvWouldHangOnNamingTheLine) {
+  const testing::TempDir dir("handscan_layout");
+  const RigCalibration rig = exampleRig();
+  saveRig(rig, dir / "good.yaml");
+  std::stringstream text;
+  text << std::ifstream(dir / "good.yaml").rdbuf();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {text.str() + "p:\n-\n", "expected a top-level key at the start of the line (got '-')"},
+      {text.str() + "s\n", "expected a top-level key at the start of the line (got 's')"},
+      {std::string("%YAML:1.\0\ncameras:\n", 19), "line 1: a control character"},
+  };
+  for (const auto& [body, want] : cases) {
+    std::ofstream(dir / "bad.yaml", std::ios::binary) << body;
+    try {
+      loadRig(dir / "bad.yaml");
+      ADD_FAILURE() << "loaded: " << want;
+    } catch (const CalibrationError& e) {
+      EXPECT_THAT(e.what(), ::testing::HasSubstr(want));
+      EXPECT_THAT(e.what(), ::testing::HasSubstr((dir / "bad.yaml").string()));
+    }
+  }
+  EXPECT_EQ(loadRig(dir / "good.yaml").cameras.size(), rig.cameras.size());
 }
 
 }  // namespace
