@@ -4,7 +4,8 @@ target_include_directories(sim_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # Unit tests one process each; the clip tests share one rendered clip in a single process.
 handscan_gtest(sim_test unit FILTER "-SimClip.*")
 add_test(NAME sim_clip COMMAND sim_test --gtest_filter=SimClip.*)
-set_tests_properties(sim_clip PROPERTIES TIMEOUT 900 LABELS slow)
+handscan_timeout(sim_clip_timeout 900)
+set_tests_properties(sim_clip PROPERTIES TIMEOUT ${sim_clip_timeout} LABELS slow)
 
 # The projector strobe end to end: an --unlit clip through sim cameras and a session.
 add_executable(unlit_test unlit_test.cpp)
