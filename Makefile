@@ -62,6 +62,7 @@ asan:
 	  -DHANDSCAN_SANITIZE=address,undefined $(CMAKE_FLAGS) >/dev/null
 	@cmake --build $(ASAN_DIR) -j $(JOBS)
 	@cd $(ASAN_DIR) && ASAN_OPTIONS="detect_leaks=1:abort_on_error=1 $(ASAN_OPTIONS)" \
+	  LSAN_OPTIONS="suppressions=$(CURDIR)/tests/lsan.supp $(LSAN_OPTIONS)" \
 	  UBSAN_OPTIONS="print_stacktrace=1 $(UBSAN_OPTIONS)" \
 	  ctest --output-on-failure -j $(JOBS) --timeout 1800
 
