@@ -11,6 +11,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "drivers/sim/draws.h"
 #include "drivers/sim/rig_layout.h"
 #include "processing/core/partial_folder.h"
 #include "processing/core/rigid.h"
@@ -82,8 +83,9 @@ Eigen::Isometry3d calibrationBoardPose(const RigCalibration& rig, const calib::B
   const auto& cam = rig.cameras[static_cast<size_t>(k - 1) % rig.cameras.size()];
   const Eigen::Vector3d ax = cam.R.row(0).transpose(), ay = cam.R.row(1).transpose(),
                         az = cam.R.row(2).transpose();
+  const Eigen::Vector3d r = drawZyx([&] { return uni(rng); });
   const Eigen::Vector3d center =
-      kVolumeCenter + 75 * uni(rng) * ax + 60 * uni(rng) * ay + (-45 + 105 * uni(rng)) * az;
+      kVolumeCenter + 75 * r.x() * ax + 60 * r.y() * ay + (-45 + 105 * r.z()) * az;
   const Eigen::Vector3d towards = (cam.center() - center).normalized();
   const double tilt = (20 + 45 * std::abs(uni(rng))) * M_PI / 180;
   const double around = M_PI * uni(rng);
@@ -100,8 +102,8 @@ Eigen::Isometry3d calibrationBoardPose(const RigCalibration& rig, const calib::B
 PinholeModel nominalProjector(PinholeModel p, uint64_t seed) {
   std::mt19937_64 rng(seed * 31 + 7);
   std::uniform_real_distribution<double> uni(-1, 1);
-  const Eigen::Vector3d c = p.center() + 3 * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
-  const Eigen::Vector3d axis = Eigen::Vector3d(uni(rng), uni(rng), uni(rng)).normalized();
+  const Eigen::Vector3d c = p.center() + 3 * drawZyx([&] { return uni(rng); });
+  const Eigen::Vector3d axis = drawZyx([&] { return uni(rng); }).normalized();
   p.R = Eigen::AngleAxisd(0.5 * M_PI / 180 * uni(rng), axis).toRotationMatrix() * p.R;
   p.t = -p.R * c;
   p.K(0, 0) *= 1 + 0.015 * uni(rng);
@@ -121,8 +123,9 @@ Eigen::Isometry3d projectorBoardPose(const RigCalibration& rig, const calib::Boa
                         pz = p.R.row(2).transpose();
   // Across the light and through the depth of the volume, so that the light surfaces are seen
   // over the depth they are used in.
+  const Eigen::Vector3d r = drawZyx([&] { return uni(rng); });
   const Eigen::Vector3d center =
-      kVolumeCenter + 50 * uni(rng) * px + 35 * uni(rng) * py + 80 * uni(rng) * pz;
+      kVolumeCenter + 50 * r.x() * px + 35 * r.y() * py + 80 * r.z() * pz;
   const Eigen::Vector3d towards = (p.center() - center).normalized();
   const double tilt = (8 + 27 * std::abs(uni(rng))) * M_PI / 180;
   Eigen::Vector3d perp = towards.cross(px).normalized();

@@ -5,6 +5,8 @@
 #include <random>
 #include <stdexcept>
 
+#include "drivers/sim/draws.h"
+
 namespace handscan::sim {
 namespace {
 
@@ -122,7 +124,7 @@ HandPose surveyPose(const HandGeometry& hand, int index, int count, uint64_t see
   const double yaw = kSurveyYaw * std::sin(2 * M_PI * s * yaw_cycles + yaw_phase);
   const double pitch = kSurveyPitch * std::sin(2 * M_PI * s * pitch_cycles + pitch_phase);
   const Eigen::Vector3d centre = palmCentre(hand);
-  const Eigen::Vector3d drift = kSurveyDriftMm * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
+  const Eigen::Vector3d drift = kSurveyDriftMm * drawZyx([&] { return uni(rng); });
   pose.root_motion =
       Eigen::Translation3d(centre + drift) * Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
       Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *

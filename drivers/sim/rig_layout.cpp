@@ -6,6 +6,8 @@
 #include <random>
 #include <stdexcept>
 
+#include "drivers/sim/draws.h"
+
 namespace handscan::sim {
 namespace {
 constexpr double kDeg = M_PI / 180.0;
@@ -73,8 +75,7 @@ RigCalibration makeRig(const RigOptions& o) {
     char name[32];
     std::snprintf(name, sizeof name, "cam_%02zu", i);
     cam.name = name;
-    const Eigen::Vector3d target =
-        kVolumeCenter + 5 * Eigen::Vector3d(uni(rng), uni(rng), uni(rng));
+    const Eigen::Vector3d target = kVolumeCenter + 5 * drawZyx([&] { return uni(rng); });
     static_cast<PinholeModel&>(cam) = lookAt(kVolumeCenter + o.distance_mm * dirs[i], target,
                                              Eigen::Vector3d::UnitZ(), 8 * kDeg * uni(rng));
     cam.width = o.width;

@@ -62,8 +62,9 @@ Scene makeScene(int sets, bool edges = true, uint64_t seed = 1) {
         const bool squares =
             ab.x() > 0 && ab.x() < b.widthMm() && ab.y() > 0 && ab.y() < b.heightMm();
         if (!paper || squares) continue;
-        const Eigen::Vector3d along =
-            T.linear().col(0) * scatter(rng) + T.linear().col(1) * scatter(rng);
+        // The second drawn first, as g++ evaluated the operands when the thresholds were set.
+        const double s1 = scatter(rng), s0 = scatter(rng);
+        const Eigen::Vector3d along = T.linear().col(0) * s0 + T.linear().col(1) * s1;
         s.capture.edges.push_back({X + along, 2 * j + 1, 0});
       }
   }

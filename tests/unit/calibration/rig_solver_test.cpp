@@ -41,7 +41,10 @@ BoardDetection observe(const CameraCalibration& cam, const CharucoBoard& board,
   for (size_t i = 0; i < px.size(); ++i) {
     if (px[i].x < 2 || px[i].y < 2 || px[i].x > cam.width - 3 || px[i].y > cam.height - 3) continue;
     d.ids.push_back(static_cast<int>(i));
-    d.pixels.emplace_back(px[i].x + noise(rng), px[i].y + noise(rng));
+    // y drawn first, as g++ evaluated the two arguments when the thresholds were set (the
+    // order is unspecified; clang's is the other).
+    const double ny = noise(rng), nx = noise(rng);
+    d.pixels.emplace_back(px[i].x + nx, px[i].y + ny);
   }
   if (d.ids.size() < 8) d = {};
   return d;
