@@ -206,8 +206,7 @@ void checkLayout(const std::string& file) {
     size_t k = 0;
     while (k < line.size() && (std::isalnum(static_cast<unsigned char>(line[k])) || line[k] == '_'))
       ++k;
-    if (k == 0 || k >= line.size() || line[k] != ':' ||
-        (k + 1 < line.size() && line[k + 1] != ' '))
+    if (k == 0 || k >= line.size() || line[k] != ':' || (k + 1 < line.size() && line[k + 1] != ' '))
       refuse(n, "expected a top-level key at the start of the line");
     content = true;
   }
