@@ -9,6 +9,7 @@
 # case that makes what all its cases read (tests/support/shared_inputs.h): ctest runs it once
 # as a fixture before them, with the folder in HANDSCAN_TEST_INPUTS, and removes the folder
 # after the last of them.
+#
 # The sanitizer builds (make tsan, make asan) run the same tests 3 to 10 times slower: their
 # timeouts are scaled by HANDSCAN_TEST_TIMEOUT_SCALE (5 there, 1 in the Release build).
 if(HANDSCAN_SANITIZE)

@@ -25,6 +25,7 @@
 #include "tests/support/csv.h"
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/small_clip.h"
 
 namespace handscan {
 namespace {
@@ -53,16 +54,8 @@ class RecordTest : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("handscan_record_test_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    inputs_.prepare([](const fs::path& dir) {
-      sim::ClipOptions o;
-      o.out = dir / "clip";
-      o.poses = 2;
-      o.width = 800;
-      o.height = 600;
-      o.surface_truth = false;
-      o.force = true;
-      sim::generateClip(o);
-    });
+    inputs_.prepare(
+        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 800, 600); });
     const fs::path clip = inputs_.dir() / "clip";
     const RigCalibration rig = loadRig(clip / "rig.yaml");
     for (int k = 0; k < 2; ++k) {

@@ -27,6 +27,7 @@
 #include "handscan/v1/results.grpc.pb.h"
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/small_clip.h"
 
 namespace handscan {
 namespace {
@@ -117,16 +118,8 @@ class ServiceTest : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("handscan_service_test_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    inputs_.prepare([](const fs::path& dir) {
-      sim::ClipOptions o;
-      o.out = dir / "clip";
-      o.poses = 2;
-      o.width = 640;
-      o.height = 480;
-      o.surface_truth = false;
-      o.force = true;
-      sim::generateClip(o);
-    });
+    inputs_.prepare(
+        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 640, 480); });
     clip_ = inputs_.dir() / "clip";
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }

@@ -1,0 +1,22 @@
+// A small simulated clip for the tests that serve one through sim cameras: `poses` poses at
+// width × height, no truth surfaces (the slow part), over anything at `out`.
+#pragma once
+
+#include <filesystem>
+
+#include "drivers/sim/clip.h"
+
+namespace handscan::testing {
+
+inline void renderSmallClip(const std::filesystem::path& out, int poses, int width, int height) {
+  sim::ClipOptions o;
+  o.out = out;
+  o.poses = poses;
+  o.width = width;
+  o.height = height;
+  o.surface_truth = false;
+  o.force = true;
+  sim::generateClip(o);
+}
+
+}  // namespace handscan::testing
