@@ -44,6 +44,11 @@ target_compile_options(handscan_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno
 if(HANDSCAN_WERROR)
   target_compile_options(handscan_warnings INTERFACE -Werror)
 endif()
+# Clang checks the locking rules written into the code (core/mutex.h: ABSL_GUARDED_BY and
+# friends); a broken rule is an error in every clang build (make tsan, make asan, make fuzz).
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  target_compile_options(handscan_warnings INTERFACE -Wthread-safety -Werror=thread-safety)
+endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d aruco)

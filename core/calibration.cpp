@@ -7,6 +7,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <sstream>
 
+#include "core/lens.h"
 #include "core/printable.h"
 
 namespace handscan {
@@ -16,23 +17,20 @@ const char* toString(CameraRole role) {
 }
 
 Eigen::Vector2d PinholeModel::distort(const Eigen::Vector2d& p) const {
-  const double k1 = dist[0], k2 = dist[1], p1 = dist[2], p2 = dist[3], k3 = dist[4];
-  const double x = p.x(), y = p.y();
-  const double r2 = x * x + y * y;
-  const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-  return {x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-          y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y};
+  Eigen::Vector2d d;
+  LensDistortion<double>::from(dist).apply(p.x(), p.y(), &d.x(), &d.y());
+  return d;
 }
 
 Eigen::Vector2d PinholeModel::undistort(const Eigen::Vector2d& d) const {
-  const double k1 = dist[0], k2 = dist[1], p1 = dist[2], p2 = dist[3], k3 = dist[4];
+  const auto lens = LensDistortion<double>::from(dist);
   Eigen::Vector2d p = d;
   for (int i = 0; i < 30; ++i) {
     const double x = p.x(), y = p.y();
     const double r2 = x * x + y * y;
-    const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    const double dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
-    const double dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+    const double radial = lens.radial(r2);
+    double dx, dy;
+    lens.tangential(x, y, r2, &dx, &dy);
     const Eigen::Vector2d next((d.x() - dx) / radial, (d.y() - dy) / radial);
     if ((next - p).squaredNorm() < 1e-26) return next;
     p = next;

@@ -23,7 +23,7 @@ OneshotStage::OneshotStage(RigCalibration rig, RangeMeshOptions mesh)
 }
 
 std::shared_ptr<OneshotSetResult> OneshotStage::reuse() {
-  std::lock_guard lock(pool_mutex_);
+  MutexLock lock(pool_mutex_);
   // Only the pool holds it: no consumer can reach it again, so it is free to fill.
   for (auto& r : pool_)
     if (r.use_count() == 1) return r;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/calibration.h"
+#include "core/mutex.h"
 #include "daemon/processing_graph.h"
 #include "processing/oneshot/decode.h"
 #include "processing/oneshot/range_mesh.h"
@@ -30,8 +31,8 @@ class OneshotStage : public FrameSetStage {
   std::vector<std::unique_ptr<StripeDecoder>> decoders_;
   // Results no one holds any more are decoded into again: a set's range images are ~130 MB,
   // and fresh memory of that size costs more in page faults than decoding does.
-  std::mutex pool_mutex_;
-  std::vector<std::shared_ptr<OneshotSetResult>> pool_;
+  Mutex pool_mutex_;
+  std::vector<std::shared_ptr<OneshotSetResult>> pool_ ABSL_GUARDED_BY(pool_mutex_);
   std::shared_ptr<OneshotSetResult> reuse();
 };
 

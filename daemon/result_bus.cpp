@@ -6,7 +6,7 @@ namespace handscan {
 
 void Subscription::push(const ResultPtr& r) {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     if (closed_) return;
     if (queue_.size() >= capacity_) {
       queue_.pop_front();
@@ -18,8 +18,8 @@ void Subscription::push(const ResultPtr& r) {
 }
 
 bool Subscription::pop(ResultPtr* out, std::chrono::milliseconds timeout) {
-  std::unique_lock<std::mutex> lock(mutex_);
-  if (!ready_.wait_for(lock, timeout, [this] { return !queue_.empty() || closed_; })) return false;
+  MutexLock lock(mutex_);
+  if (!lock.waitFor(ready_, timeout, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return !queue_.empty() || closed_; })) return false;
   if (queue_.empty()) return false;
   *out = std::move(queue_.front());
   queue_.pop_front();
@@ -28,38 +28,38 @@ bool Subscription::pop(ResultPtr* out, std::chrono::milliseconds timeout) {
 
 void Subscription::close() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     closed_ = true;
   }
   ready_.notify_all();
 }
 
 uint64_t Subscription::dropped() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   return dropped_;
 }
 
 bool Subscription::closed() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   return closed_;
 }
 
 std::shared_ptr<Subscription> ResultBus::subscribe(size_t capacity) {
   auto s = std::make_shared<Subscription>(capacity);
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   subs_.push_back(s);
   return s;
 }
 
 void ResultBus::unsubscribe(const std::shared_ptr<Subscription>& s) {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   const auto it = std::remove(subs_.begin(), subs_.end(), s);
   if (it != subs_.end()) dropped_gone_ += s->dropped();
   subs_.erase(it, subs_.end());
 }
 
 uint64_t ResultBus::dropped() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   uint64_t n = dropped_gone_;
   for (const auto& s : subs_)
     n += s->dropped();
@@ -69,7 +69,7 @@ uint64_t ResultBus::dropped() const {
 void ResultBus::publish(const ResultPtr& r) {
   std::vector<std::shared_ptr<Subscription>> subs;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     subs = subs_;
   }
   for (auto& s : subs)
@@ -77,13 +77,13 @@ void ResultBus::publish(const ResultPtr& r) {
 }
 
 void ResultBus::closeAll() {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   for (auto& s : subs_)
     s->close();
 }
 
 size_t ResultBus::subscribers() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   return subs_.size();
 }
 

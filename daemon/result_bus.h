@@ -11,6 +11,7 @@
 #include <mutex>
 #include <vector>
 
+#include "core/mutex.h"
 #include "daemon/frame_set_result.h"
 
 namespace handscan {
@@ -30,11 +31,11 @@ class Subscription {
 
  private:
   const size_t capacity_;
-  mutable std::mutex mutex_;
+  mutable Mutex mutex_;
   std::condition_variable ready_;
-  std::deque<ResultPtr> queue_;
-  uint64_t dropped_ = 0;
-  bool closed_ = false;
+  std::deque<ResultPtr> queue_ ABSL_GUARDED_BY(mutex_);
+  uint64_t dropped_ ABSL_GUARDED_BY(mutex_) = 0;
+  bool closed_ ABSL_GUARDED_BY(mutex_) = false;
 };
 
 // \context publish() from one thread (the graph's output node); subscribe/unsubscribe from
@@ -50,9 +51,9 @@ class ResultBus {
   uint64_t dropped() const;
 
  private:
-  mutable std::mutex mutex_;
-  std::vector<std::shared_ptr<Subscription>> subs_;
-  uint64_t dropped_gone_ = 0;
+  mutable Mutex mutex_;
+  std::vector<std::shared_ptr<Subscription>> subs_ ABSL_GUARDED_BY(mutex_);
+  uint64_t dropped_gone_ ABSL_GUARDED_BY(mutex_) = 0;
 };
 
 }  // namespace handscan

@@ -184,9 +184,15 @@ void Session::start(const SessionSpec& spec) {
       std::make_unique<ProcessingGraph>(std::move(stages), config_.max_in_flight, config_.threads,
                                         [this](FrameSetResult&& r) { onResult(std::move(r)); });
   stage_names_ = graph_->stageNames();
-  stage_ms_.assign(stage_names_.size(), {});
-  latest_frames_.assign(n, {});
-  latest_seq_.assign(n, 0);
+  {
+    MutexLock lock(latency_mutex_);  // no other thread yet: for the analysis' sake
+    stage_ms_.assign(stage_names_.size(), {});
+  }
+  {
+    MutexLock lock(latest_mutex_);
+    latest_frames_.assign(n, {});
+    latest_seq_.assign(n, 0);
+  }
   // Every set to the store first (it takes references, never waits), then to the stages.
   assembler_ = std::make_unique<FrameSetAssembler>(
       ao,
@@ -195,12 +201,14 @@ void Session::start(const SessionSpec& spec) {
                          [](const FrameRef& f) { return static_cast<bool>(f.buffer); }))
           empty_++;
         if (store_) store_->submit(s);
-        if (std::unique_lock lock(latest_mutex_, std::try_to_lock); lock.owns_lock())
+        if (latest_mutex_.try_lock()) {
+          MutexLock lock(latest_mutex_, std::adopt_lock);
           for (size_t c = 0; c < s.frames.size() && c < latest_frames_.size(); ++c)
             if (s.frames[c].buffer) {
               latest_frames_[c] = s.frames[c];
               latest_seq_[c] = s.seq;
             }
+        }
         graph_->submit(std::move(s));
       },
       camera_counters_.data());
@@ -365,7 +373,7 @@ std::vector<std::string> Session::stageNames() const {
 
 std::vector<StageLatency> Session::stageLatency() const {
   std::vector<StageLatency> out;
-  std::lock_guard<std::mutex> lock(latency_mutex_);
+  MutexLock lock(latency_mutex_);
   for (size_t i = 0; i < stage_names_.size(); ++i) {
     StageLatency l;
     l.stage = stage_names_[i];
@@ -386,7 +394,7 @@ std::vector<StageLatency> Session::stageLatency() const {
 
 bool Session::latestFrame(int camera, LatestFrame* out) const {
   if (state_ != SessionState::kRunning) return false;
-  std::lock_guard<std::mutex> lock(latest_mutex_);
+  MutexLock lock(latest_mutex_);
   if (camera < 0 || static_cast<size_t>(camera) >= latest_frames_.size() ||
       !latest_frames_[camera].buffer)
     return false;
@@ -403,7 +411,7 @@ bool Session::latestFrame(int camera, LatestFrame* out) const {
 }
 
 std::shared_ptr<const FrameSetResult> Session::recentOneshot(uint64_t seq) const {
-  std::lock_guard<std::mutex> lock(latency_mutex_);
+  MutexLock lock(latency_mutex_);
   for (auto it = recent_oneshot_.rbegin(); it != recent_oneshot_.rend(); ++it)
     if (seq == 0 || (*it)->seq == seq) return *it;
   return nullptr;
@@ -427,7 +435,7 @@ void Session::stop() {
   assembler_->stop();
   {
     // Previews end with the session: the buffers go back before the cameras stop.
-    std::lock_guard<std::mutex> lock(latest_mutex_);
+    MutexLock lock(latest_mutex_);
     for (auto& f : latest_frames_)
       f = FrameRef();
   }
@@ -491,7 +499,7 @@ void Session::onResult(FrameSetResult&& r) {
   r.session = spec_.name;
   auto ptr = std::make_shared<const FrameSetResult>(std::move(r));
   {
-    std::lock_guard<std::mutex> lock(latency_mutex_);
+    MutexLock lock(latency_mutex_);
     latencies_ms_.push_back((ptr->processed_ns - ptr->trigger_ns) / 1e6);
     for (size_t i = 0; i < ptr->stage_ms.size() && i < stage_ms_.size(); ++i) {
       stage_ms_[i].push_back(ptr->stage_ms[i]);
@@ -613,7 +621,7 @@ std::vector<SessionLoss> Session::losses() const {
 }
 
 std::vector<double> Session::latenciesMs() const {
-  std::lock_guard<std::mutex> lock(latency_mutex_);
+  MutexLock lock(latency_mutex_);
   return latencies_ms_;
 }
 

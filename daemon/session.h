@@ -19,6 +19,7 @@
 #include <string>
 #include <thread>
 
+#include "core/mutex.h"
 #include "daemon/daemon_config.h"
 #include "daemon/frame_set_assembler.h"
 #include "daemon/processing_graph.h"
@@ -187,16 +188,18 @@ class Session {
   std::atomic<uint64_t> complete_{0}, partial_{0}, skipped_{0}, results_{0}, empty_{0};
   uint64_t trigger_failed_at_start_ = 0;
   uint64_t logged_drops_ = 0;  // store drops already logged (monitor thread)
-  mutable std::mutex latency_mutex_;
-  std::vector<double> latencies_ms_;
+  mutable Mutex latency_mutex_;
+  std::vector<double> latencies_ms_ ABSL_GUARDED_BY(latency_mutex_);
   std::vector<std::string> stage_names_;
-  std::vector<std::deque<float>> stage_ms_;  // per stage, the last kStageWindow sets
-  std::deque<std::shared_ptr<const FrameSetResult>> recent_oneshot_;
+  // Per stage, the last kStageWindow sets.
+  std::vector<std::deque<float>> stage_ms_ ABSL_GUARDED_BY(latency_mutex_);
+  std::deque<std::shared_ptr<const FrameSetResult>> recent_oneshot_
+      ABSL_GUARDED_BY(latency_mutex_);
   // The newest frame per camera, for previews: the assembler thread updates it when the lock is
   // free (never waits); readers copy a FrameRef out.
-  mutable std::mutex latest_mutex_;
-  std::vector<FrameRef> latest_frames_;
-  std::vector<uint64_t> latest_seq_;
+  mutable Mutex latest_mutex_;
+  std::vector<FrameRef> latest_frames_ ABSL_GUARDED_BY(latest_mutex_);
+  std::vector<uint64_t> latest_seq_ ABSL_GUARDED_BY(latest_mutex_);
   std::atomic<double> rate_hz_{0};
   bool stopped_ = false;  // stop() ran (control thread)
   // What stop() ends in, written into the manifest before state_ says it (control thread; the

@@ -55,7 +55,7 @@ SessionRecorder::~SessionRecorder() {
 
 void SessionRecorder::record(const ResultPtr& r) {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     queue_.push_back(r);
   }
   ready_.notify_one();
@@ -65,8 +65,8 @@ void SessionRecorder::run() {
   for (;;) {
     ResultPtr r;
     {
-      std::unique_lock<std::mutex> lock(mutex_);
-      ready_.wait(lock, [this] { return !queue_.empty() || closing_; });
+      MutexLock lock(mutex_);
+      lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return !queue_.empty() || closing_; });
       if (queue_.empty()) return;
       r = std::move(queue_.front());
       queue_.pop_front();
@@ -159,7 +159,7 @@ void SessionRecorder::write(const FrameSetResult& r) {
 
 void SessionRecorder::finish() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     closing_ = true;
   }
   ready_.notify_all();

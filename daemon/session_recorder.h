@@ -16,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/mutex.h"
 #include "daemon/result_bus.h"
 #include "store/writer.h"
 
@@ -59,10 +60,10 @@ class SessionRecorder {
   FILE* stats_ = nullptr;
   FILE* segments_ = nullptr;  // results/segments.csv, opened with the first marker result
   FILE* oneshot_ = nullptr;   // results/oneshot.csv, opened with the first one-shot result
-  std::mutex mutex_;
+  Mutex mutex_;
   std::condition_variable ready_;
-  std::deque<ResultPtr> queue_;
-  bool closing_ = false;
+  std::deque<ResultPtr> queue_ ABSL_GUARDED_BY(mutex_);
+  bool closing_ ABSL_GUARDED_BY(mutex_) = false;
   std::thread thread_;
   std::atomic<uint64_t> written_{0};
 };

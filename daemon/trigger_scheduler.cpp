@@ -76,9 +76,9 @@ void TriggerScheduler::stop() {
 }
 
 void TriggerScheduler::waitFinished() {
-  std::unique_lock<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   while (!finished_.load())
-    wake_.wait_for(lock, std::chrono::milliseconds(50));
+    lock.waitFor(wake_, std::chrono::milliseconds(50));
 }
 
 void TriggerScheduler::fire(int64_t planned) {
@@ -147,8 +147,8 @@ void TriggerScheduler::run() {
     }
     if (!timed) {
       // An armed session that sees no trigger for minutes is a normal state.
-      std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait_for(lock, std::chrono::milliseconds(200), [this] {
+      MutexLock lock(mutex_);
+      lock.waitFor(wake_, std::chrono::milliseconds(200), [this] {
         return stop_.load() || manual_.load() > 0 || new_period_ns_.load() >= 0;
       });
       continue;

@@ -15,6 +15,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/mutex.h"
 #include "drivers/trigger/trigger_line.h"
 
 namespace handscan {
@@ -97,7 +98,7 @@ class TriggerScheduler {
   std::atomic<uint64_t> count_{0};  // the plan's count, or setCount's
   std::atomic<uint64_t> manual_{0};
   std::atomic<int64_t> new_period_ns_{-1};  // -1: no change pending
-  std::mutex mutex_;
+  Mutex mutex_;  // guards nothing (the state is atomic): wake_ waits on it
   std::condition_variable wake_;
   std::vector<std::atomic<uint32_t>> histogram_;
   std::atomic<int64_t> max_lateness_ns_{0};

@@ -25,6 +25,7 @@ PACKAGES=(
   python3-matplotlib                               # clients/python: handscan.analysis_report figures
   iproute2 procps                                  # loopback camera addresses and sysctls in tests
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # the gRPC service
+  libabsl-dev                                      # Abseil's thread-safety annotations (core/mutex.h)
   python3-grpcio python3-protobuf                  # clients/python: the gRPC client
   libsystemd-dev systemd                           # sd_notify/watchdog; systemd-analyze verify
   libcpp-httplib-dev                               # the Prometheus metrics page

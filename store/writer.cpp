@@ -56,10 +56,10 @@ struct SessionStore::Root {
   bool direct_io = true;
   uint64_t preallocate = 0;  // bytes reserved ahead per segment (0: none)
   std::thread thread;
-  std::mutex mutex;
+  Mutex mutex;
   std::condition_variable ready;
-  std::deque<Item> queue;
-  bool closing = false;
+  std::deque<Item> queue ABSL_GUARDED_BY(mutex);
+  bool closing ABSL_GUARDED_BY(mutex) = false;
   // Writer-thread state.
   std::map<size_t, Segment> segments;  // the open segment per camera
   uint8_t* block = nullptr;            // aligned staging for one record
@@ -209,7 +209,7 @@ bool SessionStore::submit(const FrameSet& set) {
   job->remaining = static_cast<int>(present.size());
   if (options_.codec == Codec::kLz4) {
     {
-      std::lock_guard<std::mutex> lock(compress_mutex_);
+      MutexLock lock(compress_mutex_);
       for (size_t c : present)
         compress_queue_.push_back(Item{job, c, {}});
     }
@@ -218,7 +218,7 @@ bool SessionStore::submit(const FrameSet& set) {
     for (size_t c : present) {
       Root& root = writerOf(c);
       {
-        std::lock_guard<std::mutex> lock(root.mutex);
+        MutexLock lock(root.mutex);
         root.queue.push_back(Item{job, c, {}});
       }
       root.ready.notify_one();
@@ -231,8 +231,8 @@ void SessionStore::compressLoop() {
   for (;;) {
     Item item;
     {
-      std::unique_lock<std::mutex> lock(compress_mutex_);
-      compress_ready_.wait(lock, [this] { return !compress_queue_.empty() || closing_; });
+      MutexLock lock(compress_mutex_);
+      lock.wait(compress_ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(compress_mutex_) { return !compress_queue_.empty() || closing_; });
       if (compress_queue_.empty()) return;
       item = std::move(compress_queue_.front());
       compress_queue_.pop_front();
@@ -245,7 +245,7 @@ void SessionStore::compressLoop() {
     compress_cpu_ns_ += threadCpuNs() - t0;
     Root& root = writerOf(item.camera);
     {
-      std::lock_guard<std::mutex> lock(root.mutex);
+      MutexLock lock(root.mutex);
       root.queue.push_back(std::move(item));
     }
     root.ready.notify_one();
@@ -256,8 +256,8 @@ void SessionStore::writeLoop(Root& root) {
   for (;;) {
     Item item;
     {
-      std::unique_lock<std::mutex> lock(root.mutex);
-      root.ready.wait(lock, [&] { return !root.queue.empty() || root.closing; });
+      MutexLock lock(root.mutex);
+      lock.wait(root.ready, [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(root.mutex) { return !root.queue.empty() || root.closing; });
       if (root.queue.empty()) break;
       item = std::move(root.queue.front());
       root.queue.pop_front();
@@ -270,7 +270,7 @@ void SessionStore::writeLoop(Root& root) {
       for (auto& [c, s] : root.segments)
         ::fdatasync(s.fd);
       {
-        std::lock_guard<std::mutex> lock(commit_mutex_);
+        MutexLock lock(commit_mutex_);
         if (log_fd_ >= 0) ::fdatasync(log_fd_);
       }
       root.last_sync_ns = now;
@@ -459,7 +459,7 @@ void SessionStore::reserveLog() {
 
 bool SessionStore::commit(const SetLine& line, bool recorded, const std::string& cause) {
   const std::string text = encodeSetLine(line);
-  std::lock_guard<std::mutex> lock(commit_mutex_);
+  MutexLock lock(commit_mutex_);
   bool written = log_fd_ >= 0;
   if (log_fd_ >= 0) {
     if (log_size_ + text.size() + 2048 > log_reserved_) reserveLog();
@@ -488,14 +488,14 @@ bool SessionStore::commit(const SetLine& line, bool recorded, const std::string&
 void SessionStore::failRoot(Root& root, const std::string& why) {
   root.failed = true;
   failed_ = true;
-  std::lock_guard<std::mutex> lock(commit_mutex_);
+  MutexLock lock(commit_mutex_);
   if (root.failure.empty()) root.failure = why;
   if (failure_.empty()) failure_ = "storage root " + root.dir.string() + ": " + why;
 }
 
 void SessionStore::finish() {
   {
-    std::lock_guard<std::mutex> lock(compress_mutex_);
+    MutexLock lock(compress_mutex_);
     if (closing_) return;
     closing_ = true;
   }
@@ -504,14 +504,14 @@ void SessionStore::finish() {
     t.join();
   for (auto& r : roots_) {
     {
-      std::lock_guard<std::mutex> lock(r->mutex);
+      MutexLock lock(r->mutex);
       r->closing = true;
     }
     r->ready.notify_all();
   }
   for (auto& r : roots_)
     if (r->thread.joinable()) r->thread.join();
-  std::lock_guard<std::mutex> lock(commit_mutex_);
+  MutexLock lock(commit_mutex_);
   if (log_fd_ >= 0) {
     // The reservation past the last line goes back (a truncate to the length frees it).
     if (log_reserved_ > log_size_ && ::ftruncate(log_fd_, static_cast<off_t>(log_size_)) != 0 &&
@@ -530,9 +530,11 @@ void SessionStore::finish() {
 }
 
 SetFate SessionStore::takeFate(uint64_t seq, int timeout_ms) {
-  std::unique_lock<std::mutex> lock(commit_mutex_);
-  fate_ready_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
-                       [&] { return fates_.count(seq) || finished_; });
+  MutexLock lock(commit_mutex_);
+  lock.waitFor(fate_ready_, std::chrono::milliseconds(timeout_ms),
+                       [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(commit_mutex_) {
+                 return fates_.count(seq) || finished_;
+               });
   const auto it = fates_.find(seq);
   if (it == fates_.end()) return {};
   const SetFate f = it->second;
@@ -541,7 +543,7 @@ SetFate SessionStore::takeFate(uint64_t seq, int timeout_ms) {
 }
 
 std::string SessionStore::failure() const {
-  std::lock_guard<std::mutex> lock(commit_mutex_);
+  MutexLock lock(commit_mutex_);
   return failure_;
 }
 
@@ -564,7 +566,7 @@ StoreStats SessionStore::stats() const {
   s.write_cpu_s = write_cpu_ns_ / 1e9;
   s.seconds = (monotonicNowNs() - opened_ns_) / 1e9;
   {
-    std::lock_guard<std::mutex> lock(commit_mutex_);  // guards the failure strings
+    MutexLock lock(commit_mutex_);  // guards the failure strings
     s.failure = failure_;
     for (size_t i = 0; i < roots_.size(); i += lanes_) {
       RootStats rs{roots_[i]->dir, false, 0, 0, ""};

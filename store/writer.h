@@ -37,6 +37,7 @@
 #include <vector>
 
 #include "core/frame.h"
+#include "core/mutex.h"
 #include "store/layout.h"
 
 namespace handscan::store {
@@ -129,7 +130,7 @@ class SessionStore {
   // Appends the set's line; false when the log could not take it (the set is then not
   // recorded: its fate says write_failed).
   bool commit(const SetLine& line, bool recorded, const std::string& cause);
-  void reserveLog();  // under commit_mutex_
+  void reserveLog() ABSL_EXCLUSIVE_LOCKS_REQUIRED(commit_mutex_);
   void failRoot(Root& root, const std::string& why);
   Root& writerOf(size_t camera);  // the writer thread of a camera
   void release(uint64_t bytes);
@@ -141,11 +142,11 @@ class SessionStore {
   int64_t opened_ns_ = 0;
 
   // The codec pool's queue.
-  std::mutex compress_mutex_;
+  Mutex compress_mutex_;
   std::condition_variable compress_ready_;
-  std::deque<Item> compress_queue_;
+  std::deque<Item> compress_queue_ ABSL_GUARDED_BY(compress_mutex_);
   std::vector<std::thread> compressors_;
-  bool closing_ = false;
+  bool closing_ ABSL_GUARDED_BY(compress_mutex_) = false;
 
   std::atomic<uint64_t> held_bytes_{0}, held_peak_{0};
   std::atomic<uint64_t> queued_sets_{0}, queued_peak_{0};
@@ -155,16 +156,16 @@ class SessionStore {
   std::atomic<bool> failed_{false};
 
   // The commit log and the fates.
-  mutable std::mutex commit_mutex_;
+  mutable Mutex commit_mutex_;
   std::condition_variable fate_ready_;
-  int log_fd_ = -1;
-  uint64_t log_size_ = 0;      // bytes of whole lines in the log
-  uint64_t log_reserved_ = 0;  // bytes fallocated for it (KEEP_SIZE)
+  int log_fd_ ABSL_GUARDED_BY(commit_mutex_) = -1;
+  uint64_t log_size_ ABSL_GUARDED_BY(commit_mutex_) = 0;      // bytes of whole lines in the log
+  uint64_t log_reserved_ ABSL_GUARDED_BY(commit_mutex_) = 0;  // fallocated for it (KEEP_SIZE)
   static constexpr uint64_t kLogReserveBytes = 4ull << 20;
-  int lock_fd_ = -1;
-  std::map<uint64_t, SetFate> fates_;
-  std::string failure_;
-  bool finished_ = false;
+  int lock_fd_ ABSL_GUARDED_BY(commit_mutex_) = -1;
+  std::map<uint64_t, SetFate> fates_ ABSL_GUARDED_BY(commit_mutex_);
+  std::string failure_ ABSL_GUARDED_BY(commit_mutex_);
+  bool finished_ ABSL_GUARDED_BY(commit_mutex_) = false;
 };
 
 }  // namespace handscan::store

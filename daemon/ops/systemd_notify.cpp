@@ -71,7 +71,7 @@ WatchdogFeeder::~WatchdogFeeder() {
 
 void WatchdogFeeder::stop() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    MutexLock lock(mutex_);
     stop_ = true;
   }
   wake_.notify_all();
@@ -81,7 +81,7 @@ void WatchdogFeeder::stop() {
 
 void WatchdogFeeder::run() {
   const auto period = interval_ / 2;
-  std::unique_lock<std::mutex> lock(mutex_);
+  MutexLock lock(mutex_);
   while (!stop_) {
     lock.unlock();
     const bool ok = healthy_();
@@ -97,7 +97,7 @@ void WatchdogFeeder::run() {
     notifier_->watchdog();
     pings_.fetch_add(1);
     lock.lock();
-    wake_.wait_for(lock, period, [this] { return stop_; });
+    lock.waitFor(wake_, period, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return stop_; });
   }
 }
 

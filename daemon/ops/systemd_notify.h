@@ -22,6 +22,8 @@
 #include <string>
 #include <thread>
 
+#include "core/mutex.h"
+
 namespace handscan::ops {
 
 // \context This class is \threadsafe: sd_notify opens its own socket for each message.
@@ -77,9 +79,9 @@ class WatchdogFeeder {
   std::function<bool()> healthy_;
   std::atomic<bool> feeding_{false};
   std::atomic<uint64_t> pings_{0};
-  std::mutex mutex_;
+  Mutex mutex_;
   std::condition_variable wake_;
-  bool stop_ = false;  // guarded by mutex_
+  bool stop_ ABSL_GUARDED_BY(mutex_) = false;
   std::thread thread_;
 };
 

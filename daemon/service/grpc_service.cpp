@@ -21,6 +21,7 @@
 #include <sstream>
 #include <thread>
 
+#include "core/mutex.h"
 #include "core/printable.h"
 #include "daemon/service/result_encoding.h"
 #include "daemon/service/tokens.h"
@@ -117,14 +118,14 @@ class ControlThread {
   ~ControlThread() { stop(); }
   void post(std::function<void()> job) {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       jobs_.push_back(std::move(job));
     }
     ready_.notify_one();
   }
   void stop() {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       quit_ = true;
     }
     ready_.notify_one();
@@ -136,8 +137,8 @@ class ControlThread {
     for (;;) {
       std::function<void()> job;
       {
-        std::unique_lock lock(mutex_);
-        ready_.wait(lock, [this] { return quit_ || !jobs_.empty(); });
+        MutexLock lock(mutex_);
+        lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return quit_ || !jobs_.empty(); });
         if (jobs_.empty()) return;  // quit, and every queued call answered
         job = std::move(jobs_.front());
         jobs_.pop_front();
@@ -145,10 +146,10 @@ class ControlThread {
       job();
     }
   }
-  std::mutex mutex_;
+  Mutex mutex_;
   std::condition_variable ready_;
-  std::deque<std::function<void()>> jobs_;
-  bool quit_ = false;
+  std::deque<std::function<void()>> jobs_ ABSL_GUARDED_BY(mutex_);
+  bool quit_ ABSL_GUARDED_BY(mutex_) = false;
   std::thread thread_;
 };
 
@@ -157,10 +158,10 @@ struct Shared {
   const ServiceConfig& config;
   // With service.tokens: the table in force, replaced whole by reloadTokens() (a renewed or
   // revoked token counts from the next call on). Null: no tokens configured.
-  std::shared_ptr<const TokenTable> tokens;
-  mutable std::mutex tokens_mutex;
+  mutable Mutex tokens_mutex;
+  std::shared_ptr<const TokenTable> tokens ABSL_GUARDED_BY(tokens_mutex);
   std::shared_ptr<const TokenTable> currentTokens() const {
-    std::lock_guard lock(tokens_mutex);
+    MutexLock lock(tokens_mutex);
     return tokens;
   }
   // Failed authentications, logged at most once a second with how many since the last line.
@@ -180,8 +181,8 @@ struct Shared {
   ControlThread control;
   ControlThread reads;  // heavy read-only calls (previews, meshes, the session listing)
   std::atomic<int> streams{0};
-  std::mutex slots_mutex;
-  std::map<std::string, int> slots_by_caller;  // under slots_mutex
+  Mutex slots_mutex;
+  std::map<std::string, int> slots_by_caller ABSL_GUARDED_BY(slots_mutex);
   std::atomic<bool> stopping{false};
 
   // The caller, or the status that refuses it.
@@ -240,7 +241,7 @@ class StreamSlot {
     const int max = s.config.max_streams;
     const int per_caller = std::max(1, max / 2);
     const int for_viewers = who.role == Role::kOperator ? max : std::max(1, max - max / 4);
-    std::lock_guard lock(s.slots_mutex);
+    MutexLock lock(s.slots_mutex);
     int& mine = s.slots_by_caller[name_];
     if (s.streams.load() >= max) {
       why_ = "too many streams open (service.max_streams " + std::to_string(max) + ")";
@@ -260,7 +261,7 @@ class StreamSlot {
   }
   ~StreamSlot() {
     if (!ok_) return;
-    std::lock_guard lock(s_.slots_mutex);
+    MutexLock lock(s_.slots_mutex);
     --s_.streams;
     if (--s_.slots_by_caller[name_] == 0) s_.slots_by_caller.erase(name_);
   }
@@ -290,7 +291,7 @@ class StreamWriter : public grpc::ServerWriteReactor<Message> {
   }
   void OnWriteDone(bool ok) override {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       in_flight_ = false;
       write_ok_ = ok;
     }
@@ -298,7 +299,7 @@ class StreamWriter : public grpc::ServerWriteReactor<Message> {
   }
   void OnCancel() override {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       cancelled_ = true;
     }
     wake_.notify_all();
@@ -315,7 +316,7 @@ class StreamWriter : public grpc::ServerWriteReactor<Message> {
 
  private:
   bool cancelled() {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     return cancelled_ || !write_ok_ || shared_.stopping.load();
   }
   void run() {
@@ -324,10 +325,10 @@ class StreamWriter : public grpc::ServerWriteReactor<Message> {
     while (!cancelled()) {
       if (!next_(&message_, stop)) break;
       if (cancelled()) break;
-      std::unique_lock lock(mutex_);
+      MutexLock lock(mutex_);
       in_flight_ = true;
       this->StartWrite(&message_);
-      wake_.wait(lock, [this] { return !in_flight_; });
+      lock.wait(wake_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return !in_flight_; });
     }
     if (shared_.stopping) end = Status(StatusCode::UNAVAILABLE, "handscand is shutting down");
     this->Finish(end);
@@ -337,9 +338,11 @@ class StreamWriter : public grpc::ServerWriteReactor<Message> {
   Shared& shared_;
   Next next_;
   Message message_;
-  std::mutex mutex_;
+  Mutex mutex_;
   std::condition_variable wake_;
-  bool in_flight_ = false, write_ok_ = true, cancelled_ = false;
+  bool in_flight_ ABSL_GUARDED_BY(mutex_) = false;
+  bool write_ok_ ABSL_GUARDED_BY(mutex_) = true;
+  bool cancelled_ ABSL_GUARDED_BY(mutex_) = false;
   std::thread thread_;
 };
 
@@ -742,7 +745,7 @@ std::string GrpcServer::reloadTokens() {
   }
   const size_t n = fresh->size();
   {
-    std::lock_guard lock(s.tokens_mutex);
+    MutexLock lock(s.tokens_mutex);
     s.tokens = std::move(fresh);
   }
   return fmt::format("service.tokens: {} reloaded, {} tokens{}", s.config.tokens.string(), n,

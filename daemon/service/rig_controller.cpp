@@ -4,12 +4,9 @@
 #include <sys/statvfs.h>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <regex>
-#include <set>
 
 #include "core/printable.h"
 #include "daemon/service/preflight.h"
@@ -18,10 +15,6 @@
 #include "store/manifest.h"
 
 namespace handscan::service {
-namespace {
-constexpr int kMaxMetadataKeys = 64;
-constexpr size_t kMaxMetadataBytes = 16384;
-}  // namespace
 namespace fs = std::filesystem;
 
 namespace {
@@ -30,16 +23,6 @@ int64_t unixNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
              std::chrono::system_clock::now().time_since_epoch())
       .count();
-}
-
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
-
-[[noreturn]] void invalid(const std::string& field, const std::string& what) {
-  throw ServiceError(ErrorCode::kInvalidArgument, field + ": " + what);
 }
 
 v1::SessionState stateOf(const std::string& s) {
@@ -74,10 +57,6 @@ v1::CameraState cameraStateOf(CameraState s) {
       return v1::CAMERA_STATE_LOST;
   }
   return v1::CAMERA_STATE_UNSPECIFIED;
-}
-
-v1::CameraRole roleOf(CameraRole r) {
-  return r == CameraRole::kScanner ? v1::CAMERA_ROLE_SCANNER : v1::CAMERA_ROLE_MARKER;
 }
 
 v1::Codec codecOf(store::Codec c) {
@@ -183,7 +162,7 @@ RigController::~RigController() {
 
 void RigController::shutdown() {
   {
-    std::lock_guard lock(control_mutex_);
+    MutexLock lock(control_mutex_);
     if (session_) endSessionLocked();
   }
   if (ender_.joinable()) ender_.join();
@@ -202,7 +181,7 @@ bool RigController::healthy() const {
 void RigController::checkTriggerLiveness() {
   std::shared_ptr<Session> s;
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     s = shown_;
   }
   const int64_t now = monotonicNowNs();
@@ -228,7 +207,7 @@ void RigController::checkTriggerLiveness() {
 }
 
 bool RigController::sessionRunning() const {
-  std::lock_guard lock(state_mutex_);
+  MutexLock lock(state_mutex_);
   return shown_ && shown_->state() == SessionState::kRunning;
 }
 
@@ -245,7 +224,7 @@ void RigController::housekeeping(std::stop_token stop) {
     for (const auto& c : rig_->cameras)
       s.completed.push_back(c->counters().completed.load());
     {
-      std::lock_guard lock(state_mutex_);
+      MutexLock lock(state_mutex_);
       samples_.push_back(std::move(s));
       while (samples_.size() > 2 &&
              samples_.back().at - samples_.front().at > std::chrono::milliseconds(2100))
@@ -255,8 +234,9 @@ void RigController::housekeeping(std::stop_token stop) {
     // A session ends by itself once its triggers are out, its time is up or its disk failed; on
     // its own thread, so that the beat (the watchdog's) goes on while the store finishes.
     if (ending_.load()) continue;
-    std::unique_lock lock(control_mutex_, std::try_to_lock);
-    if (!lock.owns_lock() || !session_ || session_->state() != SessionState::kRunning) continue;
+    if (!control_mutex_.try_lock()) continue;
+    MutexLock lock(control_mutex_, std::adopt_lock);
+    if (!session_ || session_->state() != SessionState::kRunning) continue;
     // A session of a duration at rate 0 (manual, or set to 0) ends by the clock; at a rate its
     // pulse count says when (Session::setRate keeps it to the duration).
     const double duration = session_->rate() > 0 ? 0 : session_->spec().duration_s;
@@ -264,7 +244,7 @@ void RigController::housekeeping(std::stop_token stop) {
       if (ender_.joinable()) ender_.join();
       ending_ = true;
       ender_ = std::thread([this] {
-        std::lock_guard l(control_mutex_);
+        MutexLock l(control_mutex_);
         endSessionLocked();
         ending_ = false;
       });
@@ -276,7 +256,7 @@ void RigController::setHolder(const std::string& who, bool explicit_hold) {
   if (who != holder_) holder_since_unix_ns_ = who.empty() ? 0 : unixNowNs();
   holder_ = who;
   holder_explicit_ = explicit_hold;
-  std::lock_guard lock(state_mutex_);
+  MutexLock lock(state_mutex_);
   holder_shown_ = who;
   holder_since_shown_ = holder_since_unix_ns_;
 }
@@ -294,7 +274,7 @@ void RigController::requireControl(const std::string& who) {
 }
 
 v1::ControlHolder RigController::takeControl(const std::string& who, bool force) {
-  std::lock_guard lock(control_mutex_);
+  MutexLock lock(control_mutex_);
   if (!holder_.empty() && holder_ != who) {
     if (!force)
       throw ServiceError(ErrorCode::kFailedPrecondition,
@@ -309,7 +289,7 @@ v1::ControlHolder RigController::takeControl(const std::string& who, bool force)
 }
 
 v1::ControlHolder RigController::releaseControl(const std::string& who) {
-  std::lock_guard lock(control_mutex_);
+  MutexLock lock(control_mutex_);
   if (!holder_.empty() && holder_ != who)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "control is held by " + holder_ + ", not by " + who);
@@ -323,7 +303,7 @@ v1::ControlHolder RigController::releaseControl(const std::string& who) {
 
 v1::Rig RigController::rig() const {
   v1::Rig r;
-  std::unique_lock cameras_lock(state_mutex_);
+  MutexLock cameras_lock(state_mutex_);
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraEntry& e = config_.cameras[i];
     const CameraDevice& d = *rig_->cameras[i];
@@ -358,7 +338,7 @@ v1::Rig RigController::rig() const {
   for (const auto& s : config_.stages)
     r.add_stages(s);
   r.set_version(HANDSCAN_VERSION);
-  std::lock_guard lock(state_mutex_);
+  MutexLock lock(state_mutex_);
   r.mutable_control()->set_holder(holder_shown_);
   r.mutable_control()->set_since_unix_ns(holder_since_shown_);
   return r;
@@ -367,107 +347,8 @@ v1::Rig RigController::rig() const {
 v1::SessionInfo RigController::startSession(const std::string& who,
                                             const v1::StartSessionRequest& q) {
   // Every argument first: a refused request changes nothing, control included.
-  if (const std::string why = sessionNameProblem(q.name()); !why.empty()) invalid("name", why);
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
-      (q.rate_hz() > 0 && q.rate_hz() < 0.01))
-    invalid("rate_hz",
-            "must be 0.01..1000 Hz, or 0 for manual triggers (got " + num(q.rate_hz()) + ")");
-  if (q.rate_hz() == 0 && !q.manual_triggers())
-    invalid("rate_hz", "0 needs manual_triggers (got 0 without it)");
-  if (q.rate_hz() > 0 && q.manual_triggers())
-    invalid("manual_triggers",
-            "a session is either timed or manual (got rate_hz " + num(q.rate_hz()) + " too)");
-  if (q.frames() > 1000000000ull)
-    invalid("frames", "must be at most 1e9 (got " + std::to_string(q.frames()) + ")");
-  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
-    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
-  if (q.frames() > 0 && q.duration_s() > 0)
-    invalid("duration_s", "give frames or duration_s, not both (got frames " +
-                              std::to_string(q.frames()) + ", duration_s " + num(q.duration_s()) +
-                              ")");
-  if (q.transient() && q.record_frames())
-    invalid("record_frames", "a transient session keeps nothing (got record_frames with it)");
-  if (q.codec() != v1::CODEC_UNSPECIFIED && !q.record_frames())
-    invalid("codec", "only with record_frames (got " + v1::Codec_Name(q.codec()) + ")");
-  if (!v1::Codec_IsValid(q.codec()))
-    invalid("codec", "unknown (got " + std::to_string(q.codec()) + ")");
-  std::set<std::string> seen;
-  for (int i = 0; i < q.stages_size(); ++i) {
-    const std::string& st = q.stages(i);
-    const std::string f = "stages[" + std::to_string(i) + "]";
-    if (!findStage(st))
-      invalid(f, "unknown stage '" + printable(st, 64) + "' (known: " + stageNameList() + ")");
-    if (!seen.insert(st).second) invalid(f, "'" + st + "' twice");
-  }
-  if (!v1::ProjectorMode_IsValid(q.projector()))
-    invalid("projector", "unknown mode (got " + std::to_string(q.projector()) + ")");
-  if (q.projector() == v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() < 1)
-    invalid("projector_every", "must be >= 1 with PROJECTOR_MODE_EVERY_NTH (got " +
-                                   std::to_string(q.projector_every()) + ")");
-  if (q.projector() != v1::PROJECTOR_MODE_EVERY_NTH && q.projector_every() != 0)
-    invalid("projector_every",
-            "only with PROJECTOR_MODE_EVERY_NTH (got " + std::to_string(q.projector_every()) + ")");
-  // Bounded as a whole: every session's metadata travels in ListSessions, whose reply must stay
-  // far below a default client's 4 MB.
-  static const std::regex key_re("[A-Za-z0-9_.-]{1,64}");
-  if (q.metadata_size() > kMaxMetadataKeys)
-    invalid("metadata", "at most " + std::to_string(kMaxMetadataKeys) + " keys (got " +
-                            std::to_string(q.metadata_size()) + ")");
-  size_t metadata_bytes = 0;
-  for (const auto& [k, v] : q.metadata()) {
-    if (!std::regex_match(k, key_re))
-      invalid("metadata", "keys: letters, digits and _ . - (1..64) (got '" + printable(k) + "')");
-    if (v.size() > 4096)
-      invalid("metadata[" + k + "]", "at most 4096 bytes (got " + std::to_string(v.size()) + ")");
-    for (const char ch : v)
-      if ((static_cast<unsigned char>(ch) < 0x20 && ch != '\t' && ch != '\n') || ch == 0x7f)
-        invalid("metadata[" + k + "]",
-                "control characters other than tab and newline are not "
-                "kept (got '" +
-                    printable(v) + "')");
-    metadata_bytes += k.size() + v.size();
-  }
-  if (metadata_bytes > kMaxMetadataBytes)
-    invalid("metadata", "at most " + std::to_string(kMaxMetadataBytes) + " bytes in all (got " +
-                            std::to_string(metadata_bytes) + ")");
-
-  SessionSpec spec;
-  spec.name = q.name();
-  spec.frames = q.frames();
-  spec.rate_hz = q.rate_hz();
-  spec.duration_s = q.duration_s();
-  // A timed session of a duration is that many triggers (exact, whatever the first pulse's arming
-  // takes); a manual one ends when the time is up.
-  if (q.duration_s() > 0 && q.rate_hz() > 0)
-    spec.frames =
-        std::max<uint64_t>(1, static_cast<uint64_t>(std::llround(q.rate_hz() * q.duration_s())));
-  spec.raw_frames = q.record_frames();
-  spec.record = !q.transient();
-  if (q.codec() == v1::CODEC_RAW) spec.codec = store::Codec::kRaw;
-  if (q.codec() == v1::CODEC_LZ4) spec.codec = store::Codec::kLz4;
-  if (q.stages_size() > 0)
-    spec.stages = std::vector<std::string>(q.stages().begin(), q.stages().end());
-  switch (q.projector()) {
-    case v1::PROJECTOR_MODE_OFF:
-      spec.projector = ProjectorMode::kOff;
-      break;
-    case v1::PROJECTOR_MODE_ALWAYS:
-      spec.projector = ProjectorMode::kAlways;
-      break;
-    case v1::PROJECTOR_MODE_STROBED:
-      spec.projector = ProjectorMode::kStrobed;
-      break;
-    case v1::PROJECTOR_MODE_EVERY_NTH:
-      spec.projector = ProjectorMode::kEveryNth;
-      spec.projector_every = q.projector_every();
-      break;
-    default:
-      break;
-  }
-  spec.started_by = who;
-  spec.metadata = {q.metadata().begin(), q.metadata().end()};
-
-  std::lock_guard lock(control_mutex_);
+  const SessionSpec spec = sessionSpecOf(q, who);
+  MutexLock lock(control_mutex_);
   if (session_ && session_->state() == SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "session " + session_->spec().name + " is running; stop it first");
@@ -490,7 +371,7 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   std::shared_ptr<Session> old = std::exchange(session_, s);
   session_transient_ = q.transient();
   {
-    std::lock_guard l(state_mutex_);
+    MutexLock l(state_mutex_);
     old = std::exchange(shown_, s);
   }
   // `old` (stopped long ago) goes once readers let go, outside the state lock.
@@ -507,7 +388,7 @@ void RigController::endSessionLocked() {
 }
 
 v1::SessionInfo RigController::stopSession(const std::string& who) {
-  std::lock_guard lock(control_mutex_);
+  MutexLock lock(control_mutex_);
   if (!session_ || session_->state() != SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        session_ ? "no session is running (the last, " + session_->spec().name +
@@ -520,9 +401,8 @@ v1::SessionInfo RigController::stopSession(const std::string& who) {
 }
 
 v1::TriggerReply RigController::trigger(const std::string& who, const v1::TriggerRequest& q) {
-  if (q.count() > 100)
-    invalid("count", "at most 100 pulses per call (got " + std::to_string(q.count()) + ")");
-  std::lock_guard lock(control_mutex_);
+  const uint32_t n = triggerCountOf(q);
+  MutexLock lock(control_mutex_);
   if (!session_ || session_->state() != SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "no session is running: start one (manual or timed) to trigger");
@@ -538,7 +418,6 @@ v1::TriggerReply RigController::trigger(const std::string& who, const v1::Trigge
                                       (link > 0 ? bytes * 8 / link * 1e9 : 0));
   }
   const auto gap = std::chrono::nanoseconds(static_cast<int64_t>(frame_ns * 1.25) + 1000000);
-  const uint32_t n = std::max<uint32_t>(1, q.count());
   const uint64_t before = session_->counts().pulses;
   for (uint32_t i = 0; i < n; ++i) {
     if (i > 0) std::this_thread::sleep_for(gap);
@@ -555,11 +434,8 @@ v1::TriggerReply RigController::trigger(const std::string& who, const v1::Trigge
 
 v1::SetTriggerRateReply RigController::setTriggerRate(const std::string& who,
                                                       const v1::SetTriggerRateRequest& q) {
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
-      (q.rate_hz() > 0 && q.rate_hz() < 0.01))
-    invalid("rate_hz",
-            "must be 0.01..1000 Hz, or 0 for manual triggers only (got " + num(q.rate_hz()) + ")");
-  std::lock_guard lock(control_mutex_);
+  checkTriggerRate(q.rate_hz());
+  MutexLock lock(control_mutex_);
   if (!session_ || session_->state() != SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "no session is running: the rate is set when one starts (rate_hz)");
@@ -571,48 +447,15 @@ v1::SetTriggerRateReply RigController::setTriggerRate(const std::string& who,
 }
 
 int RigController::cameraIndex(const std::string& name, const std::string& field) const {
-  for (size_t i = 0; i < camera_names_.size(); ++i)
-    if (camera_names_[i] == name) return static_cast<int>(i);
-  size_t i = 0;
-  const auto [end, ec] = std::from_chars(name.data(), name.data() + name.size(), i);
-  if (!name.empty() && ec == std::errc() && end == name.data() + name.size() &&
-      i < camera_names_.size())
-    return static_cast<int>(i);
-  invalid(field, "no camera '" + name + "' in the rig (" + std::to_string(camera_names_.size()) +
-                     " cameras: " + (camera_names_.empty() ? "" : camera_names_.front()) + " … " +
-                     (camera_names_.empty() ? "" : camera_names_.back()) + ")");
+  return cameraIndexOf(camera_names_, name, field);
 }
 
 v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& who,
                                                             const v1::SetCameraSettingsRequest& q) {
-  if (q.has_exposure_us() &&
-      !(std::isfinite(q.exposure_us()) && q.exposure_us() >= 10 && q.exposure_us() <= 1e6))
-    invalid("exposure_us", "must be 10..1000000 µs (got " + num(q.exposure_us()) + ")");
-  if (q.has_gain_db() && !(std::isfinite(q.gain_db()) && q.gain_db() >= 0 && q.gain_db() <= 48))
-    invalid("gain_db", "must be 0..48 dB (got " + num(q.gain_db()) + ")");
-  if (q.has_white_balance_red() && !(q.white_balance_red() >= 0.1 && q.white_balance_red() <= 10))
-    invalid("white_balance_red", "must be 0.1..10 (got " + num(q.white_balance_red()) + ")");
-  if (q.has_white_balance_blue() &&
-      !(q.white_balance_blue() >= 0.1 && q.white_balance_blue() <= 10))
-    invalid("white_balance_blue", "must be 0.1..10 (got " + num(q.white_balance_blue()) + ")");
-  if (!q.has_exposure_us() && !q.has_gain_db() && !q.has_white_balance_red() &&
-      !q.has_white_balance_blue())
-    invalid("exposure_us", "nothing to set (give exposure_us, gain_db or a white balance)");
-  if (!v1::CameraRole_IsValid(q.role()))
-    invalid("role", "unknown (got " + std::to_string(q.role()) + ")");
-  if (q.role() != v1::CAMERA_ROLE_UNSPECIFIED && q.cameras_size() > 0)
-    invalid("cameras", "give a role or a list of cameras, not both");
-  std::vector<int> which;
-  for (int i = 0; i < q.cameras_size(); ++i) {
-    const int c = cameraIndex(q.cameras(i), "cameras[" + std::to_string(i) + "]");
-    if (std::find(which.begin(), which.end(), c) == which.end()) which.push_back(c);
-  }
-  if (q.cameras_size() == 0)
-    for (size_t i = 0; i < config_.cameras.size(); ++i)
-      if (q.role() == v1::CAMERA_ROLE_UNSPECIFIED || roleOf(config_.cameras[i].role) == q.role())
-        which.push_back(static_cast<int>(i));
-
-  std::lock_guard lock(control_mutex_);
+  // Every argument first: a refused request changes nothing, control included.
+  const CameraSettingsChange change = cameraSettingsOf(q, config_.cameras);
+  const std::vector<int>& which = change.cameras;
+  MutexLock lock(control_mutex_);
   if (session_ && session_->state() == SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "session " + session_->spec().name +
@@ -622,11 +465,7 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& w
   v1::SetCameraSettingsReply reply;
   for (const int c : which) {
     CameraEntry& e = config_.cameras[c];
-    CameraConfig cc = e.config;
-    if (q.has_exposure_us()) cc.exposure_us = q.exposure_us();
-    if (q.has_gain_db()) cc.gain_db = q.gain_db();
-    if (q.has_white_balance_red()) cc.white_balance_red = q.white_balance_red();
-    if (q.has_white_balance_blue()) cc.white_balance_blue = q.white_balance_blue();
+    const CameraConfig cc = change.apply(e.config);
     v1::CameraSettingResult* r = reply.add_results();
     r->set_camera(cc.name);
     try {
@@ -634,14 +473,14 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& w
       CameraDevice& d = *rig_->cameras[c];
       if (d.state() == CameraState::kClosed) d.open();
       d.configure(cc);
-      std::lock_guard l(state_mutex_);  // rig() reads the settings without the control lock
+      MutexLock l(state_mutex_);  // rig() reads the settings without the control lock
       e.config = cc;
       r->set_ok(true);
     } catch (const std::exception& ex) {
       r->set_ok(false);
       r->set_error(ex.what());
     }
-    std::lock_guard l(state_mutex_);
+    MutexLock l(state_mutex_);
     r->set_exposure_us(e.config.exposure_us);
     r->set_gain_db(e.config.gain_db);
     r->set_white_balance_red(e.config.white_balance_red);
@@ -697,7 +536,7 @@ v1::ListSessionsReply RigController::listSessions() const {
   std::error_code ec;
   std::shared_ptr<Session> live;
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     live = shown_;
   }
   for (const auto& e : fs::directory_iterator(config_.storage_root / "sessions", ec)) {
@@ -720,7 +559,7 @@ v1::ListSessionsReply RigController::listSessions() const {
 v1::SessionInfo RigController::session(const std::string& name) const {
   std::shared_ptr<Session> live;
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     live = shown_;
   }
   if (name.empty()) {
@@ -736,39 +575,27 @@ v1::SessionInfo RigController::session(const std::string& name) const {
 }
 
 std::string RigController::sessionName() const {
-  std::lock_guard lock(state_mutex_);
+  MutexLock lock(state_mutex_);
   return shown_ ? shown_->spec().name : "";
 }
 
 v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequest& q) {
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
-      (q.rate_hz() > 0 && q.rate_hz() < 1))
-    invalid("rate_hz", "must be 1..1000 Hz, or 0 for 30 (got " + num(q.rate_hz()) + ")");
-  if (q.triggers() > 100)
-    invalid("triggers", "at most 100 (got " + std::to_string(q.triggers()) + ")");
-  const double rate = q.rate_hz() > 0 ? q.rate_hz() : 30;
-  if ((q.triggers() ? q.triggers() : 5) / rate > 30)
-    invalid("triggers", "the self-test must fit in 30 s (got " + std::to_string(q.triggers()) +
-                            " at " + num(rate) + " Hz)");
-  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
-    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
-  std::lock_guard lock(control_mutex_);
+  const PreflightOptions o = preflightOf(q);
+  MutexLock lock(control_mutex_);
   if (session_ && session_->state() == SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "session " + session_->spec().name + " is running: check before a session");
   requireControl(who);
-  PreflightOptions o;
-  o.rate_hz = q.rate_hz() > 0 ? q.rate_hz() : 30;
-  o.triggers = q.triggers() > 0 ? q.triggers() : 5;
-  o.record_frames = q.record_frames();
-  o.duration_s = q.duration_s() > 0 ? q.duration_s() : 60;
-  struct Release {
-    RigController* c;
-    ~Release() {
-      if (!c->holder_explicit_) c->setHolder("", false);  // an implicit hold lasts the call
-    }
-  } release{this};
-  return runPreflight(config_, rig_.get(), o);
+  // An implicit hold lasts the call, whatever its end.
+  v1::CheckReport report;
+  try {
+    report = runPreflight(config_, rig_.get(), o);
+  } catch (...) {
+    if (!holder_explicit_) setHolder("", false);
+    throw;
+  }
+  if (!holder_explicit_) setHolder("", false);
+  return report;
 }
 
 v1::Status RigController::status() const {
@@ -780,7 +607,7 @@ v1::Status RigController::status() const {
   std::shared_ptr<Session> s;
   std::vector<double> fps(rig_->cameras.size(), 0);
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     s = shown_;
     if (samples_.size() >= 2) {
       const Sample& b = samples_.back();
@@ -870,7 +697,7 @@ v1::Status RigController::status() const {
   d->set_store(c.store_dropped);
   d->set_subscriber(results_.dropped());
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     st.set_control_holder(holder_shown_);
   }
   st.set_subscribers(static_cast<uint32_t>(results_.subscribers()));
@@ -878,16 +705,11 @@ v1::Status RigController::status() const {
 }
 
 v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
-  if (q.quality() < 0 || q.quality() > 100)
-    invalid("quality", "must be 1..100, or 0 for 85 (got " + std::to_string(q.quality()) + ")");
-  // Below 16 px a preview shows nothing, and OpenCV refuses to scale a Bayer image so far.
-  if (q.max_width() != 0 && (q.max_width() < 16 || q.max_width() > 16384))
-    invalid("max_width", "must be 16..16384 px, or 0 for the full width (got " +
-                             std::to_string(q.max_width()) + ")");
+  const int quality = previewQualityOf(q);
   const int c = cameraIndex(q.camera(), "camera");
   std::shared_ptr<Session> s;
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     s = shown_;
   }
   Session::LatestFrame f;
@@ -895,7 +717,7 @@ v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
     throw ServiceError(
         ErrorCode::kFailedPrecondition,
         "camera " + camera_names_[c] + ": no frame yet (previews come from a running session)");
-  v1::Preview p = encodePreview(f, q.quality() ? q.quality() : 85, q.max_width());
+  v1::Preview p = encodePreview(f, quality, q.max_width());
   p.set_camera(camera_names_[c]);
   p.set_seq(f.seq);
   return p;
@@ -904,7 +726,7 @@ v1::Preview RigController::preview(const v1::GetPreviewRequest& q) const {
 v1::Mesh RigController::mesh(const v1::GetMeshRequest& q) const {
   std::shared_ptr<Session> s;
   {
-    std::lock_guard lock(state_mutex_);
+    MutexLock lock(state_mutex_);
     s = shown_;
   }
   if (!s)
@@ -919,7 +741,7 @@ v1::Mesh RigController::mesh(const v1::GetMeshRequest& q) const {
   const fs::path cal = calibrationPath(config_);
   if (cal.empty())
     throw ServiceError(ErrorCode::kFailedPrecondition, "no calibration to fuse the views with");
-  std::lock_guard lock(calibration_mutex_);
+  MutexLock lock(calibration_mutex_);
   if (!calibration_) calibration_ = loadRig(cal);
   return encodeMesh(*r, calibration_->cameras);
 }

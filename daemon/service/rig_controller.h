@@ -24,34 +24,17 @@
 #include <thread>
 #include <vector>
 
+#include "core/mutex.h"
 #include "daemon/daemon_config.h"
 #include "daemon/result_bus.h"
 #include "daemon/rig_factory.h"
+#include "daemon/service/requests.h"
 #include "daemon/session.h"
 #include "handscan/v1/control.pb.h"
 #include "handscan/v1/monitor.pb.h"
 #include "handscan/v1/results.pb.h"
 
 namespace handscan::service {
-
-// The gRPC status a refused call maps to.
-enum class ErrorCode {
-  kInvalidArgument,
-  kFailedPrecondition,
-  kAlreadyExists,
-  kNotFound,
-  kResourceExhausted,
-  kInternal,
-};
-
-class ServiceError : public std::runtime_error {
- public:
-  ServiceError(ErrorCode code, const std::string& what) : std::runtime_error(what), code_(code) {}
-  ErrorCode code() const { return code_; }
-
- private:
-  ErrorCode code_;
-};
 
 // \context Every function is \threadsafe; the control calls take turns.
 class RigController {
@@ -94,9 +77,10 @@ class RigController {
   void housekeeping(std::stop_token stop);
   void checkTriggerLiveness();  // housekeeping thread
   // Throws unless `who` may change things (taking control when nobody holds it).
-  void requireControl(const std::string& who);
-  void endSessionLocked();  // stops the session (control mutex held)
-  void setHolder(const std::string& who, bool explicit_hold);  // control mutex held
+  void requireControl(const std::string& who) ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
+  void endSessionLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);  // stops the session
+  void setHolder(const std::string& who, bool explicit_hold)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
   v1::SessionInfo infoOf(const Session& s) const;
   int cameraIndex(const std::string& name_or_index, const std::string& field) const;
 
@@ -105,30 +89,33 @@ class RigController {
   std::vector<std::string> camera_names_;
   const std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
 
-  mutable std::mutex control_mutex_;  // control calls, one at a time; guards session_
-  std::shared_ptr<Session> session_;  // running, or the last one
-  bool session_transient_ = false;
-  std::string holder_;
-  bool holder_explicit_ = false;
-  int64_t holder_since_unix_ns_ = 0;
+  mutable Mutex control_mutex_;  // control calls, one at a time
+  std::shared_ptr<Session> session_ ABSL_GUARDED_BY(control_mutex_);  // running, or the last one
+  bool session_transient_ ABSL_GUARDED_BY(control_mutex_) = false;
+  std::string holder_ ABSL_GUARDED_BY(control_mutex_);
+  bool holder_explicit_ ABSL_GUARDED_BY(control_mutex_) = false;
+  int64_t holder_since_unix_ns_ ABSL_GUARDED_BY(control_mutex_) = 0;
 
-  mutable std::mutex state_mutex_;  // what status() reads without waiting for a control call
-  std::shared_ptr<Session> shown_;  // session_ once started: readers never see one starting
-  std::string holder_shown_;        // holder_, for status() (which never waits for control)
-  int64_t holder_since_shown_ = 0;
+  mutable Mutex state_mutex_;  // what status() reads without waiting for a control call
+  // session_ once started: readers never see one starting.
+  std::shared_ptr<Session> shown_ ABSL_GUARDED_BY(state_mutex_);
+  // holder_, for status() (which never waits for control).
+  std::string holder_shown_ ABSL_GUARDED_BY(state_mutex_);
+  int64_t holder_since_shown_ ABSL_GUARDED_BY(state_mutex_) = 0;
   struct Sample {
     std::chrono::steady_clock::time_point at;
     std::vector<uint64_t> completed;
   };
-  std::deque<Sample> samples_;  // the cameras' completed counters, the last 2 s
+  std::deque<Sample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
 
   ResultBus results_;
-  mutable std::mutex calibration_mutex_;
-  mutable std::optional<RigCalibration> calibration_;  // for GetMesh, loaded on first use
+  mutable Mutex calibration_mutex_;
+  // For GetMesh, loaded on first use.
+  mutable std::optional<RigCalibration> calibration_ ABSL_GUARDED_BY(calibration_mutex_);
   std::atomic<int64_t> housekeeping_beat_ns_{0};
   // The housekeeping thread sleeps on wake_ between beats; shutdown() requests its stop, which
   // wakes it at once (no lost wake-up: condition_variable_any waits on the stop token).
-  std::mutex housekeeping_mutex_;
+  std::mutex housekeeping_mutex_;  // guards nothing: wake_ waits on it
   std::condition_variable_any wake_;
   std::jthread housekeeping_;
   std::thread ender_;  // stops a session that ended by itself

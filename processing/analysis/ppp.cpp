@@ -8,6 +8,8 @@
 #include <limits>
 #include <opencv2/imgproc.hpp>
 
+#include "core/lens.h"
+
 namespace handscan {
 
 // The undistorted normalised rays of a camera on a step grid, computed once per camera.
@@ -259,9 +261,7 @@ void ShapeCarver::carve(const std::vector<std::optional<Eigen::Isometry3d>>& wor
     const float fx = static_cast<float>(cam.K(0, 0)), fy = static_cast<float>(cam.K(1, 1));
     const float cx = static_cast<float>(cam.K(0, 2)), cy = static_cast<float>(cam.K(1, 2));
     const float sk = static_cast<float>(cam.K(0, 1));
-    const float k1 = static_cast<float>(cam.dist[0]), k2 = static_cast<float>(cam.dist[1]),
-                p1 = static_cast<float>(cam.dist[2]), p2 = static_cast<float>(cam.dist[3]),
-                k3 = static_cast<float>(cam.dist[4]);
+    const auto lens = LensDistortion<float>::from(cam.dist);
     const float margin = static_cast<float>(options_.margin_mm);
     const uint16_t enough = static_cast<uint16_t>(std::min(options_.min_votes, int(UINT16_MAX)));
     for (size_t k = 0; k < segments_.size(); ++k) {
@@ -278,10 +278,8 @@ void ShapeCarver::carve(const std::vector<std::optional<Eigen::Isometry3d>>& wor
               // The pinhole with OpenCV's distortion, in float (sub-millimetre, well below a
               // pixel at these depths).
               const float x = xc.x() / xc.z(), y = xc.y() / xc.z();
-              const float r2 = x * x + y * y;
-              const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-              const float xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
-              const float yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+              float xd, yd;
+              lens.apply(x, y, &xd, &yd);
               const float uf = fx * xd + sk * yd + cx, vf = fy * yd + cy;
               if (!(uf > -0.5f && vf > -0.5f && uf < near.cols - 0.5f && vf < near.rows - 0.5f))
                 continue;

@@ -13,6 +13,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "core/lens.h"
 #include "processing/calibration/pose_parameters.h"
 #include "processing/calibration/statistics.h"
 
@@ -63,11 +64,8 @@ void projectorDistorted(const Eigen::Vector3d& X, const T* q, const T* t, const 
   ceres::QuaternionRotatePoint(q, xw, xp);
   for (int i = 0; i < 3; ++i)
     xp[i] += t[i];
-  const T x = xp[0] / xp[2], y = xp[1] / xp[2];
-  const T r2 = x * x + y * y;
-  const T radial = T(1) + k[0] * r2 + k[1] * r2 * r2 + T(k3) * r2 * r2 * r2;
-  *xd = x * radial + T(2 * p1) * x * y + T(p2) * (r2 + T(2) * x * x);
-  *yd = y * radial + T(p1) * (r2 + T(2) * y * y) + T(2 * p2) * x * y;
+  const LensDistortion<T> lens{k[0], k[1], T(p1), T(p2), T(k3)};
+  lens.apply(xp[0] / xp[2], xp[1] / xp[2], xd, yd);
 }
 
 // The projector column of a world point; fy, cy play no part.

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "core/lens.h"
 #include "processing/calibration/pose_parameters.h"
 
 namespace handscan::calib {
@@ -40,11 +41,8 @@ struct CornerResidual {
     ceres::QuaternionRotatePoint(cam_q, xw, xc);
     for (int i = 0; i < 3; ++i)
       xc[i] += cam_t[i];
-    const T x = xc[0] / xc[2], y = xc[1] / xc[2];
-    const T r2 = x * x + y * y;
-    const T radial = T(1) + intr[4] * r2 + intr[5] * r2 * r2 + intr[8] * r2 * r2 * r2;
-    const T xd = x * radial + T(2) * intr[6] * x * y + intr[7] * (r2 + T(2) * x * x);
-    const T yd = y * radial + intr[6] * (r2 + T(2) * y * y) + T(2) * intr[7] * x * y;
+    T xd, yd;
+    LensDistortion<T>::from(intr + 4).apply(xc[0] / xc[2], xc[1] / xc[2], &xd, &yd);
     r[0] = intr[0] * xd + intr[2] - T(px.x());
     r[1] = intr[1] * yd + intr[3] - T(px.y());
     return true;

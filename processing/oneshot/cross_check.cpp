@@ -8,6 +8,8 @@
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
+#include "core/lens.h"
+
 namespace handscan {
 namespace {
 
@@ -104,7 +106,8 @@ void smoothSurfaces(const std::vector<RangeImage*>& ranges, const CrossCheckOpti
 struct OtherView {
   Eigen::Matrix3f M;
   Eigen::Vector3f m;
-  float fx, fy, skew, cx, cy, k1, k2, p1, p2, k3;
+  float fx, fy, skew, cx, cy;
+  LensDistortion<float> lens;
   const cv::Mat* surface;
 
   // The depth of point xa (a's frame) in this view, and this view's surface there (NaN where
@@ -115,10 +118,8 @@ struct OtherView {
     const Eigen::Vector3f xb = M * xa + m;
     if (xb.z() <= 0) return false;
     const float px = xb.x() / xb.z(), py = xb.y() / xb.z();
-    const float r2 = px * px + py * py;
-    const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    const float dx = px * radial + 2 * p1 * px * py + p2 * (r2 + 2 * px * px);
-    const float dy = py * radial + p1 * (r2 + 2 * py * py) + 2 * p2 * px * py;
+    float dx, dy;
+    lens.apply(px, py, &dx, &dy);
     const float fu = fx * dx + skew * dy + cx + 0.5f, fv = fy * dy + cy + 0.5f;
     if (!(fu >= 0 && fv >= 0 && fu < static_cast<float>(surface->cols) &&
           fv < static_cast<float>(surface->rows)))
@@ -141,9 +142,8 @@ std::vector<OtherView> othersOf(size_t a, const std::vector<const StripeDecoder*
     others.push_back({M.cast<float>(), (cb.t - M * ca.t).cast<float>(),
                       static_cast<float>(cb.K(0, 0)), static_cast<float>(cb.K(1, 1)),
                       static_cast<float>(cb.K(0, 1)), static_cast<float>(cb.K(0, 2)),
-                      static_cast<float>(cb.K(1, 2)), static_cast<float>(cb.dist[0]),
-                      static_cast<float>(cb.dist[1]), static_cast<float>(cb.dist[2]),
-                      static_cast<float>(cb.dist[3]), static_cast<float>(cb.dist[4]), &surface[b]});
+                      static_cast<float>(cb.K(1, 2)), LensDistortion<float>::from(cb.dist),
+                      &surface[b]});
   }
   return others;
 }

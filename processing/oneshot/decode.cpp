@@ -5,6 +5,8 @@
 #include <cstring>
 #include <opencv2/imgproc.hpp>
 
+#include "core/lens.h"
+
 namespace handscan {
 namespace {
 
@@ -131,11 +133,7 @@ float StripeDecoder::depthOnRay(float xn, float yn, float column, float* row,
   const Eigen::Vector3f b = A_ * Eigen::Vector3f(xn, yn, 1);
   const float fy = static_cast<float>(projector_.K(1, 1)),
               cy = static_cast<float>(projector_.K(1, 2));
-  const float k1 = static_cast<float>(projector_.dist[0]),
-              k2 = static_cast<float>(projector_.dist[1]),
-              p1 = static_cast<float>(projector_.dist[2]),
-              p2 = static_cast<float>(projector_.dist[3]),
-              k3 = static_cast<float>(projector_.dist[4]);
+  const auto lens = LensDistortion<float>::from(projector_.dist);
   float z = NAN;
   for (int iter = 0; iter < iterations; ++iter) {
     float pxn, pyn;
@@ -147,9 +145,8 @@ float StripeDecoder::depthOnRay(float xn, float yn, float column, float* row,
     if (z <= 0 || pz <= 0) return NAN;
     // The projector row this point lands on, with the projector's distortion.
     const float x = (a_.x() + z * b.x()) / pz, y = (a_.y() + z * b.y()) / pz;
-    const float r2 = x * x + y * y;
-    const float radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    const float yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+    float xd, yd;
+    lens.apply(x, y, &xd, &yd);
     const float r = fy * yd + cy;
     const bool settled = std::abs(r - *row) < 0.25f;
     *row = r;
