@@ -164,6 +164,7 @@ class StripeDecoder {
   float depthAt(float u, float v, float column, float* row, int iterations) const;
   // The same on the ray of normalised coordinates (xn, yn).
   float depthOnRay(float xn, float yn, float column, float* row, int iterations) const;
+  struct Filler;  // steps 9 and 10 of fill()
 
   PinholeModel camera_, projector_;
   const StripePattern& pattern_;
