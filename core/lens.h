@@ -16,8 +16,8 @@ struct LensDistortion {
   // to T.
   template <typename Coefficients>
   static LensDistortion from(const Coefficients& d) {
-    return {static_cast<T>(d[0]), static_cast<T>(d[1]), static_cast<T>(d[2]),
-            static_cast<T>(d[3]), static_cast<T>(d[4])};
+    return {static_cast<T>(d[0]), static_cast<T>(d[1]), static_cast<T>(d[2]), static_cast<T>(d[3]),
+            static_cast<T>(d[4])};
   }
 
   // 1 + k1 r² + k2 r⁴ + k3 r⁶.

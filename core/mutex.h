@@ -10,11 +10,11 @@
 // around it, as std::condition_variable does.
 #pragma once
 
+#include <absl/base/thread_annotations.h>
+
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
-
-#include <absl/base/thread_annotations.h>
 
 namespace handscan {
 

@@ -24,6 +24,7 @@
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/session.h"
+#include "store/catalogue.h"
 #include "store/manifest.h"
 #include "store/reader.h"
 
@@ -175,22 +176,16 @@ int main(int argc, char** argv) {
   }
   // Sessions a previous daemon left unfinished (killed, power lost): marked interrupted, their
   // commit logs completed from the segments. A session still being recorded is left alone.
-  std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator(config.storage_root / "sessions", ec)) {
-    if (!std::filesystem::exists(e.path() / "store.json")) continue;
-    try {
-      const auto m = handscan::store::SessionManifest::read(e.path());
-      if (!m || !handscan::store::isUnfinished(m->state())) continue;
-      const std::string state = m->stateName();
-      const auto rep = handscan::store::repairSession(e.path());
-      spdlog::warn(
-          "handscand: session {} was left {}: marked interrupted; {} sets recorded, {} recovered "
-          "from the segments, {} incomplete left out, {} bad records",
-          e.path().filename().string(), state, rep.committed, rep.recovered, rep.incomplete,
-          rep.bad_records);
-    } catch (const std::exception& ex) {
-      spdlog::warn("handscand: {}: not repaired: {}", e.path().string(), ex.what());
+  for (const auto& u : handscan::store::repairUnfinished(config.storage_root)) {
+    if (!u.error.empty()) {
+      spdlog::warn("handscand: {}: not repaired: {}", u.session.string(), u.error);
+      continue;
     }
+    spdlog::warn(
+        "handscand: session {} was left {}: marked interrupted; {} sets recorded, {} recovered "
+        "from the segments, {} incomplete left out, {} bad records",
+        u.session.filename().string(), u.state, u.report.committed, u.report.recovered,
+        u.report.incomplete, u.report.bad_records);
   }
   struct sigaction sa {};
   sa.sa_handler = onSignal;

@@ -12,6 +12,7 @@
 #include "daemon/service/preflight.h"
 #include "daemon/service/result_encoding.h"
 #include "daemon/stages.h"
+#include "store/catalogue.h"
 #include "store/manifest.h"
 
 namespace handscan::service {
@@ -533,17 +534,15 @@ v1::SessionInfo RigController::infoOf(const Session& s) const {
 v1::ListSessionsReply RigController::listSessions() const {
   v1::ListSessionsReply r;
   std::vector<v1::SessionInfo> all;
-  std::error_code ec;
   std::shared_ptr<Session> live;
   {
     MutexLock lock(state_mutex_);
     live = shown_;
   }
-  for (const auto& e : fs::directory_iterator(config_.storage_root / "sessions", ec)) {
-    if (!e.is_directory(ec)) continue;
-    if (live && live->dir() == e.path()) {
+  for (const fs::path& dir : store::sessionFolders(config_.storage_root)) {
+    if (live && live->dir() == dir) {
       all.push_back(infoOf(*live));
-    } else if (auto i = infoFromManifest(e.path())) {
+    } else if (auto i = infoFromManifest(dir)) {
       all.push_back(*i);
     }
   }

@@ -69,8 +69,13 @@ TEST(Lens, TangentialAndRadialComposeTheDistortion) {
 TEST(Lens, JetDerivativesMatchCentralDifferences) {
   using Jet = ceres::Jet<double, 7>;  // x, y, k1, k2, p1, p2, k3
   const double x0 = 0.37, y0 = -0.22;
-  const double at[7] = {x0, y0, kCoefficients[0], kCoefficients[1], kCoefficients[2],
-                        kCoefficients[3], kCoefficients[4]};
+  const double at[7] = {x0,
+                        y0,
+                        kCoefficients[0],
+                        kCoefficients[1],
+                        kCoefficients[2],
+                        kCoefficients[3],
+                        kCoefficients[4]};
   Jet v[7];
   for (int i = 0; i < 7; ++i)
     v[i] = Jet(at[i], i);

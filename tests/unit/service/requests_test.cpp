@@ -182,8 +182,7 @@ TEST(TriggerRate, RefusesWhatNoRigCanDo) {
   EXPECT_EQ(refusal([] { checkTriggerRate(0.01); }), "");
   EXPECT_EQ(refusal([] { checkTriggerRate(1000); }), "");
   for (const double bad : {-1.0, 0.005, 1000.5, std::numeric_limits<double>::infinity()})
-    EXPECT_THAT(refusal([bad] { checkTriggerRate(bad); }), HasSubstr("rate_hz: must be"))
-        << bad;
+    EXPECT_THAT(refusal([bad] { checkTriggerRate(bad); }), HasSubstr("rate_hz: must be")) << bad;
 }
 
 std::vector<CameraEntry> rigOf(int markers, int scanners) {

@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "recording/recording.h"
+#include "store/catalogue.h"
 #include "store/manifest.h"
 #include "store/reader.h"
 #include "store/writer.h"
@@ -592,6 +593,39 @@ TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
   } catch (const StoreError& e) {
     EXPECT_THAT(e.what(), HasSubstr("running process is recording"));
   }
+}
+
+// The catalogue of a storage root: its session folders by name, and at a daemon's start the
+// unfinished ones repaired, the finished and the foreign left as they are.
+TEST_F(StoreTest, TheCatalogueRepairsOnlyWhatAPreviousDaemonLeftUnfinished) {
+  const fs::path sessions = dir_ / "sessions";
+  EXPECT_TRUE(sessionFolders(dir_).empty()) << "no sessions folder yet";
+  writeSession(sessions / "b_killed", 4);
+  std::ofstream(sessions / "b_killed" / "manifest.json") << R"({"state": "running", "name": "b"})";
+  writeSession(sessions / "a_done", 3);
+  std::ofstream(sessions / "a_done" / "manifest.json") << R"({"state": "finished", "name": "a"})";
+  fs::create_directories(sessions / "c_no_store");  // markers only: nothing to repair
+  std::ofstream(sessions / "c_no_store" / "manifest.json") << R"({"state": "running"})";
+  writeSession(sessions / "d_bad", 2);
+  std::ofstream(sessions / "d_bad" / "manifest.json") << "[1, 2";
+  std::ofstream(sessions / "notes.txt") << "not a session";
+
+  const auto folders = sessionFolders(dir_);
+  ASSERT_EQ(folders.size(), 4u);
+  EXPECT_EQ(folders[0].filename(), "a_done");
+  EXPECT_EQ(folders[3].filename(), "d_bad");
+
+  const auto repaired = repairUnfinished(dir_);
+  ASSERT_EQ(repaired.size(), 2u);
+  EXPECT_EQ(repaired[0].session.filename(), "b_killed");
+  EXPECT_EQ(repaired[0].state, "running");
+  EXPECT_EQ(repaired[0].error, "");
+  EXPECT_EQ(repaired[0].report.committed, 4u);
+  EXPECT_EQ(SessionManifest::read(sessions / "b_killed")->stateName(), "interrupted");
+  EXPECT_EQ(repaired[1].session.filename(), "d_bad");
+  EXPECT_THAT(repaired[1].error, HasSubstr("manifest.json"));
+  EXPECT_EQ(SessionManifest::read(sessions / "a_done")->stateName(), "finished");
+  EXPECT_TRUE(repairUnfinished(dir_).size() == 1u) << "b is done; d stays unreadable";
 }
 
 TEST_F(StoreTest, BadLayoutFilesNameTheFieldAndTheValue) {
