@@ -1,17 +1,32 @@
-// Parsing an enum from the name its toString() gives.
+// An enum's names: one table per enum that both toString() and its parse function read, so a
+// name is written once.
 #pragma once
 
-#include <initializer_list>
-#include <string>
+#include <cstddef>
+#include <string_view>
 
 namespace handscan {
 
-// Sets *out to the value of `all` whose toString() is `name`; false when none is.
 template <typename E>
-bool parseByName(const std::string& name, std::initializer_list<E> all, E* out) {
-  for (E e : all)
-    if (name == toString(e)) {
-      *out = e;
+struct EnumName {
+  E value;
+  const char* name;
+};
+
+// The name of `e` in `names`; `unknown` for a value the table lacks (an integer cast in).
+template <typename E, size_t N>
+constexpr const char* nameIn(const EnumName<E> (&names)[N], E e, const char* unknown = "?") {
+  for (const EnumName<E>& n : names)
+    if (n.value == e) return n.name;
+  return unknown;
+}
+
+// Sets *out to the value `names` gives `name`; false when none is.
+template <typename E, size_t N>
+bool parseByName(std::string_view name, const EnumName<E> (&names)[N], E* out) {
+  for (const EnumName<E>& n : names)
+    if (name == n.name) {
+      *out = n.value;
       return true;
     }
   return false;

@@ -9,16 +9,14 @@
 
 namespace handscan {
 
+namespace {
+constexpr EnumName<PixelFormat> kPixelFormatNames[] = {{PixelFormat::kMono8, "Mono8"},
+                                                       {PixelFormat::kBayerRG8, "BayerRG8"},
+                                                       {PixelFormat::kRGB8, "RGB8"}};
+}  // namespace
+
 const char* toString(PixelFormat f) {
-  switch (f) {
-    case PixelFormat::kMono8:
-      return "Mono8";
-    case PixelFormat::kBayerRG8:
-      return "BayerRG8";
-    case PixelFormat::kRGB8:
-      return "RGB8";
-  }
-  return "?";
+  return nameIn(kPixelFormatNames, f);
 }
 
 int bytesPerPixel(PixelFormat f) {
@@ -26,25 +24,18 @@ int bytesPerPixel(PixelFormat f) {
 }
 
 bool parsePixelFormat(const std::string& name, PixelFormat* f) {
-  return parseByName(name, {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kRGB8}, f);
+  return parseByName(name, kPixelFormatNames, f);
 }
 
+namespace {
+constexpr EnumName<FrameStatus> kFrameStatusNames[] = {
+    {FrameStatus::kOk, "ok"},           {FrameStatus::kMissingPackets, "missing_packets"},
+    {FrameStatus::kTimeout, "timeout"}, {FrameStatus::kCorrupt, "corrupt"},
+    {FrameStatus::kLate, "late"},       {FrameStatus::kDropped, "dropped"}};
+}  // namespace
+
 const char* toString(FrameStatus s) {
-  switch (s) {
-    case FrameStatus::kOk:
-      return "ok";
-    case FrameStatus::kMissingPackets:
-      return "missing_packets";
-    case FrameStatus::kTimeout:
-      return "timeout";
-    case FrameStatus::kCorrupt:
-      return "corrupt";
-    case FrameStatus::kLate:
-      return "late";
-    case FrameStatus::kDropped:
-      return "dropped";
-  }
-  return "?";
+  return nameIn(kFrameStatusNames, s);
 }
 
 BufferRef::BufferRef(PooledBuffer* b) : b_(b) {

@@ -10,16 +10,17 @@
 #include <emmintrin.h>
 #endif
 
+#include "core/enum_names.h"
+
 namespace handscan {
 
+namespace {
+constexpr EnumName<SetOutcome> kSetOutcomeNames[] = {{SetOutcome::kComplete, "complete"},
+                                                     {SetOutcome::kPartial, "partial"}};
+}  // namespace
+
 const char* toString(SetOutcome o) {
-  switch (o) {
-    case SetOutcome::kComplete:
-      return "complete";
-    case SetOutcome::kPartial:
-      return "partial";
-  }
-  return "?";
+  return nameIn(kSetOutcomeNames, o);
 }
 
 namespace {

@@ -18,27 +18,18 @@ namespace handscan {
 namespace {
 constexpr size_t kHistogramBins = 100000;      // 1 µs each
 constexpr int64_t kSleepSliceNs = 20'000'000;  // stop and manual triggers are seen within this
+constexpr EnumName<ProjectorMode> kProjectorModeNames[] = {{ProjectorMode::kOff, "off"},
+                                                           {ProjectorMode::kAlways, "always"},
+                                                           {ProjectorMode::kStrobed, "strobed"},
+                                                           {ProjectorMode::kEveryNth, "every_nth"}};
 }  // namespace
 
 const char* toString(ProjectorMode m) {
-  switch (m) {
-    case ProjectorMode::kOff:
-      return "off";
-    case ProjectorMode::kAlways:
-      return "always";
-    case ProjectorMode::kStrobed:
-      return "strobed";
-    case ProjectorMode::kEveryNth:
-      return "every_nth";
-  }
-  return "?";
+  return nameIn(kProjectorModeNames, m);
 }
 
 bool parseProjectorMode(const std::string& name, ProjectorMode* m) {
-  return parseByName(name,
-                     {ProjectorMode::kOff, ProjectorMode::kAlways, ProjectorMode::kStrobed,
-                      ProjectorMode::kEveryNth},
-                     m);
+  return parseByName(name, kProjectorModeNames, m);
 }
 
 TriggerScheduler::TriggerScheduler(TriggerLine* line, TriggerListener* listener)

@@ -2,38 +2,32 @@
 
 #include <fstream>
 
+#include "core/enum_names.h"
 #include "store/layout.h"
 
 namespace handscan::store {
 
 namespace fs = std::filesystem;
 
+namespace {
+constexpr EnumName<ManifestState> kManifestStateNames[] = {
+    {ManifestState::kUnknown, ""},
+    {ManifestState::kStarting, "starting"},
+    {ManifestState::kRunning, "running"},
+    {ManifestState::kStopping, "stopping"},
+    {ManifestState::kFinished, "finished"},
+    {ManifestState::kFailed, "failed"},
+    {ManifestState::kInterrupted, "interrupted"}};
+}  // namespace
+
 const char* toString(ManifestState state) {
-  switch (state) {
-    case ManifestState::kUnknown:
-      return "";
-    case ManifestState::kStarting:
-      return "starting";
-    case ManifestState::kRunning:
-      return "running";
-    case ManifestState::kStopping:
-      return "stopping";
-    case ManifestState::kFinished:
-      return "finished";
-    case ManifestState::kFailed:
-      return "failed";
-    case ManifestState::kInterrupted:
-      return "interrupted";
-  }
-  return "";
+  return nameIn(kManifestStateNames, state, "");
 }
 
 ManifestState parseManifestState(std::string_view name) {
-  for (ManifestState s :
-       {ManifestState::kStarting, ManifestState::kRunning, ManifestState::kStopping,
-        ManifestState::kFinished, ManifestState::kFailed, ManifestState::kInterrupted})
-    if (name == toString(s)) return s;
-  return ManifestState::kUnknown;
+  ManifestState s = ManifestState::kUnknown;  // also the state of "" and of a name it lacks
+  parseByName(name, kManifestStateNames, &s);
+  return s;
 }
 
 bool isUnfinished(ManifestState state) {

@@ -12,18 +12,16 @@
 
 namespace handscan::store {
 
+namespace {
+constexpr EnumName<Codec> kCodecNames[] = {{Codec::kRaw, "raw"}, {Codec::kLz4, "lz4"}};
+}  // namespace
+
 const char* toString(Codec c) {
-  switch (c) {
-    case Codec::kRaw:
-      return "raw";
-    case Codec::kLz4:
-      return "lz4";
-  }
-  return "?";
+  return nameIn(kCodecNames, c);
 }
 
 bool parseCodec(const std::string& name, Codec* c) {
-  return parseByName(name, {Codec::kRaw, Codec::kLz4}, c);
+  return parseByName(name, kCodecNames, c);
 }
 
 namespace {

@@ -1,31 +1,28 @@
 #include "drivers/camera/camera_device.h"
 
+#include "core/enum_names.h"
+
 namespace handscan {
 
+namespace {
+constexpr EnumName<CameraState> kCameraStateNames[] = {{CameraState::kClosed, "closed"},
+                                                       {CameraState::kOpen, "open"},
+                                                       {CameraState::kStreaming, "streaming"},
+                                                       {CameraState::kLost, "lost"}};
+}  // namespace
+
 const char* toString(CameraState s) {
-  switch (s) {
-    case CameraState::kClosed:
-      return "closed";
-    case CameraState::kOpen:
-      return "open";
-    case CameraState::kStreaming:
-      return "streaming";
-    case CameraState::kLost:
-      return "lost";
-  }
-  return "?";
+  return nameIn(kCameraStateNames, s);
 }
 
+namespace {
+constexpr EnumName<TriggerSource> kTriggerSourceNames[] = {{TriggerSource::kLine, "line"},
+                                                           {TriggerSource::kSoftware, "software"},
+                                                           {TriggerSource::kFreeRun, "free-run"}};
+}  // namespace
+
 const char* toString(TriggerSource s) {
-  switch (s) {
-    case TriggerSource::kLine:
-      return "line";
-    case TriggerSource::kSoftware:
-      return "software";
-    case TriggerSource::kFreeRun:
-      return "free-run";
-  }
-  return "?";
+  return nameIn(kTriggerSourceNames, s);
 }
 
 }  // namespace handscan

@@ -1,25 +1,19 @@
 #include "processing/analysis/point_triangle.h"
 
+#include "core/enum_names.h"
+
 namespace handscan {
 
+namespace {
+constexpr EnumName<TriangleFeature> kTriangleFeatureNames[] = {
+    {TriangleFeature::kFace, "face"},        {TriangleFeature::kEdgeAB, "edge_ab"},
+    {TriangleFeature::kEdgeBC, "edge_bc"},   {TriangleFeature::kEdgeCA, "edge_ca"},
+    {TriangleFeature::kVertexA, "vertex_a"}, {TriangleFeature::kVertexB, "vertex_b"},
+    {TriangleFeature::kVertexC, "vertex_c"}};
+}  // namespace
+
 const char* toString(TriangleFeature f) {
-  switch (f) {
-    case TriangleFeature::kFace:
-      return "face";
-    case TriangleFeature::kEdgeAB:
-      return "edge_ab";
-    case TriangleFeature::kEdgeBC:
-      return "edge_bc";
-    case TriangleFeature::kEdgeCA:
-      return "edge_ca";
-    case TriangleFeature::kVertexA:
-      return "vertex_a";
-    case TriangleFeature::kVertexB:
-      return "vertex_b";
-    case TriangleFeature::kVertexC:
-      return "vertex_c";
-  }
-  return "?";
+  return nameIn(kTriangleFeatureNames, f);
 }
 
 TrianglePoint closestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,

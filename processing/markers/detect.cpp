@@ -10,24 +10,19 @@
 #include <immintrin.h>
 #endif
 
+#include "core/enum_names.h"
+
 namespace handscan {
 
+namespace {
+constexpr EnumName<BlobReject> kBlobRejectNames[] = {
+    {BlobReject::kNone, "accepted"},       {BlobReject::kSmall, "small"},
+    {BlobReject::kLarge, "large"},         {BlobReject::kElongated, "elongated"},
+    {BlobReject::kSaturated, "saturated"}, {BlobReject::kFaint, "faint"}};
+}  // namespace
+
 const char* toString(BlobReject r) {
-  switch (r) {
-    case BlobReject::kNone:
-      return "accepted";
-    case BlobReject::kSmall:
-      return "small";
-    case BlobReject::kLarge:
-      return "large";
-    case BlobReject::kElongated:
-      return "elongated";
-    case BlobReject::kSaturated:
-      return "saturated";
-    case BlobReject::kFaint:
-      return "faint";
-  }
-  return "?";
+  return nameIn(kBlobRejectNames, r);
 }
 
 namespace {

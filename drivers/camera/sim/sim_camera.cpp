@@ -10,20 +10,17 @@
 
 namespace handscan {
 
+namespace {
+constexpr EnumName<SimLink> kSimLinkNames[] = {
+    {SimLink::kGigE, "gige"}, {SimLink::k10GigE, "10gige"}, {SimLink::kNone, "none"}};
+}  // namespace
+
 const char* toString(SimLink l) {
-  switch (l) {
-    case SimLink::kGigE:
-      return "gige";
-    case SimLink::k10GigE:
-      return "10gige";
-    case SimLink::kNone:
-      return "none";
-  }
-  return "?";
+  return nameIn(kSimLinkNames, l);
 }
 
 bool parseSimLink(const std::string& name, SimLink* l) {
-  return parseByName(name, {SimLink::kGigE, SimLink::k10GigE, SimLink::kNone}, l);
+  return parseByName(name, kSimLinkNames, l);
 }
 
 double linkBitsPerSecond(SimLink l) {
