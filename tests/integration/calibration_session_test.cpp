@@ -39,11 +39,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   cfg.stages = {};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "calibration";
-  spec.frames = static_cast<uint64_t>(o.poses);
-  spec.rate_hz = 5;
-  spec.raw_frames = true;
+  SessionSpec spec = testing::rawFramesSpec("calibration", static_cast<uint64_t>(o.poses), 5);
   spec.projector = ProjectorMode::kOff;
   spec.metadata = {{"purpose", "calibration"},
                    {"board", o.board.toString()},
@@ -54,9 +50,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
                       os << t.x() << ',' << t.y() << ',' << t.z();
                       return os.str();
                     }()}};
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(60000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, spec, 60000));
   ASSERT_EQ(s.counts().complete, static_cast<uint64_t>(o.poses));
 
   const fs::path out = dir / "est" / "rig.yaml";

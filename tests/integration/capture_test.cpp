@@ -10,6 +10,7 @@
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
 #include "daemon/session.h"
+#include "tests/support/sim_session.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -65,10 +66,7 @@ class Capture : public ::testing::Test {
     CaptureRun r;
     r.rig = buildRig(cfg);
     r.session = std::make_unique<Session>(cfg, r.rig.get());
-    SessionSpec spec;
-    spec.name = name;
-    spec.frames = frames;
-    spec.rate_hz = rate;
+    const SessionSpec spec = testing::sessionSpec(name, frames, rate);
     auto sub = r.session->bus().subscribe(100000);
     r.session->start(spec);
     EXPECT_TRUE(r.session->waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 5000));
@@ -184,11 +182,7 @@ TEST_F(Capture, ASessionNeverOverwritesAnother) {
   run(cfg, "same", 5, 50);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "same";
-  spec.frames = 5;
-  spec.rate_hz = 50;
-  EXPECT_THROW(s.start(spec), SessionError);
+  EXPECT_THROW(s.start(testing::sessionSpec("same", 5, 50)), SessionError);
   EXPECT_EQ(s.state(), SessionState::kFailed);
   const auto m =
       nlohmann::json::parse(std::ifstream(storage_ / "sessions" / "same" / "manifest.json"));

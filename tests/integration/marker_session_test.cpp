@@ -25,6 +25,7 @@
 #include "store/record.h"
 #include "tests/support/csv.h"
 #include "tests/support/sim_session.h"
+#include "tests/support/small_clip.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -57,31 +58,18 @@ std::string firstLine(const fs::path& p) {
 TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
   const testing::TempDir tmp("handscan_marker_session");
   const fs::path& dir = tmp.path();
-  sim::ClipOptions o;
-  o.out = dir / "clip";
-  o.poses = 1;
-  o.width = 800;
-  o.height = 600;
-  o.surface_truth = false;
-  o.force = true;
-  sim::generateClip(o);
+  const fs::path clip = dir / "clip";
+  testing::renderSmallClip(clip, 1, 800, 600);
 
-  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);
+  DaemonConfig cfg = testing::simClipConfig(clip, dir / "sessions", 1);
   cfg.stages = {"markers"};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "markers";
-  spec.frames = 3;
-  spec.rate_hz = 5;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(10000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("markers", 3, 5), 10000));
   ASSERT_EQ(s.counts().complete, 3u);
 
   std::map<std::string, std::vector<double>> truth;  // pose 0
-  for (const auto& r : csv(o.out / "truth" / "segments.csv"))
+  for (const auto& r : csv(clip / "truth" / "segments.csv"))
     if (r[0] == "0")
       for (int k = 2; k < 9; ++k)
         truth[r[1]].push_back(std::stod(r[static_cast<size_t>(k)]));
@@ -159,27 +147,15 @@ TEST(MarkerSession, TheDaemonSolvesEverySegmentOfEveryFrameSet) {
 // `handscan process` lists them with their cause and keeps them as invalid C3D frames.
 TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
   const testing::TempDir dir("handscan_export_session");
-  sim::ClipOptions o;
-  o.out = dir / "clip";
-  o.poses = 2;
-  o.width = 800;
-  o.height = 600;
-  o.surface_truth = false;
-  o.force = true;
-  sim::generateClip(o);
+  const fs::path clip = dir / "clip";
+  testing::renderSmallClip(clip, 2, 800, 600);
 
-  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 2);
+  DaemonConfig cfg = testing::simClipConfig(clip, dir / "sessions", 2);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "export";
-  spec.frames = 6;
-  spec.rate_hz = 10;
-  spec.raw_frames = true;
+  SessionSpec spec = testing::rawFramesSpec("export", 6, 10);
   spec.codec = store::Codec::kLz4;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(10000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, spec, 10000));
   ASSERT_EQ(s.counts().complete, 6u);
 
   const fs::path png = dir / "png";
@@ -200,7 +176,7 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
       const std::string name = cam.config.name + ".png";
       const cv::Mat got = cv::imread((png / set / name).string(), cv::IMREAD_UNCHANGED);
       const cv::Mat want =
-          cv::imread((o.out / "frames" / pose / name).string(), cv::IMREAD_UNCHANGED);
+          cv::imread((clip / "frames" / pose / name).string(), cv::IMREAD_UNCHANGED);
       ASSERT_FALSE(got.empty()) << set << "/" << name;
       ASSERT_EQ(got.type(), want.type()) << set << "/" << name << ": the mosaic as captured";
       ASSERT_EQ(got.size(), want.size());
@@ -313,14 +289,7 @@ TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
     cam.config.pixel_format = PixelFormat::kRGB8;
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "rgb";
-  spec.frames = 2;
-  spec.rate_hz = 10;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(10000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("rgb", 2, 10), 10000));
 
   const fs::path png = dir / "png";
   const std::string cmd = std::string(HANDSCAN_PATH) + " export " + s.dir().string() +
@@ -342,25 +311,14 @@ TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
 
 TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
   const testing::TempDir dir("handscan_oneshot_session");
-  sim::ClipOptions o;
-  o.out = dir / "clip";
-  o.poses = 1;
-  o.surface_truth = false;
-  o.force = true;
-  sim::generateClip(o);  // 1600x1200: the stripes need the full resolution
+  const fs::path clip = dir / "clip";
+  testing::renderSmallClip(clip, 1, 1600, 1200);  // the stripes need the full resolution
 
-  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);
+  DaemonConfig cfg = testing::simClipConfig(clip, dir / "sessions", 1);
   cfg.stages = {"oneshot"};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "oneshot";
-  spec.frames = 2;
-  spec.rate_hz = 2;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(20000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("oneshot", 2, 2), 20000));
   ASSERT_EQ(s.counts().complete, 2u);
   const auto rows = csv(s.dir() / "results" / "oneshot.csv");
   ASSERT_EQ(rows.size(), 2u * 10u) << "one row per scanner camera per set";
@@ -368,7 +326,7 @@ TEST(OneshotSession, TheDaemonDecodesEveryScannerView) {
     ASSERT_EQ(r.size(), 4u);
     // Most of what the projector lights in this view is decoded (58-90 % here).
     const cv::Mat lit = cv::imread(
-        (o.out / "truth" / "lit" / "pose_0000" / (r[1] + ".png")).string(), cv::IMREAD_GRAYSCALE);
+        (clip / "truth" / "lit" / "pose_0000" / (r[1] + ".png")).string(), cv::IMREAD_GRAYSCALE);
     ASSERT_FALSE(lit.empty()) << r[1];
     EXPECT_GT(std::stod(r[2]), 0.5 * cv::countNonZero(lit)) << r[1];
     EXPECT_GT(std::stoi(r[3]), 1000) << r[1] << ": mesh triangles";
@@ -403,12 +361,8 @@ TEST(MarkerSession, AMarkerStageWithoutAHandModelFailsTheSessionNamingIt) {
   cfg.cameras.push_back(e);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "nohand";
-  spec.frames = 1;
-  spec.rate_hz = 5;
   try {
-    s.start(spec);
+    s.start(testing::sessionSpec("nohand", 1, 5));
     ADD_FAILURE() << "expected a failure";
   } catch (const SessionError& err) {
     EXPECT_NE(std::string(err.what()).find("pipeline.stages: markers"), std::string::npos)

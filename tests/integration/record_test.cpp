@@ -109,14 +109,7 @@ TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
   cfg.stages = {"frame-stats", "markers", "oneshot"};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "all600";
-  spec.frames = 600;
-  spec.rate_hz = 30;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(60000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("all600", 600, 30), 60000));
   const SessionCounts c = s.counts();
   EXPECT_EQ(s.state(), SessionState::kFinished) << s.error();
   EXPECT_EQ(c.pulses, 600u);
@@ -285,12 +278,8 @@ TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWh
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
-    SessionSpec spec;
-    spec.name = "full";
-    spec.frames = 0;  // until stopped: the check before the start cannot refuse it
-    spec.rate_hz = 10;
-    spec.raw_frames = true;
-    s.start(spec);
+    // 0 frames: until stopped, so the check before the start cannot refuse it.
+    s.start(testing::rawFramesSpec("full", 0, 10));
     const int64_t until = monotonicNowNs() + 20000000000;
     while (!s.waitTriggers(100) && monotonicNowNs() < until) {
     }
@@ -320,13 +309,9 @@ TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNoth
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
-    SessionSpec spec;
-    spec.name = "toolong";
-    spec.frames = 100;  // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB)
-    spec.rate_hz = 10;
-    spec.raw_frames = true;
     try {
-      s.start(spec);
+      // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB).
+      s.start(testing::rawFramesSpec("toolong", 100, 10));
       ADD_FAILURE() << "a session that cannot fit started";
     } catch (const SessionError& e) {
       EXPECT_NE(std::string(e.what()).find("root " + mnt.string() +

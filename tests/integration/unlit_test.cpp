@@ -15,6 +15,7 @@
 #include "drivers/camera/sim/sim_frame_source.h"
 #include "recording/recording.h"
 #include "simulator/clip.h"
+#include "tests/support/sim_session.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -76,14 +77,7 @@ TEST(UnlitFrames, TheProjectorPatternShowsOnlyOnLitTriggers) {
   }
   auto devices = buildRig(cfg);
   Session s(cfg, devices.get());
-  SessionSpec spec;
-  spec.name = "strobe";
-  spec.frames = 4;
-  spec.rate_hz = 20;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(5000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("strobe", 4, 20), 5000));
   ASSERT_EQ(s.counts().complete, 4u);
   // The frames as the session store recorded them.
   const store::Recording recording(s.dir());

@@ -1,14 +1,17 @@
-// Tests' simulated-rig sessions: the configuration of sim cameras serving a rendered clip, and a
-// small tmpfs to fill (root only; the test skips without it).
+// Tests' simulated-rig sessions: the configuration of sim cameras serving a rendered clip, the
+// specs of the sessions they run and a run to the last trigger, and a small tmpfs to fill (root
+// only; the test skips without it).
 #pragma once
 
 #include <unistd.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
 
 #include "daemon/daemon_config.h"
+#include "daemon/session.h"
 
 namespace handscan::testing {
 
@@ -25,6 +28,32 @@ inline DaemonConfig simClipConfig(const std::filesystem::path& clip,
   cfg.realtime = false;
   camerasFromClip(cfg);
   return cfg;
+}
+
+// A session `name` of `frames` triggers at `rate_hz` (0 and 0: manual triggers until stopped).
+inline SessionSpec sessionSpec(const std::string& name, uint64_t frames, double rate_hz) {
+  SessionSpec spec;
+  spec.name = name;
+  spec.frames = frames;
+  spec.rate_hz = rate_hz;
+  return spec;
+}
+
+// The same, recording every frame set's frames in the session store.
+inline SessionSpec rawFramesSpec(const std::string& name, uint64_t frames, double rate_hz) {
+  SessionSpec spec = sessionSpec(name, frames, rate_hz);
+  spec.raw_frames = true;
+  return spec;
+}
+
+// Starts `s` on `spec`, waits up to `timeout_ms` for its last trigger and stops it; false when
+// the triggers did not all come in time (the session is stopped all the same, as its
+// destructor would).
+inline bool runToLastTrigger(Session& s, const SessionSpec& spec, int64_t timeout_ms) {
+  s.start(spec);
+  const bool triggered = s.waitTriggers(timeout_ms);
+  s.stop();
+  return triggered;
 }
 
 // A tmpfs of `size` (e.g. "100m") at `dir` for the object's lifetime. mount(8) rather than
