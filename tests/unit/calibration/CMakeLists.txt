@@ -1,9 +1,4 @@
-add_executable(charuco_test charuco_test.cpp)
-target_link_libraries(charuco_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main handscan_warnings)
-handscan_gtest(charuco_test unit)
-add_executable(rig_solver_test rig_solver_test.cpp)
-target_link_libraries(rig_solver_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main handscan_warnings)
-handscan_gtest(rig_solver_test unit)
-add_executable(projector_solver_test projector_solver_test.cpp)
-target_link_libraries(projector_solver_test PRIVATE handscan_calibration handscan_sim GTest::gmock_main handscan_warnings)
-handscan_gtest(projector_solver_test unit)
+foreach(t charuco_test rig_solver_test projector_solver_test)
+  handscan_test(${t} unit SOURCES ${t}.cpp
+    LIBS handscan_calibration handscan_sim GTest::gmock_main)
+endforeach()

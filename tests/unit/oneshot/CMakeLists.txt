@@ -1,11 +1,4 @@
-add_executable(pattern_test pattern_test.cpp)
-target_link_libraries(pattern_test PRIVATE handscan_pattern GTest::gtest_main handscan_warnings)
-handscan_gtest(pattern_test unit)
-
-add_executable(decode_test decode_test.cpp)
-target_link_libraries(decode_test PRIVATE handscan_oneshot GTest::gtest_main handscan_warnings)
-handscan_gtest(decode_test unit)
-
-add_executable(range_mesh_test range_mesh_test.cpp)
-target_link_libraries(range_mesh_test PRIVATE handscan_oneshot GTest::gtest_main handscan_warnings)
-handscan_gtest(range_mesh_test unit)
+handscan_test(pattern_test unit SOURCES pattern_test.cpp LIBS handscan_pattern GTest::gtest_main)
+foreach(t decode_test range_mesh_test)
+  handscan_test(${t} unit SOURCES ${t}.cpp LIBS handscan_oneshot GTest::gtest_main)
+endforeach()
