@@ -9,11 +9,9 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<PixelFormat> kPixelFormatNames[] = {{PixelFormat::kMono8, "Mono8"},
                                                        {PixelFormat::kBayerRG8, "BayerRG8"},
                                                        {PixelFormat::kRGB8, "RGB8"}};
-}  // namespace
 
 const char* toString(PixelFormat f) {
   return nameIn(kPixelFormatNames, f);
@@ -27,12 +25,10 @@ bool parsePixelFormat(const std::string& name, PixelFormat* f) {
   return parseByName(name, kPixelFormatNames, f);
 }
 
-namespace {
 constexpr EnumName<FrameStatus> kFrameStatusNames[] = {
     {FrameStatus::kOk, "ok"},           {FrameStatus::kMissingPackets, "missing_packets"},
     {FrameStatus::kTimeout, "timeout"}, {FrameStatus::kCorrupt, "corrupt"},
     {FrameStatus::kLate, "late"},       {FrameStatus::kDropped, "dropped"}};
-}  // namespace
 
 const char* toString(FrameStatus s) {
   return nameIn(kFrameStatusNames, s);

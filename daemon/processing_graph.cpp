@@ -14,10 +14,8 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<SetOutcome> kSetOutcomeNames[] = {{SetOutcome::kComplete, "complete"},
                                                      {SetOutcome::kPartial, "partial"}};
-}  // namespace
 
 const char* toString(SetOutcome o) {
   return nameIn(kSetOutcomeNames, o);

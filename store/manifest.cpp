@@ -9,7 +9,6 @@ namespace handscan::store {
 
 namespace fs = std::filesystem;
 
-namespace {
 constexpr EnumName<ManifestState> kManifestStateNames[] = {
     {ManifestState::kUnknown, ""},
     {ManifestState::kStarting, "starting"},
@@ -18,7 +17,6 @@ constexpr EnumName<ManifestState> kManifestStateNames[] = {
     {ManifestState::kFinished, "finished"},
     {ManifestState::kFailed, "failed"},
     {ManifestState::kInterrupted, "interrupted"}};
-}  // namespace
 
 const char* toString(ManifestState state) {
   return nameIn(kManifestStateNames, state, "");

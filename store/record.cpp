@@ -12,9 +12,7 @@
 
 namespace handscan::store {
 
-namespace {
 constexpr EnumName<Codec> kCodecNames[] = {{Codec::kRaw, "raw"}, {Codec::kLz4, "lz4"}};
-}  // namespace
 
 const char* toString(Codec c) {
   return nameIn(kCodecNames, c);

@@ -4,22 +4,18 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<CameraState> kCameraStateNames[] = {{CameraState::kClosed, "closed"},
                                                        {CameraState::kOpen, "open"},
                                                        {CameraState::kStreaming, "streaming"},
                                                        {CameraState::kLost, "lost"}};
-}  // namespace
 
 const char* toString(CameraState s) {
   return nameIn(kCameraStateNames, s);
 }
 
-namespace {
 constexpr EnumName<TriggerSource> kTriggerSourceNames[] = {{TriggerSource::kLine, "line"},
                                                            {TriggerSource::kSoftware, "software"},
                                                            {TriggerSource::kFreeRun, "free-run"}};
-}  // namespace
 
 const char* toString(TriggerSource s) {
   return nameIn(kTriggerSourceNames, s);

@@ -4,13 +4,11 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<TriangleFeature> kTriangleFeatureNames[] = {
     {TriangleFeature::kFace, "face"},        {TriangleFeature::kEdgeAB, "edge_ab"},
     {TriangleFeature::kEdgeBC, "edge_bc"},   {TriangleFeature::kEdgeCA, "edge_ca"},
     {TriangleFeature::kVertexA, "vertex_a"}, {TriangleFeature::kVertexB, "vertex_b"},
     {TriangleFeature::kVertexC, "vertex_c"}};
-}  // namespace
 
 const char* toString(TriangleFeature f) {
   return nameIn(kTriangleFeatureNames, f);

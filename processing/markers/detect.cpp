@@ -14,12 +14,10 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<BlobReject> kBlobRejectNames[] = {
     {BlobReject::kNone, "accepted"},       {BlobReject::kSmall, "small"},
     {BlobReject::kLarge, "large"},         {BlobReject::kElongated, "elongated"},
     {BlobReject::kSaturated, "saturated"}, {BlobReject::kFaint, "faint"}};
-}  // namespace
 
 const char* toString(BlobReject r) {
   return nameIn(kBlobRejectNames, r);

@@ -10,10 +10,8 @@
 
 namespace handscan {
 
-namespace {
 constexpr EnumName<SimLink> kSimLinkNames[] = {
     {SimLink::kGigE, "gige"}, {SimLink::k10GigE, "10gige"}, {SimLink::kNone, "none"}};
-}  // namespace
 
 const char* toString(SimLink l) {
   return nameIn(kSimLinkNames, l);
