@@ -15,6 +15,7 @@
 #include "daemon/session.h"
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
+#include "tests/support/board_clip.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/temp_dir.h"
 
@@ -25,12 +26,7 @@ namespace fs = std::filesystem;
 
 TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   const testing::TempDir dir("handscan_calibration_session");
-  sim::CalibrationClipOptions o;
-  o.out = dir / "clip";
-  o.cameras = 8;
-  o.width = 800;
-  o.height = 600;
-  o.poses = 40;
+  sim::CalibrationClipOptions o = testing::boardClipOptions(dir / "clip");
   o.projector_poses = 0;  // the cameras' half: the simulated rig serves poses whatever is lit
   sim::generateCalibrationClip(o);
   fs::remove(o.out / "target.yaml");  // the session's metadata must name the board

@@ -13,6 +13,7 @@
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
 #include "simulator/clip.h"
+#include "tests/support/board_clip.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
 
@@ -43,18 +44,11 @@ testing::SharedInputs& boardInputs() {
   return inputs;
 }
 
-// 8 cameras at 800×600 (all of them scanners), 40 board poses: every camera gets enough views;
-// then 12 for the projector.
+// The suites' board clip (tests/support/board_clip.h), with its 12 projector poses.
 const fs::path& boardClip() {
   static const fs::path clip = [] {
     boardInputs().prepare([](const fs::path& dir) {
-      sim::CalibrationClipOptions o;
-      o.out = dir / "board";
-      o.cameras = 8;
-      o.width = 800;
-      o.height = 600;
-      o.poses = 40;
-      sim::generateCalibrationClip(o);
+      sim::generateCalibrationClip(testing::boardClipOptions(dir / "board"));
     });
     return boardInputs().dir() / "board";
   }();

@@ -272,15 +272,9 @@ TEST(MarkerSession, ExportGivesTheServedFramesAndProcessKeepsTheGaps) {
 // RGB8 cameras: the store keeps RGB bytes, the export gives the colour PNG the clip holds.
 TEST(MarkerSession, AnRgbSessionExportsTheClipsColourFrames) {
   const testing::TempDir dir("handscan_rgb_session");
-  sim::ClipOptions o;
-  o.out = dir / "clip";
-  o.poses = 1;
-  o.width = 320;
-  o.height = 240;
+  sim::ClipOptions o = testing::smallClipOptions(dir / "clip", 1, 320, 240);
   o.cameras = 4;
   o.format = PixelFormat::kRGB8;
-  o.surface_truth = false;
-  o.force = true;
   sim::generateClip(o);
 
   DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", 1);

@@ -8,7 +8,9 @@
 
 namespace handscan::testing {
 
-inline void renderSmallClip(const std::filesystem::path& out, int poses, int width, int height) {
+// The options of that clip, for a test that changes more of them before it renders.
+inline sim::ClipOptions smallClipOptions(const std::filesystem::path& out, int poses, int width,
+                                         int height) {
   sim::ClipOptions o;
   o.out = out;
   o.poses = poses;
@@ -16,7 +18,11 @@ inline void renderSmallClip(const std::filesystem::path& out, int poses, int wid
   o.height = height;
   o.surface_truth = false;
   o.force = true;
-  sim::generateClip(o);
+  return o;
+}
+
+inline void renderSmallClip(const std::filesystem::path& out, int poses, int width, int height) {
+  sim::generateClip(smallClipOptions(out, poses, width, height));
 }
 
 }  // namespace handscan::testing
