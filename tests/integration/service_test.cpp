@@ -14,6 +14,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -144,6 +145,23 @@ class ServiceTest : public ::testing::Test {
   }
   Client unixClient() const {
     return Client(grpc::CreateChannel(cfg_.service.listen, grpc::InsecureChannelCredentials()));
+  }
+  // A real handscand on deploy/sim-rig.yaml serving the suite's clip at `listen`, its output to
+  // /dev/null; `in_child` runs in the forked process before the exec (its environment).
+  pid_t spawnDaemon(const std::string& listen, const std::function<void()>& in_child = {}) const {
+    const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      if (in_child) in_child();
+      const int devnull = ::open("/dev/null", O_WRONLY);
+      ::dup2(devnull, 1);
+      ::dup2(devnull, 2);
+      const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
+      ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
+              "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    return pid;
   }
   // CA, server certificate, tokens (op, op2: operator; wall: viewer), a client certificate.
   bool makeCredentials() {
@@ -879,21 +897,12 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
   timeval tv{0, 200000};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
   const std::string listen = "unix:" + (test_dir_ / "d.sock").string();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
+  const pid_t pid = spawnDaemon(listen, [&] {
     ::setenv("NOTIFY_SOCKET", notify.c_str(), 1);
     ::setenv("WATCHDOG_USEC", "400000", 1);
     ::setenv("WATCHDOG_PID", std::to_string(::getpid()).c_str(), 1);
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    ::dup2(devnull, 1);
-    ::dup2(devnull, 2);
-    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
-    ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
-            "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  });
   std::vector<std::string> got;
   int watchdogs = 0;
   bool ready = false;
@@ -953,18 +962,8 @@ int run(const std::string& cmd, std::string* out) {
 
 // The operator's client against the real daemon: a whole session, and its exit codes.
 TEST_F(ServiceTest, HandscanctlDrivesAWholeSessionAgainstTheDaemon) {
-  const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
   const std::string listen = "unix:" + (test_dir_ / "d.sock").string();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    ::dup2(devnull, 1);
-    ::dup2(devnull, 2);
-    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
-    ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
-            "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  const pid_t pid = spawnDaemon(listen);
   const std::string ctl = std::string(HANDSCANCTL_PATH) + " --target " + listen + " ";
   std::string out;
   for (int i = 0; i < 100 && run(ctl + "status --json", &out) != 0; ++i)
