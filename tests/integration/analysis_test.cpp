@@ -22,6 +22,7 @@
 #include "processing/analysis/study.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -52,9 +53,7 @@ class Analyze : public ::testing::Test {
  protected:
   static fs::path root, clip, processed, truth;
   static void SetUpTestSuite() {
-    root = fs::temp_directory_path() / ("analysis_test_" + std::to_string(::getpid()));
-    fs::remove_all(root);
-    fs::create_directories(root);
+    root = testing::emptyPidDir("analysis_test");
     inputs.prepare([](const fs::path& dir) {
       const Printed g = run(kTool + " sim generate --out " + (dir / "clip").string() +
                             " --poses 6 --width 800 --height 600 --detail 1 --motion survey");

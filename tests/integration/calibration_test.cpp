@@ -16,6 +16,7 @@
 #include "tests/support/board_clip.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -28,13 +29,7 @@ using testing::run;
 const std::string kTool = HANDSCAN_PATH;
 
 fs::path scratch() {
-  static const fs::path dir = [] {
-    const fs::path d =
-        fs::temp_directory_path() / ("calibration_test_" + std::to_string(::getpid()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-  }();
+  static const fs::path dir = testing::emptyPidDir("calibration_test");
   return dir;
 }
 

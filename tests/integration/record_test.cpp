@@ -26,6 +26,7 @@
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/small_clip.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -51,9 +52,7 @@ double freeGb(const fs::path& p) {
 class RecordTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("handscan_record_test_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = testing::emptyPidDir("handscan_record_test");
     inputs_.prepare(
         [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 800, 600); });
     const fs::path clip = inputs_.dir() / "clip";

@@ -29,6 +29,7 @@
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/small_clip.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -116,9 +117,7 @@ v1::StartSessionRequest timed(const std::string& name, double hz, uint64_t frame
 class ServiceTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("handscan_service_test_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = testing::emptyPidDir("handscan_service_test");
     inputs_.prepare(
         [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 640, 480); });
     clip_ = inputs_.dir() / "clip";

@@ -1,6 +1,7 @@
 // A temporary folder that removes itself: `/tmp/<name>_<pid>_<n>`, empty when made (a folder
 // left by an earlier process of the same pid is removed first), removed with all it holds when
-// the object goes.
+// the object goes. And a suite's folder, `/tmp/<name>_<pid>`, that its cases share and its
+// TearDownTestSuite removes.
 #pragma once
 
 #include <unistd.h>
@@ -11,6 +12,14 @@
 #include <system_error>
 
 namespace handscan::testing {
+
+inline std::filesystem::path emptyPidDir(const std::string& name) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
 
 class TempDir {
  public:
