@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "processing/oneshot/cross_check.h"
+#include "tests/support/look_at.h"
 
 namespace handscan {
 namespace {
@@ -25,12 +26,7 @@ PinholeModel device(const Eigen::Vector3d& centre, double f, int w, int h, doubl
   m.height = h;
   m.K << f, 0, w / 2.0 - 0.5, 0, f, h / 2.0 - 0.5, 0, 0, 1;
   m.dist << k1, 0.02, 0, 0, 0;
-  const Eigen::Vector3d z = -centre.normalized();
-  const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
-  m.R.row(0) = x;
-  m.R.row(1) = z.cross(x);
-  m.R.row(2) = z;
-  m.t = -m.R * centre;
+  testing::lookAtOrigin(centre, &m);
   return m;
 }
 

@@ -8,6 +8,8 @@
 
 #include <random>
 
+#include "tests/support/look_at.h"
+
 namespace handscan {
 namespace {
 
@@ -25,12 +27,7 @@ CameraCalibration camera(const Eigen::Vector3d& centre) {
   m.height = 480;
   m.K << 1500, 0, 319.5, 0, 1500, 239.5, 0, 0, 1;
   m.dist << -0.05, 0, 0, 0, 0;
-  const Eigen::Vector3d z = -centre.normalized();
-  const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
-  m.R.row(0) = x;
-  m.R.row(1) = z.cross(x);
-  m.R.row(2) = z;
-  m.t = -m.R * centre;
+  testing::lookAtOrigin(centre, &m);
   m.role = CameraRole::kScanner;
   return m;
 }
