@@ -10,11 +10,15 @@
 
 namespace handscan::testing {
 
-inline std::vector<std::vector<std::string>> csvRows(const std::filesystem::path& p) {
+// The rows of the CSV file at `p` below its header line (into *header when given), each split at
+// its commas; a line that ends in ',' has an empty last cell.
+inline std::vector<std::vector<std::string>> csvRows(const std::filesystem::path& p,
+                                                     std::string* header = nullptr) {
   std::ifstream f(p);
   std::vector<std::vector<std::string>> rows;
   std::string line;
   std::getline(f, line);
+  if (header) *header = line;
   while (std::getline(f, line)) {
     std::vector<std::string> cells;
     std::stringstream s(line);

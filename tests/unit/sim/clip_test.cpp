@@ -21,6 +21,7 @@
 #include "core/npy.h"
 #include "sim_fixture.h"
 #include "simulator/motion.h"
+#include "tests/support/csv.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan::sim {
@@ -68,22 +69,6 @@ double distanceToMesh(const TriangleMesh& m, const Eigen::Vector3d& p, double re
     best = std::min(best, (q - p).norm());
   }
   return best;
-}
-
-std::vector<std::vector<std::string>> readCsv(const fs::path& path, std::string* header) {
-  std::ifstream f(path);
-  std::string line;
-  std::getline(f, *header);
-  std::vector<std::vector<std::string>> rows;
-  while (std::getline(f, line)) {
-    std::vector<std::string> cells;
-    std::stringstream s(line);
-    std::string c;
-    while (std::getline(s, c, ','))
-      cells.push_back(c);
-    rows.push_back(cells);
-  }
-  return rows;
 }
 
 class SimClip : public ::testing::Test {
@@ -139,7 +124,7 @@ TEST_F(SimClip, HandYamlMarkersCarriedByTruthSegmentsGiveTruthMarkers) {
   ASSERT_EQ(hand.segments().size(), 18u);
   ASSERT_EQ(hand.markerCount(), 72u);
   std::string header;
-  const auto segs = readCsv(dir_ / "truth/segments.csv", &header);
+  const auto segs = handscan::testing::csvRows(dir_ / "truth/segments.csv", &header);
   EXPECT_EQ(header, "pose,segment,qw,qx,qy,qz,tx,ty,tz");
   ASSERT_EQ(segs.size(), 18u * kPoses);
   std::map<std::pair<int, std::string>, Eigen::Isometry3d> T;
@@ -152,7 +137,7 @@ TEST_F(SimClip, HandYamlMarkersCarriedByTruthSegmentsGiveTruthMarkers) {
     t.translation() = Eigen::Vector3d(std::stod(r[6]), std::stod(r[7]), std::stod(r[8]));
     T[{std::stoi(r[0]), r[1]}] = t;
   }
-  const auto markers = readCsv(dir_ / "truth/markers.csv", &header);
+  const auto markers = handscan::testing::csvRows(dir_ / "truth/markers.csv", &header);
   EXPECT_EQ(header, "pose,segment,marker,x,y,z");
   ASSERT_EQ(markers.size(), 72u * kPoses);
   double worst = 0;
@@ -176,7 +161,7 @@ TEST_F(SimClip, RenderedMarkerDotsSitWhereOpenCvProjectsTheTruthMarkers) {
   const cv::FileNode cams = fs["cameras"];
   ASSERT_EQ(cams.size(), 39u);
   std::string header;
-  const auto rows = readCsv(dir_ / "truth/markers.csv", &header);
+  const auto rows = handscan::testing::csvRows(dir_ / "truth/markers.csv", &header);
 
   // Visibility needs the posed scene: rebuild it the way the clip did.
   const SkinModel& skin = testing::defaultSkin();
@@ -290,7 +275,7 @@ TEST_F(SimClip, DepthMapsLieOnTheTruthSurface) {
   const RigCalibration rig = loadRig(dir_ / "rig.yaml");
   std::string header;
   std::vector<Eigen::Vector3d> markers;  // pose 1: depth on a marker film is not skin
-  for (const auto& r : readCsv(dir_ / "truth/markers.csv", &header))
+  for (const auto& r : handscan::testing::csvRows(dir_ / "truth/markers.csv", &header))
     if (r[0] == "1") markers.emplace_back(std::stod(r[3]), std::stod(r[4]), std::stod(r[5]));
   int checked = 0;
   double worst = 0;
