@@ -123,15 +123,22 @@ std::string rawString(const std::vector<uint8_t>& b, const RawParameter& p, size
                      b.begin() + static_cast<long>(p.data_at + (index + 1) * width));
 }
 
+// `d` written to the C3D file `name` in a temporary folder and read back; the file's bytes into
+// *bytes when given.
+C3dTrajectories roundTrip(const C3dTrajectories& d, const std::string& name,
+                          std::vector<uint8_t>* bytes = nullptr) {
+  const testing::TempDir tmp("handscan_c3d");
+  const fs::path p = tmp / name;
+  writeC3d(p, d);
+  if (bytes) *bytes = slurp(p);
+  return readC3d(p);
+}
+
 // --- tests ---
 
 TEST(C3d, RoundTripKeepsLabelsRatePositionsAndMissingPoints) {
   const C3dTrajectories d = sample();
-  const testing::TempDir tmp("handscan_c3d");
-  const fs::path p = tmp / "roundtrip.c3d";
-  writeC3d(p, d);
-  const C3dTrajectories back = readC3d(p);
-  fs::remove(p);
+  const C3dTrajectories back = roundTrip(d, "roundtrip.c3d");
 
   EXPECT_EQ(back.labels, d.labels);
   EXPECT_EQ(back.descriptions, d.descriptions);
@@ -350,12 +357,8 @@ TEST(C3d, MoreThan255PointsContinueInLabels2) {
   for (int i = 0; i < 300; ++i)
     frame[i] = {1.0 * i, 2.0, 3.0, 0.5, true, 1};
   d.frames = {frame, frame};
-  const testing::TempDir tmp("handscan_c3d");
-  const fs::path p = tmp / "labels2.c3d";
-  writeC3d(p, d);
-  const std::vector<uint8_t> b = slurp(p);
-  const C3dTrajectories back = readC3d(p);
-  fs::remove(p);
+  std::vector<uint8_t> b;
+  const C3dTrajectories back = roundTrip(d, "labels2.c3d", &b);
 
   const RawParameters params = walkParameters(b);
   EXPECT_EQ(params.by_name.at("POINT:LABELS").dims, (std::vector<int>{4, 255}));
@@ -377,12 +380,8 @@ TEST(C3d, LongRecordingStoresFrameCountAsFloat) {
   d.frames.resize(kFrames, std::vector<Point>(1));
   for (size_t f = 0; f < kFrames; ++f)
     d.frames[f][0] = {0.01 * f, 0, 0, 0.1, f % 1000 != 0, 0};
-  const testing::TempDir tmp("handscan_c3d");
-  const fs::path p = tmp / "long.c3d";
-  writeC3d(p, d);
-  const std::vector<uint8_t> b = slurp(p);
-  const C3dTrajectories back = readC3d(p);
-  fs::remove(p);
+  std::vector<uint8_t> b;
+  const C3dTrajectories back = roundTrip(d, "long.c3d", &b);
 
   const RawParameters params = walkParameters(b);
   const RawParameter& frames = params.by_name.at("POINT:FRAMES");
@@ -399,11 +398,7 @@ TEST(C3d, ZeroResidualMeansInterpolatedAndTinyResidualStaysMeasured) {
   C3dTrajectories d = sample();
   d.frames[0][0].residual = 0;     // interpolated or filtered in C3D terms
   d.frames[0][1].residual = 1e-6;  // far below one step, but measured
-  const testing::TempDir tmp("handscan_c3d");
-  const fs::path p = tmp / "residual.c3d";
-  writeC3d(p, d);
-  const C3dTrajectories back = readC3d(p);
-  fs::remove(p);
+  const C3dTrajectories back = roundTrip(d, "residual.c3d");
   EXPECT_TRUE(back.frames[0][0].valid);
   EXPECT_EQ(back.frames[0][0].residual, 0.0);
   EXPECT_TRUE(back.frames[0][1].valid);
