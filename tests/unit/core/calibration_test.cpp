@@ -12,8 +12,7 @@
 #include <random>
 #include <sstream>
 
-#include "tests/support/temp_dir.h"
-
+#include "tests/support/error_of.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -90,14 +89,7 @@ fs::path writeRigWith(const fs::path& path, const Mutator& mutate) {
 }
 
 std::string loadError(const fs::path& path) {
-  try {
-    loadRig(path);
-  } catch (const CalibrationError& e) {
-    fs::remove(path);
-    return e.what();
-  }
-  fs::remove(path);
-  return "";
+  return testing::errorOf<CalibrationError>(path, [](const fs::path& p) { loadRig(p); });
 }
 
 TEST(Calibration, RoundTripKeepsEveryField) {

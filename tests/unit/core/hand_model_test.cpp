@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "tests/support/error_of.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -21,15 +22,8 @@ fs::path writeText(const fs::path& p, const std::string& text) {
 
 std::string loadError(const std::string& text) {
   const testing::TempDir tmp("handscan_hm");
-  const fs::path p = writeText(tmp / "bad.yaml", text);
-  try {
-    HandModel::load(p);
-  } catch (const HandModelError& e) {
-    fs::remove(p);
-    return e.what();
-  }
-  fs::remove(p);
-  return "";
+  return testing::errorOf<HandModelError>(writeText(tmp / "bad.yaml", text),
+                                          [](const fs::path& p) { HandModel::load(p); });
 }
 
 TEST(HandModel, RoundTripKeepsTreeAndMarkers) {

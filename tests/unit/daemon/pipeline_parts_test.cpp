@@ -12,6 +12,7 @@
 #include "daemon/processing_graph.h"
 #include "daemon/result_bus.h"
 #include "daemon/stages.h"
+#include "tests/support/error_of.h"
 
 namespace handscan {
 namespace {
@@ -188,15 +189,8 @@ fs::path writeConfig(const std::string& text) {
 }
 
 std::string configError(const std::string& text) {
-  const fs::path p = writeConfig(text);
-  try {
-    loadDaemonConfig(p);
-  } catch (const ConfigError& e) {
-    fs::remove(p);
-    return e.what();
-  }
-  fs::remove(p);
-  return "";
+  return testing::errorOf<ConfigError>(writeConfig(text),
+                                       [](const fs::path& p) { loadDaemonConfig(p); });
 }
 
 // The one list of stages: every kind makes the stage of its name, and a stage that needs a
