@@ -28,6 +28,15 @@ void setPlainScene(SceneRenderer& r, const TriangleMesh& m) {
   r.setScene(m, std::vector<Eigen::Vector3f>(m.vertices.size(), n), m.vertices, {});
 }
 
+// The simulated rig of `cameras` cameras at width × height.
+RigCalibration rigOf(int cameras, int width, int height) {
+  RigOptions ro;
+  ro.cameras = cameras;
+  ro.width = width;
+  ro.height = height;
+  return makeRig(ro);
+}
+
 // Depth maps against an analytic plane, with OpenCV's own undistortPoints for the rays.
 TEST(SimRender, DepthOfATiltedPlaneMatchesTheAnalyticPlaneToAHundredthOfAMillimetre) {
   RigOptions ro;
@@ -71,11 +80,7 @@ TEST(SimRender, DepthOfATiltedPlaneMatchesTheAnalyticPlaneToAHundredthOfAMillime
 }
 
 TEST(SimRender, BayerMosaicIsRGGBOfTheColourImage) {
-  RigOptions ro;
-  ro.cameras = 2;
-  ro.width = 320;
-  ro.height = 240;
-  const RigCalibration rig = makeRig(ro);
+  const RigCalibration rig = rigOf(2, 320, 240);
   const auto& cam = rig.cameras[0];
   SceneRenderer renderer;
   const Eigen::Vector3d toward = (cam.center() - Eigen::Vector3d(-15, 0, 0)).normalized();
@@ -105,11 +110,7 @@ TEST(SimRender, BayerMosaicIsRGGBOfTheColourImage) {
 }
 
 TEST(SimRender, AnOccluderCastsAProjectorShadow) {
-  RigOptions ro;
-  ro.cameras = 39;
-  ro.width = 400;
-  ro.height = 300;
-  const RigCalibration rig = makeRig(ro);
+  const RigCalibration rig = rigOf(39, 400, 300);
   // Floor plane below the volume, and a small square between it and the projector.
   const Eigen::Vector3d pc = rig.projector.center();
   const Eigen::Vector3d floor_c(-15, 0, -40), up = (pc - floor_c).normalized();
