@@ -173,6 +173,13 @@ class ServiceTest : public ::testing::Test {
     creds_ = out;
     return true;
   }
+  // The server on TCP loopback with TLS and tokens, from makeCredentials().
+  void listenWithTls() {
+    cfg_.service.listen = "127.0.0.1:0";
+    cfg_.service.tls_cert = creds_ / "server.crt";
+    cfg_.service.tls_key = creds_ / "server.key";
+    cfg_.service.tokens = creds_ / "tokens";
+  }
   std::string token(const std::string& name) const {
     std::string t = slurp(creds_ / "tokens.d" / (name + ".token"));
     while (!t.empty() && (t.back() == '\n' || t.back() == '\r'))
@@ -646,10 +653,7 @@ TEST_F(ServiceTest, TlsLoopbackWithTokensAndRoles) {
 // or handscand's watch of the file), and a bad file keeps the tokens in force.
 TEST_F(ServiceTest, ARenewedTokenCountsAtOnceAndARevokedOneNoLongerWorks) {
   if (!makeCredentials()) GTEST_SKIP() << "deploy/make-credentials.sh failed (openssl?)";
-  cfg_.service.listen = "127.0.0.1:0";
-  cfg_.service.tls_cert = creds_ / "server.crt";
-  cfg_.service.tls_key = creds_ / "server.key";
-  cfg_.service.tokens = creds_ / "tokens";
+  listenWithTls();
   serve();
   auto status = [&](const std::string& t) {
     Client c = tlsClient(false);
@@ -697,11 +701,8 @@ TEST_F(ServiceTest, ARenewedTokenCountsAtOnceAndARevokedOneNoLongerWorks) {
 
 TEST_F(ServiceTest, ClientCertificatesWhenTheConfigAsksForThem) {
   if (!makeCredentials()) GTEST_SKIP() << "deploy/make-credentials.sh failed (openssl?)";
-  cfg_.service.listen = "127.0.0.1:0";
-  cfg_.service.tls_cert = creds_ / "server.crt";
-  cfg_.service.tls_key = creds_ / "server.key";
+  listenWithTls();
   cfg_.service.tls_client_ca = creds_ / "ca.crt";
-  cfg_.service.tokens = creds_ / "tokens";
   serve();
   Client without = tlsClient(false);
   without.token = token("wall");
