@@ -284,6 +284,17 @@ class RigTest(ClipDir):
 
 
 class FramesAndDepthTest(ClipDir):
+    def assert_damage_names_the_file(self, path, what, content, message, damage, read):
+        """The file at path emptied, then damage(content) written there: read() raises
+        ValueError saying "path: message" first."""
+        with self.subTest(what):
+            write(path, b"")
+            damage(content)
+            with self.assertRaises(ValueError) as e:
+                read()
+            self.assertTrue(str(e.exception).startswith(path + ": " + message),
+                            str(e.exception))
+
     @needs_pil
     def test_frames_and_depth_read_back(self):
         self.assertEqual(self.clip.poses, 2)
@@ -296,6 +307,12 @@ class FramesAndDepthTest(ClipDir):
         path = self.clip.frame_path(0, "cam_01")
         with open(path, "rb") as f:
             data = f.read()
+
+        def damage(content):
+            if content is None:
+                Image.fromarray(np.zeros((4, 4), np.uint16)).save(path)
+            else:
+                write(path, content)
         for what, content, message in (
                 ("cut", data[:len(data) // 2], "not a readable PNG"),
                 ("header only", data[:40], "not a readable PNG"),
@@ -303,16 +320,8 @@ class FramesAndDepthTest(ClipDir):
                 ("garbage", b"\x89PNG\r\n\x1a\n" + b"\xff" * 100, "not a readable PNG"),
                 ("a folder", "DIR", "not a readable PNG"),
                 ("16-bit", None, "mode: expected an 8-bit grey or RGB PNG (got 'I")):
-            with self.subTest(what):
-                write(path, b"")
-                if content is None:
-                    Image.fromarray(np.zeros((4, 4), np.uint16)).save(path)
-                else:
-                    write(path, content)
-                with self.assertRaises(ValueError) as e:
-                    self.clip.frame(0, "cam_01")
-                self.assertTrue(str(e.exception).startswith(path + ": " + message),
-                                str(e.exception))
+            self.assert_damage_names_the_file(path, what, content, message, damage,
+                                              lambda: self.clip.frame(0, "cam_01"))
         with self.assertRaises(FileNotFoundError):
             self.clip.frame(0, "cam_09")
 
@@ -320,6 +329,14 @@ class FramesAndDepthTest(ClipDir):
         path = os.path.join(self.dir, "truth", "depth", "pose_0000", "cam_00.npy")
         with open(path, "rb") as f:
             data = f.read()
+
+        def damage(content):
+            if content is None:
+                np.save(path, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+            elif isinstance(content, np.ndarray):
+                np.save(path, content)
+            else:
+                write(path, content)
         for what, content, message in (
                 ("cut", data[:len(data) // 2], "not a .npy array"),
                 ("cut in the header", data[:40], "not a .npy array"),
@@ -338,18 +355,8 @@ class FramesAndDepthTest(ClipDir):
                 ("a folder", "DIR", "cannot read (Is a directory)"),
                 ("3-D", np.zeros((2, 2, 2), np.float32), "array: expected float H x W"),
                 ("ints", np.zeros((2, 2), np.int32), "array: expected float H x W")):
-            with self.subTest(what):
-                write(path, b"")
-                if content is None:
-                    np.save(path, np.array([{"a": 1}], dtype=object), allow_pickle=True)
-                elif isinstance(content, np.ndarray):
-                    np.save(path, content)
-                else:
-                    write(path, content)
-                with self.assertRaises(ValueError) as e:
-                    self.clip.depth(0, "cam_00")
-                self.assertTrue(str(e.exception).startswith(path + ": " + message),
-                                str(e.exception))
+            self.assert_damage_names_the_file(path, what, content, message, damage,
+                                              lambda: self.clip.depth(0, "cam_00"))
         with self.assertRaises(FileNotFoundError):
             self.clip.depth(0, "cam_05")
 
