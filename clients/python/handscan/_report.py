@@ -3,6 +3,7 @@
 
 import json
 import sys
+import time
 
 CSS = """
 body { font: 15px/1.45 -apple-system, "Segoe UI", "DejaVu Sans", sans-serif; color: #222;
@@ -19,6 +20,22 @@ figcaption { font-size: 0.92em; color: #444; margin-top: 0.4em; }
 .note { background: #f7f7ef; border-left: 4px solid #c9b458; padding: 0.6em 1em; }
 .muted { color: #777; } code { font-size: 0.92em; }
 """
+
+
+def write_figures_and_page(figures, page, html, log, timed=False):
+    """Draws each (path, draw) of figures with draw(path), then writes html(figure paths) to
+    the page at `page` (UTF-8); logs "wrote PATH" for each, with the seconds a figure took when
+    timed. Returns (page, [figure paths])."""
+    written = []
+    for out, draw in figures:
+        t = time.monotonic()
+        draw(out)
+        log("wrote %s (%.1f s)" % (out, time.monotonic() - t) if timed else "wrote %s" % out)
+        written.append(out)
+    with open(page, "w", encoding="utf-8") as f:
+        f.write(html(written))
+    log("wrote %s" % page)
+    return page, written
 
 
 def report_main(argv, prog, description, arg, arg_help, write_report, input_errors):

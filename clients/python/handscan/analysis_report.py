@@ -271,19 +271,11 @@ def write_report(path, log=_log):
     log("%s: %d points, %d segments, %d poses, %d joints"
         % (a.path, a.point_count, len(a.segments), a.pose_count, len(a.pose_params.joints)))
     panels = figs.figure11_panels(a)
-    figures = []
-    for name, draw in (("fig9.png", figs.figure9), ("fig10.png", figs.figure10),
-                       ("fig11.png", lambda a_, p: figs.figure11(a_, p, panels))):
-        out = a.file(name)
-        t = time.monotonic()
-        draw(a, out)
-        log("wrote %s (%.1f s)" % (out, time.monotonic() - t))
-        figures.append(out)
-    report = a.file("report.html")
-    with open(report, "w", encoding="utf-8") as f:
-        f.write(build_html(a, panels))
-    log("wrote %s" % report)
-    return report, figures
+    return _report.write_figures_and_page(
+        [(a.file("fig9.png"), lambda out: figs.figure9(a, out)),
+         (a.file("fig10.png"), lambda out: figs.figure10(a, out)),
+         (a.file("fig11.png"), lambda out: figs.figure11(a, out, panels))],
+        a.file("report.html"), lambda _: build_html(a, panels), log, timed=True)
 
 
 def main(argv=None):

@@ -281,19 +281,13 @@ def _projector_html(pc):
 def write_report(record_path, log=_log):
     rec = load_record(record_path)
     out_dir = os.path.dirname(os.path.abspath(record_path))
-    figures = []
-    for name, draw in (("calibration_rms.png", figure_rms),
-                       ("calibration_coverage.png", figure_coverage),
-                       ("calibration_layout.png", figure_layout)):
-        out = os.path.join(out_dir, name)
-        draw(rec, out)
-        log("wrote %s" % out)
-        figures.append(out)
-    report = os.path.join(out_dir, "calibration_report.html")
-    with open(report, "w", encoding="utf-8") as f:
-        f.write(build_html(rec, figures))
-    log("wrote %s" % report)
-    return report, figures
+    return _report.write_figures_and_page(
+        [(os.path.join(out_dir, name), lambda out, draw=draw: draw(rec, out))
+         for name, draw in (("calibration_rms.png", figure_rms),
+                            ("calibration_coverage.png", figure_coverage),
+                            ("calibration_layout.png", figure_layout))],
+        os.path.join(out_dir, "calibration_report.html"), lambda figures: build_html(rec, figures),
+        log)
 
 
 def main(argv=None):
