@@ -16,29 +16,19 @@
 #include "processing/markers/marker_pipeline.h"
 #include "processing/oneshot/cross_check.h"
 #include "processing/oneshot/decode.h"
-#include "simulator/hand_geometry.h"
-#include "simulator/motion.h"
-#include "simulator/renderer.h"
-#include "simulator/rig_layout.h"
-#include "simulator/skin.h"
+#include "tests/bench/hand_scene.h"
 
 namespace handscan::sim {
 namespace {
 
-struct MarkerScene {
-  HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
-  SkinModel skin{hand, SkinOptions{}};
-  RigCalibration rig = makeRig(RigOptions{});
-  StripePattern pattern;
-  HandPose pose = scriptedPose(hand, "mixed", 0, 20, 1);
+struct MarkerScene : HandScene {
+  MarkerScene() : HandScene(0) {}
   std::vector<cv::Mat> views;  // rendered on first use
 
   const std::vector<cv::Mat>& allViews() {
     if (!views.empty()) return views;
-    const PosedSkin posed = skin.pose(pose);
     SceneRenderer r;
-    r.setScene(posed.mesh, posed.normals, skin.reference().vertices, skin.markerDisks(pose));
-    r.setProjector(rig.projector, &pattern);
+    setUp(r, skin.pose(pose));
     views.resize(rig.cameras.size());
     for (size_t c = 0; c < rig.cameras.size(); ++c) {
       RenderOptions o;
@@ -87,14 +77,6 @@ int openCvBaseline(const cv::Mat& img, cv::Mat& bin, cv::Mat& labels, cv::Mat& s
                    cv::Mat& centroids) {
   cv::threshold(img, bin, 128, 255, cv::THRESH_BINARY);
   return cv::connectedComponentsWithStats(bin, labels, stats, centroids, 8, CV_32S);
-}
-
-template <class F>
-double secondsPerCall(F&& f, int reps) {
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i)
-    f();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
 }
 
 // The detector; its counters give the ratios to the two anchors, timed in the same run.

@@ -2,21 +2,13 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
-#include "simulator/hand_geometry.h"
-#include "simulator/motion.h"
-#include "simulator/renderer.h"
-#include "simulator/rig_layout.h"
-#include "simulator/skin.h"
+#include "tests/bench/hand_scene.h"
 
 namespace handscan::sim {
 namespace {
 
-struct Scene {
-  HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
-  SkinModel skin{hand, SkinOptions{}};
-  RigCalibration rig = makeRig(RigOptions{});
-  StripePattern pattern;
-  HandPose pose = scriptedPose(hand, "mixed", 5, 20, 1);
+struct Scene : HandScene {
+  Scene() : HandScene(5) {}
   PosedSkin posed = skin.pose(pose);
 };
 
@@ -37,9 +29,7 @@ void BM_RenderView1600x1200(benchmark::State& state) {
   tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                               static_cast<size_t>(state.range(0)));
   SceneRenderer renderer;
-  renderer.setScene(s.posed.mesh, s.posed.normals, s.skin.reference().vertices,
-                    s.skin.markerDisks(s.pose));
-  renderer.setProjector(s.rig.projector, &s.pattern);
+  s.setUp(renderer, s.posed);
   const auto& cam = s.rig.cameras[scannerCamera(s.rig)];
   RenderOptions opt;
   uint64_t rays = 0;

@@ -10,12 +10,8 @@
 #include <cstring>
 #include <vector>
 
-#include "simulator/hand_geometry.h"
-#include "simulator/motion.h"
-#include "simulator/renderer.h"
-#include "simulator/rig_layout.h"
-#include "simulator/skin.h"
 #include "store/record.h"
+#include "tests/bench/hand_scene.h"
 
 namespace handscan::sim {
 namespace {
@@ -24,15 +20,10 @@ struct StoreScene {
   cv::Mat views[2];  // scanner, marker
 
   StoreScene() {
-    const HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
-    const SkinModel skin{hand, SkinOptions{}};
-    const RigCalibration rig = makeRig(RigOptions{});
-    const StripePattern pattern;
-    const HandPose pose = scriptedPose(hand, "mixed", 0, 20, 1);
-    const PosedSkin posed = skin.pose(pose);
+    const HandScene scene(0);
     SceneRenderer r;
-    r.setScene(posed.mesh, posed.normals, skin.reference().vertices, skin.markerDisks(pose));
-    r.setProjector(rig.projector, &pattern);
+    scene.setUp(r, scene.skin.pose(scene.pose));
+    const RigCalibration& rig = scene.rig;
     int found = 0;
     for (size_t c = 0; c < rig.cameras.size() && found < 2; ++c) {
       const int k = rig.cameras[c].role == CameraRole::kScanner ? 0 : 1;
@@ -54,14 +45,6 @@ const char* viewName(int64_t which) {
   return which == 0 ? "scanner view" : "marker view";
 }
 
-template <class F>
-double secondsPerCall(F&& f, int reps) {
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i)
-    f();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
-}
-
 size_t bytesOf(const cv::Mat& m) {
   return m.total() * m.elemSize();
 }
@@ -76,6 +59,19 @@ double memcpySeconds(const cv::Mat& img) {
         benchmark::ClobberMemory();
       },
       100);
+}
+
+// A codec benchmark's counters: `ours` seconds a call on the frame `img` against a memcpy of it
+// timed now, and the codec ratio of its bytes to `coded_bytes`.
+void countBesideMemcpy(benchmark::State& state, const cv::Mat& img, double ours,
+                       size_t coded_bytes) {
+  const size_t n = bytesOf(img);
+  const double copy = memcpySeconds(img);
+  state.SetLabel(viewName(state.range(0)));
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * n));
+  state.counters["ratio"] = static_cast<double>(n) / static_cast<double>(coded_bytes);
+  state.counters["x_of_memcpy"] = ours / copy;
+  state.counters["memcpy_us"] = copy * 1e6;
 }
 
 void BM_StoreMemcpy1600x1200(benchmark::State& state) {
@@ -116,13 +112,7 @@ void BM_StoreLz4Encode1600x1200(benchmark::State& state) {
   };
   for (auto _ : state)
     encode();
-  const double ours = secondsPerCall(encode, 10);
-  const double copy = memcpySeconds(img);
-  state.SetLabel(viewName(state.range(0)));
-  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * n));
-  state.counters["ratio"] = static_cast<double>(n) / static_cast<double>(out.size());
-  state.counters["x_of_memcpy"] = ours / copy;
-  state.counters["memcpy_us"] = copy * 1e6;
+  countBesideMemcpy(state, img, secondsPerCall(encode, 10), out.size());
 }
 BENCHMARK(BM_StoreLz4Encode1600x1200)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
@@ -152,13 +142,7 @@ void BM_StoreLz4Decode1600x1200(benchmark::State& state) {
   }
   for (auto _ : state)
     decode();
-  const double ours = secondsPerCall(decode, 20);
-  const double copy = memcpySeconds(img);
-  state.SetLabel(viewName(state.range(0)));
-  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * n));
-  state.counters["ratio"] = static_cast<double>(n) / static_cast<double>(payload.size());
-  state.counters["x_of_memcpy"] = ours / copy;
-  state.counters["memcpy_us"] = copy * 1e6;
+  countBesideMemcpy(state, img, secondsPerCall(decode, 20), payload.size());
 }
 BENCHMARK(BM_StoreLz4Decode1600x1200)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
