@@ -6,8 +6,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "trial.c3d";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("trial.c3d", data, size);
   fuzz::expectOnly<std::runtime_error>(file.string(), [&] {
     const C3dTrajectories t = readC3d(file);
     for (const auto& f : t.frames)

@@ -5,8 +5,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "handscand.yaml";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("handscand.yaml", data, size);
   fuzz::expectOnly<ConfigError>(file.string(), [&] { loadDaemonConfig(file); });
   return 0;
 }

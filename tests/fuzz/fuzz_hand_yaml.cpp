@@ -5,8 +5,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "hand.yaml";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("hand.yaml", data, size);
   fuzz::expectOnly<HandModelError>(file.string(), [&] {
     const HandModel m = HandModel::load(file);
     // The tree it promises: parents before children, one root.

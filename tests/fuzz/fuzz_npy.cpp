@@ -5,8 +5,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "depth.npy";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("depth.npy", data, size);
   fuzz::expectOnly<std::runtime_error>(file.string(), [&] {
     const FloatImage img = readNpy(file);
     if (img.rows < 0 || img.cols < 0 ||

@@ -6,8 +6,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "mesh.ply";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("mesh.ply", data, size);
   auto check = [](const TriangleMesh& m) {
     for (const auto& t : m.triangles)
       for (int k = 0; k < 3; ++k)

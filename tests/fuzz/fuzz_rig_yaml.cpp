@@ -5,8 +5,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace handscan;
-  const std::filesystem::path file = fuzz::scratch() / "rig.yaml";
-  fuzz::writeFile(file, {reinterpret_cast<const char*>(data), size});
+  const std::filesystem::path file = fuzz::inputFile("rig.yaml", data, size);
   fuzz::expectOnly<CalibrationError>(file.string(), [&] {
     const RigCalibration rig = loadRig(file);
     // What loadRig promises of what it returns: positive sizes, named cameras.

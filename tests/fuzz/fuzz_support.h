@@ -53,6 +53,13 @@ inline void writeFile(const std::filesystem::path& path, std::string_view bytes)
   }
 }
 
+// The input as the file `name` in scratch(), for a parser that reads a file.
+inline std::filesystem::path inputFile(const char* name, const uint8_t* data, size_t size) {
+  const std::filesystem::path file = scratch() / name;
+  writeFile(file, {reinterpret_cast<const char*>(data), size});
+  return file;
+}
+
 [[noreturn]] inline void finding(const char* what, const std::string& detail) {
   std::fprintf(stderr, "\nFUZZ FINDING: %s: %s\n", what, detail.c_str());
   std::fflush(stderr);
