@@ -355,15 +355,10 @@ TEST(MarkerSession, AMarkerStageWithoutAHandModelFailsTheSessionNamingIt) {
   cfg.cameras.push_back(e);
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  try {
-    s.start(testing::sessionSpec("nohand", 1, 5));
-    ADD_FAILURE() << "expected a failure";
-  } catch (const SessionError& err) {
-    EXPECT_NE(std::string(err.what()).find("pipeline.stages: markers"), std::string::npos)
-        << err.what();
-    EXPECT_NE(std::string(err.what()).find("/nonexistent/rig.yaml"), std::string::npos)
-        << err.what();
-  }
+  const std::string refused = testing::startRefusal(s, testing::sessionSpec("nohand", 1, 5));
+  EXPECT_FALSE(refused.empty()) << "expected a failure";
+  EXPECT_NE(refused.find("pipeline.stages: markers"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("/nonexistent/rig.yaml"), std::string::npos) << refused;
   EXPECT_EQ(s.state(), SessionState::kFailed);
 }
 

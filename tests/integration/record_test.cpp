@@ -308,17 +308,13 @@ TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNoth
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
-    try {
-      // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB).
-      s.start(testing::rawFramesSpec("toolong", 100, 10));
-      ADD_FAILURE() << "a session that cannot fit started";
-    } catch (const SessionError& e) {
-      EXPECT_NE(std::string(e.what()).find("root " + mnt.string() +
-                                           " has 0.05 GB free; 100 sets "
-                                           "need 1.88 GB"),
-                std::string::npos)
-          << e.what();
-    }
+    // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB).
+    const std::string refused =
+        testing::startRefusal(s, testing::rawFramesSpec("toolong", 100, 10));
+    EXPECT_FALSE(refused.empty()) << "a session that cannot fit started";
+    EXPECT_NE(refused.find("root " + mnt.string() + " has 0.05 GB free; 100 sets need 1.88 GB"),
+              std::string::npos)
+        << refused;
     EXPECT_FALSE(fs::exists(mnt / "sessions" / "toolong")) << "a refused session leaves nothing";
   }
 }

@@ -56,6 +56,16 @@ inline bool runToLastTrigger(Session& s, const SessionSpec& spec, int64_t timeou
   return triggered;
 }
 
+// The message of the SessionError with which `s` refuses to start `spec`; "" when it starts.
+inline std::string startRefusal(Session& s, const SessionSpec& spec) {
+  try {
+    s.start(spec);
+  } catch (const SessionError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 // A tmpfs of `size` (e.g. "100m") at `dir` for the object's lifetime. mount(8) rather than
 // <sys/mount.h>, whose BLOCK_SIZE macro breaks the moodycamel queues' headers.
 class TmpfsMount {
