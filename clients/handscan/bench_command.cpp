@@ -167,6 +167,17 @@ nlohmann::json runOnce(const CaptureArgs& a, double rate) {
   return j;
 }
 
+// A live stage's line of the summary, when the bench ran it: its time per set, and the per-set
+// count under `count_key` (p50 and min).
+void printStageLine(const nlohmann::json& j, const char* stage, const char* name,
+                    const char* count_key, const char* count_name) {
+  if (!j.contains(stage)) return;
+  const nlohmann::json& s = j[stage];
+  std::printf("  %s stage p50 %.1f ms, p99 %.1f ms per set; %s p50 %.0f, min %.0f\n", name,
+              s["stage_ms"]["p50"].get<double>(), s["stage_ms"]["p99"].get<double>(), count_name,
+              s[count_key]["p50"].get<double>(), s[count_key]["min"].get<double>());
+}
+
 void print(const nlohmann::json& j) {
   std::printf("capture %s cameras %dx%d at %.1f Hz for %.0f s, link %s (limit %.1f Hz)\n",
               j["cameras"].dump().c_str(), j["width"].get<int>(), j["height"].get<int>(),
@@ -185,20 +196,8 @@ void print(const nlohmann::json& j) {
               j["set_latency_ms"]["p50"].get<double>(), j["set_latency_ms"]["p99"].get<double>());
   std::printf("  CPU %.1f us per frame (process); assembler %.2f us per frame\n",
               j["cpu_us_per_frame"].get<double>(), j["assembler_us_per_frame"].get<double>());
-  if (j.contains("markers"))
-    std::printf(
-        "  marker stage p50 %.1f ms, p99 %.1f ms per set; labelled markers p50 %.0f, min %.0f\n",
-        j["markers"]["stage_ms"]["p50"].get<double>(),
-        j["markers"]["stage_ms"]["p99"].get<double>(),
-        j["markers"]["labelled_per_set"]["p50"].get<double>(),
-        j["markers"]["labelled_per_set"]["min"].get<double>());
-  if (j.contains("oneshot"))
-    std::printf(
-        "  one-shot stage p50 %.1f ms, p99 %.1f ms per set; decoded pixels p50 %.0f, min %.0f\n",
-        j["oneshot"]["stage_ms"]["p50"].get<double>(),
-        j["oneshot"]["stage_ms"]["p99"].get<double>(),
-        j["oneshot"]["decoded_px_per_set"]["p50"].get<double>(),
-        j["oneshot"]["decoded_px_per_set"]["min"].get<double>());
+  printStageLine(j, "markers", "marker", "labelled_per_set", "labelled markers");
+  printStageLine(j, "oneshot", "one-shot", "decoded_px_per_set", "decoded pixels");
 }
 
 }  // namespace
