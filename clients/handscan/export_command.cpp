@@ -55,9 +55,7 @@ void runExport(const ExportArgs& a) {
   auto last_line = std::chrono::steady_clock::now() - std::chrono::seconds(10);
   for (const auto& set : sets) {
     if (!set.has_frames) {
-      without.push_back({{"seq", set.seq}, {"cause", set.cause}});
-      std::fprintf(stderr, "%sexport: set %llu has no frames (%s)\n", tty ? "\r" : "",
-                   static_cast<unsigned long long>(set.seq), set.cause.c_str());
+      cli::noteSetWithoutFrames("export", set.seq, set.cause, tty, without);
       continue;
     }
     const std::vector<cv::Mat> imgs = rec.images(set, &problems);

@@ -210,9 +210,7 @@ void runProcess(const ProcessArgs& a) {
   int done = 0;
   for (const auto& set : sets) {
     if (!set.has_frames) {
-      without.push_back({{"seq", set.seq}, {"cause", set.cause}});
-      std::fprintf(stderr, "%sprocess: set %llu has no frames (%s)\n", tty ? "\r" : "",
-                   static_cast<unsigned long long>(set.seq), set.cause.c_str());
+      cli::noteSetWithoutFrames("process", set.seq, set.cause, tty, without);
       continue;
     }
     const std::vector<cv::Mat> recorded = rec.images(set, &problems);

@@ -1,11 +1,13 @@
 // What the commands that read a recording share: the `--sets N` option, 0 (all) or more (a
-// negative count is a usage error, not "all"), and their exit status on a recording that is not
-// whole.
+// negative count is a usage error, not "all"), a set without frames noted, and their exit status
+// on a recording that is not whole.
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -20,6 +22,15 @@ inline CLI::Validator setCount() {
                    : "expected a count of sets >= 0, 0 for all (got '" + v + "')";
       },
       "N>=0");
+}
+
+// A set the recording holds no frames of: listed in `without` as {seq, cause} and said on
+// stderr (after a \r over the progress line when stderr is a tty).
+inline void noteSetWithoutFrames(const char* command, uint64_t seq, const std::string& cause,
+                                 bool tty, nlohmann::json& without) {
+  without.push_back({{"seq", seq}, {"cause", cause}});
+  std::fprintf(stderr, "%s%s: set %llu has no frames (%s)\n", tty ? "\r" : "", command,
+               static_cast<unsigned long long>(seq), cause.c_str());
 }
 
 // After the outputs are written: a recording with sets not whole (store::incompleteness) says
