@@ -56,6 +56,21 @@ void setEffect(sim::RenderEffects& e, const std::string& name) {
   e.*(it->second) = false;
 }
 
+// What the summary of either target says: the clip made, its poses and cameras, the options it
+// was made with, its files and the time it took.
+json clipSummaryJson(const sim::ClipSummary& s, uint64_t seed, int width, int height,
+                     PixelFormat format) {
+  return {{"clip", s.dir.string()},
+          {"poses", s.poses},
+          {"seed", seed},
+          {"cameras", s.cameras},
+          {"width", width},
+          {"height", height},
+          {"pixel_format", toString(format)},
+          {"files", s.files},
+          {"seconds", s.seconds}};
+}
+
 // `sim generate --target charuco`: a calibration capture instead of the hand.
 void runCalibrationTarget(const GenerateArgs& a,
                           const std::function<void(const sim::ClipProgress&)>& progress) {
@@ -73,19 +88,11 @@ void runCalibrationTarget(const GenerateArgs& a,
   o.force = a.clip.force;
   if (!a.board.empty()) o.board = calib::parseBoardSpec(a.board);
   const sim::ClipSummary s = sim::generateCalibrationClip(o, progress);
-  const json j = {{"clip", s.dir.string()},
-                  {"target", "charuco"},
-                  {"board", o.board.toString()},
-                  {"poses", s.poses},
-                  {"camera_poses", o.poses},
-                  {"projector_poses", o.projector_poses},
-                  {"seed", o.seed},
-                  {"cameras", s.cameras},
-                  {"width", o.width},
-                  {"height", o.height},
-                  {"pixel_format", toString(o.format)},
-                  {"files", s.files},
-                  {"seconds", s.seconds}};
+  json j = clipSummaryJson(s, o.seed, o.width, o.height, o.format);
+  j["target"] = "charuco";
+  j["board"] = o.board.toString();
+  j["camera_poses"] = o.poses;
+  j["projector_poses"] = o.projector_poses;
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
@@ -130,21 +137,13 @@ void runGenerate(GenerateArgs& a) {
     throw CLI::ValidationError("--target", "expected hand or charuco, got '" + a.target + "'");
   if (!a.board.empty()) throw CLI::ValidationError("--board", "only for --target charuco");
   const sim::ClipSummary s = sim::generateClip(a.clip, progress);
-  const json j = {{"clip", s.dir.string()},
-                  {"poses", s.poses},
-                  {"motion", a.clip.motion},
-                  {"seed", a.clip.seed},
-                  {"cameras", s.cameras},
-                  {"scanners", s.scanners},
-                  {"width", a.clip.width},
-                  {"height", a.clip.height},
-                  {"pixel_format", toString(a.clip.format)},
-                  {"markers", s.markers},
-                  {"triangles", s.triangles},
-                  {"max_deform_mm", s.max_deform_mm},
-                  {"files", s.files},
-                  {"rays", s.rays},
-                  {"seconds", s.seconds}};
+  json j = clipSummaryJson(s, a.clip.seed, a.clip.width, a.clip.height, a.clip.format);
+  j["motion"] = a.clip.motion;
+  j["scanners"] = s.scanners;
+  j["markers"] = s.markers;
+  j["triangles"] = s.triangles;
+  j["max_deform_mm"] = s.max_deform_mm;
+  j["rays"] = s.rays;
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
