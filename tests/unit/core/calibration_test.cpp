@@ -120,34 +120,31 @@ TEST(Calibration, RejectsMissingField) {
   EXPECT_THAT(loadError(path), HasSubstr("cameras[1].t: missing field"));
 }
 
-TEST(Calibration, RejectsWrongShape) {
+// The load error of the example rig written as `file` with camera `cam`'s field `key` set to
+// `value`.
+std::string errorWithField(const std::string& file, int cam, const std::string& key,
+                           const cv::Mat& value) {
   const testing::TempDir tmp("handscan_test");
-  const auto path = writeRigWith(tmp / "shape.yaml", [](int cam, const std::string& key, auto& f) {
-    if (cam != 2 || key != "K") return false;
-    f << "K" << cv::Mat(cv::Mat::eye(2, 3, CV_64F));
+  return loadError(writeRigWith(tmp / file, [&](int c, const std::string& k, auto& f) {
+    if (c != cam || k != key) return false;
+    f << key << value;
     return true;
-  });
-  EXPECT_THAT(loadError(path), HasSubstr("cameras[2].K: wrong shape 2x3, expected 3x3"));
+  }));
+}
+
+TEST(Calibration, RejectsWrongShape) {
+  EXPECT_THAT(errorWithField("shape.yaml", 2, "K", cv::Mat::eye(2, 3, CV_64F)),
+              HasSubstr("cameras[2].K: wrong shape 2x3, expected 3x3"));
 }
 
 TEST(Calibration, RejectsDistortionOfWrongLength) {
-  const testing::TempDir tmp("handscan_test");
-  const auto path = writeRigWith(tmp / "dist.yaml", [](int cam, const std::string& key, auto& f) {
-    if (cam != 0 || key != "dist") return false;
-    f << "dist" << cv::Mat(cv::Mat::zeros(1, 4, CV_64F));
-    return true;
-  });
-  EXPECT_THAT(loadError(path), HasSubstr("cameras[0].dist: wrong shape 1x4"));
+  EXPECT_THAT(errorWithField("dist.yaml", 0, "dist", cv::Mat::zeros(1, 4, CV_64F)),
+              HasSubstr("cameras[0].dist: wrong shape 1x4"));
 }
 
 TEST(Calibration, RejectsNonRotation) {
-  const testing::TempDir tmp("handscan_test");
-  const auto path = writeRigWith(tmp / "rot.yaml", [](int cam, const std::string& key, auto& f) {
-    if (cam != 1 || key != "R") return false;
-    f << "R" << cv::Mat(cv::Mat::eye(3, 3, CV_64F) * 1.1);
-    return true;
-  });
-  EXPECT_THAT(loadError(path), HasSubstr("cameras[1].R: not a rotation"));
+  EXPECT_THAT(errorWithField("rot.yaml", 1, "R", cv::Mat(cv::Mat::eye(3, 3, CV_64F) * 1.1)),
+              HasSubstr("cameras[1].R: not a rotation"));
 }
 
 TEST(Calibration, RejectsReflection) {
