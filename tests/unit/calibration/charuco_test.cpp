@@ -9,6 +9,7 @@
 #include "processing/calibration/capture.h"
 #include "simulator/calibration_clip.h"
 #include "simulator/rig_layout.h"
+#include "tests/support/error_of.h"
 #include "tests/support/opencv_projection.h"
 #include "tests/support/temp_dir.h"
 
@@ -71,21 +72,13 @@ TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
                                    "target: charuco\nboard: {type: charuco, squares_x: 9, "
                                    "squares_y: 7, square_mm: 20, marker_mm: 15}\n"
                                    "table: {frame_set: 0, origin_mm: [1, 2]}\n");
-  try {
-    loadTarget(target);
-    ADD_FAILURE() << "accepted a two-element origin";
-  } catch (const BoardSpecError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("table.origin_mm"));
-  }
+  testing::expectThrowsWith<BoardSpecError>([&] { loadTarget(target); }, "table.origin_mm",
+                                            "accepted a two-element origin");
   const std::string board = write("target2.yaml",
                                   "target: charuco\nboard: {type: charuco, squares_x: 9, "
                                   "squares_y: 7, square_mm: 20, marker_mm: 21}\n");
-  try {
-    loadTarget(board);
-    ADD_FAILURE() << "accepted a marker larger than its square";
-  } catch (const BoardSpecError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("board: marker_mm"));
-  }
+  testing::expectThrowsWith<BoardSpecError>([&] { loadTarget(board); }, "board: marker_mm",
+                                            "accepted a marker larger than its square");
 }
 
 // Rendered with noise and blur, detected, against cv::projectPoints of the true corners with

@@ -19,6 +19,7 @@
 #include "store/manifest.h"
 #include "store/reader.h"
 #include "store/writer.h"
+#include "tests/support/error_of.h"
 
 namespace handscan::store {
 namespace {
@@ -395,12 +396,9 @@ TEST_F(StoreTest, ACraftedHeaderIsRefusedByItsFieldsBeforeAnythingIsAllocated) {
   const fs::path seg = r.segmentPath(0, 0);
   fs::resize_file(seg, r.sets()[1].records[0].offset + kHeaderBytes + 100);
   StoredFrame f;
-  try {
-    r.read(r.sets()[1], 0, &f);
-    ADD_FAILURE() << "a cut record read as good";
-  } catch (const StoreError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("runs past the end of the file"));
-  }
+  testing::expectThrowsWith<StoreError>([&] { r.read(r.sets()[1], 0, &f); },
+                                        "runs past the end of the file",
+                                        "a cut record read as good");
 }
 
 // A killed writer leaves its segments' reservations allocated past their ends (2.5 GB for
@@ -586,24 +584,16 @@ TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
   StoreOptions o = options(2);
   SessionStore store(o);
   store.submit(maker.make(0));
-  try {
-    repairSession(dir_);
-    ADD_FAILURE() << "repaired under a writer";
-  } catch (const StoreError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("running process is recording"));
-  }
+  testing::expectThrowsWith<StoreError>([&] { repairSession(dir_); },
+                                        "running process is recording", "repaired under a writer");
 }
 
 TEST_F(StoreTest, BadLayoutFilesNameTheFieldAndTheValue) {
   writeSession(dir_, 1);
   std::ofstream(dir_ / "store.json") << R"({"format": "handscan-store/1", "codec": "zip",
     "segment_bytes": 1024, "header_bytes": 512, "cameras": ["a"], "roots": ["."]})";
-  try {
-    SessionReader r(dir_);
-    ADD_FAILURE();
-  } catch (const StoreError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("store.json: codec: expected raw or lz4 (got '\"zip\"')"));
-  }
+  testing::expectThrowsWith<StoreError>(
+      [&] { SessionReader r(dir_); }, "store.json: codec: expected raw or lz4 (got '\"zip\"')", "");
 }
 
 // A full disk: a 4 MiB tmpfs (root only; skipped otherwise).
