@@ -328,12 +328,7 @@ TEST(CommandLine, SimrigWithJsonPrintsOneLineWhenUpAndOneWithItsCountersWhenStop
     if (FILE* f = std::fopen(err.c_str(), "w")) dup2(fileno(f), 2);
     ::close(out[0]);
     ::close(out[1]);
-    std::vector<char*> args;
-    for (const auto& a : argv)
-      args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    execv(args[0], args.data());
-    _exit(127);
+    testing::execArgv(argv);
   }
   ::close(out[1]);
   const std::string up = readLine(out[0], std::chrono::seconds(30));

@@ -17,6 +17,7 @@
 #include "daemon/session.h"
 #include "simulator/clip.h"
 #include "simulator/gige/fake_gige_host.h"
+#include "tests/support/run_command.h"
 
 namespace handscan {
 namespace {
@@ -31,12 +32,7 @@ pid_t spawn(const std::vector<std::string>& argv, const fs::path& log) {
       dup2(fileno(f), 1);
       dup2(fileno(f), 2);
     }
-    std::vector<char*> args;
-    for (const auto& a : argv)
-      args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    execv(args[0], args.data());
-    _exit(127);
+    testing::execArgv(argv);
   }
   return pid;
 }

@@ -1,5 +1,5 @@
 // Runs a command line through the shell for the CLI tests: its exit status and what it printed
-// on stdout and on stderr, each kept apart.
+// on stdout and on stderr, each kept apart. And a forked child's exec of a program's argv.
 #pragma once
 
 #include <fcntl.h>
@@ -17,6 +17,17 @@
 #include <vector>
 
 namespace handscan::testing {
+
+// In a forked child: becomes argv[0] run with argv; never returns (exit status 127 when the
+// program cannot be run).
+[[noreturn]] inline void execArgv(const std::vector<std::string>& argv) {
+  std::vector<char*> args;
+  for (const auto& a : argv)
+    args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  execv(args[0], args.data());
+  _exit(127);
+}
 
 struct Printed {
   int status = -1;
