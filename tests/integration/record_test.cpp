@@ -53,9 +53,7 @@ class RecordTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = testing::emptyPidDir("handscan_record_test");
-    inputs_.prepare(
-        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 800, 600); });
-    const fs::path clip = inputs_.dir() / "clip";
+    const fs::path clip = testing::sharedSmallClip(inputs_, 2, 800, 600);
     const RigCalibration rig = loadRig(clip / "rig.yaml");
     for (int k = 0; k < 2; ++k) {
       char pose[32];

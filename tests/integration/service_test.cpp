@@ -118,9 +118,7 @@ class ServiceTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = testing::emptyPidDir("handscan_service_test");
-    inputs_.prepare(
-        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 640, 480); });
-    clip_ = inputs_.dir() / "clip";
+    clip_ = testing::sharedSmallClip(inputs_, 2, 640, 480);
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 
