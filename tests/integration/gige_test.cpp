@@ -150,6 +150,24 @@ CameraEntry aravisCamera(const std::string& name, const std::string& address) {
   return e;
 }
 
+// The daemon's configuration of software-triggered Aravis cameras <prefix>0, <prefix>1... at
+// `addrs`.
+DaemonConfig softwareTriggered(const std::vector<std::string>& addrs, const std::string& prefix) {
+  DaemonConfig cfg;
+  cfg.source = "gige_test";
+  cfg.trigger_driver = "software";
+  for (size_t i = 0; i < addrs.size(); ++i)
+    cfg.cameras.push_back(aravisCamera(prefix + std::to_string(i), addrs[i]));
+  return cfg;
+}
+
+constexpr const char* kStockCamera = "/usr/bin/arv-fake-gv-camera-0.8";
+
+// Aravis's stock fake camera at `address` with `serial`, its output in `log`.
+pid_t stockCamera(const std::string& address, const std::string& serial, const fs::path& log) {
+  return spawn({kStockCamera, "-i", address, "-s", serial}, log);
+}
+
 TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   const auto addrs = sim::loopbackAddresses("127.0.0.2", 8);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
@@ -197,19 +215,13 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
 TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   const auto addrs = sim::loopbackAddresses("127.0.0.20", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
-  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8"))
-    GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
   std::vector<pid_t> cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.push_back(spawn(
-        {"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "STOCK" + std::to_string(i)},
-        dir_ / ("fake" + std::to_string(i) + ".log")));
+    cams.push_back(stockCamera(addrs[i], "STOCK" + std::to_string(i),
+                               dir_ / ("fake" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  DaemonConfig cfg;
-  cfg.source = "gige_test";
-  cfg.trigger_driver = "software";
-  for (size_t i = 0; i < addrs.size(); ++i)
-    cfg.cameras.push_back(aravisCamera("stock_" + std::to_string(i), addrs[i]));
+  const DaemonConfig cfg = softwareTriggered(addrs, "stock_");
   // The stock camera stamps a frame when it gets round to a trigger (up to a slot late), so a
   // rare frame can be misplaced: at most 1 in 200.
   std::string detail;
@@ -224,21 +236,12 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
 TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {
   const auto addrs = sim::loopbackAddresses("127.0.0.30", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
-  if (!fs::exists("/usr/bin/arv-fake-gv-camera-0.8"))
-    GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
-  auto camera = [&](size_t i, const char* log) {
-    return spawn(
-        {"/usr/bin/arv-fake-gv-camera-0.8", "-i", addrs[i], "-s", "DIES" + std::to_string(i)},
-        dir_ / log);
-  };
-  pid_t keep = camera(0, "keep.log"), dies = camera(1, "dies.log");
+  if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  pid_t keep = stockCamera(addrs[0], "DIES0", dir_ / "keep.log"),
+        dies = stockCamera(addrs[1], "DIES1", dir_ / "dies.log");
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  DaemonConfig cfg;
-  cfg.source = "gige_test";
-  cfg.trigger_driver = "software";
+  DaemonConfig cfg = softwareTriggered(addrs, "cam_");
   cfg.storage_root = dir_ / "sessions";
-  for (size_t i = 0; i < addrs.size(); ++i)
-    cfg.cameras.push_back(aravisCamera("cam_" + std::to_string(i), addrs[i]));
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
   SessionSpec spec;
@@ -256,7 +259,7 @@ TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {
   terminate(dies);
   EXPECT_TRUE(waitFor(CameraState::kLost, 15)) << "the daemon did not notice the camera died";
   const uint64_t partial_while_lost = s.counts().partial;
-  dies = camera(1, "back.log");
+  dies = stockCamera(addrs[1], "DIES1", dir_ / "back.log");
   EXPECT_TRUE(waitFor(CameraState::kStreaming, 20)) << "not reconnected";
   const uint64_t complete_before = s.counts().complete;
   std::this_thread::sleep_for(std::chrono::seconds(3));
