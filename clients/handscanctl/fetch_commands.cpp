@@ -5,6 +5,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 
 #include "cli/checks.h"
@@ -57,6 +58,26 @@ std::string kb(size_t bytes) {
   return std::to_string((bytes + 512) / 1024) + " kB";
 }
 
+// A fetched file: `payload` (the field `field` of `m`) written to `out`, then said: with --json
+// as `m` without the payload and with its bytes and out, else as say's text, " -> out (size)".
+template <typename Message>
+void saveFetched(Connection& c, Io& io, Message& m, std::string* payload, const char* field,
+                 const std::string& out, const std::function<void(std::ostream&)>& say) {
+  writeFile(out, *payload);
+  const size_t bytes = payload->size();
+  if (c.options().json) {
+    payload->clear();
+    nlohmann::ordered_json j = toJsonValue(m);
+    j.erase(field);
+    j["bytes"] = bytes;
+    j["out"] = out;
+    io.out << j.dump() << "\n";
+  } else {
+    say(io.out);
+    io.out << " -> " << out << " (" << kb(bytes) << ")\n";
+  }
+}
+
 int preview(Connection& c, Io& io, const PreviewArgs& a) {
   checkOutDir(a.out);
   v1::GetPreviewRequest req;
@@ -65,19 +86,9 @@ int preview(Connection& c, Io& io, const PreviewArgs& a) {
   req.set_max_width(a.max_width);
   v1::Preview p = c.call(c.results(), &v1::Results::Stub::GetPreview, req);
   if (p.jpeg().empty()) throw std::runtime_error("the daemon sent an empty preview of " + a.camera);
-  writeFile(a.out, p.jpeg());
-  const size_t bytes = p.jpeg().size();
-  if (c.options().json) {
-    p.clear_jpeg();
-    nlohmann::ordered_json j = toJsonValue(p);
-    j.erase("jpeg");
-    j["bytes"] = bytes;
-    j["out"] = a.out;
-    io.out << j.dump() << "\n";
-  } else {
-    io.out << "preview: " << p.camera() << " seq " << p.seq() << " " << p.width() << "x"
-           << p.height() << " -> " << a.out << " (" << kb(bytes) << ")\n";
-  }
+  saveFetched(c, io, p, p.mutable_jpeg(), "jpeg", a.out, [&](std::ostream& o) {
+    o << "preview: " << p.camera() << " seq " << p.seq() << " " << p.width() << "x" << p.height();
+  });
   return 0;
 }
 
@@ -87,19 +98,10 @@ int mesh(Connection& c, Io& io, const MeshArgs& a) {
   req.set_seq(a.seq);
   v1::Mesh m = c.call(c.results(), &v1::Results::Stub::GetMesh, req);
   if (m.ply().empty()) throw std::runtime_error("the daemon sent an empty mesh");
-  writeFile(a.out, m.ply());
-  const size_t bytes = m.ply().size();
-  if (c.options().json) {
-    m.clear_ply();
-    nlohmann::ordered_json j = toJsonValue(m);
-    j.erase("ply");
-    j["bytes"] = bytes;
-    j["out"] = a.out;
-    io.out << j.dump() << "\n";
-  } else {
-    io.out << "mesh: seq " << m.seq() << " " << m.vertices() << " vertices " << m.triangles()
-           << " triangles -> " << a.out << " (" << kb(bytes) << ")\n";
-  }
+  saveFetched(c, io, m, m.mutable_ply(), "ply", a.out, [&](std::ostream& o) {
+    o << "mesh: seq " << m.seq() << " " << m.vertices() << " vertices " << m.triangles()
+      << " triangles";
+  });
   return 0;
 }
 
