@@ -99,19 +99,22 @@ std::string sessionSummary(const v1::SessionInfo& s) {
   return t;
 }
 
+// The status's session: its summary, counts and error, or `none` when there is none.
+std::string sessionLines(const v1::Status& s, const char* none) {
+  if (!s.has_session()) return line("session", none);
+  std::string o = line("session", sessionSummary(s.session()));
+  o += line("", countsText(s.session()));
+  if (!s.session().error().empty()) o += line("", "error: " + s.session().error());
+  return o;
+}
+
 }  // namespace
 
 std::string renderStatus(const v1::Status& s) {
   std::string o = "handscand " + s.daemon_version() + ", up " + durationText(s.uptime_s()) +
                   "; control: " + (s.control_holder().empty() ? "nobody" : s.control_holder()) +
                   "; " + std::to_string(s.subscribers()) + " subscribers\n";
-  if (s.has_session()) {
-    o += line("session", sessionSummary(s.session()));
-    o += line("", countsText(s.session()));
-    if (!s.session().error().empty()) o += line("", "error: " + s.session().error());
-  } else {
-    o += line("session", "none since the daemon started");
-  }
+  o += sessionLines(s, "none since the daemon started");
   o += line("trigger", (s.session_running() ? rateText(s.trigger_rate_hz()) : "idle") +
                            "  lateness " + latenessText(s.trigger_lateness()) + "  (" +
                            number(s.trigger_lateness().count()) + " pulses)");
@@ -304,13 +307,7 @@ std::string monitorScreen(const v1::Status& s, int columns) {
   std::string o = "handscand " + s.daemon_version() + "  up " + durationText(s.uptime_s()) +
                   "  control " + (s.control_holder().empty() ? "nobody" : s.control_holder()) +
                   "  " + localTime(s.time_unix_ns()) + "\n";
-  if (s.has_session()) {
-    o += line("session", sessionSummary(s.session()));
-    o += line("", countsText(s.session()));
-    if (!s.session().error().empty()) o += line("", "error: " + s.session().error());
-  } else {
-    o += line("session", "none");
-  }
+  o += sessionLines(s, "none");
   o += line("trigger", (s.session_running() ? rateText(s.trigger_rate_hz()) : "idle") +
                            "  lateness " + latenessText(s.trigger_lateness()));
   o += line("pipeline", "pending " + number(s.assembler_pending()) + "  in the stages " +
