@@ -13,10 +13,9 @@ import sys
 import tempfile
 import unittest
 
-try:
-    import numpy as np
-except ImportError:
-    raise unittest.SkipTest("numpy missing (Debian: python3-numpy; run /usr/bin/python3)")
+from needs import NUMPY_MISSING, module_or_skip
+
+np = module_or_skip("numpy", NUMPY_MISSING)
 HAVE_MPL = importlib.util.find_spec("matplotlib") is not None
 
 import handscan

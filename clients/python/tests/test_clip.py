@@ -9,19 +9,12 @@ import shutil
 import tempfile
 import unittest
 
-try:
-    import numpy as np
-except ImportError:
-    raise unittest.SkipTest("numpy missing (Debian: python3-numpy; run /usr/bin/python3)")
-try:
-    import yaml  # noqa: F401
-except ImportError:
-    raise unittest.SkipTest("PyYAML missing (Debian: python3-yaml)")
-try:
-    from PIL import Image
-    HAVE_PIL = True
-except ImportError:
-    HAVE_PIL = False
+from needs import NUMPY_MISSING, module_or_skip, optional_module
+
+np = module_or_skip("numpy", NUMPY_MISSING)
+module_or_skip("yaml", "PyYAML missing (Debian: python3-yaml)")
+Image = optional_module("PIL.Image")
+HAVE_PIL = Image is not None
 
 import handscan
 from handscan import clip as hc

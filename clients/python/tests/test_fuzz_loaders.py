@@ -12,10 +12,9 @@ import traceback
 import unittest
 import warnings
 
-try:
-    import numpy as np
-except ImportError:
-    raise unittest.SkipTest("numpy missing (Debian: python3-numpy; run /usr/bin/python3)")
+from needs import NUMPY_MISSING, module_or_skip
+
+np = module_or_skip("numpy", NUMPY_MISSING)
 
 import handscan
 from handscan import analysis as an

@@ -10,15 +10,10 @@ import tempfile
 import unittest
 from contextlib import redirect_stdout
 
-try:
-    import numpy as np
-except ImportError:
-    raise unittest.SkipTest("numpy missing (Debian: python3-numpy; run /usr/bin/python3)")
-try:
-    import lz4.block  # noqa: F401
-    HAVE_LZ4 = True
-except ImportError:
-    HAVE_LZ4 = False
+from needs import NUMPY_MISSING, module_or_skip, optional_module
+
+np = module_or_skip("numpy", NUMPY_MISSING)
+HAVE_LZ4 = optional_module("lz4.block") is not None
 
 import handscan
 from handscan import crc32c as crc
