@@ -7,13 +7,21 @@
 #include <opencv2/core/eigen.hpp>
 #include <sstream>
 
+#include "core/enum_names.h"
 #include "core/lens.h"
 #include "core/printable.h"
 
 namespace handscan {
 
+constexpr EnumName<CameraRole> kCameraRoleNames[] = {{CameraRole::kScanner, "scanner"},
+                                                     {CameraRole::kMarker, "marker"}};
+
 const char* toString(CameraRole role) {
-  return role == CameraRole::kScanner ? "scanner" : "marker";
+  return nameIn(kCameraRoleNames, role);
+}
+
+bool parseCameraRole(const std::string& name, CameraRole* role) {
+  return parseByName(name, kCameraRoleNames, role);
 }
 
 Eigen::Vector2d PinholeModel::distort(const Eigen::Vector2d& p) const {
@@ -239,11 +247,7 @@ RigCalibration loadRig(const std::filesystem::path& path) {
     if (rig.cameraIndex(cam.name) >= 0)
       reader.fail(prefix + "name", "duplicate '" + cam.name + "'");
     const std::string role = reader.require(node, "role", prefix + "role").string();
-    if (role == "scanner")
-      cam.role = CameraRole::kScanner;
-    else if (role == "marker")
-      cam.role = CameraRole::kMarker;
-    else
+    if (!parseCameraRole(role, &cam.role))
       reader.fail(prefix + "role", "expected scanner or marker, got '" + role + "'");
     static_cast<PinholeModel&>(cam) = reader.pinhole(node, prefix);
     rig.cameras.push_back(std::move(cam));

@@ -27,6 +27,8 @@ class CalibrationError : public std::runtime_error {
 
 enum class CameraRole { kScanner, kMarker };
 const char* toString(CameraRole role);
+// Sets *role to the role named `name` ("scanner", "marker"); false when it names none.
+bool parseCameraRole(const std::string& name, CameraRole* role);
 
 // One pinhole device (camera or projector). Plain value type, safe to share read-only.
 struct PinholeModel {

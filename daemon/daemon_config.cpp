@@ -134,11 +134,7 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
     r.fail(p + "driver", "expected sim or aravis (got '" + e.driver + "')");
   c.id = r.get<std::string>(n, "id", p + "id", c.id);
   const std::string role = r.get<std::string>(n, "role", p + "role", toString(e.role));
-  if (role == "scanner")
-    e.role = CameraRole::kScanner;
-  else if (role == "marker")
-    e.role = CameraRole::kMarker;
-  else
+  if (!parseCameraRole(role, &e.role))
     r.fail(p + "role", "expected scanner or marker (got '" + role + "')");
   c.width = r.number<int>(n, "width", p + "width", c.width, 1, 16384, "px");
   c.height = r.number<int>(n, "height", p + "height", c.height, 1, 16384, "px");
