@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "core/calibration.h"
+#include "core/csv.h"
 #include "store/manifest.h"
 
 namespace handscan::store {
@@ -38,24 +39,14 @@ struct CsvTable {
   }
 };
 
-std::vector<std::string> splitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::string c;
-  std::stringstream s(line);
-  while (std::getline(s, c, ','))
-    cells.push_back(c);
-  if (!line.empty() && line.back() == ',') cells.emplace_back();
-  return cells;
-}
-
 bool readCsv(const fs::path& p, CsvTable* t) {
   std::ifstream f(p);
   if (!f) return false;
   std::string line;
   if (!std::getline(f, line)) return true;
-  t->header = splitCsv(line);
+  t->header = splitCsvLine(line);
   while (std::getline(f, line))
-    if (!line.empty()) t->rows.push_back(splitCsv(line));
+    if (!line.empty()) t->rows.push_back(splitCsvLine(line));
   return true;
 }
 

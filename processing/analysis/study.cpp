@@ -7,6 +7,8 @@
 #include <map>
 #include <sstream>
 
+#include "core/csv.h"
+
 namespace handscan {
 
 namespace fs = std::filesystem;
@@ -22,24 +24,15 @@ CsvTable::CsvTable(const fs::path& path) : path_(path) {
   std::ifstream f(path);
   if (!f) throw StudyError(path.string() + ": cannot open");
   std::string line;
-  auto split = [](const std::string& l) {
-    std::vector<std::string> out;
-    std::string cell;
-    std::istringstream s(l);
-    while (std::getline(s, cell, ','))
-      out.push_back(cell);
-    if (!l.empty() && l.back() == ',') out.emplace_back();
-    return out;
-  };
   if (!std::getline(f, line)) throw StudyError(path.string() + ": empty (expected a header)");
   if (!line.empty() && line.back() == '\r') line.pop_back();
-  header_ = split(line);
+  header_ = splitCsvLine(line);
   size_t n = 1;
   while (std::getline(f, line)) {
     ++n;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
-    auto cells = split(line);
+    auto cells = splitCsvLine(line);
     if (cells.size() != header_.size())
       throw StudyError(path.string() + ": line " + std::to_string(n) + ": expected " +
                        std::to_string(header_.size()) + " cells (got " +

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "core/csv.h"
+
 namespace handscan::testing {
 
 // The rows of the CSV file at `p` below its header line (into *header when given), each split at
@@ -20,13 +22,7 @@ inline std::vector<std::vector<std::string>> csvRows(const std::filesystem::path
   std::getline(f, line);
   if (header) *header = line;
   while (std::getline(f, line)) {
-    std::vector<std::string> cells;
-    std::stringstream s(line);
-    std::string c;
-    while (std::getline(s, c, ','))
-      cells.push_back(c);
-    if (!line.empty() && line.back() == ',') cells.emplace_back();
-    rows.push_back(cells);
+    rows.push_back(splitCsvLine(line));
   }
   return rows;
 }
