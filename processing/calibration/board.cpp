@@ -80,27 +80,32 @@ void checkBoardSpec(const BoardSpec& b, const std::string& where) {
 
 namespace {
 
-int parseInt(const std::string& s, const std::string& where, const std::string& field) {
+// Whether `convert` (std::stoi, std::stod) reads all of `s` into *v; *v stays as it was when
+// it throws.
+template <typename T, typename Convert>
+bool readsWhole(const std::string& s, Convert convert, T* v) {
   size_t used = 0;
-  int v = 0;
   try {
-    v = std::stoi(s, &used);
+    *v = convert(s, &used);
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used == 0 || used != s.size()) bad(where, field, "expected an integer, got '" + s + "'");
+  return used != 0 && used == s.size();
+}
+
+int parseInt(const std::string& s, const std::string& where, const std::string& field) {
+  int v = 0;
+  if (!readsWhole(
+          s, [](const std::string& t, size_t* used) { return std::stoi(t, used); }, &v))
+    bad(where, field, "expected an integer, got '" + s + "'");
   return v;
 }
 
 double parseDouble(const std::string& s, const std::string& where, const std::string& field) {
-  size_t used = 0;
   double v = 0;
-  try {
-    v = std::stod(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != s.size() || !std::isfinite(v))
+  if (!readsWhole(
+          s, [](const std::string& t, size_t* used) { return std::stod(t, used); }, &v) ||
+      !std::isfinite(v))
     bad(where, field, "expected a number (mm), got '" + s + "'");
   return v;
 }
