@@ -10,16 +10,15 @@
 #include <emmintrin.h>
 #endif
 
+#include "core/enum_names.h"
+
 namespace handscan {
 
+constexpr EnumName<SetOutcome> kSetOutcomeNames[] = {{SetOutcome::kComplete, "complete"},
+                                                     {SetOutcome::kPartial, "partial"}};
+
 const char* toString(SetOutcome o) {
-  switch (o) {
-    case SetOutcome::kComplete:
-      return "complete";
-    case SetOutcome::kPartial:
-      return "partial";
-  }
-  return "?";
+  return nameIn(kSetOutcomeNames, o);
 }
 
 namespace {

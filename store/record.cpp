@@ -12,18 +12,14 @@
 
 namespace handscan::store {
 
+constexpr EnumName<Codec> kCodecNames[] = {{Codec::kRaw, "raw"}, {Codec::kLz4, "lz4"}};
+
 const char* toString(Codec c) {
-  switch (c) {
-    case Codec::kRaw:
-      return "raw";
-    case Codec::kLz4:
-      return "lz4";
-  }
-  return "?";
+  return nameIn(kCodecNames, c);
 }
 
 bool parseCodec(const std::string& name, Codec* c) {
-  return parseByName(name, {Codec::kRaw, Codec::kLz4}, c);
+  return parseByName(name, kCodecNames, c);
 }
 
 namespace {

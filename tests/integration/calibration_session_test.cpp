@@ -15,6 +15,7 @@
 #include "daemon/session.h"
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
+#include "tests/support/board_clip.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/temp_dir.h"
 
@@ -25,12 +26,7 @@ namespace fs = std::filesystem;
 
 TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   const testing::TempDir dir("handscan_calibration_session");
-  sim::CalibrationClipOptions o;
-  o.out = dir / "clip";
-  o.cameras = 8;
-  o.width = 800;
-  o.height = 600;
-  o.poses = 40;
+  sim::CalibrationClipOptions o = testing::boardClipOptions(dir / "clip");
   o.projector_poses = 0;  // the cameras' half: the simulated rig serves poses whatever is lit
   sim::generateCalibrationClip(o);
   fs::remove(o.out / "target.yaml");  // the session's metadata must name the board
@@ -39,11 +35,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
   cfg.stages = {};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "calibration";
-  spec.frames = static_cast<uint64_t>(o.poses);
-  spec.rate_hz = 5;
-  spec.raw_frames = true;
+  SessionSpec spec = testing::rawFramesSpec("calibration", static_cast<uint64_t>(o.poses), 5);
   spec.projector = ProjectorMode::kOff;
   spec.metadata = {{"purpose", "calibration"},
                    {"board", o.board.toString()},
@@ -54,9 +46,7 @@ TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
                       os << t.x() << ',' << t.y() << ',' << t.z();
                       return os.str();
                     }()}};
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(60000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, spec, 60000));
   ASSERT_EQ(s.counts().complete, static_cast<uint64_t>(o.poses));
 
   const fs::path out = dir / "est" / "rig.yaml";

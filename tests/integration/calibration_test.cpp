@@ -13,8 +13,10 @@
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
 #include "simulator/clip.h"
+#include "tests/support/board_clip.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -27,13 +29,7 @@ using testing::run;
 const std::string kTool = HANDSCAN_PATH;
 
 fs::path scratch() {
-  static const fs::path dir = [] {
-    const fs::path d =
-        fs::temp_directory_path() / ("calibration_test_" + std::to_string(::getpid()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-  }();
+  static const fs::path dir = testing::emptyPidDir("calibration_test");
   return dir;
 }
 
@@ -43,18 +39,11 @@ testing::SharedInputs& boardInputs() {
   return inputs;
 }
 
-// 8 cameras at 800×600 (all of them scanners), 40 board poses: every camera gets enough views;
-// then 12 for the projector.
+// The suites' board clip (tests/support/board_clip.h), with its 12 projector poses.
 const fs::path& boardClip() {
   static const fs::path clip = [] {
     boardInputs().prepare([](const fs::path& dir) {
-      sim::CalibrationClipOptions o;
-      o.out = dir / "board";
-      o.cameras = 8;
-      o.width = 800;
-      o.height = 600;
-      o.poses = 40;
-      sim::generateCalibrationClip(o);
+      sim::generateCalibrationClip(testing::boardClipOptions(dir / "board"));
     });
     return boardInputs().dir() / "board";
   }();

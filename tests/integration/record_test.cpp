@@ -26,6 +26,7 @@
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/small_clip.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -51,12 +52,8 @@ double freeGb(const fs::path& p) {
 class RecordTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("handscan_record_test_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    inputs_.prepare(
-        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 800, 600); });
-    const fs::path clip = inputs_.dir() / "clip";
+    dir_ = testing::emptyPidDir("handscan_record_test");
+    const fs::path clip = testing::sharedSmallClip(inputs_, 2, 800, 600);
     const RigCalibration rig = loadRig(clip / "rig.yaml");
     for (int k = 0; k < 2; ++k) {
       char pose[32];
@@ -109,14 +106,7 @@ TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
   cfg.stages = {"frame-stats", "markers", "oneshot"};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  SessionSpec spec;
-  spec.name = "all600";
-  spec.frames = 600;
-  spec.rate_hz = 30;
-  spec.raw_frames = true;
-  s.start(spec);
-  ASSERT_TRUE(s.waitTriggers(60000));
-  s.stop();
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("all600", 600, 30), 60000));
   const SessionCounts c = s.counts();
   EXPECT_EQ(s.state(), SessionState::kFinished) << s.error();
   EXPECT_EQ(c.pulses, 600u);
@@ -285,12 +275,8 @@ TEST_F(RecordTest, AFullDiskStopsTheSessionWithAStatusThatNamesTheRootAndKeepsWh
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
-    SessionSpec spec;
-    spec.name = "full";
-    spec.frames = 0;  // until stopped: the check before the start cannot refuse it
-    spec.rate_hz = 10;
-    spec.raw_frames = true;
-    s.start(spec);
+    // 0 frames: until stopped, so the check before the start cannot refuse it.
+    s.start(testing::rawFramesSpec("full", 0, 10));
     const int64_t until = monotonicNowNs() + 20000000000;
     while (!s.waitTriggers(100) && monotonicNowNs() < until) {
     }
@@ -320,21 +306,13 @@ TEST_F(RecordTest, ASessionTheDiskCannotHoldIsRefusedBeforeItStartsAndLeavesNoth
   {
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
-    SessionSpec spec;
-    spec.name = "toolong";
-    spec.frames = 100;  // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB)
-    spec.rate_hz = 10;
-    spec.raw_frames = true;
-    try {
-      s.start(spec);
-      ADD_FAILURE() << "a session that cannot fit started";
-    } catch (const SessionError& e) {
-      EXPECT_NE(std::string(e.what()).find("root " + mnt.string() +
-                                           " has 0.05 GB free; 100 sets "
-                                           "need 1.88 GB"),
-                std::string::npos)
-          << e.what();
-    }
+    // 100 × 39 × 483,328 bytes (800×600 records, padded to 4 KiB).
+    const std::string refused =
+        testing::startRefusal(s, testing::rawFramesSpec("toolong", 100, 10));
+    EXPECT_FALSE(refused.empty()) << "a session that cannot fit started";
+    EXPECT_NE(refused.find("root " + mnt.string() + " has 0.05 GB free; 100 sets need 1.88 GB"),
+              std::string::npos)
+        << refused;
     EXPECT_FALSE(fs::exists(mnt / "sessions" / "toolong")) << "a refused session leaves nothing";
   }
 }

@@ -14,6 +14,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -28,6 +29,7 @@
 #include "tests/support/shared_inputs.h"
 #include "tests/support/sim_session.h"
 #include "tests/support/small_clip.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan {
 namespace {
@@ -115,12 +117,8 @@ v1::StartSessionRequest timed(const std::string& name, double hz, uint64_t frame
 class ServiceTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("handscan_service_test_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    inputs_.prepare(
-        [](const fs::path& dir) { testing::renderSmallClip(dir / "clip", 2, 640, 480); });
-    clip_ = inputs_.dir() / "clip";
+    dir_ = testing::emptyPidDir("handscan_service_test");
+    clip_ = testing::sharedSmallClip(inputs_, 2, 640, 480);
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 
@@ -145,6 +143,23 @@ class ServiceTest : public ::testing::Test {
   Client unixClient() const {
     return Client(grpc::CreateChannel(cfg_.service.listen, grpc::InsecureChannelCredentials()));
   }
+  // A real handscand on deploy/sim-rig.yaml serving the suite's clip at `listen`, its output to
+  // /dev/null; `in_child` runs in the forked process before the exec (its environment).
+  pid_t spawnDaemon(const std::string& listen, const std::function<void()>& in_child = {}) const {
+    const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      if (in_child) in_child();
+      const int devnull = ::open("/dev/null", O_WRONLY);
+      ::dup2(devnull, 1);
+      ::dup2(devnull, 2);
+      const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
+      ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
+              "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    return pid;
+  }
   // CA, server certificate, tokens (op, op2: operator; wall: viewer), a client certificate.
   bool makeCredentials() {
     const fs::path out = test_dir_ / "creds";
@@ -155,6 +170,13 @@ class ServiceTest : public ::testing::Test {
     if (std::system(cmd.c_str()) != 0) return false;
     creds_ = out;
     return true;
+  }
+  // The server on TCP loopback with TLS and tokens, from makeCredentials().
+  void listenWithTls() {
+    cfg_.service.listen = "127.0.0.1:0";
+    cfg_.service.tls_cert = creds_ / "server.crt";
+    cfg_.service.tls_key = creds_ / "server.key";
+    cfg_.service.tokens = creds_ / "tokens";
   }
   std::string token(const std::string& name) const {
     std::string t = slurp(creds_ / "tokens.d" / (name + ".token"));
@@ -629,10 +651,7 @@ TEST_F(ServiceTest, TlsLoopbackWithTokensAndRoles) {
 // or handscand's watch of the file), and a bad file keeps the tokens in force.
 TEST_F(ServiceTest, ARenewedTokenCountsAtOnceAndARevokedOneNoLongerWorks) {
   if (!makeCredentials()) GTEST_SKIP() << "deploy/make-credentials.sh failed (openssl?)";
-  cfg_.service.listen = "127.0.0.1:0";
-  cfg_.service.tls_cert = creds_ / "server.crt";
-  cfg_.service.tls_key = creds_ / "server.key";
-  cfg_.service.tokens = creds_ / "tokens";
+  listenWithTls();
   serve();
   auto status = [&](const std::string& t) {
     Client c = tlsClient(false);
@@ -680,11 +699,8 @@ TEST_F(ServiceTest, ARenewedTokenCountsAtOnceAndARevokedOneNoLongerWorks) {
 
 TEST_F(ServiceTest, ClientCertificatesWhenTheConfigAsksForThem) {
   if (!makeCredentials()) GTEST_SKIP() << "deploy/make-credentials.sh failed (openssl?)";
-  cfg_.service.listen = "127.0.0.1:0";
-  cfg_.service.tls_cert = creds_ / "server.crt";
-  cfg_.service.tls_key = creds_ / "server.key";
+  listenWithTls();
   cfg_.service.tls_client_ca = creds_ / "ca.crt";
-  cfg_.service.tokens = creds_ / "tokens";
   serve();
   Client without = tlsClient(false);
   without.token = token("wall");
@@ -879,21 +895,12 @@ TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {
   ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
   timeval tv{0, 200000};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
   const std::string listen = "unix:" + (test_dir_ / "d.sock").string();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
+  const pid_t pid = spawnDaemon(listen, [&] {
     ::setenv("NOTIFY_SOCKET", notify.c_str(), 1);
     ::setenv("WATCHDOG_USEC", "400000", 1);
     ::setenv("WATCHDOG_PID", std::to_string(::getpid()).c_str(), 1);
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    ::dup2(devnull, 1);
-    ::dup2(devnull, 2);
-    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
-    ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
-            "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  });
   std::vector<std::string> got;
   int watchdogs = 0;
   bool ready = false;
@@ -953,18 +960,8 @@ int run(const std::string& cmd, std::string* out) {
 
 // The operator's client against the real daemon: a whole session, and its exit codes.
 TEST_F(ServiceTest, HandscanctlDrivesAWholeSessionAgainstTheDaemon) {
-  const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
   const std::string listen = "unix:" + (test_dir_ / "d.sock").string();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    ::dup2(devnull, 1);
-    ::dup2(devnull, 2);
-    const std::string clip = clip_.string(), data = (test_dir_ / "data").string();
-    ::execl(HANDSCAND_PATH, HANDSCAND_PATH, "--config", config.c_str(), "--clip", clip.c_str(),
-            "--listen", listen.c_str(), "--data", data.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
+  const pid_t pid = spawnDaemon(listen);
   const std::string ctl = std::string(HANDSCANCTL_PATH) + " --target " + listen + " ";
   std::string out;
   for (int i = 0; i < 100 && run(ctl + "status --json", &out) != 0; ++i)
