@@ -85,6 +85,15 @@ TEST(StartSessionRequest, MapsCodecStagesProjectorAndMetadata) {
   EXPECT_EQ(*sessionSpecOf(q, "x").projector, ProjectorMode::kStrobed);
 }
 
+// "k<i>". Built by appending, and the values below assigned as std::string: g++ 12 at -O3
+// warns (-Wrestrict, a known false positive) on `"k" + std::to_string(i)` and on a char
+// literal assigned to the map's value inlined here.
+std::string keyNumbered(int i) {
+  std::string k = "k";
+  k += std::to_string(i);
+  return k;
+}
+
 struct Bad {
   const char* what;
   std::function<void(v1::StartSessionRequest&)> edit;
@@ -147,13 +156,13 @@ TEST(StartSessionRequest, RefusesEachBadFieldByNameAndValue) {
       {"65 keys",
        [](auto& q) {
          for (int i = 0; i < 65; ++i)
-           (*q.mutable_metadata())["k" + std::to_string(i)] = "v";
+           (*q.mutable_metadata())[keyNumbered(i)] = std::string("v");
        },
        "metadata", "65"},
       {"20 kB in all",
        [](auto& q) {
          for (int i = 0; i < 5; ++i)
-           (*q.mutable_metadata())["k" + std::to_string(i)] = std::string(4000, 'v');
+           (*q.mutable_metadata())[keyNumbered(i)] = std::string(4000, 'v');
        },
        "metadata", "bytes in all"},
   };
