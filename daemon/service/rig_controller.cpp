@@ -221,15 +221,12 @@ void RigController::housekeeping(std::stop_token stop) {
     }
     if (stop.stop_requested()) break;
     housekeeping_beat_ns_ = monotonicNowNs();
-    Sample s{std::chrono::steady_clock::now(), {}};
+    CounterSample s{std::chrono::steady_clock::now(), {}};
     for (const auto& c : rig_->cameras)
       s.completed.push_back(c->counters().completed.load());
     {
       MutexLock lock(state_mutex_);
-      samples_.push_back(std::move(s));
-      while (samples_.size() > 2 &&
-             samples_.back().at - samples_.front().at > std::chrono::milliseconds(2100))
-        samples_.pop_front();
+      keepLastSeconds(samples_, std::move(s));
     }
     checkTriggerLiveness();
     // A session ends by itself once its triggers are out, its time is up or its disk failed; on
@@ -604,19 +601,11 @@ v1::Status RigController::status() const {
   st.set_uptime_s(
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count());
   std::shared_ptr<Session> s;
-  std::vector<double> fps(rig_->cameras.size(), 0);
+  std::vector<double> fps;
   {
     MutexLock lock(state_mutex_);
     s = shown_;
-    if (samples_.size() >= 2) {
-      const Sample& b = samples_.back();
-      const Sample* a = &samples_.front();
-      for (const auto& x : samples_)
-        if (b.at - x.at >= std::chrono::seconds(1)) a = &x;
-      const double dt = std::chrono::duration<double>(b.at - a->at).count();
-      for (size_t i = 0; i < fps.size() && dt > 0; ++i)
-        fps[i] = (b.completed[i] - a->completed[i]) / dt;
-    }
+    fps = camerasFps(samples_, rig_->cameras.size());
   }
   SessionCounts c;
   const bool running = s && s->state() == SessionState::kRunning;

@@ -28,6 +28,7 @@
 #include "daemon/daemon_config.h"
 #include "daemon/result_bus.h"
 #include "daemon/rig_factory.h"
+#include "daemon/service/camera_rates.h"
 #include "daemon/service/requests.h"
 #include "daemon/session.h"
 #include "handscan/v1/control.pb.h"
@@ -102,11 +103,7 @@ class RigController {
   // holder_, for status() (which never waits for control).
   std::string holder_shown_ ABSL_GUARDED_BY(state_mutex_);
   int64_t holder_since_shown_ ABSL_GUARDED_BY(state_mutex_) = 0;
-  struct Sample {
-    std::chrono::steady_clock::time_point at;
-    std::vector<uint64_t> completed;
-  };
-  std::deque<Sample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
+  std::deque<CounterSample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
 
   ResultBus results_;
   mutable Mutex calibration_mutex_;

@@ -1,2 +1,5 @@
-# The control calls' request checks and mappings (daemon/service/requests.h), without a rig.
+# The service's pure parts, without a rig: the control calls' request checks and mappings
+# (daemon/service/requests.h), the cameras' rates (camera_rates.h).
 handscan_test(requests_test unit SOURCES requests_test.cpp LIBS handscan_service GTest::gmock_main)
+handscan_test(camera_rates_test unit SOURCES camera_rates_test.cpp LIBS handscan_service
+  GTest::gtest_main)
