@@ -42,14 +42,14 @@ std::optional<SessionManifest> SessionManifest::read(const fs::path& session) {
   std::error_code ec;
   if (!fs::exists(path, ec)) return std::nullopt;
   std::ifstream f(path);
-  if (!f) throw ManifestError(path.string() + ": cannot be read");
+  if (!f) throw ManifestError(path, "cannot be read");
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(f);
   } catch (const nlohmann::json::exception& e) {
-    throw ManifestError(path.string() + ": not JSON (" + e.what() + ")");
+    throw ManifestError(path, e.what());
   }
-  if (!doc.is_object()) throw ManifestError(path.string() + ": not a JSON object");
+  if (!doc.is_object()) throw ManifestError(path, "not a JSON object");
   return SessionManifest(std::move(doc));
 }
 

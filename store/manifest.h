@@ -38,8 +38,21 @@ ManifestState parseManifestState(std::string_view name);
 // Starting, running or stopping: a daemon was still recording it when it last wrote.
 bool isUnfinished(ManifestState state);
 
-struct ManifestError : std::invalid_argument {
-  using std::invalid_argument::invalid_argument;
+// what(): "<path>: unreadable (<why>)"; the readers that go on without it say so in their
+// own words from path() and why().
+class ManifestError : public std::invalid_argument {
+ public:
+  explicit ManifestError(const std::string& what) : std::invalid_argument(what) {}
+  ManifestError(const std::filesystem::path& path, const std::string& why)
+      : std::invalid_argument(path.string() + ": unreadable (" + why + ")"),
+        path_(path),
+        why_(why) {}
+  const std::filesystem::path& path() const { return path_; }
+  const std::string& why() const { return why_; }
+
+ private:
+  std::filesystem::path path_;
+  std::string why_;
 };
 
 class SessionManifest {

@@ -361,7 +361,7 @@ RepairReport repairSession(const fs::path& session,
     manifest = SessionManifest::read(session);
   } catch (const ManifestError& e) {
     // The log is repaired all the same; the manifest is left as it is, and said so.
-    rep.problems.push_back(std::string(e.what()) + ": left as it is");
+    rep.problems.push_back(e.path().string() + ": unreadable, left as it is: " + e.why());
     return rep;
   }
   if (manifest) {

@@ -98,12 +98,14 @@ TEST(DecodeSteps, FindCentresFindsEachStripeToATenthOfAPixelAndNotTheMarker) {
 
 TEST(DecodeSteps, FindRunsEndsARunAtAGapAndAtASqueeze) {
   DecodeOptions o;  // max_gap 1.3
-  // A missed stripe (a gap of 30 among 10s): the centre after it begins a run of its own too,
-  // its gaps on either side disagreeing; so does a spurious centre 3 px from a stripe.
+  // A missed stripe (a gap of 30 among 10s) and a spurious centre (3 px from a stripe): a
+  // centre whose gaps on its two sides disagree by more than max_gap stands alone, so the
+  // centres on either side of the gap, and the spurious one with its neighbour, are runs of
+  // their own, and the evenly spaced stretches between are runs.
   DecodeState st = linesOf({{0, 10, 20, 30, 60, 70, 80, 90, 100}, {0, 10, 20, 23, 33, 43, 53}});
   findRuns(o, st);
-  const std::vector<uint8_t> expected = {1, 0, 0, 0, 1, 1, 0, 0, 0,  //
-                                         1, 0, 0, 1, 1, 0, 0};
+  const std::vector<uint8_t> expected = {1, 0, 0, 1, 1, 1, 0, 0, 0,  //
+                                         1, 0, 1, 1, 1, 0, 0};
   EXPECT_EQ(st.starts, expected);
 }
 

@@ -594,11 +594,13 @@ TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
 TEST_F(StoreTest, TheCatalogueRepairsOnlyWhatAPreviousDaemonLeftUnfinished) {
   const fs::path sessions = dir_ / "sessions";
   EXPECT_TRUE(sessionFolders(dir_).empty()) << "no sessions folder yet";
+  for (const char* name : {"a_done", "b_killed", "c_no_store", "d_bad"})
+    fs::create_directories(sessions / name);
   writeSession(sessions / "b_killed", 4);
   std::ofstream(sessions / "b_killed" / "manifest.json") << R"({"state": "running", "name": "b"})";
   writeSession(sessions / "a_done", 3);
   std::ofstream(sessions / "a_done" / "manifest.json") << R"({"state": "finished", "name": "a"})";
-  fs::create_directories(sessions / "c_no_store");  // markers only: nothing to repair
+  // c_no_store: markers only, nothing to repair.
   std::ofstream(sessions / "c_no_store" / "manifest.json") << R"({"state": "running"})";
   writeSession(sessions / "d_bad", 2);
   std::ofstream(sessions / "d_bad" / "manifest.json") << "[1, 2";
