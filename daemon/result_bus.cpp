@@ -19,7 +19,10 @@ void Subscription::push(const ResultPtr& r) {
 
 bool Subscription::pop(ResultPtr* out, std::chrono::milliseconds timeout) {
   MutexLock lock(mutex_);
-  if (!lock.waitFor(ready_, timeout, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return !queue_.empty() || closed_; })) return false;
+  if (!lock.waitFor(ready_, timeout, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) {
+        return !queue_.empty() || closed_;
+      }))
+    return false;
   if (queue_.empty()) return false;
   *out = std::move(queue_.front());
   queue_.pop_front();

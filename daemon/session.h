@@ -193,8 +193,7 @@ class Session {
   std::vector<std::string> stage_names_;
   // Per stage, the last kStageWindow sets.
   std::vector<std::deque<float>> stage_ms_ ABSL_GUARDED_BY(latency_mutex_);
-  std::deque<std::shared_ptr<const FrameSetResult>> recent_oneshot_
-      ABSL_GUARDED_BY(latency_mutex_);
+  std::deque<std::shared_ptr<const FrameSetResult>> recent_oneshot_ ABSL_GUARDED_BY(latency_mutex_);
   // The newest frame per camera, for previews: the assembler thread updates it when the lock is
   // free (never waits); readers copy a FrameRef out.
   mutable Mutex latest_mutex_;

@@ -66,7 +66,9 @@ void SessionRecorder::run() {
     ResultPtr r;
     {
       MutexLock lock(mutex_);
-      lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return !queue_.empty() || closing_; });
+      lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) {
+        return !queue_.empty() || closing_;
+      });
       if (queue_.empty()) return;
       r = std::move(queue_.front());
       queue_.pop_front();

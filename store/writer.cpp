@@ -232,7 +232,9 @@ void SessionStore::compressLoop() {
     Item item;
     {
       MutexLock lock(compress_mutex_);
-      lock.wait(compress_ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(compress_mutex_) { return !compress_queue_.empty() || closing_; });
+      lock.wait(compress_ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(compress_mutex_) {
+        return !compress_queue_.empty() || closing_;
+      });
       if (compress_queue_.empty()) return;
       item = std::move(compress_queue_.front());
       compress_queue_.pop_front();
@@ -257,7 +259,9 @@ void SessionStore::writeLoop(Root& root) {
     Item item;
     {
       MutexLock lock(root.mutex);
-      lock.wait(root.ready, [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(root.mutex) { return !root.queue.empty() || root.closing; });
+      lock.wait(root.ready, [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(root.mutex) {
+        return !root.queue.empty() || root.closing;
+      });
       if (root.queue.empty()) break;
       item = std::move(root.queue.front());
       root.queue.pop_front();
@@ -532,7 +536,7 @@ void SessionStore::finish() {
 SetFate SessionStore::takeFate(uint64_t seq, int timeout_ms) {
   MutexLock lock(commit_mutex_);
   lock.waitFor(fate_ready_, std::chrono::milliseconds(timeout_ms),
-                       [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(commit_mutex_) {
+               [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(commit_mutex_) {
                  return fates_.count(seq) || finished_;
                });
   const auto it = fates_.find(seq);

@@ -138,7 +138,9 @@ class ControlThread {
       std::function<void()> job;
       {
         MutexLock lock(mutex_);
-        lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return quit_ || !jobs_.empty(); });
+        lock.wait(ready_, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) {
+          return quit_ || !jobs_.empty();
+        });
         if (jobs_.empty()) return;  // quit, and every queued call answered
         job = std::move(jobs_.front());
         jobs_.pop_front();
