@@ -250,52 +250,42 @@ void RigController::housekeeping(std::stop_token stop) {
   }
 }
 
-void RigController::setHolder(const std::string& who, bool explicit_hold) {
-  if (who != holder_) holder_since_unix_ns_ = who.empty() ? 0 : unixNowNs();
-  holder_ = who;
-  holder_explicit_ = explicit_hold;
+void RigController::showHolder() {
   MutexLock lock(state_mutex_);
-  holder_shown_ = who;
-  holder_since_shown_ = holder_since_unix_ns_;
+  holder_shown_ = hold_.holder();
+  holder_since_shown_ = hold_.sinceUnixNs();
 }
 
 void RigController::requireControl(const std::string& who) {
-  if (holder_.empty()) {
-    setHolder(who, false);
-    return;
-  }
-  if (holder_ != who)
-    throw ServiceError(ErrorCode::kFailedPrecondition,
-                       "control is held by " + holder_ +
-                           "; they can release it (handscanctl control release), or take it "
-                           "with force (handscanctl control take --force)");
+  hold_.require(who, unixNowNs());
+  showHolder();
+}
+
+void RigController::endImplicitHold() {
+  hold_.endImplicit(unixNowNs());
+  showHolder();
 }
 
 v1::ControlHolder RigController::takeControl(const std::string& who, bool force) {
   MutexLock lock(control_mutex_);
-  if (!holder_.empty() && holder_ != who) {
-    if (!force)
-      throw ServiceError(ErrorCode::kFailedPrecondition,
-                         "control is held by " + holder_ + "; take it with force to override");
-    spdlog::warn("control: {} took control from {}", who, holder_);
-  }
-  setHolder(who, true);
+  const std::string from = hold_.take(who, force, unixNowNs());
+  if (!from.empty()) spdlog::warn("control: {} took control from {}", who, from);
+  showHolder();
   v1::ControlHolder h;
-  h.set_holder(holder_);
-  h.set_since_unix_ns(holder_since_unix_ns_);
+  h.set_holder(hold_.holder());
+  h.set_since_unix_ns(hold_.sinceUnixNs());
   return h;
 }
 
 v1::ControlHolder RigController::releaseControl(const std::string& who) {
   MutexLock lock(control_mutex_);
-  if (!holder_.empty() && holder_ != who)
-    throw ServiceError(ErrorCode::kFailedPrecondition,
-                       "control is held by " + holder_ + ", not by " + who);
+  hold_.checkRelease(who);
   if (session_ && session_->state() == SessionState::kRunning)
     throw ServiceError(
         ErrorCode::kFailedPrecondition,
         "session " + session_->spec().name + " is running: stop it before releasing control");
-  setHolder("", false);
+  hold_.set("", false, unixNowNs());
+  showHolder();
   return {};
 }
 
@@ -350,7 +340,7 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   if (session_ && session_->state() == SessionState::kRunning)
     throw ServiceError(ErrorCode::kFailedPrecondition,
                        "session " + session_->spec().name + " is running; stop it first");
-  if (!holder_.empty() && holder_ != who) requireControl(who);
+  if (!hold_.holder().empty() && hold_.holder() != who) requireControl(who);
   if (spec.record && fs::exists(config_.storage_root / "sessions" / spec.name))
     throw ServiceError(ErrorCode::kAlreadyExists, "name: session '" + spec.name +
                                                       "' already exists in " +
@@ -381,7 +371,7 @@ void RigController::endSessionLocked() {
   if (!session_) return;
   // A hold taken implicitly by starting the session ends with it (released first: whoever sees
   // the session finished sees control free).
-  if (!holder_explicit_) setHolder("", false);
+  endImplicitHold();
   session_->stop();  // once; later calls do nothing
 }
 
@@ -485,7 +475,7 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& w
     r->set_white_balance_blue(e.config.white_balance_blue);
   }
   spdlog::info("control: {} set camera settings on {} cameras", who, which.size());
-  if (!holder_explicit_) setHolder("", false);  // an implicit hold lasts the call
+  endImplicitHold();  // an implicit hold lasts the call
   return reply;
 }
 
@@ -587,10 +577,10 @@ v1::CheckReport RigController::check(const std::string& who, const v1::CheckRequ
   try {
     report = runPreflight(config_, rig_.get(), o);
   } catch (...) {
-    if (!holder_explicit_) setHolder("", false);
+    endImplicitHold();
     throw;
   }
-  if (!holder_explicit_) setHolder("", false);
+  endImplicitHold();
   return report;
 }
 

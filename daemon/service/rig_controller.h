@@ -29,6 +29,7 @@
 #include "daemon/result_bus.h"
 #include "daemon/rig_factory.h"
 #include "daemon/service/camera_rates.h"
+#include "daemon/service/control_hold.h"
 #include "daemon/service/requests.h"
 #include "daemon/session.h"
 #include "handscan/v1/control.pb.h"
@@ -77,11 +78,13 @@ class RigController {
  private:
   void housekeeping(std::stop_token stop);
   void checkTriggerLiveness();  // housekeeping thread
-  // Throws unless `who` may change things (taking control when nobody holds it).
+  // Throws unless `who` may change things (taking an implicit hold when nobody holds it).
   void requireControl(const std::string& who) ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
+  // An implicit hold ends (after its call, or its session).
+  void endImplicitHold() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
+  // hold_ copied for status() and rig(), which never wait for a control call.
+  void showHolder() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
   void endSessionLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);  // stops the session
-  void setHolder(const std::string& who, bool explicit_hold)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
   v1::SessionInfo infoOf(const Session& s) const;
   int cameraIndex(const std::string& name_or_index, const std::string& field) const;
 
@@ -93,14 +96,12 @@ class RigController {
   mutable Mutex control_mutex_;  // control calls, one at a time
   std::shared_ptr<Session> session_ ABSL_GUARDED_BY(control_mutex_);  // running, or the last one
   bool session_transient_ ABSL_GUARDED_BY(control_mutex_) = false;
-  std::string holder_ ABSL_GUARDED_BY(control_mutex_);
-  bool holder_explicit_ ABSL_GUARDED_BY(control_mutex_) = false;
-  int64_t holder_since_unix_ns_ ABSL_GUARDED_BY(control_mutex_) = 0;
+  ControlHold hold_ ABSL_GUARDED_BY(control_mutex_);
 
   mutable Mutex state_mutex_;  // what status() reads without waiting for a control call
   // session_ once started: readers never see one starting.
   std::shared_ptr<Session> shown_ ABSL_GUARDED_BY(state_mutex_);
-  // holder_, for status() (which never waits for control).
+  // hold_'s holder, for status() (which never waits for control).
   std::string holder_shown_ ABSL_GUARDED_BY(state_mutex_);
   int64_t holder_since_shown_ ABSL_GUARDED_BY(state_mutex_) = 0;
   std::deque<CounterSample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
