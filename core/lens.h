@@ -29,7 +29,9 @@ struct LensDistortion {
     *dy = p1 * (r2 + T(2) * y * y) + T(2) * p2 * x * y;
   }
 
-  // The distorted coordinates of (x, y).
+  // The distorted coordinates of (x, y). The tangential terms are written out rather than
+  // added as tangential()'s sum: x·radial + a + b and x·radial + (a + b) round differently,
+  // and this order is the one the clips and calibrations were made with.
   void apply(const T& x, const T& y, T* xd, T* yd) const {
     const T r2 = x * x + y * y;
     const T rad = radial(r2);

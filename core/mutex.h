@@ -50,7 +50,6 @@ class ABSL_SCOPED_LOCKABLE MutexLock {
   void wait(std::condition_variable& cv, Predicate pred) {
     cv.wait(lock_, pred);
   }
-  void wait(std::condition_variable& cv) { cv.wait(lock_); }
   template <class Rep, class Period, class Predicate>
   bool waitFor(std::condition_variable& cv, const std::chrono::duration<Rep, Period>& d,
                Predicate pred) {
@@ -60,18 +59,6 @@ class ABSL_SCOPED_LOCKABLE MutexLock {
   std::cv_status waitFor(std::condition_variable& cv, const std::chrono::duration<Rep, Period>& d) {
     return cv.wait_for(lock_, d);
   }
-  template <class Clock, class Duration, class Predicate>
-  bool waitUntil(std::condition_variable& cv, const std::chrono::time_point<Clock, Duration>& t,
-                 Predicate pred) {
-    return cv.wait_until(lock_, t, pred);
-  }
-  template <class Clock, class Duration>
-  std::cv_status waitUntil(std::condition_variable& cv,
-                           const std::chrono::time_point<Clock, Duration>& t) {
-    return cv.wait_until(lock_, t);
-  }
-  // The underlying lock, for std::condition_variable_any (stop tokens).
-  std::unique_lock<std::mutex>& native() { return lock_; }
 
  private:
   std::unique_lock<std::mutex> lock_;

@@ -22,6 +22,17 @@ std::string num(double v) {
   return buf;
 }
 
+// 0 (no timed triggers), or min_hz..1000 Hz.
+bool isRateOrZero(double hz, double min_hz) {
+  return std::isfinite(hz) && (hz == 0 || (hz >= min_hz && hz <= 1000));
+}
+
+// A planned length: 0 (none) up to a week.
+void checkDuration(double s) {
+  if (!std::isfinite(s) || s < 0 || s > 7 * 86400)
+    invalid("duration_s", "must be 0..604800 s (got " + num(s) + ")");
+}
+
 }  // namespace
 
 void invalid(const std::string& field, const std::string& what) {
@@ -34,8 +45,7 @@ v1::CameraRole roleOf(CameraRole r) {
 
 SessionSpec sessionSpecOf(const v1::StartSessionRequest& q, const std::string& who) {
   if (const std::string why = sessionNameProblem(q.name()); !why.empty()) invalid("name", why);
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
-      (q.rate_hz() > 0 && q.rate_hz() < 0.01))
+  if (!isRateOrZero(q.rate_hz(), 0.01))
     invalid("rate_hz",
             "must be 0.01..1000 Hz, or 0 for manual triggers (got " + num(q.rate_hz()) + ")");
   if (q.rate_hz() == 0 && !q.manual_triggers())
@@ -45,8 +55,7 @@ SessionSpec sessionSpecOf(const v1::StartSessionRequest& q, const std::string& w
             "a session is either timed or manual (got rate_hz " + num(q.rate_hz()) + " too)");
   if (q.frames() > 1000000000ull)
     invalid("frames", "must be at most 1e9 (got " + std::to_string(q.frames()) + ")");
-  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
-    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
+  checkDuration(q.duration_s());
   if (q.frames() > 0 && q.duration_s() > 0)
     invalid("duration_s", "give frames or duration_s, not both (got frames " +
                               std::to_string(q.frames()) + ", duration_s " + num(q.duration_s()) +
@@ -142,7 +151,7 @@ uint32_t triggerCountOf(const v1::TriggerRequest& q) {
 }
 
 void checkTriggerRate(double rate_hz) {
-  if (!std::isfinite(rate_hz) || rate_hz < 0 || rate_hz > 1000 || (rate_hz > 0 && rate_hz < 0.01))
+  if (!isRateOrZero(rate_hz, 0.01))
     invalid("rate_hz",
             "must be 0.01..1000 Hz, or 0 for manual triggers only (got " + num(rate_hz) + ")");
 }
@@ -204,8 +213,7 @@ CameraSettingsChange cameraSettingsOf(const v1::SetCameraSettingsRequest& q,
 }
 
 PreflightOptions preflightOf(const v1::CheckRequest& q) {
-  if (!std::isfinite(q.rate_hz()) || q.rate_hz() < 0 || q.rate_hz() > 1000 ||
-      (q.rate_hz() > 0 && q.rate_hz() < 1))
+  if (!isRateOrZero(q.rate_hz(), 1))
     invalid("rate_hz", "must be 1..1000 Hz, or 0 for 30 (got " + num(q.rate_hz()) + ")");
   if (q.triggers() > 100)
     invalid("triggers", "at most 100 (got " + std::to_string(q.triggers()) + ")");
@@ -213,8 +221,7 @@ PreflightOptions preflightOf(const v1::CheckRequest& q) {
   if ((q.triggers() ? q.triggers() : 5) / rate > 30)
     invalid("triggers", "the self-test must fit in 30 s (got " + std::to_string(q.triggers()) +
                             " at " + num(rate) + " Hz)");
-  if (!std::isfinite(q.duration_s()) || q.duration_s() < 0 || q.duration_s() > 7 * 86400)
-    invalid("duration_s", "must be 0..604800 s (got " + num(q.duration_s()) + ")");
+  checkDuration(q.duration_s());
   PreflightOptions o;
   o.rate_hz = rate;
   o.triggers = q.triggers() > 0 ? q.triggers() : 5;
