@@ -13,7 +13,14 @@ option(HANDSCAN_WERROR "Treat warnings in our code as errors (CI)" OFF)
 option(HANDSCAN_BUILD_TESTS "Build unit tests and benchmarks" ON)
 set(HANDSCAN_SANITIZE "" CACHE STRING "Build with a sanitizer: thread, address or undefined")
 if(HANDSCAN_SANITIZE)
-  add_compile_options(-fsanitize=${HANDSCAN_SANITIZE} -g -fno-omit-frame-pointer)
+  # Line tables are all a sanitizer's report needs (a file and line in every frame); clang's
+  # full debug information made the sanitizer builds slower to compile and to link.
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    set(sanitize_debug -gline-tables-only)
+  else()
+    set(sanitize_debug -g)
+  endif()
+  add_compile_options(-fsanitize=${HANDSCAN_SANITIZE} ${sanitize_debug} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${HANDSCAN_SANITIZE})
   # A UBSan report fails the test that caused it instead of scrolling past (`make asan`).
   if(HANDSCAN_SANITIZE MATCHES "undefined")
@@ -49,6 +56,7 @@ endif()
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_options(handscan_warnings INTERFACE -Wthread-safety -Werror=thread-safety)
 endif()
+include(cmake/pch.cmake)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d aruco)

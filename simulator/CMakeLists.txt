@@ -18,3 +18,4 @@ target_link_libraries(handscan_sim
   PRIVATE handscan_warnings handscan_openvdb embree TBB::tbb yaml-cpp spdlog::spdlog)
 
 add_subdirectory(gige)
+handscan_pch(handscan_sim ${HANDSCAN_PCH_STD} ${HANDSCAN_PCH_GEOMETRY} <opencv2/imgproc.hpp> <yaml-cpp/yaml.h> <tbb/parallel_for.h>)

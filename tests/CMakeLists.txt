@@ -77,6 +77,13 @@ function(handscan_test target tier)
   endif()
   add_executable(${target} ${T_SOURCES})
   target_link_libraries(${target} PRIVATE ${T_LIBS} handscan_warnings)
+  # The precompiled headers of one of the anchors below: the gRPC one for the service's and
+  # handscanctl's tests.
+  if(T_LIBS MATCHES "handscan_(service|ctl|ops)")
+    handscan_pch_reuse(${target} handscan_pch_test_rpc)
+  else()
+    handscan_pch_reuse(${target} handscan_pch_test)
+  endif()
   if(T_INCLUDES)
     target_include_directories(${target} PRIVATE ${T_INCLUDES})
   endif()
@@ -100,6 +107,22 @@ function(handscan_test target tier)
   endforeach()
   handscan_gtest(${target} ${tier} ${options})
 endfunction()
+
+# The precompiled headers that every handscan_test reuses (cmake/pch.cmake): gtest, gmock,
+# nlohmann::json and the standard library, with Eigen and OpenCV's core or with gRPC and our stubs.
+if(HANDSCAN_PCH_ACTIVE)
+  add_library(handscan_pch_test OBJECT support/pch_anchor.cpp)
+  target_link_libraries(handscan_pch_test PRIVATE GTest::gmock Eigen3::Eigen
+    nlohmann_json::nlohmann_json handscan_warnings)
+  target_include_directories(handscan_pch_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  handscan_pch(handscan_pch_test ${HANDSCAN_PCH_STD} ${HANDSCAN_PCH_GTEST} ${HANDSCAN_PCH_JSON}
+    ${HANDSCAN_PCH_GEOMETRY})
+  add_library(handscan_pch_test_rpc OBJECT support/pch_anchor.cpp)
+  target_link_libraries(handscan_pch_test_rpc PRIVATE GTest::gmock handscan_proto
+    nlohmann_json::nlohmann_json handscan_warnings)
+  handscan_pch(handscan_pch_test_rpc ${HANDSCAN_PCH_STD} ${HANDSCAN_PCH_GTEST} ${HANDSCAN_PCH_JSON}
+    ${HANDSCAN_PCH_RPC})
+endif()
 
 add_subdirectory(unit)
 add_subdirectory(bench)

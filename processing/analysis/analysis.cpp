@@ -61,9 +61,13 @@ std::vector<SegmentShape> carveShapes(const Study& study, const CarveOptions& op
     report(progress, "carve", i + 1, n);
   }
   if (times) {
-    times->push_back({"shapes: reading the range images (twice)", read_s});
-    times->push_back({"shapes: register the observations", observe_s});
-    times->push_back({"shapes: carve by the pinhole pyramids", carve_s});
+    // A loop, not three push_backs of literals: those trip g++ 12's -Warray-bounds at -O3
+    // (a false positive on the inlined copy of a short literal).
+    const std::pair<const char*, double> stages[] = {
+        {"shapes: reading the range images (twice)", read_s},
+        {"shapes: register the observations", observe_s},
+        {"shapes: carve by the pinhole pyramids", carve_s}};
+    for (const auto& [name, seconds] : stages) times->push_back({name, seconds});
   }
   return carver.shapes();
 }
