@@ -67,7 +67,8 @@ std::vector<SegmentShape> carveShapes(const Study& study, const CarveOptions& op
         {"shapes: reading the range images (twice)", read_s},
         {"shapes: register the observations", observe_s},
         {"shapes: carve by the pinhole pyramids", carve_s}};
-    for (const auto& [name, seconds] : stages) times->push_back({name, seconds});
+    for (const auto& [name, seconds] : stages)
+      times->push_back({name, seconds});
   }
   return carver.shapes();
 }
