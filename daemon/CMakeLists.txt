@@ -22,9 +22,11 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/service/CMakeLists.txt)
   add_subdirectory(service)
 endif()
+# The rig's web page (a browser's view of the Status, previews and controls).
+add_subdirectory(web)
 
 add_executable(handscand main.cpp)
-target_link_libraries(handscand PRIVATE handscan_service handscan_ops handscan_daemon spdlog::spdlog
+target_link_libraries(handscand PRIVATE handscan_service handscan_web handscan_ops handscan_daemon spdlog::spdlog
   handscan_warnings)
 if(TARGET CLI11::CLI11)
   target_link_libraries(handscand PRIVATE CLI11::CLI11)

@@ -368,7 +368,7 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
     c.realtime = r.get<bool>(p, "realtime", "pipeline.realtime", c.realtime);
   }
   if (const YAML::Node sv = root["service"]) {
-    r.known(sv, "service.", {"listen", "socket_group", "tls", "tokens", "metrics", "max_streams"});
+    r.known(sv, "service.", {"listen", "socket_group", "tls", "tokens", "metrics", "web", "max_streams"});
     ServiceConfig& o = c.service;
     o.listen = r.get<std::string>(sv, "listen", "service.listen", o.listen);
     if (o.listen.empty()) r.fail("service.listen", "expected unix:PATH or HOST:PORT (got '')");
@@ -384,6 +384,7 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
     }
     o.tokens = resolve(r.get<std::string>(sv, "tokens", "service.tokens", ""));
     o.metrics = r.get<std::string>(sv, "metrics", "service.metrics", "");
+    o.web = r.get<std::string>(sv, "web", "service.web", "");
     o.max_streams = r.number<int>(sv, "max_streams", "service.max_streams", o.max_streams, 1, 1024);
   }
   const YAML::Node cams = root["cameras"];

@@ -24,6 +24,7 @@
 #include "daemon/service/grpc_service.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/session.h"
+#include "daemon/web/web_page.h"
 #include "store/catalogue.h"
 #include "store/manifest.h"
 #include "store/reader.h"
@@ -47,7 +48,21 @@ int64_t changedNs(const std::filesystem::path& p) {
          static_cast<int64_t>(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
 }
 
-// Serves the rig until a signal: the gRPC service, the metrics page, systemd's notifications.
+// service.web as the web page's options; throws ConfigError for an address that is not HOST:PORT.
+handscan::web::WebOptions webOptions(const handscan::ServiceConfig& service) {
+  const auto a = handscan::service::parseListenAddress(service.web, "service.web");
+  if (a.unix_socket) throw handscan::ConfigError("service.web: expected HOST:PORT (got unix:)");
+  handscan::web::WebOptions o;
+  o.host = a.host;
+  o.port = a.port;
+  o.tls_cert = service.tls_cert;
+  o.tls_key = service.tls_key;
+  o.tokens = service.tokens;
+  return o;
+}
+
+// Serves the rig until a signal: the gRPC service, the web and metrics pages, systemd's
+// notifications.
 int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> devices) {
   using namespace handscan;
   ops::SystemdNotifier notify;
@@ -55,6 +70,7 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
   service::RigController rig(config, std::move(devices));
   std::unique_ptr<service::GrpcServer> server;
   std::unique_ptr<ops::MetricsPage> metrics;
+  std::unique_ptr<web::WebPage> page;
   try {
     server = std::make_unique<service::GrpcServer>(rig, config.service);
     if (!config.service.metrics.empty()) {
@@ -62,6 +78,10 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
       if (a.unix_socket) throw ConfigError("service.metrics: expected HOST:PORT (got unix:)");
       metrics = std::make_unique<ops::MetricsPage>(a.host, a.port, [&rig] { return rig.status(); });
       spdlog::info("metrics on http://{}:{}/metrics", a.host, metrics->port());
+    }
+    if (!config.service.web.empty()) {
+      page = std::make_unique<web::WebPage>(rig, webOptions(config.service));
+      spdlog::info("web page on {}", page->url());
     }
   } catch (const ConfigError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());
@@ -89,6 +109,7 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
         tokens_changed = changed;
         try {
           spdlog::info("handscand: {}{}", hup ? "SIGHUP: " : "", server->reloadTokens());
+          if (page) spdlog::info("handscand: {}", page->reloadTokens());
         } catch (const std::exception& e) {
           spdlog::error("handscand: {}", e.what());
         }
@@ -109,6 +130,7 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
   }
   spdlog::info("handscand: signal {}: stopping", g_signal.load());
   notify.stopping();
+  page.reset();        // the page's event streams end
   server->shutdown();  // streams end, queued control calls finish
   rig.shutdown();      // a running session stops; what it recorded is kept
   return 0;
@@ -121,13 +143,15 @@ int main(int argc, char** argv) {
   uint64_t frames = 0;
   double rate = 0;
   bool raw = false;
-  std::string codec, listen, metrics;
+  std::string codec, listen, metrics, web;
   app.add_option("--config", config_path, "Configuration file (YAML)")->required();
   app.add_option("--listen", listen,
                  "Where the gRPC service listens: unix:PATH or HOST:PORT (overrides "
                  "service.listen)");
   app.add_option("--metrics", metrics,
                  "Prometheus metrics page on HOST:PORT (overrides service.metrics)");
+  app.add_option("--web", web,
+                 "The rig's web page on HOST:PORT (overrides service.web; docs/web.md)");
   app.add_option("--data", data_dir, "Storage root (overrides storage.root)");
   app.add_option("--clip", clip, "Simulated rig: the clip its cameras serve (overrides sim.clip)");
   app.add_option("--session", session, "Run one session headless under this name, then exit");
@@ -167,8 +191,10 @@ int main(int argc, char** argv) {
     if (!clip.empty()) config.sim_clip = clip;
     if (!listen.empty()) config.service.listen = listen;
     if (!metrics.empty()) config.service.metrics = metrics;
+    if (!web.empty()) config.service.web = web;
     handscan::service::parseListenAddress(config.service.listen,
                                           listen.empty() ? "service.listen" : "--listen");
+    if (!config.service.web.empty()) handscan::web::checkWebAddress(webOptions(config.service));
     rig = handscan::buildRig(config);
   } catch (const handscan::ConfigError& e) {
     std::fprintf(stderr, "handscand: %s\n", e.what());

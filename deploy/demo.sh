@@ -25,7 +25,7 @@ echo "== the daemon on the simulated rig (deploy/sim-rig.yaml), driven by handsc
 rm -rf "$out/data/sessions/demo"
 socket="$out/handscand.sock"
 "$build/daemon/handscand" --config deploy/sim-rig.yaml --clip "$out/clip" --data "$out/data" \
-  --listen "unix:$socket" 2>"$out/handscand.log" &
+  --listen "unix:$socket" --web "127.0.0.1:${DEMO_WEB_PORT:-8080}" 2>"$out/handscand.log" &
 daemon=$!
 trap 'kill "$daemon" 2>/dev/null || true' EXIT
 ctl() { "$build/clients/handscanctl/handscanctl" --target "unix:$socket" "$@"; }
@@ -39,8 +39,11 @@ ctl status | head -12
 echo "  ..."
 echo "\$ handscanctl session start --name demo --rate 30 --raw --stages frame-stats,markers"
 ctl session start --name demo --rate 30 --raw --stages frame-stats,markers --subject demo-hand
+page=$(grep -o 'web page on [^ ]*' "$out/handscand.log" | head -1 | cut -d' ' -f4)
+echo "The rig's web page while the session runs: $page (DEMO_WATCH=SECONDS keeps it running that long)"
 echo "\$ handscanctl results watch --every 15 --duration 2.5"
 ctl results watch --every 15 --duration 2.5
+if [[ -n "${DEMO_WATCH:-}" ]]; then sleep "$DEMO_WATCH"; fi
 echo "\$ handscanctl session stop"
 # Exit 1: the session is incomplete (this disk could not keep every set; it says why). The
 # demo goes on with what was recorded.

@@ -51,6 +51,9 @@ service:
   # Prometheus text at http://HOST:PORT/metrics (plain HTTP: bind it to a trusted address);
   # empty or absent: off.
   # metrics: 127.0.0.1:9464
+  # The rig's web page (docs/web.md): loopback may be plain HTTP; any other address needs the
+  # tls and tokens above, or handscand refuses to start. Empty or absent: off.
+  # web: 127.0.0.1:8080
   max_streams: 16                   # WatchStatus + WatchResults streams at once
 
 # One entry per camera of the rig (39 on the full rig); names match rig.yaml. `id` is the

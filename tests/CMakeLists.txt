@@ -160,6 +160,23 @@ add_test(NAME make_credentials
 set_tests_properties(make_credentials PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120
   LABELS integration)
 
+# The web page (tests/web/test_web_page.py): its security rules over HTTP, and the page in
+# headless Chromium on the 39-camera sim rig recording at 30 Hz (skips without chromium,
+# chromium-driver and python3-selenium); the browser's screenshot goes to build/web-page.png.
+if(EXISTS /usr/bin/python3 AND TARGET handscand AND TARGET handscanctl AND TARGET handscan)
+  set(web_env "HANDSCAND=$<TARGET_FILE:handscand>;HANDSCANCTL=$<TARGET_FILE:handscanctl>;HANDSCAN=$<TARGET_FILE:handscan>;MAKE_CREDENTIALS=${PROJECT_SOURCE_DIR}/deploy/make-credentials.sh;HANDSCAN_WEB_SCREENSHOT=${CMAKE_BINARY_DIR}/web-page.png")
+  handscan_timeout(web_timeout 180)
+  add_test(NAME web.security
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/web/test_web_page.py -v WebSecurity)
+  add_test(NAME web.browser
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/web/test_web_page.py -v WebPageInBrowser)
+  set_tests_properties(web.security PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT ${web_timeout}
+    LABELS integration)
+  # Serial: it times a camera's FAIL on the page to 2 s while 39 cameras record.
+  set_tests_properties(web.browser PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT ${web_timeout}
+    LABELS integration RUN_SERIAL TRUE)
+endif()
+
 # The dependency rule: every #include of the tree against the table of docs/architecture.md.
 if(EXISTS /usr/bin/python3)
   add_test(NAME include_rules

@@ -673,7 +673,7 @@ v1::Status RigController::status() const {
   d->set_assembler(c.partial);
   d->set_stage(c.skipped);
   d->set_store(c.store_dropped);
-  d->set_subscriber(results_.dropped());
+  d->set_subscriber(results_.dropped() + other_subscriber_drops_.load());
   {
     MutexLock lock(state_mutex_);
     st.set_control_holder(holder_shown_);

@@ -65,6 +65,9 @@ class RigController {
 
   // Results: every session's results go to this bus, which outlives sessions.
   ResultBus& results() { return results_; }
+  // Updates that another subscriber (the web page's event streams) did not deliver to a slow
+  // reader: counted in Status.drops.subscriber with the result streams'. \threadsafe
+  void countSubscriberDrops(uint64_t n) { other_subscriber_drops_.fetch_add(n); }
   std::string sessionName() const;
   const std::vector<std::string>& cameraNames() const { return camera_names_; }
   v1::Preview preview(const v1::GetPreviewRequest& request) const;
@@ -107,6 +110,7 @@ class RigController {
   std::deque<CounterSample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
 
   ResultBus results_;
+  std::atomic<uint64_t> other_subscriber_drops_{0};
   mutable Mutex calibration_mutex_;
   // For GetMesh, loaded on first use.
   mutable std::optional<RigCalibration> calibration_ ABSL_GUARDED_BY(calibration_mutex_);

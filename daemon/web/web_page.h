@@ -1,0 +1,114 @@
+// The rig's web page (docs/web.md): handscand's Status, the cameras' previews and the operator's
+// controls in a browser, served over cpp-httplib at service.web (HOST:PORT, --web).
+//
+// * Loopback addresses may serve plain HTTP; any other address needs service.tls (HTTPS) and
+//   service.tokens, or the daemon refuses to start (checkWebAddress).
+// * With tokens, a sign-in page takes a viewer's or operator's token and sets an HttpOnly,
+//   SameSite=Strict session cookie (Secure under TLS); no token ever goes in a URL. After 5 wrong
+//   tokens from an address each sign-in from it waits 2 s (web_auth.h). Without tokens (loopback
+//   only) every visitor is an operator named "web".
+// * Read-only for viewers. An operator's POSTs to /api/control/* go through the same
+//   RigController calls (and control hold) as gRPC, each with the session's CSRF token in
+//   X-CSRF-Token.
+// * Never costs capture: one thread takes the Status at 5 Hz while anyone watches and every
+//   event stream sends the newest (a slow viewer skips updates, counted in drops.subscriber);
+//   a camera's preview is encoded at most once per refresh whatever the number of viewers; at
+//   most max_viewers event streams at once (503 beyond).
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/mutex.h"
+#include "daemon/service/tokens.h"
+#include "daemon/web/web_auth.h"
+
+namespace httplib {
+class Server;
+struct Request;
+struct Response;
+}  // namespace httplib
+
+namespace handscan::service {
+class RigController;
+}
+
+namespace handscan::web {
+
+struct WebOptions {
+  std::string host = "127.0.0.1";
+  int port = 0;                             // 0: any free port (see WebPage::port)
+  std::filesystem::path tls_cert, tls_key;  // both set: HTTPS
+  std::filesystem::path tokens;             // set: sign-in required
+  int max_viewers = 48;                     // event streams at once
+  double status_hz = 5;                     // Status updates per second on the event streams
+  double thumb_refresh_s = 0.4;             // a camera's thumbnail is re-encoded at most this often
+  int thumb_width = 160;
+};
+
+// Throws ConfigError "service.web: ..." when `host` is not a loopback address and TLS or tokens
+// are missing.
+void checkWebAddress(const WebOptions& options);
+
+// True for 127.0.0.0/8, ::1 and localhost.
+bool isLoopbackHost(const std::string& host);
+
+// \context Construct and destroy from one thread; port(), url() and reloadTokens() are
+// \threadsafe. Serves from its own threads from construction to destruction.
+class WebPage {
+ public:
+  // Listens at once. Throws ConfigError naming service.web (address, TLS files, tokens file).
+  WebPage(service::RigController& rig, WebOptions options);
+  ~WebPage();
+  WebPage(const WebPage&) = delete;
+  WebPage& operator=(const WebPage&) = delete;
+
+  int port() const { return port_; }
+  std::string url() const;
+  // Reads service.tokens again (the gRPC service does the same); sessions opened with a token
+  // that is gone end at their next request. Throws ConfigError and keeps the old table when
+  // the file is bad.
+  std::string reloadTokens();
+
+ private:
+  struct Preview;
+  std::optional<SignedIn> who(const httplib::Request& req);
+  bool authorised(const httplib::Request& req, httplib::Response& res, SignedIn* out);
+  bool mayControl(const httplib::Request& req, httplib::Response& res, SignedIn* out);
+  void routes();
+  void statusLoop(std::stop_token stop);
+  void servePreview(size_t camera, bool full, httplib::Response& res);
+
+  service::RigController& rig_;
+  const WebOptions options_;
+  const bool tls_;
+  std::unique_ptr<httplib::Server> server_;
+  int port_ = -1;
+
+  mutable Mutex tokens_mutex_;
+  std::shared_ptr<const service::TokenTable> tokens_ ABSL_GUARDED_BY(tokens_mutex_);
+  const std::string open_csrf_;  // without tokens: the one CSRF token of every visitor
+  WebSessions sessions_;
+  SignInBrake brake_;
+
+  // The newest Status as JSON, shared by every event stream.
+  Mutex status_mutex_;
+  std::condition_variable status_changed_;
+  std::string status_json_ ABSL_GUARDED_BY(status_mutex_);
+  uint64_t status_version_ ABSL_GUARDED_BY(status_mutex_) = 0;
+  bool stopping_ ABSL_GUARDED_BY(status_mutex_) = false;
+  std::atomic<int> viewers_{0};
+
+  std::vector<std::unique_ptr<Preview>> thumbs_, fulls_;
+
+  std::atomic<bool> served_{false};
+  std::thread listener_;
+  std::jthread status_thread_;
+};
+
+}  // namespace handscan::web
