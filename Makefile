@@ -44,12 +44,12 @@ check: build
 # The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for
 # it; Debian's uninstrumented libtbb is suppressed). Any report fails the run. The same clang
 # build checks the locking rules of the daemon, the service and the store (-Wthread-safety,
-# core/mutex.h): handscan_service is built for that.
+# core/mutex.h): handscan_service and handscan_web are built for that.
 tsan:
 	@./deploy/install-deps.sh --tsan
 	@CC=clang CXX=clang++ cmake -S . -B $(TSAN_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DHANDSCAN_SANITIZE=thread $(CMAKE_FLAGS) >/dev/null
-	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test store_test handscan_service
+	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test store_test handscan_service handscan_web
 	@for t in $(TSAN_TESTS); do \
 	  echo "tsan: $$t"; \
 	  TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp exitcode=66 $(TSAN_OPTIONS)" \

@@ -201,6 +201,113 @@ class WebSecurity(unittest.TestCase):
         r, body = self.daemon.request("POST", "/api/control/stop", "{}", ok)
         self.assertEqual(r.status, 200, body)
 
+    def test_hostile_requests_get_clear_errors_and_change_nothing(self):
+        cookie, csrf = self.daemon.sign_in(self.tokens["bob"])
+        ok = {"Cookie": cookie, "X-CSRF-Token": csrf, "Content-Type": "application/json"}
+        cases = [
+            ("/api/control/start", "not json", 400, "body: expected a JSON object"),
+            ("/api/control/start", "[1, 2]", 400, "body: expected a JSON object"),
+            ("/api/control/start", json.dumps({"name": "x", "rate_hz": "fast"}), 400,
+             "rate_hz: expected a number"),
+            ("/api/control/start", json.dumps({"name": "x", "rate_hz": 1e308}), 400, "rate_hz"),
+            ("/api/control/start", json.dumps({"name": "a\u0001b", "rate_hz": 5}), 400, "name"),
+            ("/api/control/start", json.dumps({"name": "x" * 5000, "rate_hz": 5}), 400, "name"),
+            ("/api/control/start", json.dumps({"name": "x", "record_frames": "yes"}), 400,
+             "record_frames: expected true or false"),
+            ("/api/control/trigger", json.dumps({"count": -3}), 400, "count"),
+            ("/api/control/trigger", json.dumps({"count": 1e9}), 400, "count"),
+            ("/api/control/rate", json.dumps({"rate_hz": -1}), None, "rate_hz"),
+        ]
+        for path, body, status, words in cases:
+            r, data = self.daemon.request("POST", path, body, ok)
+            if status:
+                self.assertEqual(r.status, status, (path, body[:60], data))
+            else:
+                self.assertGreaterEqual(r.status, 400, (path, body[:60], data))
+            self.assertIn(words, json.loads(data)["error"], (path, body[:60]))
+        r, _ = self.daemon.request("POST", "/api/control/start", "{" * 200000, ok)
+        self.assertEqual(r.status, 413, "a body over 64 KiB")
+        r, _ = self.daemon.request("POST", "/api/control/start", "[" * 60000, ok)
+        self.assertEqual(r.status, 400, "deeply nested JSON")
+        for path in ("/api/thumb/99", "/api/thumb/-1", "/api/thumb/99999999999", "/api/camera/2",
+                     "/nothing", "/api/thumb/0%00"):
+            r, _ = self.daemon.request("GET", path, headers={"Cookie": cookie})
+            self.assertIn(r.status, (404, 503), path)
+        r, body = self.daemon.request("GET", "/api/status", headers={"Cookie": cookie})
+        self.assertEqual(r.status, 200)
+        self.assertFalse(json.loads(body)["session_running"])
+        self.assertIsNone(self.daemon.proc.poll())
+
+    def test_streams_beyond_the_limit_are_refused_and_one_that_never_reads_costs_nothing(self):
+        cookie, _ = self.daemon.sign_in(self.tokens["alice"])
+        streams = []
+        refused = 0
+        for _ in range(52):
+            s = socket.create_connection(("127.0.0.1", self.daemon.port))
+            s.sendall(f"GET /api/events HTTP/1.1\r\nHost: x\r\nCookie: {cookie}\r\n\r\n".encode())
+            streams.append(s)
+        for s in streams:
+            s.settimeout(5)
+            head = s.recv(256)
+            refused += b" 503 " in head
+        # 48 streams served, the rest refused; none of them reads from now on.
+        self.assertEqual(refused, 52 - 48)
+        time.sleep(3)
+        r, body = self.daemon.request("GET", "/api/status", headers={"Cookie": cookie})
+        self.assertEqual(r.status, 200, "the page still answers while 48 streams are not read")
+        for s in streams:
+            s.close()
+        # Their threads come back: a new stream is served within a few seconds.
+        deadline = time.monotonic() + 10
+        while True:
+            s = socket.create_connection(("127.0.0.1", self.daemon.port))
+            s.settimeout(5)
+            s.sendall(f"GET /api/events HTTP/1.1\r\nHost: x\r\nCookie: {cookie}\r\n\r\n".encode())
+            head = s.recv(256)
+            s.close()
+            if b" 200 " in head:
+                break
+            self.assertLess(time.monotonic(), deadline, head)
+            time.sleep(0.5)
+
+    def test_under_tls_the_page_is_https_and_the_cookie_secure(self):
+        import ssl
+        folder = tempfile.mkdtemp(prefix="tls-", dir=self.tmp)
+        cred = os.path.join(self.tmp, "cred")
+        port = free_port()
+        config = os.path.join(folder, "d.yaml")
+        with open(config, "w") as f:
+            f.write(f"storage: {{root: {folder}/data}}\nsim: {{width: 64, height: 48}}\n"
+                    f"service: {{listen: 'unix:{folder}/d.sock', tokens: {self.tokens_file}, "
+                    f"tls: {{cert: {cred}/server.crt, key: {cred}/server.key}}}}\n"
+                    f"cameras:\n{synthetic_cameras(1)}")
+        err = open(os.path.join(folder, "d.err"), "w+")
+        proc = subprocess.Popen([HANDSCAND, "--config", config, "--web", f"127.0.0.1:{port}"],
+                                stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            deadline = time.monotonic() + 20
+            while "web page on https://" not in open(err.name).read():
+                self.assertIsNone(proc.poll(), open(err.name).read())
+                self.assertLess(time.monotonic(), deadline, open(err.name).read())
+                time.sleep(0.05)
+            ctx = ssl.create_default_context(cafile=os.path.join(cred, "ca.crt"))
+            c = http.client.HTTPSConnection("127.0.0.1", port, timeout=10, context=ctx)
+            c.request("POST", "/login", urllib.parse.urlencode({"token": self.tokens["alice"]}),
+                      {"Content-Type": "application/x-www-form-urlencoded"})
+            r = c.getresponse()
+            r.read()
+            self.assertEqual(r.status, 303)
+            self.assertIn("; Secure", r.getheader("Set-Cookie"))
+            c.close()
+            plain = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+            with self.assertRaises((http.client.HTTPException, OSError)):
+                plain.request("GET", "/api/status")
+                plain.getresponse().read()
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(30)
+            err.close()
+
     def test_a_non_loopback_address_without_tls_is_refused_at_start(self):
         config = os.path.join(self.tmp, "open.yaml")
         with open(config, "w") as f:
