@@ -29,7 +29,7 @@ PACKAGES=(
   python3-grpcio python3-protobuf                  # clients/python: the gRPC client
   libsystemd-dev systemd                           # sd_notify/watchdog; systemd-analyze verify
   libcpp-httplib-dev                               # the Prometheus metrics page and the web page
-  libjs-chart.js                                   # the web page's charts (compiled into handscand)
+  libjs-chart.js libjs-three                       # the web page's charts and 3-D view (compiled in)
   chromium chromium-driver python3-selenium        # the web page's test in a real browser
   openssl                                          # deploy/make-credentials.sh (CA, certificates)
   tmux                                             # handscanctl monitor's screen test

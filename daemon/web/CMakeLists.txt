@@ -5,7 +5,11 @@ set(web_assets
   "/login.html|${CMAKE_CURRENT_SOURCE_DIR}/page/login.html|html"
   "/app.js|${CMAKE_CURRENT_SOURCE_DIR}/page/app.js|js"
   "/style.css|${CMAKE_CURRENT_SOURCE_DIR}/page/style.css|css"
-  "/chart.js|/usr/share/javascript/chart.js/chart.min.js|js")
+  "/view3d.js|${CMAKE_CURRENT_SOURCE_DIR}/page/view3d.js|js"
+  "/chart.js|/usr/share/javascript/chart.js/chart.min.js|js"
+  "/three.js|/usr/share/javascript/three/three.min.js|js"
+  "/orbit.js|/usr/share/javascript/three/examples/js/controls/OrbitControls.js|js"
+  "/ply.js|/usr/share/javascript/three/examples/js/loaders/PLYLoader.js|js")
 set(web_asset_files)
 foreach(a ${web_assets})
   string(REPLACE "|" ";" parts "${a}")

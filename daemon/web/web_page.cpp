@@ -11,6 +11,7 @@
 
 #include "daemon/daemon_config.h"
 #include "daemon/service/requests.h"
+#include "daemon/service/result_encoding.h"
 #include "daemon/service/rig_controller.h"
 #include "daemon/web/web_assets.h"
 
@@ -198,6 +199,7 @@ WebPage::WebPage(service::RigController& rig, WebOptions options)
     served_ = true;
   });
   status_thread_ = std::jthread([this](std::stop_token stop) { statusLoop(stop); });
+  results_thread_ = std::jthread([this](std::stop_token stop) { resultsLoop(stop); });
 }
 
 WebPage::~WebPage() {
@@ -207,6 +209,7 @@ WebPage::~WebPage() {
   }
   status_changed_.notify_all();
   status_thread_.request_stop();
+  results_thread_.request_stop();
   while (listener_.joinable() && !served_ && !server_->is_running())
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   server_->stop();
@@ -315,12 +318,12 @@ void WebPage::routes() {
     }
     serveAsset(res, "/index.html");
   });
-  for (const char* path : {"/app.js", "/style.css", "/chart.js"})
+  for (const char* path :
+       {"/app.js", "/style.css", "/view3d.js", "/chart.js", "/three.js", "/orbit.js", "/ply.js"})
     s.Get(path, [path](const httplib::Request&, httplib::Response& res) {
-      if (std::string_view(path) == "/chart.js" && !findAsset(path))
-        res.set_content(
-            "// Chart.js was not installed (libjs-chart.js) when handscand was built: no charts\n",
-            "text/javascript");
+      if (!findAsset(path))  // Chart.js or three.js was not installed when handscand was built
+        res.set_content("// not installed when handscand was built: the page goes without\n",
+                        "text/javascript");
       else
         serveAsset(res, path);
       res.set_header("Cache-Control", "max-age=300");
@@ -420,6 +423,30 @@ void WebPage::routes() {
                                  std::to_string(thumbs_.size() - 1) + ")");
           servePreview(c, req.matches[1] == "camera", res);
         });
+  // The newest fused one-shot mesh as binary PLY; 204 when there is none (no session, no
+  // oneshot stage, the projector unlit).
+  s.Get("/api/mesh", [this](const httplib::Request& req, httplib::Response& res) {
+    SignedIn w;
+    if (!authorised(req, res, &w)) return;
+    std::string ply;
+    {
+      MutexLock lock(mesh_mutex_);
+      if (Clock::now() - mesh_taken_ >= std::chrono::seconds(2)) {
+        mesh_taken_ = Clock::now();
+        try {
+          mesh_ply_ = rig_.mesh(v1::GetMeshRequest()).ply();
+        } catch (const service::ServiceError&) {
+          mesh_ply_.clear();
+        }
+      }
+      ply = mesh_ply_;
+    }
+    if (ply.empty()) {
+      res.status = 204;
+      return;
+    }
+    res.set_content(std::move(ply), "application/octet-stream");
+  });
   s.Get("/api/events", [this](const httplib::Request& req, httplib::Response& res) {
     SignedIn w;
     if (!authorised(req, res, &w)) return;
@@ -434,7 +461,7 @@ void WebPage::routes() {
     res.set_header("Cache-Control", "no-store");
     res.set_chunked_content_provider(
         "text/event-stream",
-        [this, cookie, last = uint64_t(0), checked = Clock::now()](
+        [this, cookie, last = uint64_t(0), last_markers = uint64_t(0), checked = Clock::now()](
             size_t, httplib::DataSink& sink) mutable {
           std::string msg;
           {
@@ -451,6 +478,10 @@ void WebPage::routes() {
                 rig_.countSubscriberDrops(status_version_ - last - 1);
               last = status_version_;
               msg = "data: " + status_json_ + "\n\n";
+            }
+            if (markers_version_ != last_markers) {
+              last_markers = markers_version_;
+              msg += "event: markers\ndata: " + markers_json_ + "\n\n";
             }
           }
           // A revoked token or a signed-out session ends its stream within a second or so.
@@ -536,6 +567,37 @@ void WebPage::servePreview(size_t camera, bool full, httplib::Response& res) {
     jpeg = p.jpeg;
   }
   res.set_content(std::move(jpeg), "image/jpeg");
+}
+
+void WebPage::resultsLoop(std::stop_token stop) {
+  const service::ResultComponents only{
+      .markers = true, .segments = true, .oneshot = false, .cameras = false};
+  while (!stop.stop_requested()) {
+    {
+      MutexLock lock(status_mutex_);
+      lock.waitFor(status_changed_, std::chrono::milliseconds(500),
+                   [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(status_mutex_) {
+                     return stopping_ || viewers_.load() > 0;
+                   });
+      if (stopping_) return;
+      if (viewers_.load() == 0) continue;
+    }
+    auto sub = rig_.results().subscribe(8);
+    auto sent = Clock::now() - std::chrono::seconds(1);
+    while (!stop.stop_requested() && viewers_.load() > 0) {
+      ResultPtr r;
+      if (!sub->pop(&r, std::chrono::milliseconds(200)) || !r || !r->markers) continue;
+      if (Clock::now() - sent < std::chrono::milliseconds(500)) continue;
+      sent = Clock::now();
+      v1::FrameSetResult m;
+      service::encodeResult(*r, rig_.cameraNames(), only, &m);
+      std::string json = toJson(m);
+      MutexLock lock(status_mutex_);
+      markers_json_ = std::move(json);
+      ++markers_version_;
+    }
+    rig_.results().unsubscribe(sub);
+  }
 }
 
 void WebPage::statusLoop(std::stop_token stop) {

@@ -12,6 +12,8 @@
 //   X-CSRF-Token.
 // * Never costs capture: one thread takes the Status at 5 Hz while anyone watches and every
 //   event stream sends the newest (a slow viewer skips updates, counted in drops.subscriber);
+//   while anyone watches, the page is one more subscriber of the results (a queue of 8 that
+//   drops its oldest, counted in drops.subscriber) whose newest markers go to every stream;
 //   a camera's preview is encoded at most once per refresh whatever the number of viewers; at
 //   most max_viewers event streams at once (503 beyond).
 #pragma once
@@ -82,6 +84,7 @@ class WebPage {
   bool mayControl(const httplib::Request& req, httplib::Response& res, SignedIn* out);
   void routes();
   void statusLoop(std::stop_token stop);
+  void resultsLoop(std::stop_token stop);
   void servePreview(size_t camera, bool full, httplib::Response& res);
 
   service::RigController& rig_;
@@ -102,13 +105,19 @@ class WebPage {
   std::string status_json_ ABSL_GUARDED_BY(status_mutex_);
   uint64_t status_version_ ABSL_GUARDED_BY(status_mutex_) = 0;
   bool stopping_ ABSL_GUARDED_BY(status_mutex_) = false;
+  // The newest set's markers and segment frames (at most 2 a second), for the 3-D view.
+  std::string markers_json_ ABSL_GUARDED_BY(status_mutex_);
+  uint64_t markers_version_ ABSL_GUARDED_BY(status_mutex_) = 0;
   std::atomic<int> viewers_{0};
+  Mutex mesh_mutex_;  // the newest fused one-shot mesh, taken at most every 2 s
+  std::string mesh_ply_ ABSL_GUARDED_BY(mesh_mutex_);
+  std::chrono::steady_clock::time_point mesh_taken_ ABSL_GUARDED_BY(mesh_mutex_);
 
   std::vector<std::unique_ptr<Preview>> thumbs_, fulls_;
 
   std::atomic<bool> served_{false};
   std::thread listener_;
-  std::jthread status_thread_;
+  std::jthread status_thread_, results_thread_;
 };
 
 }  // namespace handscan::web

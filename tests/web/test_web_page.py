@@ -360,9 +360,6 @@ class WebPageInBrowser(unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-
         cls.tmp = tempfile.mkdtemp(prefix="handscan-page-")
         cls.tokens_file, cls.tokens = make_credentials(os.path.join(cls.tmp, "cred"))
         cls.token_files = {n: os.path.join(cls.tmp, "cred", "tokens.d", n + ".token") for n in cls.tokens}
@@ -374,18 +371,35 @@ class WebPageInBrowser(unittest.TestCase):
             fault = (f", faults: {{lost_from: {LOST_FROM}, lost_until: {LOST_UNTIL}}}"
                      if i == LOST_CAMERA else "")
             cams += f"  - {{name: cam_{i:02d}, width: 320, height: 240{fault}}}\n"
-        cls.daemon = Daemon(cls.tmp, cams, cls.tokens_file, f"sim: {{clip: {clip}, poses: 4}}")
-        cls.daemon.ctl(cls.token_files["bob"], "session", "start", "--name", "watched", "--rate", str(RATE),
-                       "--raw", "--codec", "lz4")
-        cls.started = time.monotonic()
+        cls.daemon = Daemon(cls.tmp, cams, cls.tokens_file,
+                            f"sim: {{clip: {clip}, poses: 4}}\ncalibration: {clip}/rig.yaml\n"
+                            f"hand_model: {clip}/hand.yaml")
+        try:
+            cls.daemon.ctl(cls.token_files["bob"], "session", "start", "--name", "watched", "--rate",
+                           str(RATE), "--raw", "--codec", "lz4", "--stages", "frame-stats,markers")
+            cls.browser = cls.start_browser()
+        except BaseException:
+            # tearDownClass does not run when setUpClass fails: nothing may be left running.
+            cls.daemon.stop()
+            shutil.rmtree(cls.tmp, ignore_errors=True)
+            raise
+        cls.url = f"http://127.0.0.1:{cls.daemon.port}"
+
+    @staticmethod
+    def start_browser():
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+
         options = webdriver.ChromeOptions()
         options.binary_location = "/usr/bin/chromium"
-        for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1600,1100"):
+        # No GPU here: WebGL runs on SwiftShader, which Chromium wants opted into.
+        for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1600,1100",
+                  "--enable-unsafe-swiftshader"):
             options.add_argument(a)
         options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-        cls.browser = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
-        cls.browser.set_page_load_timeout(30)
-        cls.url = f"http://127.0.0.1:{cls.daemon.port}"
+        browser = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+        browser.set_page_load_timeout(30)
+        return browser
 
     @classmethod
     def tearDownClass(cls):
@@ -474,6 +488,20 @@ class WebPageInBrowser(unittest.TestCase):
         still = [f"cam_{i:02d}" for i, s in enumerate(seen) if len(s) < 2]
         self.assertEqual(still, [], "thumbnails that never changed")
 
+    def test_3b_the_3d_view_shows_the_markers_and_segments_of_recent_sets(self):
+        box = "document.getElementById('view3d').dataset"
+        self.wait("markers in the 3-D view", lambda: int(self.js(f"return {box}.markers || 0")) > 0)
+        seq = int(self.js(f"return {box}.seq"))
+        self.assertGreater(int(self.js(f"return {box}.segments || 0")), 0, "no segment solved")
+        self.assertIsNotNone(self.js("return document.querySelector('#view3d canvas')"))
+        self.wait("a newer set in the 3-D view", lambda: int(self.js(f"return {box}.seq")) > seq)
+        if os.environ.get("HANDSCAN_WEB_SCREENSHOT"):  # the whole page, for docs/web-page.png
+            size = self.browser.get_window_size()
+            self.browser.set_window_size(1600, 2300)
+            time.sleep(1.5)
+            self.browser.save_screenshot(os.environ["HANDSCAN_WEB_SCREENSHOT"])
+            self.browser.set_window_size(size["width"], size["height"])
+
     def test_4_a_lost_camera_turns_fail_within_2_s_and_back(self):
         name = f"cam_{LOST_CAMERA:02d}"
         state = lambda: self.js("return document.querySelector('#cameras .camera[data-name=\"' + arguments[0] + '\"]').dataset.state", name)
@@ -512,17 +540,15 @@ class WebPageInBrowser(unittest.TestCase):
         s = self.status()["session"]
         self.assertEqual((s["name"], s["started_by"], s["rate_hz"]), ("from-the-page", "bob", 10))
         self.wait("the page shows it", lambda: self.text("session-name") == "from-the-page")
-        if os.environ.get("HANDSCAN_WEB_SCREENSHOT"):
-            time.sleep(1.5)
-            self.js("window.scrollTo(0, 0); document.activeElement.blur();")
-            time.sleep(0.3)
-            self.browser.save_screenshot(os.environ["HANDSCAN_WEB_SCREENSHOT"])
         self.browser.find_element(By.ID, "stop-btn").click()
         self.wait("stopped again", lambda: not self.status()["session_running"])
 
     def test_6_the_console_has_no_errors(self):
         logs = self.browser.get_log("browser")
-        errors = [e for e in logs if e["level"] in ("SEVERE", "WARNING")]
+        # The GL driver's performance notes (the software WebGL of a machine without a GPU, when
+        # the screenshot reads the 3-D view's pixels) are the browser's, not the page's.
+        errors = [e for e in logs if e["level"] in ("SEVERE", "WARNING")
+                  and not (e.get("source") == "rendering" and "GL Driver Message" in e["message"])]
         self.assertEqual(errors, [], "\n".join(e["message"] for e in errors))
 
 

@@ -146,6 +146,10 @@ function connect() {
     showLink(true);
     update(s);
   };
+  // The newest set's markers, for view3d.js.
+  source.addEventListener('markers', (ev) => {
+    window.dispatchEvent(new CustomEvent('handscan-markers', { detail: ev.data }));
+  });
   source.onerror = () => {
     showLink(false);
     if (source && source.readyState === EventSource.CLOSED) {  // given up: signed out?
