@@ -25,7 +25,7 @@ echo "== the daemon on the simulated rig (deploy/sim-rig.yaml), driven by handsc
 rm -rf "$out/data/sessions/demo"
 socket="$out/handscand.sock"
 "$build/daemon/handscand" --config deploy/sim-rig.yaml --clip "$out/clip" --data "$out/data" \
-  --listen "unix:$socket" --web "127.0.0.1:${DEMO_WEB_PORT:-8080}" 2>"$out/handscand.log" &
+  --listen "unix:$socket" --web "127.0.0.1:${DEMO_WEB_PORT:-0}" 2>"$out/handscand.log" &
 daemon=$!
 trap 'kill "$daemon" 2>/dev/null || true' EXIT
 ctl() { "$build/clients/handscanctl/handscanctl" --target "unix:$socket" "$@"; }

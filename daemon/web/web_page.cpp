@@ -569,19 +569,23 @@ void WebPage::servePreview(size_t camera, bool full, httplib::Response& res) {
   res.set_content(std::move(jpeg), "image/jpeg");
 }
 
+WebPage::Watch WebPage::awaitViewers() {
+  MutexLock lock(status_mutex_);
+  lock.waitFor(status_changed_, std::chrono::milliseconds(500),
+               [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(status_mutex_) {
+                 return stopping_ || viewers_.load() > 0;
+               });
+  if (stopping_) return Watch::kStopping;
+  return viewers_.load() > 0 ? Watch::kWatched : Watch::kNobody;
+}
+
 void WebPage::resultsLoop(std::stop_token stop) {
   const service::ResultComponents only{
       .markers = true, .segments = true, .oneshot = false, .cameras = false};
   while (!stop.stop_requested()) {
-    {
-      MutexLock lock(status_mutex_);
-      lock.waitFor(status_changed_, std::chrono::milliseconds(500),
-                   [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(status_mutex_) {
-                     return stopping_ || viewers_.load() > 0;
-                   });
-      if (stopping_) return;
-      if (viewers_.load() == 0) continue;
-    }
+    const Watch w = awaitViewers();
+    if (w == Watch::kStopping) return;
+    if (w == Watch::kNobody) continue;
     auto sub = rig_.results().subscribe(8);
     auto sent = Clock::now() - std::chrono::seconds(1);
     while (!stop.stop_requested() && viewers_.load() > 0) {
@@ -605,16 +609,10 @@ void WebPage::statusLoop(std::stop_token stop) {
       std::chrono::duration<double>(1.0 / options_.status_hz));
   auto next = Clock::now();
   while (!stop.stop_requested()) {
-    {
-      // Nobody watching: no Status taken.
-      MutexLock lock(status_mutex_);
-      lock.waitFor(status_changed_, std::chrono::milliseconds(500),
-                   [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(status_mutex_) {
-                     return stopping_ || viewers_.load() > 0;
-                   });
-      if (stopping_) return;
-      if (viewers_.load() == 0) continue;
-    }
+    // Nobody watching: no Status taken.
+    const Watch w = awaitViewers();
+    if (w == Watch::kStopping) return;
+    if (w == Watch::kNobody) continue;
     std::string json;
     try {
       json = toJson(rig_.status());

@@ -83,6 +83,9 @@ class WebPage {
   bool authorised(const httplib::Request& req, httplib::Response& res, SignedIn* out);
   bool mayControl(const httplib::Request& req, httplib::Response& res, SignedIn* out);
   void routes();
+  // Waits up to half a second for an event stream to be open.
+  enum class Watch { kWatched, kNobody, kStopping };
+  Watch awaitViewers();
   void statusLoop(std::stop_token stop);
   void resultsLoop(std::stop_token stop);
   void servePreview(size_t camera, bool full, httplib::Response& res);
