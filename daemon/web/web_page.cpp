@@ -406,6 +406,11 @@ void WebPage::routes() {
     if (!authorised(req, res, &w)) return;
     res.set_content(toJson(rig_.status()), kJson);
   });
+  s.Get("/api/rig", [this](const httplib::Request& req, httplib::Response& res) {
+    SignedIn w;
+    if (!authorised(req, res, &w)) return;
+    res.set_content(toJson(rig_.rig()), kJson);
+  });
   s.Get("/api/sessions", [this](const httplib::Request& req, httplib::Response& res) {
     SignedIn w;
     if (!authorised(req, res, &w)) return;

@@ -133,7 +133,7 @@ class WebSecurity(unittest.TestCase):
 
     def test_without_a_cookie_every_data_url_is_401_and_the_page_sends_to_sign_in(self):
         for path in ("/api/me", "/api/status", "/api/events", "/api/sessions", "/api/thumb/0",
-                     "/api/camera/0"):
+                     "/api/camera/0", "/api/rig", "/api/mesh"):
             r, _ = self.daemon.request("GET", path)
             self.assertEqual(r.status, 401, path)
         r, _ = self.daemon.request("GET", "/api/status", headers={"Cookie": "hs_session=" + "0" * 64})
@@ -501,6 +501,18 @@ class WebPageInBrowser(unittest.TestCase):
             time.sleep(1.5)
             self.browser.save_screenshot(os.environ["HANDSCAN_WEB_SCREENSHOT"])
             self.browser.set_window_size(size["width"], size["height"])
+
+    def test_3c_a_cameras_panel_shows_its_frame_counters_and_settings(self):
+        from selenium.webdriver.common.by import By
+        self.browser.find_element(By.CSS_SELECTOR, '#cameras .camera[data-index="7"]').click()
+        self.wait("the panel open", lambda: self.js("return document.getElementById('camera-detail').classList.contains('open')"))
+        self.assertEqual(self.text("camera-detail-title"), "cam_07")
+        self.wait("its full frame", lambda: self.js("const i = document.getElementById('camera-detail-img'); return i.naturalWidth === 320 && i.naturalHeight === 240;"))
+        size = self.wait("its settings", lambda: self.js(
+            "const r = document.querySelector('#camera-detail-settings tr[data-key=\"size\"] td'); return r && r.textContent;"))
+        self.assertEqual(size, "320 x 240")
+        self.browser.find_element(By.ID, "camera-detail-close").click()
+        self.wait("the panel closed", lambda: not self.js("return document.getElementById('camera-detail').classList.contains('open')"))
 
     def test_4_a_lost_camera_turns_fail_within_2_s_and_back(self):
         name = f"cam_{LOST_CAMERA:02d}"

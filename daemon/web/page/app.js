@@ -375,7 +375,28 @@ function openDetail(i) {
   }
   updateDetail();
   refreshDetailImage();
+  loadSettings(detail);
   $('camera-detail-close').focus();
+}
+
+// The camera's settings (GET /api/rig: the rig as the gRPC GetRig gives it).
+async function loadSettings(d) {
+  const body = $('camera-detail-settings').tBodies[0];
+  body.replaceChildren();
+  let rig;
+  try {
+    const res = await fetch('/api/rig', { credentials: 'same-origin', cache: 'no-store' });
+    if (!res.ok) return;
+    rig = await res.json();
+  } catch (e) { return; }
+  const c = rig && Array.isArray(rig.cameras) ? rig.cameras[d.index] : null;
+  if (!c || detail !== d) return;
+  const rows = [['serial', c.serial], ['driver', c.driver], ['size', `${c.width} x ${c.height}`],
+    ['pixel format', c.pixel_format], ['exposure (us)', fix(c.exposure_us, 0)],
+    ['gain (dB)', fix(c.gain_db, 1)],
+    ['white balance r/b', `${fix(c.white_balance_red, 2)} / ${fix(c.white_balance_blue, 2)}`]];
+  body.replaceChildren(...rows.map(([k, v]) =>
+    el('tr', { 'data-key': k }, el('th', { text: k }), el('td', { text: String(v) }))));
 }
 
 function closeDetail() {
