@@ -1,5 +1,6 @@
-// `handscan session repair SESSION` and `handscan session show SESSION [--verify]`: thin
-// commands over store::repairSession and store::Recording (docs/session-format.md).
+// `handscan session list ROOT`, `handscan session repair SESSION` and `handscan session show
+// SESSION [--verify]`: thin commands over store's catalogue, store::repairSession and
+// store::Recording (docs/session-format.md).
 #include "clients/handscan/session_command.h"
 
 #include <tbb/parallel_for.h>
@@ -12,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "recording/recording.h"
+#include "store/catalogue.h"
 #include "store/manifest.h"
 
 namespace handscan::cli {
@@ -206,12 +208,64 @@ void runShow(const SessionArgs& a) {
                              " contradictions in " + a.session.string());
 }
 
+// The sessions under a storage root, as store::sessionFolders finds them (the daemon's own
+// list): name, state, sets and who started it; an unreadable manifest is listed with why.
+void runList(const fs::path& root, bool json) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  for (const fs::path& folder : store::sessionFolders(root)) {
+    nlohmann::ordered_json row{{"name", folder.filename().string()}, {"path", folder.string()}};
+    try {
+      const auto m = store::SessionManifest::read(folder);
+      if (!m) {
+        row["error"] = "no manifest.json";
+      } else {
+        row["state"] = m->stateName();
+        row["started_by"] = m->text("started_by");
+        if (const nlohmann::json* sets = m->object("frame_sets")) row["frame_sets"] = *sets;
+        if (!m->error().empty()) row["session_error"] = m->error();
+      }
+    } catch (const store::ManifestError& e) {
+      row["error"] = e.what();
+    }
+    out.push_back(std::move(row));
+  }
+  if (json) {
+    std::printf("%s\n", out.dump().c_str());
+    return;
+  }
+  if (out.empty()) std::printf("no sessions under %s\n", (root / "sessions").c_str());
+  for (const auto& r : out) {
+    if (r.contains("error")) {
+      std::printf("%-24s  %s\n", r["name"].get<std::string>().c_str(),
+                  r["error"].get<std::string>().c_str());
+      continue;
+    }
+    std::string sets;
+    if (r.contains("frame_sets"))
+      for (const auto& [k, v] : r["frame_sets"].items())
+        if (v.is_number()) sets += " " + k + " " + std::to_string(v.get<int64_t>());
+    const std::string by = r["started_by"].get<std::string>();
+    std::printf("%-24s  %-11s %s%s\n", r["name"].get<std::string>().c_str(),
+                r["state"].get<std::string>().c_str(),
+                by.empty() ? "" : (" started by " + by).c_str(), sets.c_str());
+  }
+}
+
 }  // namespace
 
 void addSessionCommand(CLI::App& app) {
   CLI::App* session =
       app.add_subcommand("session", "Recorded sessions: what they hold, and repair after a crash");
   session->require_subcommand(1);
+
+  auto l = std::make_shared<SessionArgs>();
+  CLI::App* list = session->add_subcommand(
+      "list", "The sessions under a storage root (ROOT/sessions): state, sets, who started them");
+  list->add_option("root", l->session, "Storage root (handscand's storage.root)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  list->add_flag("--json", l->json, "Print the list as JSON on stdout");
+  list->callback([l] { runList(l->session, l->json); });
 
   auto r = std::make_shared<SessionArgs>();
   CLI::App* repair = session->add_subcommand(

@@ -86,6 +86,31 @@ TEST(CommandLine, UsageErrorsExitWithTwo) {
   EXPECT_EQ(run(kTool + " process /nonexistent --out /tmp/x").status, 2);
 }
 
+TEST(CommandLine, SessionListShowsEverySessionOfARootAndWhyAManifestIsUnreadable) {
+  const TempDir dir("cli_test_list");
+  fs::create_directories(dir / "sessions" / "done");
+  fs::create_directories(dir / "sessions" / "broken");
+  fs::create_directories(dir / "sessions" / "bare");
+  std::ofstream(dir / "sessions" / "done" / "manifest.json")
+      << R"({"state": "finished", "started_by": "bob", "frame_sets": {"complete": 7, "partial": 1}})";
+  std::ofstream(dir / "sessions" / "broken" / "manifest.json") << "{not json";
+  const Printed p = runKeepingStdout(kTool + " session list --json " + dir.path().string());
+  ASSERT_EQ(p.status, 0) << p.err;
+  const auto j = nlohmann::json::parse(p.out);
+  ASSERT_EQ(j.size(), 3u) << p.out;
+  EXPECT_EQ(j[0]["name"], "bare");
+  EXPECT_EQ(j[0]["error"], "no manifest.json");
+  EXPECT_EQ(j[1]["name"], "broken");
+  EXPECT_THAT(j[1]["error"].get<std::string>(), HasSubstr("manifest.json: unreadable"));
+  EXPECT_EQ(j[2]["state"], "finished");
+  EXPECT_EQ(j[2]["started_by"], "bob");
+  EXPECT_EQ(j[2]["frame_sets"]["complete"], 7);
+  const Printed t = runKeepingStdout(kTool + " session list " + dir.path().string());
+  EXPECT_EQ(t.status, 0);
+  EXPECT_THAT(t.out, HasSubstr("started by bob complete 7 partial 1"));
+  EXPECT_EQ(run(kTool + " session list " + (dir / "nothing").string()).status, 2);
+}
+
 TEST(Handscand, ExitsTwoOnABadConfigNamingTheKey) {
   const TempDir dir("cli_test_cfg");
   std::ofstream(dir / "bad.yaml") << "cameras:\n  - {name: a, exposure_us: -3}\n";
