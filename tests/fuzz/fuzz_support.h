@@ -30,14 +30,19 @@ namespace handscan::fuzz {
 // A folder of this process's own under the temporary directory, removed at exit; libFuzzer's
 // -fork and -jobs run several processes, each with its own.
 inline const std::filesystem::path& scratch() {
+  // The exit handler is registered while `dir` is being made, so it runs after `dir` is
+  // destroyed: it removes the folder by this copy, which nothing destroys (the folders were
+  // left behind before).
+  static char copy[4096];
   static const std::filesystem::path dir = [] {
     std::filesystem::path d =
         std::filesystem::temp_directory_path() / ("handscan_fuzz_" + std::to_string(::getpid()));
     std::filesystem::remove_all(d);
     std::filesystem::create_directories(d);
+    std::snprintf(copy, sizeof copy, "%s", d.c_str());
     std::atexit([] {
       std::error_code ec;
-      std::filesystem::remove_all(scratch(), ec);
+      std::filesystem::remove_all(copy, ec);
     });
     return d;
   }();
