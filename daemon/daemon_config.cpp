@@ -368,7 +368,8 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
     c.realtime = r.get<bool>(p, "realtime", "pipeline.realtime", c.realtime);
   }
   if (const YAML::Node sv = root["service"]) {
-    r.known(sv, "service.", {"listen", "socket_group", "tls", "tokens", "metrics", "web", "max_streams"});
+    r.known(sv, "service.",
+            {"listen", "socket_group", "tls", "tokens", "metrics", "web", "max_streams"});
     ServiceConfig& o = c.service;
     o.listen = r.get<std::string>(sv, "listen", "service.listen", o.listen);
     if (o.listen.empty()) r.fail("service.listen", "expected unix:PATH or HOST:PORT (got '')");

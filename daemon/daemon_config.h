@@ -36,8 +36,9 @@ struct ServiceConfig {
   std::filesystem::path tls_client_ca;  // set: clients must present a certificate it signed
   std::filesystem::path tokens;         // hashed bearer tokens (deploy/make-credentials.sh)
   std::string metrics;                  // HOST:PORT of the Prometheus page, empty: off
-  std::string web;  // HOST:PORT of the web page (docs/web.md), empty: off; not loopback: TLS + tokens
-  int max_streams = 16;                 // WatchStatus + WatchResults at once
+  std::string
+      web;  // HOST:PORT of the web page (docs/web.md), empty: off; not loopback: TLS + tokens
+  int max_streams = 16;  // WatchStatus + WatchResults at once
 };
 
 struct DaemonConfig {

@@ -80,7 +80,8 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
       spdlog::info("metrics on http://{}:{}/metrics", a.host, metrics->port());
     }
     if (!config.service.web.empty()) {
-      page = std::make_unique<web::WebPage>(rig, webOptions(config.service));
+      page = std::make_unique<web::WebPage>(rig, webOptions(config.service),
+                                            [&server] { return server->tokens(); });
       spdlog::info("web page on {}", page->url());
     }
   } catch (const ConfigError& e) {
@@ -109,7 +110,6 @@ int serve(handscan::DaemonConfig config, std::unique_ptr<handscan::RigDevices> d
         tokens_changed = changed;
         try {
           spdlog::info("handscand: {}{}", hup ? "SIGHUP: " : "", server->reloadTokens());
-          if (page) spdlog::info("handscand: {}", page->reloadTokens());
         } catch (const std::exception& e) {
           spdlog::error("handscand: {}", e.what());
         }

@@ -754,6 +754,10 @@ std::string GrpcServer::reloadTokens() {
                      n == 0 ? " (every call will be refused)" : "");
 }
 
+std::shared_ptr<const TokenTable> GrpcServer::tokens() const {
+  return impl_->shared.currentTokens();
+}
+
 std::string GrpcServer::address() const {
   return impl_->address.grpc();
 }

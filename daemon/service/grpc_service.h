@@ -25,6 +25,7 @@
 
 #include "daemon/daemon_config.h"
 #include "daemon/service/rig_controller.h"
+#include "daemon/service/tokens.h"
 
 namespace handscan::service {
 
@@ -48,6 +49,8 @@ class GrpcServer {
   // token works, a removed one no longer does). Throws ConfigError naming the file and line when
   // it is bad, and the tokens in force stay. Returns what it did, for the log. \threadsafe
   std::string reloadTokens();
+  // The tokens in force (null without service.tokens), for the web page's sign-in. \threadsafe
+  std::shared_ptr<const TokenTable> tokens() const;
   // The bound address (with the port chosen for HOST:0).
   std::string address() const;
   int port() const;

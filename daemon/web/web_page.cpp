@@ -138,22 +138,13 @@ void checkWebAddress(const WebOptions& o) {
                       "127.0.0.1");
 }
 
-WebPage::WebPage(service::RigController& rig, WebOptions options)
+WebPage::WebPage(service::RigController& rig, WebOptions options, TokenSource tokens)
     : rig_(rig),
       options_(std::move(options)),
       tls_(!options_.tls_cert.empty() && !options_.tls_key.empty()),
+      tokens_(std::move(tokens)),
       open_csrf_(randomHex32()) {
   checkWebAddress(options_);
-  if (!options_.tokens.empty()) {
-    try {
-      auto t =
-          std::make_shared<const service::TokenTable>(service::TokenTable::load(options_.tokens));
-      MutexLock lock(tokens_mutex_);
-      tokens_ = std::move(t);
-    } catch (const service::TokenError& e) {
-      throw ConfigError(std::string("service.tokens: ") + e.what());
-    }
-  }
   if (tls_) {
     auto s =
         std::make_unique<httplib::SSLServer>(options_.tls_cert.c_str(), options_.tls_key.c_str());
@@ -222,30 +213,11 @@ std::string WebPage::url() const {
          (v6 ? "[" + options_.host + "]" : options_.host) + ":" + std::to_string(port_) + "/";
 }
 
-std::string WebPage::reloadTokens() {
-  if (options_.tokens.empty()) return "web: no tokens file";
-  std::shared_ptr<const service::TokenTable> t;
-  try {
-    t = std::make_shared<const service::TokenTable>(service::TokenTable::load(options_.tokens));
-  } catch (const service::TokenError& e) {
-    throw ConfigError(std::string("service.tokens: ") + e.what() +
-                      " (the web page keeps the tokens it had)");
-  }
-  const size_t n = t->size();
-  MutexLock lock(tokens_mutex_);
-  tokens_ = std::move(t);
-  return "web: " + std::to_string(n) + " tokens from " + options_.tokens.string();
-}
-
-std::optional<SignedIn> WebPage::who(const httplib::Request& req) {
-  std::shared_ptr<const service::TokenTable> tokens;
-  {
-    MutexLock lock(tokens_mutex_);
-    tokens = tokens_;
-  }
+std::optional<SignedIn> WebPage::who(const std::string& cookie_header) {
+  const auto tokens = tokens_();
   if (!tokens)
     return SignedIn{service::Caller{"web", service::Role::kOperator, ""}, "", open_csrf_};
-  const std::string id = cookieValue(req.get_header_value("Cookie"), kCookie);
+  const std::string id = cookieValue(cookie_header, kCookie);
   if (id.empty()) return std::nullopt;
   auto s = sessions_.find(id, Clock::now());
   if (!s) return std::nullopt;
@@ -259,7 +231,7 @@ std::optional<SignedIn> WebPage::who(const httplib::Request& req) {
 }
 
 bool WebPage::authorised(const httplib::Request& req, httplib::Response& res, SignedIn* out) {
-  auto w = who(req);
+  auto w = who(req.get_header_value("Cookie"));
   if (!w) {
     jsonError(res, 401, "sign in first (POST /login with a viewer's or operator's token)");
     return false;
@@ -311,7 +283,7 @@ void WebPage::routes() {
       });
 
   s.Get("/", [this](const httplib::Request& req, httplib::Response& res) {
-    if (!who(req)) {
+    if (!who(req.get_header_value("Cookie"))) {
       res.status = 303;
       res.set_header("Location", "/login");
       return;
@@ -329,12 +301,7 @@ void WebPage::routes() {
       res.set_header("Cache-Control", "max-age=300");
     });
   s.Get("/login", [this](const httplib::Request&, httplib::Response& res) {
-    bool tokens;
-    {
-      MutexLock lock(tokens_mutex_);
-      tokens = tokens_ != nullptr;
-    }
-    if (!tokens) {
+    if (!tokens_()) {
       res.status = 303;
       res.set_header("Location", "/");
       return;
@@ -342,11 +309,7 @@ void WebPage::routes() {
     serveAsset(res, "/login.html");
   });
   s.Post("/login", [this](const httplib::Request& req, httplib::Response& res) {
-    std::shared_ptr<const service::TokenTable> tokens;
-    {
-      MutexLock lock(tokens_mutex_);
-      tokens = tokens_;
-    }
+    const auto tokens = tokens_();
     if (!tokens) {
       res.status = 303;
       res.set_header("Location", "/");
@@ -389,11 +352,7 @@ void WebPage::routes() {
   s.Get("/api/me", [this](const httplib::Request& req, httplib::Response& res) {
     SignedIn w;
     if (!authorised(req, res, &w)) return;
-    bool tokens;
-    {
-      MutexLock lock(tokens_mutex_);
-      tokens = tokens_ != nullptr;
-    }
+    const bool tokens = tokens_() != nullptr;
     res.set_content(nlohmann::json{{"name", w.caller.name},
                                    {"role", service::toString(w.caller.role)},
                                    {"csrf", w.csrf},
@@ -492,9 +451,7 @@ void WebPage::routes() {
           // A revoked token or a signed-out session ends its stream within a second or so.
           if (Clock::now() - checked > std::chrono::seconds(1)) {
             checked = Clock::now();
-            httplib::Request probe;
-            probe.headers.emplace("Cookie", cookie);
-            if (!who(probe)) return false;
+            if (!who(cookie)) return false;
           }
           return sink.write(msg.data(), msg.size());
         },

@@ -21,6 +21,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -46,7 +47,7 @@ struct WebOptions {
   std::string host = "127.0.0.1";
   int port = 0;                             // 0: any free port (see WebPage::port)
   std::filesystem::path tls_cert, tls_key;  // both set: HTTPS
-  std::filesystem::path tokens;             // set: sign-in required
+  std::filesystem::path tokens;             // set: sign-in required (the table: TokenSource)
   int max_viewers = 48;                     // event streams at once
   double status_hz = 5;                     // Status updates per second on the event streams
   double thumb_refresh_s = 0.4;             // a camera's thumbnail is re-encoded at most this often
@@ -60,26 +61,27 @@ void checkWebAddress(const WebOptions& options);
 // True for 127.0.0.0/8, ::1 and localhost.
 bool isLoopbackHost(const std::string& host);
 
-// \context Construct and destroy from one thread; port(), url() and reloadTokens() are
-// \threadsafe. Serves from its own threads from construction to destruction.
+// \context Construct and destroy from one thread; port() and url() are \threadsafe. Serves
+// from its own threads from construction to destruction.
 class WebPage {
  public:
-  // Listens at once. Throws ConfigError naming service.web (address, TLS files, tokens file).
-  WebPage(service::RigController& rig, WebOptions options);
+  // The tokens in force, null without service.tokens: the gRPC service's table
+  // (GrpcServer::tokens), so that both read, reload and revoke the same tokens. \threadsafe
+  using TokenSource = std::function<std::shared_ptr<const service::TokenTable>()>;
+
+  // Listens at once. Throws ConfigError naming service.web (address, TLS files).
+  WebPage(service::RigController& rig, WebOptions options, TokenSource tokens);
   ~WebPage();
   WebPage(const WebPage&) = delete;
   WebPage& operator=(const WebPage&) = delete;
 
   int port() const { return port_; }
   std::string url() const;
-  // Reads service.tokens again (the gRPC service does the same); sessions opened with a token
-  // that is gone end at their next request. Throws ConfigError and keeps the old table when
-  // the file is bad.
-  std::string reloadTokens();
 
  private:
   struct Preview;
-  std::optional<SignedIn> who(const httplib::Request& req);
+  // Who sends this Cookie header; sessions opened with a token that is no longer in force end.
+  std::optional<SignedIn> who(const std::string& cookie_header);
   bool authorised(const httplib::Request& req, httplib::Response& res, SignedIn* out);
   bool mayControl(const httplib::Request& req, httplib::Response& res, SignedIn* out);
   void routes();
@@ -96,8 +98,7 @@ class WebPage {
   std::unique_ptr<httplib::Server> server_;
   int port_ = -1;
 
-  mutable Mutex tokens_mutex_;
-  std::shared_ptr<const service::TokenTable> tokens_ ABSL_GUARDED_BY(tokens_mutex_);
+  const TokenSource tokens_;
   const std::string open_csrf_;  // without tokens: the one CSRF token of every visitor
   WebSessions sessions_;
   SignInBrake brake_;
