@@ -9,6 +9,8 @@
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <string>
 
 #include "simulator/gige/fake_gige_host.h"
 
@@ -28,16 +30,17 @@ struct SimrigArgs {
 
 void runSimrig(const SimrigArgs& a) {
   const sim::FakeGigeOptions& o = a.host;
-  const auto missing =
-      sim::ensureLoopbackAddresses(sim::loopbackAddresses(o.base_address, o.cameras));
-  if (!missing.empty()) {
-    std::fprintf(stderr,
-                 "simrig: %zu camera addresses are not on an interface and cannot be added "
-                 "without root. Run as root:\n",
-                 missing.size());
+  // Removed again when simrig ends (SIGINT, SIGTERM); a killed simrig leaves them.
+  const sim::LoopbackAddresses lo(sim::loopbackAddresses(o.base_address, o.cameras));
+  if (const auto& missing = lo.missing(); !missing.empty()) {
+    // Thrown, not exited: the addresses this run did add come off again (exit status 2).
+    std::string how;
     for (const auto& m : missing)
-      std::fprintf(stderr, "  sudo %s\n", m.c_str());
-    std::exit(2);
+      how += "\n  sudo " + m;
+    throw std::invalid_argument("simrig: " + std::to_string(missing.size()) +
+                                " camera addresses are not on an interface and cannot be added "
+                                "without root. Run as root:" +
+                                how);
   }
   sim::FakeGigeHost host(o);
   struct sigaction sa {};

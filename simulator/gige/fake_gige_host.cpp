@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -57,16 +58,22 @@ bool addressOnInterface(const std::string& address) {
   return found;
 }
 
-std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>& addresses) {
-  std::vector<std::string> missing;
+LoopbackAddresses::LoopbackAddresses(const std::vector<std::string>& addresses) {
   for (const auto& a : addresses) {
     if (addressOnInterface(a)) continue;
     const std::string cmd = "ip addr add " + a + "/8 dev lo";
-    if (geteuid() != 0 || std::system((cmd + " 2>/dev/null").c_str()) != 0 ||
-        !addressOnInterface(a))
-      missing.push_back(cmd);
+    if (geteuid() == 0 && std::system((cmd + " 2>/dev/null").c_str()) == 0 && addressOnInterface(a))
+      added_.push_back(a);
+    else
+      missing_.push_back(cmd);
   }
-  return missing;
+}
+
+LoopbackAddresses::~LoopbackAddresses() {
+  for (const auto& a : added_)
+    if (std::system(("ip addr del " + a + "/8 dev lo 2>/dev/null").c_str()) != 0)
+      std::fprintf(stderr, "could not remove loopback address %s: ip addr del %s/8 dev lo\n",
+                   a.c_str(), a.c_str());
 }
 
 namespace {

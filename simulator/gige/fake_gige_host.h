@@ -26,9 +26,21 @@ struct FakeGigeOptions {
 // option when they leave 127.0.0.0/8.
 std::vector<std::string> loopbackAddresses(const std::string& base, int count);
 bool addressOnInterface(const std::string& address);
-// Adds the missing addresses to `lo` (needs root). Returns the commands that were needed but
-// could not run (empty when all are present).
-std::vector<std::string> ensureLoopbackAddresses(const std::vector<std::string>& addresses);
+// The loopback addresses fake cameras need: those missing are added to `lo` (needs root), and
+// removed again when this is destroyed — only those it added, so what was there stays.
+class LoopbackAddresses {
+ public:
+  explicit LoopbackAddresses(const std::vector<std::string>& addresses);
+  ~LoopbackAddresses();
+  LoopbackAddresses(const LoopbackAddresses&) = delete;
+  LoopbackAddresses& operator=(const LoopbackAddresses&) = delete;
+  // The commands that were needed but could not run (empty when every address is present).
+  const std::vector<std::string>& missing() const { return missing_; }
+  const std::vector<std::string>& added() const { return added_; }
+
+ private:
+  std::vector<std::string> added_, missing_;
+};
 
 class FakeGigeHost {
  public:

@@ -326,15 +326,16 @@ struct Child {
   }
 };
 
-// Needs Aravis (the simrig is built with it) and the camera's loopback address already on an
-// interface: adding one takes root, which simrig would use.
+// Needs Aravis (the simrig is built with it) and root, for simrig to add the camera's loopback
+// address, or the address already on an interface. What simrig added, it removes when stopped.
 TEST(CommandLine, SimrigWithJsonPrintsOneLineWhenUpAndOneWithItsCountersWhenStopped) {
   if (runKeepingStdout(kTool + " simrig --help").status != 0)
     GTEST_SKIP() << "handscan built without Aravis: no simrig";
-  const std::string address = "127.0.0.2";
-  if (!onAnInterface(address))
-    GTEST_SKIP() << address << " is not on an interface (as root: ip addr add " << address
-                 << "/8 dev lo)";
+  const std::string address = "127.0.0.250";
+  const bool there_before = onAnInterface(address);
+  if (!there_before && geteuid() != 0)
+    GTEST_SKIP() << address << " is not on an interface and only root can add it (ip addr add "
+                 << address << "/8 dev lo)";
   const TempDir dir("cli_test_simrig");
   const fs::path clip = dir.path() / "clip", sock = dir.path() / "wire.sock",
                  err = dir.path() / "err";
@@ -378,6 +379,9 @@ TEST(CommandLine, SimrigWithJsonPrintsOneLineWhenUpAndOneWithItsCountersWhenStop
   ::close(out[0]);
   const int status = child.wait();
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(err);
+  if (!there_before) {
+    EXPECT_FALSE(onAnInterface(address)) << "simrig left the address it added on lo";
+  }
   ASSERT_EQ(rest.size(), 1u) << "one JSON line after the first, and nothing else";
   json stopped;
   ASSERT_NO_THROW(stopped = json::parse(rest[0])) << rest[0];

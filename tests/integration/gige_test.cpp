@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <thread>
 
 #include "daemon/daemon_config.h"
@@ -58,6 +59,7 @@ class GigE : public ::testing::Test {
   void TearDown() override {
     for (const auto& [path, value] : restore_)
       writeSysctl(path, value);
+    lo_.reset();
     if (!std::getenv("HANDSCAN_KEEP")) fs::remove_all(dir_);
   }
 
@@ -83,9 +85,9 @@ class GigE : public ::testing::Test {
 
   // Adds the addresses (root) or skips the test with the reason.
   bool addresses(const std::vector<std::string>& want) {
-    const auto missing = sim::ensureLoopbackAddresses(want);
-    if (!missing.empty()) {
-      reason_ = "cannot add loopback camera addresses (needs root): " + missing.front();
+    lo_ = std::make_unique<sim::LoopbackAddresses>(want);  // removed again in TearDown
+    if (!lo_->missing().empty()) {
+      reason_ = "cannot add loopback camera addresses (needs root): " + lo_->missing().front();
       return false;
     }
     // Frames of 640×480 need more than the default socket buffers (PLATFORM-NOTES.md,
@@ -98,10 +100,13 @@ class GigE : public ::testing::Test {
     return true;
   }
 
-  // Runs a session; returns the fraction of complete sets. The frames the cameras completed must
-  // reach their sets, all but one in `misplace_per` at most: what is lost, the cameras lost.
+  // Runs a session; returns the fraction of complete sets. Every frame the cameras completed
+  // reaches its set or is counted with its cause: a frame placed in another camera's slot or no
+  // set (orphan, duplicate) at most one in `misplace_per`; a frame that came after its set had
+  // left (late) or found the assembler's ring full (dropped) — what a stall of this VM's 2
+  // shared cores does — at most one in `late_per`.
   double run(DaemonConfig cfg, uint64_t frames, double rate, uint64_t misplace_per,
-             std::string* detail) {
+             uint64_t late_per, std::string* detail) {
     cfg.storage_root = dir_ / "sessions";
     auto rig = buildRig(cfg);
     Session s(cfg, rig.get());
@@ -113,21 +118,37 @@ class GigE : public ::testing::Test {
     s.start(spec);
     s.waitTriggers(static_cast<int64_t>(frames / rate * 1000) + 10000);
     s.stop();
-    uint64_t delivered = 0, matched = 0;
+    uint64_t delivered = 0, matched = 0, dropped = 0, malformed = 0;
     for (size_t i = 0; i < rig->cameras.size(); ++i) {
-      delivered += rig->cameras[i]->counters().completed.load();
+      const CameraCounters& cc = rig->cameras[i]->counters();
+      delivered += cc.completed.load();
+      dropped += cc.dropped.load();
+      malformed += cc.malformed.load();
       matched += s.assembler()->framesMatched(static_cast<int>(i));
     }
+    const AssemblerCounters& a = s.assembler()->counters();
     // simrig primes each camera with one frame before the first pulse, which the daemon drops.
-    delivered -= std::min(delivered, s.assembler()->counters().frames_before_start.load());
-    EXPECT_LE(delivered - matched, misplace_per ? delivered / misplace_per : 0)
-        << "frames the cameras delivered but the daemon did not place";
+    delivered -= std::min(delivered, a.frames_before_start.load());
+    const uint64_t late = a.frames_late.load(), orphan = a.frames_orphan.load(),
+                   duplicate = a.frames_duplicate.load();
+    EXPECT_EQ(delivered - matched, late + orphan + duplicate + dropped + malformed)
+        << "frames the cameras delivered, not placed and not counted with a cause";
+    EXPECT_LE(orphan + duplicate, misplace_per ? delivered / misplace_per : 0)
+        << "frames placed in no set or in another frame's";
+    EXPECT_LE(late + dropped, late_per ? delivered / late_per : 0)
+        << "frames that came after their set had left, or found the ring full";
+    EXPECT_EQ(malformed, 0u);
     const SessionCounts c = s.counts();
-    char buf[256];
+    char buf[384];
     std::snprintf(
-        buf, sizeof buf, "%llu of %llu sets complete, %llu partial, %llu skipped by the stages",
+        buf, sizeof buf,
+        "%llu of %llu sets complete, %llu partial, %llu skipped by the stages; of %llu "
+        "frames %llu late, %llu dropped, %llu orphan, %llu duplicate",
         static_cast<unsigned long long>(c.complete), static_cast<unsigned long long>(c.pulses),
-        static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.skipped));
+        static_cast<unsigned long long>(c.partial), static_cast<unsigned long long>(c.skipped),
+        static_cast<unsigned long long>(delivered), static_cast<unsigned long long>(late),
+        static_cast<unsigned long long>(dropped), static_cast<unsigned long long>(orphan),
+        static_cast<unsigned long long>(duplicate));
     *detail = buf;
     return c.pulses ? static_cast<double>(c.complete) / static_cast<double>(c.pulses) : 0;
   }
@@ -135,6 +156,7 @@ class GigE : public ::testing::Test {
   fs::path dir_;
   std::string reason_;
   std::vector<std::pair<fs::path, long>> restore_;
+  std::unique_ptr<sim::LoopbackAddresses> lo_;
 };
 
 CameraEntry aravisCamera(const std::string& name, const std::string& address) {
@@ -200,9 +222,10 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   // The fake camera threads share this VM's 2 cores with the daemon and now and then stall for
   // a slot or two; simrig's latched trigger still answers every pulse with a frame stamped at
   // its pulse (it prints how many it answered late), as a real camera would. Every frame the
-  // cameras deliver must land in its own set.
+  // cameras deliver lands in its own set; one in 400 may come after its set had left when the
+  // host stalls for over the 1 s set timeout (seen once in CI, with the tests run two at a time).
   std::string detail;
-  const double complete = run(cfg, 200, 20, 0, &detail);
+  const double complete = run(cfg, 200, 20, 0, 400, &detail);
   std::printf("simrig, 8 cameras, wire trigger, 20 Hz: %s (%.1f%%)\n", detail.c_str(),
               100 * complete);
   terminate(rig);
@@ -210,6 +233,22 @@ TEST_F(GigE, SimrigWithEightFakeCamerasAtTwentyHertz) {
   for (std::string line; std::getline(log, line);)
     if (line.find("stopped") != std::string::npos) std::printf("%s\n", line.c_str());
   EXPECT_GE(complete, 0.99) << detail;
+}
+
+// The suite puts back what it changes: the addresses it added come off `lo` again, and those
+// that were there stay.
+TEST_F(GigE, LoopbackAddressesAddedAreRemovedAndOthersKept) {
+  if (geteuid() != 0) GTEST_SKIP() << "adding loopback addresses needs root";
+  const std::string added = "127.0.0.251", kept = "127.0.0.1";
+  ASSERT_FALSE(sim::addressOnInterface(added)) << added << " is already on an interface";
+  {
+    const sim::LoopbackAddresses lo({kept, added});
+    ASSERT_TRUE(lo.missing().empty()) << lo.missing().front();
+    EXPECT_EQ(lo.added(), std::vector<std::string>{added});
+    EXPECT_TRUE(sim::addressOnInterface(added));
+  }
+  EXPECT_FALSE(sim::addressOnInterface(added)) << "left on lo";
+  EXPECT_TRUE(sim::addressOnInterface(kept)) << "removed an address it had not added";
 }
 
 TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
@@ -225,7 +264,7 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   // The stock camera stamps a frame when it gets round to a trigger (up to a slot late), so a
   // rare frame can be misplaced: at most 1 in 200.
   std::string detail;
-  const double complete = run(cfg, 40, 8, 200, &detail);
+  const double complete = run(cfg, 40, 8, 200, 200, &detail);
   for (pid_t p : cams)
     terminate(p);
   std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(),
