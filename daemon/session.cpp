@@ -51,22 +51,11 @@ std::string sessionNameProblem(const std::string& name) {
   return "";
 }
 
-CameraCounts read(const CameraCounters& c) {
-  return {c.completed.load(), c.missing_packets.load(), c.resends.load(),
-          c.timeouts.load(),  c.underruns.load(),       c.late.load(),
-          c.dropped.load(),   c.reconnects.load(),      c.malformed.load()};
-}
-
 Session::Session(const DaemonConfig& config, RigDevices* rig) : config_(config), rig_(rig) {}
 
 CameraCounts Session::cameraCounters(size_t i) const {
   if (i >= camera_counters_.size() || i >= counters_at_start_.size()) return {};
-  const CameraCounts now = read(*camera_counters_[i]), &t0 = counters_at_start_[i];
-  return {now.completed - t0.completed, now.missing_packets - t0.missing_packets,
-          now.resends - t0.resends,     now.timeouts - t0.timeouts,
-          now.underruns - t0.underruns, now.late - t0.late,
-          now.dropped - t0.dropped,     now.reconnects - t0.reconnects,
-          now.malformed - t0.malformed};
+  return since(read(*camera_counters_[i]), counters_at_start_[i]);
 }
 
 Session::~Session() {
@@ -585,7 +574,7 @@ std::vector<SessionLoss> Session::losses() const {
       const CameraCounts k = cameraCounters(i);
       std::string causes;
       for (const auto& [n, v] :
-           {std::pair{"timeouts", k.timeouts}, std::pair{"missing_packets", k.missing_packets},
+           {std::pair{"timeouts", k.timeouts}, std::pair{"incomplete", k.incomplete},
             std::pair{"underruns", k.underruns}, std::pair{"dropped", k.dropped},
             std::pair{"late", k.late}, std::pair{"malformed", k.malformed}})
         if (v > 0) causes += fmt::format("{}{} {}", causes.empty() ? "" : ", ", v, n);
@@ -696,6 +685,9 @@ nlohmann::json Session::manifest() const {
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraDevice& cam = *rig_->cameras[i];
     const CameraCounts k = cameraCounters(i);
+    json counters = json::object();
+    for (const auto& f : kCameraCounterFields)
+      counters[f.name] = k.*f.count;
     const CameraEntry& e = config_.cameras[i];
     cams.push_back(
         {{"name", e.config.name},
@@ -705,16 +697,7 @@ nlohmann::json Session::manifest() const {
          {"state", toString(cam.state())},
          {"pulses_sent", c.pulses},
          {"frames_received", assembler_ ? assembler_->framesMatched(static_cast<int>(i)) : 0},
-         {"counters",
-          {{"completed", k.completed},
-           {"missing_packets", k.missing_packets},
-           {"resends", k.resends},
-           {"timeouts", k.timeouts},
-           {"underruns", k.underruns},
-           {"late", k.late},
-           {"dropped", k.dropped},
-           {"reconnects", k.reconnects},
-           {"malformed", k.malformed}}}});
+         {"counters", counters}});
   }
   m["cameras"] = cams;
   m["files"] = {{"triggers", "triggers.csv"},

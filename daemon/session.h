@@ -61,14 +61,6 @@ struct SessionSpec {
   double duration_s = 0;  // planned length, 0: none (the caller stops it)
 };
 
-// A camera's counters (camera_device.h) as plain numbers: since the session started when
-// they come from Session::cameraCounters.
-struct CameraCounts {
-  uint64_t completed = 0, missing_packets = 0, resends = 0, timeouts = 0, underruns = 0, late = 0,
-           dropped = 0, reconnects = 0, malformed = 0;
-};
-CameraCounts read(const CameraCounters& c);
-
 // One live stage's time per frame set over the last sets it processed.
 struct StageLatency {
   std::string stage;

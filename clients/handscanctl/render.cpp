@@ -127,13 +127,13 @@ std::string renderStatus(const v1::Status& s) {
   o += line("drops", dropsText(s.drops()));
   if (s.cameras_size() == 0) return o;
   // Each camera's counters (the role is in `cameras`).
-  Table t({"camera", "state", "fps", "frames", "underrun", "timeout", "dropped", "late",
-           "miss-sets", "miss-pkt", "resend", "reconn"});
+  Table t({"camera", "state", "fps", "frames", "incompl", "timeout", "underrun", "dropped", "late",
+           "miss-sets", "pkt-miss", "resend-req", "resent", "reconn"});
   for (const auto& c : s.cameras())
     t.add({c.name(), cameraStateName(c.state()), fixed(c.fps(), 1), number(c.completed()),
-           number(c.underruns()), number(c.timeouts()), number(c.dropped()), number(c.late()),
-           number(c.missing_in_sets()), number(c.missing_packets()), number(c.resends()),
-           number(c.reconnects())});
+           number(c.incomplete()), number(c.timeouts()), number(c.underruns()), number(c.dropped()),
+           number(c.late()), number(c.missing_in_sets()), number(c.packets_missing()),
+           number(c.resend_requests()), number(c.packets_resent()), number(c.reconnects())});
   return o + "\n" + t.render();
 }
 

@@ -18,10 +18,12 @@
 //   handscan_camera_state{camera,role,state}       gauge 0/1, one series per state
 //   handscan_camera_fps{camera,role}               gauge, completed frames/s, last second
 //   handscan_camera_<status>_total{camera,role}    counters since the session started:
-//                                                  frames_completed, missing_packets, resends,
+//                                                  frames_completed, incomplete_frames,
 //                                                  timeouts, underruns, late_frames,
 //                                                  dropped_frames, reconnects, missing_in_sets,
-//                                                  malformed_frames
+//                                                  malformed_frames, packets_received,
+//                                                  packets_missing, resend_requests,
+//                                                  packets_resent
 //   handscan_assembler_pending_sets, handscan_graph_in_flight_sets   gauges
 //   handscan_stage_latency_seconds{stage,quantile} summary, quantile 0.5 and 0.99 over the
 //                                                  stage's window (the last 256 sets; _count)

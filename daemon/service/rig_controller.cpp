@@ -614,20 +614,23 @@ v1::Status RigController::status() const {
     cs->set_state(cameraStateOf(d.state()));
     cs->set_fps(fps[i]);
     cs->set_completed(k.completed);
-    cs->set_missing_packets(k.missing_packets);
-    cs->set_resends(k.resends);
+    cs->set_incomplete(k.incomplete);
     cs->set_timeouts(k.timeouts);
     cs->set_underruns(k.underruns);
     cs->set_late(k.late);
     cs->set_dropped(k.dropped);
     cs->set_reconnects(k.reconnects);
     cs->set_malformed(k.malformed);
+    cs->set_packets_received(k.packets_received);
+    cs->set_packets_missing(k.packets_missing);
+    cs->set_resend_requests(k.resend_requests);
+    cs->set_packets_resent(k.packets_resent);
     if (s && s->assembler()) {
       const uint64_t sets = c.complete + c.partial,
                      got = s->assembler()->framesMatched(static_cast<int>(i));
       cs->set_missing_in_sets(sets > got ? sets - got : 0);
     }
-    camera_drops += k.underruns + k.timeouts + k.dropped;
+    camera_drops += k.framesLost();
   }
   if (s && s->scheduler()) {
     const LatenessStats l = s->scheduler()->lateness();

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -270,6 +271,83 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(),
               100 * complete);
   EXPECT_GE(complete, 0.90) << detail;
+}
+
+// Packet loss injected at a known ratio (the stock fake camera's --gvsp-lost-ratio drops each
+// stream packet independently) is counted as it happened: the packets missing are
+// Binomial(packets sent, ratio), every frame that did not complete is counted under exactly one
+// cause, and the complete ones are Binomial(frames, (1 - ratio)^packets per frame). The stock
+// camera answers no resend request, so what Aravis asks for again never comes.
+TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
+  const auto addrs = sim::loopbackAddresses("127.0.0.40", 2);
+  if (!addresses(addrs)) GTEST_SKIP() << reason_;
+  if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
+  const double ratios[] = {0.01, 0.05};
+  std::vector<pid_t> cams;
+  for (size_t i = 0; i < addrs.size(); ++i)
+    cams.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
+                          std::to_string(static_cast<int>(ratios[i] * 1000))},
+                         dir_ / ("lossy" + std::to_string(i) + ".log")));
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  DaemonConfig cfg = softwareTriggered(addrs, "lossy_");
+  // 160×120 Mono8 in 1500-byte packets: 19200 bytes in blocks of 1500 - 20 (IP) - 8 (UDP) -
+  // 8 (GVSP) = 1464, 14 data packets, plus the leader and the trailer.
+  constexpr uint64_t kPacketsPerFrame = (19200 + 1463) / 1464 + 2;
+  for (auto& c : cfg.cameras) {
+    c.config.width = 160;
+    c.config.height = 120;
+    c.config.pixel_format = PixelFormat::kMono8;
+    c.config.packet_size = 1500;
+  }
+  cfg.storage_root = dir_ / "sessions";
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec;
+  spec.name = "lossy";
+  spec.frames = 200;
+  spec.rate_hz = 10;
+  spec.record = false;
+  s.start(spec);
+  s.waitTriggers(40000);
+  s.stop();
+  for (pid_t p : cams)
+    terminate(p);
+  const uint64_t pulses = s.counts().pulses;
+  ASSERT_EQ(pulses, 200u);
+  for (size_t i = 0; i < addrs.size(); ++i) {
+    const double p = ratios[i];
+    const CameraCounts k = read(rig->cameras[i]->counters());
+    const uint64_t began = k.completed + k.framesLost();
+    const double sent = static_cast<double>(pulses * kPacketsPerFrame);
+    // Four standard deviations either side: a false alarm about once in 16,000 runs.
+    const double mean = sent * p, sd = std::sqrt(sent * p * (1 - p));
+    const double q = std::pow(1 - p, static_cast<double>(kPacketsPerFrame));
+    const double whole = static_cast<double>(pulses) * q,
+                 whole_sd = std::sqrt(static_cast<double>(pulses) * q * (1 - q));
+    std::printf(
+        "%.0f%% packets lost: %llu frames, %llu complete (expected %.0f ± %.0f), %llu "
+        "incomplete, %llu timed out; packets %llu received, %llu missing (expected %.0f ± %.0f), "
+        "%llu asked for again, %llu resent\n",
+        100 * p, static_cast<unsigned long long>(pulses),
+        static_cast<unsigned long long>(k.completed), whole, whole_sd,
+        static_cast<unsigned long long>(k.incomplete), static_cast<unsigned long long>(k.timeouts),
+        static_cast<unsigned long long>(k.packets_received),
+        static_cast<unsigned long long>(k.packets_missing), mean, sd,
+        static_cast<unsigned long long>(k.resend_requests),
+        static_cast<unsigned long long>(k.packets_resent));
+    // Every frame the camera sent is complete or lost under one cause; the last may be cut
+    // short by stopping the stream, which counts it under none.
+    EXPECT_LE(began, pulses);
+    EXPECT_GE(began + 1, pulses) << "frames the camera sent, not counted";
+    EXPECT_NEAR(static_cast<double>(k.packets_missing), mean, 4 * sd);
+    EXPECT_NEAR(static_cast<double>(k.completed), whole, 4 * whole_sd + 1);
+    // What the link carried plus what it lost is what the camera sent (the last frame aside).
+    EXPECT_NEAR(static_cast<double>(k.packets_received + k.packets_missing), sent,
+                static_cast<double>(kPacketsPerFrame));
+    EXPECT_GT(k.resend_requests, 0u) << "Aravis asks for the missing packets again";
+    EXPECT_EQ(k.packets_resent, 0u) << "the stock fake camera resends nothing";
+    EXPECT_EQ(k.underruns + k.dropped + k.malformed, 0u);
+  }
 }
 
 TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {

@@ -9,10 +9,12 @@
 
 const HISTORY = 600;          // chart samples kept: 10 min at 1 per second
 const WARN_WINDOW_MS = 5000;  // a warning counter rising within this makes a camera WARN
-const WARN_COUNTERS = ['timeouts', 'underruns', 'late', 'dropped', 'missing_in_sets', 'malformed'];
-const TILE_DROPS = ['timeouts', 'underruns', 'dropped', 'malformed'];
-const CAMERA_COUNTERS = ['completed', 'missing_packets', 'resends', 'timeouts', 'underruns', 'late',
-  'dropped', 'reconnects', 'missing_in_sets', 'malformed'];
+const WARN_COUNTERS = ['incomplete', 'timeouts', 'underruns', 'late', 'dropped', 'missing_in_sets',
+  'malformed'];
+const TILE_DROPS = ['incomplete', 'timeouts', 'underruns', 'dropped', 'malformed'];
+const CAMERA_COUNTERS = ['completed', 'incomplete', 'timeouts', 'underruns', 'late', 'dropped',
+  'reconnects', 'missing_in_sets', 'malformed', 'packets_received', 'packets_missing',
+  'resend_requests', 'packets_resent'];
 const DROP_KEYS = ['camera', 'assembler', 'stage', 'store', 'subscriber'];
 const SESSION_COUNTERS = { triggers: 'triggers', complete: 'complete', partial: 'partial',
   processed: 'processed', recorded: 'recorded', 'store-dropped': 'store_dropped' };

@@ -153,6 +153,17 @@ void AravisCamera::warnSocketBuffers(const std::string& name, size_t payload) {
 
 void AravisCamera::startStream() {
   GError* e = nullptr;
+  // The packets a frame takes: its data in blocks of the packet size less the IP (20), UDP (8)
+  // and GVSP (8) headers, plus the leader and the trailer (GigE Vision 2.0, as Aravis counts).
+  // Set before the stream thread starts, which reads it.
+  packets_per_frame_ = 0;
+  if (arv_camera_is_gv_device(camera_)) {
+    const gint packet = arv_camera_gv_get_packet_size(camera_, nullptr);
+    if (packet > 36) {
+      const uint64_t block = static_cast<uint64_t>(packet) - 36;
+      packets_per_frame_ = (payload_ + block - 1) / block + 2;
+    }
+  }
   ArvStream* s = arv_camera_create_stream(
       camera_, reinterpret_cast<ArvStreamCallback>(&AravisCamera::streamCallback), this, &e);
   if (!s)
@@ -207,13 +218,26 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
   (void)buffer;
   const size_t index = reinterpret_cast<size_t>(arv_buffer_get_user_data(b));
   const ArvBufferStatus status = arv_buffer_get_status(b);
+  self->publish(readStream(self->stream_));
   if (status != ARV_BUFFER_STATUS_SUCCESS) {
-    if (status == ARV_BUFFER_STATUS_MISSING_PACKETS)
-      self->counters_.missing_packets++;
-    else if (status == ARV_BUFFER_STATUS_TIMEOUT)
-      self->counters_.timeouts++;
-    else
-      self->counters_.dropped++;
+    // Each frame lost under exactly one cause. A frame cut short by stopping the stream
+    // (aborted) belongs to no session any more and is not counted.
+    switch (status) {
+      case ARV_BUFFER_STATUS_MISSING_PACKETS:
+      case ARV_BUFFER_STATUS_WRONG_PACKET_ID:
+        self->counters_.incomplete++;
+        break;
+      case ARV_BUFFER_STATUS_TIMEOUT:
+        self->counters_.timeouts++;
+        break;
+      case ARV_BUFFER_STATUS_SIZE_MISMATCH:
+        self->counters_.malformed++;
+        break;
+      case ARV_BUFFER_STATUS_ABORTED:
+        break;
+      default:
+        self->counters_.dropped++;
+    }
     arv_stream_push_buffer(self->stream_, b);
     return;
   }
@@ -232,6 +256,7 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
   BufferRef ref = self->pool_->adopt(index);
   if (!ref) {  // cannot happen: the stream only holds buffers nobody borrows
     arv_stream_push_buffer(self->stream_, b);
+    self->own_underruns_++;
     self->counters_.underruns++;
     return;
   }
@@ -249,23 +274,43 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
   f.buffer = std::move(ref);
   self->counters_.completed++;
   self->sink_->onFrame(std::move(f));
-  if (++self->frames_since_stats_ >= 64) {
-    self->frames_since_stats_ = 0;
-    self->updateStatistics();
-  }
+}
+
+AravisCamera::StreamStats AravisCamera::readStream(ArvStream* stream) {
+  StreamStats t;
+  if (!stream) return t;
+  auto info = [stream](const char* name) {
+    return arv_stream_get_info_uint64_by_name(stream, name);
+  };
+  t.underruns = info("n_underruns");
+  if (!ARV_IS_GV_STREAM(stream)) return t;
+  t.closed = info("n_completed_buffers") + info("n_failures") + info("n_aborted");
+  t.received = info("n_received_packets");
+  // Duplicates, error packets and packets of no frame (late, or no buffer) land in none.
+  const uint64_t outside =
+      info("n_duplicated_packets") + info("n_error_packets") + info("n_ignored_packets");
+  t.in_frames = t.received > outside ? t.received - outside : 0;
+  t.resend_requests = info("n_resend_requests");
+  t.resent = info("n_resent_packets");
+  return t;
+}
+
+void AravisCamera::publish(const StreamStats& now) {
+  const StreamStats& e = earlier_;
+  counters_.underruns = e.underruns + now.underruns + own_underruns_.load();
+  counters_.packets_received = e.received + now.received;
+  counters_.resend_requests = e.resend_requests + now.resend_requests;
+  counters_.packets_resent = e.resent + now.resent;
+  // What the closed frames needed less what landed in frames: exact once the stream is
+  // stopped; while it runs, the open frame's packets make it short by at most one frame's.
+  const uint64_t needed = (e.closed + now.closed) * packets_per_frame_,
+                 got = e.in_frames + now.in_frames;
+  counters_.packets_missing = needed > got ? needed - got : 0;
 }
 
 void AravisCamera::updateStatistics() {
-  if (stream_ && ARV_IS_GV_STREAM(stream_)) {
-    guint64 resent = 0, missing = 0;
-    arv_gv_stream_get_statistics(ARV_GV_STREAM(stream_), &resent, &missing);
-    counters_.resends = resent;
-  }
-  if (stream_) {
-    guint64 completed = 0, failures = 0, underruns = 0;
-    arv_stream_get_statistics(stream_, &completed, &failures, &underruns);
-    counters_.underruns = underruns;
-  }
+  std::lock_guard<std::mutex> lock(stream_mutex_);
+  publish(readStream(stream_));
 }
 
 void AravisCamera::controlLost(void*, void* self_ptr) {
@@ -281,12 +326,24 @@ void AravisCamera::controlLost(void*, void* self_ptr) {
 void AravisCamera::stopStream() {
   if (camera_) arv_camera_stop_acquisition(camera_, nullptr);
   ArvStream* s;
+  StreamStats last;
   {
     std::lock_guard<std::mutex> lock(stream_mutex_);
     s = stream_;
+    last = readStream(s);
+    publish(last);
     stream_ = nullptr;
   }
-  if (s) g_object_unref(s);
+  if (!s) return;
+  g_object_unref(s);  // joins the stream thread
+  // The next stream's statistics start at 0: what this one counted carries on.
+  earlier_.closed += last.closed;
+  earlier_.in_frames += last.in_frames;
+  earlier_.received += last.received;
+  earlier_.resend_requests += last.resend_requests;
+  earlier_.resent += last.resent;
+  earlier_.underruns += last.underruns;
+  publish(StreamStats{});
 }
 
 void AravisCamera::reconnectLoop() {

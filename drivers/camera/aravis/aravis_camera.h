@@ -64,7 +64,19 @@ class AravisCamera : public CameraDevice {
   std::atomic<bool> reconnecting_{false};
   std::atomic<bool> quit_{false};
   std::thread reconnect_;
-  uint64_t frames_since_stats_ = 0;
+  // Aravis's stream statistics: those of the streams before this one (a reconnection starts a
+  // stream whose statistics start at 0; written only while no stream thread runs), and the
+  // packets a frame takes on the current one.
+  struct StreamStats {
+    uint64_t closed = 0;     // frames closed: completed, failed or aborted
+    uint64_t in_frames = 0;  // packets that landed in a frame
+    uint64_t received = 0, resend_requests = 0, resent = 0, underruns = 0;
+  };
+  static StreamStats readStream(ArvStream* stream);
+  void publish(const StreamStats& current);
+  StreamStats earlier_;
+  uint64_t packets_per_frame_ = 0;
+  std::atomic<uint64_t> own_underruns_{0};  // buffers the pool could not lend
 };
 
 }  // namespace handscan

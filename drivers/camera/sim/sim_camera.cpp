@@ -127,7 +127,9 @@ void SimCamera::deliver(const TriggerPulse& p) {
   next_frame_id_ = next_frame_id_ >= 65535 ? 1 : next_frame_id_ + 1;  // block id 0 is invalid
   std::uniform_real_distribution<double> u(0, 1);
   if (faults_.drop_probability > 0 && u(rng_) < faults_.drop_probability) {
+    // Lost on the simulated link, as a GigE frame that misses packets.
     injected_.injected_drops++;
+    counters_.incomplete++;
     dropped_seqs_.push_back(p.seq);
     return;
   }

@@ -185,7 +185,7 @@ v1::Status filledStatus() {
   c->set_state(v1::CAMERA_STATE_STREAMING);
   c->set_fps(29.5);
   c->set_completed(298);
-  c->set_missing_packets(17);
+  c->set_packets_missing(17);
   c = s.add_cameras();
   c->set_name("odd \"cam\" \\ 2\nx");
   c->set_role(v1::CAMERA_ROLE_SCANNER);
@@ -351,7 +351,7 @@ TEST(PrometheusText, EverySampleHasATypeAndUnitsAreSecondsAndBytes) {
   EXPECT_EQ(value("handscan_drops_total", {{"cause", "store"}}), 3);
   EXPECT_EQ(value("handscan_drops_total", {{"cause", "subscriber"}}), 11);
   EXPECT_EQ(value("handscan_camera_fps", {{"camera", "cam_07"}, {"role", "marker"}}), 29.5);
-  EXPECT_EQ(value("handscan_camera_missing_packets_total", {{"camera", "cam_07"}}), 17);
+  EXPECT_EQ(value("handscan_camera_packets_missing_total", {{"camera", "cam_07"}}), 17);
   EXPECT_EQ(value("handscan_camera_state", {{"camera", "cam_07"}, {"state", "streaming"}}), 1);
   EXPECT_EQ(value("handscan_camera_state", {{"camera", "cam_07"}, {"state", "lost"}}), 0);
   // Within 1 ns / 1 µs: µs and ms become seconds.
