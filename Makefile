@@ -7,6 +7,7 @@ ifeq ($(CI),true)
   CMAKE_FLAGS += -DHANDSCAN_WERROR=ON
 endif
 DEMO_DIR ?= /tmp/handscan-demo
+CRASH_LOOPS ?= 100
 
 TSAN_DIR ?= build-tsan
 TSAN_TESTS = tests/unit/daemon/daemon_test tests/integration/capture_test tests/unit/store/store_test
@@ -20,7 +21,7 @@ FUZZ_PARALLEL ?= 1
 FUZZ_TARGETS = fuzz_daemon_config fuzz_rig_yaml fuzz_hand_yaml fuzz_board_spec fuzz_record_header \
   fuzz_commit_log fuzz_session_folder fuzz_ply fuzz_npy fuzz_c3d fuzz_rpc
 
-.PHONY: all deps configure build test check tsan asan fuzz demo bench clean format
+.PHONY: all deps configure build test check crash-loop tsan asan fuzz demo bench clean format
 
 all: build
 
@@ -40,6 +41,14 @@ test: build
 # about a minute. `ctest -L integration` and `ctest -L slow` are the other two tiers.
 check: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) -L unit
+
+# The crash loop (issue 24, tests/integration/crash_loop_test.cpp): handscand on the sim rig
+# killed with SIGKILL at a random moment and restarted CRASH_LOOPS times, each recovered session
+# checked; ends with one line of figures. HANDSCAN_CRASH_SEED=S replays a run's kill moments.
+# About 5 s a kill (7.5 min for 100 on 2 cores); ctest runs the same test with 3.
+crash-loop: build
+	@HANDSCAN_CRASH_LOOPS=$(CRASH_LOOPS) $(BUILD_DIR)/tests/integration/crash_loop_test \
+	  --gtest_filter=CrashLoopTest.*:-CrashLoopTest.Inputs
 
 # The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for
 # it; Debian's uninstrumented libtbb is suppressed). Any report fails the run. The same clang

@@ -172,7 +172,7 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
     const std::string fp = p + "faults.";
     r.known(f, fp,
             {"drop", "corrupt", "seed", "lost_from", "lost_until", "stall_from", "stall_until",
-             "stall_ms"});
+             "stall_ms", "silent_from", "silent_until"});
     SimFaults& s = e.faults;
     s.drop_probability = r.number<double>(f, "drop", fp + "drop", s.drop_probability, 0, 1);
     s.corrupt_probability =
@@ -186,6 +186,10 @@ void readCamera(const Reader& r, const YAML::Node& n, const std::string& p, Came
     s.stall_until =
         r.number<int64_t>(f, "stall_until", fp + "stall_until", s.stall_until, -1, kMaxSeq);
     s.stall_ms = r.number<double>(f, "stall_ms", fp + "stall_ms", s.stall_ms, 0, 60000, "ms");
+    s.silent_from =
+        r.number<int64_t>(f, "silent_from", fp + "silent_from", s.silent_from, -1, kMaxSeq);
+    s.silent_until =
+        r.number<int64_t>(f, "silent_until", fp + "silent_until", s.silent_until, -1, kMaxSeq);
   }
 }
 
@@ -301,9 +305,9 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
   c.calibration = resolve(r.get<std::string>(root, "calibration", "calibration", ""));
   c.hand_model = resolve(r.get<std::string>(root, "hand_model", "hand_model", ""));
   if (const YAML::Node t = root["trigger"]) {
-    r.known(
-        t, "trigger.",
-        {"driver", "socket", "chip", "camera_line", "projector_line", "pulse_us", "active_low"});
+    r.known(t, "trigger.",
+            {"driver", "socket", "chip", "camera_line", "projector_line", "pulse_us", "active_low",
+             "cut_from", "cut_until"});
     c.trigger_driver = r.get<std::string>(t, "driver", "trigger.driver", c.trigger_driver);
     if (c.trigger_driver != "sim" && c.trigger_driver != "wire" && c.trigger_driver != "gpiod" &&
         c.trigger_driver != "software")
@@ -318,6 +322,14 @@ DaemonConfig readDaemonConfig(const fs::path& path) {
     c.gpiod.pulse_us =
         r.number<int>(t, "pulse_us", "trigger.pulse_us", c.gpiod.pulse_us, 1, 100000, "us");
     c.gpiod.active_low = r.get<bool>(t, "active_low", "trigger.active_low", c.gpiod.active_low);
+    // The sim line's fault: pulses of seqs [cut_from, cut_until) reach no camera.
+    constexpr int64_t kMaxSeq = int64_t{1} << 40;
+    c.sim_trigger_cut_from =
+        r.number<int64_t>(t, "cut_from", "trigger.cut_from", c.sim_trigger_cut_from, -1, kMaxSeq);
+    c.sim_trigger_cut_until = r.number<int64_t>(t, "cut_until", "trigger.cut_until",
+                                                c.sim_trigger_cut_until, -1, kMaxSeq);
+    if (c.trigger_driver != "sim" && (c.sim_trigger_cut_from >= 0 || c.sim_trigger_cut_until >= 0))
+      r.fail("trigger.cut_from", "a fault of the sim trigger line (driver: sim) only");
     if (c.trigger_driver == "gpiod" && c.gpiod.camera_line < 0)
       r.fail("trigger.camera_line", "required for the gpiod driver");
   }

@@ -57,6 +57,7 @@ struct DaemonConfig {
   // gpiod (real GPIO lines), software (TriggerSoftware to each camera over the network).
   std::string trigger_driver = "sim";
   std::string wire_socket = "/run/handscan/trigger.sock";
+  int64_t sim_trigger_cut_from = -1, sim_trigger_cut_until = -1;  // SimTriggerLine's fault
   GpiodOptions gpiod;
   ProjectorMode projector = ProjectorMode::kStrobed;
   int projector_every = 1;

@@ -73,7 +73,8 @@ std::unique_ptr<RigDevices> buildRig(DaemonConfig& cfg) {
   }
   if (cfg.trigger_driver == "sim") {
     if (!rig->sim_host) throw ConfigError(file + ": trigger.driver: sim needs sim cameras");
-    rig->trigger = std::make_unique<SimTriggerLine>(rig->sim_host.get());
+    rig->trigger = std::make_unique<SimTriggerLine>(rig->sim_host.get(), cfg.sim_trigger_cut_from,
+                                                    cfg.sim_trigger_cut_until);
   } else if (cfg.trigger_driver == "wire") {
     rig->trigger = std::make_unique<WireTriggerLine>(cfg.wire_socket);
   } else if (cfg.trigger_driver == "software") {

@@ -23,9 +23,10 @@ std::vector<UnfinishedSession> repairUnfinished(const fs::path& storage_root) {
     UnfinishedSession u;
     u.session = dir;
     try {
+      // No manifest but a store: killed while it started (repairSession writes one).
       const auto m = SessionManifest::read(dir);
-      if (!m || !isUnfinished(m->state())) continue;
-      u.state = m->stateName();
+      if (m && !isUnfinished(m->state())) continue;
+      u.state = m ? m->stateName() : "no manifest";
       u.report = repairSession(dir);
     } catch (const std::exception& ex) {
       u.error = ex.what();

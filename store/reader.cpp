@@ -252,6 +252,24 @@ SegmentScan scanSegments(const fs::path& session, const StoreLayout& layout, boo
   return out;
 }
 
+namespace {
+// Truncates `file` to its length when more than two pages are allocated past its end (a
+// killed writer's fallocate KEEP_SIZE reservation); returns the bytes given back.
+uint64_t releaseReservation(const fs::path& file) {
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd < 0) return 0;
+  uint64_t released = 0;
+  struct stat st {};
+  if (::fstat(fd, &st) == 0 &&
+      static_cast<uint64_t>(st.st_blocks) * 512 > static_cast<uint64_t>(st.st_size) + 4096 * 2) {
+    if (::ftruncate(fd, st.st_size) == 0)
+      released = static_cast<uint64_t>(st.st_blocks) * 512 - static_cast<uint64_t>(st.st_size);
+  }
+  ::close(fd);
+  return released;
+}
+}  // namespace
+
 RepairReport repairSession(const fs::path& session,
                            const std::function<void(size_t, size_t)>& progress) {
   RepairReport rep;
@@ -332,21 +350,13 @@ RepairReport repairSession(const fs::path& session,
     const uint64_t held = fs::file_size(session / "reserve.bin", ec);
     if (!ec && fs::remove(session / "reserve.bin", ec)) rep.released_bytes += held;
   }
-  // A killed writer left its segments' reservations (fallocate KEEP_SIZE) allocated past their
-  // ends: a truncate to each one's length gives them back to the disk.
+  // A killed writer left its segments' and its log's reservations (fallocate KEEP_SIZE)
+  // allocated past their ends: a truncate to each one's length gives them back to the disk.
   for (size_t c = 0; c < layout.cameras.size(); ++c)
     for (uint32_t k = 0;; ++k) {
       const fs::path seg = layout.segmentPath(session, c, k);
-      const int fd = ::open(seg.c_str(), O_WRONLY | O_CLOEXEC);
-      if (fd < 0) break;
-      struct stat st {};
-      if (::fstat(fd, &st) == 0 && static_cast<uint64_t>(st.st_blocks) * 512 >
-                                       static_cast<uint64_t>(st.st_size) + 4096 * 2) {
-        if (::ftruncate(fd, st.st_size) == 0)
-          rep.released_bytes +=
-              static_cast<uint64_t>(st.st_blocks) * 512 - static_cast<uint64_t>(st.st_size);
-      }
-      ::close(fd);
+      if (!fs::exists(seg)) break;
+      rep.released_bytes += releaseReservation(seg);
     }
   if (!added.empty() || !log.clean_end) {
     std::string text;
@@ -354,6 +364,8 @@ RepairReport repairSession(const fs::path& session,
       text += t + "\n";
     writeFileAtomic(session / "sets.jsonl", text + added);
     rep.log_rewritten = true;
+  } else {
+    rep.released_bytes += releaseReservation(session / "sets.jsonl");
   }
 
   std::optional<SessionManifest> manifest;
@@ -364,9 +376,20 @@ RepairReport repairSession(const fs::path& session,
     rep.problems.push_back(e.path().string() + ": unreadable, left as it is: " + e.why());
     return rep;
   }
-  if (manifest) {
+  const bool had_manifest = manifest.has_value();
+  if (!manifest) {
+    // Killed while the session started: its store was open, its first manifest not yet
+    // written. It gets one, so that it is listed, read and never taken for a live session.
+    nlohmann::json doc = {{"name", session.filename().string()},
+                          {"state", "starting"},
+                          {"note",
+                           "the recording process stopped before it wrote this session's "
+                           "manifest; repair wrote this one"}};
+    manifest.emplace(std::move(doc));
+  }
+  {
     nlohmann::json& m = manifest->json();
-    rep.previous_state = manifest->stateName();
+    rep.previous_state = had_manifest ? manifest->stateName() : "no manifest";
     const bool unfinished = isUnfinished(manifest->state());
     if (unfinished || rep.log_rewritten) {
       if (unfinished) manifest->setState(ManifestState::kInterrupted);

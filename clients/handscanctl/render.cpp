@@ -125,6 +125,9 @@ std::string renderStatus(const v1::Status& s) {
   if (s.store().roots_size() > 0) o += line("", freeText(s.store()));
   if (!s.store().failure().empty()) o += line("", "failure: " + s.store().failure());
   o += line("drops", dropsText(s.drops()));
+  if (!s.trigger_problem().empty()) o += line("problem", "trigger: " + s.trigger_problem());
+  for (const auto& c : s.cameras())
+    if (!c.problem().empty()) o += line("problem", c.name() + ": " + c.problem());
   if (s.cameras_size() == 0) return o;
   // Each camera's counters (the role is in `cameras`).
   Table t({"camera", "state", "fps", "frames", "incompl", "timeout", "underrun", "dropped", "late",

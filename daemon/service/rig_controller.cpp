@@ -221,12 +221,17 @@ void RigController::housekeeping(std::stop_token stop) {
     }
     if (stop.stop_requested()) break;
     housekeeping_beat_ns_ = monotonicNowNs();
-    CounterSample s{std::chrono::steady_clock::now(), {}};
-    for (const auto& c : rig_->cameras)
-      s.completed.push_back(c->counters().completed.load());
+    CounterSample s;
+    s.at = std::chrono::steady_clock::now();
+    for (const auto& c : rig_->cameras) {
+      s.cameras.push_back(read(c->counters()));
+      s.states.push_back(c->state());
+    }
     {
       MutexLock lock(state_mutex_);
+      if (shown_ && shown_->state() == SessionState::kRunning) s.pulses = shown_->counts().pulses;
       keepLastSeconds(samples_, std::move(s));
+      health_ = rigHealth(samples_, rig_->cameras.size());
     }
     checkTriggerLiveness();
     // A session ends by itself once its triggers are out, its time is up or its disk failed; on
@@ -592,10 +597,12 @@ v1::Status RigController::status() const {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count());
   std::shared_ptr<Session> s;
   std::vector<double> fps;
+  Health health;
   {
     MutexLock lock(state_mutex_);
     s = shown_;
     fps = camerasFps(samples_, rig_->cameras.size());
+    health = health_;
   }
   SessionCounts c;
   const bool running = s && s->state() == SessionState::kRunning;
@@ -604,6 +611,7 @@ v1::Status RigController::status() const {
     c = s->counts();
   }
   st.set_session_running(running);
+  st.set_trigger_problem(health.trigger);
   uint64_t camera_drops = 0;
   for (size_t i = 0; i < rig_->cameras.size(); ++i) {
     const CameraDevice& d = *rig_->cameras[i];
@@ -625,6 +633,7 @@ v1::Status RigController::status() const {
     cs->set_packets_missing(k.packets_missing);
     cs->set_resend_requests(k.resend_requests);
     cs->set_packets_resent(k.packets_resent);
+    if (i < health.cameras.size()) cs->set_problem(health.cameras[i]);
     if (s && s->assembler()) {
       const uint64_t sets = c.complete + c.partial,
                      got = s->assembler()->framesMatched(static_cast<int>(i));

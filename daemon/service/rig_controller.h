@@ -107,7 +107,8 @@ class RigController {
   // hold_'s holder, for status() (which never waits for control).
   std::string holder_shown_ ABSL_GUARDED_BY(state_mutex_);
   int64_t holder_since_shown_ ABSL_GUARDED_BY(state_mutex_) = 0;
-  std::deque<CounterSample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' completed, last 2 s
+  std::deque<CounterSample> samples_ ABSL_GUARDED_BY(state_mutex_);  // cameras' counters, last 2 s
+  Health health_ ABSL_GUARDED_BY(state_mutex_);                      // from samples_
 
   ResultBus results_;
   std::atomic<uint64_t> other_subscriber_drops_{0};

@@ -14,6 +14,13 @@ handscan_test(record_test integration SOURCES record_test.cpp
   DEFINES HANDSCAND_PATH="$<TARGET_FILE:handscand>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   DEPENDS handscand TIMEOUT 600 SERIAL INPUTS RecordTest.Inputs)
 
+# The crash loop (issue 24): handscand recording the sim rig, killed with SIGKILL at a random
+# moment and restarted, HANDSCAN_CRASH_LOOPS times (3 here; `make crash-loop` runs 100).
+handscan_test(crash_loop_test integration SOURCES crash_loop_test.cpp
+  LIBS handscan_sim handscan_store ${OpenCV_LIBS} GTest::gtest_main
+  DEFINES HANDSCAND_PATH="$<TARGET_FILE:handscand>" HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  DEPENDS handscand TIMEOUT 300 SERIAL INPUTS CrashLoopTest.Inputs)
+
 # handscand as a hostile user and machine would try it (bad names and configurations, lost
 # frames, SIGSTOP, SIGHUP, a full tmpfs): real daemons on synthetic sim cameras, seconds each.
 handscan_test(hostile_test integration SOURCES hostile_test.cpp

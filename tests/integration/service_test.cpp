@@ -883,6 +883,67 @@ TEST_F(ServiceTest, CheckPassesOnTheSimRigAndFailsForACameraThatDoesNotAnswer) {
   }
 }
 
+// Devices that misbehave, each at its own time in one 30 Hz session: a camera that hangs
+// (streams, answers control, sends nothing), one whose frames come 1.5 s late, one that reboots
+// (lost, then back), and a trigger line cut. Status names each one with its cause while it
+// lasts and nothing once it is over; the others' frames go on reaching their sets.
+TEST_F(ServiceTest, MisbehavingDevicesAreNamedInStatusWithTheirCause) {
+  cfg_.cameras_from_clip = false;
+  SimFaults& hung = cfg_.cameras[3].faults;
+  hung.silent_from = 60, hung.silent_until = 150;
+  SimFaults& slow = cfg_.cameras[7].faults;
+  slow.stall_from = 60, slow.stall_until = 150, slow.stall_ms = 1500;
+  SimFaults& reboots = cfg_.cameras[11].faults;
+  reboots.lost_from = 60, reboots.lost_until = 150;
+  cfg_.sim_trigger_cut_from = 270, cfg_.sim_trigger_cut_until = 360;
+  serve();
+  rig_->startSession("t", timed("faults", 30, 480));
+  // What Status said, by the session's pulse count when it said it.
+  struct Said {
+    uint64_t pulses;
+    std::string hung, slow, reboots, healthy, trigger;
+  };
+  std::vector<Said> said;
+  for (int i = 0; i < 400 && rig_->sessionRunning(); ++i) {
+    const v1::Status st = rig_->status();
+    said.push_back({st.session().triggers(), st.cameras(3).problem(), st.cameras(7).problem(),
+                    st.cameras(11).problem(), st.cameras(0).problem(), st.trigger_problem()});
+    std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_FALSE(rig_->sessionRunning()) << "the session did not end";
+  auto saidWhile = [&](uint64_t from, uint64_t until, std::string Said::*what,
+                       const std::string& words) {
+    for (const Said& x : said)
+      if (x.pulses >= from && x.pulses < until && (x.*what).find(words) != std::string::npos)
+        return true;
+    return false;
+  };
+  auto quietWhile = [&](uint64_t from, uint64_t until, std::string Said::*what) {
+    for (const Said& x : said)
+      if (x.pulses >= from && x.pulses < until && !(x.*what).empty()) return x.*what;
+    return std::string();
+  };
+  // Each named while it lasts (after the 3 pulses health judges by, within 2 s).
+  EXPECT_TRUE(saidWhile(70, 150, &Said::hung, "stalled")) << "the hung camera";
+  EXPECT_TRUE(saidWhile(70, 210, &Said::slow, "frames late")) << "the late camera";
+  EXPECT_TRUE(saidWhile(61, 150, &Said::reboots, "lost")) << "the rebooting camera";
+  EXPECT_TRUE(saidWhile(280, 360, &Said::trigger, "no camera answered")) << "the cut trigger";
+  // Nothing said of the others, nor of anyone once it is over (2 s of health window on).
+  EXPECT_EQ(quietWhile(0, 270, &Said::healthy), "") << "cam_00, while others failed";
+  EXPECT_EQ(quietWhile(0, 270, &Said::trigger), "") << "the trigger, while cameras failed";
+  EXPECT_EQ(quietWhile(240, 270, &Said::hung), "");
+  EXPECT_EQ(quietWhile(240, 270, &Said::reboots), "");
+  EXPECT_EQ(quietWhile(430, 480, &Said::trigger), "") << "after the cut";
+  EXPECT_EQ(quietWhile(430, 480, &Said::healthy), "") << "after the cut";
+  // The session went on with the others: every set but those of the cut has cam_00's frame.
+  const v1::Status end = rig_->status();
+  EXPECT_EQ(end.session().triggers(), 480u);
+  EXPECT_EQ(end.cameras(0).missing_in_sets(), 90u) << "the 90 pulses the cut line lost";
+  EXPECT_EQ(end.cameras(3).missing_in_sets(), 90u + 90u) << "hung, then cut";
+  EXPECT_GE(end.cameras(11).reconnects(), 1u);
+  EXPECT_GT(end.cameras(7).late(), 0u);
+}
+
 // The real daemon under a fake systemd: READY, watchdog pings, STOPPING, and SIGTERM drains a
 // running session.
 TEST_F(ServiceTest, TheDaemonNotifiesSystemdAndDrainsOnSigterm) {

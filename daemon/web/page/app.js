@@ -313,13 +313,32 @@ function updateCameras(s) {
       setText(t.nameEl, c.name);
     }
     t.state = grade(c, s, t, now);
+    if (c.problem && t.state === 'OK') t.state = 'WARN';
     if (t.div.dataset.state !== t.state) t.div.dataset.state = t.state;
+    if (t.div.title !== (c.problem || '')) t.div.title = c.problem || '';
     setText(t.fps, fix(c.fps, 1));
     setText(t.drops, sum(c, TILE_DROPS));
     setText(t.misses, int(c.missing_in_sets));
     if (RANK[t.state] > RANK[worst]) worst = t.state;
   });
+  updateProblems(s, cams);
   return worst;
+}
+
+// What the daemon says is wrong now: the trigger, then each camera, one line each.
+function updateProblems(s, cams) {
+  const lines = [];
+  if (s.trigger_problem) lines.push(`trigger: ${s.trigger_problem}`);
+  cams.forEach((c) => { if (c.problem) lines.push(`${c.name}: ${c.problem}`); });
+  const ul = $('problems');
+  const text = lines.join('\n');
+  if (ul.dataset.text === text) return;
+  ul.dataset.text = text;
+  ul.replaceChildren(...lines.map((l) => {
+    const li = document.createElement('li');
+    li.textContent = l;
+    return li;
+  }));
 }
 
 // Loads `url` off-screen and calls done(img) on success, fail() otherwise.

@@ -107,6 +107,7 @@ void SimCamera::expose(const TriggerPulse& p, int64_t* arrival_ns, bool* deliver
     next_frame_id_ = 1 + rng_() % 60000;
     reconnected_ = true;
   }
+  if (k >= faults_.silent_from && k < faults_.silent_until) return;  // hung: streams, sends nothing
   const double bytes =
       static_cast<double>(config_.width) * config_.height * bytesPerPixel(config_.pixel_format);
   const double bps = linkBitsPerSecond(host_->link());

@@ -33,6 +33,9 @@ struct SimFaults {
   // Frames of triggers [stall_from, stall_until) arrive `stall_ms` late.
   int64_t stall_from = -1, stall_until = -1;
   double stall_ms = 0;
+  // For triggers [silent_from, silent_until) the camera streams and answers control but sends
+  // nothing: a hung sensor or firmware, no error anywhere.
+  int64_t silent_from = -1, silent_until = -1;
 };
 
 struct SimCameraCounters {
@@ -118,15 +121,23 @@ class SimCameraHost {
   std::thread thread_;
 };
 
-// The in-process trigger wire: pulses go straight to a SimCameraHost.
+// The in-process trigger wire: pulses go straight to a SimCameraHost. Pulses of seqs
+// [cut_from, cut_until) are lost on it, as on a cut cable: the daemon sent them, no camera sees
+// them.
 class SimTriggerLine : public TriggerLine {
  public:
-  explicit SimTriggerLine(SimCameraHost* host) : host_(host) {}
-  void pulse(const TriggerPulse& p) override { host_->pulse(p); }
+  explicit SimTriggerLine(SimCameraHost* host, int64_t cut_from = -1, int64_t cut_until = -1)
+      : host_(host), cut_from_(cut_from), cut_until_(cut_until) {}
+  void pulse(const TriggerPulse& p) override {
+    const auto seq = static_cast<int64_t>(p.seq);
+    if (seq >= cut_from_ && seq < cut_until_) return;
+    host_->pulse(p);
+  }
   std::string describe() const override { return "sim (in-process)"; }
 
  private:
   SimCameraHost* host_;
+  int64_t cut_from_, cut_until_;
 };
 
 }  // namespace handscan

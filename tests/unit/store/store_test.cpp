@@ -436,6 +436,11 @@ TEST_F(StoreTest, RepairGivesBackAKilledWritersReservationsAndCorrectsTheRecorde
   EXPECT_GT(rep.released_bytes, 1u << 20);
   ASSERT_EQ(::stat(seg.c_str(), &st), 0);
   EXPECT_LE(static_cast<uint64_t>(st.st_blocks) * 512, static_cast<uint64_t>(st.st_size) + 8192);
+  // The log's reservation too, though every line was whole and it needed no rewrite.
+  EXPECT_FALSE(rep.log_rewritten);
+  ASSERT_EQ(::stat((dir_ / "sets.jsonl").c_str(), &st), 0);
+  EXPECT_LE(static_cast<uint64_t>(st.st_blocks) * 512, static_cast<uint64_t>(st.st_size) + 8192)
+      << "sets.jsonl still holds its reservation";
   std::ifstream mf(dir_ / "manifest.json");
   const auto m = nlohmann::json::parse(mf);
   EXPECT_EQ(m["state"], "interrupted");
@@ -594,8 +599,11 @@ TEST_F(StoreTest, RepairRefusesASessionThatIsBeingRecorded) {
 TEST_F(StoreTest, TheCatalogueRepairsOnlyWhatAPreviousDaemonLeftUnfinished) {
   const fs::path sessions = dir_ / "sessions";
   EXPECT_TRUE(sessionFolders(dir_).empty()) << "no sessions folder yet";
-  for (const char* name : {"a_done", "b_killed", "c_no_store", "d_bad"})
+  for (const char* name : {"a_done", "b_killed", "c_no_store", "d_bad", "e_killed_starting"})
     fs::create_directories(sessions / name);
+  // Killed as it started: the store open, no manifest written yet.
+  writeSession(sessions / "e_killed_starting", 1);
+  fs::remove(sessions / "e_killed_starting" / "manifest.json");
   writeSession(sessions / "b_killed", 4);
   std::ofstream(sessions / "b_killed" / "manifest.json") << R"({"state": "running", "name": "b"})";
   writeSession(sessions / "a_done", 3);
@@ -607,12 +615,19 @@ TEST_F(StoreTest, TheCatalogueRepairsOnlyWhatAPreviousDaemonLeftUnfinished) {
   std::ofstream(sessions / "notes.txt") << "not a session";
 
   const auto folders = sessionFolders(dir_);
-  ASSERT_EQ(folders.size(), 4u);
+  ASSERT_EQ(folders.size(), 5u);
   EXPECT_EQ(folders[0].filename(), "a_done");
   EXPECT_EQ(folders[3].filename(), "d_bad");
 
   const auto repaired = repairUnfinished(dir_);
-  ASSERT_EQ(repaired.size(), 2u);
+  ASSERT_EQ(repaired.size(), 3u);
+  EXPECT_EQ(repaired[2].session.filename(), "e_killed_starting");
+  EXPECT_EQ(repaired[2].state, "no manifest");
+  EXPECT_EQ(repaired[2].error, "");
+  const auto e = SessionManifest::read(sessions / "e_killed_starting");
+  ASSERT_TRUE(e) << "repair writes the manifest the killed daemon had not";
+  EXPECT_EQ(e->stateName(), "interrupted");
+  EXPECT_EQ(e->json()["repair"]["previous_state"], "no manifest");
   EXPECT_EQ(repaired[0].session.filename(), "b_killed");
   EXPECT_EQ(repaired[0].state, "running");
   EXPECT_EQ(repaired[0].error, "");
