@@ -21,7 +21,7 @@ FUZZ_PARALLEL ?= 1
 FUZZ_TARGETS = fuzz_daemon_config fuzz_rig_yaml fuzz_hand_yaml fuzz_board_spec fuzz_record_header \
   fuzz_commit_log fuzz_session_folder fuzz_ply fuzz_npy fuzz_c3d fuzz_rpc
 
-.PHONY: all deps configure build test check crash-loop tsan asan fuzz demo bench clean format
+.PHONY: all deps configure build test check crash-loop soak tsan asan fuzz demo bench clean format
 
 all: build
 
@@ -49,6 +49,13 @@ check: build
 crash-loop: build
 	@HANDSCAN_CRASH_LOOPS=$(CRASH_LOOPS) $(BUILD_DIR)/tests/integration/crash_loop_test \
 	  --gtest_filter=CrashLoopTest.*:-CrashLoopTest.Inputs
+
+# The soak (issue 24, tests/load/soak.py): 39 sim cameras recording at 30 Hz for SOAK_MINUTES
+# with two web viewers and a results watcher; samples, a plot and a verdict in SOAK_OUT.
+SOAK_MINUTES ?= 30
+SOAK_OUT ?= /tmp/handscan-soak
+soak: build
+	@./tests/load/soak.py --build $(BUILD_DIR) --minutes $(SOAK_MINUTES) --out $(SOAK_OUT)
 
 # The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for
 # it; Debian's uninstrumented libtbb is suppressed). Any report fails the run. The same clang
