@@ -8,11 +8,13 @@
 #include <tbb/parallel_for.h>
 
 #include <chrono>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #ifdef __SSE2__
 #include <emmintrin.h>
 #endif
 
+#include "daemon/service/result_encoding.h"
 #include "processing/markers/marker_pipeline.h"
 #include "processing/oneshot/cross_check.h"
 #include "processing/oneshot/decode.h"
@@ -234,6 +236,53 @@ BENCHMARK(BM_OneshotSetWithCrossCheck)
     ->Iterations(4)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+
+// The web page's camera grid (docs/web.md) for one refresh of the 39 rendered views: the
+// page's way, one JPEG per camera 160 px wide at quality 70 (the service's encodePreview, with
+// its demosaic and resize), beside one composite JPEG of the same 39 thumbnails in an 8 × 5
+// grid. Counters: the bytes a viewer fetches per refresh, each way.
+void BM_CameraGridPerCameraJpegs(benchmark::State& state) {
+  const auto& views = scene().allViews();
+  size_t bytes = 0;
+  for (auto _ : state) {
+    bytes = 0;
+    for (const cv::Mat& v : views) {
+      Session::LatestFrame f;
+      f.pixels.assign(v.data, v.data + v.total());
+      f.width = v.cols;
+      f.height = v.rows;
+      bytes += service::encodePreview(f, 70, 160).jpeg().size();
+    }
+  }
+  state.counters["bytes_per_refresh"] = static_cast<double>(bytes);
+  state.counters["bytes_per_camera"] =
+      static_cast<double>(bytes) / static_cast<double>(views.size());
+}
+BENCHMARK(BM_CameraGridPerCameraJpegs)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_CameraGridCompositeJpeg(benchmark::State& state) {
+  const auto& views = scene().allViews();
+  constexpr int kColumns = 8, kWidth = 160;
+  const int h = views.front().rows * kWidth / views.front().cols;
+  const int rows = static_cast<int>((views.size() + kColumns - 1) / kColumns);
+  size_t bytes = 0;
+  for (auto _ : state) {
+    cv::Mat grid(rows * h, kColumns * kWidth, CV_8UC3, cv::Scalar::all(0)), bgr;
+    for (size_t c = 0; c < views.size(); ++c) {
+      cv::cvtColor(views[c], bgr, cv::COLOR_BayerBG2BGR);
+      const int i = static_cast<int>(c);
+      cv::resize(bgr, grid(cv::Rect(i % kColumns * kWidth, i / kColumns * h, kWidth, h)),
+                 cv::Size(kWidth, h), 0, 0, cv::INTER_AREA);
+    }
+    std::vector<uchar> jpeg;
+    cv::imencode(".jpg", grid, jpeg, {cv::IMWRITE_JPEG_QUALITY, 70});
+    bytes = jpeg.size();
+  }
+  state.counters["bytes_per_refresh"] = static_cast<double>(bytes);
+  state.counters["bytes_per_camera"] =
+      static_cast<double>(bytes) / static_cast<double>(views.size());
+}
+BENCHMARK(BM_CameraGridCompositeJpeg)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace handscan::sim
