@@ -213,6 +213,8 @@ int runRatetest(Connection& conn, Io& io, const RatetestOptions& o) {
     req.set_rate_hz(rates[i]);
     req.set_duration_s(o.hold_s);
     req.set_transient(true);
+    // The daemon groups the sweep's steps by it (its web page plots the last sweep).
+    (*req.mutable_metadata())["ratetest"] = stamp;
     for (const auto& st : o.stages)
       req.add_stages(st);
     conn.call(conn.control(), &v1::Control::Stub::StartSession, req);

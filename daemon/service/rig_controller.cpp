@@ -366,6 +366,11 @@ v1::SessionInfo RigController::startSession(const std::string& who,
   {
     MutexLock l(state_mutex_);
     old = std::exchange(shown_, s);
+    if (old && shown_transient_) {
+      transient_done_.push_back(infoOf(*old));
+      if (transient_done_.size() > 256) transient_done_.pop_front();
+    }
+    shown_transient_ = q.transient();
   }
   // `old` (stopped long ago) goes once readers let go, outside the state lock.
   spdlog::info("control: {} started session {}", who, spec.name);
@@ -563,6 +568,25 @@ v1::SessionInfo RigController::session(const std::string& name) const {
   if (auto i = infoFromManifest(config_.storage_root / "sessions" / name)) return *i;
   throw ServiceError(ErrorCode::kNotFound, "name: no session '" + name + "' in " +
                                                (config_.storage_root / "sessions").string());
+}
+
+v1::ListSessionsReply RigController::lastRatetest() const {
+  std::vector<v1::SessionInfo> all;
+  {
+    MutexLock lock(state_mutex_);
+    all.assign(transient_done_.begin(), transient_done_.end());
+    if (shown_ && shown_transient_) all.push_back(infoOf(*shown_));
+  }
+  v1::ListSessionsReply r;
+  std::string sweep;
+  for (auto it = all.rbegin(); it != all.rend() && sweep.empty(); ++it)
+    if (const auto m = it->metadata().find("ratetest"); m != it->metadata().end())
+      sweep = m->second;
+  if (sweep.empty()) return r;
+  for (const auto& i : all)
+    if (const auto m = i.metadata().find("ratetest"); m != i.metadata().end() && m->second == sweep)
+      *r.add_sessions() = i;
+  return r;
 }
 
 std::string RigController::sessionName() const {

@@ -57,6 +57,10 @@ class RigController {
   v1::SetCameraSettingsReply setCameraSettings(const std::string& who,
                                                const v1::SetCameraSettingsRequest& request);
   v1::ListSessionsReply listSessions() const;
+  // The steps of the newest rate test (`handscanctl ratetest`: transient sessions whose
+  // metadata `ratetest` names the sweep), in the order they ran; empty when none ran since the
+  // daemon started.
+  v1::ListSessionsReply lastRatetest() const;
   v1::SessionInfo session(const std::string& name) const;
   v1::CheckReport check(const std::string& who, const v1::CheckRequest& request);
 
@@ -102,6 +106,9 @@ class RigController {
   ControlHold hold_ ABSL_GUARDED_BY(control_mutex_);
 
   mutable Mutex state_mutex_;  // what status() reads without waiting for a control call
+  // Transient sessions that ended, newest last (at most 256), and whether shown_ is one.
+  std::deque<v1::SessionInfo> transient_done_ ABSL_GUARDED_BY(state_mutex_);
+  bool shown_transient_ ABSL_GUARDED_BY(state_mutex_) = false;
   // session_ once started: readers never see one starting.
   std::shared_ptr<Session> shown_ ABSL_GUARDED_BY(state_mutex_);
   // hold_'s holder, for status() (which never waits for control).

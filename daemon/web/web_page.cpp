@@ -375,6 +375,12 @@ void WebPage::routes() {
     if (!authorised(req, res, &w)) return;
     res.set_content(toJson(rig_.listSessions()), kJson);
   });
+  // The steps of the newest rate test the daemon ran (handscanctl ratetest), as /api/sessions.
+  s.Get("/api/ratetest", [this](const httplib::Request& req, httplib::Response& res) {
+    SignedIn w;
+    if (!authorised(req, res, &w)) return;
+    res.set_content(toJson(rig_.lastRatetest()), kJson);
+  });
   s.Get(R"(/api/(thumb|camera)/(\d{1,4}))",
         [this](const httplib::Request& req, httplib::Response& res) {
           SignedIn w;

@@ -133,7 +133,7 @@ class WebSecurity(unittest.TestCase):
 
     def test_without_a_cookie_every_data_url_is_401_and_the_page_sends_to_sign_in(self):
         for path in ("/api/me", "/api/status", "/api/events", "/api/sessions", "/api/thumb/0",
-                     "/api/camera/0", "/api/rig", "/api/mesh"):
+                     "/api/camera/0", "/api/rig", "/api/mesh", "/api/ratetest"):
             r, _ = self.daemon.request("GET", path)
             self.assertEqual(r.status, 401, path)
         r, _ = self.daemon.request("GET", "/api/status", headers={"Cookie": "hs_session=" + "0" * 64})
@@ -143,6 +143,29 @@ class WebSecurity(unittest.TestCase):
         r, body = self.daemon.request("GET", "/login")
         self.assertEqual(r.status, 200)
         self.assertIn(b'name="token"', body)
+
+    def test_the_last_rate_test_is_what_handscanctl_ratetest_ran(self):
+        cookie, _ = self.daemon.sign_in(self.tokens["alice"])
+        bob = os.path.join(self.tmp, "cred", "tokens.d", "bob.token")
+        out = subprocess.run([HANDSCANCTL, "--target", "unix:" + self.daemon.socket, "--token-file", bob,
+                              "--json", "ratetest", "--from", "10", "--to", "20", "--step", "10",
+                              "--hold", "1", "--settle", "0", "--all"],
+                             capture_output=True, text=True, timeout=120)
+        self.assertIn(out.returncode, (0, 1), out.stderr)
+        ran = json.loads(out.stdout)["steps"]
+        r, body = self.daemon.request("GET", "/api/ratetest", headers={"Cookie": cookie})
+        self.assertEqual(r.status, 200)
+        shown = json.loads(body)["sessions"]
+        self.assertEqual([s["name"] for s in shown], [s["session"] for s in ran])
+        self.assertEqual([s["rate_hz"] for s in shown], [10, 20])
+        for page_step, ctl_step in zip(shown, ran):
+            self.assertEqual(int(page_step["triggers"]), ctl_step["triggers"], page_step["name"])
+            self.assertEqual(int(page_step.get("complete", 0)), ctl_step["complete"], page_step["name"])
+        # A later session that is not a rate test changes nothing on the page's plot.
+        self.daemon.ctl(bob, "session", "start", "--name", "after", "--rate", "10", "--frames", "3")
+        time.sleep(1)
+        _, again = self.daemon.request("GET", "/api/ratetest", headers={"Cookie": cookie})
+        self.assertEqual([s["name"] for s in json.loads(again)["sessions"]], [s["session"] for s in ran])
 
     def test_the_cookie_is_httponly_and_samesite_strict_and_the_token_goes_in_no_url(self):
         r, _ = self.daemon.request("POST", "/login", urllib.parse.urlencode({"token": self.tokens["alice"]}),

@@ -1,7 +1,7 @@
 /* handscand monitoring page: fills index.html from the daemon, live.
  * Endpoints (same origin): GET /api/me (401: go to /login), GET /api/events (Server-Sent Events,
  * one Status JSON per message), GET /api/thumb/<i> and GET /api/camera/<i> (JPEG, 503 before the
- * first frame), GET /api/sessions (every 10 s), POST /api/control/{start,stop,rate,trigger}
+ * first frame), GET /api/sessions and GET /api/ratetest (every 10 s), POST /api/control/{start,stop,rate,trigger}
  * (operators only) and POST /logout, both with the X-CSRF-Token header.
  * The JSON is protobuf's mapping: 64-bit counters arrive as strings and are shown verbatim.
  * Chart.js (window.Chart, from /chart.js) is optional. No inline styles (CSP). ASCII only. */
@@ -128,6 +128,8 @@ async function init() {
   connect();
   loadSessions();
   setInterval(loadSessions, 10000);
+  loadRatetest();
+  setInterval(loadRatetest, 10000);
   setInterval(refreshThumbs, 500);
   setInterval(refreshDetailImage, 1000);
   setInterval(sample, 1000);
@@ -598,6 +600,54 @@ async function loadSessions() {
   });
   if (!rows.length) rows.push(el('tr', {}, el('td', { colspan: '8', class: 'note', text: 'no sessions' })));
   $('sessions').tBodies[0].replaceChildren(...rows);
+}
+
+// --------------------------------------------------------------------------------- rate test
+
+let ratetestChart = null;
+
+// The newest rate test's steps (GET /api/ratetest): per step its rate, the sets it completed
+// and those it lost (partial, dropped by the store, deadlines missed), as a table and a plot.
+async function loadRatetest() {
+  let data;
+  try {
+    const res = await fetch('/api/ratetest', { credentials: 'same-origin', cache: 'no-store' });
+    if (res.status === 401) { location.replace('/login'); return; }
+    if (!res.ok) return;
+    data = await res.json();
+  } catch (e) {
+    return;  // try again in 10 s
+  }
+  const steps = (data && Array.isArray(data.sessions)) ? data.sessions : [];
+  $('ratetest-note').hidden = steps.length > 0;
+  setText('ratetest-name', steps.length ? (steps[0].metadata || {}).ratetest || '' : '');
+  const lost = (x) => Number(x.partial || 0) + Number(x.store_dropped || 0) + Number(x.missed_deadlines || 0);
+  const td = (text, cls) => el('td', cls ? { class: cls, text } : { text });
+  $('ratetest').tBodies[0].replaceChildren(...steps.map((x) => el('tr', { class: lost(x) ? 'lost' : '' },
+    td(fix(x.rate_hz, 1), 'n'), td(enumName(x.state, 'SESSION_STATE_')), td(int(x.triggers), 'n'),
+    td(int(x.complete), 'n'), td(int(x.partial), 'n'), td(int(x.store_dropped), 'n'),
+    td(int(x.missed_deadlines), 'n'), td(String(lost(x)), 'n'))));
+  document.body.dataset.ratetestSteps = String(steps.length);
+  if (!window.Chart) return;
+  const labels = steps.map((x) => fix(x.rate_hz, 1));
+  const complete = steps.map((x) => Number(x.complete || 0));
+  const lostSets = steps.map(lost);
+  if (!ratetestChart) {
+    ratetestChart = new window.Chart($('chart-ratetest'), {
+      type: 'bar',
+      data: { labels, datasets: [
+        { label: 'complete sets', data: complete, backgroundColor: COLORS[2] },
+        { label: 'sets lost', data: lostSets, backgroundColor: COLORS[1] }] },
+      options: { animation: false, responsive: true, maintainAspectRatio: false,
+        plugins: { legend: { labels: { boxWidth: 10 } } },
+        scales: { x: { title: { display: true, text: 'trigger rate (Hz)' } }, y: { beginAtZero: true } } },
+    });
+  } else {
+    ratetestChart.data.labels = labels;
+    ratetestChart.data.datasets[0].data = complete;
+    ratetestChart.data.datasets[1].data = lostSets;
+    ratetestChart.update();
+  }
 }
 
 // ------------------------------------------------------------------------- operator controls
