@@ -64,7 +64,6 @@ struct SessionStore::Root {
   std::map<size_t, Segment> segments;  // the open segment per camera
   uint8_t* block = nullptr;            // aligned staging for one record
   size_t block_bytes = 0;
-  int64_t last_sync_ns = 0;
   // Shared.
   std::atomic<uint64_t> bytes_written{0};
   std::atomic<bool> failed{false};
@@ -136,9 +135,9 @@ SessionStore::SessionStore(StoreOptions options) : options_(std::move(options)) 
   if (log_fd_ < 0) throw StoreError(log.string() + ": cannot create: " + errnoText(errno));
   reserveLog();
   opened_ns_ = monotonicNowNs();
+  last_sync_ns_ = opened_ns_;
   for (auto& r : roots_) {
     Root* root = r.get();
-    root->last_sync_ns = opened_ns_;
     root->thread = std::thread([this, root] {
       pthread_setname_np(pthread_self(), ("store-w" + std::to_string(root->index)).c_str());
       writeLoop(*root);
@@ -268,17 +267,7 @@ void SessionStore::writeLoop(Root& root) {
     }
     const int64_t t0 = threadCpuNs();
     writeItem(root, item);
-    const int64_t now = monotonicNowNs();
-    if (options_.sync_interval_ms > 0 && !root.failed &&
-        now - root.last_sync_ns > static_cast<int64_t>(options_.sync_interval_ms) * 1000000) {
-      for (auto& [c, s] : root.segments)
-        ::fdatasync(s.fd);
-      {
-        MutexLock lock(commit_mutex_);
-        if (log_fd_ >= 0) ::fdatasync(log_fd_);
-      }
-      root.last_sync_ns = now;
-    }
+    if (!root.failed) syncIfDue();
     write_cpu_ns_ += threadCpuNs() - t0;
   }
   for (auto& [c, s] : root.segments) {
@@ -286,9 +275,36 @@ void SessionStore::writeLoop(Root& root) {
     if (::ftruncate(s.fd, static_cast<off_t>(s.size)) != 0 && !root.failed)
       failRoot(root, s.path.string() + ": truncate: " + errnoText(errno));
     ::fdatasync(s.fd);
+    untrackSegment(s.fd);
     ::close(s.fd);
   }
   root.segments.clear();
+}
+
+void SessionStore::syncIfDue() {
+  if (options_.sync_interval_ms <= 0) return;
+  const int64_t period = static_cast<int64_t>(options_.sync_interval_ms) * 1000000;
+  if (monotonicNowNs() - last_sync_ns_.load() <= period) return;
+  // Under the commit lock: no line joins the log between the segments' sync and the log's, and
+  // every record of a line already there was written before it (recordDone), to a segment in
+  // segment_fds_ or to one synced when it closed. Another writer may have synced meanwhile.
+  MutexLock lock(commit_mutex_);
+  const int64_t now = monotonicNowNs();
+  if (now - last_sync_ns_.load() <= period) return;
+  for (const int fd : segment_fds_)
+    ::fdatasync(fd);
+  if (log_fd_ >= 0) ::fdatasync(log_fd_);
+  last_sync_ns_ = now;
+}
+
+void SessionStore::trackSegment(int fd) {
+  MutexLock lock(commit_mutex_);
+  segment_fds_.insert(fd);
+}
+
+void SessionStore::untrackSegment(int fd) {
+  MutexLock lock(commit_mutex_);
+  segment_fds_.erase(fd);
 }
 
 void SessionStore::writeItem(Root& root, Item& item) {
@@ -343,6 +359,7 @@ void SessionStore::writeItem(Root& root, Item& item) {
       return done(false);
     }
     ::fdatasync(s.fd);
+    untrackSegment(s.fd);
     ::close(s.fd);
     const uint32_t next = s.index + 1;
     s = Segment{};
@@ -361,6 +378,7 @@ void SessionStore::writeItem(Root& root, Item& item) {
       failRoot(root, s.path.string() + ": cannot create: " + errnoText(errno));
       return done(false);
     }
+    trackSegment(s.fd);
     root.direct_in_use = s.direct;
   }
   if (root.preallocate > 0 && s.size + rb > s.allocated) {
@@ -401,6 +419,8 @@ void SessionStore::writeItem(Root& root, Item& item) {
       // The filesystem refused this O_DIRECT write after all: go on buffered.
       const int fd = ::open(s.path.c_str(), O_WRONLY | O_CLOEXEC);
       if (fd >= 0) {
+        trackSegment(fd);
+        untrackSegment(s.fd);
         ::close(s.fd);
         s.fd = fd;
         s.direct = false;

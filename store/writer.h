@@ -18,10 +18,11 @@
 // kernel lets go when the process dies), so repair never touches a session being recorded.
 //
 // Durability: kill -9 of the process keeps whatever write() took (the page cache belongs to the
-// kernel). Power loss keeps what was synced: every `sync_interval_ms` each writer fdatasyncs its
-// segments, then the commit log is synced, so a synced line's records were synced before it;
-// `finish()` syncs everything. A full disk fails its root: the records in flight there and every
-// later set are dropped and counted, and failure() names the root.
+// kernel). Power loss keeps what was synced: every `sync_interval_ms` one writer, holding the
+// commit lock, fdatasyncs every open segment of every writer and then the commit log, so a
+// synced line's records were synced before it (tests/unit/store/power_cut_test.cpp); a segment
+// is synced before it closes; `finish()` syncs everything. A full disk fails its root: the records
+// in flight there and every later set are dropped and counted, and failure() names the root.
 #pragma once
 
 #include <atomic>
@@ -32,6 +33,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -132,6 +134,11 @@ class SessionStore {
   bool commit(const SetLine& line, bool recorded, const std::string& cause);
   void reserveLog() ABSL_EXCLUSIVE_LOCKS_REQUIRED(commit_mutex_);
   void failRoot(Root& root, const std::string& why);
+  // The store-wide sync, when `sync_interval_ms` has passed since the last one.
+  void syncIfDue();
+  // A segment's fd joins or leaves the set the store-wide sync covers (leave before close()).
+  void trackSegment(int fd);
+  void untrackSegment(int fd);
   Root& writerOf(size_t camera);  // the writer thread of a camera
   void release(uint64_t bytes);
 
@@ -166,6 +173,9 @@ class SessionStore {
   std::map<uint64_t, SetFate> fates_ ABSL_GUARDED_BY(commit_mutex_);
   std::string failure_ ABSL_GUARDED_BY(commit_mutex_);
   bool finished_ ABSL_GUARDED_BY(commit_mutex_) = false;
+  // Every open segment of every writer: what the store-wide sync flushes before the log.
+  std::set<int> segment_fds_ ABSL_GUARDED_BY(commit_mutex_);
+  std::atomic<int64_t> last_sync_ns_{0};
 };
 
 }  // namespace handscan::store
