@@ -105,7 +105,10 @@ void TriggerScheduler::run() {
     sched_param sp{};
     sp.sched_priority = 80;
     const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
-    const int ml = mlockall(MCL_CURRENT | MCL_FUTURE);
+    // The pages the process has touched stay in memory, and so do those it touches later, as
+    // they are touched (MCL_ONFAULT): without it every thread's whole 8 MB stack, and every
+    // mapping, would be made resident and locked at once (8 MB for each open stream's thread).
+    const int ml = mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT);
     realtime_ = rc == 0;
     if (rc != 0)
       spdlog::info("trigger: SCHED_FIFO not permitted ({}); timing with SCHED_OTHER",

@@ -164,7 +164,8 @@ int cameraIndexOf(const std::vector<std::string>& names, const std::string& name
   const auto [end, ec] = std::from_chars(name.data(), name.data() + name.size(), i);
   if (!name.empty() && ec == std::errc() && end == name.data() + name.size() && i < names.size())
     return static_cast<int>(i);
-  invalid(field, "no camera '" + name + "' in the rig (" + std::to_string(names.size()) +
+  invalid(field, "no camera '" + printable(name, 64) + "' in the rig (" +
+                     std::to_string(names.size()) +
                      " cameras: " + (names.empty() ? "" : names.front()) + " … " +
                      (names.empty() ? "" : names.back()) + ")");
 }

@@ -566,7 +566,7 @@ v1::SessionInfo RigController::session(const std::string& name) const {
   if (name.find('/') != std::string::npos || name == "." || name == "..")
     invalid("name", "not a session name (got '" + printable(name, 64) + "')");
   if (auto i = infoFromManifest(config_.storage_root / "sessions" / name)) return *i;
-  throw ServiceError(ErrorCode::kNotFound, "name: no session '" + name + "' in " +
+  throw ServiceError(ErrorCode::kNotFound, "name: no session '" + printable(name, 64) + "' in " +
                                                (config_.storage_root / "sessions").string());
 }
 

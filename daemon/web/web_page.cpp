@@ -6,6 +6,8 @@
 #include <sys/socket.h>
 
 #include <cerrno>
+#include <charconv>
+#include <cstdint>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -24,6 +26,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr const char* kCookie = "hs_session";
 constexpr const char* kJson = "application/json";
+constexpr uint64_t kMaxBody = 64 * 1024;  // bytes of a request body
 
 std::string toJson(const google::protobuf::Message& m) {
   google::protobuf::util::JsonPrintOptions o;
@@ -160,14 +163,15 @@ WebPage::WebPage(service::RigController& rig, WebOptions options, TokenSource to
     thumbs_.push_back(std::make_unique<Preview>());
     fulls_.push_back(std::make_unique<Preview>());
   }
-  // Each event stream holds a thread while it is open: room for every viewer and for the
-  // page's other requests besides.
-  const int threads = options_.max_viewers + 16;
+  // Each connection holds a thread while it is open (an event stream for as long as it is
+  // watched): room for every viewer, and for connections that say nothing besides. A client
+  // that opens connections and sends nothing holds a thread each for the 2 s read timeout.
+  const int threads = options_.max_viewers + 96;
   server_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
-  server_->set_read_timeout(5, 0);
+  server_->set_read_timeout(2, 0);
   server_->set_write_timeout(2, 0);  // a viewer that stops reading is dropped after 2 s
-  server_->set_keep_alive_timeout(5);
-  server_->set_payload_max_length(64 * 1024);
+  server_->set_keep_alive_timeout(2);
+  server_->set_payload_max_length(kMaxBody);
   server_->set_socket_options([](socket_t sock) {
     const int yes = 1;
     setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
@@ -258,6 +262,24 @@ bool WebPage::mayControl(const httplib::Request& req, httplib::Response& res, Si
 
 void WebPage::routes() {
   auto& s = *server_;
+  // Before any body is read: one that is too long, or of no stated length, is refused at once
+  // and the connection closed. (The server would otherwise read a too-long body to its end
+  // before refusing it, and a client sending a byte a second would hold its thread for ever.)
+  s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (req.method != "POST" && req.method != "PUT" && req.method != "PATCH")
+      return httplib::Server::HandlerResponse::Unhandled;
+    const std::string length = req.get_header_value("Content-Length");
+    uint64_t n = 0;
+    const auto [end, ec] = std::from_chars(length.data(), length.data() + length.size(), n);
+    const bool stated =
+        !length.empty() && ec == std::errc() && end == length.data() + length.size();
+    if (stated && n <= kMaxBody) return httplib::Server::HandlerResponse::Unhandled;
+    res.set_header("Connection", "close");
+    jsonError(res, stated ? 413 : 411,
+              stated ? "the request body is over " + std::to_string(kMaxBody) + " bytes"
+                     : "a request body needs its Content-Length");
+    return httplib::Server::HandlerResponse::Handled;
+  });
   s.set_post_routing_handler([](const httplib::Request&, httplib::Response& res) {
     res.set_header("X-Content-Type-Options", "nosniff");
     res.set_header("X-Frame-Options", "DENY");

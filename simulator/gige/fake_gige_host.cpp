@@ -173,7 +173,7 @@ FakeGigeHost::FakeGigeHost(const FakeGigeOptions& o) : options_(o) {
       std::fprintf(stderr, "simrig: SCHED_FIFO not permitted (%s); cameras run SCHED_OTHER\n",
                    std::strerror(rc));
     // Paged-out code or frames stall a camera thread for tens of ms (pulses merge).
-    if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+    if (mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0)
       std::fprintf(stderr, "simrig: mlockall not permitted (%s)\n", std::strerror(errno));
   }
   for (int i = 0; i < o.cameras; ++i) {

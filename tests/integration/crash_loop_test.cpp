@@ -328,14 +328,15 @@ TEST_F(CrashLoopTest, ADaemonKilledAtAnyMomentKeepsEveryCommittedSetAndTheNextSe
 
     size_t kill_recovered = 0, kill_incomplete = 0;
     if (k.store) {
-      // No manifest: killed after the store was opened and before the session's first manifest
-      // (Session::start); the daemon's repair passes over such a session.
-      EXPECT_TRUE(k.manifest) << "killed " << moment
-                              << ": the session has a store but no manifest.json, and the "
-                                 "restart did not repair it (store::repairUnfinished needs one)";
+      // Killed after the store was opened and before the session's first manifest
+      // (Session::start), the session had none: the restart's repair writes one.
+      const bool has_manifest = fs::exists(session / "manifest.json");
+      EXPECT_TRUE(has_manifest) << "killed " << moment
+                                << ": the restart left a session with a store and no "
+                                   "manifest.json";
       nlohmann::json m;
-      if (fs::exists(session / "manifest.json")) m = readJson(session / "manifest.json");
-      if (k.manifest) {
+      if (has_manifest) {
+        m = readJson(session / "manifest.json");
         EXPECT_EQ(m.value("state", ""), "interrupted") << "after the restart's repair";
         EXPECT_TRUE(m.contains("repair")) << "the restart did not repair it";
       }
@@ -378,8 +379,9 @@ TEST_F(CrashLoopTest, ADaemonKilledAtAnyMomentKeepsEveryCommittedSetAndTheNextSe
       EXPECT_EQ(again.recovered, 0u);
       EXPECT_EQ(again.incomplete, kill_incomplete);
       EXPECT_FALSE(again.log_rewritten);
-      EXPECT_EQ(fileText(session / "sets.jsonl"), log_before) << "a second repair changed the log";
-      EXPECT_EQ(fileText(session / "manifest.json"), manifest_before)
+      EXPECT_TRUE(fileText(session / "sets.jsonl") == log_before)
+          << "a second repair changed the log";
+      EXPECT_TRUE(fileText(session / "manifest.json") == manifest_before)
           << "a second repair changed the manifest";
     }
     recovered += kill_recovered;

@@ -432,6 +432,40 @@ TEST_F(ServiceTest, EveryBadArgumentNamesItsFieldAndChangesNothing) {
     EXPECT_EQ(s.error_message().rfind("max_width:", 0), 0u) << s.error_message();
   }
   pq.set_max_width(0);
+  // A 10 kB name with control characters is echoed short and escaped: the whole of it in the
+  // status would pass the client's 8 kB metadata limit, and take the connection's other calls
+  // and streams down with it (found by tests/load/misbehaving_clients.py).
+  {
+    grpc::ClientContext wctx;
+    c.prepare(&wctx, 30s);
+    v1::WatchStatusRequest live;
+    auto watching = c.monitor->WatchStatus(&wctx, live);
+    v1::Status first;
+    ASSERT_TRUE(watching->Read(&first));
+    const std::string huge = "cam\x01\n" + std::string(10000, 'x');
+    pq.set_camera(huge);
+    s = c.call(c.results.get(), &v1::Results::Stub::GetPreview, pq);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message().size();
+    EXPECT_LT(s.error_message().size(), 400u);
+    EXPECT_EQ(s.error_message().find('\n'), std::string::npos) << "a control character echoed";
+    v1::SetCameraSettingsRequest bad;
+    bad.add_cameras(huge);
+    bad.set_gain_db(1);
+    s = c.call(c.control.get(), &v1::Control::Stub::SetCameraSettings, bad);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_LT(s.error_message().size(), 400u);
+    v1::GetSessionRequest long_name;
+    long_name.set_name(huge);
+    s = c.call(c.control.get(), &v1::Control::Stub::GetSession, long_name);
+    EXPECT_NE(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << s.error_message().substr(0, 200);
+    EXPECT_LT(s.error_message().size(), 400u);
+    v1::Status next;
+    EXPECT_TRUE(watching->Read(&next)) << "the stream on the same connection died";
+    wctx.TryCancel();
+    watching->Finish();
+  }
+  pq.set_camera("cam_nope");
   // A stream with a bad argument ends at once with the status.
   grpc::ClientContext sctx;
   c.prepare(&sctx);

@@ -174,7 +174,11 @@ def main():
             for v in viewers:
                 v.join(10)
             watcher.join(10)
-            d.ctl(bob, "session", "stop")
+            # Exit status 1 says the session is incomplete: the manifest tells what was lost.
+            stop_out = subprocess.run([page.HANDSCANCTL, "--target", "unix:" + d.socket, "--token-file", bob,
+                                       "session", "stop"], capture_output=True, text=True, timeout=120)
+            if stop_out.returncode not in (0, 1):
+                raise RuntimeError("handscanctl session stop: " + stop_out.stderr)
             session = os.path.join(tmp, "data", "sessions", "soak")
             with open(os.path.join(session, "manifest.json")) as f:
                 manifest = json.load(f)

@@ -144,6 +144,46 @@ class WebSecurity(unittest.TestCase):
         self.assertEqual(r.status, 200)
         self.assertIn(b'name="token"', body)
 
+    def raw(self, data, timeout=3):
+        """Sends `data` on a new connection; returns what came back before it closed or
+        `timeout` passed, and how long it took."""
+        start = time.monotonic()
+        with socket.create_connection(("127.0.0.1", self.daemon.port), timeout=timeout) as c:
+            c.sendall(data)
+            got = b""
+            try:
+                while True:
+                    chunk = c.recv(65536)
+                    if not chunk:
+                        break
+                    got += chunk
+            except socket.timeout:
+                pass
+        return got, time.monotonic() - start
+
+    def test_a_body_too_long_or_of_no_stated_length_is_refused_before_it_is_read(self):
+        # Found by tests/load/misbehaving_clients.py: the body was read to its end before the
+        # 413, so a client sending a byte a second held a server thread for as long as it liked.
+        got, took = self.raw(b"POST /login HTTP/1.1\r\nHost: x\r\nContent-Length: 100000000000000\r\n"
+                             b"Content-Type: application/x-www-form-urlencoded\r\n\r\nt")
+        self.assertTrue(got.startswith(b"HTTP/1.1 413"), got[:80])
+        self.assertLess(took, 2.5, "the connection was not closed at once")
+        got, _ = self.raw(b"POST /api/control/stop HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n1\r\n")
+        self.assertTrue(got.startswith(b"HTTP/1.1 411"), got[:80])
+
+    def test_connections_that_say_nothing_do_not_lock_the_page_out(self):
+        # Found by tests/load/misbehaving_clients.py: 64 idle connections filled the page's
+        # threads until their keep-alive ran out.
+        idle = [socket.create_connection(("127.0.0.1", self.daemon.port)) for _ in range(100)]
+        try:
+            start = time.monotonic()
+            r, _ = self.daemon.request("GET", "/login")
+            self.assertEqual(r.status, 200)
+            self.assertLess(time.monotonic() - start, 1.5)
+        finally:
+            for c in idle:
+                c.close()
+
     def test_the_last_rate_test_is_what_handscanctl_ratetest_ran(self):
         cookie, _ = self.daemon.sign_in(self.tokens["alice"])
         bob = os.path.join(self.tmp, "cred", "tokens.d", "bob.token")
@@ -577,6 +617,18 @@ class WebPageInBrowser(unittest.TestCase):
         self.wait("the page shows it", lambda: self.text("session-name") == "from-the-page")
         self.browser.find_element(By.ID, "stop-btn").click()
         self.wait("stopped again", lambda: not self.status()["session_running"])
+
+    def test_5b_the_last_rate_test_is_plotted(self):
+        bob = os.path.join(self.tmp, "cred", "tokens.d", "bob.token")
+        self.daemon.ctl(bob, "ratetest", "--from", "5", "--to", "10", "--step", "5", "--hold", "1",
+                        "--settle", "0", "--all")
+        # The page asks every 10 s.
+        self.wait("two steps on the page", lambda: self.js("return document.body.dataset.ratetestSteps") == "2",
+                  timeout=25)
+        rows = self.js("return Array.from(document.querySelectorAll('#ratetest tbody tr'))"
+                       ".map(r => r.cells[0].textContent)")
+        self.assertEqual(rows, ["5.0", "10.0"])
+        self.assertTrue(self.js("return document.getElementById('ratetest-note').hidden"))
 
     def test_6_the_console_has_no_errors(self):
         logs = self.browser.get_log("browser")
