@@ -128,6 +128,7 @@ add_subdirectory(unit)
 add_subdirectory(bench)
 add_subdirectory(integration)
 add_subdirectory(fuzz)
+add_subdirectory(load)
 
 # The Python client's session reader (clients/python/tests): stores written by hand, then a
 # session handscand records from a tiny clip, compared with the C++ reader's export and
