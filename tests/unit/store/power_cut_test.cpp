@@ -52,6 +52,7 @@
 #include "store/manifest.h"
 #include "store/reader.h"
 #include "store/writer.h"
+#include "tests/support/frame_maker.h"
 #include "tests/support/temp_dir.h"
 #include "tests/unit/store/io_journal.h"
 
@@ -64,62 +65,7 @@ namespace fs = std::filesystem;
 using testing::io_journal::Kind;
 using testing::io_journal::Op;
 
-// Frames whose pixels are a function of (seq, camera), as store_test.cpp's FrameMaker makes
-// them: smooth gradients, a few dots and noise, so that lz4 has something to gain and errors
-// show.
-class FrameMaker {
- public:
-  FrameMaker(int cameras, int width, int height, int per_camera_buffers) : w_(width), h_(height) {
-    for (int c = 0; c < cameras; ++c)
-      pools_.push_back(
-          std::make_unique<BufferPool>(per_camera_buffers, static_cast<size_t>(width) * height));
-  }
-  static uint8_t pixel(uint64_t seq, int camera, int x, int y) {
-    const uint32_t n = static_cast<uint32_t>(x * 7919 + y * 104729 + camera * 31 + seq * 131);
-    return static_cast<uint8_t>((x + y) / 8 + camera * 3 + seq + ((n * 2654435761u) >> 29));
-  }
-  FrameSet make(uint64_t seq) {
-    FrameSet s;
-    s.seq = seq;
-    s.trigger_ns = 1000000000 + static_cast<int64_t>(seq) * 33333333;
-    s.frames.resize(pools_.size());
-    s.missing.assign(pools_.size(), false);
-    for (size_t c = 0; c < pools_.size(); ++c) {
-      BufferRef b = pools_[c]->acquire();
-      if (!b) continue;  // the pool is sized so that this never happens
-      PooledBuffer* p = b.get();
-      p->width = w_;
-      p->height = h_;
-      p->size = static_cast<size_t>(w_) * h_;
-      p->format = PixelFormat::kBayerRG8;
-      for (int y = 0; y < h_; ++y)
-        for (int x = 0; x < w_; ++x)
-          p->data[static_cast<size_t>(y) * w_ + x] = pixel(seq, static_cast<int>(c), x, y);
-      FrameRef& f = s.frames[c];
-      f.camera = static_cast<int>(c);
-      f.frame_id = seq;
-      f.camera_timestamp_ns = 5000 + static_cast<int64_t>(seq) * 1000 + static_cast<int64_t>(c);
-      f.host_timestamp_ns = s.trigger_ns + 2000000 + static_cast<int64_t>(c);
-      f.buffer = std::move(b);
-    }
-    return s;
-  }
-  bool matches(const StoredFrame& f, uint64_t seq, int camera) const {
-    if (f.header.width != static_cast<uint32_t>(w_) ||
-        f.header.height != static_cast<uint32_t>(h_) || f.header.seq != seq ||
-        f.header.camera != static_cast<uint32_t>(camera) ||
-        f.pixels.size() != static_cast<size_t>(w_) * h_)
-      return false;
-    for (int y = 0; y < h_; ++y)
-      for (int x = 0; x < w_; ++x)
-        if (f.pixels[static_cast<size_t>(y) * w_ + x] != pixel(seq, camera, x, y)) return false;
-    return true;
-  }
-
- private:
-  int w_, h_;
-  std::vector<std::unique_ptr<BufferPool>> pools_;
-};
+using testing::FrameMaker;
 
 constexpr int kCameras = 3;
 constexpr int kWidth = 128, kHeight = 96;  // a raw record is 16 KiB: four blocks to tear
