@@ -11,11 +11,13 @@
 // to quote (the kills recovered, the sets committed, recovered from the segments, left out).
 //
 // Kill moments are seeded (the seed is printed; HANDSCAN_CRASH_SEED=S replays its draws, while
-// the daemon's own timing still varies): every fifth kill (the 2nd, 7th, ...) falls in the
-// session's start, between 0.9 × the time its folder took to appear and the time its first set
-// took in the latest of the other kills (0.5-1 s after the daemon's start here); the others 0-3 s
-// after the first committed set, whose line the test sees by polling the log every 2 ms. The log is
-// read once the daemon has been reaped: what it holds then is what it held when it died.
+// the daemon's own timing still varies): every fifth kill (the 3rd, 8th, ...) comes as soon as
+// the session's store.json appears, before its first manifest; every fifth (the 2nd, 7th, ...)
+// falls in the session's start, between 0.9 × the time its folder took to appear and the time its
+// first set took in the latest of the other kills (0.5-1 s after the daemon's start here); the
+// others 0-3 s after the first committed set, whose line the test sees by polling the log every 2
+// ms. The log is read once the daemon has been reaped: what it holds then is what it held when it
+// died.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/statvfs.h>
@@ -239,6 +241,8 @@ TEST_F(CrashLoopTest, ADaemonKilledAtAnyMomentKeepsEveryCommittedSetAndTheNextSe
     const int failures_before = result->total_part_count();
     const char* codec = i % 2 == 0 ? "raw" : "lz4";
     const bool early = i % 5 == 1;
+    // Killed as its store opens, before the session's first manifest (0-2 ms later).
+    const bool at_store = i % 5 == 2;
     const double u = unit(rng);
     std::ostringstream name;
     name << "kill " << i + 1 << "/" << loops << " (" << codec << ", seed " << seed << ")";
@@ -253,7 +257,14 @@ TEST_F(CrashLoopTest, ADaemonKilledAtAnyMomentKeepsEveryCommittedSetAndTheNextSe
       return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
     };
     std::string moment;
-    if (early) {
+    if (at_store) {
+      while (!fs::exists(session / "store.json") && msSince(spawned) < kFirstSetTimeoutS * 1e3 &&
+             !exited(daemon.pid()))
+        std::this_thread::sleep_for(std::chrono::microseconds(500));
+      char m[96];
+      std::snprintf(m, sizeof m, "as its store opened (%.0f ms after start)", msSince(spawned));
+      moment = m;
+    } else if (early) {
       const double at = 0.9 * folder_ms + u * (first_set_ms - 0.9 * folder_ms);
       std::this_thread::sleep_until(spawned +
                                     std::chrono::microseconds(static_cast<int64_t>(at * 1e3)));
