@@ -285,25 +285,32 @@ void SessionStore::syncIfDue() {
   if (options_.sync_interval_ms <= 0) return;
   const int64_t period = static_cast<int64_t>(options_.sync_interval_ms) * 1000000;
   if (monotonicNowNs() - last_sync_ns_.load() <= period) return;
-  // Under the commit lock: no line joins the log between the segments' sync and the log's, and
-  // every record of a line already there was written before it (recordDone), to a segment in
-  // segment_fds_ or to one synced when it closed. Another writer may have synced meanwhile.
-  MutexLock lock(commit_mutex_);
+  // Under the sync lock, which a line with records takes to join the log (recordDone): none
+  // joins between the segments' sync and the log's, and every record of a line already there
+  // was written before it, to a segment in segment_fds_ or to one synced when it closed. Lines
+  // without records (sets dropped, sets without frames) join meanwhile: the assembler's thread,
+  // which commits them, never waits for a sync. Another writer may have synced meanwhile.
+  MutexLock lock(sync_mutex_);
   const int64_t now = monotonicNowNs();
   if (now - last_sync_ns_.load() <= period) return;
   for (const int fd : segment_fds_)
     ::fdatasync(fd);
-  if (log_fd_ >= 0) ::fdatasync(log_fd_);
+  int log = -1;
+  {
+    MutexLock c(commit_mutex_);
+    log = log_fd_;  // closed only by finish(), once the writers (who sync) have ended
+  }
+  if (log >= 0) ::fdatasync(log);
   last_sync_ns_ = now;
 }
 
 void SessionStore::trackSegment(int fd) {
-  MutexLock lock(commit_mutex_);
+  MutexLock lock(sync_mutex_);
   segment_fds_.insert(fd);
 }
 
 void SessionStore::untrackSegment(int fd) {
-  MutexLock lock(commit_mutex_);
+  MutexLock lock(sync_mutex_);
   segment_fds_.erase(fd);
 }
 
@@ -463,8 +470,16 @@ void SessionStore::recordDone(const std::shared_ptr<SetJob>& job, bool ok) {
   for (const auto& r : job->refs)
     if (r.camera >= 0) line.records.push_back(r);
   // Recorded only once its line is in the log: records without one are not a recorded set
-  // (repair may still recover them from the segments).
-  if (commit(line, true, ""))
+  // (repair may still recover them from the segments). A line with records waits for a sync
+  // under way (syncIfDue).
+  bool committed = false;
+  if (line.records.empty()) {
+    committed = commit(line, true, "");
+  } else {
+    MutexLock syncing(sync_mutex_);
+    committed = commit(line, true, "");
+  }
+  if (committed)
     recorded_++;
   else
     dropped_write_++;

@@ -18,11 +18,13 @@
 // kernel lets go when the process dies), so repair never touches a session being recorded.
 //
 // Durability: kill -9 of the process keeps whatever write() took (the page cache belongs to the
-// kernel). Power loss keeps what was synced: every `sync_interval_ms` one writer, holding the
-// commit lock, fdatasyncs every open segment of every writer and then the commit log, so a
-// synced line's records were synced before it (tests/unit/store/power_cut_test.cpp); a segment
-// is synced before it closes; `finish()` syncs everything. A full disk fails its root: the records
-// in flight there and every later set are dropped and counted, and failure() names the root.
+// kernel). Power loss keeps what was synced: every `sync_interval_ms` one writer fdatasyncs
+// every open segment of every writer and then the commit log, while lines with records wait, so
+// a synced line's records were synced before it (tests/unit/store/power_cut_test.cpp); a segment
+// is synced before it closes; `finish()` syncs everything. The assembler's thread never waits
+// for a sync: the lines it commits (sets dropped, sets without frames) have no records. A full disk
+// fails its root: the records in flight there and every later set are dropped and counted, and
+// failure() names the root.
 #pragma once
 
 #include <atomic>
@@ -173,8 +175,10 @@ class SessionStore {
   std::map<uint64_t, SetFate> fates_ ABSL_GUARDED_BY(commit_mutex_);
   std::string failure_ ABSL_GUARDED_BY(commit_mutex_);
   bool finished_ ABSL_GUARDED_BY(commit_mutex_) = false;
-  // Every open segment of every writer: what the store-wide sync flushes before the log.
-  std::set<int> segment_fds_ ABSL_GUARDED_BY(commit_mutex_);
+  // The store-wide sync, and every open segment of every writer, which it flushes before the
+  // log. Taken before commit_mutex_, never after it.
+  Mutex sync_mutex_;
+  std::set<int> segment_fds_ ABSL_GUARDED_BY(sync_mutex_);
   std::atomic<int64_t> last_sync_ns_{0};
 };
 

@@ -211,11 +211,17 @@ TEST(CameraIndex, ByNameOrNumberAndTheRefusalNamesTheRig) {
   EXPECT_EQ(cameraIndexOf(names, "cam_b", "camera"), 1);
   EXPECT_EQ(cameraIndexOf(names, "7", "camera"), 2);  // a name first, then a number
   EXPECT_EQ(cameraIndexOf(names, "0", "camera"), 0);
-  for (const std::string& bad :
-       std::vector<std::string>{"3", "-1", "", "1x", "cam_c", std::string(300, 'z')})
+  for (const std::string& bad : std::vector<std::string>{"3", "-1", "", "1x", "cam_c"})
     EXPECT_THAT(refusal([&] { cameraIndexOf(names, bad, "cameras[2]"); }),
                 HasSubstr("cameras[2]: no camera '" + bad + "' in the rig (3 cameras: cam_a … 7)"))
         << bad;
+  // A long name, or one with control characters, is echoed short and escaped: the whole of a
+  // 10 kB name in a gRPC status passes the client's metadata limit.
+  const std::string long_refusal =
+      refusal([&] { cameraIndexOf(names, "x\n" + std::string(10000, 'z'), "camera"); });
+  EXPECT_LT(long_refusal.size(), 200u);
+  EXPECT_EQ(long_refusal.find('\n'), std::string::npos);
+  EXPECT_THAT(long_refusal, HasSubstr("(10002 bytes)"));
 }
 
 TEST(CameraSettingsRequest, ARoleOrAListEachOnceAndOnlyWhatWasGivenChanges) {
