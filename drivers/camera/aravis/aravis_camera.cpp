@@ -218,7 +218,10 @@ void AravisCamera::streamCallback(void* self_ptr, int type, ArvBuffer* buffer) {
   (void)buffer;
   const size_t index = reinterpret_cast<size_t>(arv_buffer_get_user_data(b));
   const ArvBufferStatus status = arv_buffer_get_status(b);
-  self->publish(readStream(self->stream_));
+  // Aravis's statistics, by name, at every lost frame and every 16th completed one (and at
+  // stop): not ten lookups on the capture edge for every frame.
+  if (status != ARV_BUFFER_STATUS_SUCCESS || ++self->frames_since_stats_ % 16 == 0)
+    self->publish(readStream(self->stream_));
   if (status != ARV_BUFFER_STATUS_SUCCESS) {
     // Each frame lost under exactly one cause. A frame cut short by stopping the stream
     // (aborted) belongs to no session any more and is not counted.
@@ -308,11 +311,6 @@ void AravisCamera::publish(const StreamStats& now) {
   counters_.packets_missing = needed > got ? needed - got : 0;
 }
 
-void AravisCamera::updateStatistics() {
-  std::lock_guard<std::mutex> lock(stream_mutex_);
-  publish(readStream(stream_));
-}
-
 void AravisCamera::controlLost(void*, void* self_ptr) {
   auto* self = static_cast<AravisCamera*>(self_ptr);
   if (self->state_ != CameraState::kStreaming || self->reconnecting_.exchange(true)) return;
@@ -337,12 +335,7 @@ void AravisCamera::stopStream() {
   if (!s) return;
   g_object_unref(s);  // joins the stream thread
   // The next stream's statistics start at 0: what this one counted carries on.
-  earlier_.closed += last.closed;
-  earlier_.in_frames += last.in_frames;
-  earlier_.received += last.received;
-  earlier_.resend_requests += last.resend_requests;
-  earlier_.resent += last.resent;
-  earlier_.underruns += last.underruns;
+  earlier_ += last;
   publish(StreamStats{});
 }
 
@@ -387,8 +380,7 @@ void AravisCamera::stop() {
   if (reconnect_.joinable()) reconnect_.join();
   quit_ = false;
   if (state_ == CameraState::kStreaming || state_ == CameraState::kLost) {
-    updateStatistics();
-    stopStream();
+    stopStream();  // publishes the stream's last statistics
     state_ = CameraState::kOpen;
   }
 }

@@ -46,7 +46,6 @@ class AravisCamera : public CameraDevice {
   void startStream();  // create the stream, queue the buffers, start acquisition (throws)
   void stopStream();
   void reconnectLoop();
-  void updateStatistics();
 
   std::string id_;
   std::string serial_;
@@ -71,12 +70,18 @@ class AravisCamera : public CameraDevice {
     uint64_t closed = 0;     // frames closed: completed, failed or aborted
     uint64_t in_frames = 0;  // packets that landed in a frame
     uint64_t received = 0, resend_requests = 0, resent = 0, underruns = 0;
+    StreamStats& operator+=(const StreamStats& o) {
+      closed += o.closed, in_frames += o.in_frames, received += o.received;
+      resend_requests += o.resend_requests, resent += o.resent, underruns += o.underruns;
+      return *this;
+    }
   };
   static StreamStats readStream(ArvStream* stream);
   void publish(const StreamStats& current);
   StreamStats earlier_;
   uint64_t packets_per_frame_ = 0;
   std::atomic<uint64_t> own_underruns_{0};  // buffers the pool could not lend
+  uint64_t frames_since_stats_ = 0;         // stream thread
 };
 
 }  // namespace handscan
