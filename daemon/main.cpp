@@ -278,6 +278,9 @@ int main(int argc, char** argv) {
               u(c.processed()), u(c.skipped));
   if (c.missed > 0)
     std::printf("  trigger deadlines missed: %llu (skipped, not fired late)\n", u(c.missed));
+  if (const auto* t = s.scheduler(); t && t->standbyFired() > 0)
+    std::printf("  pulses the standby fired while the trigger thread was held: %llu\n",
+                u(t->standbyFired()));
   if (const auto* st = s.store()) {
     const auto k = st->stats();
     std::printf(

@@ -660,6 +660,10 @@ nlohmann::json Session::manifest() const {
         rig_->trigger ? rig_->trigger->failed() - trigger_failed_at_start_ : 0;
     m["trigger"]["realtime"] = scheduler_->realtime();
     m["trigger"]["lateness_us"] = {{"p50", l.p50_us}, {"p99", l.p99_us}, {"max", l.max_us}};
+    // How long the thread was held past a deadline it then skipped (0: none skipped).
+    m["trigger"]["longest_hold_ms"] = static_cast<double>(scheduler_->longestHoldNs()) / 1e6;
+    // Pulses the standby fired while the trigger thread's CPU was held (2 ms late each).
+    m["trigger"]["standby_pulses"] = scheduler_->standbyFired();
   }
   m["frame_sets"] = {{"complete", c.complete},
                      {"partial", c.partial},

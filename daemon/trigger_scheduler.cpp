@@ -18,6 +18,8 @@ namespace handscan {
 namespace {
 constexpr size_t kHistogramBins = 100000;      // 1 µs each
 constexpr int64_t kSleepSliceNs = 20'000'000;  // stop and manual triggers are seen within this
+constexpr int64_t kStandbyGraceNs = 2'000'000;  // the standby fires this long after a deadline
+constexpr int kTriggerPriority = 80;             // SCHED_FIFO, both threads
 constexpr EnumName<ProjectorMode> kProjectorModeNames[] = {{ProjectorMode::kOff, "off"},
                                                            {ProjectorMode::kAlways, "always"},
                                                            {ProjectorMode::kStrobed, "strobed"},
@@ -45,6 +47,9 @@ void TriggerScheduler::start(const TriggerPlan& plan) {
   count_ = plan.count;
   stop_ = false;
   finished_ = false;
+  primary_done_ = false;
+  armed_ns_ = 0;
+  claimed_ns_ = 0;
   thread_ = std::thread([this] { run(); });
 }
 
@@ -72,8 +77,34 @@ void TriggerScheduler::waitFinished() {
     lock.waitFor(wake_, std::chrono::milliseconds(50));
 }
 
-void TriggerScheduler::fire(int64_t planned) {
+bool TriggerScheduler::claim(int64_t planned) {
+  int64_t c = claimed_ns_.load();
+  while (c < planned)
+    if (claimed_ns_.compare_exchange_weak(c, planned)) return true;
+  return false;
+}
+
+bool TriggerScheduler::skip(int64_t from, int64_t through, int64_t period, int64_t now) {
+  int64_t c = claimed_ns_.load();
+  if (c >= from || !claimed_ns_.compare_exchange_strong(c, through)) return false;
+  const uint64_t n = static_cast<uint64_t>((through - from) / std::max<int64_t>(period, 1)) + 1;
+  MutexLock lock(fire_mutex_);  // one writer of the miss record at a time
+  missed_ += n;
+  const int64_t held = now - from;
+  miss_version_.fetch_add(1, std::memory_order_acq_rel);
+  miss_count_.store(missed_.load(), std::memory_order_relaxed);
+  miss_seen_ns_.store(now, std::memory_order_relaxed);
+  miss_held_ns_.store(held, std::memory_order_relaxed);
+  miss_version_.fetch_add(1, std::memory_order_release);
+  if (held > longest_hold_ns_.load()) longest_hold_ns_ = held;
+  return true;
+}
+
+bool TriggerScheduler::fire(int64_t planned) {
+  MutexLock lock(fire_mutex_);
   const uint64_t seq = pulses_.load(std::memory_order_relaxed);
+  const uint64_t n = count_.load();
+  if (n > 0 && seq >= n) return false;  // the other thread sent the plan's last pulse
   bool lit = false;
   switch (plan_.projector) {
     case ProjectorMode::kOff:
@@ -98,22 +129,99 @@ void TriggerScheduler::fire(int64_t planned) {
   int64_t prev = max_lateness_ns_.load();
   while (late > prev && !max_lateness_ns_.compare_exchange_weak(prev, late)) {
   }
+  return true;
+}
+
+namespace {
+bool setFifo() {
+  sched_param sp{};
+  sp.sched_priority = kTriggerPriority;
+  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0;
+}
+
+bool pinTo(int cpu) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(cpu, &set);
+  return pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
+}
+
+void sleepUntil(int64_t t) {
+  timespec ts{static_cast<time_t>(t / 1000000000), static_cast<long>(t % 1000000000)};
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
+}
+}  // namespace
+
+void TriggerScheduler::startStandby() {
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  if (sched_getaffinity(0, sizeof allowed, &allowed) != 0 || CPU_COUNT(&allowed) < 2) return;
+  int here = sched_getcpu();
+  int other = -1;
+  for (int c = 0; c < CPU_SETSIZE; ++c) {
+    if (!CPU_ISSET(c, &allowed)) continue;
+    if (here < 0 || !CPU_ISSET(here, &allowed)) here = c;
+    if (c != here && other < 0) other = c;
+  }
+  if (other < 0 || !pinTo(here)) return;
+  primary_cpu_ = here;
+  standby_cpu_ = other;
+  standby_ = std::thread([this] { runStandby(); });
+}
+
+void TriggerScheduler::runStandby() {
+  if (!pinTo(standby_cpu_.load()) || !setFifo()) {
+    spdlog::info("trigger: the standby thread could not take CPU {} with SCHED_FIFO; none runs",
+                 standby_cpu_.load());
+    standby_cpu_ = -1;
+    return;
+  }
+  while (!stop_.load() && !primary_done_.load()) {
+    const int64_t armed = armed_ns_.load(std::memory_order_acquire);
+    const int64_t period = armed_period_ns_.load(std::memory_order_acquire);
+    const int64_t now = monotonicNowNs();
+    if (armed == 0 || period <= 0) {
+      sleepUntil(now + kSleepSliceNs);
+      continue;
+    }
+    // The first deadline of the armed grid no thread has taken: a trigger thread held after a
+    // pulse has not armed the next one yet.
+    int64_t target = armed;
+    for (const int64_t c = claimed_ns_.load(); target <= c;)
+      target += period;
+    const int64_t wake = target + std::min(kStandbyGraceNs, period / 4);
+    if (wake - now > kSleepSliceNs) {
+      sleepUntil(now + kSleepSliceNs);
+      continue;
+    }
+    if (wake > now) {
+      sleepUntil(wake);
+      continue;  // look again: the trigger thread has fired it, in the normal case
+    }
+    if (armed_ns_.load() != armed) continue;  // re-armed meanwhile (a new rate, a new pulse)
+    if (now - target > period / 2) {
+      // Both threads were held: skipped, as the trigger thread would.
+      const int64_t n = (now - period / 2 - target + period - 1) / period;
+      skip(target, target + (std::max<int64_t>(n, 1) - 1) * period, period, now);
+      continue;
+    }
+    if (claim(target) && fire(target)) standby_fired_++;
+  }
 }
 
 void TriggerScheduler::run() {
   if (plan_.realtime) {
-    sched_param sp{};
-    sp.sched_priority = 80;
-    const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+    const bool fifo = setFifo();
     // The pages the process has touched stay in memory, and so do those it touches later, as
     // they are touched (MCL_ONFAULT): without it every thread's whole 8 MB stack, and every
     // mapping, would be made resident and locked at once (8 MB for each open stream's thread).
     const int ml = mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT);
-    realtime_ = rc == 0;
-    if (rc != 0)
-      spdlog::info("trigger: SCHED_FIFO not permitted ({}); timing with SCHED_OTHER",
-                   std::strerror(rc));
+    realtime_ = fifo;
+    if (!fifo)
+      spdlog::info("trigger: SCHED_FIFO not permitted; timing with SCHED_OTHER, no standby");
     if (ml != 0) spdlog::info("trigger: mlockall not permitted ({})", std::strerror(errno));
+    if (fifo && plan_.standby) startStandby();
   }
   bool timed = plan_.rate_hz > 0;
   int64_t period = timed ? static_cast<int64_t>(std::llround(1e9 / plan_.rate_hz)) : 0;
@@ -128,9 +236,11 @@ void TriggerScheduler::run() {
   while (!stop_ && !done()) {
     if (const int64_t p = new_period_ns_.exchange(-1); p >= 0) {
       // A new rate: its first pulse one new period after the last timed one (or from now).
+      armed_ns_ = 0;
       period = p;
       timed = p > 0;
       const int64_t now = monotonicNowNs();
+      last_planned = std::max(last_planned, claimed_ns_.load());
       t0 = std::max(now, last_planned ? last_planned + p : now + p);
       k = 0;
     }
@@ -140,6 +250,7 @@ void TriggerScheduler::run() {
       continue;
     }
     if (!timed) {
+      armed_ns_ = 0;
       // An armed session that sees no trigger for minutes is a normal state.
       MutexLock lock(mutex_);
       lock.waitFor(wake_, std::chrono::milliseconds(200), [this] {
@@ -148,31 +259,50 @@ void TriggerScheduler::run() {
       continue;
     }
     const int64_t planned = t0 + static_cast<int64_t>(k) * period;
+    if (planned <= claimed_ns_.load()) {
+      // Fired by the standby while this thread was held (or skipped by it).
+      last_planned = planned;
+      ++k;
+      continue;
+    }
     const int64_t now = monotonicNowNs();
     if (now - planned > period / 2) {
       // Held past the deadline: skip to the first deadline no more than half a period gone.
       const uint64_t next = static_cast<uint64_t>((now - period / 2 - t0 + period - 1) / period);
       const uint64_t skipped = std::max<uint64_t>(1, next - k);
-      missed_ += skipped;
-      k += skipped;
-      continue;
+      if (skip(planned, planned + static_cast<int64_t>(skipped - 1) * period, period, now))
+        k += skipped;
+      continue;  // else the standby took one of them: looked at again above
     }
+    armed_period_ns_.store(period, std::memory_order_release);
+    armed_ns_.store(planned, std::memory_order_release);
     if (planned - now > kSleepSliceNs) {
-      const int64_t until = now + kSleepSliceNs;
-      timespec ts{static_cast<time_t>(until / 1000000000), static_cast<long>(until % 1000000000)};
-      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+      sleepUntil(now + kSleepSliceNs);
       continue;
     }
-    timespec ts{static_cast<time_t>(planned / 1000000000), static_cast<long>(planned % 1000000000)};
-    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-    }
+    sleepUntil(planned);
     if (monotonicNowNs() - planned > period / 2) continue;  // stopped in the sleep: skipped above
-    fire(planned);
+    if (!claim(planned) || !fire(planned)) continue;  // the standby's, or the plan's last is out
     last_planned = planned;
     ++k;
   }
+  armed_ns_ = 0;
+  primary_done_ = true;
+  if (standby_.joinable()) standby_.join();
   finished_ = true;
   wake_.notify_all();
+}
+
+TriggerMiss TriggerScheduler::lastMiss() const {
+  for (;;) {
+    const uint32_t v = miss_version_.load(std::memory_order_acquire);
+    if (v & 1) continue;
+    TriggerMiss m{miss_count_.load(std::memory_order_relaxed),
+                  miss_seen_ns_.load(std::memory_order_relaxed),
+                  miss_held_ns_.load(std::memory_order_relaxed)};
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if (miss_version_.load(std::memory_order_relaxed) == v) return m;
+  }
 }
 
 LatenessStats TriggerScheduler::lateness() const {

@@ -6,6 +6,13 @@
 // the missed pulses in a burst microseconds apart, which real cameras cannot take. Pulses keep
 // the period's grid; a plan's `count` is of pulses sent, so a session with missed deadlines
 // ends later by them.
+//
+// A standby thread on another CPU (SCHED_FIFO as well, when the machine has two CPUs and grants
+// it) sleeps to each deadline plus a grace of up to 2 ms, and fires the pulse itself when the
+// trigger thread has not: a CPU held for tens of milliseconds (a virtual machine's vCPU not run by
+// its host, an SMI) then costs a pulse 2 ms late instead of a frame set. Each deadline is claimed
+// by one thread (claimed_ns_), and pulses are fired one at a time (fire_mutex_), so the
+// listener and the line see a single producer.
 #pragma once
 
 #include <atomic>
@@ -30,6 +37,7 @@ struct TriggerPlan {
   ProjectorMode projector = ProjectorMode::kStrobed;
   int projector_every = 1;     // kEveryNth: lit on seq % every == 0
   bool realtime = true;        // try SCHED_FIFO + mlockall
+  bool standby = true;         // a standby thread on a second CPU (with SCHED_FIFO only)
   int64_t arm_ns = 2'000'000;  // from start() to the first pulse: cameras settle
 };
 
@@ -53,7 +61,16 @@ struct LatenessStats {
   double p50_us = 0, p99_us = 0, max_us = 0;
 };
 
-// \context start/stop/trigger/stats from a control thread; the pulses run on its own thread.
+// The last time deadlines were skipped: when the thread saw it, and how long past the first
+// skipped deadline it had been held (CLOCK_MONOTONIC). Zero before any miss.
+struct TriggerMiss {
+  uint64_t missed = 0;  // missed() when it was recorded
+  int64_t seen_ns = 0;
+  int64_t held_ns = 0;
+};
+
+// \context start/stop/trigger/stats from a control thread; the pulses run on its own thread
+// and, while that is held, on the standby.
 class TriggerScheduler {
  public:
   TriggerScheduler(TriggerLine* line, TriggerListener* listener);
@@ -81,17 +98,37 @@ class TriggerScheduler {
   uint64_t missed() const { return missed_.load(); }
   bool realtime() const { return realtime_.load(); }
   LatenessStats lateness() const;
+  // The latest skip (a seqlock: read from any thread without holding up the trigger thread).
+  TriggerMiss lastMiss() const;
+  // The longest hold past a deadline that made the thread skip it (0: none).
+  int64_t longestHoldNs() const { return longest_hold_ns_.load(); }
+  // Pulses the standby thread fired because the trigger thread was held past the grace.
+  uint64_t standbyFired() const { return standby_fired_.load(); }
+  // The CPUs the two threads are pinned to (-1: not pinned, no standby); set once they run.
+  int primaryCpu() const { return primary_cpu_.load(); }
+  int standbyCpu() const { return standby_cpu_.load(); }
 
  private:
   void run();
-  void fire(int64_t planned);
+  void runStandby();
+  // Takes a deadline for the calling thread; false if the other thread had it (or a later one).
+  bool claim(int64_t planned);
+  // Counts the grid's deadlines [from, through] as missed, unless the other thread took one of
+  // them: false then, and nothing is counted.
+  bool skip(int64_t from, int64_t through, int64_t period, int64_t now);
+  // Fires one pulse unless the plan's count is reached; false then.
+  bool fire(int64_t planned);
+  // Pins this thread to its CPU and starts the standby on another (with two CPUs or more).
+  void startStandby();
 
   TriggerLine* line_;
   TriggerListener* listener_;
   TriggerPlan plan_;
   std::thread thread_;
+  std::thread standby_;
   std::atomic<bool> stop_{false};
   std::atomic<bool> finished_{false};
+  std::atomic<bool> primary_done_{false};  // the trigger thread's loop has ended: so does the standby's
   std::atomic<bool> realtime_{false};
   std::atomic<uint64_t> pulses_{0};
   std::atomic<uint64_t> missed_{0};
@@ -102,6 +139,20 @@ class TriggerScheduler {
   std::condition_variable wake_;
   std::vector<std::atomic<uint32_t>> histogram_;
   std::atomic<int64_t> max_lateness_ns_{0};
+  std::atomic<uint32_t> miss_version_{0};  // odd while the trigger thread writes the fields
+  std::atomic<uint64_t> miss_count_{0};
+  std::atomic<int64_t> miss_seen_ns_{0};
+  std::atomic<int64_t> miss_held_ns_{0};
+  std::atomic<int64_t> longest_hold_ns_{0};
+  // The standby: the deadline the trigger thread sleeps to (0: none) and its period, the latest
+  // deadline taken by either thread, the pulses the standby fired.
+  std::atomic<int64_t> armed_ns_{0};
+  std::atomic<int64_t> armed_period_ns_{0};
+  std::atomic<int64_t> claimed_ns_{0};
+  std::atomic<uint64_t> standby_fired_{0};
+  std::atomic<int> primary_cpu_{-1};
+  std::atomic<int> standby_cpu_{-1};
+  Mutex fire_mutex_;  // guards nothing (the state is atomic): one fire() at a time
 };
 
 }  // namespace handscan

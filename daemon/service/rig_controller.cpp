@@ -187,10 +187,24 @@ void RigController::checkTriggerLiveness() {
   }
   const int64_t now = monotonicNowNs();
   if (!s || s->state() != SessionState::kRunning || s->rate() <= 0) {
+    missed_logged_ = 0;
     last_pulses_ = 0;
     pulses_moved_ns_ = now;
     trigger_stalled_ = false;
     return;
+  }
+  // Each skip in the log, with when it was and how long the thread was held: a machine that
+  // holds every real-time thread (a VM's vCPU, an SMI) shows in the same moments elsewhere.
+  if (const TriggerScheduler* t = s->scheduler()) {
+    const TriggerMiss m = t->lastMiss();
+    if (m.missed > missed_logged_) {
+      spdlog::warn(
+          "session {}: {} trigger deadline(s) skipped at {:.3f} s (CLOCK_MONOTONIC): the trigger "
+          "thread was held {:.1f} ms past the deadline; {} in the session",
+          s->spec().name, m.missed - missed_logged_, static_cast<double>(m.seen_ns) / 1e9,
+          static_cast<double>(m.held_ns) / 1e6, m.missed);
+      missed_logged_ = m.missed;
+    }
   }
   const uint64_t pulses = s->counts().pulses;
   if (pulses != last_pulses_) {

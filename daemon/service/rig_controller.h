@@ -132,6 +132,7 @@ class RigController {
   std::atomic<bool> ending_{false};
   // Trigger liveness (housekeeping thread; trigger_stalled_ read by healthy()).
   uint64_t last_pulses_ = 0;
+  uint64_t missed_logged_ = 0;  // the scheduler's missed() at the last skip logged
   int64_t pulses_moved_ns_ = 0;
   std::atomic<bool> trigger_stalled_{false};
 };

@@ -14,8 +14,8 @@ struct TriggerPulse {
   bool projector = false;  // whether the projector line was strobed with this exposure
 };
 
-// \context pulse() is called from the trigger thread only; it must not block for longer
-// than the pulse itself.
+// \context pulse() is called by one trigger thread at a time (the scheduler's, or its standby
+// when that is held: never both at once); it must not block for longer than the pulse itself.
 class TriggerLine {
  public:
   virtual ~TriggerLine() = default;

@@ -201,6 +201,8 @@ TEST_F(HostileTest, AStoppedDaemonSkipsTheTriggerDeadlinesItMissedInsteadOfFirin
   const uint64_t missed = m["trigger"]["missed_deadlines"];
   EXPECT_GE(missed, 50u) << "1.5 s at 50 Hz is 75 deadlines";
   EXPECT_LE(missed, 100u);
+  EXPECT_GE(m["trigger"]["longest_hold_ms"].get<double>(), 1000.0) << "held 1.5 s, seen as such";
+  EXPECT_LE(m["trigger"]["longest_hold_ms"].get<double>(), 3000.0);
   EXPECT_EQ(m["trigger"]["pulses"], 200u) << "the plan's pulses all went out, later";
   // No two pulses closer than half a period (10 ms); before the fix ~75 came 8-35 us apart.
   std::vector<int64_t> t;

@@ -7,6 +7,12 @@ descriptors and threads. Writes the samples as CSV, a plot (PNG, with python3-ma
 JSON summary; exits 0 only when nothing was lost, RSS grew less than 5 % from the first sample
 after the warm-up to the last, and the fds and threads ended where they were after it (±2).
 
+With rt-tests' cyclictest installed, a probe runs beside the daemon: one SCHED_FIFO thread per
+CPU at priority 79 (just under the trigger thread's 80) waking every 1 ms, recording every wake-up
+more than 5 ms late. Each trigger deadline the daemon skipped (its log says when, and how long the
+thread was held) is set beside what the probe saw then: a hold both saw is the machine's (a VM's
+vCPU not running), one only the daemon saw is the daemon's own.
+
 Not in the default CI (it takes --minutes). `make soak` runs 30 minutes.
 
   tests/load/soak.py --build build --minutes 30 --out /tmp/handscan-soak
@@ -15,6 +21,8 @@ import argparse
 import csv
 import json
 import os
+import re
+import signal
 import shutil
 import subprocess
 import sys
@@ -75,6 +83,48 @@ class ResultsWatcher(threading.Thread):
                 except Exception:  # noqa: BLE001 — counted; the soak says so
                     self.errors += 1
                     self.stop.wait(1)
+
+
+PROBE_SPIKE_US = 5000
+SKIP_LINE = re.compile(r"(\d+) trigger deadline\(s\) skipped at ([0-9.]+) s \(CLOCK_MONOTONIC\): "
+                       r"the trigger thread was held ([0-9.]+) ms")
+SPIKE_LINE = re.compile(r"T:\s*(\d+) Spike:\s*(\d+): TS:\s*(\d+)")
+
+
+class Probe:
+    """cyclictest beside the daemon (None when rt-tests is not installed)."""
+
+    def __init__(self):
+        self.proc = None
+        if shutil.which("cyclictest"):
+            self.proc = subprocess.Popen(
+                ["cyclictest", "-q", "-m", "-p", "79", "-t", "2", "-a", "-i", "1000",
+                 f"--spike={PROBE_SPIKE_US}", "--spike-nodes=100000"],
+                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def finish(self):
+        """{max_us, spikes: [(cpu, late_us, at_s CLOCK_MONOTONIC)]}, or None."""
+        if not self.proc:
+            return None
+        self.proc.send_signal(signal.SIGINT)
+        out, _ = self.proc.communicate(timeout=30)
+        spikes = [(int(c), int(us), int(ts) / 1e6) for c, us, ts in SPIKE_LINE.findall(out)]
+        maxes = [int(m) for m in re.findall(r"Max:\s*(\d+)", out)]
+        return {"max_us": max(maxes, default=0), "spikes": spikes}
+
+
+def skips_beside_probe(daemon_log, probe):
+    """Each skip the daemon logged, with the probe's longest lateness around it (ms)."""
+    out = []
+    for n, at, held in SKIP_LINE.findall(daemon_log):
+        at, held = float(at), float(held) / 1e3
+        row = {"at_s": at, "deadlines": int(n), "held_ms": round(held * 1e3, 1)}
+        if probe is not None:
+            # The probe's thread wakes late by as long as the hold it shared, at about its end.
+            near = [us for _, us, ts in probe["spikes"] if at - held - 0.1 <= ts <= at + 0.1]
+            row["probe_late_ms"] = round(max(near, default=0) / 1e3, 1)
+        out.append(row)
+    return out
 
 
 def plot(rows, png):
@@ -142,6 +192,7 @@ def main():
                 viewers.append(v)
             watcher = ResultsWatcher("unix:" + d.socket, tokens["alice"], stop)
             watcher.start()
+            probe = Probe()
             start = time.monotonic()
             cpu0, t_prev = web_load.cpu_seconds(pid), start
             end = start + a.minutes * 60
@@ -171,6 +222,7 @@ def main():
                     break
                 time.sleep(max(0.0, min(SAMPLE_S, end - time.monotonic())))
             stop.set()
+            probe_result = probe.finish()
             for v in viewers:
                 v.join(10)
             watcher.join(10)
@@ -182,6 +234,7 @@ def main():
             session = os.path.join(tmp, "data", "sessions", "soak")
             with open(os.path.join(session, "manifest.json")) as f:
                 manifest = json.load(f)
+            skips = skips_beside_probe(d.log(), probe_result)
         finally:
             stop.set()
             d.stop()
@@ -216,7 +269,16 @@ def main():
             "results_watcher_errors": watcher.errors,
             "viewer_errors": sum(v.errors for v in viewers),
             "plot": png,
+            "trigger_longest_hold_ms": manifest.get("trigger", {}).get("longest_hold_ms"),
+            "trigger_standby_pulses": manifest.get("trigger", {}).get("standby_pulses"),
+            "trigger_lateness_us": manifest.get("trigger", {}).get("lateness_us"),
+            "skips": skips,
         }
+        if probe_result is not None:
+            sp = probe_result["spikes"]
+            r["probe_max_late_ms"] = probe_result["max_us"] / 1e3
+            r["probe_wakeups_late_over_5ms"] = len(sp)
+            r["probe_wakeups_late_over_16ms"] = sum(1 for _, us, _ in sp if us > 16000)
         r["ok"] = (lost == 0 and dropped == 0 and r["manifest_incomplete"] is False and
                    r["rss_growth"] < 0.05 and abs(r["fds_end"] - r["fds_after_warmup"]) <= 2 and
                    abs(r["threads_end"] - r["threads_after_warmup"]) <= 2)

@@ -1,4 +1,4 @@
-handscan_test(daemon_test unit SOURCES pipeline_parts_test.cpp
+handscan_test(daemon_test unit SOURCES pipeline_parts_test.cpp trigger_scheduler_test.cpp
   LIBS handscan_daemon ${OpenCV_LIBS} GTest::gmock_main)
 
 if(TARGET handscan_gpiod)
