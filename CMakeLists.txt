@@ -57,6 +57,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_options(handscan_warnings INTERFACE -Wthread-safety -Werror=thread-safety)
 endif()
 include(cmake/pch.cmake)
+include(cmake/unity.cmake)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d aruco)

@@ -51,8 +51,8 @@ struct AssemblerCounters {
   std::atomic<uint64_t> busy_ns{0};  // assembler thread CPU time
 };
 
-// \context onFrame: driver threads, one producer per camera; onTrigger: one trigger thread at a time;
-// onStateChange: driver threads; start/stop and the counters: a control thread. `emit` runs
+// \context onFrame: driver threads, one producer per camera; onTrigger: one trigger thread at a
+// time; onStateChange: driver threads; start/stop and the counters: a control thread. `emit` runs
 // on the assembler thread.
 class FrameSetAssembler : public FrameSink, public TriggerListener {
  public:

@@ -10,16 +10,17 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <system_error>
 
 #include "core/enum_names.h"
 #include "core/frame.h"
 
 namespace handscan {
 namespace {
-constexpr size_t kHistogramBins = 100000;      // 1 µs each
-constexpr int64_t kSleepSliceNs = 20'000'000;  // stop and manual triggers are seen within this
+constexpr size_t kHistogramBins = 100000;       // 1 µs each
+constexpr int64_t kSleepSliceNs = 20'000'000;   // stop and manual triggers are seen within this
 constexpr int64_t kStandbyGraceNs = 2'000'000;  // the standby fires this long after a deadline
-constexpr int kTriggerPriority = 80;             // SCHED_FIFO, both threads
+constexpr int kTriggerPriority = 80;            // SCHED_FIFO, both threads
 constexpr EnumName<ProjectorMode> kProjectorModeNames[] = {{ProjectorMode::kOff, "off"},
                                                            {ProjectorMode::kAlways, "always"},
                                                            {ProjectorMode::kStrobed, "strobed"},
@@ -167,7 +168,12 @@ void TriggerScheduler::startStandby() {
   if (other < 0 || !pinTo(here)) return;
   primary_cpu_ = here;
   standby_cpu_ = other;
-  standby_ = std::thread([this] { runStandby(); });
+  try {
+    standby_ = std::thread([this] { runStandby(); });
+  } catch (const std::system_error& e) {
+    spdlog::warn("trigger: no standby thread ({}); pulses from one thread", e.what());
+    standby_cpu_ = -1;
+  }
 }
 
 void TriggerScheduler::runStandby() {

@@ -128,7 +128,8 @@ class TriggerScheduler {
   std::thread standby_;
   std::atomic<bool> stop_{false};
   std::atomic<bool> finished_{false};
-  std::atomic<bool> primary_done_{false};  // the trigger thread's loop has ended: so does the standby's
+  std::atomic<bool> primary_done_{
+      false};  // the trigger thread's loop has ended: so does the standby's
   std::atomic<bool> realtime_{false};
   std::atomic<uint64_t> pulses_{0};
   std::atomic<uint64_t> missed_{0};

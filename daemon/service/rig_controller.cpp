@@ -1,7 +1,6 @@
 #include "daemon/service/rig_controller.h"
 
 #include <spdlog/spdlog.h>
-#include <sys/statvfs.h>
 
 #include <algorithm>
 #include <cmath>
@@ -24,127 +23,6 @@ int64_t unixNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
              std::chrono::system_clock::now().time_since_epoch())
       .count();
-}
-
-v1::SessionState stateOf(const std::string& s) {
-  switch (store::parseManifestState(s)) {
-    case store::ManifestState::kStarting:
-      return v1::SESSION_STATE_STARTING;
-    case store::ManifestState::kRunning:
-      return v1::SESSION_STATE_RUNNING;
-    case store::ManifestState::kStopping:
-      return v1::SESSION_STATE_STOPPING;
-    case store::ManifestState::kFinished:
-      return v1::SESSION_STATE_FINISHED;
-    case store::ManifestState::kFailed:
-      return v1::SESSION_STATE_FAILED;
-    case store::ManifestState::kInterrupted:
-      return v1::SESSION_STATE_INTERRUPTED;
-    case store::ManifestState::kUnknown:
-      break;
-  }
-  return v1::SESSION_STATE_UNSPECIFIED;
-}
-
-v1::CameraState cameraStateOf(CameraState s) {
-  switch (s) {
-    case CameraState::kClosed:
-      return v1::CAMERA_STATE_CLOSED;
-    case CameraState::kOpen:
-      return v1::CAMERA_STATE_OPEN;
-    case CameraState::kStreaming:
-      return v1::CAMERA_STATE_STREAMING;
-    case CameraState::kLost:
-      return v1::CAMERA_STATE_LOST;
-  }
-  return v1::CAMERA_STATE_UNSPECIFIED;
-}
-
-v1::Codec codecOf(store::Codec c) {
-  return c == store::Codec::kLz4 ? v1::CODEC_LZ4 : v1::CODEC_RAW;
-}
-
-v1::SessionInfo infoFromJson(const nlohmann::json& m, const fs::path& dir);
-
-// A session folder's manifest as the service reports it. A manifest that is not JSON, or whose
-// fields have other types than the daemon writes, gives the session with an error saying so,
-// never an exception out of ListSessions.
-std::optional<v1::SessionInfo> infoFromManifest(const fs::path& dir) {
-  try {
-    const auto m = store::SessionManifest::read(dir);
-    if (!m) return std::nullopt;
-    return infoFromJson(m->json(), dir);
-  } catch (const std::exception& e) {
-    v1::SessionInfo i;
-    i.set_name(dir.filename().string());
-    i.set_path(dir.string());
-    i.set_state(v1::SESSION_STATE_UNSPECIFIED);
-    i.set_error((dir / store::kManifestFile).string() +
-                ": unreadable: " + printable(e.what(), 200));
-    return i;
-  }
-}
-
-v1::SessionInfo infoFromJson(const nlohmann::json& m, const fs::path& dir) {
-  v1::SessionInfo i;
-  i.set_name(m.value("name", dir.filename().string()));
-  i.set_state(stateOf(m.value("state", "")));
-  i.set_error(m.value("error", ""));
-  i.set_path(dir.string());
-  i.set_started_by(m.value("started_by", ""));
-  std::tm tm{};
-  const std::string utc = m.value("started_utc", "");
-  if (strptime(utc.c_str(), "%Y-%m-%dT%H:%M:%SZ", &tm))
-    i.set_started_unix_ns(static_cast<int64_t>(timegm(&tm)) * 1000000000);
-  const int64_t t0 = m.value("started_host_ns", int64_t{0}),
-                t1 = m.value("stopped_host_ns", int64_t{0});
-  if (t0 && t1) i.set_duration_s((t1 - t0) / 1e9);
-  if (m.contains("spec")) {
-    const auto& sp = m["spec"];
-    i.set_rate_hz(sp.value("rate_hz", 0.0));
-    i.set_frames(sp.value("frames", uint64_t{0}));
-    i.set_raw_frames(sp.value("raw_frames", false));
-    i.set_codec(sp.value("codec", "raw") == "lz4" ? v1::CODEC_LZ4 : v1::CODEC_RAW);
-  }
-  if (m.contains("stages") && m["stages"].is_array())
-    for (const auto& s : m["stages"])
-      if (s.is_string()) i.add_stages(s.get<std::string>());
-  if (m.contains("metadata") && m["metadata"].is_object())
-    for (const auto& [k, v] : m["metadata"].items())
-      if (v.is_string()) (*i.mutable_metadata())[k] = v.get<std::string>();
-  if (m.contains("trigger")) i.set_triggers(m["trigger"].value("pulses", uint64_t{0}));
-  if (m.contains("frame_sets")) {
-    const auto& fs_ = m["frame_sets"];
-    i.set_complete(fs_.value("complete", uint64_t{0}));
-    i.set_partial(fs_.value("partial", uint64_t{0}));
-    i.set_processed(fs_.value("processed", uint64_t{0}));
-    i.set_skipped(fs_.value("skipped_by_stages", uint64_t{0}));
-  }
-  if (m.contains("store")) {
-    i.set_recorded(m["store"].value("sets_recorded", uint64_t{0}));
-    i.set_store_dropped(m["store"].value("sets_dropped", uint64_t{0}));
-  }
-  if (m.contains("incomplete") && m["incomplete"].is_boolean()) {
-    i.set_incomplete(m["incomplete"].get<bool>());
-    if (m.contains("losses") && m["losses"].is_array())
-      for (const auto& l : m["losses"])
-        if (l.is_object() && l.contains("why") && l["why"].is_string())
-          i.add_losses(l["why"].get<std::string>());
-  } else {  // a manifest from before the losses were written
-    i.set_incomplete(i.raw_frames() && i.recorded() != i.triggers());
-  }
-  if (m.contains("trigger") && m["trigger"].is_object())
-    i.set_missed_deadlines(m["trigger"].value("missed_deadlines", uint64_t{0}));
-  return i;
-}
-
-double freeGb(const fs::path& p) {
-  fs::path at = p;
-  while (!fs::exists(at) && at.has_parent_path() && at != at.parent_path())
-    at = at.parent_path();
-  struct statvfs v {};
-  if (::statvfs(at.c_str(), &v) != 0) return -1;
-  return static_cast<double>(v.f_bavail) * v.f_frsize / 1e9;
 }
 
 }  // namespace
@@ -503,45 +381,6 @@ v1::SetCameraSettingsReply RigController::setCameraSettings(const std::string& w
   return reply;
 }
 
-v1::SessionInfo RigController::infoOf(const Session& s) const {
-  v1::SessionInfo i;
-  const SessionSpec& sp = s.spec();
-  i.set_name(sp.name);
-  const SessionState st = s.state();
-  i.set_state(stateOf(toString(st)));
-  if (st == SessionState::kFinished || st == SessionState::kFailed) i.set_error(s.error());
-  i.set_path(s.dir().string());
-  i.set_started_by(sp.started_by);
-  i.set_started_unix_ns(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(s.startedWall().time_since_epoch())
-          .count());
-  i.set_duration_s(s.elapsedSeconds());
-  i.set_rate_hz(s.rate());
-  i.set_frames(sp.frames);
-  i.set_raw_frames(sp.raw_frames);
-  i.set_codec(codecOf(sp.codec.value_or(config_.store_codec)));
-  for (const auto& n : s.stageNames())
-    i.add_stages(n);
-  for (const auto& [k, v] : sp.metadata)
-    (*i.mutable_metadata())[k] = v;
-  const SessionCounts c = s.counts();
-  i.set_triggers(c.pulses);
-  i.set_complete(c.complete);
-  i.set_partial(c.partial);
-  i.set_processed(c.processed());
-  i.set_skipped(c.skipped);
-  i.set_recorded(c.recorded);
-  i.set_store_dropped(c.store_dropped);
-  i.set_missed_deadlines(c.missed);
-  if (st == SessionState::kFinished || st == SessionState::kFailed) {
-    const auto losses = s.losses();
-    i.set_incomplete(!losses.empty());
-    for (const auto& l : losses)
-      i.add_losses(l.why);
-  }
-  return i;
-}
-
 v1::ListSessionsReply RigController::listSessions() const {
   v1::ListSessionsReply r;
   std::vector<v1::SessionInfo> all;
@@ -553,7 +392,7 @@ v1::ListSessionsReply RigController::listSessions() const {
   for (const fs::path& dir : store::sessionFolders(config_.storage_root)) {
     if (live && live->dir() == dir) {
       all.push_back(infoOf(*live));
-    } else if (auto i = infoFromManifest(dir)) {
+    } else if (auto i = sessionInfoInFolder(dir)) {
       all.push_back(*i);
     }
   }
@@ -579,7 +418,7 @@ v1::SessionInfo RigController::session(const std::string& name) const {
   if (live && live->spec().name == name) return infoOf(*live);
   if (name.find('/') != std::string::npos || name == "." || name == "..")
     invalid("name", "not a session name (got '" + printable(name, 64) + "')");
-  if (auto i = infoFromManifest(config_.storage_root / "sessions" / name)) return *i;
+  if (auto i = sessionInfoInFolder(config_.storage_root / "sessions" / name)) return *i;
   throw ServiceError(ErrorCode::kNotFound, "name: no session '" + printable(name, 64) + "' in " +
                                                (config_.storage_root / "sessions").string());
 }
@@ -659,18 +498,7 @@ v1::Status RigController::status() const {
     cs->set_role(roleOf(config_.cameras[i].role));
     cs->set_state(cameraStateOf(d.state()));
     cs->set_fps(fps[i]);
-    cs->set_completed(k.completed);
-    cs->set_incomplete(k.incomplete);
-    cs->set_timeouts(k.timeouts);
-    cs->set_underruns(k.underruns);
-    cs->set_late(k.late);
-    cs->set_dropped(k.dropped);
-    cs->set_reconnects(k.reconnects);
-    cs->set_malformed(k.malformed);
-    cs->set_packets_received(k.packets_received);
-    cs->set_packets_missing(k.packets_missing);
-    cs->set_resend_requests(k.resend_requests);
-    cs->set_packets_resent(k.packets_resent);
+    setCounters(k, cs);
     if (i < health.cameras.size()) cs->set_problem(health.cameras[i]);
     if (s && s->assembler()) {
       const uint64_t sets = c.complete + c.partial,
@@ -680,11 +508,7 @@ v1::Status RigController::status() const {
     camera_drops += k.framesLost();
   }
   if (s && s->scheduler()) {
-    const LatenessStats l = s->scheduler()->lateness();
-    st.mutable_trigger_lateness()->set_count(l.count);
-    st.mutable_trigger_lateness()->set_p50_us(l.p50_us);
-    st.mutable_trigger_lateness()->set_p99_us(l.p99_us);
-    st.mutable_trigger_lateness()->set_max_us(l.max_us);
+    setLateness(s->scheduler()->lateness(), st.mutable_trigger_lateness());
   }
   if (running) {
     st.set_trigger_rate_hz(s->rate());
@@ -701,16 +525,7 @@ v1::Status RigController::status() const {
       x->set_p99_ms(l.p99_ms);
     }
   v1::StoreStatus* so = st.mutable_store();
-  if (s && s->store()) {
-    const store::StoreStats k = s->store()->stats();
-    so->set_recording(running);
-    so->set_recorded(k.recorded);
-    so->set_backlog_sets(k.queued_sets);
-    so->set_backlog_mb(k.held_bytes / 1e6);
-    so->set_mb_per_s(k.seconds > 0 ? k.disk_bytes / 1e6 / k.seconds : 0);
-    so->set_compression(k.payload_bytes ? static_cast<double>(k.raw_bytes) / k.payload_bytes : 1);
-    so->set_failure(k.failure);
-  }
+  if (s && s->store()) setStoreStats(s->store()->stats(), running, so);
   std::vector<fs::path> roots = {config_.storage_root};
   roots.insert(roots.end(), config_.store_roots.begin(), config_.store_roots.end());
   for (const auto& r : roots) {

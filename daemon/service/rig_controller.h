@@ -31,6 +31,7 @@
 #include "daemon/service/camera_rates.h"
 #include "daemon/service/control_hold.h"
 #include "daemon/service/requests.h"
+#include "daemon/service/status_parts.h"
 #include "daemon/session.h"
 #include "handscan/v1/control.pb.h"
 #include "handscan/v1/monitor.pb.h"
@@ -92,7 +93,7 @@ class RigController {
   // hold_ copied for status() and rig(), which never wait for a control call.
   void showHolder() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);
   void endSessionLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(control_mutex_);  // stops the session
-  v1::SessionInfo infoOf(const Session& s) const;
+  v1::SessionInfo infoOf(const Session& s) const { return sessionInfoOf(s, config_.store_codec); }
   int cameraIndex(const std::string& name_or_index, const std::string& field) const;
 
   DaemonConfig config_;

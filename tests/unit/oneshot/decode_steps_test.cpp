@@ -170,6 +170,115 @@ TEST(DecodeSteps, LinkCurvesJoinsNeighboursOnTheNextLineButNotAcrossAKink) {
   EXPECT_NE(st.curve[1], st.curve[13]);
 }
 
+TEST(DecodeSteps, BridgeGapsJoinsAStripeMissedOnTwoLinesWhereItsNeighboursSayItComesBack) {
+  DecodeOptions o;  // max_line_gap 12
+  // Three stripes (colours 0, 1, 2) down 8 lines; the middle one missed on lines 3 and 4.
+  auto state = [](float back_at) {
+    std::vector<std::vector<float>> s;
+    std::vector<std::vector<int>> c;
+    for (int y = 0; y < 8; ++y) {
+      if (y == 3 || y == 4) {
+        s.push_back({10, 50});
+        c.push_back({0, 2});
+      } else {
+        s.push_back({10, y > 4 ? back_at : 30.f, 50});
+        c.push_back({0, 1, 2});
+      }
+    }
+    return linesOf(s, 2, c);
+  };
+  DecodeState st = state(30);
+  findRuns(o, st);
+  linkCurves(o, st);
+  EXPECT_EQ(st.nodes[7].next, kNone) << "the curve ends at the gap before the bridge";
+  bridgeGaps(o, st);
+  numberCurves(st);
+  // Line 2's middle centre (node 7) goes on to line 5's (node 14: lines 3 and 4 have two each).
+  EXPECT_EQ(st.nodes[7].next, 14);
+  EXPECT_EQ(st.nodes[14].prev, 7);
+  EXPECT_EQ(st.curves, 3);
+  EXPECT_EQ(st.curve[1], st.curve[20]) << "line 0's middle centre and line 7's";
+
+  // Where it comes back 10 px off the place its neighbours predict, it is another stripe.
+  DecodeState off = state(40);
+  findRuns(o, off);
+  linkCurves(o, off);
+  bridgeGaps(o, off);
+  numberCurves(off);
+  EXPECT_EQ(off.nodes[7].next, kNone);
+  EXPECT_EQ(off.curves, 4);
+}
+
+// Stripes from..from+12 of the pattern, straight down 20 lines 2 px apart, 20 px apart along
+// them; line y crosses only the four stripes floor(y/2) .. floor(y/2)+3, fewer than a window's 7.
+DecodeState staircase(const StripePattern& pattern, int from) {
+  std::vector<std::vector<float>> s(20);
+  std::vector<std::vector<int>> c(20);
+  for (int y = 0; y < 20; ++y)
+    for (int i = y / 2; i < y / 2 + 4; ++i) {
+      s[static_cast<size_t>(y)].push_back(10.f + 20.f * static_cast<float>(i));
+      c[static_cast<size_t>(y)].push_back(pattern.symbol(from + i));
+    }
+  return linesOf(s, 2, c);
+}
+
+TEST(DecodeSteps, VoteSequencesLabelsCurvesSideBySideThatNoLineCrossesEnoughOf) {
+  const StripePattern pattern;
+  DecodeOptions o;      // min_curve_length 5
+  const int from = 40;  // of the 128 stripes of B(2, 7)
+  DecodeState st = staircase(pattern, from);
+  // No line alone names a stripe: each crosses four, a window is seven.
+  voteLineWindows(pattern, 1, st);
+  for (const Node& n : st.nodes)
+    ASSERT_EQ(n.own_label, kNone);
+  findRuns(o, st);
+  linkCurves(o, st);
+  numberCurves(st);
+  ASSERT_EQ(st.curves, 13);
+  voteSequences(o, pattern, 1, st);
+  // Stripe i's curve, through its first centre (on line max(0, 2(i-3))).
+  auto curveOf = [&](int i) {
+    for (size_t k = 0; k < st.nodes.size(); ++k)
+      if (st.nodes[k].s == 10.f + 20.f * static_cast<float>(i)) return st.curve[k];
+    return kNone;
+  };
+  // Stripes 2..10 cross at least 5 lines (the rest are fragments, stepped over): one sequence
+  // of 9 curves, 3 windows, each curve named by the windows that contain it.
+  for (int i = 2; i <= 10; ++i) {
+    const auto& v = st.sequence_votes[static_cast<size_t>(curveOf(i))];
+    EXPECT_EQ(v.first, from + i) << "stripe " << i;
+    EXPECT_GT(v.second, 0) << "stripe " << i;
+  }
+  for (int i : {0, 1, 11, 12})
+    EXPECT_EQ(st.sequence_votes[static_cast<size_t>(curveOf(i))].first, kNone) << "fragment " << i;
+}
+
+TEST(DecodeSteps, GrowLabelsGivesAnUnlabelledCurveTheLabelItsLabelledNeighbourImplies) {
+  const StripePattern pattern;
+  DecodeOptions o;  // growth_votes 5, growth_agreement 0.9
+  const int l = 100;
+  // Two stripes down 6 lines: the left one labelled l, the right one not.
+  auto grown = [&](int right_colour) {
+    std::vector<std::vector<float>> s(6, std::vector<float>{10, 30});
+    std::vector<std::vector<int>> c(6, std::vector<int>{pattern.symbol(l), right_colour});
+    DecodeState st = linesOf(s, 2, c);
+    findRuns(o, st);
+    linkCurves(o, st);
+    numberCurves(st);
+    for (size_t k = 0; k < st.nodes.size(); k += 2)
+      st.nodes[k].label = l;
+    growLabels(o, pattern, 1, st);
+    return st;
+  };
+  const DecodeState st = grown(pattern.symbol(l + 1));
+  for (size_t k = 1; k < st.nodes.size(); k += 2)
+    EXPECT_EQ(st.nodes[k].label, l + 1) << k;
+  // A curve whose colour is not the implied label's stays unlabelled.
+  const DecodeState wrong = grown(1 - pattern.symbol(l + 1));  // two colours
+  for (size_t k = 1; k < wrong.nodes.size(); k += 2)
+    EXPECT_EQ(wrong.nodes[k].label, kNone) << k;
+}
+
 TEST(DecodeSteps, LabelCurvesTakesTheMajorityAndCheckLinesDropsAShortDisagreeingGroup) {
   const StripePattern pattern;
   DecodeOptions o;

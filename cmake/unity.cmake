@@ -1,0 +1,15 @@
+# Unity builds (CMake's UNITY_BUILD): a target's files compiled a batch at a time, so that the
+# heavy headers they share (CLI11, gRPC and our stubs, OpenCV, Eigen) are parsed, and the
+# templates they share instantiated and optimised, once per batch instead of once per file.
+# -DHANDSCAN_UNITY=OFF compiles file by file (what a developer who edits one file wants, and
+# the check that every file includes what it uses). Measured on a clean 2-core build
+# (docs/architecture.md, "Build time").
+#
+#   handscan_unity(<target> <batch size>)
+option(HANDSCAN_UNITY "Compile the heaviest targets' files in batches (CMake unity builds)" ON)
+
+function(handscan_unity target batch)
+  if(HANDSCAN_UNITY)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch})
+  endif()
+endfunction()
