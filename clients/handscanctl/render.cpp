@@ -58,7 +58,8 @@ std::string dropsText(const v1::Drops& d) {
 std::string storeText(const v1::StoreStatus& st) {
   std::string t = std::string(st.recording() ? "recording" : "idle") + "  recorded " +
                   number(st.recorded()) + "  backlog " + number(st.backlog_sets()) + " sets " +
-                  fixed(st.backlog_mb(), 1) + " MB  " + fixed(st.mb_per_s(), 1) + " MB/s";
+                  fixed(st.backlog_mb(), 1) + " MB (peak " + fixed(st.backlog_peak_mb(), 1) +
+                  " MB)  " + fixed(st.mb_per_s(), 1) + " MB/s";
   if (st.compression() > 0) t += "  compression " + fixed(st.compression(), 2);
   return t;
 }

@@ -196,6 +196,7 @@ void setStoreStats(const store::StoreStats& k, bool recording, v1::StoreStatus* 
   so->set_recorded(k.recorded);
   so->set_backlog_sets(k.queued_sets);
   so->set_backlog_mb(k.held_bytes / 1e6);
+  so->set_backlog_peak_mb(k.held_peak_bytes / 1e6);
   so->set_mb_per_s(k.seconds > 0 ? k.disk_bytes / 1e6 / k.seconds : 0);
   so->set_compression(k.payload_bytes ? static_cast<double>(k.raw_bytes) / k.payload_bytes : 1);
   so->set_failure(k.failure);

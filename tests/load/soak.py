@@ -41,7 +41,7 @@ SAMPLE_S = 10
 WARMUP_S = 60
 FIELDS = ["t_s", "triggers", "complete", "partial", "store_dropped", "missed_deadlines",
           "drops_camera", "drops_assembler", "drops_stage", "drops_store", "drops_subscriber",
-          "rss_mb", "fds", "threads", "cpu_cores", "results_received", "viewer_updates"]
+          "backlog_peak_mb", "rss_mb", "fds", "threads", "cpu_cores", "results_received", "viewer_updates"]
 
 
 def proc_status(pid):
@@ -210,6 +210,7 @@ def main():
                     "drops_camera": int(dr.get("camera", 0)), "drops_assembler": int(dr.get("assembler", 0)),
                     "drops_stage": int(dr.get("stage", 0)), "drops_store": int(dr.get("store", 0)),
                     "drops_subscriber": int(dr.get("subscriber", 0)),
+                    "backlog_peak_mb": round(float(st.get("store", {}).get("backlog_peak_mb", 0)), 1),
                     "rss_mb": round(rss, 1), "fds": open_fds(pid), "threads": threads,
                     "cpu_cores": round((cpu - cpu0) / (now - t_prev), 3) if now - t_prev > 1 else 0.0,
                     "results_received": watcher.received,
@@ -260,6 +261,9 @@ def main():
             "rss_mb_after_warmup": warm["rss_mb"],
             "rss_mb_end": last["rss_mb"],
             "rss_growth": (last["rss_mb"] - warm["rss_mb"]) / warm["rss_mb"],
+            # Memory a backlog took stays resident (the daemon's memory is locked): a step in RSS
+            # with one in the store's backlog peak is that, not a leak.
+            "store_backlog_peak_mb": last["backlog_peak_mb"],
             "fds_after_warmup": warm["fds"], "fds_end": last["fds"],
             "fds_range": [min(x["fds"] for x in after), max(x["fds"] for x in after)],
             "threads_after_warmup": warm["threads"], "threads_end": last["threads"],

@@ -7,6 +7,7 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <mutex>
 #include <thread>
@@ -39,27 +40,67 @@ class Recorder : public TriggerListener {
   std::vector<TriggerRecord> records_;
 };
 
-// Holds one CPU as a host that does not run a vCPU would: a SCHED_FIFO thread above the
-// trigger thread's priority, pinned there, spinning for `ms`.
-bool holdCpu(int cpu, int ms) {
-  bool ok = false;
-  std::thread hog([&] {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(cpu, &set);
+// Holds CPUs as a host that does not run a vCPU would: on each CPU of `cpus`, a thread
+// created SCHED_FIFO above the trigger threads' priority and pinned there, all spinning together
+// for `ms` once every one has started. False when the machine refuses (not root).
+bool holdCpus(const std::vector<int>& cpus, int ms) {
+  struct Hog {
+    pthread_t thread{};
+    std::atomic<int>* ready = nullptr;
+    int n = 0;
+    int64_t ms = 0;
+  };
+  std::atomic<int> ready{0};
+  std::vector<Hog> hogs(cpus.size());
+  size_t started = 0;
+  for (size_t i = 0; i < cpus.size(); ++i) {
+    pthread_attr_t attr;
+    pthread_attr_init(&attr);
+    pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
+    pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
     sched_param sp{};
     sp.sched_priority = 90;
-    if (pthread_setaffinity_np(pthread_self(), sizeof set, &set) != 0 ||
-        pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0)
-      return;
-    ok = true;
-    const int64_t end = monotonicNowNs() + static_cast<int64_t>(ms) * 1'000'000;
-    while (monotonicNowNs() < end) {
-    }
-  });
-  hog.join();
-  return ok;
+    pthread_attr_setschedparam(&attr, &sp);
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpus[i], &set);
+    pthread_attr_setaffinity_np(&attr, sizeof set, &set);
+    hogs[i] = {{}, &ready, static_cast<int>(cpus.size()), ms};
+    const int rc = pthread_create(
+        &hogs[i].thread, &attr,
+        [](void* p) -> void* {
+          auto* h = static_cast<Hog*>(p);
+          h->ready->fetch_add(1);
+          while (h->ready->load() < h->n) {
+          }
+          const int64_t end = monotonicNowNs() + h->ms * 1'000'000;
+          while (monotonicNowNs() < end) {
+          }
+          return nullptr;
+        },
+        &hogs[i]);
+    pthread_attr_destroy(&attr);
+    if (rc != 0) break;
+    ++started;
+  }
+  if (started < cpus.size()) ready.store(1 << 20);  // let those that started go at once
+  for (size_t i = 0; i < started; ++i)
+    pthread_join(hogs[i].thread, nullptr);
+  return started == cpus.size();
 }
+
+// A scheduler on a line that goes nowhere, its pulses recorded, started at `hz` for `count`.
+struct Scheduled {
+  NullLine line;
+  Recorder rec;
+  TriggerScheduler s{&line, &rec};
+  Scheduled(double hz, uint64_t count) {
+    TriggerPlan plan;
+    plan.rate_hz = hz;
+    plan.count = count;
+    s.start(plan);
+  }
+};
 
 struct HeldRun {
   std::vector<TriggerRecord> records;
@@ -71,29 +112,21 @@ enum class Hold { kTriggerThreadsCpu, kEveryCpu };
 
 // 50 Hz for 60 pulses; 0.4 s in, a CPU (or all) held for 150 ms: 7 deadlines.
 HeldRun runHeld(Hold what) {
-  NullLine line;
-  Recorder rec;
-  TriggerScheduler s(&line, &rec);
-  TriggerPlan plan;
-  plan.rate_hz = 50;
-  plan.count = 60;
-  s.start(plan);
+  Scheduled run(50, 60);
+  TriggerScheduler& s = run.s;
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
   HeldRun r;
   if (what == Hold::kTriggerThreadsCpu) {
-    if (s.primaryCpu() >= 0) r.held = holdCpu(s.primaryCpu(), 150);
+    if (s.primaryCpu() >= 0) r.held = holdCpus({s.primaryCpu()}, 150);
   } else {
-    std::vector<std::thread> hogs;
-    std::vector<char> held(std::thread::hardware_concurrency(), 0);
-    for (size_t c = 0; c < held.size(); ++c)
-      hogs.emplace_back([&, c] { held[c] = holdCpu(static_cast<int>(c), 150); });
-    for (auto& h : hogs)
-      h.join();
-    r.held = std::all_of(held.begin(), held.end(), [](char x) { return x != 0; });
+    std::vector<int> all;
+    for (int c = 0; c < static_cast<int>(std::thread::hardware_concurrency()); ++c)
+      all.push_back(c);
+    r.held = holdCpus(all, 150);
   }
   s.waitFinished();
   s.stop();
-  r.records = rec.records();
+  r.records = run.rec.records();
   r.missed = s.missed();
   r.standby = s.standbyFired();
   return r;
@@ -140,16 +173,11 @@ TEST(TriggerScheduler, WithEveryCpuHeldTheDeadlinesAreSkippedAndCountedOnce) {
 TEST(TriggerScheduler, AtFiveHundredHertzEveryDeadlineIsFiredOnceByOneThread) {
   // The two threads race for every deadline here: the standby's grace is a quarter period
   // (0.5 ms), within the trigger thread's own wake-up jitter on a busy machine.
-  NullLine line;
-  Recorder rec;
-  TriggerScheduler s(&line, &rec);
-  TriggerPlan plan;
-  plan.rate_hz = 500;
-  plan.count = 1000;
-  s.start(plan);
+  Scheduled run(500, 1000);
+  TriggerScheduler& s = run.s;
   s.waitFinished();
   s.stop();
-  const auto records = rec.records();
+  const auto records = run.rec.records();
   ASSERT_EQ(records.size(), 1000u);
   EXPECT_EQ(s.pulses(), 1000u);
   expectOnePulsePerDeadline(records, 2'000'000);

@@ -113,6 +113,7 @@ TEST(StatusParts, TheStoreAndTheTriggerLatenessAsStatusShowsThem) {
   k.recorded = 10;
   k.queued_sets = 2;
   k.held_bytes = 3'000'000;
+  k.held_peak_bytes = 40'000'000;
   k.seconds = 2;
   k.disk_bytes = 50'000'000;
   k.raw_bytes = 400;
@@ -124,6 +125,7 @@ TEST(StatusParts, TheStoreAndTheTriggerLatenessAsStatusShowsThem) {
   EXPECT_EQ(so.recorded(), 10u);
   EXPECT_EQ(so.backlog_sets(), 2u);
   EXPECT_DOUBLE_EQ(so.backlog_mb(), 3.0);
+  EXPECT_DOUBLE_EQ(so.backlog_peak_mb(), 40.0);
   EXPECT_DOUBLE_EQ(so.mb_per_s(), 25.0);
   EXPECT_DOUBLE_EQ(so.compression(), 4.0);
   EXPECT_EQ(so.failure(), k.failure);
