@@ -11,5 +11,10 @@ option(HANDSCAN_UNITY "Compile the heaviest targets' files in batches (CMake uni
 function(handscan_unity target batch)
   if(HANDSCAN_UNITY)
     set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch})
+    # GCC takes a .cpp file included into a batch for a header, and warns of a class that holds
+    # a type from that file's anonymous namespace (subobject-linkage): no fault in a .cpp file.
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      target_compile_options(${target} PRIVATE -Wno-subobject-linkage)
+    endif()
   endif()
 endfunction()

@@ -2,6 +2,7 @@ add_library(handscan_daemon
   trigger_scheduler.cpp frame_set_assembler.cpp processing_graph.cpp result_bus.cpp
   session_recorder.cpp daemon_config.cpp rig_factory.cpp session.cpp marker_stage.cpp stages.cpp
   oneshot_stage.cpp)
+handscan_unity(handscan_daemon 6)
 target_include_directories(handscan_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handscan_daemon
   PUBLIC handscan_devices handscan_core handscan_store handscan_markers handscan_oneshot TBB::tbb nlohmann_json::nlohmann_json

@@ -1,5 +1,6 @@
 add_executable(handscan main.cpp sim_command.cpp bench_command.cpp record_bench.cpp process_command.cpp
   analyze_command.cpp calibrate_command.cpp python_report.cpp)
+handscan_unity(handscan 6)
 target_link_libraries(handscan PRIVATE handscan_sim handscan_evaluation handscan_benchlib handscan_recording handscan_daemon handscan_store handscan_markers handscan_oneshot handscan_analysis handscan_calibration handscan_warnings spdlog::spdlog)
 # `handscan analyze` draws its figures with the Python package of this tree.
 target_compile_definitions(handscan PRIVATE

@@ -4,6 +4,7 @@ add_library(handscan_ctl STATIC
   target.cpp connection.cpp errors.cpp json.cpp format.cpp render.cpp requests.cpp interrupt.cpp
   session_wait.cpp ratetest.cpp commands.cpp status_commands.cpp control_commands.cpp
   session_commands.cpp watch_commands.cpp fetch_commands.cpp check_commands.cpp)
+handscan_unity(handscan_ctl 6)
 target_include_directories(handscan_ctl PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handscan_ctl PUBLIC handscan_proto nlohmann_json::nlohmann_json Threads::Threads
                       PRIVATE handscan_warnings)

@@ -30,7 +30,7 @@ std::string readPem(const std::string& option, const std::string& file) {
 }
 
 // Metadata values are printable ASCII.
-bool printable(const std::string& s, bool spaces) {
+bool isMetadataValue(const std::string& s, bool spaces) {
   for (unsigned char c : s)
     if (c < 0x20 || c > 0x7e || (!spaces && c == ' ')) return false;
   return true;
@@ -70,7 +70,7 @@ std::string readTokenFile(const std::string& file) {
   if (line.empty())
     throw std::invalid_argument("--token-file: " + file +
                                 ": expected the token on the first line (got an empty line)");
-  if (!printable(line, false))
+  if (!isMetadataValue(line, false))
     throw std::invalid_argument("--token-file: " + file +
                                 ": expected a token of printable characters without spaces");
   return line;
@@ -80,7 +80,7 @@ Connection::Connection(const ConnectionOptions& options) : options_(options) {
   target_ = parseTarget(options_.target);
   if (!(options_.timeout_s > 0) || !std::isfinite(options_.timeout_s))
     throw std::invalid_argument("--timeout: expected a number > 0");
-  if (options_.operator_name.empty() || !printable(options_.operator_name, true))
+  if (options_.operator_name.empty() || !isMetadataValue(options_.operator_name, true))
     throw std::invalid_argument("--operator: expected printable ASCII (got '" +
                                 options_.operator_name + "')");
   if (!options_.token_file.empty()) token_ = readTokenFile(options_.token_file);
