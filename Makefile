@@ -51,10 +51,12 @@ crash-loop: build
 	  --gtest_filter=CrashLoopTest.*:-CrashLoopTest.Inputs
 
 # The soak (issue 24, tests/load/soak.py): 39 sim cameras recording at 30 Hz for SOAK_MINUTES
-# with two web viewers and a results watcher; samples, a plot and a verdict in SOAK_OUT.
+# with two web viewers and a results watcher, cyclictest beside it as a probe of the machine;
+# samples, a plot and a verdict in SOAK_OUT.
 SOAK_MINUTES ?= 30
 SOAK_OUT ?= /tmp/handscan-soak
 soak: build
+	@./deploy/install-deps.sh --soak
 	@./tests/load/soak.py --build $(BUILD_DIR) --minutes $(SOAK_MINUTES) --out $(SOAK_OUT)
 
 # The pipeline tests under ThreadSanitizer (clang: the lock-free rings annotate themselves for

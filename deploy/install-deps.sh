@@ -5,7 +5,8 @@
 # --tsan also installs clang and its ThreadSanitizer runtime (make tsan); --asan clang and its
 # AddressSanitizer/UBSan runtimes (make asan); --fuzz those and libFuzzer (make fuzz); --bench
 # the references the analysis benchmark compares with (make bench): Open3D's Python module and
-# CGAL's headers.
+# CGAL's headers; --soak rt-tests, whose cyclictest the soak runs as a probe of the machine
+# (make soak).
 set -euo pipefail
 
 PACKAGES=(
@@ -41,8 +42,9 @@ for arg in "$@"; do
     --tsan | --asan) PACKAGES+=(clang libclang-rt-14-dev) ;;
     --fuzz) PACKAGES+=(clang libclang-rt-14-dev libfuzzer-14-dev) ;;
     --bench) PACKAGES+=(python3-open3d libcgal-dev) ;;
+    --soak) PACKAGES+=(rt-tests) ;;
     *)
-      echo "install-deps: unknown option '$arg' (known: --tsan, --asan, --fuzz, --bench)" >&2
+      echo "install-deps: unknown option '$arg' (known: --tsan, --asan, --fuzz, --bench, --soak)" >&2
       exit 2
       ;;
   esac
