@@ -2,8 +2,9 @@
 # heavy headers they share (CLI11, gRPC and our stubs, OpenCV, Eigen) are parsed, and the
 # templates they share instantiated and optimised, once per batch instead of once per file.
 # -DHANDSCAN_UNITY=OFF compiles file by file (what a developer who edits one file wants, and
-# the check that every file includes what it uses). Measured on a clean 2-core build
-# (docs/architecture.md, "Build time").
+# the check that every file includes what it uses). Measured from fresh clones on the 2-core CI
+# machine (make build, CI=true): the five targets below took 415 job-seconds file by file and
+# 192 in batches, and the whole build 645 s and 576 s.
 #
 #   handscan_unity(<target> <batch size>)
 option(HANDSCAN_UNITY "Compile the heaviest targets' files in batches (CMake unity builds)" ON)
