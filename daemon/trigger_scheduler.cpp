@@ -85,12 +85,14 @@ bool TriggerScheduler::claim(int64_t planned) {
   return false;
 }
 
-bool TriggerScheduler::skip(int64_t from, int64_t through, int64_t period, int64_t now) {
+uint64_t TriggerScheduler::skip(int64_t from, int64_t period, int64_t now) {
+  // From `from` to the first deadline no more than half a period gone (at least `from`).
+  const int64_t n = std::max<int64_t>(1, (now - period / 2 - from + period - 1) / period);
+  const int64_t through = from + (n - 1) * period;
   int64_t c = claimed_ns_.load();
-  if (c >= from || !claimed_ns_.compare_exchange_strong(c, through)) return false;
-  const uint64_t n = static_cast<uint64_t>((through - from) / std::max<int64_t>(period, 1)) + 1;
+  if (c >= from || !claimed_ns_.compare_exchange_strong(c, through)) return 0;
   MutexLock lock(fire_mutex_);  // one writer of the miss record at a time
-  missed_ += n;
+  missed_ += static_cast<uint64_t>(n);
   const int64_t held = now - from;
   miss_version_.fetch_add(1, std::memory_order_acq_rel);
   miss_count_.store(missed_.load(), std::memory_order_relaxed);
@@ -98,7 +100,7 @@ bool TriggerScheduler::skip(int64_t from, int64_t through, int64_t period, int64
   miss_held_ns_.store(held, std::memory_order_relaxed);
   miss_version_.fetch_add(1, std::memory_order_release);
   if (held > longest_hold_ns_.load()) longest_hold_ns_ = held;
-  return true;
+  return static_cast<uint64_t>(n);
 }
 
 bool TriggerScheduler::fire(int64_t planned) {
@@ -158,13 +160,17 @@ void TriggerScheduler::startStandby() {
   cpu_set_t allowed;
   CPU_ZERO(&allowed);
   if (sched_getaffinity(0, sizeof allowed, &allowed) != 0 || CPU_COUNT(&allowed) < 2) return;
+  // This thread stays on the CPU it runs on (if it may); the standby takes the first other one.
   int here = sched_getcpu();
+  if (here < 0 || here >= CPU_SETSIZE || !CPU_ISSET(here, &allowed)) here = -1;
   int other = -1;
-  for (int c = 0; c < CPU_SETSIZE; ++c) {
-    if (!CPU_ISSET(c, &allowed)) continue;
-    if (here < 0 || !CPU_ISSET(here, &allowed)) here = c;
-    if (c != here && other < 0) other = c;
-  }
+  for (int c = 0; c < CPU_SETSIZE && other < 0; ++c)
+    if (CPU_ISSET(c, &allowed)) {
+      if (here < 0)
+        here = c;
+      else if (c != here)
+        other = c;
+    }
   if (other < 0 || !pinTo(here)) return;
   primary_cpu_ = here;
   standby_cpu_ = other;
@@ -207,9 +213,7 @@ void TriggerScheduler::runStandby() {
     }
     if (armed_ns_.load() != armed) continue;  // re-armed meanwhile (a new rate, a new pulse)
     if (now - target > period / 2) {
-      // Both threads were held: skipped, as the trigger thread would.
-      const int64_t n = (now - period / 2 - target + period - 1) / period;
-      skip(target, target + (std::max<int64_t>(n, 1) - 1) * period, period, now);
+      skip(target, period, now);  // both threads were held: skipped, as the trigger thread would
       continue;
     }
     if (claim(target) && fire(target)) standby_fired_++;
@@ -273,12 +277,10 @@ void TriggerScheduler::run() {
     }
     const int64_t now = monotonicNowNs();
     if (now - planned > period / 2) {
-      // Held past the deadline: skip to the first deadline no more than half a period gone.
-      const uint64_t next = static_cast<uint64_t>((now - period / 2 - t0 + period - 1) / period);
-      const uint64_t skipped = std::max<uint64_t>(1, next - k);
-      if (skip(planned, planned + static_cast<int64_t>(skipped - 1) * period, period, now))
-        k += skipped;
-      continue;  // else the standby took one of them: looked at again above
+      // Held past the deadline: skip to the first deadline no more than half a period gone
+      // (none if the standby took one of them meanwhile: looked at again above).
+      k += skip(planned, period, now);
+      continue;
     }
     armed_period_ns_.store(period, std::memory_order_release);
     armed_ns_.store(planned, std::memory_order_release);

@@ -113,9 +113,10 @@ class TriggerScheduler {
   void runStandby();
   // Takes a deadline for the calling thread; false if the other thread had it (or a later one).
   bool claim(int64_t planned);
-  // Counts the grid's deadlines [from, through] as missed, unless the other thread took one of
-  // them: false then, and nothing is counted.
-  bool skip(int64_t from, int64_t through, int64_t period, int64_t now);
+  // Counts as missed the grid's deadlines from `from` up to the first no more than half a
+  // period before `now`, and returns how many; 0, and nothing counted, if the other thread took
+  // one of them.
+  uint64_t skip(int64_t from, int64_t period, int64_t now);
   // Fires one pulse unless the plan's count is reached; false then.
   bool fire(int64_t planned);
   // Pins this thread to its CPU and starts the standby on another (with two CPUs or more).
@@ -128,8 +129,8 @@ class TriggerScheduler {
   std::thread standby_;
   std::atomic<bool> stop_{false};
   std::atomic<bool> finished_{false};
-  std::atomic<bool> primary_done_{
-      false};  // the trigger thread's loop has ended: so does the standby's
+  // The trigger thread's loop has ended: so does the standby's.
+  std::atomic<bool> primary_done_{false};
   std::atomic<bool> realtime_{false};
   std::atomic<uint64_t> pulses_{0};
   std::atomic<uint64_t> missed_{0};
@@ -140,7 +141,7 @@ class TriggerScheduler {
   std::condition_variable wake_;
   std::vector<std::atomic<uint32_t>> histogram_;
   std::atomic<int64_t> max_lateness_ns_{0};
-  std::atomic<uint32_t> miss_version_{0};  // odd while the trigger thread writes the fields
+  std::atomic<uint32_t> miss_version_{0};  // odd while skip() writes the fields
   std::atomic<uint64_t> miss_count_{0};
   std::atomic<int64_t> miss_seen_ns_{0};
   std::atomic<int64_t> miss_held_ns_{0};

@@ -10,9 +10,12 @@
 
 #include "core/printable.h"
 #include "store/manifest.h"
+#include "store/record.h"
 
 namespace handscan::service {
 namespace fs = std::filesystem;
+
+namespace {
 
 v1::SessionState sessionStateOf(const std::string& s) {
   switch (store::parseManifestState(s)) {
@@ -34,6 +37,12 @@ v1::SessionState sessionStateOf(const std::string& s) {
   return v1::SESSION_STATE_UNSPECIFIED;
 }
 
+v1::Codec codecOf(store::Codec c) {
+  return c == store::Codec::kLz4 ? v1::CODEC_LZ4 : v1::CODEC_RAW;
+}
+
+}  // namespace
+
 v1::CameraState cameraStateOf(CameraState s) {
   switch (s) {
     case CameraState::kClosed:
@@ -46,10 +55,6 @@ v1::CameraState cameraStateOf(CameraState s) {
       return v1::CAMERA_STATE_LOST;
   }
   return v1::CAMERA_STATE_UNSPECIFIED;
-}
-
-v1::Codec codecOf(store::Codec c) {
-  return c == store::Codec::kLz4 ? v1::CODEC_LZ4 : v1::CODEC_RAW;
 }
 
 std::optional<v1::SessionInfo> sessionInfoInFolder(const fs::path& dir) {
@@ -87,7 +92,9 @@ v1::SessionInfo sessionInfoOf(const nlohmann::json& m, const fs::path& dir) {
     i.set_rate_hz(sp.value("rate_hz", 0.0));
     i.set_frames(sp.value("frames", uint64_t{0}));
     i.set_raw_frames(sp.value("raw_frames", false));
-    i.set_codec(sp.value("codec", "raw") == "lz4" ? v1::CODEC_LZ4 : v1::CODEC_RAW);
+    store::Codec codec = store::Codec::kRaw;  // a codec it does not know reads as raw
+    store::parseCodec(sp.value("codec", "raw"), &codec);
+    i.set_codec(codecOf(codec));
   }
   if (m.contains("stages") && m["stages"].is_array())
     for (const auto& s : m["stages"])

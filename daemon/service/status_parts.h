@@ -17,10 +17,7 @@
 
 namespace handscan::service {
 
-// A manifest's state word as the service names it (UNSPECIFIED for a word it does not know).
-v1::SessionState sessionStateOf(const std::string& manifest_state);
 v1::CameraState cameraStateOf(CameraState s);
-v1::Codec codecOf(store::Codec c);
 
 // A session from its manifest (`dir` the session's folder, for its path and, where the manifest
 // has no name, its name). Throws nlohmann::json's errors where a field has another type than

@@ -92,7 +92,7 @@ SPIKE_LINE = re.compile(r"T:\s*(\d+) Spike:\s*(\d+): TS:\s*(\d+)")
 
 
 class Probe:
-    """cyclictest beside the daemon (None when rt-tests is not installed)."""
+    """cyclictest beside the daemon (nothing runs when rt-tests is not installed)."""
 
     def __init__(self):
         self.proc = None
@@ -108,9 +108,16 @@ class Probe:
             return None
         self.proc.send_signal(signal.SIGINT)
         out, _ = self.proc.communicate(timeout=30)
+        self.proc = None
         spikes = [(int(c), int(us), int(ts) / 1e6) for c, us, ts in SPIKE_LINE.findall(out)]
         maxes = [int(m) for m in re.findall(r"Max:\s*(\d+)", out)]
         return {"max_us": max(maxes, default=0), "spikes": spikes}
+
+    def kill(self):
+        """Ends the probe if finish() did not (the soak failed on the way)."""
+        if self.proc:
+            self.proc.kill()
+            self.proc.wait()
 
 
 def skips_beside_probe(daemon_log, probe):
@@ -180,6 +187,7 @@ def main():
         cams = "".join(f"  - {{name: cam_{i:02d}, width: 160, height: 120}}\n" for i in range(39))
         d = page.Daemon(tmp, cams, tokens_file, f"sim: {{clip: {clip}, poses: 4}}")
         stop = threading.Event()
+        probe = None
         try:
             pid = d.proc.pid
             bob = os.path.join(tmp, "cred", "tokens.d", "bob.token")
@@ -238,6 +246,8 @@ def main():
             skips = skips_beside_probe(d.log(), probe_result)
         finally:
             stop.set()
+            if probe is not None:
+                probe.kill()
             d.stop()
         with open(os.path.join(a.out, "soak.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, FIELDS)
