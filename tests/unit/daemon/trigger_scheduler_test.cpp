@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 #include <pthread.h>
 #include <sched.h>
+#include <sys/syscall.h>
+#include <time.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -40,42 +43,62 @@ class Recorder : public TriggerListener {
   std::vector<TriggerRecord> records_;
 };
 
-// Holds CPUs as a host that does not run a vCPU would: on each CPU of `cpus`, a thread
-// created SCHED_FIFO above the trigger threads' priority and pinned there, all spinning together
-// for `ms` once every one has started. False when the machine refuses (not root).
-bool holdCpus(const std::vector<int>& cpus, int ms) {
-  struct Hog {
-    pthread_t thread{};
-    std::atomic<int>* ready = nullptr;
-    int n = 0;
-    int64_t ms = 0;
+// Holds CPUs as a host that does not run a vCPU would: on each CPU of `cpus`, a thread pinned
+// there and raised to SCHED_FIFO above the trigger threads' priority, all spinning together for
+// `ms` once every one has started. False when the machine refuses (not root).
+//
+// The hog raises and lowers its own priority with raw system calls and spins in code that
+// ThreadSanitizer does not instrument: at priority 90 it must never wait for a lock of the
+// sanitizer's runtime, which a trigger thread it preempted on the same CPU may hold (one did,
+// in the hog's thread exit under `make tsan`, and the hog spun on it for ever).
+struct Hog {
+  pthread_t thread{};
+  std::atomic<int>* ready = nullptr;
+  int n = 0;
+  int64_t ms = 0;
+  bool raised = false;
+};
+
+#if defined(__clang__)
+__attribute__((no_sanitize("thread")))
+#endif
+void spinHeld(Hog* h) {
+  sched_param fifo{};
+  fifo.sched_priority = 90;
+  h->raised = ::syscall(SYS_sched_setscheduler, 0, SCHED_FIFO, &fifo) == 0;
+  __atomic_fetch_add(reinterpret_cast<int*>(h->ready), 1, __ATOMIC_SEQ_CST);
+  while (__atomic_load_n(reinterpret_cast<int*>(h->ready), __ATOMIC_SEQ_CST) < h->n) {
+  }
+  auto now = [] {
+    timespec ts{};
+    ::clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
   };
+  const int64_t end = now() + h->ms * 1'000'000;
+  while (now() < end) {
+  }
+  sched_param other{};
+  ::syscall(SYS_sched_setscheduler, 0, SCHED_OTHER, &other);
+}
+
+bool holdCpus(const std::vector<int>& cpus, int ms) {
   std::atomic<int> ready{0};
   std::vector<Hog> hogs(cpus.size());
   size_t started = 0;
   for (size_t i = 0; i < cpus.size(); ++i) {
     pthread_attr_t attr;
     pthread_attr_init(&attr);
-    pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
-    pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
-    sched_param sp{};
-    sp.sched_priority = 90;
-    pthread_attr_setschedparam(&attr, &sp);
     cpu_set_t set;
     CPU_ZERO(&set);
     CPU_SET(cpus[i], &set);
     pthread_attr_setaffinity_np(&attr, sizeof set, &set);
-    hogs[i] = {{}, &ready, static_cast<int>(cpus.size()), ms};
+    hogs[i].ready = &ready;
+    hogs[i].n = static_cast<int>(cpus.size());
+    hogs[i].ms = ms;
     const int rc = pthread_create(
         &hogs[i].thread, &attr,
         [](void* p) -> void* {
-          auto* h = static_cast<Hog*>(p);
-          h->ready->fetch_add(1);
-          while (h->ready->load() < h->n) {
-          }
-          const int64_t end = monotonicNowNs() + h->ms * 1'000'000;
-          while (monotonicNowNs() < end) {
-          }
+          spinHeld(static_cast<Hog*>(p));
           return nullptr;
         },
         &hogs[i]);
@@ -84,9 +107,12 @@ bool holdCpus(const std::vector<int>& cpus, int ms) {
     ++started;
   }
   if (started < cpus.size()) ready.store(1 << 20);  // let those that started go at once
-  for (size_t i = 0; i < started; ++i)
+  bool raised = started == cpus.size();
+  for (size_t i = 0; i < started; ++i) {
     pthread_join(hogs[i].thread, nullptr);
-  return started == cpus.size();
+    raised = raised && hogs[i].raised;
+  }
+  return raised;
 }
 
 // A scheduler on a line that goes nowhere, its pulses recorded, started at `hz` for `count`.
