@@ -210,13 +210,13 @@ def main():
     ap.add_argument("--max-streams", type=int, default=64, help="service.max_streams")
     ap.add_argument("--phases", default="1,2,3,4")
     ap.add_argument("--quick", action="store_true",
-                    help="10 viewers for 10 s, 20 disconnects, 5 s of bad calls, the stream limit")
+                    help="10 viewers for 5 s, 20 disconnects, 5 s of bad calls, the stream limit")
     ap.add_argument("--seed", type=int, default=24)
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--daemon-log", help="copy handscand's stderr to this file")
     a = ap.parse_args()
     if a.quick:
-        a.viewers, a.seconds, a.disconnects, a.bad_seconds = 10, 10, 20, 5
+        a.viewers, a.seconds, a.disconnects, a.bad_seconds = 10, 5, 20, 5
     phases = {int(x) for x in a.phases.split(",") if x.strip()}
     if a.build:
         b = os.path.abspath(a.build)

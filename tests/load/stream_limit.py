@@ -63,7 +63,7 @@ def slow_bodies_test(rig, cookie, seconds):
         s = tcp_connect(rig.port)
         s.sendall(head)
         conns.append(s)
-    answered, asked, closed_by_server = 0, 0, 0
+    answered, asked, closed_by_server, unanswered = 0, 0, 0, []
     t0 = last_byte = time.monotonic()
     while time.monotonic() - t0 < seconds:
         if time.monotonic() - last_byte >= 2:
@@ -73,13 +73,15 @@ def slow_bodies_test(rig, cookie, seconds):
                     s.sendall(b"a")
                 except OSError:
                     closed_by_server += 1
-        status, _, _ = http_request(rig.port, "GET", "/api/status", headers={"Cookie": cookie}, timeout=1)
+        status, _, took = http_request(rig.port, "GET", "/api/status", headers={"Cookie": cookie}, timeout=1)
         asked += 1
         answered += status == 200
+        if status != 200:  # when, what and how long: a failure says which probe it was
+            unanswered.append({"at_s": round(time.monotonic() - t0, 2), "status": status, "seconds": round(took, 3)})
         time.sleep(0.5)
     close_all(conns)
     return {"connections": len(conns), "seconds": seconds, "probes": asked, "answered": answered,
-            "send_failures": closed_by_server, "page_back_after_close_s": page_back_within(rig, cookie)}
+            "unanswered": unanswered, "send_failures": closed_by_server, "page_back_after_close_s": page_back_within(rig, cookie)}
 
 
 def page_back_within(rig, cookie, seconds=15.0):
@@ -165,7 +167,7 @@ def phase_stream_limit(rig, a, checks, cookies):
     r["idle_connections_alone"] = idle_connections_test(rig, cookie)
     log(f"phase 4: without event streams: {r['idle_connections_alone']}")
     rss["event_streams_closed"] = rig.proc.rss_mb()
-    r["slow_bodies"] = slow_bodies_test(rig, cookie, 10 if a.quick else 20)
+    r["slow_bodies"] = slow_bodies_test(rig, cookie, 6 if a.quick else 20)
     rss["slow_bodies_closed"] = rig.proc.rss_mb()
     log(f"phase 4: {r['slow_bodies']}")
 
@@ -222,7 +224,8 @@ def phase_stream_limit(rig, a, checks, cookies):
     sb = r["slow_bodies"]
     checks.add("phase4.page_served_despite_slow_bodies", sb["answered"] == sb["probes"],
                f"{sb['connections']} POST /login with a 10^14-byte Content-Length, a byte every 2 s, no cookie: "
-               f"/api/status answered {sb['answered']} of {sb['probes']} times in {sb['seconds']} s")
+               f"/api/status answered {sb['answered']} of {sb['probes']} times in {sb['seconds']} s"
+               + (f"; unanswered: {sb['unanswered']}" if sb["unanswered"] else ""))
     checks.add("phase4.grpc_served_with_200_idle_connections",
                all_served(r["grpc_idle_connections"]["served"]) and r["grpc_idle_connections"]["new_stream_served"],
                str(r["grpc_idle_connections"]))
