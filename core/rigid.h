@@ -2,8 +2,12 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <cmath>
 
 namespace handscan {
+
+inline constexpr double kDeg = M_PI / 180.0;       // a degree, in radians
+inline constexpr double kRadToDeg = 180.0 / M_PI;  // a radian, in degrees
 
 // The canonical sign: w >= 0 (q and -q are the same rotation).
 inline Eigen::Quaterniond canonical(Eigen::Quaterniond q) {

@@ -20,13 +20,12 @@ namespace handscan::sim {
 namespace fs = std::filesystem;
 namespace {
 
-// The volume centre of the simulated rig (rig_layout.cpp) and the table's height below it.
-const Eigen::Vector3d kVolumeCenter(-15, 0, 0);
+// The table's height below the volume centre (rig_layout.h).
 constexpr double kTableZ = -30;
 constexpr double kTexturePxPerMm = 20;   // ≈ 4 texels per camera pixel at the dome's distance
 constexpr double kDimRoom = 0.08;        // the room's light while the projector casts
-constexpr double kProjectorPower = 0.9;  // irradiance of a white projector pixel, face on, at
-                                         // the board's distance
+constexpr double kProjectorPower = 0.9;  // irradiance of a white projector pixel, face on, at the
+                                         // board's distance
 
 double bilinear(const cv::Mat& tex, double x, double y) {
   const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));

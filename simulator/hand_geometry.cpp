@@ -6,14 +6,14 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "core/rigid.h"
+
 #ifndef HANDSCAN_DATA_DIR
 #define HANDSCAN_DATA_DIR "simulator/data"
 #endif
 
 namespace handscan::sim {
 namespace {
-
-constexpr double kDeg = M_PI / 180.0;
 
 double smin(double a, double b, double k) {
   const double h = std::max(k - std::abs(a - b), 0.0) / k;

@@ -5,12 +5,11 @@
 #include <random>
 #include <stdexcept>
 
+#include "core/rigid.h"
 #include "simulator/draws.h"
 
 namespace handscan::sim {
 namespace {
-
-constexpr double kDeg = M_PI / 180.0;
 
 Eigen::Matrix3d localRotation(const Eigen::Vector3d& a) {
   return (Eigen::AngleAxisd(a[1], Eigen::Vector3d::UnitZ()) *

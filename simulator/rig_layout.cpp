@@ -6,14 +6,11 @@
 #include <random>
 #include <stdexcept>
 
+#include "core/rigid.h"
 #include "simulator/draws.h"
 
 namespace handscan::sim {
-namespace {
-constexpr double kDeg = M_PI / 180.0;
-// The hand's centre in the reference pose (mm): the dome and the projector aim here.
-const Eigen::Vector3d kVolumeCenter(-15, 0, 0);
-}  // namespace
+namespace {}  // namespace
 
 PinholeModel lookAt(const Eigen::Vector3d& center, const Eigen::Vector3d& target,
                     const Eigen::Vector3d& up, double roll) {

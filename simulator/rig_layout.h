@@ -7,6 +7,9 @@
 
 namespace handscan::sim {
 
+// The hand's centre in the reference pose (mm): the dome and the projector aim here.
+inline const Eigen::Vector3d kVolumeCenter(-15, 0, 0);
+
 struct RigOptions {
   int cameras = 39;
   int scanners = 10;  // cameras that see the projector pattern well

@@ -4,13 +4,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/rigid.h"
 #include "processing/calibration/statistics.h"
 
 namespace handscan::calib {
 namespace {
 using detail::median;
-
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 // a's device moved by b_from_a, compared with b's.
 DeviceDifference difference(const PinholeModel& a, const PinholeModel& b,

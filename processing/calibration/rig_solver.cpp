@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "core/lens.h"
+#include "core/rigid.h"
 #include "processing/calibration/pose_parameters.h"
 
 namespace handscan::calib {
@@ -20,7 +21,6 @@ namespace {
 using detail::Pose;
 
 constexpr int kGridX = 16, kGridY = 12;
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 // fx fy cx cy k1 k2 p1 p2 k3, the order of rig.yaml's K and dist.
 using Intrinsics = std::array<double, 9>;
