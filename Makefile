@@ -21,7 +21,7 @@ FUZZ_PARALLEL ?= 1
 FUZZ_TARGETS = fuzz_daemon_config fuzz_rig_yaml fuzz_hand_yaml fuzz_board_spec fuzz_record_header \
   fuzz_commit_log fuzz_session_folder fuzz_ply fuzz_npy fuzz_c3d fuzz_rpc
 
-.PHONY: all deps configure build test check crash-loop soak tsan asan fuzz demo bench clean format
+.PHONY: all deps configure build test check crash-loop soak tsan tsan-deps tsan-build asan fuzz demo bench clean format
 
 all: build
 
@@ -63,11 +63,16 @@ soak: build
 # it; Debian's uninstrumented libtbb is suppressed). Any report fails the run. The same clang
 # build checks the locking rules of the daemon, the service and the store (-Wthread-safety,
 # core/mutex.h): handscan_service and handscan_web are built for that.
-tsan:
+# `make tsan-build` builds them only (.ci/run builds them while the Release tests run).
+tsan-deps:
 	@./deploy/install-deps.sh --tsan
+
+tsan-build: tsan-deps
 	@CC=clang CXX=clang++ cmake -S . -B $(TSAN_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DHANDSCAN_SANITIZE=thread $(CMAKE_FLAGS) >/dev/null
 	@cmake --build $(TSAN_DIR) -j $(JOBS) --target daemon_test capture_test store_test handscan_service handscan_web
+
+tsan: tsan-build
 	@for t in $(TSAN_TESTS); do \
 	  echo "tsan: $$t"; \
 	  TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp exitcode=66 $(TSAN_OPTIONS)" \
