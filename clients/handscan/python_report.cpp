@@ -37,7 +37,10 @@ int runPythonReport(const std::string& module, const std::filesystem::path& arg,
   if (pid == 0) {
     if (!pythonpath.empty()) ::setenv("PYTHONPATH", pythonpath.c_str(), 1);
     if (quiet) ::dup2(STDERR_FILENO, STDOUT_FILENO);
-    ::execl("/usr/bin/python3", "python3", "-m", module.c_str(), arg.c_str(),
+    // argv[0] the whole path: from a bare "python3" Python finds its prefix by searching PATH,
+    // and a pyenv or venv python3 first on PATH gave Debian's interpreter that one's
+    // site-packages, without numpy.
+    ::execl("/usr/bin/python3", "/usr/bin/python3", "-m", module.c_str(), arg.c_str(),
             static_cast<char*>(nullptr));
     std::perror("/usr/bin/python3");
     ::_exit(127);

@@ -245,6 +245,21 @@ TEST_F(Analyze, TheInstalledToolDrawsItsReportFromTheInstalledPackage) {
   EXPECT_TRUE(fs::exists(root / "inst" / "report.html"));
 }
 
+// The report is drawn by Debian's python3 with its numpy and matplotlib whatever python3 comes
+// first on PATH: with a bare "python3" for its argv[0], Python took its prefix from a venv's (or
+// pyenv's) python3 found on PATH, and the report failed with "No module named 'numpy'".
+TEST_F(Analyze, TheReportIsDrawnWithDebiansPythonWhenAVenvComesFirstOnPath) {
+  const fs::path venv = root / "venv";
+  const Printed v = run("/usr/bin/python3 -m venv --without-pip " + venv.string());
+  if (v.status != 0) GTEST_SKIP() << "no venv here (python3-venv): " << v.err;
+  const fs::path out = root / "venv_report";
+  const Printed r = run("env PATH=" + (venv / "bin").string() + ":/usr/bin:/bin " + kTool +
+                        " analyze " + clip.string() + " --from-truth --shapes " + truth.string() +
+                        " --poses 0:2 --out " + out.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(out / "report.html"));
+}
+
 TEST_F(Analyze, BadInputGetsOneClearMessageAndExitStatus2) {
   struct Case {
     std::string args, message;
