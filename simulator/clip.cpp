@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
@@ -45,6 +46,95 @@ void checkCameraOptions(int width, int height, int cameras) {
 }
 
 namespace {
+
+using Switch = bool RenderEffects::*;
+const std::map<std::string, Switch>& simpleEffects() {
+  static const std::map<std::string, Switch> m = {
+      {"projector", &RenderEffects::projector},
+      {"shadows", &RenderEffects::shadows},
+      {"foreshortening", &RenderEffects::foreshortening},
+      {"ambient", &RenderEffects::ambient},
+      {"markers", &RenderEffects::markers},
+      {"albedo", &RenderEffects::albedo_variation},
+      {"subsurface", &RenderEffects::subsurface},
+      {"defocus", &RenderEffects::defocus},
+      {"noise", &RenderEffects::noise}};
+  return m;
+}
+
+}  // namespace
+
+std::string effectNames() {
+  std::string all;
+  for (const auto& [name, member] : simpleEffects())
+    all += (all.empty() ? "" : " ") + name;
+  return all + " lens scatter sensor";
+}
+
+void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option) {
+  if (auto it = simpleEffects().find(name); it != simpleEffects().end()) {
+    o.effects.*(it->second) = on;
+  } else if (name == "lens") {
+    o.lens = on ? std::optional<LensModel>(LensModel{}) : std::nullopt;
+  } else if (name == "scatter") {
+    o.skin_scatter = on ? std::optional<SkinScatter>(SkinScatter{}) : std::nullopt;
+  } else if (name == "sensor") {
+    o.sensor = on ? std::optional<SensorModel>(SensorModel{}) : std::nullopt;
+  } else {
+    throw std::invalid_argument(option + ": unknown effect '" + name +
+                                "' (one of: " + effectNames() + ")");
+  }
+}
+
+void applyPreset(ClipOptions& o, const std::string& preset) {
+  if (preset != "ideal" && preset != "realistic")
+    throw std::invalid_argument("--preset: expected ideal or realistic, got '" + preset + "'");
+  o.preset = preset;
+  o.effects = RenderEffects{};
+  const bool real = preset == "realistic";
+  for (const char* model : {"lens", "scatter", "sensor"})
+    setEffect(o, model, real, "--preset");
+}
+
+namespace {
+
+// clip.yaml's record of the physical models that were on, with their values.
+void writeModels(YAML::Emitter& y, const ClipOptions& o) {
+  y << YAML::Key << "preset" << YAML::Value << o.preset;
+  y << YAML::Key << "models" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "lens" << YAML::Value;
+  if (const auto& l = o.lens) {
+    y << YAML::BeginMap << YAML::Key << "focal_mm" << YAML::Value << l->focal_mm << YAML::Key
+      << "pixel_mm" << YAML::Value << l->pixel_mm << YAML::Key << "f_number" << YAML::Value
+      << l->f_number << YAML::Key << "focus_mm" << YAML::Value << l->focus_mm << YAML::Key
+      << "vignetting" << YAML::Value << l->vignetting << YAML::Key << "lateral_ca_px" << YAML::Value
+      << l->lateral_ca_px << YAML::Key << "diffraction" << YAML::Value << l->diffraction
+      << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
+  y << YAML::Key << "scatter" << YAML::Value;
+  if (const auto& k = o.skin_scatter) {
+    y << YAML::BeginMap << YAML::Key << "scatter_mm_bgr" << YAML::Value << YAML::Flow
+      << YAML::BeginSeq << k->scatter_mm[0] << k->scatter_mm[1] << k->scatter_mm[2] << YAML::EndSeq
+      << YAML::Key << "surface_mm" << YAML::Value << k->surface_mm << YAML::Key << "diffuse"
+      << YAML::Value << k->diffuse << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
+  y << YAML::Key << "sensor" << YAML::Value;
+  if (const auto& n = o.sensor) {
+    y << YAML::BeginMap << YAML::Key << "full_well_e" << YAML::Value << n->full_well_e << YAML::Key
+      << "gain" << YAML::Value << n->gain << YAML::Key << "read_noise_e" << YAML::Value
+      << n->read_noise_e << YAML::Key << "prnu" << YAML::Value << n->prnu << YAML::Key << "dsnu_e"
+      << YAML::Value << n->dsnu_e << YAML::Key << "dark_e" << YAML::Value << n->dark_e << YAML::Key
+      << "hot_fraction" << YAML::Value << n->hot_fraction << YAML::Key << "crosstalk" << YAML::Value
+      << n->crosstalk << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
+  y << YAML::EndMap;
+}
 
 void validate(const ClipOptions& o) {
   auto bad = [](const std::string& what) { throw std::invalid_argument(what); };
@@ -86,6 +176,7 @@ void writeClipYaml(const fs::path& path, const ClipOptions& o, const StripePatte
     << YAML::Key << "subsurface" << YAML::Value << e.subsurface << YAML::Key << "defocus"
     << YAML::Value << e.defocus << YAML::Key << "noise" << YAML::Value << e.noise;
   y << YAML::EndMap;
+  writeModels(y, o);
   y << YAML::Key << "pattern" << YAML::Value << YAML::BeginMap;
   y << YAML::Key << "type" << YAML::Value << "de Bruijn stripes" << YAML::Key << "alphabet"
     << YAML::Value << ps.alphabet << YAML::Key << "window" << YAML::Value << ps.window << YAML::Key
@@ -167,6 +258,8 @@ ClipSummary generateClip(const ClipOptions& o,
     RenderOptions ropt;
     ropt.effects = o.effects;
     ropt.format = o.format;
+    ropt.lens = o.lens;
+    ropt.skin_scatter = o.skin_scatter;
     tbb::task_group writers;
     for (int k = 0; k < o.poses; ++k) {
       const HandPose pose = scriptedPose(hand, o.motion, k, o.poses, o.seed);
@@ -204,6 +297,10 @@ ClipSummary generateClip(const ClipOptions& o,
         const auto& cam = rig.cameras[c];
         const bool truth = cam.role == CameraRole::kScanner;
         ropt.noise_seed = (o.seed * 1000003ull + static_cast<uint64_t>(k)) * 257 + c;
+        if (o.sensor) {  // each camera's own fixed pattern, the same in every pose
+          ropt.sensor = o.sensor;
+          ropt.sensor->pattern_seed = o.seed * 1009 + c;
+        }
         auto view = std::make_shared<RenderedView>(renderer.render(cam, ropt, truth));
         sum.rays += view->rays;
         const fs::path depth_dir = tmp / "truth" / "depth" / poseDir(k);

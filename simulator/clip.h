@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "simulator/renderer.h"
@@ -23,6 +24,11 @@ struct ClipOptions {
   double marker_radius_mm = 2.0;
   PixelFormat format = PixelFormat::kBayerRG8;
   RenderEffects effects;
+  // The physical models (simulator/effects.h, docs/sim.md "Effects"); applyPreset sets them.
+  std::string preset = "ideal";
+  std::optional<LensModel> lens;
+  std::optional<SkinScatter> skin_scatter;
+  std::optional<SensorModel> sensor;
   bool surface_truth = true;  // truth/surface/pose_NNNN.ply
   bool unlit = false;         // also frames with the projector off (cam_NN_unlit.png)
   bool force = false;         // replace an existing clip at `out`
@@ -59,6 +65,17 @@ void writeFramePng(const std::filesystem::path& path, const cv::Mat& image);
 
 // Throws std::invalid_argument naming --width, --height or --cameras when out of range.
 void checkCameraOptions(int width, int height, int cameras);
+
+// The presets: "ideal" (the simple effects only: constant blurs, Gaussian noise) and
+// "realistic" (also the lens, the skin's scattering and the sensor, with effects.h's values).
+// Throws std::invalid_argument naming --preset for another name.
+void applyPreset(ClipOptions& o, const std::string& preset);
+// Switches one effect on or off by its name: the simple ones (projector shadows
+// foreshortening ambient markers albedo subsurface defocus noise) and the models (lens scatter
+// sensor; on: effects.h's values). Throws std::invalid_argument naming `option` for another.
+void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option);
+// The names setEffect takes, space-separated.
+std::string effectNames();
 
 ClipSummary generateClip(const ClipOptions& options,
                          const std::function<void(const ClipProgress&)>& progress = {});

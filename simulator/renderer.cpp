@@ -202,6 +202,12 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   cv::Mat proj(H, W, CV_32FC3, cv::Scalar::all(0));  // projector light, before subsurface blur
   cv::Mat base(H, W, CV_32FC3, cv::Scalar::all(0));  // ambient and marker glow
   RenderedView out;
+  // Depth along the optical axis for the lens and the scattering models (NaN: no surface).
+  cv::Mat depth;
+  if (o.lens || o.skin_scatter) {
+    depth.create(H, W, CV_32F);
+    depth.setTo(std::numeric_limits<float>::quiet_NaN());
+  }
   if (with_truth) {
     out.depth.create(H, W, CV_32F);
     out.depth.setTo(std::numeric_limits<float>::quiet_NaN());
@@ -239,7 +245,11 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
         }
       }
       if (n.cast<double>().dot(dir) > 0) n = -n;
-      if (with_truth) out.depth.at<float>(y, x) = static_cast<float>(camera.toCamera(p).z());
+      if (with_truth || !depth.empty()) {
+        const float z = static_cast<float>(camera.toCamera(p).z());
+        if (with_truth) out.depth.at<float>(y, x) = z;
+        if (!depth.empty()) depth.at<float>(y, x) = z;
+      }
       Eigen::Vector3f reflect = on_marker ? Eigen::Vector3f::Constant(kMarkerReflect) : albedo;
       Eigen::Vector3f b = Eigen::Vector3f::Zero();
       if (fx.ambient) b += reflect.cwiseProduct(kAmbient);
@@ -273,9 +283,30 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
     rays += row_rays;
   });
   out.rays = rays;
-  if (fx.subsurface && o.subsurface_sigma_px > 0)
+  if (fx.subsurface && o.skin_scatter) {
+    // The kernel in millimetres of skin, at the median depth of the lit skin.
+    std::vector<float> lit_depth;
+    for (int y = 0; y < H; y += 4) {
+      const float* d = depth.ptr<float>(y);
+      const auto* l = proj.ptr<cv::Vec3f>(y);
+      for (int x = 0; x < W; x += 4)
+        if (std::isfinite(d[x]) && l[x][0] + l[x][1] + l[x][2] > 0) lit_depth.push_back(d[x]);
+    }
+    if (!lit_depth.empty()) {
+      auto mid = lit_depth.begin() + static_cast<std::ptrdiff_t>(lit_depth.size() / 2);
+      std::nth_element(lit_depth.begin(), mid, lit_depth.end());
+      proj = applySkinScatter(proj, *o.skin_scatter, camera.K(0, 0) / *mid);
+    }
+  } else if (fx.subsurface && o.subsurface_sigma_px > 0) {
     cv::GaussianBlur(proj, proj, cv::Size(), o.subsurface_sigma_px);
-  out.image = exposeSensor(proj + base, o);
+  }
+  if (fx.defocus && o.lens) {
+    RenderOptions rest = o;
+    rest.effects.defocus = false;
+    out.image = exposeSensor(applyLens(proj + base, depth, camera, *o.lens), rest);
+  } else {
+    out.image = exposeSensor(proj + base, o);
+  }
   return out;
 }
 
@@ -284,6 +315,12 @@ cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o) {
   cv::Mat image;
   if (o.effects.defocus && o.defocus_sigma_px > 0)
     cv::GaussianBlur(radiance, radiance, cv::Size(), o.defocus_sigma_px);
+  if (o.sensor) {
+    SensorModel s = *o.sensor;
+    if (!o.effects.noise) s.prnu = s.dsnu_e = s.read_noise_e = s.hot_fraction = 0;
+    return exposeElectrons(radiance, o.exposure, s, o.format == PixelFormat::kBayerRG8,
+                           o.noise_seed, o.effects.noise);
+  }
 
   // Sensor: linear radiance → DN, noise, 8 bits, then the colour filter array.
   std::mt19937_64 rng(o.noise_seed);

@@ -5,12 +5,14 @@
 
 #include <memory>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <vector>
 
 #include "core/calibration.h"
 #include "core/frame.h"
 #include "core/mesh.h"
 #include "processing/oneshot/pattern/stripe_pattern.h"
+#include "simulator/effects.h"
 
 namespace handscan::sim {
 
@@ -36,6 +38,12 @@ struct RenderOptions {
   double read_noise_dn = 1.5;
   double shot_noise = 0.1;  // DN variance per DN of signal
   uint64_t noise_seed = 0;
+  // The physical models (simulator/effects.h), each in place of the constant above it stands
+  // for when set: the lens for defocus_sigma_px, the scattering for subsurface_sigma_px, the
+  // sensor for shot_noise and read_noise_dn. The `ideal` preset sets none.
+  std::optional<LensModel> lens;
+  std::optional<SkinScatter> skin_scatter;
+  std::optional<SensorModel> sensor;
 };
 
 // A marker: a flat fluorescent disk (world coordinates, mm) that glows green.
@@ -55,7 +63,8 @@ struct RenderedView {
 
 // The sensor: lens defocus, linear radiance (CV_32FC3, BGR, 1 = full scale at exposure 1) to
 // DN with shot and read noise, 8 bits, then the colour filter array of `o.format`. Uses
-// o.effects.defocus and o.effects.noise only.
+// o.effects.defocus (the constant blur: the lens model needs the depth, render() applies it)
+// and o.effects.noise, and o.sensor when set.
 cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o);
 
 // Owns an Embree device and one scene. setScene() is not thread-safe; render() and visible()

@@ -21,7 +21,8 @@ using nlohmann::json;
 struct GenerateArgs {
   sim::ClipOptions clip;
   std::string format = "bayer";
-  std::vector<std::string> disable;
+  std::string preset = "ideal";
+  std::vector<std::string> effects, disable;
   std::string target = "hand";
   std::string board;
   bool poses_given = false;
@@ -34,27 +35,6 @@ struct SheetArgs {
   int pose = 0, tile = 400;
   bool json = false;
 };
-
-void setEffect(sim::RenderEffects& e, const std::string& name) {
-  static const std::map<std::string, bool sim::RenderEffects::*> effects = {
-      {"projector", &sim::RenderEffects::projector},
-      {"shadows", &sim::RenderEffects::shadows},
-      {"foreshortening", &sim::RenderEffects::foreshortening},
-      {"ambient", &sim::RenderEffects::ambient},
-      {"markers", &sim::RenderEffects::markers},
-      {"albedo", &sim::RenderEffects::albedo_variation},
-      {"subsurface", &sim::RenderEffects::subsurface},
-      {"defocus", &sim::RenderEffects::defocus},
-      {"noise", &sim::RenderEffects::noise}};
-  auto it = effects.find(name);
-  if (it == effects.end()) {
-    std::string all;
-    for (const auto& [k, v] : effects)
-      all += (all.empty() ? "" : ", ") + k;
-    throw CLI::ValidationError("--disable", "unknown effect '" + name + "' (one of: " + all + ")");
-  }
-  e.*(it->second) = false;
-}
 
 // What the summary of either target says: the clip made, its poses and cameras, the options it
 // was made with, its files and the time it took.
@@ -74,6 +54,10 @@ json clipSummaryJson(const sim::ClipSummary& s, uint64_t seed, int width, int he
 // `sim generate --target charuco`: a calibration capture instead of the hand.
 void runCalibrationTarget(const GenerateArgs& a,
                           const std::function<void(const sim::ClipProgress&)>& progress) {
+  if (a.clip.lens || a.clip.skin_scatter || a.clip.sensor)
+    throw CLI::ValidationError("--preset",
+                               "--target charuco renders the ideal preset's effects only (the "
+                               "lens, scatter and sensor models are not in calibration clips yet)");
   sim::CalibrationClipOptions o;
   o.out = a.clip.out;
   o.poses = a.poses_given ? a.clip.poses : o.poses;
@@ -115,8 +99,17 @@ void runGenerate(GenerateArgs& a) {
     a.clip.format = PixelFormat::kRGB8;
   else
     throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
-  for (const auto& d : a.disable)
-    setEffect(a.clip.effects, d);
+  try {
+    sim::applyPreset(a.clip, a.preset);
+    for (const auto& e : a.effects)
+      sim::setEffect(a.clip, e, true, "--effects");
+    for (const auto& d : a.disable)
+      sim::setEffect(a.clip, d, false, "--disable");
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    const size_t colon = what.find(": ");
+    throw CLI::ValidationError(what.substr(0, colon), what.substr(colon + 2));
+  }
   const bool tty = ::isatty(STDERR_FILENO);
   auto progress = [tty](const sim::ClipProgress& p) {
     if (p.stage == "mesh") {
@@ -217,9 +210,15 @@ void addSimCommand(CLI::App& app) {
       ->capture_default_str();
   gen->add_option("--format", args->format, "Pixel format: bayer (BayerRG8) or rgb (RGB8)")
       ->capture_default_str();
+  gen->add_option("--preset", args->preset,
+                  "ideal (constant blurs, Gaussian noise) or realistic (also the lens, the "
+                  "skin's scattering and the sensor; docs/sim.md)")
+      ->capture_default_str();
+  gen->add_option("--effects", args->effects,
+                  "Switch effects on, after the preset: " + sim::effectNames())
+      ->delimiter(',');
   gen->add_option("--disable", args->disable,
-                  "Switch effects off: projector shadows foreshortening ambient markers albedo "
-                  "subsurface defocus noise")
+                  "Switch effects off, after the preset: " + sim::effectNames())
       ->delimiter(',');
   gen->add_flag(
       "--no-surface", [args](int64_t) { args->clip.surface_truth = false; },

@@ -1,6 +1,9 @@
-// Render throughput of the simulated rig: one 1600×1200 view of the hand with every effect on.
+// Render throughput of the simulated rig: one 1600×1200 view of the hand with every effect on,
+// and the `realistic` preset's cost against `ideal`.
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
+
+#include <chrono>
 
 #include "tests/bench/hand_scene.h"
 
@@ -43,6 +46,41 @@ void BM_RenderView1600x1200(benchmark::State& state) {
   state.counters["rays/view"] = static_cast<double>(rays) / static_cast<double>(state.iterations());
 }
 BENCHMARK(BM_RenderView1600x1200)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The `realistic` preset's cost (docs/sim.md, "Effects") against `ideal`, the anchor, on the
+// same view in the same iteration, the cameras in turn as a clip renders them, two threads:
+// counters ideal_ms, realistic_ms and their ratio.
+void BM_RealisticAgainstIdeal1600x1200(benchmark::State& state) {
+  Scene& s = scene();
+  SceneRenderer renderer;
+  s.setUp(renderer, s.posed);
+  size_t next = 0;  // a clip's order: each camera in turn
+  const RenderOptions ideal;
+  RenderOptions real;
+  real.lens = LensModel{};
+  real.skin_scatter = SkinScatter{};
+  real.sensor = SensorModel{};
+  double ideal_s = 0, real_s = 0;
+  using Clock = std::chrono::steady_clock;
+  for (auto _ : state) {
+    const auto& cam = s.rig.cameras[next++ % s.rig.cameras.size()];
+    real.sensor->pattern_seed = next;
+    const auto t0 = Clock::now();
+    RenderedView a = renderer.render(cam, ideal, false);
+    const auto t1 = Clock::now();
+    RenderedView b = renderer.render(cam, real, false);
+    const auto t2 = Clock::now();
+    benchmark::DoNotOptimize(a.image.data);
+    benchmark::DoNotOptimize(b.image.data);
+    ideal_s += std::chrono::duration<double>(t1 - t0).count();
+    real_s += std::chrono::duration<double>(t2 - t1).count();
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["ideal_ms"] = 1e3 * ideal_s / n;
+  state.counters["realistic_ms"] = 1e3 * real_s / n;
+  state.counters["ratio"] = real_s / ideal_s;
+}
+BENCHMARK(BM_RealisticAgainstIdeal1600x1200)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_PoseSkinAndBuildScene(benchmark::State& state) {
   Scene& s = scene();

@@ -1,0 +1,367 @@
+#include "simulator/effects.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <opencv2/imgproc.hpp>
+#include <random>
+#include <tuple>
+
+namespace handscan::sim {
+
+double circleOfConfusionPx(const LensModel& lens, double depth_mm) {
+  const double f = lens.focal_mm, s = lens.focus_mm, aperture = f / lens.f_number;
+  if (!(depth_mm > f) || !(s > f)) return 0;
+  return aperture * f * std::abs(depth_mm - s) / (depth_mm * (s - f)) / lens.pixel_mm;
+}
+
+double diffractionSigmaPx(const LensModel& lens, double wavelength_um) {
+  return 0.42 * wavelength_um * 1e-3 * lens.f_number / lens.pixel_mm;
+}
+
+double lensSigmaPx(const LensModel& lens, double depth_mm, int c) {
+  const double disk = circleOfConfusionPx(lens, depth_mm) / 4;
+  const double airy = lens.diffraction ? diffractionSigmaPx(lens, kChannelWavelengthUm[c]) : 0;
+  return std::sqrt(disk * disk + airy * airy);
+}
+
+double scatterMtf(const SkinScatter& s, int c, double cycles_per_mm) {
+  auto gauss = [&](double sigma_mm) {
+    return std::exp(-2 * M_PI * M_PI * sigma_mm * sigma_mm * cycles_per_mm * cycles_per_mm);
+  };
+  return (1 - s.diffuse) * gauss(s.surface_mm) + s.diffuse * gauss(s.scatter_mm[c]);
+}
+
+namespace {
+
+// The blur levels a pixel's σ is interpolated between (px); the first is no blur.
+constexpr std::array<float, 12> kLevels = {0.f, 0.25f, 0.5f, 0.75f, 1.f, 1.4f,
+                                           2.f, 2.8f,  4.f,  5.6f,  8.f, 11.f};
+
+// A sampled Gaussian of σ over ±4σ (at least ±1 px), and the variance it really has: below
+// about 0.6 px a sampled Gaussian is narrower than its σ.
+cv::Mat gaussianKernel(double sigma, double* variance) {
+  const int half = std::max(1, static_cast<int>(std::ceil(4 * sigma)));
+  cv::Mat k = cv::getGaussianKernel(2 * half + 1, sigma, CV_32F);
+  double v = 0;
+  for (int i = -half; i <= half; ++i)
+    v += k.at<float>(i + half) * static_cast<double>(i * i);
+  if (variance) *variance = v;
+  return k;
+}
+
+cv::Mat gaussian(const cv::Mat& in, double sigma, double* variance = nullptr) {
+  if (sigma <= 0) {
+    if (variance) *variance = 0;
+    return in.clone();
+  }
+  const cv::Mat k = gaussianKernel(sigma, variance);
+  cv::Mat out;
+  cv::sepFilter2D(in, out, -1, k, k, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+  return out;
+}
+
+// (thread_local: each rendering thread keeps its own. The parallel loops below reach it through
+// a reference, as a thread_local named inside a worker's lambda would be the worker's own.)
+struct LensScratch {
+  cv::Mat sigma, reach;
+  std::vector<cv::Mat> levels;
+};
+LensScratch& threadLensScratch() {
+  thread_local LensScratch scratch;
+  return scratch;
+}
+
+// Bilinear sample of channel c at (x, y); 0 outside the image.
+float sampleChannel(const cv::Mat& img, double x, double y, int c) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  const float fx = static_cast<float>(x - x0), fy = static_cast<float>(y - y0);
+  auto at = [&](int xx, int yy) {
+    if (xx < 0 || yy < 0 || xx >= img.cols || yy >= img.rows) return 0.f;
+    return img.ptr<cv::Vec3f>(yy)[xx][c];
+  };
+  return (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x0 + 1, y0)) +
+         fy * ((1 - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
+}
+
+// Vignetting and lateral chromatic aberration, about the principal point, in one pass.
+cv::Mat vignetteAndShift(const cv::Mat& radiance, const PinholeModel& camera,
+                         const LensModel& lens) {
+  const int W = radiance.cols, H = radiance.rows;
+  const double fx = camera.K(0, 0), fy = camera.K(1, 1), cx = camera.K(0, 2), cy = camera.K(1, 2);
+  const double corner = std::max({std::hypot(cx, cy), std::hypot(W - 1 - cx, cy),
+                                  std::hypot(cx, H - 1 - cy), std::hypot(W - 1 - cx, H - 1 - cy)});
+  // Red (BGR index 2) magnified by 1 + a, blue (0) shrunk by 1 − a: the image of a point at
+  // radius r lies at r (1 ± a), so each output pixel samples the light at r / (1 ± a).
+  const double a = corner > 0 ? lens.lateral_ca_px / corner : 0;
+  const double red = 1 / (1 + a), blue = 1 / (1 - a);
+  cv::Mat out(H, W, CV_32FC3);
+  tbb::parallel_for(0, H, [&](int y) {
+    auto* o = out.ptr<cv::Vec3f>(y);
+    const auto* in = radiance.ptr<cv::Vec3f>(y);
+    const double ny = (y - cy) / fy;
+    for (int x = 0; x < W; ++x) {
+      cv::Vec3f v = in[x];
+      if (a != 0) {
+        v[2] = sampleChannel(radiance, cx + (x - cx) * red, cy + (y - cy) * red, 2);
+        v[0] = sampleChannel(radiance, cx + (x - cx) * blue, cy + (y - cy) * blue, 0);
+      }
+      if (lens.vignetting > 0) {
+        const double nx = (x - cx) / fx;
+        const double cos4 = std::pow(1 / (1 + nx * nx + ny * ny), 2);  // of the off-axis angle
+        v *= static_cast<float>(lens.vignetting == 1 ? cos4 : std::pow(cos4, lens.vignetting));
+      }
+      o[x] = v;
+    }
+  });
+  return out;
+}
+
+}  // namespace
+
+cv::Mat applyLens(const cv::Mat& radiance, const cv::Mat& depth, const PinholeModel& camera,
+                  const LensModel& lens) {
+  CV_Assert(radiance.type() == CV_32FC3 && depth.type() == CV_32F &&
+            radiance.size() == depth.size());
+  const int W = radiance.cols, H = radiance.rows;
+  const cv::Mat light = vignetteAndShift(radiance, camera, lens);
+  // Each pixel's σ per channel; where no surface, the largest of its neighbours' within 7 px
+  // (the blur of a defocused surface reaches past its silhouette), else the in-focus blur.
+  LensScratch& scratch = threadLensScratch();
+  cv::Mat& sigma = scratch.sigma;
+  cv::Mat& reach = scratch.reach;
+  sigma.create(H, W, CV_32FC3);
+  sigma.setTo(cv::Scalar::all(0));
+  cv::Vec3f in_focus;
+  for (int c = 0; c < 3; ++c)
+    in_focus[c] = static_cast<float>(lensSigmaPx(lens, lens.focus_mm, c));
+  tbb::parallel_for(0, H, [&](int y) {
+    const float* d = depth.ptr<float>(y);
+    auto* s = sigma.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < W; ++x)
+      if (std::isfinite(d[x]))
+        for (int c = 0; c < 3; ++c)
+          s[x][c] = static_cast<float>(lensSigmaPx(lens, d[x], c));
+  });
+  cv::dilate(sigma, reach, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(15, 15)));
+  std::vector<float> row_most(H, 0.f);
+  tbb::parallel_for(0, H, [&](int y) {
+    const float* d = depth.ptr<float>(y);
+    auto* s = sigma.ptr<cv::Vec3f>(y);
+    const auto* r = reach.ptr<cv::Vec3f>(y);
+    float m = 0;
+    for (int x = 0; x < W; ++x) {
+      if (!std::isfinite(d[x]))
+        for (int c = 0; c < 3; ++c)
+          s[x][c] = std::max(r[x][c], in_focus[c]);
+      for (int c = 0; c < 3; ++c)
+        s[x][c] = std::min(s[x][c], kLevels.back());
+      m = std::max({m, s[x][0], s[x][1], s[x][2]});
+    }
+    row_most[y] = m;
+  });
+  const float most = *std::max_element(row_most.begin(), row_most.end());
+  // The light blurred at every level up to the largest σ, then each pixel interpolated between
+  // the two levels either side of its own (a gather: each pixel takes its own depth's blur).
+  std::vector<cv::Mat>& levels = scratch.levels;  // kept: the next frame blurs into the same memory
+  levels.resize(kLevels.size());
+  levels[0] = light;
+  std::vector<float> var{0.f};  // each level's variance as blurred (px²)
+  size_t used = 1;
+  std::vector<cv::Mat> kernels(1);
+  for (size_t k = 1; k < kLevels.size() && kLevels[k - 1] < most; ++k, ++used) {
+    double v = 0;
+    kernels.push_back(gaussianKernel(kLevels[k], &v));
+    var.push_back(static_cast<float>(v));
+  }
+  // The two levels a pixel's channel blends (the same rule as below).
+  auto bracket = [&](float s) {
+    const float v2 = s * s;
+    size_t k = 0;
+    while (k + 2 < used && var[k + 1] <= v2)
+      ++k;
+    return k;
+  };
+  // Each level is read only by the pixels whose σ it brackets: blur only the rectangle around
+  // them (a far surface's few pixels need a wide kernel, the hand's many a narrow one).
+  const size_t L = used;
+  std::vector<int> lo_x(L * H, W), hi_x(L * H, -1);
+  tbb::parallel_for(0, H, [&](int y) {
+    const auto* s = sigma.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < W; ++x)
+      for (int c = 0; c < 3; ++c) {
+        const size_t k = bracket(s[x][c]);
+        for (size_t j = k; j <= std::min(k + 1, L - 1); ++j) {
+          lo_x[j * H + y] = std::min(lo_x[j * H + y], x);
+          hi_x[j * H + y] = std::max(hi_x[j * H + y], x);
+        }
+      }
+  });
+  for (size_t k = 1; k < L; ++k) {
+    int x0 = W, x1 = -1, y0 = H, y1 = -1;
+    for (int y = 0; y < H; ++y)
+      if (hi_x[k * H + y] >= 0) {
+        x0 = std::min(x0, lo_x[k * H + y]);
+        x1 = std::max(x1, hi_x[k * H + y]);
+        y0 = std::min(y0, y);
+        y1 = y;
+      }
+    const cv::Mat& kernel = kernels[k];
+    levels[k].create(H, W, CV_32FC3);
+    if (x1 < 0) continue;  // no pixel reads it
+    const cv::Rect roi(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
+    cv::Mat dst = levels[k](roi);
+    // On a region of a larger image the filter reads the pixels around it, as a whole-image
+    // blur would.
+    cv::sepFilter2D(light(roi), dst, -1, kernel, kernel, cv::Point(-1, -1), 0,
+                    cv::BORDER_REPLICATE);
+  }
+  cv::Mat out(H, W, CV_32FC3);
+  tbb::parallel_for(0, H, [&](int y) {
+    const auto* s = sigma.ptr<cv::Vec3f>(y);
+    auto* o = out.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < W; ++x)
+      for (int c = 0; c < 3; ++c) {
+        const float v2 = s[x][c] * s[x][c];
+        const size_t k = bracket(s[x][c]);
+        if (k + 1 >= used) {
+          o[x][c] = levels[k].ptr<cv::Vec3f>(y)[x][c];
+          continue;
+        }
+        // In variance: the blend of the two levels then has the pixel's own second moment.
+        const float t = std::clamp((v2 - var[k]) / (var[k + 1] - var[k]), 0.f, 1.f);
+        o[x][c] =
+            (1 - t) * levels[k].ptr<cv::Vec3f>(y)[x][c] + t * levels[k + 1].ptr<cv::Vec3f>(y)[x][c];
+      }
+  });
+  return out;
+}
+
+cv::Mat applySkinScatter(const cv::Mat& light, const SkinScatter& s, double px_per_mm) {
+  CV_Assert(light.type() == CV_32FC3);
+  std::vector<cv::Mat> ch;
+  cv::split(light, ch);
+  tbb::parallel_for(0, 3, [&](int c) {
+    const cv::Mat near = gaussian(ch[c], s.surface_mm * px_per_mm);
+    const cv::Mat far = gaussian(ch[c], s.scatter_mm[c] * px_per_mm);
+    cv::addWeighted(near, 1 - s.diffuse, far, s.diffuse, 0, ch[c]);
+  });
+  cv::Mat out;
+  cv::merge(ch, out);
+  return out;
+}
+
+namespace {
+
+// The fixed pattern at pixel (x, y), a function of the seed and the pixel alone (splitmix64 of
+// both): the same in every frame with nothing stored per camera. Its Gaussians are sums of four
+// uniform 16-bit parts of a hash, scaled to unit variance (Irwin–Hall; the tails end at ±3.5σ).
+struct PixelPattern {
+  float gain, offset;
+  bool hot;
+};
+
+uint64_t splitmix(uint64_t z) {
+  z += 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+float unitGaussian(uint64_t h) {
+  float sum = 0;
+  for (int i = 0; i < 4; ++i)
+    sum += static_cast<float>((h >> (16 * i)) & 0xFFFF) + 0.5f;
+  return (sum / 65536.f - 2.f) * 1.7320508f;  // 4 uniforms: mean 2, variance 1/3
+}
+
+PixelPattern pixelPattern(const SensorModel& s, int x, int y) {
+  const uint64_t h = splitmix(s.pattern_seed * 0x100000001B3ull ^
+                              (static_cast<uint64_t>(y) << 32 | static_cast<uint32_t>(x)));
+  const uint64_t h2 = splitmix(h), h3 = splitmix(h2);
+  PixelPattern p;
+  p.gain = std::max(0.f, 1.f + static_cast<float>(s.prnu) * unitGaussian(h));
+  p.offset = std::max(0.f, static_cast<float>(s.dark_e + s.dsnu_e * unitGaussian(h2)));
+  p.hot = static_cast<double>(h3 >> 11) * 0x1.0p-53 < s.hot_fraction;
+  return p;
+}
+
+}  // namespace
+
+FixedPattern fixedPattern(const SensorModel& s, int width, int height) {
+  FixedPattern p;
+  p.gain.create(height, width, CV_32F);
+  p.offset.create(height, width, CV_32F);
+  p.hot = cv::Mat::zeros(height, width, CV_8U);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const PixelPattern q = pixelPattern(s, x, y);
+      p.gain.at<float>(y, x) = q.gain;
+      p.offset.at<float>(y, x) = q.offset;
+      if (q.hot) p.hot.at<uint8_t>(y, x) = 255;
+    }
+  return p;
+}
+
+cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorModel& s, bool bayer,
+                        uint64_t noise_seed, bool noise) {
+  CV_Assert(radiance.type() == CV_32FC3);
+  const int W = radiance.cols, H = radiance.rows;
+  const float to_e = static_cast<float>(exposure * s.full_well_e);
+  const float to_dn = static_cast<float>(s.gain * 255.0 / s.full_well_e);
+  const float well = static_cast<float>(s.full_well_e);
+  auto channelAt = [](int x, int y) {  // RGGB, as BGR indices
+    return (y % 2 == 0) ? (x % 2 == 0 ? 2 : 1) : (x % 2 == 0 ? 1 : 0);
+  };
+  // Charge collected: each pixel's light through its filter, times its own gain.
+  const int planes = bayer ? 1 : 3;
+  cv::Mat charge(H, W, CV_32FC(planes));
+  tbb::parallel_for(0, H, [&](int y) {
+    const auto* r = radiance.ptr<cv::Vec3f>(y);
+    float* q = charge.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      const float g = pixelPattern(s, x, y).gain;
+      if (bayer) {
+        q[x] = to_e * r[x][channelAt(x, y)] * g;
+      } else {
+        for (int c = 0; c < 3; ++c)
+          q[3 * x + c] = to_e * r[x][c] * g;
+      }
+    }
+  });
+  if (bayer && s.crosstalk > 0) {  // a share of each pixel's charge reaches its 4 neighbours
+    cv::Mat near;
+    const cv::Mat cross = (cv::Mat_<float>(3, 3) << 0, 1, 0, 1, 0, 1, 0, 1, 0);
+    cv::filter2D(charge, near, CV_32F, cross, cv::Point(-1, -1), 0, cv::BORDER_REFLECT_101);
+    const float k = static_cast<float>(s.crosstalk);
+    charge = (1 - 4 * k) * charge + k * near;
+  }
+  // Dark signal, shot noise (Poisson, as a Gaussian of the charge's variance) and read noise
+  // (one Gaussian of their summed variance), the well's limit, gain to DN, 8 bits; hot pixels
+  // read near full scale. Each row has its own generator, seeded from noise_seed and the row.
+  cv::Mat image(H, W, bayer ? CV_8U : CV_8UC3);
+  const float read2 = static_cast<float>(s.read_noise_e * s.read_noise_e);
+  tbb::parallel_for(0, H, [&](int y) {
+    std::mt19937_64 rng(noise_seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(y));
+    std::normal_distribution<float> gauss(0.f, 1.f);
+    const float* q = charge.ptr<float>(y);
+    uint8_t* dst = image.ptr<uint8_t>(y);
+    for (int x = 0; x < W; ++x) {
+      const PixelPattern p = pixelPattern(s, x, y);
+      for (int c = 0; c < planes; ++c) {
+        float e = std::max(0.f, q[planes * x + c]) + p.offset;
+        const float var = (noise ? e : 0.f) + read2;
+        if (var > 0) e += gauss(rng) * std::sqrt(var);
+        const float dn = p.hot ? 250.f : std::min(e, well) * to_dn;
+        dst[planes * x + c] = cv::saturate_cast<uint8_t>(std::lround(dn));
+      }
+    }
+  });
+  return image;
+}
+
+}  // namespace handscan::sim
