@@ -139,8 +139,9 @@ add_subdirectory(load)
 # `handscan session show`; and handscan.client (the gRPC stubs from build/python) against a
 # fake server and against `handscand --listen`. Skips (passes) without numpy/lz4/PIL or
 # before the tools can.
-# One ctest per module (python.<module>), tier as for the C++ tests. Only test_cpp_compare runs
-# alone: it checks that the daemon's pulses keep to their 10 Hz grid.
+# One ctest per module (python.<module>), tier as for the C++ tests. test_cpp_compare checks
+# that the daemon's pulses keep to their 10 Hz grid (within 1 ms on average, 50 ms each): the
+# trigger thread is SCHED_FIFO as root, so it runs beside the other tests.
 if(EXISTS /usr/bin/python3 AND TARGET handscan AND TARGET handscand)
   handscan_timeout(python_timeout 300)
   file(GLOB python_tests RELATIVE ${PROJECT_SOURCE_DIR}/clients/python/tests
@@ -154,7 +155,7 @@ if(EXISTS /usr/bin/python3 AND TARGET handscan AND TARGET handscand)
       ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/clients/python:${HANDSCAN_PYTHON_STUBS};HANDSCAN=$<TARGET_FILE:handscan>;HANDSCAND=$<TARGET_FILE:handscand>;HANDSCAN_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
     set(props TIMEOUT ${python_timeout})
     if(module STREQUAL "cpp_compare")
-      list(APPEND props RUN_SERIAL TRUE LABELS slow)
+      list(APPEND props LABELS slow)
     elseif(module STREQUAL "client")
       list(APPEND props LABELS integration)
     else()

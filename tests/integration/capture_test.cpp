@@ -18,8 +18,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Under ThreadSanitizer everything runs 5-15x slower: the rate tests keep their frame counts
-// and run at a quarter of the rate (docs/capture.md, "Thread sanitizer").
+// Under ThreadSanitizer everything runs 5-15x slower: the rate tests run at a quarter of the
+// rate and a third of the frames (200 sets of 39 frames still take every path of the pipeline
+// many times over; the 600 of the Release build took TSan 2 minutes; docs/capture.md, "Thread
+// sanitizer").
 #if defined(__SANITIZE_THREAD__)
 constexpr double kRateScale = 0.25;
 #elif defined(__has_feature)
@@ -32,6 +34,7 @@ constexpr double kRateScale = 1.0;
 constexpr double kRateScale = 1.0;
 #endif
 constexpr double kRate = 60 * kRateScale;
+constexpr uint64_t kFrames = kRateScale < 1 ? 200 : 600;
 
 DaemonConfig simRig(int cameras, const fs::path& storage) {
   DaemonConfig c;
@@ -86,14 +89,14 @@ TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
   // waits for it (a partial set that is the sanitizer's, not the pipeline's), so it waits the
   // same factor longer as the rate is lower.
   cfg.set_timeout_ms = static_cast<int>(cfg.set_timeout_ms / kRateScale);
-  CaptureRun r = run(cfg, "clean", 600, kRate);
-  ASSERT_EQ(r.results.size(), 600u);
+  CaptureRun r = run(cfg, "clean", kFrames, kRate);
+  ASSERT_EQ(r.results.size(), kFrames);
   for (size_t i = 0; i < r.results.size(); ++i) {
     EXPECT_EQ(r.results[i]->seq, i) << "results leave in trigger order";
     EXPECT_EQ(r.results[i]->outcome, SetOutcome::kComplete) << "set " << i;
   }
   const SessionCounts c = r.session->counts();
-  EXPECT_EQ(c.complete, 600u);
+  EXPECT_EQ(c.complete, kFrames);
   EXPECT_EQ(c.partial + c.skipped, 0u);
   for (const auto& cam : r.rig->cameras) {
     EXPECT_EQ(cam->counters().underruns.load(), 0u);
@@ -102,23 +105,24 @@ TEST_F(Capture, ThirtyNineCamerasAtSixtyHertzForTenSecondsLoseNothing) {
   // The session folder: manifest, trigger log and one status line per set.
   const auto m = nlohmann::json::parse(std::ifstream(r.session->dir() / "manifest.json"));
   EXPECT_EQ(m["state"], "finished");
-  EXPECT_EQ(m["frame_sets"]["complete"], 600);
+  EXPECT_EQ(m["frame_sets"]["complete"], kFrames);
   EXPECT_EQ(m["cameras"].size(), 39u);
-  EXPECT_EQ(m["cameras"][7]["frames_received"], 600);
-  EXPECT_EQ(m["cameras"][7]["pulses_sent"], 600);
+  EXPECT_EQ(m["cameras"][7]["frames_received"], kFrames);
+  EXPECT_EQ(m["cameras"][7]["pulses_sent"], kFrames);
   std::ifstream sets(r.session->dir() / "framesets.csv");
   std::string line;
-  int lines = -1;
+  uint64_t lines = 0;
+  std::getline(sets, line);  // the header
   while (std::getline(sets, line))
     ++lines;
-  EXPECT_EQ(lines, 600);
+  EXPECT_EQ(lines, kFrames);
 }
 
 TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   DaemonConfig cfg = simRig(39, storage_);
   for (auto& e : cfg.cameras)
     e.faults.drop_probability = 0.01;
-  CaptureRun r = run(cfg, "lossy", 600, kRate);
+  CaptureRun r = run(cfg, "lossy", kFrames, kRate);
   std::set<uint64_t> injected;
   uint64_t drops = 0;
   for (const auto& cam : r.rig->cameras) {
@@ -126,7 +130,7 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
     injected.insert(sim.droppedSeqs().begin(), sim.droppedSeqs().end());
     drops += sim.injected().injected_drops;
   }
-  ASSERT_GT(drops, 100u) << "1% of 23400 frames";
+  ASSERT_GT(drops, kFrames / 6) << "1% of " << 39 * kFrames << " frames";
   std::set<uint64_t> partial;
   size_t missing_frames = 0;
   for (const auto& res : r.results) {
@@ -142,12 +146,15 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
 
 TEST_F(Capture, ADisconnectedCameraGoesLostAndComesBack) {
   DaemonConfig cfg = simRig(39, storage_);
-  cfg.cameras[5].faults.lost_from = 200;
-  cfg.cameras[5].faults.lost_until = 300;
-  CaptureRun r = run(cfg, "disconnect", 600, kRate);
-  ASSERT_EQ(r.results.size(), 600u);
+  // Sets 200 to 299 of 600 in the Release build.
+  const int64_t lost_from = kFrames / 3, lost_until = kFrames / 2;
+  cfg.cameras[5].faults.lost_from = lost_from;
+  cfg.cameras[5].faults.lost_until = lost_until;
+  CaptureRun r = run(cfg, "disconnect", kFrames, kRate);
+  ASSERT_EQ(r.results.size(), kFrames);
   for (const auto& res : r.results) {
-    const bool gone = res->seq >= 200 && res->seq < 300;
+    const bool gone =
+        static_cast<int64_t>(res->seq) >= lost_from && static_cast<int64_t>(res->seq) < lost_until;
     EXPECT_EQ(res->outcome, gone ? SetOutcome::kPartial : SetOutcome::kComplete)
         << "set " << res->seq;
     EXPECT_EQ(res->missing[5], gone) << "set " << res->seq;
