@@ -86,6 +86,26 @@ TEST(CommandLine, UsageErrorsExitWithTwo) {
   EXPECT_EQ(run(kTool + " process /nonexistent --out /tmp/x").status, 2);
 }
 
+TEST(CommandLine, SimGenerateNamesABadPresetOrEffectAndWritesNothing) {
+  const TempDir dir("cli_test_preset");
+  const std::string out = " --out " + (dir / "clip").string();
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {" --preset blurry", "--preset: expected ideal or realistic, got 'blurry'"},
+      {" --effects fog", "--effects: unknown effect 'fog' (one of: albedo"},
+      {" --disable ''", "--disable: unknown effect ''"},
+      {" --target charuco --preset realistic",
+       "--target charuco renders the ideal preset's effects only"},
+  };
+  for (const auto& c : cases) {
+    const Outcome r = run(kTool + " sim generate" + out + c.args);
+    EXPECT_EQ(r.status, 2) << c.args;
+    EXPECT_THAT(r.err, HasSubstr(c.message)) << c.args;
+    EXPECT_FALSE(fs::exists(dir / "clip")) << c.args;
+  }
+}
+
 TEST(CommandLine, SessionListShowsEverySessionOfARootAndWhyAManifestIsUnreadable) {
   const TempDir dir("cli_test_list");
   fs::create_directories(dir / "sessions" / "done");
