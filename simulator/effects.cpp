@@ -4,12 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
-#include <memory>
-#include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <random>
-#include <tuple>
 
 namespace handscan::sim {
 
@@ -54,12 +50,9 @@ cv::Mat gaussianKernel(double sigma, double* variance) {
   return k;
 }
 
-cv::Mat gaussian(const cv::Mat& in, double sigma, double* variance = nullptr) {
-  if (sigma <= 0) {
-    if (variance) *variance = 0;
-    return in.clone();
-  }
-  const cv::Mat k = gaussianKernel(sigma, variance);
+cv::Mat gaussian(const cv::Mat& in, double sigma) {
+  if (sigma <= 0) return in.clone();
+  const cv::Mat k = gaussianKernel(sigma, nullptr);
   cv::Mat out;
   cv::sepFilter2D(in, out, -1, k, k, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
   return out;
@@ -137,15 +130,20 @@ cv::Mat applyLens(const cv::Mat& radiance, const cv::Mat& depth, const PinholeMo
   sigma.create(H, W, CV_32FC3);
   sigma.setTo(cv::Scalar::all(0));
   cv::Vec3f in_focus;
-  for (int c = 0; c < 3; ++c)
+  std::array<double, 3> airy2{};  // diffraction's σ² by channel: the same at every depth
+  for (int c = 0; c < 3; ++c) {
     in_focus[c] = static_cast<float>(lensSigmaPx(lens, lens.focus_mm, c));
-  tbb::parallel_for(0, H, [&](int y) {
+    if (lens.diffraction) airy2[c] = std::pow(diffractionSigmaPx(lens, kChannelWavelengthUm[c]), 2);
+  }
+  tbb::parallel_for(0, H, [&](int y) {  // lensSigmaPx, its circle of confusion once a pixel
     const float* d = depth.ptr<float>(y);
     auto* s = sigma.ptr<cv::Vec3f>(y);
     for (int x = 0; x < W; ++x)
-      if (std::isfinite(d[x]))
+      if (std::isfinite(d[x])) {
+        const double disk = circleOfConfusionPx(lens, d[x]) / 4;
         for (int c = 0; c < 3; ++c)
-          s[x][c] = static_cast<float>(lensSigmaPx(lens, d[x], c));
+          s[x][c] = static_cast<float>(std::sqrt(disk * disk + airy2[c]));
+      }
   });
   cv::dilate(sigma, reach, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(15, 15)));
   std::vector<float> row_most(H, 0.f);
@@ -188,20 +186,19 @@ cv::Mat applyLens(const cv::Mat& radiance, const cv::Mat& depth, const PinholeMo
   };
   // Each level is read only by the pixels whose σ it brackets: blur only the rectangle around
   // them (a far surface's few pixels need a wide kernel, the hand's many a narrow one).
-  const size_t L = used;
-  std::vector<int> lo_x(L * H, W), hi_x(L * H, -1);
+  std::vector<int> lo_x(used * H, W), hi_x(used * H, -1);
   tbb::parallel_for(0, H, [&](int y) {
     const auto* s = sigma.ptr<cv::Vec3f>(y);
     for (int x = 0; x < W; ++x)
       for (int c = 0; c < 3; ++c) {
         const size_t k = bracket(s[x][c]);
-        for (size_t j = k; j <= std::min(k + 1, L - 1); ++j) {
+        for (size_t j = k; j <= std::min(k + 1, used - 1); ++j) {
           lo_x[j * H + y] = std::min(lo_x[j * H + y], x);
           hi_x[j * H + y] = std::max(hi_x[j * H + y], x);
         }
       }
   });
-  for (size_t k = 1; k < L; ++k) {
+  for (size_t k = 1; k < used; ++k) {
     int x0 = W, x1 = -1, y0 = H, y1 = -1;
     for (int y = 0; y < H; ++y)
       if (hi_x[k * H + y] >= 0) {
@@ -260,11 +257,7 @@ namespace {
 // The fixed pattern at pixel (x, y), a function of the seed and the pixel alone (splitmix64 of
 // both): the same in every frame with nothing stored per camera. Its Gaussians are sums of four
 // uniform 16-bit parts of a hash, scaled to unit variance (Irwin–Hall; the tails end at ±3.5σ).
-struct PixelPattern {
-  float gain, offset;
-  bool hot;
-};
-
+// The gain is read where the charge is collected, the dark signal where it is read out.
 uint64_t splitmix(uint64_t z) {
   z += 0x9E3779B97F4A7C15ull;
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -279,37 +272,35 @@ float unitGaussian(uint64_t h) {
   return (sum / 65536.f - 2.f) * 1.7320508f;  // 4 uniforms: mean 2, variance 1/3
 }
 
-PixelPattern pixelPattern(const SensorModel& s, int x, int y) {
-  const uint64_t h = splitmix(s.pattern_seed * 0x100000001B3ull ^
-                              (static_cast<uint64_t>(y) << 32 | static_cast<uint32_t>(x)));
-  const uint64_t h2 = splitmix(h), h3 = splitmix(h2);
-  PixelPattern p;
-  p.gain = std::max(0.f, 1.f + static_cast<float>(s.prnu) * unitGaussian(h));
-  p.offset = std::max(0.f, static_cast<float>(s.dark_e + s.dsnu_e * unitGaussian(h2)));
-  p.hot = static_cast<double>(h3 >> 11) * 0x1.0p-53 < s.hot_fraction;
-  return p;
+// The hash of pixel (x, y)'s `part` (0 gain, 1 dark offset, 2 hot).
+uint64_t pixelHash(const SensorModel& s, int x, int y, uint64_t part) {
+  return splitmix((s.pattern_seed * 0x100000001B3ull ^
+                   (static_cast<uint64_t>(y) << 32 | static_cast<uint32_t>(x))) +
+                  part * 0xD1B54A32D192ED03ull);
+}
+
+float pixelGain(const SensorModel& s, int x, int y) {
+  return std::max(0.f, 1.f + static_cast<float>(s.prnu) * unitGaussian(pixelHash(s, x, y, 0)));
+}
+
+struct PixelDark {
+  float offset;  // e⁻
+  bool hot;
+};
+
+PixelDark pixelDark(const SensorModel& s, int x, int y) {
+  return {
+      std::max(0.f, static_cast<float>(s.dark_e + s.dsnu_e * unitGaussian(pixelHash(s, x, y, 1)))),
+      static_cast<double>(pixelHash(s, x, y, 2) >> 11) * 0x1.0p-53 < s.hot_fraction};
 }
 
 }  // namespace
 
-FixedPattern fixedPattern(const SensorModel& s, int width, int height) {
-  FixedPattern p;
-  p.gain.create(height, width, CV_32F);
-  p.offset.create(height, width, CV_32F);
-  p.hot = cv::Mat::zeros(height, width, CV_8U);
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      const PixelPattern q = pixelPattern(s, x, y);
-      p.gain.at<float>(y, x) = q.gain;
-      p.offset.at<float>(y, x) = q.offset;
-      if (q.hot) p.hot.at<uint8_t>(y, x) = 255;
-    }
-  return p;
-}
-
-cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorModel& s, bool bayer,
-                        uint64_t noise_seed, bool noise) {
+cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorModel& model,
+                        bool bayer, uint64_t noise_seed, bool noise) {
   CV_Assert(radiance.type() == CV_32FC3);
+  SensorModel s = model;
+  if (!noise) s.prnu = s.dsnu_e = s.read_noise_e = s.hot_fraction = 0;
   const int W = radiance.cols, H = radiance.rows;
   const float to_e = static_cast<float>(exposure * s.full_well_e);
   const float to_dn = static_cast<float>(s.gain * 255.0 / s.full_well_e);
@@ -324,7 +315,7 @@ cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorMo
     const auto* r = radiance.ptr<cv::Vec3f>(y);
     float* q = charge.ptr<float>(y);
     for (int x = 0; x < W; ++x) {
-      const float g = pixelPattern(s, x, y).gain;
+      const float g = pixelGain(s, x, y);
       if (bayer) {
         q[x] = to_e * r[x][channelAt(x, y)] * g;
       } else {
@@ -351,7 +342,7 @@ cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorMo
     const float* q = charge.ptr<float>(y);
     uint8_t* dst = image.ptr<uint8_t>(y);
     for (int x = 0; x < W; ++x) {
-      const PixelPattern p = pixelPattern(s, x, y);
+      const PixelDark p = pixelDark(s, x, y);
       for (int c = 0; c < planes; ++c) {
         float e = std::max(0.f, q[planes * x + c]) + p.offset;
         const float var = (noise ? e : 0.f) + read2;

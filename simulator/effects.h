@@ -78,18 +78,11 @@ cv::Mat applyLens(const cv::Mat& radiance, const cv::Mat& depth, const PinholeMo
 // `px_per_mm` image pixels per millimetre of skin.
 cv::Mat applySkinScatter(const cv::Mat& light, const SkinScatter& s, double px_per_mm);
 
-// The model's sensor: CV_8U mosaicked RGGB when `bayer`, else CV_8UC3 (BGR). Without `noise`,
-// no shot noise (set the fixed pattern's and the read noise's terms to 0 for none of those).
+// The model's sensor: CV_8U mosaicked RGGB when `bayer`, else CV_8UC3 (BGR). The fixed pattern
+// is a function of s.pattern_seed and the pixel: the same in every frame. Without `noise`, none
+// of shot, read or fixed-pattern noise, nor hot pixels: the mean dark signal, gain, crosstalk
+// and quantisation only.
 cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorModel& s, bool bayer,
                         uint64_t noise_seed, bool noise = true);
-
-// The fixed pattern of `s` for a width × height sensor: per-pixel gain (1 + PRNU), offset (e⁻)
-// and the hot pixels' flag; the same for the same seed.
-struct FixedPattern {
-  cv::Mat gain;    // CV_32F
-  cv::Mat offset;  // CV_32F, e⁻ (mean dark signal included)
-  cv::Mat hot;     // CV_8U, 255 at a hot pixel
-};
-FixedPattern fixedPattern(const SensorModel& s, int width, int height);
 
 }  // namespace handscan::sim

@@ -300,27 +300,19 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   } else if (fx.subsurface && o.subsurface_sigma_px > 0) {
     cv::GaussianBlur(proj, proj, cv::Size(), o.subsurface_sigma_px);
   }
-  if (fx.defocus && o.lens) {
-    RenderOptions rest = o;
-    rest.effects.defocus = false;
-    out.image = exposeSensor(applyLens(proj + base, depth, camera, *o.lens), rest);
-  } else {
-    out.image = exposeSensor(proj + base, o);
-  }
+  out.image = exposeSensor(
+      fx.defocus && o.lens ? applyLens(proj + base, depth, camera, *o.lens) : proj + base, o);
   return out;
 }
 
 cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o) {
   const int H = radiance.rows, W = radiance.cols;
   cv::Mat image;
-  if (o.effects.defocus && o.defocus_sigma_px > 0)
+  if (o.effects.defocus && !o.lens && o.defocus_sigma_px > 0)
     cv::GaussianBlur(radiance, radiance, cv::Size(), o.defocus_sigma_px);
-  if (o.sensor) {
-    SensorModel s = *o.sensor;
-    if (!o.effects.noise) s.prnu = s.dsnu_e = s.read_noise_e = s.hot_fraction = 0;
-    return exposeElectrons(radiance, o.exposure, s, o.format == PixelFormat::kBayerRG8,
+  if (o.sensor)
+    return exposeElectrons(radiance, o.exposure, *o.sensor, o.format == PixelFormat::kBayerRG8,
                            o.noise_seed, o.effects.noise);
-  }
 
   // Sensor: linear radiance → DN, noise, 8 bits, then the colour filter array.
   std::mt19937_64 rng(o.noise_seed);

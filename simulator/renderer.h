@@ -63,8 +63,8 @@ struct RenderedView {
 
 // The sensor: lens defocus, linear radiance (CV_32FC3, BGR, 1 = full scale at exposure 1) to
 // DN with shot and read noise, 8 bits, then the colour filter array of `o.format`. Uses
-// o.effects.defocus (the constant blur: the lens model needs the depth, render() applies it)
-// and o.effects.noise, and o.sensor when set.
+// o.effects.defocus (the constant blur, unless o.lens stands for it: the lens needs the depth,
+// render() applies it), o.effects.noise, and o.sensor when set.
 cv::Mat exposeSensor(cv::Mat radiance, const RenderOptions& o);
 
 // Owns an Embree device and one scene. setScene() is not thread-safe; render() and visible()

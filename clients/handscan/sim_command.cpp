@@ -99,17 +99,12 @@ void runGenerate(GenerateArgs& a) {
     a.clip.format = PixelFormat::kRGB8;
   else
     throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
-  try {
-    sim::applyPreset(a.clip, a.preset);
-    for (const auto& e : a.effects)
-      sim::setEffect(a.clip, e, true, "--effects");
-    for (const auto& d : a.disable)
-      sim::setEffect(a.clip, d, false, "--disable");
-  } catch (const std::invalid_argument& e) {
-    const std::string what = e.what();
-    const size_t colon = what.find(": ");
-    throw CLI::ValidationError(what.substr(0, colon), what.substr(colon + 2));
-  }
+  // std::invalid_argument naming the option: main() says it and exits 2.
+  sim::applyPreset(a.clip, a.preset);
+  for (const auto& e : a.effects)
+    sim::setEffect(a.clip, e, true, "--effects");
+  for (const auto& d : a.disable)
+    sim::setEffect(a.clip, d, false, "--disable");
   const bool tty = ::isatty(STDERR_FILENO);
   auto progress = [tty](const sim::ClipProgress& p) {
     if (p.stage == "mesh") {
