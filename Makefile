@@ -34,8 +34,12 @@ configure: deps
 build: configure
 	@cmake --build $(BUILD_DIR) -j $(JOBS)
 
-test: build
-	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS) --timeout 900
+# The serial tests first, as soon as their programs are built, with the rest of the suite
+# compiling beside them at idle priority; then the others (tests/support/run_suite.sh).
+# TEST_IDLE is a command to run at idle priority once the suite is built (.ci/run's TSan build).
+TEST_IDLE ?=
+test: configure
+	@./tests/support/run_suite.sh $(BUILD_DIR) $(JOBS) '$(TEST_IDLE)'
 
 # A developer's inner loop: the unit tier (tests/CMakeLists.txt: no clip rendered, no server),
 # about a minute. `ctest -L integration` and `ctest -L slow` are the other two tiers.

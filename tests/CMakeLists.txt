@@ -2,6 +2,11 @@
 #   unit         seconds each: no clip rendered, no server, socket or mount (`make check`)
 #   integration  real programs (handscand, handscan, handscanctl), sockets, mounts, disks
 #   slow         renders, calibrates or analyses a clip: a minute or more
+# A test that must have the machine to itself (RUN_SERIAL: it times the daemon) is labelled
+# <tier>-serial, so that `ctest -L serial` runs those alone and `ctest -LE serial` the rest;
+# `make test` (tests/support/run_suite.sh) runs the serial ones first, as soon as the programs
+# they need (the target tests_serial) are built, and compiles the rest of the suite in the CPU
+# time they leave idle.
 #
 #   handscan_gtest(<target> <tier> [SERIAL] [TIMEOUT s] [PREFIX p] [FILTER f] [INPUTS Suite.Inputs])
 #
@@ -22,6 +27,15 @@ function(handscan_timeout var seconds)
   set(${var} ${scaled} PARENT_SCOPE)
 endfunction()
 
+# Test programs are compiled at -Og in the Release build: the code they test, in the libraries,
+# stays at -O3, and -Og takes about a third off a test file's compile time. The precompiled
+# headers they reuse (below) are compiled with the same flag.
+function(handscan_test_optimisation target)
+  if(CMAKE_BUILD_TYPE STREQUAL "Release")
+    target_compile_options(${target} PRIVATE -Og)
+  endif()
+endfunction()
+
 function(handscan_gtest target tier)
   cmake_parse_arguments(T "SERIAL" "TIMEOUT;PREFIX;FILTER;INPUTS" "" ${ARGN})
   if(NOT tier MATCHES "^(unit|integration|slow)$")
@@ -31,7 +45,12 @@ function(handscan_gtest target tier)
     set(T_TIMEOUT 120)
   endif()
   handscan_timeout(T_TIMEOUT ${T_TIMEOUT})
-  set(props LABELS ${tier} TIMEOUT ${T_TIMEOUT})
+  set(label ${tier})
+  if(T_SERIAL)
+    set(label ${tier}-serial)
+    set_property(GLOBAL APPEND PROPERTY HANDSCAN_SERIAL_TARGETS ${target})
+  endif()
+  set(props LABELS ${label} TIMEOUT ${T_TIMEOUT})
   # The INPUTS case only renders what the others read: it runs beside other tests even in a
   # SERIAL suite (the suite's cases then run alone).
   set(input_props ${props})
@@ -53,7 +72,7 @@ function(handscan_gtest target tier)
     set_tests_properties(${T_PREFIX}${T_INPUTS} PROPERTIES ${input_props}
       FIXTURES_SETUP ${target}_inputs
       ENVIRONMENT "HANDSCAN_TEST_INPUTS=${inputs};HANDSCAN_TEST_INPUTS_MAKE=1")
-    set_tests_properties(${T_PREFIX}${T_INPUTS}.Removed PROPERTIES LABELS ${tier}
+    set_tests_properties(${T_PREFIX}${T_INPUTS}.Removed PROPERTIES LABELS ${label}
       FIXTURES_CLEANUP ${target}_inputs)
     list(APPEND props FIXTURES_REQUIRED ${target}_inputs ENVIRONMENT HANDSCAN_TEST_INPUTS=${inputs})
   endif()
@@ -81,6 +100,7 @@ function(handscan_test target tier)
   endif()
   add_executable(${target} ${T_SOURCES})
   target_link_libraries(${target} PRIVATE ${T_LIBS} handscan_warnings)
+  handscan_test_optimisation(${target})
   # The precompiled headers of one of the anchors below: the gRPC one for the service's and
   # handscanctl's tests.
   if(T_LIBS MATCHES "handscan_(service|ctl|ops)")
@@ -99,6 +119,9 @@ function(handscan_test target tier)
   endif()
   if(T_DEPENDS)
     add_dependencies(${target} ${T_DEPENDS})
+    if(T_SERIAL)
+      set_property(GLOBAL APPEND PROPERTY HANDSCAN_SERIAL_TARGETS ${T_DEPENDS})
+    endif()
   endif()
   set(options)
   if(T_SERIAL)
@@ -119,11 +142,13 @@ if(HANDSCAN_PCH_ACTIVE)
   target_link_libraries(handscan_pch_test PRIVATE GTest::gmock Eigen3::Eigen
     nlohmann_json::nlohmann_json handscan_warnings)
   target_include_directories(handscan_pch_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  handscan_test_optimisation(handscan_pch_test)
   handscan_pch(handscan_pch_test ${HANDSCAN_PCH_STD} ${HANDSCAN_PCH_GTEST} ${HANDSCAN_PCH_JSON}
     ${HANDSCAN_PCH_GEOMETRY})
   add_library(handscan_pch_test_rpc OBJECT support/pch_anchor.cpp)
   target_link_libraries(handscan_pch_test_rpc PRIVATE GTest::gmock handscan_proto
     nlohmann_json::nlohmann_json handscan_warnings)
+  handscan_test_optimisation(handscan_pch_test_rpc)
   handscan_pch(handscan_pch_test_rpc ${HANDSCAN_PCH_STD} ${HANDSCAN_PCH_GTEST} ${HANDSCAN_PCH_JSON}
     ${HANDSCAN_PCH_RPC})
 endif()
@@ -196,7 +221,9 @@ if(EXISTS /usr/bin/python3 AND TARGET handscand AND TARGET handscanctl AND TARGE
     LABELS integration)
   # Serial: it times a camera's FAIL on the page to 2 s while 39 cameras record.
   set_tests_properties(web.browser PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT ${web_timeout}
-    LABELS integration RUN_SERIAL TRUE)
+    LABELS integration-serial RUN_SERIAL TRUE)
+  set_property(GLOBAL APPEND PROPERTY HANDSCAN_SERIAL_TARGETS handscand handscanctl handscan
+    handscan_python_stubs)
 endif()
 
 # The dependency rule: every #include of the tree against the table of docs/architecture.md.
@@ -224,4 +251,13 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_doc_paths.py
                    ${PROJECT_SOURCE_DIR} README.md ${handscan_docs})
   set_tests_properties(doc_paths PROPERTIES TIMEOUT 60 LABELS unit)
+endif()
+
+# What the serial tests run (handscan_gtest's SERIAL, web.browser, load.quick): `make test`
+# builds this first.
+get_property(serial_targets GLOBAL PROPERTY HANDSCAN_SERIAL_TARGETS)
+list(REMOVE_DUPLICATES serial_targets)
+add_custom_target(tests_serial)
+if(serial_targets)
+  add_dependencies(tests_serial ${serial_targets})
 endif()

@@ -14,5 +14,7 @@ if(EXISTS /usr/bin/python3 AND TARGET handscand AND TARGET handscan)
                    --json ${CMAKE_BINARY_DIR}/load-quick.json)
   set_tests_properties(load.quick PROPERTIES
     ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/clients/python:${HANDSCAN_PYTHON_STUBS};HANDSCAND=$<TARGET_FILE:handscand>;HANDSCAN=$<TARGET_FILE:handscan>;MAKE_CREDENTIALS=${PROJECT_SOURCE_DIR}/deploy/make-credentials.sh"
-    TIMEOUT ${load_timeout} RUN_SERIAL TRUE SKIP_RETURN_CODE 77 LABELS integration)
+    TIMEOUT ${load_timeout} RUN_SERIAL TRUE SKIP_RETURN_CODE 77 LABELS integration-serial)
+  set_property(GLOBAL APPEND PROPERTY HANDSCAN_SERIAL_TARGETS handscand handscan
+    handscan_python_stubs)
 endif()
