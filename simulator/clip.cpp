@@ -10,6 +10,7 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <random>
 #include <stdexcept>
 
 #include "core/npy.h"
@@ -68,7 +69,7 @@ std::string effectNames() {
   std::string all;
   for (const auto& [name, member] : simpleEffects())
     all += (all.empty() ? "" : " ") + name;
-  return all + " lens scatter sensor";
+  return all + " lens scatter sensor projection room motion_blur";
 }
 
 void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option) {
@@ -80,6 +81,12 @@ void setEffect(ClipOptions& o, const std::string& name, bool on, const std::stri
     o.skin_scatter = on ? std::optional<SkinScatter>(SkinScatter{}) : std::nullopt;
   } else if (name == "sensor") {
     o.sensor = on ? std::optional<SensorModel>(SensorModel{}) : std::nullopt;
+  } else if (name == "projection") {
+    o.projection = on ? std::optional<ProjectorModel>(ProjectorModel{}) : std::nullopt;
+  } else if (name == "room") {
+    o.room = on ? std::optional<RoomLight>(RoomLight{}) : std::nullopt;
+  } else if (name == "motion_blur") {
+    o.motion_blur = on ? std::optional<MotionBlur>(MotionBlur{}) : std::nullopt;
   } else {
     throw std::invalid_argument(option + ": unknown effect '" + name +
                                 "' (one of: " + effectNames() + ")");
@@ -92,7 +99,7 @@ void applyPreset(ClipOptions& o, const std::string& preset) {
   o.preset = preset;
   o.effects = RenderEffects{};
   const bool real = preset == "realistic";
-  for (const char* model : {"lens", "scatter", "sensor"})
+  for (const char* model : {"lens", "scatter", "sensor", "projection", "room", "motion_blur"})
     setEffect(o, model, real, "--preset");
 }
 
@@ -109,7 +116,8 @@ void writeModels(YAML::Emitter& y, const ClipOptions& o) {
       << l->f_number << YAML::Key << "focus_mm" << YAML::Value << l->focus_mm << YAML::Key
       << "vignetting" << YAML::Value << l->vignetting << YAML::Key << "lateral_ca_px" << YAML::Value
       << l->lateral_ca_px << YAML::Key << "diffraction" << YAML::Value << l->diffraction
-      << YAML::EndMap;
+      << YAML::Key << "thin_prism" << YAML::Value << l->thin_prism << YAML::Key
+      << "thin_prism_angle" << YAML::Value << "per camera, from the seed" << YAML::EndMap;
   } else {
     y << YAML::Null;
   }
@@ -133,7 +141,47 @@ void writeModels(YAML::Emitter& y, const ClipOptions& o) {
   } else {
     y << YAML::Null;
   }
+  y << YAML::Key << "projection" << YAML::Value;
+  if (const auto& p = o.projection) {
+    y << YAML::BeginMap << YAML::Key << "focal_mm" << YAML::Value << p->focal_mm << YAML::Key
+      << "pixel_mm" << YAML::Value << p->pixel_mm << YAML::Key << "f_number" << YAML::Value
+      << p->f_number << YAML::Key << "focus_mm" << YAML::Value << p->focus_mm << YAML::Key
+      << "edge_sigma_px" << YAML::Value << p->edge_sigma_px << YAML::Key << "fill" << YAML::Value
+      << p->fill << YAML::Key << "gamma" << YAML::Value << p->gamma << YAML::Key << "black"
+      << YAML::Value << p->black << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
+  y << YAML::Key << "room" << YAML::Value;
+  if (const auto& r = o.room) {
+    y << YAML::BeginMap << YAML::Key << "level" << YAML::Value << r->level << YAML::Key << "bgr"
+      << YAML::Value << YAML::Flow << YAML::BeginSeq << r->bgr[0] << r->bgr[1] << r->bgr[2]
+      << YAML::EndSeq << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
+  y << YAML::Key << "motion_blur" << YAML::Value;
+  if (const auto& mb = o.motion_blur) {
+    y << YAML::BeginMap << YAML::Key << "speed_mm_s" << YAML::Value << mb->speed_mm_s << YAML::Key
+      << "exposure_ms" << YAML::Value << mb->exposure_ms << YAML::Key << "jitter_us" << YAML::Value
+      << mb->jitter_us << YAML::EndMap;
+  } else {
+    y << YAML::Null;
+  }
   y << YAML::EndMap;
+}
+
+// Camera c's exposure start in pose k, late by its trigger jitter: a fraction of the exposure.
+double exposureOffset(const MotionBlur& mb, uint64_t seed, int pose, size_t c) {
+  std::mt19937_64 rng((seed * 1000003ull + static_cast<uint64_t>(pose)) * 263 + c);
+  const double late_us = std::normal_distribution<double>(0, mb.jitter_us)(rng);
+  return late_us * 1e-3 / mb.exposure_ms;
+}
+
+// Camera c's thin-prism direction (radians): a function of the seed and the camera.
+double thinPrismAngle(uint64_t seed, size_t c) {
+  std::mt19937_64 rng(seed * 7919 + c);
+  return std::uniform_real_distribution<double>(0, 2 * M_PI)(rng);
 }
 
 void validate(const ClipOptions& o) {
@@ -152,6 +200,7 @@ void validate(const ClipOptions& o) {
 void writeClipYaml(const fs::path& path, const ClipOptions& o, const StripePatternSpec& ps,
                    int scanners) {
   YAML::Emitter y;
+  y.SetDoublePrecision(10);  // 5.6, not 5.5999999999999996
   y << YAML::BeginMap;
   y << YAML::Key << "format" << YAML::Value << "handscan-clip/1";
   y << YAML::Key << "generator" << YAML::Value << "handscan sim generate";
@@ -207,6 +256,27 @@ std::string poseDir(int pose) {
   return buf;
 }
 
+ExposureMotion exposureMotion(const MotionBlur& mb, const PosedSkin& from, const PosedSkin& to,
+                              const std::vector<MarkerDisk>& disks_from,
+                              const std::vector<MarkerDisk>& disks_to, bool backwards) {
+  std::vector<Eigen::Vector3f> v(from.mesh.vertices.size()), d(disks_from.size());
+  double sum2 = 0;
+  for (size_t i = 0; i < v.size(); ++i) {
+    v[i] = to.mesh.vertices[i] - from.mesh.vertices[i];
+    sum2 += v[i].squaredNorm();
+  }
+  for (size_t i = 0; i < d.size(); ++i)
+    d[i] = disks_to[i].center - disks_from[i].center;
+  const double rms = v.empty() ? 0 : std::sqrt(sum2 / static_cast<double>(v.size()));
+  const double travel = mb.speed_mm_s * mb.exposure_ms * 1e-3;  // mm in one exposure
+  const float scale = static_cast<float>(rms > 1e-9 ? (backwards ? -1 : 1) * travel / rms : 0);
+  for (auto& x : v)
+    x *= scale;
+  for (auto& x : d)
+    x *= scale;
+  return {std::move(v), std::move(d)};
+}
+
 ClipSummary generateClip(const ClipOptions& o,
                          const std::function<void(const ClipProgress&)>& progress) {
   validate(o);
@@ -260,10 +330,15 @@ ClipSummary generateClip(const ClipOptions& o,
     ropt.format = o.format;
     ropt.lens = o.lens;
     ropt.skin_scatter = o.skin_scatter;
+    ropt.projection = o.projection;
+    ropt.room = o.room;
+    ropt.motion_blur = o.motion_blur;
+    std::optional<PosedSkin> next_posed;  // with motion blur: pose k + 1, posed for pose k
     tbb::task_group writers;
     for (int k = 0; k < o.poses; ++k) {
       const HandPose pose = scriptedPose(hand, o.motion, k, o.poses, o.seed);
-      const PosedSkin posed = skin.pose(pose);
+      const PosedSkin posed = next_posed ? std::move(*next_posed) : skin.pose(pose);
+      next_posed.reset();
       for (float d : posed.deform_mm)
         sum.max_deform_mm = std::max(sum.max_deform_mm, std::abs(double(d)));
       const auto& segs = hand.segments();
@@ -282,8 +357,21 @@ ClipSummary generateClip(const ClipOptions& o,
         mk_csv << k << ',' << segs[m.segment].name << ',' << m.name << ',' << p.x() << ',' << p.y()
                << ',' << p.z() << '\n';
       }
-      renderer.setScene(posed.mesh, posed.normals, skin.reference().vertices,
-                        o.effects.markers ? skin.markerDisks(pose) : std::vector<MarkerDisk>{});
+      const std::vector<MarkerDisk> disks =
+          o.effects.markers ? skin.markerDisks(pose) : std::vector<MarkerDisk>{};
+      renderer.setScene(posed.mesh, posed.normals, skin.reference().vertices, disks);
+      if (o.motion_blur && o.poses > 1) {
+        // The path towards the next pose (from the one before, for the last).
+        const bool backwards = k + 1 == o.poses;
+        const HandPose other =
+            scriptedPose(hand, o.motion, backwards ? k - 1 : k + 1, o.poses, o.seed);
+        PosedSkin other_posed = skin.pose(other);
+        const ExposureMotion moved = exposureMotion(
+            *o.motion_blur, posed, other_posed, disks,
+            o.effects.markers ? skin.markerDisks(other) : std::vector<MarkerDisk>{}, backwards);
+        renderer.setMotion(moved.vertices, moved.markers);
+        if (!backwards) next_posed = std::move(other_posed);
+      }
       const fs::path frames = tmp / "frames" / poseDir(k);
       fs::create_directories(frames);
       if (o.surface_truth) {
@@ -301,6 +389,9 @@ ClipSummary generateClip(const ClipOptions& o,
           ropt.sensor = o.sensor;
           ropt.sensor->pattern_seed = o.seed * 1009 + c;
         }
+        if (o.lens)  // each camera's prism its own way
+          ropt.lens->thin_prism_angle = thinPrismAngle(o.seed, c);
+        if (o.motion_blur) ropt.exposure_offset = exposureOffset(*o.motion_blur, o.seed, k, c);
         auto view = std::make_shared<RenderedView>(renderer.render(cam, ropt, truth));
         sum.rays += view->rays;
         const fs::path depth_dir = tmp / "truth" / "depth" / poseDir(k);

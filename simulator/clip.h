@@ -9,6 +9,7 @@
 #include <string>
 
 #include "simulator/renderer.h"
+#include "simulator/skin.h"
 
 namespace handscan::sim {
 
@@ -29,6 +30,9 @@ struct ClipOptions {
   std::optional<LensModel> lens;
   std::optional<SkinScatter> skin_scatter;
   std::optional<SensorModel> sensor;
+  std::optional<ProjectorModel> projection;
+  std::optional<RoomLight> room;
+  std::optional<MotionBlur> motion_blur;
   bool surface_truth = true;  // truth/surface/pose_NNNN.ply
   bool unlit = false;         // also frames with the projector off (cam_NN_unlit.png)
   bool force = false;         // replace an existing clip at `out`
@@ -67,15 +71,28 @@ void writeFramePng(const std::filesystem::path& path, const cv::Mat& image);
 void checkCameraOptions(int width, int height, int cameras);
 
 // The presets: "ideal" (the simple effects only: constant blurs, Gaussian noise) and
-// "realistic" (also the lens, the skin's scattering and the sensor, with effects.h's values).
+// "realistic" (also the lens, the skin's scattering, the sensor, the projector, the room's
+// light and the motion during the exposure, with effects.h's values).
 // Throws std::invalid_argument naming --preset for another name.
 void applyPreset(ClipOptions& o, const std::string& preset);
 // Switches one effect on or off by its name: the simple ones (projector shadows
 // foreshortening ambient markers albedo subsurface defocus noise) and the models (lens scatter
-// sensor; on: effects.h's values). Throws std::invalid_argument naming `option` for another.
+// sensor projection room motion_blur; on: effects.h's values). Throws std::invalid_argument naming
+// `option` for another.
 void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option);
 // The names setEffect takes, space-separated.
 std::string effectNames();
+
+// How far the scene moves during one exposure (MotionBlur, SceneRenderer::setMotion): from
+// `from` towards `to` (the next pose; the one before when `backwards`), scaled so that the
+// vertices' RMS travel is speed_mm_s over exposure_ms; the markers by the same scale.
+struct ExposureMotion {
+  std::vector<Eigen::Vector3f> vertices;
+  std::vector<Eigen::Vector3f> markers;
+};
+ExposureMotion exposureMotion(const MotionBlur& mb, const PosedSkin& from, const PosedSkin& to,
+                              const std::vector<MarkerDisk>& disks_from,
+                              const std::vector<MarkerDisk>& disks_to, bool backwards);
 
 ClipSummary generateClip(const ClipOptions& options,
                          const std::function<void(const ClipProgress&)>& progress = {});

@@ -25,6 +25,113 @@ double lensSigmaPx(const LensModel& lens, double depth_mm, int c) {
   return std::sqrt(disk * disk + airy * airy);
 }
 
+Eigen::Vector2d thinPrismSource(const LensModel& lens, const PinholeModel& camera, double x,
+                                double y) {
+  const double fx = camera.K(0, 0), fy = camera.K(1, 1), cx = camera.K(0, 2), cy = camera.K(1, 2);
+  const double nx = (x - cx) / fx, ny = (y - cy) / fy;
+  const double shift = lens.thin_prism * (nx * nx + ny * ny);
+  return {x - fx * shift * std::cos(lens.thin_prism_angle),
+          y - fy * shift * std::sin(lens.thin_prism_angle)};
+}
+
+namespace {
+
+// The sampling of ProjectedPattern's precomputed profiles: 8 samples a panel pixel.
+constexpr int kProfileSteps = 8;
+
+double normalCdf(double z) {
+  return 0.5 * std::erfc(-z / std::sqrt(2.0));
+}
+
+}  // namespace
+
+ProjectedPattern::ProjectedPattern(const StripePattern& pattern, const ProjectorModel& model)
+    : model_(model) {
+  const int W = pattern.spec().width;
+  column_.resize(W);
+  for (int u = 0; u < W; ++u) {
+    const auto code = pattern.rgb(u);  // what pattern.png holds at column u
+    for (int c = 0; c < 3; ++c) {
+      const double v = std::lround(255 * std::clamp(code[c], 0.f, 1.f)) / 255.0;
+      column_[u][c] =
+          static_cast<float>(model.black + (1 - model.black) * std::pow(v, model.gamma));
+    }
+  }
+  // Levels from the blur at focus up to 11 px, by 2^¼ (blended in σ², a profile between two is
+  // within 0.3 % of full scale of its own), and one profile each.
+  const double first = std::max(model.edge_sigma_px, 0.05), step = std::pow(2.0, 0.25);
+  for (double s = first; s < 11 * step; s *= step)
+    level_sigma_.push_back(s);
+  level_.resize(level_sigma_.size());
+  tbb::parallel_for(size_t{0}, level_sigma_.size(), [&](size_t k) {
+    level_[k].resize(static_cast<size_t>(W) * kProfileSteps + 1);
+    for (size_t i = 0; i < level_[k].size(); ++i)
+      level_[k][i] = rgbExact(static_cast<double>(i) / kProfileSteps - 0.5, level_sigma_[k]);
+  });
+}
+
+double ProjectedPattern::sigmaPx(double depth_mm) const {
+  LensModel lens;
+  lens.focal_mm = model_.focal_mm;
+  lens.pixel_mm = model_.pixel_mm;
+  lens.f_number = model_.f_number;
+  lens.focus_mm = model_.focus_mm;
+  const double disk = circleOfConfusionPx(lens, depth_mm) / 4;
+  return std::sqrt(disk * disk + model_.edge_sigma_px * model_.edge_sigma_px);
+}
+
+std::array<float, 3> ProjectedPattern::rgbExact(double u, double sigma) const {
+  // Pixel j is lit over j ± fill/2 with column_[j] / fill (a uniform field keeps its mean):
+  // its share of a Gaussian of σ about u is the difference of two normal CDFs.
+  sigma = std::max(sigma, 1e-3);
+  const double half = model_.fill / 2;
+  const int W = static_cast<int>(column_.size());
+  const int j0 = std::max(0, static_cast<int>(std::floor(u - 6 * sigma - 1)));
+  const int j1 = std::min(W - 1, static_cast<int>(std::ceil(u + 6 * sigma + 1)));
+  std::array<double, 3> acc{};
+  for (int j = j0; j <= j1; ++j) {
+    const double w = normalCdf((j + half - u) / sigma) - normalCdf((j - half - u) / sigma);
+    for (int c = 0; c < 3; ++c)
+      acc[c] += w * column_[j][c];
+  }
+  std::array<float, 3> out;
+  for (int c = 0; c < 3; ++c)
+    out[c] = static_cast<float>(acc[c] / model_.fill);
+  return out;
+}
+
+std::array<float, 3> ProjectedPattern::rgb(double u, double sigma) const {
+  const double x = (u + 0.5) * kProfileSteps;
+  const double last = static_cast<double>(level_.front().size() - 1);
+  if (!(x >= 0) || x > last) return rgbExact(u, sigma);
+  const size_t i = std::min(static_cast<size_t>(x), level_.front().size() - 2);
+  const float f = static_cast<float>(x - static_cast<double>(i));
+  auto sample = [&](size_t k) {
+    const auto& a = level_[k][i];
+    const auto& b = level_[k][i + 1];
+    return std::array<float, 3>{a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]),
+                                a[2] + f * (b[2] - a[2])};
+  };
+  if (sigma >= level_sigma_.back()) return sample(level_sigma_.size() - 1);  // the widest
+  sigma = std::max(sigma, level_sigma_.front());
+  size_t k = 0;  // level_sigma_[k] <= σ < level_sigma_[k + 1]
+  while (level_sigma_[k + 1] <= sigma)
+    ++k;
+  // In σ², as the lens's levels: the blend then has the blur's own second moment.
+  const double s0 = level_sigma_[k] * level_sigma_[k],
+               s1 = level_sigma_[k + 1] * level_sigma_[k + 1];
+  const float t = static_cast<float>((sigma * sigma - s0) / (s1 - s0));
+  const auto a = sample(k), b = sample(k + 1);
+  return {a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+}
+
+std::vector<double> exposureSamples(double offset, int count) {
+  std::vector<double> t(static_cast<size_t>(std::max(count, 1)));
+  for (size_t i = 0; i < t.size(); ++i)
+    t[i] = offset - 0.5 + (static_cast<double>(i) + 0.5) / static_cast<double>(t.size());
+  return t;
+}
+
 double scatterMtf(const SkinScatter& s, int c, double cycles_per_mm) {
   auto gauss = [&](double sigma_mm) {
     return std::exp(-2 * M_PI * M_PI * sigma_mm * sigma_mm * cycles_per_mm * cycles_per_mm);
@@ -234,6 +341,33 @@ cv::Mat applyLens(const cv::Mat& radiance, const cv::Mat& depth, const PinholeMo
         o[x][c] =
             (1 - t) * levels[k].ptr<cv::Vec3f>(y)[x][c] + t * levels[k + 1].ptr<cv::Vec3f>(y)[x][c];
       }
+  });
+  return out;
+}
+
+cv::Mat applyMotionBlur(const cv::Mat& light, const cv::Mat& motion,
+                        const std::vector<double>& samples) {
+  CV_Assert(light.type() == CV_32FC3 && motion.type() == CV_32FC2 && light.size() == motion.size());
+  cv::Mat out(light.size(), CV_32FC3);
+  const float inv = 1.f / static_cast<float>(samples.size());
+  tbb::parallel_for(0, light.rows, [&](int y) {
+    const auto* m = motion.ptr<cv::Vec2f>(y);
+    const auto* in = light.ptr<cv::Vec3f>(y);
+    auto* o = out.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < light.cols; ++x) {
+      if (m[x][0] == 0 && m[x][1] == 0) {
+        o[x] = in[x];
+        continue;
+      }
+      cv::Vec3f acc(0, 0, 0);
+      for (const double s : samples) {
+        const double sx = x - s * m[x][0], sy = y - s * m[x][1];
+        for (int c = 0; c < 3; ++c)
+          acc[c] += sampleChannel(light, std::clamp(sx, 0.0, light.cols - 1.0),
+                                  std::clamp(sy, 0.0, light.rows - 1.0), c);
+      }
+      o[x] = acc * inv;
+    }
   });
   return out;
 }

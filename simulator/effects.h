@@ -1,11 +1,15 @@
 // The physical models behind the renderer's harder effects (docs/sim.md, "Effects"): a thin lens
-// (defocus from depth, diffraction, vignetting, lateral chromatic aberration), light scattered
-// under the skin by wavelength, and a sensor counted in electrons (full well, gain, shot, read
-// and fixed-pattern noise, hot pixels, Bayer crosstalk, 8-bit quantisation after gain).
+// (defocus from depth, diffraction, vignetting, lateral chromatic aberration, a thin-prism
+// distortion the calibration does not model), light scattered under the skin by wavelength, a
+// sensor counted in electrons (full well, gain, shot, read and fixed-pattern noise, hot pixels,
+// Bayer crosstalk, 8-bit quantisation after gain), the projector as built (a panel of 8-bit
+// pixels, gamma, black level, its own lens's blur by depth), the room's light, and the hand's
+// motion during the exposure with the cameras' trigger jitter.
 //
 // Each model is off unless the render options carry it (RenderOptions::lens, ::skin_scatter,
-// ::sensor); the `ideal` preset carries none and renders as the simulator always has, the
-// `realistic` preset all three with the values below (their sources in docs/sim.md).
+// ::sensor, ::projection, ::room, ::motion); the `ideal` preset carries none and renders as the
+// simulator always has, the `realistic` preset all of them with the values below (their sources in
+// docs/sim.md).
 #pragma once
 
 #include <array>
@@ -15,6 +19,7 @@
 #include <vector>
 
 #include "core/calibration.h"
+#include "processing/oneshot/pattern/stripe_pattern.h"
 
 namespace handscan::sim {
 
@@ -31,6 +36,12 @@ struct LensModel {
   double vignetting = 1;       // strength of the cos⁴ fall-off: 0 none, 1 natural
   double lateral_ca_px = 0.6;  // red magnified and blue shrunk by this much at the corner
   bool diffraction = true;     // the Airy disk (its Gaussian σ 0.42 λ N) by wavelength
+  // A thin-prism distortion (a tilted or decentred element), beyond the five coefficients the
+  // calibration fits: a point at normalised radius r appears moved by thin_prism · r² (in
+  // normalised coordinates, r of the distorted point) towards thin_prism_angle (radians from
+  // the image's +x; each camera its own).
+  double thin_prism = 5e-4;
+  double thin_prism_angle = 0;
 };
 
 // The circle of confusion's diameter on the sensor (px) for a point at `depth_mm` (along the
@@ -53,6 +64,77 @@ struct SkinScatter {
 // The modulation transfer of the scattering kernel at `cycles_per_mm`, channel c: what a
 // sinusoid of that frequency keeps of its contrast.
 double scatterMtf(const SkinScatter& s, int c, double cycles_per_mm);
+
+// Where pixel (x, y) of `camera` looks with the lens's thin prism: the pixel of the five-
+// coefficient model whose ray it receives (x, y minus the prism's displacement there).
+Eigen::Vector2d thinPrismSource(const LensModel& lens, const PinholeModel& camera, double x,
+                                double y);
+
+// The projector as built: the pattern shown on a panel of pixels (each column's 8-bit value,
+// lit over `fill` of its pitch), its response (light = black + (1 − black) · value^gamma), and
+// its lens: a thin lens focused at focus_mm (the circle of confusion as for the cameras, in
+// panel pixels) and the optics' blur at focus, edge_sigma_px.
+struct ProjectorModel {
+  double focal_mm = 15.2;       // 2000 px on 7.6 µm mirrors: the simulated projector
+  double pixel_mm = 0.0076;     // a 0.45" WXGA DLP's mirror pitch
+  double f_number = 2.0;        // a projector's bright lens: a shallow depth of field
+  double focus_mm = 560;        // its distance from the volume centre
+  double edge_sigma_px = 0.35;  // the lens's blur at focus (panel px)
+  double fill = 0.92;           // the share of a pixel's pitch that is lit (mirror gaps)
+  double gamma = 2.2;
+  double black = 0.004;  // light in black as a share of white: 250:1 in the rig's room
+  bool operator==(const ProjectorModel&) const = default;
+};
+
+// A pattern as a projector model casts it: per panel column the light of each channel, and
+// that light blurred by the projector's lens. Immutable; safe to share between threads.
+class ProjectedPattern {
+ public:
+  ProjectedPattern(const StripePattern& pattern, const ProjectorModel& model);
+  const ProjectorModel& model() const { return model_; }
+  // The blur σ (panel px) at depth_mm along the projector's axis: the circle of confusion / 4
+  // and edge_sigma_px in quadrature.
+  double sigmaPx(double depth_mm) const;
+  // Linear RGB of the light at panel column u (continuous) blurred by a Gaussian of σ (panel
+  // px; at least edge_sigma_px): interpolated, in σ², between profiles precomputed at levels.
+  std::array<float, 3> rgb(double u, double sigma) const;
+  // The same computed directly (a sum over the panel's pixels): what rgb() approximates.
+  std::array<float, 3> rgbExact(double u, double sigma) const;
+
+ private:
+  ProjectorModel model_;
+  std::vector<std::array<float, 3>> column_;  // each panel column's light, before the lens
+  std::vector<double> level_sigma_;
+  std::vector<std::vector<std::array<float, 3>>> level_;  // per level, sampled every 1/8 px
+};
+
+// The room's light, from the ceiling (+z, the rig's up): a surface of unit normal n receives
+// `level` · (1 + n_z) / 2 of full scale (a uniform sky above), in the colour `bgr`. No shadows.
+struct RoomLight {
+  double level = 0.03;                           // the rig's room lights dimmed for scanning
+  std::array<double, 3> bgr = {0.9, 1.0, 0.95};  // fluorescent white, BGR
+};
+
+// The hand's motion during an exposure: each point moves along its path towards the next pose
+// (the scene's displacements, SceneRenderer::setMotion), scaled so that the hand's RMS speed is
+// speed_mm_s, for exposure_ms; the exposure is centred on the pose the truth records. Each
+// camera's exposure starts late by its trigger jitter, drawn from N(0, jitter_us) per frame.
+struct MotionBlur {
+  double speed_mm_s = 100;  // a hand held still by a subject, moving slowly
+  double exposure_ms = 4;
+  double jitter_us = 10;
+};
+
+// The exposure's sample times, as fractions of the exposure about its middle, for a camera
+// whose exposure starts `offset` (a fraction of the exposure) late: `count` midpoints of equal
+// parts of [offset − 1/2, offset + 1/2].
+std::vector<double> exposureSamples(double offset, int count);
+
+// Blurs `light` (CV_32FC3) along each pixel's own image motion over the exposure (CV_32FC2, px;
+// the material at x at the middle of the exposure is at x + s·motion at time s): each pixel is
+// the mean of the light at x − s·motion over `samples` (bilinear).
+cv::Mat applyMotionBlur(const cv::Mat& light, const cv::Mat& motion,
+                        const std::vector<double>& samples);
 
 // The sensor: light to electrons (radiance 1 at exposure 1 fills the well), gain to DN.
 struct SensorModel {

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <stdexcept>
@@ -60,10 +61,24 @@ struct SceneRenderer::Impl {
   std::vector<float> disk_vertices;  // padded like `vertices`
   std::vector<uint32_t> disk_indices;
   std::vector<Eigen::Vector3f> disk_normals;  // per disk triangle
+  size_t disk_count = 0;
+  // Displacement over an exposure (setMotion): per vertex, per disk; empty without motion.
+  std::vector<Eigen::Vector3f> vertex_motion;
+  std::vector<Eigen::Vector3f> disk_motion;
   PinholeModel projector;
   const StripePattern* pattern = nullptr;
   Eigen::Vector3d projector_center = Eigen::Vector3d::Zero();
   double projector_distance = 560;
+  // The pattern as the last projector model cast it (render() builds it on first use).
+  mutable std::mutex projected_mutex;
+  mutable std::shared_ptr<const ProjectedPattern> projected;
+
+  std::shared_ptr<const ProjectedPattern> projectedPattern(const ProjectorModel& model) const {
+    std::lock_guard lock(projected_mutex);
+    if (!projected || projected->model() != model)
+      projected = std::make_shared<const ProjectedPattern>(*pattern, model);
+    return projected;
+  }
 
   bool occluded(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
     const Eigen::Vector3d d = to - from;
@@ -119,6 +134,7 @@ SceneRenderer::~SceneRenderer() {
 namespace {
 constexpr int kDiskSides = 48;  // a regular polygon: its centroid is the disk centre
 constexpr unsigned kSkinGeometry = 0;
+constexpr int kMotionSamples = 5;  // moments of an exposure the motion is sampled at
 
 void attachTriangles(RTCDevice device, RTCScene scene, const std::vector<float>& vertices,
                      const std::vector<uint32_t>& indices) {
@@ -173,6 +189,9 @@ void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::
     }
   }
   m.disk_vertices.push_back(0.f);
+  m.disk_count = markers.size();
+  m.vertex_motion.clear();
+  m.disk_motion.clear();
 
   m.scene = rtcNewScene(m.device);
   rtcSetSceneBuildQuality(m.scene, RTC_BUILD_QUALITY_MEDIUM);
@@ -181,9 +200,22 @@ void SceneRenderer::setScene(const TriangleMesh& mesh, const std::vector<Eigen::
   rtcCommitScene(m.scene);
 }
 
+void SceneRenderer::setMotion(const std::vector<Eigen::Vector3f>& vertex_displacement,
+                              const std::vector<Eigen::Vector3f>& marker_displacement) {
+  Impl& m = *impl_;
+  if (vertex_displacement.size() != m.normals.size() || marker_displacement.size() != m.disk_count)
+    throw std::invalid_argument(
+        "SceneRenderer::setMotion: " + std::to_string(vertex_displacement.size()) +
+        " vertices and " + std::to_string(marker_displacement.size()) + " markers for a scene of " +
+        std::to_string(m.normals.size()) + " and " + std::to_string(m.disk_count));
+  m.vertex_motion = vertex_displacement;
+  m.disk_motion = marker_displacement;
+}
+
 void SceneRenderer::setProjector(const PinholeModel& projector, const StripePattern* pattern) {
   impl_->projector = projector;
   impl_->pattern = pattern;
+  impl_->projected.reset();
   impl_->projector_center = projector.center();
   impl_->projector_distance = impl_->projector_center.norm();
 }
@@ -199,6 +231,18 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   const int W = camera.width, H = camera.height;
   const RenderEffects& fx = o.effects;
   const bool projector = fx.projector && o.projector_on && m.pattern != nullptr;
+  const auto projected = projector && o.projection ? m.projectedPattern(*o.projection) : nullptr;
+  const bool prism = o.lens && o.lens->thin_prism != 0;
+  // The exposure's sample times when the hand moves; the material's image motion per pixel.
+  const bool moving = o.motion_blur && (!m.vertex_motion.empty() || !m.disk_motion.empty());
+  const std::vector<double> samples =
+      moving ? exposureSamples(o.exposure_offset, kMotionSamples) : std::vector<double>{};
+  cv::Mat motion;
+  if (moving) motion = cv::Mat::zeros(H, W, CV_32FC2);
+  Eigen::Vector3f room = Eigen::Vector3f::Zero();  // RGB, as kAmbient
+  if (o.room)
+    room = static_cast<float>(o.room->level) *
+           Eigen::Vector3d(o.room->bgr[2], o.room->bgr[1], o.room->bgr[0]).cast<float>();
   cv::Mat proj(H, W, CV_32FC3, cv::Scalar::all(0));  // projector light, before subsurface blur
   cv::Mat base(H, W, CV_32FC3, cv::Scalar::all(0));  // ambient and marker glow
   RenderedView out;
@@ -223,19 +267,31 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
     auto* prow = proj.ptr<cv::Vec3f>(y);
     auto* brow = base.ptr<cv::Vec3f>(y);
     for (int x = 0; x < W; ++x) {
-      const Eigen::Vector3d dir = camera.pixelRay(x, y);
+      Eigen::Vector3d dir;
+      if (prism) {
+        const Eigen::Vector2d src = thinPrismSource(*o.lens, camera, x, y);
+        dir = camera.pixelRay(src.x(), src.y());
+      } else {
+        dir = camera.pixelRay(x, y);
+      }
       RTCRayHit rh{};
       ++row_rays;
       if (!m.intersect(org, dir, rh, ctx)) continue;
       const Eigen::Vector3d p = org + static_cast<double>(rh.ray.tfar) * dir;
       const bool on_marker = rh.hit.geomID != kSkinGeometry;
       Eigen::Vector3f n, albedo = kSkin;
+      Eigen::Vector3d moved = Eigen::Vector3d::Zero();  // over the exposure (mm)
       if (on_marker) {
         n = m.disk_normals[rh.hit.primID];
+        if (moving) moved = m.disk_motion[rh.hit.primID / kDiskSides].cast<double>();
       } else {
         const uint32_t* tri = &m.indices[3 * rh.hit.primID];
         const float bu = rh.hit.u, bv = rh.hit.v, bw = 1.f - bu - bv;
         n = (bw * m.normals[tri[0]] + bu * m.normals[tri[1]] + bv * m.normals[tri[2]]).normalized();
+        if (moving)
+          moved = (bw * m.vertex_motion[tri[0]] + bu * m.vertex_motion[tri[1]] +
+                   bv * m.vertex_motion[tri[2]])
+                      .cast<double>();
         if (fx.albedo_variation) {
           const Eigen::Vector3f ref =
               bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
@@ -245,6 +301,18 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
         }
       }
       if (n.cast<double>().dot(dir) > 0) n = -n;
+      // Where along this pixel's ray the moving surface is: its tangent plane moved by `moved`
+      // meets the ray `along` further at the end of the exposure than in its middle.
+      Eigen::Vector3d along = Eigen::Vector3d::Zero();
+      if (moving && moved.squaredNorm() > 0) {
+        const auto a = camera.project(p), b = camera.project(p + moved);
+        if (a && b)
+          motion.at<cv::Vec2f>(y, x) =
+              cv::Vec2f(static_cast<float>(b->x() - a->x()), static_cast<float>(b->y() - a->y()));
+        const double cos_view = n.cast<double>().dot(dir);  // < 0: n faces the camera
+        const double depth_change = n.cast<double>().dot(moved) / std::min(cos_view, -0.2);
+        along = depth_change * dir;  // (grazing views limited to 5× the normal motion)
+      }
       if (with_truth || !depth.empty()) {
         const float z = static_cast<float>(camera.toCamera(p).z());
         if (with_truth) out.depth.at<float>(y, x) = z;
@@ -253,6 +321,7 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       Eigen::Vector3f reflect = on_marker ? Eigen::Vector3f::Constant(kMarkerReflect) : albedo;
       Eigen::Vector3f b = Eigen::Vector3f::Zero();
       if (fx.ambient) b += reflect.cwiseProduct(kAmbient);
+      if (o.room) b += (0.5f * (1 + n.z())) * reflect.cwiseProduct(room);  // from the ceiling
       if (on_marker) b += kMarkerGlow;
       brow[x] = cv::Vec3f(b.z(), b.y(), b.x());  // BGR
 
@@ -273,7 +342,21 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       }
       if (with_truth) out.lit.at<uint8_t>(y, x) = 255;
       if (!projector) continue;
-      const auto rgb = m.pattern->rgb(uv->x());
+      auto cast = [&](double u, double z) {
+        return projected ? projected->rgb(u, projected->sigmaPx(z)) : m.pattern->rgb(u);
+      };
+      std::array<float, 3> rgb{};
+      if (along.squaredNorm() > 0) {  // the stripes at each moment of the exposure
+        for (const double s : samples) {
+          const Eigen::Vector3d q = m.projector.toCamera(p + s * along);
+          const auto uq = m.projector.projectCamera(q);
+          const auto c = uq ? cast(uq->x(), q.z()) : std::array<float, 3>{};
+          for (int i = 0; i < 3; ++i)
+            rgb[i] += c[i] / static_cast<float>(samples.size());
+        }
+      } else {
+        rgb = cast(uv->x(), pc.z());
+      }
       double e = kProjectorPower * std::pow(m.projector_distance / dist, 2);
       if (fx.foreshortening) e *= cos_i;
       const Eigen::Vector3f l =
@@ -283,6 +366,8 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
     rays += row_rays;
   });
   out.rays = rays;
+  // The glow and the ambient light move with the skin's material across the image.
+  if (moving) base = applyMotionBlur(base, motion, samples);
   if (fx.subsurface && o.skin_scatter) {
     // The kernel in millimetres of skin, at the median depth of the lit skin.
     std::vector<float> lit_depth;

@@ -1,6 +1,7 @@
 // Ray-cast rendering (Embree, rows in parallel with oneTBB) of what each camera of the rig
 // records: projector pattern with shadows, green marker dots, dim ambient light, skin albedo,
-// subsurface and defocus blur, sensor noise, Bayer mosaic. Each effect can be switched off.
+// subsurface and defocus blur, sensor noise, Bayer mosaic, and the physical models of
+// effects.h. Each effect can be switched off.
 #pragma once
 
 #include <memory>
@@ -40,10 +41,18 @@ struct RenderOptions {
   uint64_t noise_seed = 0;
   // The physical models (simulator/effects.h), each in place of the constant above it stands
   // for when set: the lens for defocus_sigma_px, the scattering for subsurface_sigma_px, the
-  // sensor for shot_noise and read_noise_dn. The `ideal` preset sets none.
+  // sensor for shot_noise and read_noise_dn. The projector model changes how the pattern is
+  // cast (RenderEffects::projector still switches it), the room's light adds to the ambient
+  // term. The `ideal` preset sets none.
   std::optional<LensModel> lens;
   std::optional<SkinScatter> skin_scatter;
   std::optional<SensorModel> sensor;
+  std::optional<ProjectorModel> projection;
+  std::optional<RoomLight> room;
+  // The hand's motion during the exposure (the scene's displacements, SceneRenderer::setMotion),
+  // and this camera's trigger jitter: its exposure's start, late by this fraction of it.
+  std::optional<MotionBlur> motion_blur;
+  double exposure_offset = 0;
 };
 
 // A marker: a flat fluorescent disk (world coordinates, mm) that glows green.
@@ -81,6 +90,11 @@ class SceneRenderer {
   void setScene(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& normals,
                 const std::vector<Eigen::Vector3f>& reference_positions,
                 const std::vector<MarkerDisk>& markers);
+  // How far each vertex of the scene's mesh and each marker disk moves during an exposure
+  // (world, mm; in the order setScene took them), for RenderOptions::motion_blur. setScene
+  // clears it. Throws std::invalid_argument when a count differs from the scene's.
+  void setMotion(const std::vector<Eigen::Vector3f>& vertex_displacement,
+                 const std::vector<Eigen::Vector3f>& marker_displacement);
   // The projector and its pattern (borrowed: must outlive the renderer's use of it).
   void setProjector(const PinholeModel& projector, const StripePattern* pattern);
 

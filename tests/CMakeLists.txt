@@ -242,6 +242,12 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME tools.python_package
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_python_package.py)
   set_tests_properties(tools.python_package PROPERTIES TIMEOUT 120 LABELS integration)
+  if(TARGET handscan)
+    add_test(NAME tools.effects_table
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_effects_table.py)
+    set_tests_properties(tools.effects_table PROPERTIES TIMEOUT 180 LABELS integration
+      ENVIRONMENT "HANDSCAN=$<TARGET_FILE:handscan>")
+  endif()
 endif()
 
 # Every path the README and docs/ name exists (the architecture map among them).

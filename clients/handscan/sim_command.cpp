@@ -54,10 +54,12 @@ json clipSummaryJson(const sim::ClipSummary& s, uint64_t seed, int width, int he
 // `sim generate --target charuco`: a calibration capture instead of the hand.
 void runCalibrationTarget(const GenerateArgs& a,
                           const std::function<void(const sim::ClipProgress&)>& progress) {
-  if (a.clip.lens || a.clip.skin_scatter || a.clip.sensor)
+  if (a.clip.lens || a.clip.skin_scatter || a.clip.sensor || a.clip.projection || a.clip.room ||
+      a.clip.motion_blur)
     throw CLI::ValidationError("--preset",
                                "--target charuco renders the ideal preset's effects only (the "
-                               "lens, scatter and sensor models are not in calibration clips yet)");
+                               "lens, scatter, sensor, projection, room and motion_blur models "
+                               "are not in calibration clips yet)");
   sim::CalibrationClipOptions o;
   o.out = a.clip.out;
   o.poses = a.poses_given ? a.clip.poses : o.poses;

@@ -5,6 +5,7 @@
 
 #include <chrono>
 
+#include "simulator/clip.h"
 #include "tests/bench/hand_scene.h"
 
 namespace handscan::sim {
@@ -49,22 +50,37 @@ BENCHMARK(BM_RenderView1600x1200)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)
 
 // The `realistic` preset's cost (docs/sim.md, "Effects") against `ideal`, the anchor, on the
 // same view in the same iteration, the cameras in turn as a clip renders them, two threads:
-// counters ideal_ms, realistic_ms and their ratio.
+// counters ideal_ms, realistic_ms and their ratio. Every model of the preset is on, the hand
+// moving towards the script's next frame as a clip's would.
 void BM_RealisticAgainstIdeal1600x1200(benchmark::State& state) {
   Scene& s = scene();
   SceneRenderer renderer;
   s.setUp(renderer, s.posed);
+  ClipOptions preset;
+  applyPreset(preset, "realistic");
+  const HandPose next_pose = scriptedPose(s.hand, "mixed", 6, 20, 1);
+  const ExposureMotion moved =
+      exposureMotion(*preset.motion_blur, s.posed, s.skin.pose(next_pose),
+                     s.skin.markerDisks(s.pose), s.skin.markerDisks(next_pose), false);
+  renderer.setMotion(moved.vertices, moved.markers);
   size_t next = 0;  // a clip's order: each camera in turn
   const RenderOptions ideal;
   RenderOptions real;
-  real.lens = LensModel{};
-  real.skin_scatter = SkinScatter{};
-  real.sensor = SensorModel{};
+  real.lens = preset.lens;
+  real.skin_scatter = preset.skin_scatter;
+  real.sensor = preset.sensor;
+  real.projection = preset.projection;
+  real.room = preset.room;
+  real.motion_blur = preset.motion_blur;
+  // The projector model's profiles, made once a clip: not in the figure.
+  benchmark::DoNotOptimize(renderer.render(s.rig.cameras[0], real, false).image.data);
   double ideal_s = 0, real_s = 0;
   using Clock = std::chrono::steady_clock;
   for (auto _ : state) {
     const auto& cam = s.rig.cameras[next++ % s.rig.cameras.size()];
     real.sensor->pattern_seed = next;
+    real.lens->thin_prism_angle = 0.1 * static_cast<double>(next);
+    real.exposure_offset = 0.002 * (static_cast<double>(next % 5) - 2);
     const auto t0 = Clock::now();
     RenderedView a = renderer.render(cam, ideal, false);
     const auto t1 = Clock::now();
@@ -80,7 +96,10 @@ void BM_RealisticAgainstIdeal1600x1200(benchmark::State& state) {
   state.counters["realistic_ms"] = 1e3 * real_s / n;
   state.counters["ratio"] = real_s / ideal_s;
 }
-BENCHMARK(BM_RealisticAgainstIdeal1600x1200)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_RealisticAgainstIdeal1600x1200)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(8);
 
 void BM_PoseSkinAndBuildScene(benchmark::State& state) {
   Scene& s = scene();

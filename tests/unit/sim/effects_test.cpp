@@ -1,8 +1,9 @@
 // The physical effects (simulator/effects.h) against their physics on synthetic scenes: a
 // defocused edge against the thin-lens formula, diffraction by wavelength, the sensor's noise
 // against its model, the fixed pattern, crosstalk, the scattering's modulation transfer against
-// its kernel, lateral chromatic aberration and vignetting. Each expectation is computed here
-// from the textbook formula, not with the simulator's own functions.
+// its kernel, lateral chromatic aberration, vignetting, the thin prism, the projector's panel,
+// response and blur, and the room's light. Each expectation is computed here from the textbook
+// formula, not with the simulator's own functions.
 #include "simulator/effects.h"
 
 #include <gtest/gtest.h>
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "simulator/clip.h"
+#include "simulator/renderer.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan::sim {
@@ -254,14 +256,255 @@ TEST(SimEffects, VignettingFallsAsTheFourthPowerOfTheOffAxisCosine) {
   }
 }
 
+// A pattern of isolated stripes (8 px wide, 40 px apart) and a projector model without black
+// level: each stripe's light is alone within ±16 px of its centre.
+StripePatternSpec isolatedStripes() {
+  StripePatternSpec spec;
+  spec.width = 400;
+  spec.window = 3;  // 10 stripes
+  spec.period = 40;
+  spec.duty = 0.2;
+  return spec;
+}
+
+// Mean and variance (px²) of channel c's light about u0 (±half px), sampled every 1/16 px.
+std::pair<double, double> lightMoments(const ProjectedPattern& p, double u0, double half,
+                                       double sigma, int c) {
+  double w = 0, m1 = 0, m2 = 0;
+  for (double u = u0 - half; u <= u0 + half; u += 1.0 / 16) {
+    const double v = p.rgb(u, sigma)[c];
+    w += v;
+    m1 += v * u;
+    m2 += v * u * u;
+  }
+  m1 /= w;
+  return {w / 16, m2 / w - m1 * m1};
+}
+
+TEST(SimEffects, TheProjectorsPanelShowsEachColumnInEightBitsThroughItsGammaAndBlackLevel) {
+  const StripePattern pattern;
+  ProjectorModel m;
+  m.edge_sigma_px = 0.01;  // (almost) no lens: the panel itself
+  m.fill = 1;
+  const ProjectedPattern projected(pattern, m);
+  double worst = 0;
+  for (int u = 0; u < pattern.spec().width; ++u) {
+    const auto code = pattern.rgb(u);
+    const auto got = projected.rgbExact(u, 0.01);
+    for (int c = 0; c < 3; ++c) {
+      const double v = std::round(255.0 * code[c]) / 255.0;  // pattern.png's 8 bits
+      worst = std::max(worst, std::abs(got[c] - (m.black + (1 - m.black) * std::pow(v, m.gamma))));
+    }
+  }
+  EXPECT_LT(worst, 1e-4);
+  // Between two mirrors the panel is dark (fill 0.92: 8 % of each pitch).
+  m.fill = 0.92;
+  const ProjectedPattern gaps(pattern, m);
+  const int mid = static_cast<int>(std::lround(pattern.stripeCenter(20)));
+  EXPECT_GT(gaps.rgbExact(mid, 0.01)[0] + gaps.rgbExact(mid, 0.01)[2], 0.5f);
+  EXPECT_LT(gaps.rgbExact(mid + 0.5, 0.01)[0] + gaps.rgbExact(mid + 0.5, 0.01)[2], 1e-3f);
+}
+
+TEST(SimEffects, TheProjectorsBlurGrowsAwayFromItsFocusAsItsThinLensSays) {
+  const ProjectorModel m;
+  const ProjectedPattern p(StripePattern(isolatedStripes()), m);
+  for (const double d : {460.0, 520.0, 560.0, 610.0, 680.0}) {
+    const double f = m.focal_mm, s = m.focus_mm, A = f / m.f_number;
+    const double coc = A * f * std::abs(d - s) / (d * (s - f)) / m.pixel_mm;
+    const double expect = std::hypot(coc / 4, m.edge_sigma_px);
+    EXPECT_NEAR(p.sigmaPx(d), expect, 1e-9) << d << " mm";
+  }
+  EXPECT_NEAR(p.sigmaPx(m.focus_mm), m.edge_sigma_px, 1e-12);
+}
+
+TEST(SimEffects, AProjectedStripeKeepsItsLightAndWidensByTheBlursVariance) {
+  const StripePattern pattern(isolatedStripes());
+  ProjectorModel m;
+  m.black = 0;
+  const ProjectedPattern p(pattern, m);
+  const double u0 = pattern.stripeCenter(4);
+  const int c = pattern.symbol(4) == 1 ? 2 : 0;  // its lit channel: red, or blue for symbol 1
+  const auto [light0, var0] = lightMoments(p, u0, 16, m.edge_sigma_px, c);
+  for (const double sigma : {0.6, 1.3, 2.5}) {
+    const auto [light, var] = lightMoments(p, u0, 16, sigma, c);
+    EXPECT_NEAR(light, light0, 0.005 * light0) << "σ " << sigma;
+    const double expect = var0 + sigma * sigma - m.edge_sigma_px * m.edge_sigma_px;
+    EXPECT_NEAR(var, expect, 0.02 * expect) << "σ " << sigma;
+    // The precomputed profiles against the direct sum.
+    for (double u = u0 - 10; u <= u0 + 10; u += 0.37)
+      EXPECT_NEAR(p.rgb(u, sigma)[c], p.rgbExact(u, sigma)[c], 0.01) << "u " << u;
+  }
+}
+
+// A plane through `c` of unit normal n (a square of side 1000 mm) and a camera 400 mm away
+// along n, looking at c.
+struct PlaneView {
+  TriangleMesh mesh;
+  PinholeModel cam;
+};
+PlaneView planeFacing(const Eigen::Vector3d& n, int W, int H) {
+  const Eigen::Vector3d c(0, 0, 0), a = n.unitOrthogonal(), b = n.cross(a);
+  PlaneView v;
+  v.mesh.vertices = {(c - 500 * a - 500 * b).cast<float>(), (c + 500 * a - 500 * b).cast<float>(),
+                     (c + 500 * a + 500 * b).cast<float>(), (c - 500 * a + 500 * b).cast<float>()};
+  v.mesh.triangles = {{0, 1, 2}, {0, 2, 3}};
+  const Eigen::Vector3d center = c + 400 * n;
+  const Eigen::Vector3d z = (c - center).normalized(), x = z.unitOrthogonal(), y = z.cross(x);
+  v.cam = camera(W, H);
+  v.cam.R.row(0) = x.transpose();
+  v.cam.R.row(1) = y.transpose();
+  v.cam.R.row(2) = z.transpose();
+  v.cam.t = -v.cam.R * center;
+  return v;
+}
+
+TEST(SimEffects, TheRoomsLightFallsAsTheSurfaceTurnsAwayFromTheCeiling) {
+  RenderOptions o;
+  o.effects = {.projector = false, .ambient = false, .albedo_variation = false, .noise = false};
+  o.format = PixelFormat::kRGB8;
+  o.room = RoomLight{.level = 0.5};
+  // A surface of normal n gets (1 + n_z) / 2 of the light of one that faces the ceiling.
+  auto mean = [&](const Eigen::Vector3d& n, const RenderOptions& opt) {
+    const PlaneView v = planeFacing(n.normalized(), 64, 48);
+    SceneRenderer r;
+    r.setScene(v.mesh, std::vector<Eigen::Vector3f>(4, n.normalized().cast<float>()),
+               v.mesh.vertices, {});
+    return cv::mean(r.render(v.cam, opt, false).image);
+  };
+  const cv::Scalar up = mean(Eigen::Vector3d::UnitZ(), o);
+  for (const double deg : {60.0, 90.0, 120.0}) {
+    const double a = deg * M_PI / 180;
+    const cv::Scalar tilted = mean(Eigen::Vector3d(std::sin(a), 0, std::cos(a)), o);
+    for (int c = 0; c < 3; ++c)
+      EXPECT_NEAR(tilted[c] / up[c], (1 + std::cos(a)) / 2, 0.015) << deg << "°, channel " << c;
+  }
+  // Its colour is the room's: blue below green, as bgr says (on the skin's albedo).
+  o.room->bgr = {1, 1, 1};
+  const cv::Scalar white = mean(Eigen::Vector3d::UnitZ(), o);
+  EXPECT_NEAR(up[0] / white[0], 0.9, 0.02);
+  EXPECT_NEAR(up[2] / white[2], 0.95, 0.02);
+  o.room.reset();
+  EXPECT_EQ(mean(Eigen::Vector3d::UnitZ(), o)[1], 0) << "no light without the room's";
+}
+
+TEST(SimEffects, AThinPrismMovesAPointByItsCoefficientTimesTheRadiusSquared) {
+  const int W = 1600, H = 1200;
+  const PinholeModel cam = camera(W, H);
+  // A large marker disk (15 mm: 80 px, so that its centroid is not the pixel grid's) seen
+  // towards the corner, 500 mm away, facing the camera.
+  const Eigen::Vector2d px(1450, 1050);
+  const double nx = (px.x() - cam.K(0, 2)) / kFocalPx, ny = (px.y() - cam.K(1, 2)) / kFocalPx;
+  const float radius = 15;
+  const MarkerDisk disk{Eigen::Vector3f(500 * nx, 500 * ny, 500), -Eigen::Vector3f::UnitZ(),
+                        radius};
+  TriangleMesh far;  // the skin: one triangle far behind, out of view
+  far.vertices = {{-1, -1, -5000}, {1, -1, -5000}, {0, 1, -5000}};
+  far.triangles = {{0, 1, 2}};
+  SceneRenderer r;
+  r.setScene(far, std::vector<Eigen::Vector3f>(3, Eigen::Vector3f::UnitZ()), far.vertices, {disk});
+  RenderOptions o;
+  o.effects = {.projector = false, .ambient = false, .defocus = false, .noise = false};
+  o.format = PixelFormat::kRGB8;
+  auto centroid = [&](const RenderOptions& opt) {
+    const cv::Mat img = r.render(cam, opt, false).image;
+    double w = 0, sx = 0, sy = 0;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const double g = img.at<cv::Vec3b>(y, x)[1];
+        w += g;
+        sx += g * x;
+        sy += g * y;
+      }
+    return Eigen::Vector2d(sx / w, sy / w);
+  };
+  const Eigen::Vector2d plain = centroid(o);
+  LensModel lens = defocusOnly();
+  lens.thin_prism = 1e-2;  // 20 times the preset's: a shift of 2.4 px to measure
+  lens.thin_prism_angle = 0.7;
+  o.lens = lens;
+  const Eigen::Vector2d moved = centroid(o);
+  // OpenCV's thin prism, s1 r² in x and s3 r² in y (normalised), here s1 = t cos θ, s3 = t sin θ,
+  // with r of the point where it appears: that point x solves x = p + δ(x). Over the disk r²
+  // averages r² of its centre + (its radius / 500 mm)² / 2.
+  const Eigen::Vector2d dir(std::cos(lens.thin_prism_angle), std::sin(lens.thin_prism_angle));
+  const Eigen::Vector2d p(nx, ny);
+  Eigen::Vector2d x = p;
+  for (int i = 0; i < 20; ++i)
+    x = p + lens.thin_prism * (x.squaredNorm() + std::pow(radius / 500.0, 2) / 2) * dir;
+  const double r2 = x.squaredNorm();
+  const Eigen::Vector2d expect = kFocalPx * (x - p);
+  const Eigen::Vector2d got = moved - plain;
+  // Within 2 % (and 0.01 px, the centroid's own error): the disk's image is also stretched a
+  // little more on its outer side.
+  EXPECT_NEAR(got.x(), expect.x(), 0.01 + 0.02 * expect.norm()) << expect.transpose();
+  EXPECT_NEAR(got.y(), expect.y(), 0.01 + 0.02 * expect.norm()) << expect.transpose();
+  std::printf("thin prism at r² %.4f: moved (%.3f, %.3f) px, expected (%.3f, %.3f)\n", r2, got.x(),
+              got.y(), expect.x(), expect.y());
+}
+
+TEST(SimEffects, TheHandsMotionSmearsAMarkerByItsTravelAndTheTriggerJitterShiftsIt) {
+  const int W = 320, H = 240;
+  const PinholeModel cam = camera(W, H);
+  // A marker disk 500 mm away on a (black) skin plane just behind it, both moving 2 mm along
+  // +x during the exposure: 10.7 px in the image.
+  const MarkerDisk disk{Eigen::Vector3f(0, 0, 500), -Eigen::Vector3f::UnitZ(), 2.f};
+  TriangleMesh plane;
+  plane.vertices = {{-300, -300, 501}, {300, -300, 501}, {300, 300, 501}, {-300, 300, 501}};
+  plane.triangles = {{0, 1, 2}, {0, 2, 3}};
+  SceneRenderer r;
+  r.setScene(plane, std::vector<Eigen::Vector3f>(4, -Eigen::Vector3f::UnitZ()), plane.vertices,
+             {disk});
+  const Eigen::Vector3f travel(2, 0, 0);
+  r.setMotion(std::vector<Eigen::Vector3f>(4, travel), {travel});
+  const double v = kFocalPx * 2 / 500;  // px
+  RenderOptions o;
+  o.effects = {.projector = false, .ambient = false, .defocus = false, .noise = false};
+  o.format = PixelFormat::kRGB8;
+  // The green light's centroid and variance (px²) along x and y.
+  auto moments = [&](const RenderOptions& opt) {
+    const cv::Mat img = r.render(cam, opt, false).image;
+    double w = 0, sx = 0, sy = 0, sxx = 0, syy = 0;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const double g = img.at<cv::Vec3b>(y, x)[1];
+        w += g;
+        sx += g * x;
+        sy += g * y;
+        sxx += g * x * x;
+        syy += g * y * y;
+      }
+    sx /= w;
+    sy /= w;
+    return std::array<double, 4>{sx, sy, sxx / w - sx * sx, syy / w - sy * sy};
+  };
+  const auto still = moments(o);
+  o.motion_blur = MotionBlur{};
+  const auto moving = moments(o);
+  // A box of the travel's length: its variance v²/12 adds along the motion (5 moments of the
+  // exposure give 0.08 v², 4 % less), nothing across it; the centre stays (the exposure is
+  // centred on the pose).
+  EXPECT_NEAR(moving[2] - still[2], v * v / 12, 0.08 * v * v / 12);
+  EXPECT_NEAR(moving[3], still[3], 0.05 * still[3]);
+  EXPECT_NEAR(moving[0], still[0], 0.05);
+  EXPECT_NEAR(moving[1], still[1], 0.05);
+  // An exposure that starts a quarter late sees the marker a quarter of its travel further.
+  o.exposure_offset = 0.25;
+  const auto late = moments(o);
+  EXPECT_NEAR(late[0] - still[0], 0.25 * v, 0.1);
+  EXPECT_NEAR(late[1], still[1], 0.05);
+  std::printf("motion of %.1f px: variance along it +%.2f px² (box %.2f), late by 1/4: %.2f px\n",
+              v, moving[2] - still[2], v * v / 12, late[0] - still[0]);
+  EXPECT_THROW(r.setMotion({travel}, {travel}), std::invalid_argument) << "one vertex of four";
+}
+
 TEST(SimEffects, PresetsAndEffectsAreNamedAndTheClipRecordsThem) {
   ClipOptions o;
   applyPreset(o, "realistic");
-  EXPECT_TRUE(o.lens && o.skin_scatter && o.sensor);
+  EXPECT_TRUE(o.lens && o.skin_scatter && o.sensor && o.projection && o.room && o.motion_blur);
   setEffect(o, "lens", false, "--disable");
   EXPECT_FALSE(o.lens);
   applyPreset(o, "ideal");
-  EXPECT_FALSE(o.lens || o.skin_scatter || o.sensor);
+  EXPECT_FALSE(o.lens || o.skin_scatter || o.sensor || o.projection || o.room || o.motion_blur);
   setEffect(o, "sensor", true, "--effects");
   EXPECT_TRUE(o.sensor);
   try {
@@ -282,7 +525,7 @@ TEST(SimEffects, AClipRecordsItsPresetAndTheModelsValues) {
   const testing::TempDir dir("handscan_effects_clip");
   ClipOptions o;
   o.out = dir / "clip";
-  o.poses = 1;
+  o.poses = 2;  // the motion towards the next pose, and from the one before for the last
   o.cameras = 2;
   o.width = 160;
   o.height = 120;
@@ -297,6 +540,10 @@ TEST(SimEffects, AClipRecordsItsPresetAndTheModelsValues) {
   EXPECT_NE(yaml.find("f_number: 5."), std::string::npos) << yaml;  // 5.6, or 5.59999…
   EXPECT_NE(yaml.find("full_well_e: 10500"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("scatter: ~"), std::string::npos) << "switched off: " << yaml;
+  EXPECT_NE(yaml.find("gamma: 2.2"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("thin_prism: 0.0005"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("level: 0.03"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("speed_mm_s: 100"), std::string::npos) << yaml;
 }
 
 }  // namespace
