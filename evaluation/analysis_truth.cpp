@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 
@@ -75,6 +76,27 @@ Study openTruthStudy(const fs::path& clip) {
 
 namespace {
 
+// Pearson's r of (x, y) pairs' sums; 0 when either has no variance.
+struct PairSums {
+  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, abs_diff = 0;
+  size_t n = 0;
+  void add(double x, double y) {
+    sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y, abs_diff += std::abs(x - y);
+    ++n;
+  }
+  double correlation() const {
+    if (n < 2) return 0;
+    const double nn = static_cast<double>(n);
+    const double cov = sxy / nn - (sx / nn) * (sy / nn);
+    const double vx = sxx / nn - (sx / nn) * (sx / nn), vy = syy / nn - (sy / nn) * (sy / nn);
+    return vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : 0;
+  }
+};
+
+// How far from a placed shape point the truth skin is looked for: the skin's largest
+// deformation and more; the nonrigid_mm comparison keeps to 2 mm as before.
+constexpr float kOneSidedReachMm = 6.f, kNonrigidReachMm = 2.f;
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   const size_t k = static_cast<size_t>(q * static_cast<double>(v.size() - 1));
@@ -94,6 +116,8 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
     size_t values = 0;
   };
   std::vector<Acc> acc(ns);
+  // Each point's signed distance along its normal to the truth skin, per pose (points × poses).
+  std::vector<float> along(a.points * n, std::nanf(""));
   for (size_t j = 0; j < n; ++j) {
     const StudyPose& pose = study.poses.at(a.first_pose + j);
     const fs::path ply =
@@ -116,8 +140,8 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
       std::vector<float> truth_mm(np, std::nanf(""));
       tbb::parallel_for(size_t(0), np, [&](size_t i) {
         const size_t p = a.first_point[k] + i;
-        if (!std::isfinite(a.deformation[p * n + j])) return;
-        const NearestObserved near = truth.nearest(T * a.shapes[k].points[i], 2.0f);
+        const Eigen::Vector3f x = T * a.shapes[k].points[i];
+        const NearestObserved near = truth.nearest(x, kOneSidedReachMm);
         if (!near.found) return;
         const auto& t = tt[near.triangle];
         // Barycentric weights of the nearest point; the skin's segment is its nearest corner's.
@@ -130,6 +154,8 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
                     wa = 1 - wb - wc;
         const int corner = wa >= wb && wa >= wc ? t[0] : (wb >= wc ? t[1] : t[2]);
         if (static_cast<int>(props[1][corner]) != static_cast<int>(k)) return;
+        along[p * n + j] = (near.point - x).dot(T.linear() * a.shapes[k].normals[i]);
+        if (!std::isfinite(a.deformation[p * n + j]) || near.distance > kNonrigidReachMm) return;
         truth_mm[i] = wa * props[0][t[0]] + wb * props[0][t[1]] + wc * props[0][t[2]];
       });
       Acc& c = acc[k];
@@ -152,6 +178,41 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
   for (size_t k = 0; k < ns; ++k) {
     const Acc& c = acc[k];
     SegmentTruthScore s;
+    // The one-sided truth: each point's distance along its normal less its smallest. And the
+    // measurement itself: each counted value against the point's true distance to the skin.
+    PairSums one, dist;
+    size_t inside = 0;
+    for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
+      const size_t p = a.first_point[k] + i;
+      for (size_t j = 0; j < n; ++j)
+        if (std::isfinite(along[p * n + j]) && a.counted(p, j)) {
+          dist.add(a.deformation[p * n + j], std::abs(along[p * n + j]));
+          inside += along[p * n + j] < 0;
+        }
+      float least = std::numeric_limits<float>::infinity(), most = -least;
+      for (size_t j = 0; j < n; ++j)
+        if (std::isfinite(along[p * n + j])) {
+          least = std::min(least, along[p * n + j]);
+          most = std::max(most, along[p * n + j]);
+        }
+      if (!(most - least > kOneSidedPointMm)) continue;
+      ++s.one_sided_points;
+      for (size_t j = 0; j < n; ++j)
+        if (std::isfinite(along[p * n + j]) && a.counted(p, j))
+          one.add(a.deformation[p * n + j], along[p * n + j] - least);
+    }
+    s.distance_values = dist.n;
+    s.distance_correlation = dist.correlation();
+    s.distance_mae_mm = dist.n ? dist.abs_diff / static_cast<double>(dist.n) : 0;
+    s.skin_inside_share = dist.n ? static_cast<double>(inside) / static_cast<double>(dist.n) : 0;
+    s.one_sided_values = one.n;
+    s.one_sided_correlation = one.correlation();
+    if (one.n > 0) {
+      const double nn = static_cast<double>(one.n);
+      s.one_sided_mae_mm = one.abs_diff / nn;
+      s.one_sided_measured_mean_mm = one.sx / nn;
+      s.one_sided_truth_mean_mm = one.sy / nn;
+    }
     s.segment = a.shapes[k].name;
     s.values = c.values;
     s.rigid_values = c.rigid.size();
@@ -190,12 +251,25 @@ nlohmann::json toJson(const std::vector<SegmentTruthScore>& scores) {
                     {"rigid_p95_mm_paper_rule", s.rigid_p95_paper_mm},
                     {"correlation", s.correlation},
                     {"truth_mean_mm", s.truth_mean_mm},
-                    {"measured_mean_mm", s.measured_mean_mm}});
+                    {"measured_mean_mm", s.measured_mean_mm},
+                    {"distance",
+                     {{"values", s.distance_values},
+                      {"correlation", s.distance_correlation},
+                      {"mae_mm", s.distance_mae_mm},
+                      {"skin_inside_share", s.skin_inside_share}}},
+                    {"one_sided",
+                     {{"points", s.one_sided_points},
+                      {"values", s.one_sided_values},
+                      {"correlation", s.one_sided_correlation},
+                      {"mae_mm", s.one_sided_mae_mm},
+                      {"truth_mean_mm", s.one_sided_truth_mean_mm},
+                      {"measured_mean_mm", s.one_sided_measured_mean_mm}}}});
     worst = std::max(worst, s.rigid_p95_mm);
     worst_paper = std::max(worst_paper, s.rigid_p95_paper_mm);
     worst_nb = std::max(worst_nb, s.rigid_p95_no_boundary_mm);
   }
   return {{"segments", segs},
+          {"one_sided_point_mm", kOneSidedPointMm},
           {"rigid_p95_mm_worst_segment", worst},
           {"rigid_p95_mm_no_boundary_worst_segment", worst_nb},
           {"rigid_p95_mm_paper_rule_worst_segment", worst_paper}};

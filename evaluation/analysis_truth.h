@@ -3,7 +3,10 @@
 //     markers, and for every scanner view the truth depth where the projector lights the visible
 //     skin (truth/depth masked by truth/lit), which is what the one-shot decoder can recover;
 //   * scoreAgainstTruth: the measured deformation beside the truth `nonrigid_mm` of the skin at
-//     each placed shape point (truth/surface/pose_NNNN.ply), per segment.
+//     each placed shape point (truth/surface/pose_NNNN.ply), per segment; and beside the truth's
+//     one-sided deformation, which is what the smallest envelope measures: each point's true
+//     displacement along the shape's normal (to the truth skin) minus its smallest over the
+//     poses.
 #pragma once
 
 #include <filesystem>
@@ -32,7 +35,21 @@ struct SegmentTruthScore {
   double rigid_max_mm = 0;
   double correlation = 0;  // Pearson, measured deformation against truth nonrigid_mm
   double truth_mean_mm = 0, measured_mean_mm = 0;
+  // The measurement itself: each counted value against the point's true distance (unsigned) to
+  // the truth skin along its normal, Pearson's r and the mean |difference|; and the share of
+  // those values where the truth skin lies inside the shape (the shape is then no envelope).
+  size_t distance_values = 0;
+  double distance_correlation = 0, distance_mae_mm = 0, skin_inside_share = 0;
+  // Against the one-sided truth, over the points whose largest one-sided truth over the poses
+  // exceeds kOneSidedPointMm: their counted values, Pearson's r and the mean |measured − truth|.
+  size_t one_sided_points = 0, one_sided_values = 0;
+  double one_sided_correlation = 0, one_sided_mae_mm = 0;
+  double one_sided_truth_mean_mm = 0, one_sided_measured_mean_mm = 0;
 };
+
+// A point deforms (for the one-sided comparison) when its one-sided truth exceeds this in some
+// pose.
+inline constexpr double kOneSidedPointMm = 0.5;
 
 // `clip` is the clip the analysis' study came from (directly, or through `handscan process`);
 // `poses[j]` is the clip pose of the analysis' pose j. \context Uses oneTBB inside.

@@ -115,6 +115,23 @@ TEST_F(Analyze, TheTruthRunDrawsTheReport) {
   EXPECT_TRUE(s["from_truth"].get<bool>());
   // The rigid middle of the segments, from the truth: well under a tenth of a millimetre.
   EXPECT_LT(s["truth"]["rigid_p95_mm_no_boundary_worst_segment"].get<double>(), 0.2);
+  // The truth's own distance from each shape point to the skin, along the point's normal,
+  // against what the truth run measured from the truth's depth maps (the same skin where the
+  // projector lights it, meshed): within a tenth of a millimetre on average, in every segment
+  // with 100 values. (Pearson's r is printed only: most values are near 0, where it is noise.)
+  for (const auto& seg : s["truth"]["segments"]) {
+    const json &d = seg["distance"], &o = seg["one_sided"];
+    const std::string name = seg["segment"].get<std::string>();
+    std::printf(
+        "%-3s distance: %5zu values r %.3f MAE %.3f mm, skin inside %.0f %%; one-sided: "
+        "%4zu points %5zu values r %.3f MAE %.3f mm\n",
+        name.c_str(), d["values"].get<size_t>(), d["correlation"].get<double>(),
+        d["mae_mm"].get<double>(), 100 * d["skin_inside_share"].get<double>(),
+        o["points"].get<size_t>(), o["values"].get<size_t>(), o["correlation"].get<double>(),
+        o["mae_mm"].get<double>());
+    if (d["values"].get<size_t>() < 100) continue;
+    EXPECT_LT(d["mae_mm"].get<double>(), 0.1) << name;
+  }
 }
 
 TEST_F(Analyze, PoseParametersEqualAnIndependentComputationFromTheTruthMarkers) {

@@ -168,13 +168,57 @@ def _section_deformation(a):
                      "boundary-nearest)"], rows))
 
 
+# The per-segment figures of summary.json's "truth" (evaluation/analysis_truth.h): the key
+# (a path into the segment's object) and the column's heading.
+TRUTH_COLUMNS = [
+    (("values",), "counted values"),
+    (("rigid_p95_mm_no_boundary",), "P95 where the skin is rigid (mm)"),
+    (("correlation",), "r against nonrigid_mm"),
+    (("distance", "mae_mm"), "MAE against the true distance (mm)"),
+    (("distance", "skin_inside_share"), "skin inside the shape"),
+    (("one_sided", "points"), "deforming points"),
+    (("one_sided", "values"), "their values"),
+    (("one_sided", "correlation"), "r, one-sided"),
+    (("one_sided", "mae_mm"), "MAE, one-sided (mm)"),
+]
+
+
+def _truth_cell(seg, path):
+    v = seg
+    for key in path:
+        if not isinstance(v, dict) or key not in v:
+            return "—"
+        v = v[key]
+    return html_value(v)
+
+
 def _section_truth(a):
     t = a.summary.get("truth")
     if t is None:
         return ""
-    return ("<h2>Against the truth</h2><p>The clip carries truth (simulated skin): the "
-            "comparison <code>handscan analyze</code> made, as summary.json gives it.</p>"
-            + html_value(t))
+    segs = [s for s in t.get("segments", []) if isinstance(s, dict)]
+    rows = [[_e(s.get("segment", "—"))] + [_truth_cell(s, p) for p, _ in TRUTH_COLUMNS]
+            for s in segs]
+    # Figures this report does not know yet, per segment and overall, as summary.json has them.
+    known = {p[0] for p, _ in TRUTH_COLUMNS} | {"segment"}
+    extra = {s.get("segment", "#%d" % i): {k: v for k, v in s.items() if k not in known}
+             for i, s in enumerate(segs)}
+    extra = {k: v for k, v in extra.items() if v}
+    overall = {k: v for k, v in t.items() if k != "segments"}
+    return ("<h2>Against the truth</h2><p>The clip carries truth (simulated skin). Per segment: "
+            "the counted values, the P95 of the deformation where the truth skin is rigid, and "
+            "the correlation of the counted values with the truth's <code>nonrigid_mm</code>; "
+            "the mean absolute difference of each counted value from the shape point's true "
+            "distance to the skin along its normal, and the share of those values where the "
+            "truth skin lies inside the shape (the shape is then not the smallest envelope of "
+            "the skin); then against the truth's <i>one-sided</i> deformation, which is what the smallest "
+            "envelope measures (each point's true displacement along the shape's normal minus "
+            "its smallest over the poses), over the points whose one-sided truth exceeds %s mm "
+            "in some pose: Pearson's r and the mean absolute difference.</p>"
+            % fmt(t.get("one_sided_point_mm", 0.5))
+            + table(["segment"] + [h for _, h in TRUTH_COLUMNS], rows)
+            + ("<p>Other figures per segment:</p>" + html_value(extra) if extra else "")
+            + html_value(overall))
 
 
 def _section_r2(a):
