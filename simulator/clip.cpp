@@ -105,69 +105,60 @@ void applyPreset(ClipOptions& o, const std::string& preset) {
 
 namespace {
 
+// One entry of clip.yaml's `models`: `values` writes the model's (key, value) pairs through
+// `kv`; ~ when the model was off.
+template <class Model, class Values>
+void writeModel(YAML::Emitter& y, const char* name, const std::optional<Model>& m, Values values) {
+  y << YAML::Key << name << YAML::Value;
+  if (!m) {
+    y << YAML::Null;
+    return;
+  }
+  auto kv = [&y](const char* key, const auto& value) {
+    y << YAML::Key << key << YAML::Value << value;
+  };
+  y << YAML::BeginMap;
+  values(*m, kv);
+  y << YAML::EndMap;
+}
+
+template <class T, size_t N>
+std::vector<T> seq(const std::array<T, N>& a) {
+  return {a.begin(), a.end()};
+}
+
 // clip.yaml's record of the physical models that were on, with their values.
 void writeModels(YAML::Emitter& y, const ClipOptions& o) {
   y << YAML::Key << "preset" << YAML::Value << o.preset;
   y << YAML::Key << "models" << YAML::Value << YAML::BeginMap;
-  y << YAML::Key << "lens" << YAML::Value;
-  if (const auto& l = o.lens) {
-    y << YAML::BeginMap << YAML::Key << "focal_mm" << YAML::Value << l->focal_mm << YAML::Key
-      << "pixel_mm" << YAML::Value << l->pixel_mm << YAML::Key << "f_number" << YAML::Value
-      << l->f_number << YAML::Key << "focus_mm" << YAML::Value << l->focus_mm << YAML::Key
-      << "vignetting" << YAML::Value << l->vignetting << YAML::Key << "lateral_ca_px" << YAML::Value
-      << l->lateral_ca_px << YAML::Key << "diffraction" << YAML::Value << l->diffraction
-      << YAML::Key << "thin_prism" << YAML::Value << l->thin_prism << YAML::Key
-      << "thin_prism_angle" << YAML::Value << "per camera, from the seed" << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
-  y << YAML::Key << "scatter" << YAML::Value;
-  if (const auto& k = o.skin_scatter) {
-    y << YAML::BeginMap << YAML::Key << "scatter_mm_bgr" << YAML::Value << YAML::Flow
-      << YAML::BeginSeq << k->scatter_mm[0] << k->scatter_mm[1] << k->scatter_mm[2] << YAML::EndSeq
-      << YAML::Key << "surface_mm" << YAML::Value << k->surface_mm << YAML::Key << "diffuse"
-      << YAML::Value << k->diffuse << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
-  y << YAML::Key << "sensor" << YAML::Value;
-  if (const auto& n = o.sensor) {
-    y << YAML::BeginMap << YAML::Key << "full_well_e" << YAML::Value << n->full_well_e << YAML::Key
-      << "gain" << YAML::Value << n->gain << YAML::Key << "read_noise_e" << YAML::Value
-      << n->read_noise_e << YAML::Key << "prnu" << YAML::Value << n->prnu << YAML::Key << "dsnu_e"
-      << YAML::Value << n->dsnu_e << YAML::Key << "dark_e" << YAML::Value << n->dark_e << YAML::Key
-      << "hot_fraction" << YAML::Value << n->hot_fraction << YAML::Key << "crosstalk" << YAML::Value
-      << n->crosstalk << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
-  y << YAML::Key << "projection" << YAML::Value;
-  if (const auto& p = o.projection) {
-    y << YAML::BeginMap << YAML::Key << "focal_mm" << YAML::Value << p->focal_mm << YAML::Key
-      << "pixel_mm" << YAML::Value << p->pixel_mm << YAML::Key << "f_number" << YAML::Value
-      << p->f_number << YAML::Key << "focus_mm" << YAML::Value << p->focus_mm << YAML::Key
-      << "edge_sigma_px" << YAML::Value << p->edge_sigma_px << YAML::Key << "fill" << YAML::Value
-      << p->fill << YAML::Key << "gamma" << YAML::Value << p->gamma << YAML::Key << "black"
-      << YAML::Value << p->black << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
-  y << YAML::Key << "room" << YAML::Value;
-  if (const auto& r = o.room) {
-    y << YAML::BeginMap << YAML::Key << "level" << YAML::Value << r->level << YAML::Key << "bgr"
-      << YAML::Value << YAML::Flow << YAML::BeginSeq << r->bgr[0] << r->bgr[1] << r->bgr[2]
-      << YAML::EndSeq << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
-  y << YAML::Key << "motion_blur" << YAML::Value;
-  if (const auto& mb = o.motion_blur) {
-    y << YAML::BeginMap << YAML::Key << "speed_mm_s" << YAML::Value << mb->speed_mm_s << YAML::Key
-      << "exposure_ms" << YAML::Value << mb->exposure_ms << YAML::Key << "jitter_us" << YAML::Value
-      << mb->jitter_us << YAML::EndMap;
-  } else {
-    y << YAML::Null;
-  }
+  writeModel(y, "lens", o.lens, [](const LensModel& l, auto kv) {
+    kv("focal_mm", l.focal_mm), kv("pixel_mm", l.pixel_mm), kv("f_number", l.f_number);
+    kv("focus_mm", l.focus_mm), kv("vignetting", l.vignetting);
+    kv("lateral_ca_px", l.lateral_ca_px), kv("diffraction", l.diffraction);
+    kv("thin_prism", l.thin_prism), kv("thin_prism_angle", "per camera, from the seed");
+  });
+  writeModel(y, "scatter", o.skin_scatter, [&y](const SkinScatter& k, auto kv) {
+    y << YAML::Key << "scatter_mm_bgr" << YAML::Value << YAML::Flow << seq(k.scatter_mm);
+    kv("surface_mm", k.surface_mm), kv("diffuse", k.diffuse);
+  });
+  writeModel(y, "sensor", o.sensor, [](const SensorModel& n, auto kv) {
+    kv("full_well_e", n.full_well_e), kv("gain", n.gain), kv("read_noise_e", n.read_noise_e);
+    kv("prnu", n.prnu), kv("dsnu_e", n.dsnu_e), kv("dark_e", n.dark_e);
+    kv("hot_fraction", n.hot_fraction), kv("crosstalk", n.crosstalk);
+  });
+  writeModel(y, "projection", o.projection, [](const ProjectorModel& p, auto kv) {
+    kv("focal_mm", p.focal_mm), kv("pixel_mm", p.pixel_mm), kv("f_number", p.f_number);
+    kv("focus_mm", p.focus_mm), kv("edge_sigma_px", p.edge_sigma_px), kv("fill", p.fill);
+    kv("gamma", p.gamma), kv("black", p.black);
+  });
+  writeModel(y, "room", o.room, [&y](const RoomLight& r, auto kv) {
+    kv("level", r.level);
+    y << YAML::Key << "bgr" << YAML::Value << YAML::Flow << seq(r.bgr);
+  });
+  writeModel(y, "motion_blur", o.motion_blur, [](const MotionBlur& m, auto kv) {
+    kv("speed_mm_s", m.speed_mm_s), kv("exposure_ms", m.exposure_ms);
+    kv("jitter_us", m.jitter_us);
+  });
   y << YAML::EndMap;
 }
 

@@ -336,6 +336,24 @@ TEST(SimEffects, AProjectedStripeKeepsItsLightAndWidensByTheBlursVariance) {
   }
 }
 
+// The green light of an RGB8 image (a marker's glow): its centroid (x, y) and its variance
+// (px²) along x and y.
+std::array<double, 4> greenMoments(const cv::Mat& img) {
+  double w = 0, sx = 0, sy = 0, sxx = 0, syy = 0;
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x) {
+      const double g = img.at<cv::Vec3b>(y, x)[1];
+      w += g;
+      sx += g * x;
+      sy += g * y;
+      sxx += g * x * x;
+      syy += g * y * y;
+    }
+  sx /= w;
+  sy /= w;
+  return {sx, sy, sxx / w - sx * sx, syy / w - sy * sy};
+}
+
 // A plane through `c` of unit normal n (a square of side 1000 mm) and a camera 400 mm away
 // along n, looking at c.
 struct PlaneView {
@@ -406,16 +424,8 @@ TEST(SimEffects, AThinPrismMovesAPointByItsCoefficientTimesTheRadiusSquared) {
   o.effects = {.projector = false, .ambient = false, .defocus = false, .noise = false};
   o.format = PixelFormat::kRGB8;
   auto centroid = [&](const RenderOptions& opt) {
-    const cv::Mat img = r.render(cam, opt, false).image;
-    double w = 0, sx = 0, sy = 0;
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x) {
-        const double g = img.at<cv::Vec3b>(y, x)[1];
-        w += g;
-        sx += g * x;
-        sy += g * y;
-      }
-    return Eigen::Vector2d(sx / w, sy / w);
+    const auto m = greenMoments(r.render(cam, opt, false).image);
+    return Eigen::Vector2d(m[0], m[1]);
   };
   const Eigen::Vector2d plain = centroid(o);
   LensModel lens = defocusOnly();
@@ -460,22 +470,8 @@ TEST(SimEffects, TheHandsMotionSmearsAMarkerByItsTravelAndTheTriggerJitterShifts
   RenderOptions o;
   o.effects = {.projector = false, .ambient = false, .defocus = false, .noise = false};
   o.format = PixelFormat::kRGB8;
-  // The green light's centroid and variance (px²) along x and y.
   auto moments = [&](const RenderOptions& opt) {
-    const cv::Mat img = r.render(cam, opt, false).image;
-    double w = 0, sx = 0, sy = 0, sxx = 0, syy = 0;
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x) {
-        const double g = img.at<cv::Vec3b>(y, x)[1];
-        w += g;
-        sx += g * x;
-        sy += g * y;
-        sxx += g * x * x;
-        syy += g * y * y;
-      }
-    sx /= w;
-    sy /= w;
-    return std::array<double, 4>{sx, sy, sxx / w - sx * sx, syy / w - sy * sy};
+    return greenMoments(r.render(cam, opt, false).image);
   };
   const auto still = moments(o);
   o.motion_blur = MotionBlur{};
