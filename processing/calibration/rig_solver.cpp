@@ -7,6 +7,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <opencv2/calib3d.hpp>
 #include <stdexcept>
@@ -106,6 +107,31 @@ bool CalibrationResult::complete() const {
   return std::all_of(cameras.begin(), cameras.end(),
                      [](const CameraQuality& c) { return c.calibrated; });
 }
+
+namespace {
+
+// What a camera's predicted standard deviations mean for the user, when one exceeds its goal:
+// which, and how many views would bring both within (σ falls as 1/√views); empty otherwise.
+std::string sigmaProblem(const CameraQuality& q, const CalibrationOptions& o) {
+  const double over = std::max(q.sigma_center_mm / o.max_sigma_center_mm,
+                               q.sigma_rotation_deg / o.max_sigma_rotation_deg);
+  if (!(over > 1) || q.views <= 0) return {};
+  const int need = static_cast<int>(std::ceil(q.views * over * over));
+  char buf[256];
+  std::snprintf(
+      buf, sizeof buf,
+      "predicted σ of the centre %.3g mm (goal %.3g mm) and of the orientation %.3g° "
+      "(goal %.3g°) from %d views: about %d more views of the board would bring %s "
+      "within its goal",
+      q.sigma_center_mm, o.max_sigma_center_mm, q.sigma_rotation_deg, o.max_sigma_rotation_deg,
+      q.views, need - q.views,
+      q.sigma_center_mm / o.max_sigma_center_mm >= q.sigma_rotation_deg / o.max_sigma_rotation_deg
+          ? "the centre"
+          : "the orientation");
+  return buf;
+}
+
+}  // namespace
 
 CalibrationResult calibrateRig(const CalibrationObservations& obs, const CalibrationOptions& o) {
   const CharucoBoard board(obs.board);
@@ -462,6 +488,9 @@ CalibrationResult calibrateRig(const CalibrationObservations& obs, const Calibra
     } else if (q.coverage < 0.5) {
       q.problem = "corners cover only " + std::to_string(static_cast<int>(100 * q.coverage)) +
                   "% of the image; the distortion is extrapolated elsewhere";
+      res.warnings.push_back(q.name + ": " + q.problem);
+    } else if (const std::string s = sigmaProblem(q, o); !s.empty()) {
+      q.problem = s;
       res.warnings.push_back(q.name + ": " + q.problem);
     }
   }

@@ -42,10 +42,14 @@ struct CalibrationOptions {
   int min_corners = 8;            // corners for a view to count (spread over ≥ a square each way)
   double max_incidence_deg = 60;  // views of the board steeper than this are left out
   double max_rms_px = 0.3;        // a camera above is flagged
-  double outlier_px = 1.5;        // observations further off after the first solve are dropped
-  bool fix_k3 = true;             // k3 stays 0 unless asked for (rarely observable)
-  bool uncertainty = true;        // extrinsics' standard deviations (Ceres covariance)
-  int threads = 0;                // 0: all cores
+  // A camera whose predicted standard deviation (CameraQuality::sigma_*) exceeds either goal is
+  // flagged with the views it would need (docs/calibration.md's goals).
+  double max_sigma_center_mm = 0.2;
+  double max_sigma_rotation_deg = 0.02;
+  double outlier_px = 1.5;  // observations further off after the first solve are dropped
+  bool fix_k3 = true;       // k3 stays 0 unless asked for (rarely observable)
+  bool uncertainty = true;  // extrinsics' standard deviations (Ceres covariance)
+  int threads = 0;          // 0: all cores
   // Called on the calling thread at the start and end of each stage (intrinsics, adjust,
   // uncertainty).
   std::function<void(const std::string& stage, int done, int total)> progress;

@@ -116,6 +116,44 @@ TEST(RigSolver, CameraWithTooFewViewsIsReportedNotIncluded) {
   EXPECT_LT(compareRigs(r.rig, s.rig, false).worst_center_mm, 0.3);
 }
 
+TEST(RigSolver, ACameraWhosePredictedSigmaExceedsItsGoalIsNamedWithTheViewsItLacks) {
+  Scene s = makeScene(8, 48);
+  int kept = 0;  // camera 3 keeps its first 10 boards, few views but enough to be calibrated
+  for (auto& row : s.obs.detections)
+    if (!row[3].ids.empty() && ++kept > 10) row[3] = {};
+  CalibrationOptions o = quiet();
+  o.max_sigma_rotation_deg = o.max_sigma_center_mm = 1e9;  // first, the σ alone
+  const CalibrationResult first = calibrateRig(s.obs, o);
+  ASSERT_TRUE(first.complete()) << first.cameras[3].problem;
+  const int views = first.cameras[3].views;
+  double others = 0;
+  for (size_t c = 0; c < first.cameras.size(); ++c)
+    if (c != 3) others = std::max(others, first.cameras[c].sigma_rotation_deg);
+  const double few = first.cameras[3].sigma_rotation_deg;
+  std::printf("orientation σ: camera 3 (%d views) %.4f°, the others at most %.4f°\n", views, few,
+              others);
+  ASSERT_GT(few, others) << "fewer views, a larger σ";
+  // A goal between the two: camera 3 alone is named, with its views and the views it lacks
+  // (σ falls as 1/√views).
+  o.max_sigma_rotation_deg = (few + others) / 2;
+  o.max_sigma_center_mm = CalibrationOptions{}.max_sigma_center_mm;
+  const CalibrationResult r = calibrateRig(s.obs, o);
+  ASSERT_TRUE(r.complete()) << "flagged, still calibrated";
+  const int lacks =
+      static_cast<int>(std::ceil(views * std::pow(few / o.max_sigma_rotation_deg, 2))) - views;
+  EXPECT_THAT(r.cameras[3].problem,
+              HasSubstr("from " + std::to_string(views) + " views: about " + std::to_string(lacks) +
+                        " more views of the board would bring the orientation within its goal"));
+  for (size_t c = 0; c < r.cameras.size(); ++c)
+    if (c != 3) {
+      EXPECT_EQ(r.cameras[c].problem, "") << r.cameras[c].name;
+    }
+  bool warned = false;
+  for (const auto& w : r.warnings)
+    warned |= w.rfind(s.rig.cameras[3].name + ": predicted σ", 0) == 0;
+  EXPECT_TRUE(warned);
+}
+
 TEST(RigSolver, BoardSeenByOneCameraOnly) {
   Scene s = makeScene(8, 48);
   // Frame sets seen by camera 0 alone still count for its intrinsics.
