@@ -76,7 +76,8 @@ Study openTruthStudy(const fs::path& clip) {
 
 namespace {
 
-// Pearson's r of (x, y) pairs' sums; 0 when either has no variance.
+// Sums of (x, y) pairs (x measured, y truth): Pearson's r (0 with fewer than two pairs or
+// without variance), the means and the mean |x − y| (0 without pairs).
 struct PairSums {
   double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, abs_diff = 0;
   size_t n = 0;
@@ -91,6 +92,9 @@ struct PairSums {
     const double vx = sxx / nn - (sx / nn) * (sx / nn), vy = syy / nn - (sy / nn) * (sy / nn);
     return vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : 0;
   }
+  double meanX() const { return n ? sx / static_cast<double>(n) : 0; }
+  double meanY() const { return n ? sy / static_cast<double>(n) : 0; }
+  double meanAbsDiff() const { return n ? abs_diff / static_cast<double>(n) : 0; }
 };
 
 // How far from a placed shape point the truth skin is looked for: the skin's largest
@@ -112,8 +116,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
   const size_t ns = a.shapes.size(), n = a.poses();
   struct Acc {
     std::vector<double> rigid_paper, rigid, rigid_nb;
-    double sm = 0, st = 0, smm = 0, stt = 0, smt = 0;
-    size_t values = 0;
+    PairSums counted;  // measured against truth nonrigid_mm
   };
   std::vector<Acc> acc(ns);
   // Each point's signed distance along its normal to the truth skin, per pose (points × poses).
@@ -168,8 +171,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
         if (t < 0.05) c.rigid.push_back(m);
         if (!a.counted(p, j)) continue;
         if (t < 0.05) c.rigid_nb.push_back(m);
-        ++c.values;
-        c.sm += m, c.st += t, c.smm += m * m, c.stt += t * t, c.smt += m * t;
+        c.counted.add(m, t);
       }
     }
     if (progress) progress("truth", j + 1, n);
@@ -183,38 +185,32 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
     PairSums one, dist;
     size_t inside = 0;
     for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
-      const size_t p = a.first_point[k] + i;
-      for (size_t j = 0; j < n; ++j)
-        if (std::isfinite(along[p * n + j]) && a.counted(p, j)) {
-          dist.add(a.deformation[p * n + j], std::abs(along[p * n + j]));
-          inside += along[p * n + j] < 0;
-        }
+      const float* d = &along[(a.first_point[k] + i) * n];
       float least = std::numeric_limits<float>::infinity(), most = -least;
       for (size_t j = 0; j < n; ++j)
-        if (std::isfinite(along[p * n + j])) {
-          least = std::min(least, along[p * n + j]);
-          most = std::max(most, along[p * n + j]);
-        }
-      if (!(most - least > kOneSidedPointMm)) continue;
-      ++s.one_sided_points;
-      for (size_t j = 0; j < n; ++j)
-        if (std::isfinite(along[p * n + j]) && a.counted(p, j))
-          one.add(a.deformation[p * n + j], along[p * n + j] - least);
+        if (std::isfinite(d[j])) least = std::min(least, d[j]), most = std::max(most, d[j]);
+      const bool deforms = most - least > kOneSidedPointMm;
+      s.one_sided_points += deforms;
+      const size_t p = a.first_point[k] + i;
+      for (size_t j = 0; j < n; ++j) {
+        if (!std::isfinite(d[j]) || !a.counted(p, j)) continue;
+        const double m = a.deformation[p * n + j];
+        dist.add(m, std::abs(d[j]));
+        inside += d[j] < 0;
+        if (deforms) one.add(m, d[j] - least);
+      }
     }
     s.distance_values = dist.n;
     s.distance_correlation = dist.correlation();
-    s.distance_mae_mm = dist.n ? dist.abs_diff / static_cast<double>(dist.n) : 0;
+    s.distance_mae_mm = dist.meanAbsDiff();
     s.skin_inside_share = dist.n ? static_cast<double>(inside) / static_cast<double>(dist.n) : 0;
     s.one_sided_values = one.n;
     s.one_sided_correlation = one.correlation();
-    if (one.n > 0) {
-      const double nn = static_cast<double>(one.n);
-      s.one_sided_mae_mm = one.abs_diff / nn;
-      s.one_sided_measured_mean_mm = one.sx / nn;
-      s.one_sided_truth_mean_mm = one.sy / nn;
-    }
+    s.one_sided_mae_mm = one.meanAbsDiff();
+    s.one_sided_measured_mean_mm = one.meanX();
+    s.one_sided_truth_mean_mm = one.meanY();
     s.segment = a.shapes[k].name;
-    s.values = c.values;
+    s.values = c.counted.n;
     s.rigid_values = c.rigid.size();
     s.rigid_values_paper = c.rigid_paper.size();
     s.rigid_p95_paper_mm = percentile(c.rigid_paper, 0.95);
@@ -222,14 +218,10 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
     s.rigid_p95_mm = percentile(c.rigid, 0.95);
     s.rigid_p95_no_boundary_mm = percentile(c.rigid_nb, 0.95);
     s.rigid_max_mm = c.rigid.empty() ? 0 : *std::max_element(c.rigid.begin(), c.rigid.end());
-    if (c.values > 1) {
-      const double nn = static_cast<double>(c.values);
-      const double cov = c.smt / nn - (c.sm / nn) * (c.st / nn);
-      const double vm = c.smm / nn - (c.sm / nn) * (c.sm / nn);
-      const double vt = c.stt / nn - (c.st / nn) * (c.st / nn);
-      s.correlation = vm > 0 && vt > 0 ? cov / std::sqrt(vm * vt) : 0;
-      s.truth_mean_mm = c.st / nn;
-      s.measured_mean_mm = c.sm / nn;
+    if (c.counted.n > 1) {
+      s.correlation = c.counted.correlation();
+      s.truth_mean_mm = c.counted.meanY();
+      s.measured_mean_mm = c.counted.meanX();
     }
     out.push_back(s);
   }

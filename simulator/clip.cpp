@@ -12,6 +12,9 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <stdexcept>
+#include <type_traits>
+#include <utility>
+#include <vector>
 
 #include "core/npy.h"
 #include "core/partial_folder.h"
@@ -63,34 +66,46 @@ const std::map<std::string, Switch>& simpleEffects() {
   return m;
 }
 
+// Switches the physical model `Member` on (effects.h's values) or off.
+template <auto Member>
+void toggleModel(PhysicalModels& m, bool on) {
+  using Model = typename std::remove_reference_t<decltype(m.*Member)>::value_type;
+  m.*Member = on ? std::optional<Model>(Model{}) : std::nullopt;
+}
+
+// The physical models by the names --effects and --disable take, in the order listed.
+using ModelSwitch = void (*)(PhysicalModels&, bool);
+const std::vector<std::pair<std::string, ModelSwitch>>& physicalModels() {
+  static const std::vector<std::pair<std::string, ModelSwitch>> m = {
+      {"lens", &toggleModel<&PhysicalModels::lens>},
+      {"scatter", &toggleModel<&PhysicalModels::skin_scatter>},
+      {"sensor", &toggleModel<&PhysicalModels::sensor>},
+      {"projection", &toggleModel<&PhysicalModels::projection>},
+      {"room", &toggleModel<&PhysicalModels::room>},
+      {"motion_blur", &toggleModel<&PhysicalModels::motion_blur>}};
+  return m;
+}
+
 }  // namespace
 
 std::string effectNames() {
   std::string all;
   for (const auto& [name, member] : simpleEffects())
     all += (all.empty() ? "" : " ") + name;
-  return all + " lens scatter sensor projection room motion_blur";
+  for (const auto& [name, toggle] : physicalModels())
+    all += " " + name;
+  return all;
 }
 
 void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option) {
   if (auto it = simpleEffects().find(name); it != simpleEffects().end()) {
     o.effects.*(it->second) = on;
-  } else if (name == "lens") {
-    o.lens = on ? std::optional<LensModel>(LensModel{}) : std::nullopt;
-  } else if (name == "scatter") {
-    o.skin_scatter = on ? std::optional<SkinScatter>(SkinScatter{}) : std::nullopt;
-  } else if (name == "sensor") {
-    o.sensor = on ? std::optional<SensorModel>(SensorModel{}) : std::nullopt;
-  } else if (name == "projection") {
-    o.projection = on ? std::optional<ProjectorModel>(ProjectorModel{}) : std::nullopt;
-  } else if (name == "room") {
-    o.room = on ? std::optional<RoomLight>(RoomLight{}) : std::nullopt;
-  } else if (name == "motion_blur") {
-    o.motion_blur = on ? std::optional<MotionBlur>(MotionBlur{}) : std::nullopt;
-  } else {
-    throw std::invalid_argument(option + ": unknown effect '" + name +
-                                "' (one of: " + effectNames() + ")");
+    return;
   }
+  for (const auto& [model, toggle] : physicalModels())
+    if (model == name) return toggle(o, on);
+  throw std::invalid_argument(option + ": unknown effect '" + name + "' (one of: " + effectNames() +
+                              ")");
 }
 
 void applyPreset(ClipOptions& o, const std::string& preset) {
@@ -98,9 +113,8 @@ void applyPreset(ClipOptions& o, const std::string& preset) {
     throw std::invalid_argument("--preset: expected ideal or realistic, got '" + preset + "'");
   o.preset = preset;
   o.effects = RenderEffects{};
-  const bool real = preset == "realistic";
-  for (const char* model : {"lens", "scatter", "sensor", "projection", "room", "motion_blur"})
-    setEffect(o, model, real, "--preset");
+  for (const auto& [model, toggle] : physicalModels())
+    toggle(o, preset == "realistic");
 }
 
 namespace {
@@ -319,11 +333,7 @@ ClipSummary generateClip(const ClipOptions& o,
     RenderOptions ropt;
     ropt.effects = o.effects;
     ropt.format = o.format;
-    ropt.lens = o.lens;
-    ropt.skin_scatter = o.skin_scatter;
-    ropt.projection = o.projection;
-    ropt.room = o.room;
-    ropt.motion_blur = o.motion_blur;
+    static_cast<PhysicalModels&>(ropt) = o;
     std::optional<PosedSkin> next_posed;  // with motion blur: pose k + 1, posed for pose k
     tbb::task_group writers;
     for (int k = 0; k < o.poses; ++k) {
@@ -376,11 +386,9 @@ ClipSummary generateClip(const ClipOptions& o,
         const auto& cam = rig.cameras[c];
         const bool truth = cam.role == CameraRole::kScanner;
         ropt.noise_seed = (o.seed * 1000003ull + static_cast<uint64_t>(k)) * 257 + c;
-        if (o.sensor) {  // each camera's own fixed pattern, the same in every pose
-          ropt.sensor = o.sensor;
+        if (ropt.sensor)  // each camera's own fixed pattern, the same in every pose
           ropt.sensor->pattern_seed = o.seed * 1009 + c;
-        }
-        if (o.lens)  // each camera's prism its own way
+        if (ropt.lens)  // each camera's prism its own way
           ropt.lens->thin_prism_angle = thinPrismAngle(o.seed, c);
         if (o.motion_blur) ropt.exposure_offset = exposureOffset(*o.motion_blur, o.seed, k, c);
         auto view = std::make_shared<RenderedView>(renderer.render(cam, ropt, truth));

@@ -5,7 +5,6 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
-#include <optional>
 #include <string>
 
 #include "simulator/renderer.h"
@@ -13,7 +12,9 @@
 
 namespace handscan::sim {
 
-struct ClipOptions {
+// The physical models (PhysicalModels, simulator/effects.h, docs/sim.md "Effects"): applyPreset
+// and setEffect set them.
+struct ClipOptions : PhysicalModels {
   std::filesystem::path out;
   int poses = 20;
   int width = 1600;
@@ -25,14 +26,7 @@ struct ClipOptions {
   double marker_radius_mm = 2.0;
   PixelFormat format = PixelFormat::kBayerRG8;
   RenderEffects effects;
-  // The physical models (simulator/effects.h, docs/sim.md "Effects"); applyPreset sets them.
   std::string preset = "ideal";
-  std::optional<LensModel> lens;
-  std::optional<SkinScatter> skin_scatter;
-  std::optional<SensorModel> sensor;
-  std::optional<ProjectorModel> projection;
-  std::optional<RoomLight> room;
-  std::optional<MotionBlur> motion_blur;
   bool surface_truth = true;  // truth/surface/pose_NNNN.ply
   bool unlit = false;         // also frames with the projector off (cam_NN_unlit.png)
   bool force = false;         // replace an existing clip at `out`

@@ -47,6 +47,10 @@ double normalCdf(double z) {
 
 ProjectedPattern::ProjectedPattern(const StripePattern& pattern, const ProjectorModel& model)
     : model_(model) {
+  lens_.focal_mm = model.focal_mm;
+  lens_.pixel_mm = model.pixel_mm;
+  lens_.f_number = model.f_number;
+  lens_.focus_mm = model.focus_mm;
   const int W = pattern.spec().width;
   column_.resize(W);
   for (int u = 0; u < W; ++u) {
@@ -71,12 +75,7 @@ ProjectedPattern::ProjectedPattern(const StripePattern& pattern, const Projector
 }
 
 double ProjectedPattern::sigmaPx(double depth_mm) const {
-  LensModel lens;
-  lens.focal_mm = model_.focal_mm;
-  lens.pixel_mm = model_.pixel_mm;
-  lens.f_number = model_.f_number;
-  lens.focus_mm = model_.focus_mm;
-  const double disk = circleOfConfusionPx(lens, depth_mm) / 4;
+  const double disk = circleOfConfusionPx(lens_, depth_mm) / 4;
   return std::sqrt(disk * disk + model_.edge_sigma_px * model_.edge_sigma_px);
 }
 
@@ -106,12 +105,11 @@ std::array<float, 3> ProjectedPattern::rgb(double u, double sigma) const {
   if (!(x >= 0) || x > last) return rgbExact(u, sigma);
   const size_t i = std::min(static_cast<size_t>(x), level_.front().size() - 2);
   const float f = static_cast<float>(x - static_cast<double>(i));
-  auto sample = [&](size_t k) {
-    const auto& a = level_[k][i];
-    const auto& b = level_[k][i + 1];
-    return std::array<float, 3>{a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]),
-                                a[2] + f * (b[2] - a[2])};
+  auto lerp = [](const std::array<float, 3>& a, const std::array<float, 3>& b, float t) {
+    return std::array<float, 3>{a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]),
+                                a[2] + t * (b[2] - a[2])};
   };
+  auto sample = [&](size_t k) { return lerp(level_[k][i], level_[k][i + 1], f); };
   if (sigma >= level_sigma_.back()) return sample(level_sigma_.size() - 1);  // the widest
   sigma = std::max(sigma, level_sigma_.front());
   size_t k = 0;  // level_sigma_[k] <= σ < level_sigma_[k + 1]
@@ -120,9 +118,7 @@ std::array<float, 3> ProjectedPattern::rgb(double u, double sigma) const {
   // In σ², as the lens's levels: the blend then has the blur's own second moment.
   const double s0 = level_sigma_[k] * level_sigma_[k],
                s1 = level_sigma_[k + 1] * level_sigma_[k + 1];
-  const float t = static_cast<float>((sigma * sigma - s0) / (s1 - s0));
-  const auto a = sample(k), b = sample(k + 1);
-  return {a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+  return lerp(sample(k), sample(k + 1), static_cast<float>((sigma * sigma - s0) / (s1 - s0)));
 }
 
 std::vector<double> exposureSamples(double offset, int count) {

@@ -6,15 +6,15 @@
 // pixels, gamma, black level, its own lens's blur by depth), the room's light, and the hand's
 // motion during the exposure with the cameras' trigger jitter.
 //
-// Each model is off unless the render options carry it (RenderOptions::lens, ::skin_scatter,
-// ::sensor, ::projection, ::room, ::motion); the `ideal` preset carries none and renders as the
-// simulator always has, the `realistic` preset all of them with the values below (their sources in
-// docs/sim.md).
+// Each model is off unless the options carry it (PhysicalModels, below: part of RenderOptions and
+// ClipOptions); the `ideal` preset carries none and renders as the simulator always has, the
+// `realistic` preset all of them with the values below (their sources in docs/sim.md).
 #pragma once
 
 #include <array>
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -103,6 +103,7 @@ class ProjectedPattern {
 
  private:
   ProjectorModel model_;
+  LensModel lens_;                            // the model's thin lens, for circleOfConfusionPx
   std::vector<std::array<float, 3>> column_;  // each panel column's light, before the lens
   std::vector<double> level_sigma_;
   std::vector<std::vector<std::array<float, 3>>> level_;  // per level, sampled every 1/8 px
@@ -147,6 +148,17 @@ struct SensorModel {
   double hot_fraction = 2e-5;  // pixels that read near full scale whatever the light
   double crosstalk = 0.02;     // share of a pixel's charge that reaches each 4-neighbour
   uint64_t pattern_seed = 1;   // the fixed pattern (PRNU, DSNU, hot pixels): one per camera
+};
+
+// The models a render or a clip carries, each off when empty.
+struct PhysicalModels {
+  std::optional<LensModel> lens;
+  std::optional<SkinScatter> skin_scatter;
+  std::optional<SensorModel> sensor;
+  std::optional<ProjectorModel> projection;
+  std::optional<RoomLight> room;
+  std::optional<MotionBlur> motion_blur;
+  bool any() const { return lens || skin_scatter || sensor || projection || room || motion_blur; }
 };
 
 // Blurs `radiance` (CV_32FC3, BGR) for the lens: each pixel and channel gets lensSigmaPx at

@@ -267,13 +267,10 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
     auto* prow = proj.ptr<cv::Vec3f>(y);
     auto* brow = base.ptr<cv::Vec3f>(y);
     for (int x = 0; x < W; ++x) {
-      Eigen::Vector3d dir;
-      if (prism) {
-        const Eigen::Vector2d src = thinPrismSource(*o.lens, camera, x, y);
-        dir = camera.pixelRay(src.x(), src.y());
-      } else {
-        dir = camera.pixelRay(x, y);
-      }
+      // The pixel of the five-coefficient model whose ray this pixel receives.
+      const Eigen::Vector2d src =
+          prism ? thinPrismSource(*o.lens, camera, x, y) : Eigen::Vector2d(x, y);
+      const Eigen::Vector3d dir = camera.pixelRay(src.x(), src.y());
       RTCRayHit rh{};
       ++row_rays;
       if (!m.intersect(org, dir, rh, ctx)) continue;
@@ -305,10 +302,10 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       // meets the ray `along` further at the end of the exposure than in its middle.
       Eigen::Vector3d along = Eigen::Vector3d::Zero();
       if (moving && moved.squaredNorm() > 0) {
-        const auto a = camera.project(p), b = camera.project(p + moved);
-        if (a && b)
+        // p projects to `src`, the pixel its ray came from.
+        if (const auto b = camera.project(p + moved))
           motion.at<cv::Vec2f>(y, x) =
-              cv::Vec2f(static_cast<float>(b->x() - a->x()), static_cast<float>(b->y() - a->y()));
+              cv::Vec2f(static_cast<float>(b->x() - src.x()), static_cast<float>(b->y() - src.y()));
         const double cos_view = n.cast<double>().dot(dir);  // < 0: n faces the camera
         const double depth_change = n.cast<double>().dot(moved) / std::min(cos_view, -0.2);
         along = depth_change * dir;  // (grazing views limited to 5× the normal motion)

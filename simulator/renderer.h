@@ -6,7 +6,6 @@
 
 #include <memory>
 #include <opencv2/core.hpp>
-#include <optional>
 #include <vector>
 
 #include "core/calibration.h"
@@ -29,7 +28,13 @@ struct RenderEffects {
   bool noise = true;             // shot and read noise
 };
 
-struct RenderOptions {
+// The physical models (simulator/effects.h, PhysicalModels) each stand in for the constant
+// below that they model when set: the lens for defocus_sigma_px, the scattering for
+// subsurface_sigma_px, the sensor for shot_noise and read_noise_dn. The projector model changes
+// how the pattern is cast (RenderEffects::projector still switches it), the room's light adds to
+// the ambient term, the motion blur needs the scene's displacements (SceneRenderer::setMotion).
+// The `ideal` preset sets none.
+struct RenderOptions : PhysicalModels {
   RenderEffects effects;
   PixelFormat format = PixelFormat::kBayerRG8;
   bool projector_on = true;  // whether the projector was lit for this exposure
@@ -39,19 +44,7 @@ struct RenderOptions {
   double read_noise_dn = 1.5;
   double shot_noise = 0.1;  // DN variance per DN of signal
   uint64_t noise_seed = 0;
-  // The physical models (simulator/effects.h), each in place of the constant above it stands
-  // for when set: the lens for defocus_sigma_px, the scattering for subsurface_sigma_px, the
-  // sensor for shot_noise and read_noise_dn. The projector model changes how the pattern is
-  // cast (RenderEffects::projector still switches it), the room's light adds to the ambient
-  // term. The `ideal` preset sets none.
-  std::optional<LensModel> lens;
-  std::optional<SkinScatter> skin_scatter;
-  std::optional<SensorModel> sensor;
-  std::optional<ProjectorModel> projection;
-  std::optional<RoomLight> room;
-  // The hand's motion during the exposure (the scene's displacements, SceneRenderer::setMotion),
-  // and this camera's trigger jitter: its exposure's start, late by this fraction of it.
-  std::optional<MotionBlur> motion_blur;
+  // With motion_blur, this camera's trigger jitter: its exposure starts late by this fraction.
   double exposure_offset = 0;
 };
 

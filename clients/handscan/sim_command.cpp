@@ -54,8 +54,7 @@ json clipSummaryJson(const sim::ClipSummary& s, uint64_t seed, int width, int he
 // `sim generate --target charuco`: a calibration capture instead of the hand.
 void runCalibrationTarget(const GenerateArgs& a,
                           const std::function<void(const sim::ClipProgress&)>& progress) {
-  if (a.clip.lens || a.clip.skin_scatter || a.clip.sensor || a.clip.projection || a.clip.room ||
-      a.clip.motion_blur)
+  if (a.clip.any())
     throw CLI::ValidationError("--preset",
                                "--target charuco renders the ideal preset's effects only (the "
                                "lens, scatter, sensor, projection, room and motion_blur models "

@@ -113,21 +113,19 @@ namespace {
 // What a camera's predicted standard deviations mean for the user, when one exceeds its goal:
 // which, and how many views would bring both within (σ falls as 1/√views); empty otherwise.
 std::string sigmaProblem(const CameraQuality& q, const CalibrationOptions& o) {
-  const double over = std::max(q.sigma_center_mm / o.max_sigma_center_mm,
-                               q.sigma_rotation_deg / o.max_sigma_rotation_deg);
+  const double centre = q.sigma_center_mm / o.max_sigma_center_mm,
+               orientation = q.sigma_rotation_deg / o.max_sigma_rotation_deg;
+  const double over = std::max(centre, orientation);
   if (!(over > 1) || q.views <= 0) return {};
   const int need = static_cast<int>(std::ceil(q.views * over * over));
   char buf[256];
-  std::snprintf(
-      buf, sizeof buf,
-      "predicted σ of the centre %.3g mm (goal %.3g mm) and of the orientation %.3g° "
-      "(goal %.3g°) from %d views: about %d more views of the board would bring %s "
-      "within its goal",
-      q.sigma_center_mm, o.max_sigma_center_mm, q.sigma_rotation_deg, o.max_sigma_rotation_deg,
-      q.views, need - q.views,
-      q.sigma_center_mm / o.max_sigma_center_mm >= q.sigma_rotation_deg / o.max_sigma_rotation_deg
-          ? "the centre"
-          : "the orientation");
+  std::snprintf(buf, sizeof buf,
+                "predicted σ of the centre %.3g mm (goal %.3g mm) and of the orientation %.3g° "
+                "(goal %.3g°) from %d views: about %d more views of the board would bring %s "
+                "within its goal",
+                q.sigma_center_mm, o.max_sigma_center_mm, q.sigma_rotation_deg,
+                o.max_sigma_rotation_deg, q.views, need - q.views,
+                centre >= orientation ? "the centre" : "the orientation");
   return buf;
 }
 

@@ -66,12 +66,7 @@ void BM_RealisticAgainstIdeal1600x1200(benchmark::State& state) {
   size_t next = 0;  // a clip's order: each camera in turn
   const RenderOptions ideal;
   RenderOptions real;
-  real.lens = preset.lens;
-  real.skin_scatter = preset.skin_scatter;
-  real.sensor = preset.sensor;
-  real.projection = preset.projection;
-  real.room = preset.room;
-  real.motion_blur = preset.motion_blur;
+  static_cast<PhysicalModels&>(real) = preset;
   // The projector model's profiles, made once a clip: not in the figure.
   benchmark::DoNotOptimize(renderer.render(s.rig.cameras[0], real, false).image.data);
   double ideal_s = 0, real_s = 0;
