@@ -32,7 +32,10 @@ HANDSCAN = os.environ.get("HANDSCAN", "")
 MAKE_CREDENTIALS = os.environ.get("MAKE_CREDENTIALS", "")
 RATE = 30
 LOST_CAMERA = 5
-LOST_FROM, LOST_UNTIL = 20 * RATE, 24 * RATE  # triggers: seconds 20 to 24 of the session
+# Triggers: seconds 30 to 34 of the session. The tests before test_4 (the browser's start, the
+# sign-in, the thumbnails, the 3-D view) must be done by then: about 15 s here, so that a slower
+# machine, or this one busy compiling beside the serial tests, has 15 s to spare.
+LOST_FROM, LOST_UNTIL = 30 * RATE, 34 * RATE
 
 
 def free_port():
@@ -580,7 +583,8 @@ class WebPageInBrowser(unittest.TestCase):
     def test_4_a_lost_camera_turns_fail_within_2_s_and_back(self):
         name = f"cam_{LOST_CAMERA:02d}"
         state = lambda: self.js("return document.querySelector('#cameras .camera[data-name=\"' + arguments[0] + '\"]').dataset.state", name)
-        self.assertNotEqual(state(), "FAIL")
+        self.assertNotEqual(state(), "FAIL", "the tests before took longer than the %d s before "
+                            "the camera's loss" % (LOST_FROM // RATE))
         # The camera is lost from trigger LOST_FROM on: the page's trigger count tells when.
         failed_at = self.wait("FAIL on the page", lambda: int(self.text("triggers")) if state() == "FAIL" else None, timeout=40)
         self.assertGreaterEqual(failed_at, LOST_FROM)
