@@ -51,6 +51,19 @@ void terminate(pid_t pid) {
   waitpid(pid, &status, 0);
 }
 
+// Camera processes, ended (SIGTERM) when it goes. Declared before the rig, it outlives it: a
+// rig closed after its cameras have gone waits out Aravis's timeouts for each (about 8 s).
+struct CameraProcesses {
+  std::vector<pid_t> pids;
+  CameraProcesses() = default;
+  CameraProcesses(const CameraProcesses&) = delete;
+  CameraProcesses& operator=(const CameraProcesses&) = delete;
+  ~CameraProcesses() {
+    for (pid_t p : pids)
+      terminate(p);
+  }
+};
+
 class GigE : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -256,18 +269,16 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
   const auto addrs = sim::loopbackAddresses("127.0.0.20", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
   if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
-  std::vector<pid_t> cams;
+  CameraProcesses cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.push_back(stockCamera(addrs[i], "STOCK" + std::to_string(i),
-                               dir_ / ("fake" + std::to_string(i) + ".log")));
+    cams.pids.push_back(stockCamera(addrs[i], "STOCK" + std::to_string(i),
+                                    dir_ / ("fake" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   const DaemonConfig cfg = softwareTriggered(addrs, "stock_");
   // The stock camera stamps a frame when it gets round to a trigger (up to a slot late), so a
   // rare frame can be misplaced: at most 1 in 200.
   std::string detail;
   const double complete = run(cfg, 40, 8, 200, 200, &detail);
-  for (pid_t p : cams)
-    terminate(p);
   std::printf("stock fake cameras, software trigger, 8 Hz: %s (%.1f%%)\n", detail.c_str(),
               100 * complete);
   EXPECT_GE(complete, 0.90) << detail;
@@ -283,11 +294,11 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
   if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
   const double ratios[] = {0.01, 0.05};
-  std::vector<pid_t> cams;
+  CameraProcesses cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
-                          std::to_string(static_cast<int>(ratios[i] * 1000))},
-                         dir_ / ("lossy" + std::to_string(i) + ".log")));
+    cams.pids.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i),
+                               "-r", std::to_string(static_cast<int>(ratios[i] * 1000))},
+                              dir_ / ("lossy" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg = softwareTriggered(addrs, "lossy_");
   // 160×120 Mono8 in 1500-byte packets: 19200 bytes in blocks of 1500 - 20 (IP) - 8 (UDP) -
@@ -305,13 +316,13 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   SessionSpec spec;
   spec.name = "lossy";
   spec.frames = 200;
-  spec.rate_hz = 10;
+  // The stock camera answers triggers in 25 Hz slots (PLATFORM-NOTES.md): 16 Hz leaves each
+  // trigger a slot of its own with 22 ms to spare.
+  spec.rate_hz = 16;
   spec.record = false;
   s.start(spec);
   s.waitTriggers(40000);
   s.stop();
-  for (pid_t p : cams)
-    terminate(p);
   const uint64_t pulses = s.counts().pulses;
   ASSERT_EQ(pulses, 200u);
   for (size_t i = 0; i < addrs.size(); ++i) {
@@ -354,8 +365,9 @@ TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {
   const auto addrs = sim::loopbackAddresses("127.0.0.30", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
   if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
-  pid_t keep = stockCamera(addrs[0], "DIES0", dir_ / "keep.log"),
-        dies = stockCamera(addrs[1], "DIES1", dir_ / "dies.log");
+  CameraProcesses cams;
+  cams.pids = {stockCamera(addrs[0], "DIES0", dir_ / "keep.log"),
+               stockCamera(addrs[1], "DIES1", dir_ / "dies.log")};
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg = softwareTriggered(addrs, "cam_");
   cfg.storage_root = dir_ / "sessions";
@@ -373,17 +385,16 @@ TEST_F(GigE, AStockFakeCameraThatDiesGoesLostAndIsReconnected) {
     return rig->cameras[1]->state() == want;
   };
   std::this_thread::sleep_for(std::chrono::seconds(2));
-  terminate(dies);
+  terminate(cams.pids[1]);
+  cams.pids[1] = -1;
   EXPECT_TRUE(waitFor(CameraState::kLost, 15)) << "the daemon did not notice the camera died";
   const uint64_t partial_while_lost = s.counts().partial;
-  dies = stockCamera(addrs[1], "DIES1", dir_ / "back.log");
+  cams.pids[1] = stockCamera(addrs[1], "DIES1", dir_ / "back.log");
   EXPECT_TRUE(waitFor(CameraState::kStreaming, 20)) << "not reconnected";
   const uint64_t complete_before = s.counts().complete;
   std::this_thread::sleep_for(std::chrono::seconds(3));
   const SessionCounts end = s.counts();
   s.stop();
-  terminate(dies);
-  terminate(keep);
   std::printf("camera died and came back: %llu reconnects; %llu sets complete after it\n",
               static_cast<unsigned long long>(rig->cameras[1]->counters().reconnects.load()),
               static_cast<unsigned long long>(end.complete - complete_before));

@@ -3,9 +3,9 @@
 # invalid and unauthenticated calls flood both ports and one client opens streams until refused;
 # it fails on a frame set lost, the daemon down, threads or fds left behind, a call accepted or
 # answered unclearly, a limit not enforced or a client locked out. load.quick is its short
-# version (10 viewers for 10 s, 20 disconnects, 5 s of bad calls, the stream limits); the full
-# run (50 viewers, 60 s) is `tests/load/misbehaving_clients.py --build build`. Its figures go to
-# build/load-quick.json. Skips (77) without gRPC for Python or the generated stubs.
+# version (10 viewers for 5 s, 20 disconnects, 5 s of bad calls, the stream limits, a third of
+# the settling waits); the full run (50 viewers, 60 s) is
+# `tests/load/misbehaving_clients.py --build build`. Its figures go to build/load-quick.json. Skips (77) without gRPC for Python or the generated stubs.
 # Serial: it measures the daemon's CPU and times the page's answers on a 2-core machine.
 if(EXISTS /usr/bin/python3 AND TARGET handscand AND TARGET handscan)
   handscan_timeout(load_timeout 300)

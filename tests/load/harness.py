@@ -200,7 +200,7 @@ class Rig:
     def start_session(self):
         info = self.bob.start_session("misbehaving", rate_hz=RATE_HZ, record_frames=True, codec="lz4")
         log(f"session {info.name} recording at {RATE_HZ} Hz ({info.path})")
-        time.sleep(3)  # the session settles
+        pause(3)  # the session settles
 
     def sign_in(self, who):
         """(cookie, csrf). Before phase 3: its wrong tokens brake every later sign-in by 2 s."""
@@ -274,6 +274,15 @@ class Checks:
         return [c for c in self.items if not c["ok"]]
 
 
+# The waits that let the daemon settle (3 s after the session starts, before a baseline, with
+# streams left unread), scaled down by --quick: every check still waits for what it checks.
+PAUSE = 1.0
+
+
+def pause(seconds):
+    time.sleep(seconds * PAUSE)
+
+
 def settle(proc, threads, fds, timeout=15.0):
     """Waits until the daemon has at most MARGIN threads and fds over (threads, fds)."""
     t0 = time.monotonic()
@@ -287,10 +296,10 @@ def settle(proc, threads, fds, timeout=15.0):
 
 
 def quiet_baseline(proc, seconds=3.0):
-    """Threads and fds once they stop falling (the least over `seconds`)."""
+    """Threads and fds once they stop falling (the least over `seconds`, scaled by PAUSE)."""
     th, fd = proc.threads(), proc.fds()
     t0 = time.monotonic()
-    while time.monotonic() - t0 < seconds:
+    while time.monotonic() - t0 < seconds * PAUSE:
         time.sleep(0.25)
         th, fd = min(th, proc.threads()), min(fd, proc.fds())
     return th, fd

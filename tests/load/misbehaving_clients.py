@@ -44,6 +44,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import harness  # noqa: E402  its PAUSE
 from bad_calls import phase_bad_calls  # noqa: E402
 from disconnects import phase_disconnects  # noqa: E402
 from harness import ROOT, Checks, Rig, fmt, grpc_modules, log, page, printable  # noqa: E402
@@ -210,13 +211,15 @@ def main():
     ap.add_argument("--max-streams", type=int, default=64, help="service.max_streams")
     ap.add_argument("--phases", default="1,2,3,4")
     ap.add_argument("--quick", action="store_true",
-                    help="10 viewers for 5 s, 20 disconnects, 5 s of bad calls, the stream limit")
+                    help="10 viewers for 5 s, 20 disconnects, 5 s of bad calls, the stream limit, "
+                         "a third of the settling waits")
     ap.add_argument("--seed", type=int, default=24)
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--daemon-log", help="copy handscand's stderr to this file")
     a = ap.parse_args()
     if a.quick:
         a.viewers, a.seconds, a.disconnects, a.bad_seconds = 10, 5, 20, 5
+        harness.PAUSE = 1 / 3
     phases = {int(x) for x in a.phases.split(",") if x.strip()}
     if a.build:
         b = os.path.abspath(a.build)

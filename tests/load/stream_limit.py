@@ -5,7 +5,7 @@ bodies on the web port. Other clients must still be served and the session lose 
 import time
 
 from harness import (WEB_MAX_VIEWERS, WEB_THREADS, Sampler, close_all, first_message_within, fmt, log,
-                     quiet_baseline, served, sets_lost, settle)
+                     pause, quiet_baseline, served, sets_lost, settle)
 from wire import (H2_PREFACE, H2_SETTINGS, events_request, h2_frame, http_request, http_status_of, read_head,
                   tcp_connect, unix_connect)
 
@@ -126,7 +126,7 @@ def phase_stream_limit(rig, a, checks, cookies):
     r["operator"] = {"opened": len(more), "refusal": why_b}
     r["streams_open"] = opened
     log(f"phase 4: operators {len(ops_status) + len(ops_results) + len(more)} more ({why_b}); {opened} open")
-    time.sleep(5)  # 50 Hz streams nobody reads
+    pause(5)  # 50 Hz streams nobody reads
     r["served_with_all_streams_open"] = served(rig, cookie)
     r["threads_with_all_streams_open"] = rig.proc.threads()
     rss = r["rss_mb_by_step"] = {"before": r_rss0, "all_grpc_streams_open_5_s": rig.proc.rss_mb()}
@@ -158,12 +158,12 @@ def phase_stream_limit(rig, a, checks, cookies):
     r["web_events"] = {"opened": len(events), "refusal": refusal, "expected": WEB_MAX_VIEWERS}
     rss["event_streams_open"] = rig.proc.rss_mb()
     log(f"phase 4: {len(events)} event streams, then {refusal}")
-    time.sleep(3)
+    pause(3)
     r["served_with_event_streams_open"] = served(rig, cookie)
     r["idle_connections_with_event_streams"] = idle_connections_test(rig, cookie)
     log(f"phase 4: with {len(events)} event streams open: {r['idle_connections_with_event_streams']}")
     close_all(events)
-    time.sleep(3)
+    pause(3)
     r["idle_connections_alone"] = idle_connections_test(rig, cookie)
     log(f"phase 4: without event streams: {r['idle_connections_alone']}")
     rss["event_streams_closed"] = rig.proc.rss_mb()
@@ -177,7 +177,7 @@ def phase_stream_limit(rig, a, checks, cookies):
         s = unix_connect(rig.d.socket)
         s.sendall(H2_PREFACE + h2_frame(H2_SETTINGS, 0, 0))
         grpc_idle.append(s)
-    time.sleep(1)
+    pause(1)
     r["grpc_idle_connections"] = {"opened": len(grpc_idle), "fds": rig.proc.fds(), "served": served(rig, cookie),
                                   "new_stream_served": first_message_within(rig)}
     rss["grpc_idle_connections_open"] = rig.proc.rss_mb()

@@ -8,7 +8,7 @@ import statistics
 import threading
 import time
 
-from harness import CAMERAS, RATE_HZ, Window, grpc_modules, log, web_load
+from harness import CAMERAS, RATE_HZ, Window, grpc_modules, log, pause, web_load
 
 
 MIX = (("status", 15), ("results", 10), ("preview", 10), ("web", 15))  # of 50 viewers
@@ -176,7 +176,7 @@ def phase_viewers(rig, a, checks, cookies):
         if all(shared[i * FIELDS] > 0 for _, _, shared, n in groups for i in range(n)):
             break
         time.sleep(0.2)
-    time.sleep(2)
+    pause(2)
     snap = lambda: [list(shared[:]) for _, _, shared, _ in groups]  # noqa: E731
     log(f"phase 1: {a.seconds:.0f} s with {a.viewers} viewers")
     a0 = snap()
