@@ -35,6 +35,9 @@ constexpr double kRateScale = 1.0;
 #endif
 constexpr double kRate = 60 * kRateScale;
 constexpr uint64_t kFrames = kRateScale < 1 ? 200 : 600;
+// The tests of what a fault does count it set by set: 200 sets (3.3 s at 60 Hz) hold about 80
+// dropped frames of 1 % and a loss of 33 sets.
+constexpr uint64_t kFaultFrames = 200;
 
 DaemonConfig simRig(int cameras, const fs::path& storage) {
   DaemonConfig c;
@@ -122,7 +125,7 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
   DaemonConfig cfg = simRig(39, storage_);
   for (auto& e : cfg.cameras)
     e.faults.drop_probability = 0.01;
-  CaptureRun r = run(cfg, "lossy", kFrames, kRate);
+  CaptureRun r = run(cfg, "lossy", kFaultFrames, kRate);
   std::set<uint64_t> injected;
   uint64_t drops = 0;
   for (const auto& cam : r.rig->cameras) {
@@ -130,7 +133,7 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
     injected.insert(sim.droppedSeqs().begin(), sim.droppedSeqs().end());
     drops += sim.injected().injected_drops;
   }
-  ASSERT_GT(drops, kFrames / 6) << "1% of " << 39 * kFrames << " frames";
+  ASSERT_GT(drops, kFaultFrames / 6) << "1% of " << 39 * kFaultFrames << " frames";
   std::set<uint64_t> partial;
   size_t missing_frames = 0;
   for (const auto& res : r.results) {
@@ -146,12 +149,12 @@ TEST_F(Capture, PartialSetsAreExactlyTheInjectedFrameLosses) {
 
 TEST_F(Capture, ADisconnectedCameraGoesLostAndComesBack) {
   DaemonConfig cfg = simRig(39, storage_);
-  // Sets 200 to 299 of 600 in the Release build.
-  const int64_t lost_from = kFrames / 3, lost_until = kFrames / 2;
+  // Sets 66 to 99 of 200.
+  const int64_t lost_from = kFaultFrames / 3, lost_until = kFaultFrames / 2;
   cfg.cameras[5].faults.lost_from = lost_from;
   cfg.cameras[5].faults.lost_until = lost_until;
-  CaptureRun r = run(cfg, "disconnect", kFrames, kRate);
-  ASSERT_EQ(r.results.size(), kFrames);
+  CaptureRun r = run(cfg, "disconnect", kFaultFrames, kRate);
+  ASSERT_EQ(r.results.size(), kFaultFrames);
   for (const auto& res : r.results) {
     const bool gone =
         static_cast<int64_t>(res->seq) >= lost_from && static_cast<int64_t>(res->seq) < lost_until;

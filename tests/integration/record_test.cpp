@@ -100,28 +100,29 @@ TEST_F(RecordTest, Inputs) {
 }
 
 TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
-  // 600 × 39 × 800×600 is 11.3 GB on disk.
-  if (freeGb(fs::temp_directory_path()) < 14) GTEST_SKIP() << "needs 14 GB free in /tmp";
+  // 300 sets (10 s at 30 Hz, more than the stages keep up with) × 39 × 800×600 is 5.6 GB on disk.
+  constexpr uint64_t kSets = 300;
+  if (freeGb(fs::temp_directory_path()) < 8) GTEST_SKIP() << "needs 8 GB free in /tmp";
   DaemonConfig cfg = testing::simClipConfig(clip(), dir_ / "data", 2);
   cfg.stages = {"frame-stats", "markers", "oneshot"};
   auto rig = buildRig(cfg);
   Session s(cfg, rig.get());
-  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("all600", 600, 30), 60000));
+  ASSERT_TRUE(testing::runToLastTrigger(s, testing::rawFramesSpec("all", kSets, 30), 60000));
   const SessionCounts c = s.counts();
   EXPECT_EQ(s.state(), SessionState::kFinished) << s.error();
-  EXPECT_EQ(c.pulses, 600u);
-  EXPECT_EQ(c.complete, 600u);
-  EXPECT_EQ(c.recorded, 600u) << "every set recorded, whatever the stages did";
+  EXPECT_EQ(c.pulses, kSets);
+  EXPECT_EQ(c.complete, kSets);
+  EXPECT_EQ(c.recorded, kSets) << "every set recorded, whatever the stages did";
   EXPECT_EQ(c.store_dropped, 0u);
   const uint64_t processed = c.complete + c.partial - c.skipped;
   EXPECT_GT(processed, 0u);
-  std::printf("[          ] 600 sets recorded; the live stages processed %llu and skipped %llu\n",
-              static_cast<unsigned long long>(processed),
+  std::printf("[          ] %llu sets recorded; the live stages processed %llu and skipped %llu\n",
+              static_cast<unsigned long long>(kSets), static_cast<unsigned long long>(processed),
               static_cast<unsigned long long>(c.skipped));
 
   // framesets.csv says of each set that it is recorded and whether it was processed.
   const auto rows = csv(s.dir() / "framesets.csv");
-  ASSERT_EQ(rows.size(), 600u);
+  ASSERT_EQ(rows.size(), kSets);
   uint64_t processed_rows = 0;
   for (const auto& r : rows) {
     EXPECT_EQ(r[4], "1") << "set " << r[0] << " recorded";
@@ -129,14 +130,14 @@ TEST_F(RecordTest, EverySetIsRecordedIdenticalWhileTheStagesTakeWhatTheyCan) {
   }
   EXPECT_EQ(processed_rows, processed);
   const auto m = readJson(s.dir() / "manifest.json");
-  EXPECT_EQ(m["store"]["sets_recorded"], 600);
+  EXPECT_EQ(m["store"]["sets_recorded"], kSets);
   EXPECT_EQ(m["frame_sets"]["processed"], processed);
   EXPECT_EQ(m["config"]["copy"], "config.yaml");
 
   const store::SessionReader reader(s.dir());
   EXPECT_TRUE(reader.problems().empty());
-  ASSERT_EQ(reader.sets().size(), 600u);
-  EXPECT_EQ(expectIdentical(reader), 600u * 39u);
+  ASSERT_EQ(reader.sets().size(), kSets);
+  EXPECT_EQ(expectIdentical(reader), kSets * 39);
   fs::remove_all(s.dir());
 }
 
