@@ -61,9 +61,11 @@ if(EXISTS /usr/bin/python3)
     FIXTURES_REQUIRED analysis_test_inputs)
 endif()
 
-# handscan calibrate end to end, and the bumped-camera check.
+# handscan calibrate end to end (on a clip, and on a session the daemon recorded from it), and
+# the bumped-camera check.
 handscan_test(calibration_test slow SOURCES calibration_test.cpp
-  LIBS handscan_calibration handscan_sim GTest::gmock_main nlohmann_json::nlohmann_json
+  LIBS handscan_calibration handscan_sim handscan_daemon handscan_store GTest::gmock_main
+       nlohmann_json::nlohmann_json
   DEFINES HANDSCAN_PATH="$<TARGET_FILE:handscan>"
   DEPENDS handscan TIMEOUT 600 INPUTS Calibrate.Inputs)
 
@@ -75,7 +77,4 @@ handscan_test(unlit_test integration SOURCES unlit_test.cpp
 # The daemon's marker stage on a rendered clip.
 handscan_test(marker_session_test integration SOURCES marker_session_test.cpp
   LIBS handscan_sim handscan_daemon handscan_store GTest::gtest_main
-  DEFINES HANDSCAN_PATH="$<TARGET_FILE:handscan>" DEPENDS handscan TIMEOUT 300)
-handscan_test(calibration_session_test slow SOURCES calibration_session_test.cpp
-  LIBS handscan_sim handscan_calibration handscan_daemon handscan_store GTest::gtest_main
   DEFINES HANDSCAN_PATH="$<TARGET_FILE:handscan>" DEPENDS handscan TIMEOUT 300)

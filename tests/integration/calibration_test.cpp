@@ -1,14 +1,18 @@
 // `handscan calibrate` end to end on small simulated captures: a ChArUco clip (the board moved
 // for the cameras, then held facing the projector) calibrated against its truth, the errors a
-// user meets, and the bumped-camera check on an ordinary clip with one camera's calibration
-// moved by 1 mm or by 0.1°.
+// user meets, a calibration recorded by the daemon as a session, and the bumped-camera check on
+// an ordinary clip with one camera's calibration moved by 1 mm or by 0.1°.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
+#include "daemon/daemon_config.h"
+#include "daemon/rig_factory.h"
+#include "daemon/session.h"
 #include "processing/calibration/bump_check.h"
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
@@ -16,6 +20,7 @@
 #include "tests/support/board_clip.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
+#include "tests/support/sim_session.h"
 #include "tests/support/temp_dir.h"
 
 namespace handscan {
@@ -48,6 +53,21 @@ const fs::path& boardClip() {
     return boardInputs().dir() / "board";
   }();
   return clip;
+}
+
+// The board clip's cameras' half (its first 40 poses, linked) in `dir`, with or without its
+// target.yaml.
+fs::path camerasOnly(const fs::path& dir, bool with_target) {
+  fs::remove_all(dir);
+  fs::create_directories(dir / "frames");
+  fs::copy(boardClip() / "rig.yaml", dir / "rig.yaml");
+  if (with_target) fs::copy(boardClip() / "target.yaml", dir / "target.yaml");
+  for (int k = 0; k < testing::boardClipOptions({}).poses; ++k)
+    fs::create_directory_symlink(boardClip() / "frames" / sim::poseDir(k),
+                                 dir / "frames" / sim::poseDir(k));
+  std::ofstream(dir / "clip.yaml")
+      << "format: handscan-clip/1\nposes: " << testing::boardClipOptions({}).poses << "\n";
+  return dir;
 }
 
 // The fixture ctest runs first: the board clip every Calibrate case reads is complete.
@@ -143,15 +163,7 @@ TEST(Calibrate, ErrorsNameWhatIsWrong) {
   EXPECT_THAT(r.err, HasSubstr("pass one of them"));
   // The same capture without its projector-lit sets: --projector refuses, nothing written;
   // without it the nominal projector is carried over, and the record says so.
-  const fs::path cams_only = scratch() / "cameras_only";
-  fs::remove_all(cams_only);
-  fs::create_directories(cams_only / "frames");
-  for (const char* f : {"rig.yaml", "target.yaml"})
-    fs::copy(boardClip() / f, cams_only / f);
-  for (int k = 0; k < 40; ++k)
-    fs::create_directory_symlink(boardClip() / "frames" / sim::poseDir(k),
-                                 cams_only / "frames" / sim::poseDir(k));
-  std::ofstream(cams_only / "clip.yaml") << "format: handscan-clip/1\nposes: 40\n";
+  const fs::path cams_only = camerasOnly(scratch() / "cameras_only", true);
   r = run(kTool + " calibrate " + cams_only.string() + " --out " + out.string() + " --projector");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("no projector-lit frame sets"));
@@ -237,6 +249,54 @@ class RemoveScratch : public ::testing::Environment {
   void TearDown() override { fs::remove_all(scratch()); }
 };
 const auto* const kRemoveScratch = ::testing::AddGlobalTestEnvironment(new RemoveScratch);
+
+// A calibration capture recorded as an ordinary session: sim cameras serving the board clip's
+// cameras' half, the daemon recording every frame set with the board named in the session's
+// metadata (as `handscanctl session start --purpose calibration --meta board=SPEC` does), then
+// `handscan calibrate SESSION` reading the session store, against the clip's true calibration.
+TEST(CalibrationSession, CalibratesFromTheRecordedSession) {
+  const testing::TempDir dir("handscan_calibration_session");
+  // The cameras' half (the simulated rig serves poses whatever is lit), without its target.yaml:
+  // the session's metadata must name the board.
+  const sim::CalibrationClipOptions o = testing::boardClipOptions(dir / "clip");
+  camerasOnly(o.out, false);
+
+  DaemonConfig cfg = testing::simClipConfig(o.out, dir / "sessions", o.poses);
+  cfg.stages = {};
+  auto rig = buildRig(cfg);
+  Session s(cfg, rig.get());
+  SessionSpec spec = testing::rawFramesSpec("calibration", static_cast<uint64_t>(o.poses), 5);
+  spec.projector = ProjectorMode::kOff;
+  spec.metadata = {{"purpose", "calibration"},
+                   {"board", o.board.toString()},
+                   {"table_origin_mm", [&] {
+                      const Eigen::Vector3d t = sim::tableBoardPose(o.board).translation();
+                      std::ostringstream os;
+                      os.precision(17);
+                      os << t.x() << ',' << t.y() << ',' << t.z();
+                      return os.str();
+                    }()}};
+  ASSERT_TRUE(testing::runToLastTrigger(s, spec, 60000));
+  ASSERT_EQ(s.counts().complete, static_cast<uint64_t>(o.poses));
+
+  const fs::path out = dir / "est" / "rig.yaml";
+  const std::string cmd = std::string(HANDSCAN_PATH) + " calibrate " + s.dir().string() +
+                          " --out " + out.string() + " --projector-from " +
+                          (boardClip() / "truth" / "rig.yaml").string() + " --no-report --json > " +
+                          (dir / "calibrate.json").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream f(dir / "calibrate.json");
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_TRUE(j.at("complete").get<bool>());
+  EXPECT_EQ(j.at("frame_sets").get<int>(), o.poses);
+  EXPECT_EQ(j.at("input").get<std::string>(), s.dir().string());
+  // In the world frame the metadata's table origin sets, as from the clip (calibration_test).
+  const calib::RigDifference d =
+      calib::compareRigs(loadRig(out), loadRig(boardClip() / "truth" / "rig.yaml"), false);
+  EXPECT_TRUE(d.missing.empty());
+  EXPECT_LT(d.worst_center_mm, 1.0);
+  EXPECT_LT(d.worst_rotation_deg, 0.15);
+}
 
 }  // namespace
 }  // namespace handscan
