@@ -36,6 +36,19 @@ function(handscan_test_optimisation target)
   endif()
 endfunction()
 
+# A tier's ctest COST: with -j, ctest starts the costliest ready test first. Without the timings
+# of an earlier run (a fresh clone) the slow tier's renders then start first, beside each other,
+# and the short unit tests fill the end instead of one long test running alone on two cores.
+function(handscan_tier_cost var tier)
+  if(tier MATCHES "^slow")
+    set(${var} 30 PARENT_SCOPE)
+  elseif(tier MATCHES "^integration")
+    set(${var} 10 PARENT_SCOPE)
+  else()
+    set(${var} 1 PARENT_SCOPE)
+  endif()
+endfunction()
+
 function(handscan_gtest target tier)
   cmake_parse_arguments(T "SERIAL" "TIMEOUT;PREFIX;FILTER;INPUTS" "" ${ARGN})
   if(NOT tier MATCHES "^(unit|integration|slow)$")
@@ -50,10 +63,11 @@ function(handscan_gtest target tier)
     set(label ${tier}-serial)
     set_property(GLOBAL APPEND PROPERTY HANDSCAN_SERIAL_TARGETS ${target})
   endif()
-  set(props LABELS ${label} TIMEOUT ${T_TIMEOUT})
+  handscan_tier_cost(cost ${tier})
+  set(props LABELS ${label} TIMEOUT ${T_TIMEOUT} COST ${cost})
   # The INPUTS case only renders what the others read: it runs beside other tests even in a
-  # SERIAL suite (the suite's cases then run alone).
-  set(input_props ${props})
+  # SERIAL suite (the suite's cases then run alone), and before the rest.
+  set(input_props LABELS ${label} TIMEOUT ${T_TIMEOUT} COST 100)
   if(T_SERIAL)
     list(APPEND props RUN_SERIAL TRUE)
   endif()
@@ -178,15 +192,16 @@ if(EXISTS /usr/bin/python3 AND TARGET handscan AND TARGET handscand)
                      -p ${file} -v)
     set_tests_properties(python.${module} PROPERTIES
       ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/clients/python:${HANDSCAN_PYTHON_STUBS};HANDSCAN=$<TARGET_FILE:handscan>;HANDSCAND=$<TARGET_FILE:handscand>;HANDSCAN_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
-    set(props TIMEOUT ${python_timeout})
     if(module STREQUAL "cpp_compare")
-      list(APPEND props LABELS slow)
+      set(tier slow)
     elseif(module STREQUAL "client")
-      list(APPEND props LABELS integration)
+      set(tier integration)
     else()
-      list(APPEND props LABELS unit)
+      set(tier unit)
     endif()
-    set_tests_properties(python.${module} PROPERTIES ${props})
+    handscan_tier_cost(cost ${tier})
+    set_tests_properties(python.${module} PROPERTIES TIMEOUT ${python_timeout} LABELS ${tier}
+      COST ${cost})
   endforeach()
 endif()
 
@@ -218,7 +233,7 @@ if(EXISTS /usr/bin/python3 AND TARGET handscand AND TARGET handscanctl AND TARGE
   add_test(NAME web.browser
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/web/test_web_page.py -v WebPageInBrowser)
   set_tests_properties(web.security PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT ${web_timeout}
-    LABELS integration)
+    LABELS integration COST 10)
   # Serial: it times a camera's FAIL on the page to 2 s while 39 cameras record.
   set_tests_properties(web.browser PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT ${web_timeout}
     LABELS integration-serial RUN_SERIAL TRUE)
@@ -245,7 +260,7 @@ if(EXISTS /usr/bin/python3)
   if(TARGET handscan)
     add_test(NAME tools.effects_table
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_effects_table.py)
-    set_tests_properties(tools.effects_table PROPERTIES TIMEOUT 180 LABELS integration
+    set_tests_properties(tools.effects_table PROPERTIES TIMEOUT 180 LABELS integration COST 10
       ENVIRONMENT "HANDSCAN=$<TARGET_FILE:handscan>")
   endif()
 endif()

@@ -57,7 +57,7 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME tools.check_pose_params
            COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/tools/check_pose_params.py
                    ${analysis_inputs}/clip ${analysis_inputs}/truth)
-  set_tests_properties(tools.check_pose_params PROPERTIES TIMEOUT 120 LABELS slow
+  set_tests_properties(tools.check_pose_params PROPERTIES TIMEOUT 120 LABELS slow COST 30
     FIXTURES_REQUIRED analysis_test_inputs)
 endif()
 

@@ -6,4 +6,4 @@ handscan_test(sim_test unit
   SYSTEM_INCLUDES ${OpenCV_INCLUDE_DIRS} FILTER "-SimClip.*")
 add_test(NAME sim_clip COMMAND sim_test --gtest_filter=SimClip.*)
 handscan_timeout(sim_clip_timeout 900)
-set_tests_properties(sim_clip PROPERTIES TIMEOUT ${sim_clip_timeout} LABELS slow)
+set_tests_properties(sim_clip PROPERTIES TIMEOUT ${sim_clip_timeout} LABELS slow COST 30)

@@ -73,14 +73,17 @@ double distanceToMesh(const TriangleMesh& m, const Eigen::Vector3d& p, double re
 
 class SimClip : public ::testing::Test {
  protected:
-  static constexpr int kPoses = 2;
+  // 800×600, a quarter of the rig's pixels (10 s to render against 50): the checks hold at the
+  // clip's own resolution. The marker dots' centroids: median 0.120 px, P95 0.263, max 0.451
+  // here; 0.086, 0.184 and 0.338 px at 1600×1200.
+  static constexpr int kPoses = 2, kWidth = 800, kHeight = 600;
   static void SetUpTestSuite() {
     dir_ = fs::temp_directory_path() / ("handscan_clip_" + std::to_string(::getpid()));
     ClipOptions o;
     o.out = dir_;
     o.poses = kPoses;
-    o.width = 1600;
-    o.height = 1200;
+    o.width = kWidth;
+    o.height = kHeight;
     o.force = true;
     summary_ = generateClip(o);
   }
@@ -102,7 +105,7 @@ TEST_F(SimClip, HasEveryFileOfTheLayout) {
     for (const auto& e : fs::directory_iterator(dir_ / "frames" / pose)) {
       const cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_UNCHANGED);
       EXPECT_EQ(img.type(), CV_8UC1) << "BayerRG8 as 8-bit single-channel PNG";
-      EXPECT_EQ(img.cols, 1600);
+      EXPECT_EQ(img.cols, kWidth);
       ++frames;
     }
     EXPECT_EQ(frames, 39);
@@ -110,8 +113,8 @@ TEST_F(SimClip, HasEveryFileOfTheLayout) {
     int depth = 0;
     for (const auto& e : fs::directory_iterator(dir_ / "truth/depth" / pose)) {
       const FloatImage d = readNpy(e.path());
-      EXPECT_EQ(d.rows, 1200);
-      EXPECT_EQ(d.cols, 1600);
+      EXPECT_EQ(d.rows, kHeight);
+      EXPECT_EQ(d.cols, kWidth);
       ++depth;
     }
     EXPECT_EQ(depth, 10) << "one depth map per scanner camera";
