@@ -182,28 +182,43 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
     SegmentTruthScore s;
     // The one-sided truth: each point's distance along its normal less its smallest. And the
     // measurement itself: each counted value against the point's true distance to the skin.
-    PairSums one, dist;
+    PairSums one, one_paper, dist, sign;
     size_t inside = 0;
     for (size_t i = 0; i < a.shapes[k].points.size(); ++i) {
       const float* d = &along[(a.first_point[k] + i) * n];
-      float least = std::numeric_limits<float>::infinity(), most = -least;
-      for (size_t j = 0; j < n; ++j)
-        if (std::isfinite(d[j])) least = std::min(least, d[j]), most = std::max(most, d[j]);
+      const size_t p = a.first_point[k] + i;
+      // Over the poses both have: a counted value and the truth skin. The measurement knows the
+      // point only where it has values, so both sides take their smallest over those poses.
+      constexpr float kInf = std::numeric_limits<float>::infinity();
+      float least = kInf, most = -kInf, least_measured = kInf;
+      for (size_t j = 0; j < n; ++j) {
+        if (!std::isfinite(d[j]) || !a.counted(p, j)) continue;
+        least = std::min(least, d[j]), most = std::max(most, d[j]);
+        if (a.hasSigned())
+          least_measured = std::min(least_measured, a.signed_deformation[p * n + j]);
+      }
       const bool deforms = most - least > kOneSidedPointMm;
       s.one_sided_points += deforms;
-      const size_t p = a.first_point[k] + i;
       for (size_t j = 0; j < n; ++j) {
         if (!std::isfinite(d[j]) || !a.counted(p, j)) continue;
         const double m = a.deformation[p * n + j];
         dist.add(m, std::abs(d[j]));
         inside += d[j] < 0;
-        if (deforms) one.add(m, d[j] - least);
+        if (a.hasSigned()) sign.add(a.signed_deformation[p * n + j], d[j]);
+        if (!deforms) continue;
+        one_paper.add(m, d[j] - least);
+        if (a.hasSigned()) one.add(a.signed_deformation[p * n + j] - least_measured, d[j] - least);
       }
     }
     s.distance_values = dist.n;
     s.distance_correlation = dist.correlation();
     s.distance_mae_mm = dist.meanAbsDiff();
     s.skin_inside_share = dist.n ? static_cast<double>(inside) / static_cast<double>(dist.n) : 0;
+    s.signed_values = sign.n;
+    s.signed_correlation = sign.correlation();
+    s.signed_mae_mm = sign.meanAbsDiff();
+    s.one_sided_paper_correlation = one_paper.correlation();
+    s.one_sided_paper_mae_mm = one_paper.meanAbsDiff();
     s.one_sided_values = one.n;
     s.one_sided_correlation = one.correlation();
     s.one_sided_mae_mm = one.meanAbsDiff();
@@ -249,13 +264,19 @@ nlohmann::json toJson(const std::vector<SegmentTruthScore>& scores) {
                       {"correlation", s.distance_correlation},
                       {"mae_mm", s.distance_mae_mm},
                       {"skin_inside_share", s.skin_inside_share}}},
+                    {"signed",
+                     {{"values", s.signed_values},
+                      {"correlation", s.signed_correlation},
+                      {"mae_mm", s.signed_mae_mm}}},
                     {"one_sided",
                      {{"points", s.one_sided_points},
                       {"values", s.one_sided_values},
                       {"correlation", s.one_sided_correlation},
                       {"mae_mm", s.one_sided_mae_mm},
                       {"truth_mean_mm", s.one_sided_truth_mean_mm},
-                      {"measured_mean_mm", s.one_sided_measured_mean_mm}}}});
+                      {"measured_mean_mm", s.one_sided_measured_mean_mm},
+                      {"paper_correlation", s.one_sided_paper_correlation},
+                      {"paper_mae_mm", s.one_sided_paper_mae_mm}}}});
     worst = std::max(worst, s.rigid_p95_mm);
     worst_paper = std::max(worst_paper, s.rigid_p95_paper_mm);
     worst_nb = std::max(worst_nb, s.rigid_p95_no_boundary_mm);

@@ -40,11 +40,19 @@ struct SegmentTruthScore {
   // those values where the truth skin lies inside the shape (the shape is then no envelope).
   size_t distance_values = 0;
   double distance_correlation = 0, distance_mae_mm = 0, skin_inside_share = 0;
-  // Against the one-sided truth, over the points whose largest one-sided truth over the poses
-  // exceeds kOneSidedPointMm: their counted values, Pearson's r and the mean |measured − truth|.
+  // The signed values (Analysis::signed_deformation) against the true signed distance.
+  size_t signed_values = 0;
+  double signed_correlation = 0, signed_mae_mm = 0;
+  // Against the one-sided truth, over the poses where a point has both a counted value and
+  // the truth skin, each side less its smallest over those poses (the measurement knows a point
+  // only where it has values), and over the points whose one-sided truth exceeds
+  // kOneSidedPointMm in one of them: the one-sided deformation's values, Pearson's r and the
+  // mean |measured − truth|; and the same of the paper's deformation (unsigned, from the carved
+  // shape).
   size_t one_sided_points = 0, one_sided_values = 0;
   double one_sided_correlation = 0, one_sided_mae_mm = 0;
   double one_sided_truth_mean_mm = 0, one_sided_measured_mean_mm = 0;
+  double one_sided_paper_correlation = 0, one_sided_paper_mae_mm = 0;
 };
 
 // A point deforms (for the one-sided comparison) when its one-sided truth exceeds this in some

@@ -151,11 +151,12 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
     throw StudyError("--pose: " + std::to_string(a.colour_pose) + " is outside the range " +
                      std::to_string(first) + ":" + std::to_string(end));
   a.deformation.assign(a.points * n, std::numeric_limits<float>::quiet_NaN());
+  a.signed_deformation.assign(a.points * n, std::numeric_limits<float>::quiet_NaN());
   a.feature.assign(a.points * n, kNoValue);
 
   double read_s = 0, mesh_s = 0, bvh_s = 0, query_s = 0;
   std::vector<Eigen::Vector3f> placed, placed_normals, viewpoints;
-  std::vector<float> dist;
+  std::vector<float> dist, along;
   std::vector<uint8_t> feat;
   for (size_t j = 0; j < n; ++j) {
     const StudyPose& pose = study.poses[first + j];
@@ -183,12 +184,15 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
       for (const auto& q : a.shapes[k].normals)
         placed_normals.push_back(T.linear() * q);
       dist.resize(placed.size());
+      along.resize(placed.size());
       feat.resize(placed.size());
       measureDeformation(surface, placed, &placed_normals, &viewpoints, options.radius_mm,
-                         dist.data(), feat.data());
+                         dist.data(), feat.data(), along.data());
       for (size_t i = 0; i < placed.size(); ++i) {
-        a.deformation[(a.first_point[k] + i) * n + j] = dist[i];
-        a.feature[(a.first_point[k] + i) * n + j] = feat[i];
+        const size_t v = (a.first_point[k] + i) * n + j;
+        a.deformation[v] = dist[i];
+        a.signed_deformation[v] = along[i];
+        a.feature[v] = feat[i];
       }
     }
     query_s += since(tm);
@@ -247,9 +251,24 @@ FoldErrors crossValidate(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int
 
 }  // namespace
 
+std::vector<float> oneSidedDeformation(const Analysis& a) {
+  if (!a.hasSigned()) return {};
+  const size_t n = a.poses();
+  std::vector<float> out(a.points * n, std::numeric_limits<float>::quiet_NaN());
+  tbb::parallel_for(size_t(0), a.points, [&](size_t p) {
+    float least = std::numeric_limits<float>::infinity();
+    for (size_t j = 0; j < n; ++j)
+      if (a.counted(p, j)) least = std::min(least, a.signed_deformation[p * n + j]);
+    for (size_t j = 0; j < n; ++j)
+      if (a.counted(p, j)) out[p * n + j] = a.signed_deformation[p * n + j] - least;
+  });
+  return out;
+}
+
 void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOptions& options) {
   const size_t n = a.poses();
   a.stats.assign(a.points, {});
+  a.one_sided = oneSidedDeformation(a);
   tbb::parallel_for(size_t(0), a.points, [&](size_t p) {
     PointStats& s = a.stats[p];
     double sum = 0, sum2 = 0, sum_b = 0, sum2_b = 0;

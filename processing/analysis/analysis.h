@@ -72,6 +72,14 @@ struct Analysis {
   // Points × poses (row-major), NaN / kNoValue where not computed.
   std::vector<float> deformation;
   std::vector<uint8_t> feature;
+  // The same values signed: the nearest observed point's offset along the shape point's outward
+  // normal (positive outside the shape). NaN where `deformation` is, and throughout when read
+  // from an analysis written before it was kept.
+  std::vector<float> signed_deformation;
+  // The one-sided deformation (computeStatistics): each counted signed value less the point's
+  // smallest counted signed value over the poses, which is the distance from the smallest
+  // envelope of that point's observations; NaN where the value is not counted.
+  std::vector<float> one_sided;
   std::vector<std::vector<JointPose>> joints;  // [pose of the range][joint], joint = child
   std::vector<PointStats> stats;
   std::vector<SegmentR2> r2;
@@ -79,6 +87,7 @@ struct Analysis {
   size_t colour_pose = 0;  // index in the study
 
   size_t poses() const { return seqs.size(); }
+  bool hasSigned() const { return !signed_deformation.empty(); }
   int segmentOf(size_t point) const;
   float value(size_t point, size_t pose) const { return deformation[point * poses() + pose]; }
   // A value the statistics count (docs/analysis.md): the paper's rule gave one, the point faces
@@ -110,7 +119,12 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
 FusedMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
                        const RangeMeshOptions& options);
 
-// Statistics and R² from the deformation and joints (after analyze() or a merge).
+// Analysis::one_sided from the signed values (empty without them): per point, each counted
+// signed value less the smallest counted one over the poses.
+std::vector<float> oneSidedDeformation(const Analysis& a);
+
+// Statistics and R² from the deformation and joints (after analyze() or a merge), and the
+// one-sided deformation.
 void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOptions& options);
 
 // Writes DIR (docs/analysis.md "Outputs") through a partial folder (an existing DIR only with

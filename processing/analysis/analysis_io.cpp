@@ -105,6 +105,12 @@ void writeAnalysis(const Analysis& a, const HandModel& model, const StudyPose* c
   }
   writeNpyArray(out / "deformation.npy", "<f4", a.points, n, a.deformation.data(), 4);
   writeNpyArray(out / "deformation_feature.npy", "|u1", a.points, n, a.feature.data(), 1);
+  if (a.hasSigned()) {
+    writeNpyArray(out / "deformation_signed.npy", "<f4", a.points, n, a.signed_deformation.data(),
+                  4);
+    if (a.one_sided.size() == a.signed_deformation.size())  // computeStatistics ran
+      writeNpyArray(out / "deformation_one_sided.npy", "<f4", a.points, n, a.one_sided.data(), 4);
+  }
   {
     std::ofstream f = openText(out / "point_stats.csv");
     f << "point,segment,mean_mm,var_mm2,count,mean_with_boundary_mm,var_with_boundary_mm2,"
@@ -280,17 +286,23 @@ Analysis readAnalysis(const fs::path& dir, const HandModel& model) {
     a.observed_share.push_back(shapeCoverage(s));
   }
   const size_t n = a.seqs.size();
-  FloatImage d;
-  try {
-    d = readNpy(dir / "deformation.npy");
-  } catch (const std::exception& e) {
-    throw StudyError(e.what());
-  }
-  if (static_cast<size_t>(d.rows) != a.points || static_cast<size_t>(d.cols) != n)
-    throw StudyError((dir / "deformation.npy").string() + ": shape (" + std::to_string(d.rows) +
-                     ", " + std::to_string(d.cols) + "), expected (" + std::to_string(a.points) +
-                     ", " + std::to_string(n) + ") from segments/ and summary.json");
-  a.deformation = std::move(d.data);
+  auto values = [&](const char* name) {
+    FloatImage d;
+    try {
+      d = readNpy(dir / name);
+    } catch (const std::exception& e) {
+      throw StudyError(e.what());
+    }
+    if (static_cast<size_t>(d.rows) != a.points || static_cast<size_t>(d.cols) != n)
+      throw StudyError((dir / name).string() + ": shape (" + std::to_string(d.rows) + ", " +
+                       std::to_string(d.cols) + "), expected (" + std::to_string(a.points) + ", " +
+                       std::to_string(n) + ") from segments/ and summary.json");
+    return std::move(d.data);
+  };
+  a.deformation = values("deformation.npy");
+  // Written since the one-sided deformation; an older folder has none.
+  if (fs::exists(dir / "deformation_signed.npy"))
+    a.signed_deformation = values("deformation_signed.npy");
   a.feature = readNpyU8(dir / "deformation_feature.npy", a.points, n);
   // Pose parameters, back into JointPose per pose.
   const CsvTable t(dir / "pose_params.csv");
@@ -336,6 +348,10 @@ Analysis mergeAnalyses(std::vector<Analysis> parts, const std::vector<fs::path>&
                                        [](size_t s, const Analysis& p) { return s + p.poses(); });
   std::vector<float> d(m.points * total);
   std::vector<uint8_t> f(m.points * total);
+  // Signed values when every part has them.
+  const bool with_signed =
+      std::all_of(parts.begin(), parts.end(), [](const Analysis& p) { return p.hasSigned(); });
+  std::vector<float> sd(with_signed ? m.points * total : 0);
   m.seqs.clear();
   m.joints.clear();
   m.stages.clear();
@@ -358,6 +374,7 @@ Analysis mergeAnalyses(std::vector<Analysis> parts, const std::vector<fs::path>&
       for (size_t j = 0; j < n; ++j) {
         d[pt * total + col + j] = p.deformation[pt * n + j];
         f[pt * total + col + j] = p.feature[pt * n + j];
+        if (with_signed) sd[pt * total + col + j] = p.signed_deformation[pt * n + j];
       }
     m.seqs.insert(m.seqs.end(), p.seqs.begin(), p.seqs.end());
     m.joints.insert(m.joints.end(), p.joints.begin(), p.joints.end());
@@ -367,6 +384,8 @@ Analysis mergeAnalyses(std::vector<Analysis> parts, const std::vector<fs::path>&
   }
   m.deformation = std::move(d);
   m.feature = std::move(f);
+  m.signed_deformation = std::move(sd);
+  m.one_sided.clear();
   m.source = parts[order[0]].source;
   return m;
 }
@@ -414,7 +433,9 @@ json analysisSummary(const Analysis& a) {
         ++b;
       return {sum / static_cast<double>(n), (static_cast<double>(b) + 0.5) / 1000.0};
     }
-  } paper, all, inner;
+  } paper, all, inner, one_sided;
+  for (float v : a.one_sided)
+    if (std::isfinite(v)) one_sided.add(v);
   for (size_t i = 0; i < a.deformation.size(); ++i) {
     if (!std::isfinite(a.deformation[i])) continue;
     paper.add(a.deformation[i]);
@@ -436,6 +457,11 @@ json analysisSummary(const Analysis& a) {
                       {"p95_mm", p_all},
                       {"mean_mm_no_boundary", m_in},
                       {"p95_mm_no_boundary", p_in}};
+  if (!a.one_sided.empty()) {
+    const auto [m_one, p_one] = summary(one_sided);
+    j["deformation"]["one_sided"] = {
+        {"values", one_sided.n}, {"mean_mm", m_one}, {"p95_mm", p_one}};
+  }
   json r2 = json::array();
   for (const SegmentR2& r : a.r2) {
     json joints = json::array();

@@ -287,14 +287,16 @@ NearestObserved ObservedSurface::nearestFrom(const Eigen::Vector3f& p, float rad
 void measureDeformation(const ObservedSurface& surface, const std::vector<Eigen::Vector3f>& points,
                         const std::vector<Eigen::Vector3f>* normals,
                         const std::vector<Eigen::Vector3f>* viewpoints, float radius_mm,
-                        float* distance_mm, uint8_t* feature) {
+                        float* distance_mm, uint8_t* feature, float* signed_mm) {
+  constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
   tbb::parallel_for(
       tbb::blocked_range<size_t>(0, points.size(), 1024), [&](const tbb::blocked_range<size_t>& r) {
         int hint = -1;
         for (size_t i = r.begin(); i != r.end(); ++i) {
           const NearestObserved n = surface.nearestFrom(points[i], radius_mm, &hint);
-          if (distance_mm)
-            distance_mm[i] = n.found ? n.distance : std::numeric_limits<float>::quiet_NaN();
+          if (distance_mm) distance_mm[i] = n.found ? n.distance : kNaN;
+          if (signed_mm)
+            signed_mm[i] = n.found && normals ? (n.point - points[i]).dot((*normals)[i]) : kNaN;
           if (!feature) continue;
           uint8_t code = n.found ? featureCode(n.feature, n.boundary) : uint8_t(kNoValue);
           // A point facing away from the camera that saw its nearest triangle is on a side that

@@ -68,7 +68,8 @@ class ObservedSurface {
   friend struct ObservedSurfaceQuery;
   friend void measureDeformation(const ObservedSurface&, const std::vector<Eigen::Vector3f>&,
                                  const std::vector<Eigen::Vector3f>*,
-                                 const std::vector<Eigen::Vector3f>*, float, float*, uint8_t*);
+                                 const std::vector<Eigen::Vector3f>*, float, float*, uint8_t*,
+                                 float*);
   // nearest(), the search bounded by the triangle `*hint` (an Embree primitive, -1 for none),
   // which becomes the answer's.
   NearestObserved nearestFrom(const Eigen::Vector3f& p, float radius, int* hint) const;
@@ -87,11 +88,14 @@ class ObservedSurface {
 // mesh, the centre of the camera that observed it; world), feature[i] also carries kOppositeBit
 // when point i faces away from the camera that observed its nearest triangle: a point on a side
 // that camera did not see, measured through the finger or palm to the observed side — within
-// 15 mm on a thin finger, so the paper's rule alone gives it a value.
+// 15 mm on a thin finger, so the paper's rule alone gives it a value. With `normals`,
+// signed_mm[i] (may be null) is the nearest observed point's offset along point i's normal:
+// positive where the observed surface lies outside the shape, negative inside (NaN without a
+// value).
 void measureDeformation(const ObservedSurface& surface, const std::vector<Eigen::Vector3f>& points,
                         const std::vector<Eigen::Vector3f>* normals,
                         const std::vector<Eigen::Vector3f>* viewpoints, float radius_mm,
-                        float* distance_mm, uint8_t* feature);
+                        float* distance_mm, uint8_t* feature, float* signed_mm = nullptr);
 inline void measureDeformation(const ObservedSurface& surface,
                                const std::vector<Eigen::Vector3f>& points, float radius_mm,
                                float* distance_mm, uint8_t* feature) {

@@ -93,10 +93,27 @@ TEST_F(Analyze, TheMeasuredRunWritesEveryFileWithConsistentShapes) {
   EXPECT_GT(points, 1000u);
   EXPECT_EQ(j["pose_count"].get<size_t>(), 6u);
   EXPECT_TRUE(j.contains("truth")) << "a processed clip is judged against its truth";
+  // Measured, the one-sided deformation follows the truth's where 100 values deform (r 0.57–0.95,
+  // MAE 0.10–0.31 mm here, where the paper's unsigned distance from the carved shape gives
+  // r −0.76 to 0.75).
+  for (const auto& seg : j["truth"]["segments"]) {
+    const json& o = seg["one_sided"];
+    std::printf("%-3s measured one-sided: %5zu values r %.3f MAE %.3f mm (the paper's r %.3f)\n",
+                seg["segment"].get<std::string>().c_str(), o["values"].get<size_t>(),
+                o["correlation"].get<double>(), o["mae_mm"].get<double>(),
+                o["paper_correlation"].get<double>());
+    if (o["values"].get<size_t>() < 100) continue;
+    EXPECT_GT(o["correlation"].get<double>(), 0.5) << seg["segment"];
+    EXPECT_LT(o["mae_mm"].get<double>(), 0.35) << seg["segment"];
+  }
   const auto [descr, shape] = npyShape(out / "deformation.npy");
   EXPECT_EQ(descr, "<f4");
   EXPECT_EQ(shape, std::make_pair(points, size_t(6)));
   EXPECT_EQ(npyShape(out / "deformation_feature.npy").first, "|u1");
+  for (const char* f : {"deformation_signed.npy", "deformation_one_sided.npy"})
+    EXPECT_EQ(npyShape(out / f),
+              std::make_pair(std::string("<f4"), std::make_pair(points, size_t(6))))
+        << f;
   // One point_stats row per point, one pose_params row per joint and pose.
   const CsvTable stats(out / "point_stats.csv");
   EXPECT_EQ(stats.rows(), points);
@@ -129,8 +146,14 @@ TEST_F(Analyze, TheTruthRunDrawsTheReport) {
         d["mae_mm"].get<double>(), 100 * d["skin_inside_share"].get<double>(),
         o["points"].get<size_t>(), o["values"].get<size_t>(), o["correlation"].get<double>(),
         o["mae_mm"].get<double>());
-    if (d["values"].get<size_t>() < 100) continue;
-    EXPECT_LT(d["mae_mm"].get<double>(), 0.1) << name;
+    if (d["values"].get<size_t>() >= 100) {
+      EXPECT_LT(d["mae_mm"].get<double>(), 0.1) << name;
+    }
+    // The one-sided deformation from the truth's depths recovers the truth's one-sided
+    // deformation (0.94–1.00, MAE 0.006–0.05 mm here) where 50 values deform.
+    if (o["values"].get<size_t>() < 50) continue;
+    EXPECT_GT(o["correlation"].get<double>(), 0.9) << name;
+    EXPECT_LT(o["mae_mm"].get<double>(), 0.1) << name;
   }
 }
 

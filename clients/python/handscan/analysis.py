@@ -10,6 +10,10 @@
     a.deformation                 # deformation.npy, (P, N) float32 mm, NaN = no value; np.memmap
     a.feature                     # deformation_feature.npy, (P, N) uint8: 0 none, 1 face,
                                   #   2 edge, 3 vertex, +4 on the observed mesh's boundary
+    a.signed_deformation          # deformation_signed.npy, the same values signed (+ outside
+                                  #   the shape); None in a folder written before it was kept
+    a.one_sided                   # deformation_one_sided.npy: each counted signed value less
+                                  #   the point's smallest, NaN where not counted; or None
     a.pose_params.values          # (N, J, 7) float64: qw qx qy qz tx ty tz (mm), NaN = no value
     a.pose_params.joints          # the J joint names (each named by its child segment)
     a.r2                          # r2.csv rows as dicts
@@ -302,6 +306,19 @@ class Analysis:
     @cached_property
     def feature(self):
         return self._array("deformation_feature.npy", "u", "uint8")
+
+    def _optional_array(self, name):
+        if not os.path.exists(os.path.join(self.path, name)):
+            return None
+        return self._array(name, "f", "float32 (mm)")
+
+    @cached_property
+    def signed_deformation(self):
+        return self._optional_array("deformation_signed.npy")
+
+    @cached_property
+    def one_sided(self):
+        return self._optional_array("deformation_one_sided.npy")
 
     def counted(self, point):
         """Point `point`'s deformation over the poses, NaN except for the values the statistics

@@ -176,10 +176,12 @@ TRUTH_COLUMNS = [
     (("correlation",), "r against nonrigid_mm"),
     (("distance", "mae_mm"), "MAE against the true distance (mm)"),
     (("distance", "skin_inside_share"), "skin inside the shape"),
+    (("signed", "mae_mm"), "MAE, signed (mm)"),
     (("one_sided", "points"), "deforming points"),
     (("one_sided", "values"), "their values"),
     (("one_sided", "correlation"), "r, one-sided"),
     (("one_sided", "mae_mm"), "MAE, one-sided (mm)"),
+    (("one_sided", "paper_correlation"), "r, the paper's deformation against one-sided"),
 ]
 
 
@@ -211,10 +213,13 @@ def _section_truth(a):
             "the mean absolute difference of each counted value from the shape point's true "
             "distance to the skin along its normal, and the share of those values where the "
             "truth skin lies inside the shape (the shape is then not the smallest envelope of "
-            "the skin); then against the truth's <i>one-sided</i> deformation, which is what the smallest "
-            "envelope measures (each point's true displacement along the shape's normal minus "
-            "its smallest over the poses), over the points whose one-sided truth exceeds %s mm "
-            "in some pose: Pearson's r and the mean absolute difference.</p>"
+            "the skin), and of the signed values from the signed distance; then the measured "
+            "one-sided deformation (each counted signed value less the point's smallest) against "
+            "the truth's, which is what the smallest envelope measures (each point's true "
+            "displacement along the shape's normal minus its smallest over the poses), over the "
+            "points whose one-sided truth exceeds %s mm in some pose: Pearson's r and the mean "
+            "absolute difference; and the r of the paper's deformation (unsigned, from the "
+            "carved shape) against the same truth.</p>"
             % fmt(t.get("one_sided_point_mm", 0.5))
             + table(["segment"] + [h for _, h in TRUTH_COLUMNS], rows)
             + ("<p>Other figures per segment:</p>" + html_value(extra) if extra else "")

@@ -188,9 +188,11 @@ def make_analysis(root, truth=True):
         # report must render whatever keys are there.
         summary["truth"] = {"segments": [{"segment": "T1", "rigid_p95_mm": 0.21,
                                           "correlation": 0.93,
+                                          "signed": {"values": 2600, "mae_mm": 0.0625},
                                           "one_sided": {"points": 120, "values": 2400,
                                                         "correlation": 0.8125,
-                                                        "mae_mm": 0.1875}},
+                                                        "mae_mm": 0.1875,
+                                                        "paper_correlation": -0.25}},
                                          {"segment": "T2", "rigid_p95_mm": 0.34,
                                           "correlation": 0.88, "extra_key": 7}],
                             "rigid_p95_mm_worst_segment": 0.34, "clip": "/data/clip"}
@@ -431,8 +433,8 @@ class ReportTest(Folder):
         self.assertIn("<th>extra_key</th>", page)  # a figure the report does not know, kept
         # One row per segment, named, with the one-sided comparison (— where a segment has none).
         self.assertIn("<th>r, one-sided</th>", page)
-        self.assertRegex(page, r'<td class="l">T1</td>(<td>[^<]*</td>){5}<td>120</td>'
-                               r'<td>2\u2009400</td><td>0\.812</td><td>0\.188</td>')
+        self.assertRegex(page, r'<td class="l">T1</td>(<td>[^<]*</td>){5}<td>0\.062</td><td>120</td>'
+                               r'<td>2\u2009400</td><td>0\.812</td><td>0\.188</td><td>-0\.250</td>')
         self.assertRegex(page, r'<td class="l">T2</td>.*?<td>—</td>')
         self.assertIn("T2 T3", page)                     # r2.csv
         self.assertIn("counted (also not boundary-nearest)", page)

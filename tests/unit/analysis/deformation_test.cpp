@@ -1,5 +1,6 @@
 // The deformation stage's nearest observed triangle (Embree point query) against a brute force
-// over every triangle, the paper's 15 mm rule, degenerate triangles and an empty observation.
+// over every triangle, the paper's 15 mm rule, degenerate triangles and an empty observation;
+// the signed value and the one-sided deformation made of it.
 #include "processing/analysis/deformation.h"
 
 #include <gtest/gtest.h>
@@ -11,6 +12,8 @@
 #include <random>
 #include <set>
 #include <utility>
+
+#include "processing/analysis/analysis.h"
 
 namespace handscan {
 namespace {
@@ -194,6 +197,71 @@ TEST(Deformation, MeasureMatchesNearestInScanAndRandomOrder) {
   }
   EXPECT_GT(values, scanned);
   EXPECT_LT(ties, 20u);
+}
+
+// The signed value is the nearest observed point's offset along the point's normal: on a flat
+// sheet at z = 0, a point at z = h with its normal +z (or tilted by 30°) gets −h, one whose
+// normal is −z gets +h; its size is the distance. Without normals there is none.
+TEST(Deformation, SignedValueIsTheOffsetAlongThePointsNormal) {
+  TriangleMesh plane = noisySheet(20, 200, 1, false);
+  for (auto& v : plane.vertices)
+    v.z() = 0;
+  const ObservedSurface surface(plane);
+  std::vector<Eigen::Vector3f> points, normals;
+  const Eigen::Vector3f tilted(std::sin(0.5236f), 0, std::cos(0.5236f));
+  for (float h : {-3.0f, -0.4f, 0.7f, 2.5f})
+    for (const Eigen::Vector3f& n : {Eigen::Vector3f(0, 0, 1), Eigen::Vector3f(0, 0, -1), tilted})
+      points.emplace_back(100, 100, h), normals.push_back(n);
+  points.emplace_back(100, 100, 16), normals.emplace_back(0, 0, 1);  // beyond 15 mm
+  const std::vector<Eigen::Vector3f> viewpoints(plane.triangles.size(), {100, 100, 500});
+  std::vector<float> distance(points.size()), along(points.size());
+  std::vector<uint8_t> feature(points.size());
+  measureDeformation(surface, points, &normals, &viewpoints, 15, distance.data(), feature.data(),
+                     along.data());
+  for (size_t i = 0; i + 1 < points.size(); ++i) {
+    const float h = points[i].z();
+    // The nearest point is the foot (100, 100, 0): its offset along n is −h n_z.
+    EXPECT_NEAR(along[i], -h * normals[i].z(), 1e-5)
+        << "h " << h << " n " << normals[i].transpose();
+    EXPECT_NEAR(distance[i], std::abs(h), 1e-5);
+  }
+  EXPECT_TRUE(std::isnan(along.back()));
+  EXPECT_TRUE(std::isnan(distance.back()));
+  std::fill(along.begin(), along.end(), 0.f);
+  measureDeformation(surface, points, nullptr, nullptr, 15, distance.data(), feature.data(),
+                     along.data());
+  EXPECT_TRUE(std::isnan(along[0])) << "no normals, no sign";
+}
+
+// The one-sided deformation: each counted signed value less the point's smallest counted one;
+// values not counted (facing away, boundary-nearest, none) take no part and get none.
+TEST(Deformation, OneSidedIsEachCountedSignedValueLessThePointsSmallest) {
+  Analysis a;
+  a.points = 3;
+  a.seqs = {0, 1, 2, 3};
+  const float nan = std::nanf("");
+  a.signed_deformation = {0.5f, -0.2f, 1.3f, -4.0f,  // -4 faces away: not counted
+                          nan,  2.0f,  2.5f, 1.0f,   //
+                          0.1f, 0.1f,  0.1f, 0.1f};
+  a.deformation.resize(a.signed_deformation.size());
+  for (size_t i = 0; i < a.deformation.size(); ++i)
+    a.deformation[i] = std::abs(a.signed_deformation[i]);
+  a.feature.assign(a.deformation.size(), kFaceCode);
+  a.feature[3] |= kOppositeBit;
+  a.feature[4] = kNoValue;
+  a.feature[11] |= kBoundaryBit;
+  const std::vector<float> one = oneSidedDeformation(a);
+  const std::vector<float> want = {0.7f, 0.0f, 1.5f, nan,  nan,  1.0f,
+                                   1.5f, 0.0f, 0.0f, 0.0f, 0.0f, nan};
+  ASSERT_EQ(one.size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    if (std::isnan(want[i]))
+      EXPECT_TRUE(std::isnan(one[i])) << i;
+    else
+      EXPECT_NEAR(one[i], want[i], 1e-6) << i;
+  }
+  a.signed_deformation.clear();
+  EXPECT_TRUE(oneSidedDeformation(a).empty()) << "an analysis written before the signed values";
 }
 
 // A flat 200 × 200 mm sheet at z = 0; points 14.9 mm above and below its middle get a value,
