@@ -105,12 +105,17 @@ endfunction()
 #
 # builds the gtest program <target> from SOURCES, linked with LIBS (GTest::gtest_main or
 # GTest::gmock_main among them) and our warnings, DEPENDS built first (the programs it runs), and
-# registers it with handscan_gtest.
+# registers it with handscan_gtest. In a SERIAL suite, PARALLEL_CASES (a gtest filter, without
+# FILTER or INPUTS) names the cases that time nothing: they run beside other tests, with the
+# suite's other cases alone.
 function(handscan_test target tier)
-  cmake_parse_arguments(T "SERIAL" "TIMEOUT;PREFIX;FILTER;INPUTS"
+  cmake_parse_arguments(T "SERIAL" "TIMEOUT;PREFIX;FILTER;INPUTS;PARALLEL_CASES"
     "SOURCES;LIBS;INCLUDES;SYSTEM_INCLUDES;DEFINES;DEPENDS" ${ARGN})
   if(T_UNPARSED_ARGUMENTS)
     message(FATAL_ERROR "handscan_test(${target}): unknown arguments ${T_UNPARSED_ARGUMENTS}")
+  endif()
+  if(T_PARALLEL_CASES AND (NOT T_SERIAL OR T_FILTER OR T_INPUTS))
+    message(FATAL_ERROR "handscan_test(${target}): PARALLEL_CASES needs SERIAL, no FILTER or INPUTS")
   endif()
   add_executable(${target} ${T_SOURCES})
   target_link_libraries(${target} PRIVATE ${T_LIBS} handscan_warnings)
@@ -146,7 +151,13 @@ function(handscan_test target tier)
       list(APPEND options ${key} "${T_${key}}")
     endif()
   endforeach()
-  handscan_gtest(${target} ${tier} ${options})
+  if(T_PARALLEL_CASES)
+    handscan_gtest(${target} ${tier} ${options} FILTER "-${T_PARALLEL_CASES}")
+    list(REMOVE_ITEM options SERIAL)
+    handscan_gtest(${target} ${tier} ${options} FILTER "${T_PARALLEL_CASES}")
+  else()
+    handscan_gtest(${target} ${tier} ${options})
+  endif()
 endfunction()
 
 # The precompiled headers that every handscan_test reuses (cmake/pch.cmake): gtest, gmock,

@@ -4,7 +4,9 @@ handscan_test(capture_test integration SOURCES capture_test.cpp
 if(TARGET handscan_aravis AND TARGET handscan_simrig)
   handscan_test(gige_test integration SOURCES gige_test.cpp
     LIBS handscan_daemon handscan_sim handscan_simrig GTest::gtest_main
-    DEFINES HANDSCAN_PATH="$<TARGET_FILE:handscan>" DEPENDS handscan TIMEOUT 180 SERIAL)
+    DEFINES HANDSCAN_PATH="$<TARGET_FILE:handscan>" DEPENDS handscan TIMEOUT 180 SERIAL
+    # A camera that dies waits out Aravis's heartbeat (10 s) and counts no rate.
+    PARALLEL_CASES "GigE.AStockFakeCameraThatDies*:GigE.LoopbackAddresses*")
 endif()
 
 # Recording on the simulated rig: the session store under live stages, kill -9 and repair, a
@@ -26,7 +28,10 @@ handscan_test(crash_loop_test integration SOURCES crash_loop_test.cpp
 handscan_test(hostile_test integration SOURCES hostile_test.cpp
   LIBS handscan_daemon handscan_store ${OpenCV_LIBS} GTest::gmock_main nlohmann_json::nlohmann_json
   INCLUDES ${PROJECT_SOURCE_DIR} DEFINES HANDSCAND_PATH="$<TARGET_FILE:handscand>"
-  DEPENDS handscand TIMEOUT 300 SERIAL)
+  DEPENDS handscand TIMEOUT 300 SERIAL
+  # What a full disk, a bad name or configuration does times nothing; the frames lost, SIGSTOP
+  # and SIGHUP cases keep their deadlines alone.
+  PARALLEL_CASES "HostileTest.AFullDisk*:HostileTest.AnEmptySessionName*:HostileTest.ALongOrControl*:HostileTest.Configurations*:HostileTest.AClipFrame*:HostileTest.AWireTrigger*")
 
 # The programs' command lines: exit codes and messages for bad options.
 # INCLUDES: for the trigger wire's datagram (header only) that the simrig test sends.
