@@ -316,9 +316,10 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   SessionSpec spec;
   spec.name = "lossy";
   spec.frames = 200;
-  // The stock camera answers triggers in 25 Hz slots (PLATFORM-NOTES.md): 16 Hz leaves each
-  // trigger a slot of its own with 22 ms to spare.
-  spec.rate_hz = 16;
+  // The stock camera answers triggers in 25 Hz slots (PLATFORM-NOTES.md): at 10 Hz a trigger
+  // 60 ms late still has a slot of its own. (At 16 Hz, 22 ms, a fresh clone's make test, with
+  // the build beside it, once lost two of 200 triggers to a shared slot.)
+  spec.rate_hz = 10;
   spec.record = false;
   s.start(spec);
   s.waitTriggers(40000);
