@@ -194,8 +194,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
       for (size_t j = 0; j < n; ++j) {
         if (!std::isfinite(d[j]) || !a.counted(p, j)) continue;
         least = std::min(least, d[j]), most = std::max(most, d[j]);
-        if (a.hasSigned())
-          least_measured = std::min(least_measured, a.signed_deformation[p * n + j]);
+        if (!a.one_sided.empty()) least_measured = std::min(least_measured, a.one_sided[p * n + j]);
       }
       const bool deforms = most - least > kOneSidedPointMm;
       s.one_sided_points += deforms;
@@ -207,7 +206,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
         if (a.hasSigned()) sign.add(a.signed_deformation[p * n + j], d[j]);
         if (!deforms) continue;
         one_paper.add(m, d[j] - least);
-        if (a.hasSigned()) one.add(a.signed_deformation[p * n + j] - least_measured, d[j] - least);
+        if (!a.one_sided.empty()) one.add(a.one_sided[p * n + j] - least_measured, d[j] - least);
       }
     }
     s.distance_values = dist.n;

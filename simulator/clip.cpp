@@ -82,7 +82,8 @@ const std::vector<std::pair<std::string, ModelSwitch>>& physicalModels() {
       {"sensor", &toggleModel<&PhysicalModels::sensor>},
       {"projection", &toggleModel<&PhysicalModels::projection>},
       {"room", &toggleModel<&PhysicalModels::room>},
-      {"motion_blur", &toggleModel<&PhysicalModels::motion_blur>}};
+      {"motion_blur", &toggleModel<&PhysicalModels::motion_blur>},
+      {"deformation", &toggleModel<&PhysicalModels::deformation>}};
   return m;
 }
 
@@ -172,6 +173,9 @@ void writeModels(YAML::Emitter& y, const ClipOptions& o) {
   writeModel(y, "motion_blur", o.motion_blur, [](const MotionBlur& m, auto kv) {
     kv("speed_mm_s", m.speed_mm_s), kv("exposure_ms", m.exposure_ms);
     kv("jitter_us", m.jitter_us);
+  });
+  writeModel(y, "deformation", o.deformation, [](const SkinDeformation& d, auto kv) {
+    kv("scale", d.scale), kv("limit_mm", d.limit_mm);
   });
   y << YAML::EndMap;
 }
@@ -300,7 +304,12 @@ ClipSummary generateClip(const ClipOptions& o,
   {
     if (progress) progress({"mesh", 0, 1, elapsed()});
     const HandGeometry hand = HandGeometry::load(HandGeometry::defaultPath());
-    const SkinModel skin(hand, {voxelForDetail(o.detail), o.marker_radius_mm});
+    SkinOptions skin_options{voxelForDetail(o.detail), o.marker_radius_mm};
+    if (o.deformation) {
+      skin_options.deformation_scale = o.deformation->scale;
+      skin_options.deformation_limit_mm = o.deformation->limit_mm;
+    }
+    const SkinModel skin(hand, skin_options);
     if (progress) progress({"mesh", 1, 1, elapsed()});
 
     RigOptions ro;

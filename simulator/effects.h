@@ -151,6 +151,17 @@ struct SensorModel {
 };
 
 // The models a render or a clip carries, each off when empty.
+// The skin's deformation at a real hand's size. The geometry file's amplitudes (bulge 1.5–3.5
+// mm, fold 0.6–1.2 mm at full flexion) deform the simulated skin by at most 1.7–2.3 mm over a
+// clip, while the seed's Fig. 10 colours its scale to 4.3 mm and beyond at the knuckles,
+// between thumb and index and at the wrist. `scale` multiplies every joint's bulge and fold
+// (bulges 2.4–5.6 mm, the largest at the wrist, the thumb's base and the knuckles; folds
+// 1.0–1.9 mm), and the summed displacement is clamped at ±limit_mm instead of ±5.
+struct SkinDeformation {
+  double scale = 1.6;
+  double limit_mm = 8;
+};
+
 struct PhysicalModels {
   std::optional<LensModel> lens;
   std::optional<SkinScatter> skin_scatter;
@@ -158,7 +169,10 @@ struct PhysicalModels {
   std::optional<ProjectorModel> projection;
   std::optional<RoomLight> room;
   std::optional<MotionBlur> motion_blur;
-  bool any() const { return lens || skin_scatter || sensor || projection || room || motion_blur; }
+  std::optional<SkinDeformation> deformation;
+  bool any() const {
+    return lens || skin_scatter || sensor || projection || room || motion_blur || deformation;
+  }
 };
 
 // Blurs `radiance` (CV_32FC3, BGR) for the lens: each pixel and channel gets lensSigmaPx at

@@ -12,7 +12,6 @@ namespace handscan::sim {
 namespace {
 
 constexpr double kWrinkleWavelength = 4.0;  // mm, folds on the extensor side
-constexpr double kMaxDeform = 5.0;          // mm, clamp of the summed displacement
 constexpr double kSkinBlend = 4.0;          // mm, widest distance-rule skinning blend
 constexpr double kJointBand = 3.0;          // mm, half width of the axial skinning band
 
@@ -253,12 +252,14 @@ PosedSkin SkinModel::pose(const HandPose& pose) const {
     motion[i] = (pose.world_from_segment[i] * segs[i].reference.inverse()).cast<float>();
   PosedSkin out;
   const size_t nv = reference_.vertices.size();
+  const float limit = static_cast<float>(options_.deformation_limit_mm);
   out.deform_mm.assign(nv, 0.f);
   out.nonrigid_mm.resize(nv);
   for (const auto& term : joint_terms_) {
     const auto& child = segs[term.joint];
     const double f = std::clamp(pose.angles[term.joint][0] / child.flex_max, 0.0, 1.0);
-    out.deform_mm[term.vertex] += static_cast<float>(f * term.bulge_mm);
+    out.deform_mm[term.vertex] +=
+        static_cast<float>(f * term.bulge_mm * options_.deformation_scale);
   }
   out.mesh.triangles = reference_.triangles;
   out.mesh.vertices.resize(nv);
@@ -271,7 +272,7 @@ PosedSkin SkinModel::pose(const HandPose& pose) const {
       n += inf.weight[k] * (motion[inf.segment[k]].linear() * reference_normals_[v]);
     }
     float& d = out.deform_mm[v];
-    d = std::clamp(d, static_cast<float>(-kMaxDeform), static_cast<float>(kMaxDeform));
+    d = std::clamp(d, -limit, limit);
     p += d * n.normalized();
     out.mesh.vertices[v] = p;
     out.nonrigid_mm[v] = (p - motion[vertex_segment_[v]] * x).norm();

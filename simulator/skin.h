@@ -19,6 +19,10 @@ struct SkinOptions {
   double voxel_mm = 1.0;       // meshing resolution; detail level 2 (default)
   double marker_radius = 2.0;  // mm
   double marker_lift = 0.2;    // mm: the marker film's thickness above the skin
+  // Every joint's bulge and fold times this, the summed displacement clamped at ±this
+  // (SkinDeformation, effects.h).
+  double deformation_scale = 1.0;
+  double deformation_limit_mm = 5.0;
 };
 // Detail levels 1..4 → voxel size (mm): 1.5, 1.0, 0.7, 0.5.
 double voxelForDetail(int level);

@@ -45,6 +45,7 @@ struct AnalyzeArgs {
   double radius = 15;
   bool from_truth = false, force = false, json = false, no_report = false;
   CarveOptions carve;
+  double one_sided_smoothing = AnalysisOptions{}.one_sided_smoothing_mm;
 };
 
 // Progress on stderr: redrawn on a terminal, whole lines (every tenth) in a log.
@@ -183,6 +184,7 @@ void runAnalyze(const AnalyzeArgs& a) {
   AnalysisOptions o;
   o.carve = a.carve;
   o.radius_mm = static_cast<float>(a.radius);
+  o.one_sided_smoothing_mm = a.one_sided_smoothing;
   if (!a.poses.empty()) std::tie(o.first_pose, o.end_pose) = parseRange(a.poses);
   o.colour_pose = a.pose;
   const AnalysisProgress progress = progressLines(a.json);
@@ -203,6 +205,7 @@ void runAnalyze(const AnalyzeArgs& a) {
                       {"min_support", o.carve.min_support},
                       {"step_px", o.carve.step_px},
                       {"assign_slack_mm", o.carve.assign_slack_mm}};
+  summary["one_sided_smoothing_mm"] = o.one_sided_smoothing_mm;
   if (!truth_clip.empty() && fs::exists(truth_clip / "truth" / "surface") &&
       !fs::is_empty(truth_clip / "truth" / "surface")) {
     summary["truth"] = sim::toJson(sim::scoreAgainstTruth(result, study, truth_clip, progress));
@@ -248,9 +251,11 @@ void runMerge(const MergeArgs& a) {
   const json head = summaries[first];
   Analysis m = mergeAnalyses(std::move(parts), a.parts);
   AnalysisOptions o;
+  // The first range's smoothing (none in a folder written before it: each point alone).
+  o.one_sided_smoothing_mm = head.value("one_sided_smoothing_mm", 0.0);
   computeStatistics(m, model, o);
   json summary = analysisSummary(m);
-  for (const char* key : {"from_truth", "shapes_from", "carve"})
+  for (const char* key : {"from_truth", "shapes_from", "carve", "one_sided_smoothing_mm"})
     if (head.contains(key)) summary[key] = head[key];
   summary["merged_from"] = a.parts;
   addTruth(summary, m, head.value("from_truth", false), head);
@@ -333,6 +338,10 @@ void addAnalyzeCommand(CLI::App& app) {
   cmd->add_option("--support", a->carve.min_support,
                   "Poses that must observe a cell for it to be a candidate")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--one-sided-smoothing", a->one_sided_smoothing,
+                  "The one-sided deformation averages each pose's signed values over the shape "
+                  "points this near (mm; 0: each alone)")
+      ->check(CLI::Range(0.0, 10.0));
   cmd->add_flag("--force", a->force, "Replace an existing --out");
   cmd->add_flag("--no-report", a->no_report, "Skip the figures and report.html (no Python)");
   cmd->add_flag("--json", a->json, "Print the summary as JSON (stdout); progress only on a tty");

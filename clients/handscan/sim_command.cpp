@@ -21,7 +21,7 @@ using nlohmann::json;
 struct GenerateArgs {
   sim::ClipOptions clip;
   std::string format = "bayer";
-  std::string preset = "ideal";
+  std::string preset;  // default: realistic, and ideal for --target charuco (below)
   std::vector<std::string> effects, disable;
   std::string target = "hand";
   std::string board;
@@ -57,8 +57,8 @@ void runCalibrationTarget(const GenerateArgs& a,
   if (a.clip.any())
     throw CLI::ValidationError("--preset",
                                "--target charuco renders the ideal preset's effects only (the "
-                               "lens, scatter, sensor, projection, room and motion_blur models "
-                               "are not in calibration clips yet)");
+                               "lens, scatter, sensor, projection, room, motion_blur and "
+                               "deformation models are not in calibration clips yet)");
   sim::CalibrationClipOptions o;
   o.out = a.clip.out;
   o.poses = a.poses_given ? a.clip.poses : o.poses;
@@ -101,6 +101,8 @@ void runGenerate(GenerateArgs& a) {
   else
     throw CLI::ValidationError("--format", "expected bayer or rgb, got '" + a.format + "'");
   // std::invalid_argument naming the option: main() says it and exits 2.
+  // New clips are realistic; calibration clips do not take the physical models yet.
+  if (a.preset.empty()) a.preset = a.target == "charuco" ? "ideal" : "realistic";
   sim::applyPreset(a.clip, a.preset);
   for (const auto& e : a.effects)
     sim::setEffect(a.clip, e, true, "--effects");
@@ -207,9 +209,9 @@ void addSimCommand(CLI::App& app) {
   gen->add_option("--format", args->format, "Pixel format: bayer (BayerRG8) or rgb (RGB8)")
       ->capture_default_str();
   gen->add_option("--preset", args->preset,
-                  "ideal (constant blurs, Gaussian noise) or realistic (also the lens, the "
-                  "skin's scattering and the sensor; docs/sim.md)")
-      ->capture_default_str();
+                  "realistic (the default: the lens, the skin's scattering and deformation, the "
+                  "sensor, the projector, the room's light, motion; docs/sim.md) or ideal "
+                  "(constant blurs, Gaussian noise; the default for --target charuco)");
   gen->add_option("--effects", args->effects,
                   "Switch effects on, after the preset: " + sim::effectNames())
       ->delimiter(',');

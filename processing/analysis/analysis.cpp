@@ -10,6 +10,7 @@
 #include <map>
 #include <numeric>
 #include <opencv2/core.hpp>
+#include <unordered_map>
 
 namespace handscan {
 
@@ -251,24 +252,77 @@ FoldErrors crossValidate(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int
 
 }  // namespace
 
-std::vector<float> oneSidedDeformation(const Analysis& a) {
+namespace {
+
+// Per point of `shape`, the indices of its points within `radius` (itself included), from a
+// grid of `radius` cells.
+std::vector<std::vector<uint32_t>> neighbours(const SegmentShape& shape, double radius) {
+  const size_t np = shape.points.size();
+  std::vector<std::vector<uint32_t>> out(np);
+  if (radius <= 0) {
+    for (size_t i = 0; i < np; ++i)
+      out[i] = {static_cast<uint32_t>(i)};
+    return out;
+  }
+  auto cell = [&](const Eigen::Vector3f& p) {
+    return Eigen::Vector3i((p.cast<double>() / radius).array().floor().cast<int>());
+  };
+  auto key = [](const Eigen::Vector3i& c) {
+    return (static_cast<int64_t>(c.x()) * 73856093) ^ (static_cast<int64_t>(c.y()) * 19349663) ^
+           (static_cast<int64_t>(c.z()) * 83492791);
+  };
+  std::unordered_map<int64_t, std::vector<uint32_t>> grid;
+  for (size_t i = 0; i < np; ++i)
+    grid[key(cell(shape.points[i]))].push_back(static_cast<uint32_t>(i));
+  const float r2 = static_cast<float>(radius * radius);
+  tbb::parallel_for(size_t(0), np, [&](size_t i) {
+    const Eigen::Vector3i c = cell(shape.points[i]);
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = grid.find(key(c + Eigen::Vector3i(dx, dy, dz)));
+          if (it == grid.end()) continue;
+          for (uint32_t q : it->second)
+            if ((shape.points[q] - shape.points[i]).squaredNorm() <= r2) out[i].push_back(q);
+        }
+  });
+  return out;
+}
+
+}  // namespace
+
+std::vector<float> oneSidedDeformation(const Analysis& a, double smoothing_mm) {
   if (!a.hasSigned()) return {};
   const size_t n = a.poses();
-  std::vector<float> out(a.points * n, std::numeric_limits<float>::quiet_NaN());
-  tbb::parallel_for(size_t(0), a.points, [&](size_t p) {
-    float least = std::numeric_limits<float>::infinity();
-    for (size_t j = 0; j < n; ++j)
-      if (a.counted(p, j)) least = std::min(least, a.signed_deformation[p * n + j]);
-    for (size_t j = 0; j < n; ++j)
-      if (a.counted(p, j)) out[p * n + j] = a.signed_deformation[p * n + j] - least;
-  });
+  constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+  std::vector<float> out(a.points * n, kNaN);
+  for (size_t k = 0; k < a.shapes.size(); ++k) {
+    const size_t first = a.first_point[k];
+    const auto near = neighbours(a.shapes[k], smoothing_mm);
+    tbb::parallel_for(size_t(0), near.size(), [&](size_t i) {
+      const size_t p = first + i;
+      float least = std::numeric_limits<float>::infinity();
+      for (size_t j = 0; j < n; ++j) {
+        if (!a.counted(p, j)) continue;
+        double sum = 0;
+        int count = 0;
+        for (uint32_t q : near[i])
+          if (a.counted(first + q, j)) sum += a.signed_deformation[(first + q) * n + j], ++count;
+        const float mean = static_cast<float>(sum / count);  // count ≥ 1: the point itself
+        out[p * n + j] = mean;
+        least = std::min(least, mean);
+      }
+      for (size_t j = 0; j < n; ++j)
+        out[p * n + j] -= least;  // NaN stays NaN
+    });
+  }
   return out;
 }
 
 void computeStatistics(Analysis& a, const HandModel& model, const AnalysisOptions& options) {
   const size_t n = a.poses();
   a.stats.assign(a.points, {});
-  a.one_sided = oneSidedDeformation(a);
+  a.one_sided = oneSidedDeformation(a, options.one_sided_smoothing_mm);
   tbb::parallel_for(size_t(0), a.points, [&](size_t p) {
     PointStats& s = a.stats[p];
     double sum = 0, sum2 = 0, sum_b = 0, sum2_b = 0;

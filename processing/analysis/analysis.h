@@ -29,6 +29,10 @@ struct AnalysisOptions {
   size_t first_pose = 0;              // deformation and pose parameters for [first_pose, end_pose)
   size_t end_pose = 0;                // 0: to the end
   std::optional<size_t> colour_pose;  // default: the middle of the range
+  // The one-sided deformation's signed values averaged per pose over the shape points within
+  // this radius (segment frame; 0: each point alone): the one-shot noise would otherwise enter
+  // twice, in each value and in the smallest it is measured from.
+  double one_sided_smoothing_mm = 1.0;
   int r2_folds = 5;
   size_t r2_max_points = 200;  // points per segment the R² is computed on (evenly spread)
 };
@@ -119,9 +123,11 @@ Analysis analyze(const Study& study, std::vector<SegmentShape> shapes,
 FusedMesh observedMesh(const Study& study, const std::vector<StudyView>& views,
                        const RangeMeshOptions& options);
 
-// Analysis::one_sided from the signed values (empty without them): per point, each counted
-// signed value less the smallest counted one over the poses.
-std::vector<float> oneSidedDeformation(const Analysis& a);
+// Analysis::one_sided from the signed values (empty without them): per point and pose, the mean
+// of the counted signed values of the shape points within `smoothing_mm` of it in that pose
+// (itself among them), less the smallest such mean over the poses; NaN where the point's own
+// value is not counted. \context Uses oneTBB inside.
+std::vector<float> oneSidedDeformation(const Analysis& a, double smoothing_mm = 0);
 
 // Statistics and R² from the deformation and joints (after analyze() or a merge), and the
 // one-sided deformation.

@@ -55,8 +55,9 @@ class Analyze : public ::testing::Test {
   static void SetUpTestSuite() {
     root = testing::emptyPidDir("analysis_test");
     inputs.prepare([](const fs::path& dir) {
-      const Printed g = run(kTool + " sim generate --out " + (dir / "clip").string() +
-                            " --poses 6 --width 800 --height 600 --detail 1 --motion survey");
+      const Printed g =
+          run(kTool + " sim generate --out " + (dir / "clip").string() +
+              " --poses 6 --width 800 --height 600 --detail 1 --motion survey --preset ideal");
       ASSERT_EQ(g.status, 0) << g.err;
       const Printed p = run(kTool + " process " + (dir / "clip").string() + " --out " +
                             (dir / "processed").string());
@@ -93,8 +94,8 @@ TEST_F(Analyze, TheMeasuredRunWritesEveryFileWithConsistentShapes) {
   EXPECT_GT(points, 1000u);
   EXPECT_EQ(j["pose_count"].get<size_t>(), 6u);
   EXPECT_TRUE(j.contains("truth")) << "a processed clip is judged against its truth";
-  // Measured, the one-sided deformation follows the truth's where 100 values deform (r 0.57–0.95,
-  // MAE 0.10–0.31 mm here, where the paper's unsigned distance from the carved shape gives
+  // Measured, the one-sided deformation follows the truth's where 100 values deform (r 0.56–0.95,
+  // MAE 0.09–0.33 mm here, where the paper's unsigned distance from the carved shape gives
   // r −0.76 to 0.75).
   for (const auto& seg : j["truth"]["segments"]) {
     const json& o = seg["one_sided"];
@@ -150,7 +151,7 @@ TEST_F(Analyze, TheTruthRunDrawsTheReport) {
       EXPECT_LT(d["mae_mm"].get<double>(), 0.1) << name;
     }
     // The one-sided deformation from the truth's depths recovers the truth's one-sided
-    // deformation (0.94–1.00, MAE 0.006–0.05 mm here) where 50 values deform.
+    // deformation (0.96–1.00, MAE 0.016–0.066 mm here, smoothed over 1 mm) where 50 values deform.
     if (o["values"].get<size_t>() < 50) continue;
     EXPECT_GT(o["correlation"].get<double>(), 0.9) << name;
     EXPECT_LT(o["mae_mm"].get<double>(), 0.1) << name;

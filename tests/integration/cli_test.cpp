@@ -199,9 +199,10 @@ TEST(CommandLine, BenchCaptureWithJsonPrintsOneJsonDocumentAndNothingElse) {
   EXPECT_EQ(text.find_last_not_of(" \n"), text.rfind('}')) << text;
 }
 
-// The smallest clip the tests need: one pose, three 160x120 cameras, the coarsest mesh.
+// The smallest clip the tests need: one pose, three 160x120 cameras, the coarsest mesh, the
+// ideal preset.
 const std::string kTinyClip =
-    " --poses 1 --width 160 --height 120 --cameras 3 --detail 1 --no-surface";
+    " --poses 1 --width 160 --height 120 --cameras 3 --detail 1 --no-surface --preset ideal";
 
 TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
   const TempDir dir("cli_test_sim_generate");

@@ -183,7 +183,7 @@ class Rig:
                 self.tokens[name] = f.read().split()[0]
         log("rendering the clip (39 cameras, 320x240, 4 poses)")
         clip = os.path.join(tmp, "clip")
-        subprocess.run([progs["handscan"], "sim", "generate", "--out", clip, "--poses", "4", "--width", "320",
+        subprocess.run([progs["handscan"], "sim", "generate", "--preset", "ideal", "--out", clip, "--poses", "4", "--width", "320",
                         "--height", "240", "--detail", "1"], check=True, capture_output=True, timeout=600)
         cams = "".join(f"  - {{name: cam_{i:02d}, width: 320, height: 240}}\n" for i in range(CAMERAS))
         self.max_streams = a.max_streams

@@ -181,7 +181,7 @@ def main():
         tokens_file, tokens = page.make_credentials(os.path.join(tmp, "cred"))
         clip = os.path.join(tmp, "clip")
         # 160×120: 30 minutes of 39 cameras at 30 Hz is about 40 GB raw, less in lz4.
-        subprocess.run([f"{b}/clients/handscan/handscan", "sim", "generate", "--out", clip, "--poses", "4",
+        subprocess.run([f"{b}/clients/handscan/handscan", "sim", "generate", "--preset", "ideal", "--out", clip, "--poses", "4",
                         "--width", "160", "--height", "120", "--detail", "1"], check=True,
                        capture_output=True)
         cams = "".join(f"  - {{name: cam_{i:02d}, width: 160, height: 120}}\n" for i in range(39))

@@ -22,7 +22,7 @@ import subprocess
 import sys
 import time
 
-MODELS = ["lens", "scatter", "sensor", "projection", "room", "motion_blur"]
+MODELS = ["lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation"]
 ROWS = ["ideal", "realistic"] + MODELS
 
 

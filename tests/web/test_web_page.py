@@ -430,7 +430,7 @@ class WebPageInBrowser(unittest.TestCase):
         cls.tokens_file, cls.tokens = make_credentials(os.path.join(cls.tmp, "cred"))
         cls.token_files = {n: os.path.join(cls.tmp, "cred", "tokens.d", n + ".token") for n in cls.tokens}
         clip = os.path.join(cls.tmp, "clip")
-        subprocess.run([HANDSCAN, "sim", "generate", "--out", clip, "--poses", "4", "--width", "320",
+        subprocess.run([HANDSCAN, "sim", "generate", "--preset", "ideal", "--out", clip, "--poses", "4", "--width", "320",
                         "--height", "240", "--detail", "1"], check=True, capture_output=True, timeout=300)
         cams = ""
         for i in range(39):

@@ -95,7 +95,7 @@ def main():
     try:
         tokens_file, tokens = page.make_credentials(os.path.join(tmp, "cred"))
         clip = os.path.join(tmp, "clip")
-        subprocess.run([f"{b}/clients/handscan/handscan", "sim", "generate", "--out", clip, "--poses", "4",
+        subprocess.run([f"{b}/clients/handscan/handscan", "sim", "generate", "--preset", "ideal", "--out", clip, "--poses", "4",
                         "--width", "320", "--height", "240", "--detail", "1"], check=True,
                        capture_output=True)
         cams = "".join(f"  - {{name: cam_{i:02d}, width: 320, height: 240}}\n" for i in range(39))

@@ -325,7 +325,7 @@ class DaemonTest(unittest.TestCase):
         DAEMON.update(tmp=tmp, log=os.path.join(tmp, "handscand.log"),
                       sock=os.path.join(tmp, "hs.sock"), data=os.path.join(tmp, "data"))
         DAEMON["target"] = "unix:" + DAEMON["sock"]
-        r = run([HANDSCAN, "sim", "generate", "--out", clip, "--poses", "2", "--width", "320",
+        r = run([HANDSCAN, "sim", "generate", "--preset", "ideal", "--out", clip, "--poses", "2", "--width", "320",
                  "--height", "240", "--cameras", "6", "--detail", "1", "--no-surface",
                  "--force"])
         if r.returncode != 0:
@@ -487,7 +487,7 @@ class DaemonTlsTest(unittest.TestCase):
             raise unittest.SkipTest(why)
         cls.tmp = d = tempfile.mkdtemp(prefix="handscan-py-tls-")
         cls.proc = None
-        r = run([HANDSCAN, "sim", "generate", "--out", os.path.join(d, "clip"), "--poses", "1",
+        r = run([HANDSCAN, "sim", "generate", "--preset", "ideal", "--out", os.path.join(d, "clip"), "--poses", "1",
                  "--width", "160", "--height", "120", "--cameras", "2", "--detail", "1",
                  "--no-surface"])
         if r.returncode != 0:

@@ -62,7 +62,7 @@ FIXTURE = {}  # tmp, clip, sessions {codec: path}, why {codec: reason a session 
 def setUpModule():
     tmp = tempfile.mkdtemp(prefix="handscan-py-cpp-")
     FIXTURE.update(tmp=tmp, clip=os.path.join(tmp, "clip"), sessions={}, why={})
-    r = run([HANDSCAN, "sim", "generate", "--out", FIXTURE["clip"], "--poses", str(POSES),
+    r = run([HANDSCAN, "sim", "generate", "--preset", "ideal", "--out", FIXTURE["clip"], "--poses", str(POSES),
              "--width", str(WIDTH), "--height", str(HEIGHT), "--no-surface", "--force"])
     if r.returncode != 0:
         raise RuntimeError("handscan sim generate failed:\n" + r.stderr)

@@ -239,6 +239,10 @@ TEST(Deformation, OneSidedIsEachCountedSignedValueLessThePointsSmallest) {
   Analysis a;
   a.points = 3;
   a.seqs = {0, 1, 2, 3};
+  // One segment of three points 5 mm apart: a smoothing of 1 mm reaches no neighbour.
+  a.shapes.resize(1);
+  a.shapes[0].points = {{0, 0, 0}, {5, 0, 0}, {0, 5, 0}};
+  a.first_point = {0};
   const float nan = std::nanf("");
   a.signed_deformation = {0.5f, -0.2f, 1.3f, -4.0f,  // -4 faces away: not counted
                           nan,  2.0f,  2.5f, 1.0f,   //
@@ -250,16 +254,33 @@ TEST(Deformation, OneSidedIsEachCountedSignedValueLessThePointsSmallest) {
   a.feature[3] |= kOppositeBit;
   a.feature[4] = kNoValue;
   a.feature[11] |= kBoundaryBit;
-  const std::vector<float> one = oneSidedDeformation(a);
   const std::vector<float> want = {0.7f, 0.0f, 1.5f, nan,  nan,  1.0f,
                                    1.5f, 0.0f, 0.0f, 0.0f, 0.0f, nan};
-  ASSERT_EQ(one.size(), want.size());
-  for (size_t i = 0; i < want.size(); ++i) {
-    if (std::isnan(want[i]))
-      EXPECT_TRUE(std::isnan(one[i])) << i;
-    else
-      EXPECT_NEAR(one[i], want[i], 1e-6) << i;
+  for (double smoothing : {0.0, 1.0}) {
+    const std::vector<float> one = oneSidedDeformation(a, smoothing);
+    ASSERT_EQ(one.size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) {
+      if (std::isnan(want[i]))
+        EXPECT_TRUE(std::isnan(one[i])) << i << " smoothing " << smoothing;
+      else
+        EXPECT_NEAR(one[i], want[i], 1e-6) << i << " smoothing " << smoothing;
+    }
   }
+  // Smoothed over 6 mm, points 0 and 1 average their counted values per pose: pose 0 point 0's
+  // alone (0.5; point 1 has none), pose 1 (−0.2 + 2.0) / 2, pose 2 (1.3 + 2.5) / 2, pose 3
+  // point 1's alone (1.0; point 0's faces away). Point 2 is moved out of reach.
+  a.shapes[0].points[2] = {0, 100, 0};
+  const std::vector<float> six = oneSidedDeformation(a, 6.0);
+  const float m0 = 0.5f, m1 = 0.9f, m2 = 1.9f, m3 = 1.0f;
+  EXPECT_NEAR(six[0], m0 - m0, 1e-6);
+  EXPECT_NEAR(six[1], m1 - m0, 1e-6);
+  EXPECT_NEAR(six[2], m2 - m0, 1e-6);
+  EXPECT_TRUE(std::isnan(six[3])) << "point 0 is not counted in pose 3";
+  EXPECT_TRUE(std::isnan(six[4])) << "point 1 has no value in pose 0";
+  EXPECT_NEAR(six[5], m1 - m1, 1e-6);
+  EXPECT_NEAR(six[6], m2 - m1, 1e-6);
+  EXPECT_NEAR(six[7], m3 - m1, 1e-6);
+  EXPECT_NEAR(six[8], 0, 1e-6);
   a.signed_deformation.clear();
   EXPECT_TRUE(oneSidedDeformation(a).empty()) << "an analysis written before the signed values";
 }

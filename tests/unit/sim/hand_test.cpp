@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "core/hand_model.h"
 #include "sim_fixture.h"
+#include "simulator/effects.h"
 #include "simulator/motion.h"
 
 namespace handscan::sim {
@@ -99,6 +101,38 @@ TEST(SimHand, DeformationGrowsWithJointAngleAndStaysWithinFiveMillimetres) {
     EXPECT_GT(fold.z(), 0);
     EXPECT_LT(std::abs(bulge.x()), skin.hand().segments()[m2].joint_support);
   }
+}
+
+// The `deformation` model (SkinDeformation): every joint's displacement times its scale, clamped
+// at its limit. At the wrist (P1, bulge 3.5 mm) fully flexed, the ideal skin's largest bulge
+// grows by 1.6 to about 5.6 mm; the markers' rigid skin stays rigid.
+TEST(SimHand, TheDeformationModelScalesEveryJointsDisplacementAndClampsAtItsLimit) {
+  const SkinModel& ideal = defaultSkin();
+  const SkinDeformation model;
+  SkinOptions o = ideal.options();
+  o.deformation_scale = model.scale;
+  o.deformation_limit_mm = model.limit_mm;
+  const SkinModel real(ideal.hand(), o);
+  ASSERT_EQ(real.reference().vertices.size(), ideal.reference().vertices.size());
+  for (const char* joint : {"P1", "M3", "I2"}) {
+    const HandPose pose = flexed(ideal, joint, 1.0);
+    const PosedSkin a = ideal.pose(pose), b = real.pose(pose);
+    float most_a = 0, most_b = 0;
+    for (size_t i = 0; i < a.deform_mm.size(); ++i) {
+      const float want =
+          std::clamp(a.deform_mm[i] * static_cast<float>(model.scale),
+                     -static_cast<float>(model.limit_mm), static_cast<float>(model.limit_mm));
+      ASSERT_NEAR(b.deform_mm[i], want, 1e-4f) << joint << " vertex " << i;
+      most_a = std::max(most_a, a.deform_mm[i]);
+      most_b = std::max(most_b, b.deform_mm[i]);
+    }
+    std::printf("%s fully flexed: largest bulge %.2f mm, %.2f mm with the model\n", joint, most_a,
+                most_b);
+    EXPECT_NEAR(most_b, most_a * model.scale, 1e-3) << joint;
+  }
+  const PosedSkin wrist = real.pose(flexed(ideal, "P1", 1.0));
+  EXPECT_GT(*std::max_element(wrist.deform_mm.begin(), wrist.deform_mm.end()), 4.3f)
+      << "the seed's Fig. 10 scale at the wrist";
 }
 
 TEST(SimHand, MarkersSitOnRigidSkinInEveryPose) {
