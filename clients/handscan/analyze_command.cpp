@@ -139,6 +139,18 @@ void printSummary(json summary, const fs::path& out, bool with_report, bool json
             s["rigid_p95_mm"].get<double>(), s["rigid_p95_mm_no_boundary"].get<double>(),
             s["rigid_values"].get<size_t>(), s["correlation"].get<double>(),
             s["values"].get<size_t>());
+      std::printf(
+          "  the one-sided deformation against the truth's, where it exceeds %.1f mm "
+          "(docs/analysis.md): r, MAE (the paper's distance: r):\n",
+          summary["truth"].value("one_sided_point_mm", 0.5));
+      for (const auto& s : summary["truth"]["segments"]) {
+        const json& o = s["one_sided"];
+        if (o["values"].get<size_t>() == 0) continue;
+        std::printf("    %-3s r = %6.3f, MAE %.3f mm over %zu values of %zu points  (r = %.3f)\n",
+                    s["segment"].get<std::string>().c_str(), o["correlation"].get<double>(),
+                    o["mae_mm"].get<double>(), o["values"].get<size_t>(), o["points"].get<size_t>(),
+                    o["paper_correlation"].get<double>());
+      }
     }
     std::printf("  R² of the pose model (cross-validated) beside a per-point mean's:\n");
     for (const auto& r : summary["r2"])
