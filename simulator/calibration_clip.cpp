@@ -148,6 +148,11 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
   constexpr float kBackground = 0.08f, kBack = 0.35f, kWhite = 0.86f;
   const double room = light.room ? 1.0 : kDimRoom;
   cv::Mat radiance(H, W, CV_32FC3, cv::Scalar::all(kBackground * room));
+  // Each pixel's depth along the optical axis (the lens model's defocus; NaN off the board).
+  const bool lens = options.lens && options.effects.defocus;
+  const bool prism = options.lens && options.lens->thin_prism != 0;
+  cv::Mat depth;
+  if (lens) depth = cv::Mat(H, W, CV_32F, cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
 
   // The projector, in the board's frame: its light reaches the printed side only.
   const PinholeModel* proj =
@@ -202,7 +207,11 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
         Eigen::Vector3d sum = Eigen::Vector3d::Zero();
         for (int sj = 0; sj < kSub; ++sj)
           for (int si = 0; si < kSub; ++si) {
-            const double u = x + (si + 0.5) / kSub - 0.5, v = y + (sj + 0.5) / kSub - 0.5;
+            double u = x + (si + 0.5) / kSub - 0.5, v = y + (sj + 0.5) / kSub - 0.5;
+            if (prism) {  // the ray of the five-coefficient model's pixel the prism moves here
+              const Eigen::Vector2d src = thinPrismSource(*options.lens, cam, u, v);
+              u = src.x(), v = src.y();
+            }
             const double gu = u / kStep - gx0, gv = v / kStep - gy0;
             const int iu = std::clamp(static_cast<int>(std::floor(gu)), 0, gnx - 2);
             const int iv = std::clamp(static_cast<int>(std::floor(gv)), 0, gny - 2);
@@ -219,6 +228,8 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
             if (std::abs(denom) > 1e-9) {
               const double s = plane / denom;
               if (s > 0) {
+                if (lens && si == kSub / 2 && sj == kSub / 2)
+                  depth.at<float>(y, x) = static_cast<float>(s);
                 const Eigen::Vector3d q = s * d - oc;
                 const double a = bx.dot(q), b = by.dot(q);
                 if (a >= -m && a < bw + m && b >= -m && b < bh + m) {
@@ -241,7 +252,10 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
                       const double dist = pc.norm();
                       const double cos_i = std::abs(Rpb.col(2).dot(pc)) / dist;
                       const double e = kProjectorPower * std::pow(proj_distance / dist, 2) * cos_i;
-                      const auto rgb = light.pattern->rgb(up->x());
+                      const auto rgb =
+                          light.projected != nullptr
+                              ? light.projected->rgb(up->x(), light.projected->sigmaPx(pc.z()))
+                              : light.pattern->rgb(up->x());
                       value += refl * e * Eigen::Vector3d(rgb[2], rgb[1], rgb[0]);  // BGR
                     }
                   }
@@ -256,6 +270,7 @@ cv::Mat renderBoardView(const PinholeModel& cam, const calib::CharucoBoard& boar
       }
     });
   }
+  if (lens) radiance = applyLens(radiance, depth, cam, *options.lens);
   return exposeSensor(radiance, options);
 }
 
@@ -334,6 +349,7 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
     y << YAML::Key << "effects" << YAML::Value << YAML::BeginMap << YAML::Key << "noise"
       << YAML::Value << o.noise << YAML::Key << "defocus" << YAML::Value << o.defocus
       << YAML::EndMap;
+    writePhysicalModels(y, o);
     y << YAML::EndMap;
     std::ofstream f(tmp / "clip.yaml");
     f << y.c_str() << "\n";
@@ -344,6 +360,8 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
   poses_csv.precision(12);
   ClipSummary sum;
   const StripePattern pattern;
+  std::optional<ProjectedPattern> projected;
+  if (o.projection) projected.emplace(pattern, *o.projection);
   for (int k = 0; k < total; ++k) {
     const bool for_projector = k >= o.poses;
     const Eigen::Isometry3d T = for_projector
@@ -360,9 +378,16 @@ ClipSummary generateCalibrationClip(const CalibrationClipOptions& o,
       light.room = false;
       light.projector = &rig.projector;
       light.pattern = &pattern;
+      if (projected) light.projected = &*projected;
     }
     tbb::parallel_for(size_t{0}, rig.cameras.size(), [&](size_t c) {
       RenderOptions ropt;
+      ropt.lens = o.lens;
+      ropt.sensor = o.sensor;
+      if (ropt.sensor)  // each camera's own fixed pattern, the same in every pose
+        ropt.sensor->pattern_seed = o.seed * 1009 + c;
+      if (ropt.lens)  // each camera's prism its own way, as in the hand clips
+        ropt.lens->thin_prism_angle = thinPrismAngle(o.seed, c);
       ropt.format = o.format;
       ropt.effects.noise = o.noise;
       ropt.effects.defocus = o.defocus;

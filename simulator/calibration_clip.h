@@ -17,7 +17,10 @@
 
 namespace handscan::sim {
 
-struct CalibrationClipOptions {
+// The physical models (PhysicalModels) that apply to a printed board held still: the lens (its
+// thin prism included), the sensor and the projector as built; the skin's (scatter,
+// deformation), the room's light (the board clips light their own) and motion do not.
+struct CalibrationClipOptions : PhysicalModels {
   std::filesystem::path out;
   int poses = 80;            // board poses for the cameras, the table's included
   int projector_poses = 12;  // board poses for the projector, two frame sets each
@@ -54,6 +57,7 @@ struct BoardLighting {
   bool room = true;                         // the room's light (false: dim, the projector's turn)
   const PinholeModel* projector = nullptr;  // set: the board is lit by the projector's pattern
   const StripePattern* pattern = nullptr;
+  const ProjectedPattern* projected = nullptr;  // set: the pattern through the projector as built
 };
 
 // Renders what `camera` records of the board at `world_from_board` (CV_8U BayerRG8 or CV_8UC3):

@@ -142,9 +142,9 @@ std::vector<T> seq(const std::array<T, N>& a) {
   return {a.begin(), a.end()};
 }
 
-// clip.yaml's record of the physical models that were on, with their values.
-void writeModels(YAML::Emitter& y, const ClipOptions& o) {
-  y << YAML::Key << "preset" << YAML::Value << o.preset;
+}  // namespace
+
+void writePhysicalModels(YAML::Emitter& y, const PhysicalModels& o) {
   y << YAML::Key << "models" << YAML::Value << YAML::BeginMap;
   writeModel(y, "lens", o.lens, [](const LensModel& l, auto kv) {
     kv("focal_mm", l.focal_mm), kv("pixel_mm", l.pixel_mm), kv("f_number", l.f_number);
@@ -180,17 +180,24 @@ void writeModels(YAML::Emitter& y, const ClipOptions& o) {
   y << YAML::EndMap;
 }
 
+double thinPrismAngle(uint64_t seed, size_t c) {
+  std::mt19937_64 rng(seed * 7919 + c);
+  return std::uniform_real_distribution<double>(0, 2 * M_PI)(rng);
+}
+
+namespace {
+
+// clip.yaml's record of the preset and the physical models that were on, with their values.
+void writeModels(YAML::Emitter& y, const ClipOptions& o) {
+  y << YAML::Key << "preset" << YAML::Value << o.preset;
+  writePhysicalModels(y, o);
+}
+
 // Camera c's exposure start in pose k, late by its trigger jitter: a fraction of the exposure.
 double exposureOffset(const MotionBlur& mb, uint64_t seed, int pose, size_t c) {
   std::mt19937_64 rng((seed * 1000003ull + static_cast<uint64_t>(pose)) * 263 + c);
   const double late_us = std::normal_distribution<double>(0, mb.jitter_us)(rng);
   return late_us * 1e-3 / mb.exposure_ms;
-}
-
-// Camera c's thin-prism direction (radians): a function of the seed and the camera.
-double thinPrismAngle(uint64_t seed, size_t c) {
-  std::mt19937_64 rng(seed * 7919 + c);
-  return std::uniform_real_distribution<double>(0, 2 * M_PI)(rng);
 }
 
 void validate(const ClipOptions& o) {

@@ -10,6 +10,10 @@
 #include "simulator/renderer.h"
 #include "simulator/skin.h"
 
+namespace YAML {
+class Emitter;
+}
+
 namespace handscan::sim {
 
 // The physical models (PhysicalModels, simulator/effects.h, docs/sim.md "Effects"): applyPreset
@@ -77,6 +81,11 @@ void applyPreset(ClipOptions& o, const std::string& preset);
 void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option);
 // The names setEffect takes, space-separated.
 std::string effectNames();
+// clip.yaml's `models`: each physical model's values, ~ for one that was off.
+void writePhysicalModels(YAML::Emitter& y, const PhysicalModels& models);
+// Camera c's thin-prism direction (radians, LensModel::thin_prism_angle): a function of the
+// seed and the camera, the same in a clip and a calibration clip of that seed.
+double thinPrismAngle(uint64_t seed, size_t camera);
 
 // How far the scene moves during one exposure (MotionBlur, SceneRenderer::setMotion): from
 // `from` towards `to` (the next pose; the one before when `backwards`), scaled so that the

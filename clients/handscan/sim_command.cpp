@@ -54,12 +54,17 @@ json clipSummaryJson(const sim::ClipSummary& s, uint64_t seed, int width, int he
 // `sim generate --target charuco`: a calibration capture instead of the hand.
 void runCalibrationTarget(const GenerateArgs& a,
                           const std::function<void(const sim::ClipProgress&)>& progress) {
-  if (a.clip.any())
-    throw CLI::ValidationError("--preset",
-                               "--target charuco renders the ideal preset's effects only (the "
-                               "lens, scatter, sensor, projection, room, motion_blur and "
-                               "deformation models are not in calibration clips yet)");
+  // A printed board held still takes the lens, the sensor and the projector as built; the
+  // skin's models, the room's light (the board clips light their own) and motion do not apply.
+  for (const std::string& e : a.effects)
+    if (e == "scatter" || e == "deformation" || e == "room" || e == "motion_blur")
+      throw CLI::ValidationError("--effects", "--target charuco: '" + e +
+                                                  "' does not apply to a calibration board (it "
+                                                  "takes lens, sensor and projection)");
   sim::CalibrationClipOptions o;
+  o.lens = a.clip.lens;
+  o.sensor = a.clip.sensor;
+  o.projection = a.clip.projection;
   o.out = a.clip.out;
   o.poses = a.poses_given ? a.clip.poses : o.poses;
   o.projector_poses = a.projector_poses;

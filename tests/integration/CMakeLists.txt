@@ -36,7 +36,7 @@ handscan_test(hostile_test integration SOURCES hostile_test.cpp
 # The programs' command lines: exit codes and messages for bad options.
 # INCLUDES: for the trigger wire's datagram (header only) that the simrig test sends.
 handscan_test(cli_test integration SOURCES cli_test.cpp
-  LIBS GTest::gmock_main nlohmann_json::nlohmann_json INCLUDES ${PROJECT_SOURCE_DIR}
+  LIBS GTest::gmock_main nlohmann_json::nlohmann_json yaml-cpp INCLUDES ${PROJECT_SOURCE_DIR}
   DEFINES HANDSCAND_PATH="$<TARGET_FILE:handscand>" HANDSCAN_PATH="$<TARGET_FILE:handscan>"
           HANDSCAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   DEPENDS handscand handscan)

@@ -11,6 +11,7 @@
 #include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <yaml-cpp/yaml.h>
 
 #include <chrono>
 #include <cstdio>
@@ -95,8 +96,8 @@ TEST(CommandLine, SimGenerateNamesABadPresetOrEffectAndWritesNothing) {
       {" --preset blurry", "--preset: expected ideal or realistic, got 'blurry'"},
       {" --effects fog", "--effects: unknown effect 'fog' (one of: albedo"},
       {" --disable ''", "--disable: unknown effect ''"},
-      {" --target charuco --preset realistic",
-       "--target charuco renders the ideal preset's effects only"},
+      {" --target charuco --effects scatter",
+       "--target charuco: 'scatter' does not apply to a calibration board"},
   };
   for (const auto& c : cases) {
     const Outcome r = run(kTool + " sim generate" + out + c.args);
@@ -225,6 +226,36 @@ TEST(CommandLine, SimGenerateWithJsonPrintsTheClipSummaryAsOneJsonDocument) {
     EXPECT_TRUE(j.contains(key)) << key;
   EXPECT_TRUE(fs::exists(clip / "clip.yaml"));
   EXPECT_THAT(r.err, HasSubstr("rendered pose 1/1")) << "progress belongs on stderr";
+}
+
+// New clips are realistic unless told; a calibration clip is ideal unless told, and on
+// `realistic` takes the models that apply to a board held still, recording which.
+TEST(CommandLine, SimGenerateRecordsItsPresetAndACalibrationClipTheBoardsModels) {
+  const TempDir dir("cli_test_sim_presets");
+  const fs::path hand = dir.path() / "hand", board = dir.path() / "board",
+                 plain = dir.path() / "plain";
+  ASSERT_EQ(run(kTool + " sim generate --out " + hand.string() +
+                " --poses 1 --width 160 --height 120 --cameras 3 --detail 1 --no-surface")
+                .status,
+            0);
+  const YAML::Node h = YAML::LoadFile((hand / "clip.yaml").string());
+  EXPECT_EQ(h["preset"].as<std::string>(), "realistic");
+  for (const char* m :
+       {"lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation"})
+    EXPECT_TRUE(h["models"][m].IsMap()) << m;
+  const std::string charuco =
+      " sim generate --target charuco --cameras 2 --width 320 --height 240 "
+      "--poses 2 --projector-poses 1 --out ";
+  ASSERT_EQ(run(kTool + charuco + board.string() + " --preset realistic").status, 0);
+  const YAML::Node b = YAML::LoadFile((board / "clip.yaml").string());
+  for (const char* m : {"lens", "sensor", "projection"})
+    EXPECT_TRUE(b["models"][m].IsMap()) << m;
+  for (const char* m : {"scatter", "room", "motion_blur", "deformation"})
+    EXPECT_TRUE(b["models"][m].IsNull()) << m << ": not a board's";
+  ASSERT_EQ(run(kTool + charuco + plain.string()).status, 0);
+  const YAML::Node c = YAML::LoadFile((plain / "clip.yaml").string());
+  for (const auto& m : c["models"])
+    EXPECT_TRUE(m.second.IsNull()) << m.first.as<std::string>() << ": the ideal preset has none";
 }
 
 // A damaged clip is said, file by file, and the exit status is 1: a missing or truncated PNG, a

@@ -8,6 +8,7 @@
 #include "processing/calibration/board.h"
 #include "processing/calibration/capture.h"
 #include "simulator/calibration_clip.h"
+#include "simulator/effects.h"
 #include "simulator/rig_layout.h"
 #include "tests/support/error_of.h"
 #include "tests/support/opencv_projection.h"
@@ -121,6 +122,54 @@ TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
   EXPECT_LT(std::abs(bx), 0.03);
   EXPECT_LT(std::abs(by), 0.03);
   EXPECT_LT(rms, 0.12);
+}
+
+// The lens's thin prism in a calibration clip (sim::LensModel, made ten times the `realistic`
+// value to stand out of the detection's noise): pixel x receives the ray of the five-coefficient
+// model's pixel x − δ(x), so a corner that projectPoints puts at p is found at the fixed point
+// x = p + δ(x); far from p itself.
+TEST(CharucoDetection, ThinPrismMovesRenderedCornersToItsFixedPoint) {
+  sim::RigOptions ro;
+  const RigCalibration rig = sim::makeRig(ro);
+  const BoardSpec spec;
+  const CharucoBoard board(spec);
+  const cv::Mat texture = board.draw(20);
+  sim::RenderOptions opt;
+  opt.effects.defocus = false;  // the prism alone
+  opt.lens = sim::LensModel{};
+  opt.lens->thin_prism = 5e-3;
+  double moved2 = 0, fixed2 = 0;
+  int n = 0;
+  for (int k = 1; k <= 6; ++k) {
+    const Eigen::Isometry3d T = sim::calibrationBoardPose(rig, spec, k, 3);
+    const auto& cam = rig.cameras[static_cast<size_t>(k - 1)];
+    opt.lens->thin_prism_angle = 0.7 * k;
+    opt.noise_seed = static_cast<uint64_t>(k);
+    const cv::Mat image = sim::renderBoardView(cam, board, texture, 20, T, opt);
+    const BoardDetection d = board.detect(toGray(image));
+    if (d.ids.size() < 20) continue;
+    std::vector<Eigen::Vector3d> world;
+    for (int id : d.ids)
+      world.push_back(T * board.corner(id));
+    const std::vector<cv::Point2f> expected = testing::projectWithOpenCv(cam, world);
+    for (size_t i = 0; i < d.ids.size(); ++i) {
+      const Eigen::Vector2d p(expected[i].x, expected[i].y);
+      Eigen::Vector2d x = p;
+      for (int it = 0; it < 8; ++it)
+        x = p + (x - sim::thinPrismSource(*opt.lens, cam, x.x(), x.y()));
+      moved2 += (d.pixels[i] - p).squaredNorm();
+      fixed2 += (d.pixels[i] - x).squaredNorm();
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 100);
+  const double moved = std::sqrt(moved2 / n), fixed = std::sqrt(fixed2 / n);
+  std::printf(
+      "thin prism 5e-3: corners %.3f px RMS from projectPoints, %.3f px from the fixed "
+      "point (%d corners)\n",
+      moved, fixed, n);
+  EXPECT_GT(moved, 0.3);
+  EXPECT_LT(fixed, 0.12);
 }
 
 }  // namespace
