@@ -317,8 +317,7 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   spec.name = "lossy";
   spec.frames = 200;
   // The stock camera answers triggers in 25 Hz slots (PLATFORM-NOTES.md): at 10 Hz a trigger
-  // 60 ms late still has a slot of its own. (At 16 Hz, 22 ms, a fresh clone's make test, with
-  // the build beside it, once lost two of 200 triggers to a shared slot.)
+  // 60 ms late still has a slot of its own.
   spec.rate_hz = 10;
   spec.record = false;
   s.start(spec);
@@ -326,6 +325,19 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   s.stop();
   const uint64_t pulses = s.counts().pulses;
   ASSERT_EQ(pulses, 200u);
+  // The last frames may still be waiting out Aravis's frame timeout: their counts come once it
+  // has passed (up to 3 s here). The camera processes, kept until the end, used to give them
+  // that time while they were ended first; a loaded machine's fresh clone counted 198 of 200
+  // when the counters were read at once.
+  for (int wait = 0; wait < 60; ++wait) {
+    bool settled = true;
+    for (const auto& cam : rig->cameras) {
+      const CameraCounts k = read(cam->counters());
+      settled = settled && k.completed + k.framesLost() >= pulses;
+    }
+    if (settled) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
   for (size_t i = 0; i < addrs.size(); ++i) {
     const double p = ratios[i];
     const CameraCounts k = read(rig->cameras[i]->counters());
