@@ -294,11 +294,11 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
   if (!fs::exists(kStockCamera)) GTEST_SKIP() << "arv-fake-gv-camera-0.8 not installed";
   const double ratios[] = {0.01, 0.05};
-  CameraProcesses cams;
+  std::vector<pid_t> cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.pids.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i),
-                               "-r", std::to_string(static_cast<int>(ratios[i] * 1000))},
-                              dir_ / ("lossy" + std::to_string(i) + ".log")));
+    cams.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
+                          std::to_string(static_cast<int>(ratios[i] * 1000))},
+                         dir_ / ("lossy" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg = softwareTriggered(addrs, "lossy_");
   // 160×120 Mono8 in 1500-byte packets: 19200 bytes in blocks of 1500 - 20 (IP) - 8 (UDP) -
@@ -316,28 +316,19 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   SessionSpec spec;
   spec.name = "lossy";
   spec.frames = 200;
-  // The stock camera answers triggers in 25 Hz slots (PLATFORM-NOTES.md): at 10 Hz a trigger
-  // 60 ms late still has a slot of its own.
   spec.rate_hz = 10;
   spec.record = false;
   s.start(spec);
   s.waitTriggers(40000);
   s.stop();
+  // The cameras end before the counters are read, as since this test was written: read while
+  // they still ran, a fresh clone's loaded make test twice counted 198 of the 1 % camera's 200
+  // frames (the cause not found). The rig, closed after them, then waits out Aravis's
+  // timeouts (8 s).
+  for (pid_t p : cams)
+    terminate(p);
   const uint64_t pulses = s.counts().pulses;
   ASSERT_EQ(pulses, 200u);
-  // The last frames may still be waiting out Aravis's frame timeout: their counts come once it
-  // has passed (up to 3 s here). The camera processes, kept until the end, used to give them
-  // that time while they were ended first; a loaded machine's fresh clone counted 198 of 200
-  // when the counters were read at once.
-  for (int wait = 0; wait < 60; ++wait) {
-    bool settled = true;
-    for (const auto& cam : rig->cameras) {
-      const CameraCounts k = read(cam->counters());
-      settled = settled && k.completed + k.framesLost() >= pulses;
-    }
-    if (settled) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
   for (size_t i = 0; i < addrs.size(); ++i) {
     const double p = ratios[i];
     const CameraCounts k = read(rig->cameras[i]->counters());
