@@ -255,7 +255,7 @@ FoldErrors crossValidate(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int
 namespace {
 
 // Per point of `shape`, the indices of its points within `radius` (itself included), from a
-// grid of `radius` cells.
+// grid of `radius` cells (ppp.h's cellKey: exact, so no cell is visited twice).
 std::vector<std::vector<uint32_t>> neighbours(const SegmentShape& shape, double radius) {
   const size_t np = shape.points.size();
   std::vector<std::vector<uint32_t>> out(np);
@@ -264,23 +264,17 @@ std::vector<std::vector<uint32_t>> neighbours(const SegmentShape& shape, double 
       out[i] = {static_cast<uint32_t>(i)};
     return out;
   }
-  auto cell = [&](const Eigen::Vector3f& p) {
-    return Eigen::Vector3i((p.cast<double>() / radius).array().floor().cast<int>());
-  };
-  auto key = [](const Eigen::Vector3i& c) {
-    return (static_cast<int64_t>(c.x()) * 73856093) ^ (static_cast<int64_t>(c.y()) * 19349663) ^
-           (static_cast<int64_t>(c.z()) * 83492791);
-  };
-  std::unordered_map<int64_t, std::vector<uint32_t>> grid;
+  auto cell = [&](const Eigen::Vector3f& p) { return cellOf(p.cast<double>(), radius); };
+  std::unordered_map<uint64_t, std::vector<uint32_t>> grid;
   for (size_t i = 0; i < np; ++i)
-    grid[key(cell(shape.points[i]))].push_back(static_cast<uint32_t>(i));
+    grid[cellKey(cell(shape.points[i]))].push_back(static_cast<uint32_t>(i));
   const float r2 = static_cast<float>(radius * radius);
   tbb::parallel_for(size_t(0), np, [&](size_t i) {
     const Eigen::Vector3i c = cell(shape.points[i]);
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = grid.find(key(c + Eigen::Vector3i(dx, dy, dz)));
+          const auto it = grid.find(cellKey(Eigen::Vector3i(c + Eigen::Vector3i(dx, dy, dz))));
           if (it == grid.end()) continue;
           for (uint32_t q : it->second)
             if ((shape.points[q] - shape.points[i]).squaredNorm() <= r2) out[i].push_back(q);

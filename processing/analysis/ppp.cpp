@@ -40,14 +40,6 @@ double segmentDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
   return (p - (a + s * ab)).norm();
 }
 
-uint64_t cellKey(const Eigen::Vector3d& p, double voxel) {
-  auto q = [&](double x) {
-    const int64_t i = static_cast<int64_t>(std::floor(x / voxel)) + (int64_t(1) << 20);
-    return static_cast<uint64_t>(std::clamp<int64_t>(i, 0, (int64_t(1) << 21) - 1));
-  };
-  return (q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z());
-}
-
 std::vector<ObservedPoint> observedPointsOnGrid(const CameraCalibration& camera,
                                                 const FloatImage& depth,
                                                 const CarverRayGrid& grid) {
@@ -311,6 +303,18 @@ std::vector<SegmentShape> ShapeCarver::shapes() const {
     }
   }
   return out;
+}
+
+Eigen::Vector3i cellOf(const Eigen::Vector3d& p, double voxel) {
+  return (p / voxel).array().floor().cast<int>();
+}
+
+uint64_t cellKey(const Eigen::Vector3i& cell) {
+  auto q = [](int c) {
+    const int64_t i = int64_t(c) + (int64_t(1) << 20);
+    return static_cast<uint64_t>(std::clamp<int64_t>(i, 0, (int64_t(1) << 21) - 1));
+  };
+  return (q(cell.x()) << 42) | (q(cell.y()) << 21) | q(cell.z());
 }
 
 }  // namespace handscan

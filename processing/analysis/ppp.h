@@ -38,6 +38,14 @@
 
 namespace handscan {
 
+// The cell of `voxel` mm containing p, and its key in a hash map: exact (21 bits an axis) for
+// cells within ±2^20 of the origin.
+Eigen::Vector3i cellOf(const Eigen::Vector3d& p, double voxel);
+uint64_t cellKey(const Eigen::Vector3i& cell);
+inline uint64_t cellKey(const Eigen::Vector3d& p, double voxel) {
+  return cellKey(cellOf(p, voxel));
+}
+
 struct CarveOptions {
   double voxel_mm = 0.5;
   double margin_mm = 1.0;

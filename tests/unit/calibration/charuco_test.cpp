@@ -84,12 +84,17 @@ TEST(BoardSpec, CorruptedFilesNameTheFileAndField) {
 
 // Rendered with noise and blur, detected, against cv::projectPoints of the true corners with
 // the true camera: no bias, and a spread well inside the calibration's goal.
+// The simulated rig and the default board with its texture (20 px/mm), for rendered views.
+struct BoardScene {
+  RigCalibration rig = sim::makeRig(sim::RigOptions{});
+  BoardSpec spec;
+  CharucoBoard board{spec};
+  cv::Mat texture = board.draw(20);
+};
+
 TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
-  sim::RigOptions ro;
-  const RigCalibration rig = sim::makeRig(ro);
-  const BoardSpec spec;
-  const CharucoBoard board(spec);
-  const cv::Mat texture = board.draw(20);
+  const BoardScene scene;
+  const auto& [rig, spec, board, texture] = scene;
   sim::RenderOptions opt;
   double sum_dx = 0, sum_dy = 0, sum2 = 0;
   int n = 0, views = 0;
@@ -129,11 +134,8 @@ TEST(CharucoDetection, RenderedCornersMatchOpenCvProjection) {
 // model's pixel x − δ(x), so a corner that projectPoints puts at p is found at the fixed point
 // x = p + δ(x); far from p itself.
 TEST(CharucoDetection, ThinPrismMovesRenderedCornersToItsFixedPoint) {
-  sim::RigOptions ro;
-  const RigCalibration rig = sim::makeRig(ro);
-  const BoardSpec spec;
-  const CharucoBoard board(spec);
-  const cv::Mat texture = board.draw(20);
+  const BoardScene scene;
+  const auto& [rig, spec, board, texture] = scene;
   sim::RenderOptions opt;
   opt.effects.defocus = false;  // the prism alone
   opt.lens = sim::LensModel{};
