@@ -3,7 +3,7 @@
 # writers (ordinary and calibration clips). What scores results against a clip's truth is in
 # evaluation/; the fake GigE Vision host in gige/.
 add_library(handscan_sim
-  hand_geometry.cpp level_set_mesh.cpp skin.cpp motion.cpp rig_layout.cpp renderer.cpp effects.cpp clip.cpp
+  hand_geometry.cpp level_set_mesh.cpp skin.cpp motion.cpp rig_layout.cpp renderer.cpp effects.cpp skin_detail.cpp clip.cpp
   calibration_clip.cpp)
 target_include_directories(handscan_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(handscan_sim PRIVATE HANDSCAN_DATA_DIR="${HANDSCAN_DATA_DIR}")

@@ -23,6 +23,7 @@
 #include "simulator/motion.h"
 #include "simulator/rig_layout.h"
 #include "simulator/skin.h"
+#include "simulator/skin_detail.h"
 
 namespace handscan::sim {
 namespace fs = std::filesystem;
@@ -83,7 +84,8 @@ const std::vector<std::pair<std::string, ModelSwitch>>& physicalModels() {
       {"projection", &toggleModel<&PhysicalModels::projection>},
       {"room", &toggleModel<&PhysicalModels::room>},
       {"motion_blur", &toggleModel<&PhysicalModels::motion_blur>},
-      {"deformation", &toggleModel<&PhysicalModels::deformation>}};
+      {"deformation", &toggleModel<&PhysicalModels::deformation>},
+      {"surface", &toggleModel<&PhysicalModels::skin_surface>}};
   return m;
 }
 
@@ -176,6 +178,18 @@ void writePhysicalModels(YAML::Emitter& y, const PhysicalModels& o) {
   });
   writeModel(y, "deformation", o.deformation, [](const SkinDeformation& d, auto kv) {
     kv("scale", d.scale), kv("limit_mm", d.limit_mm);
+  });
+  writeModel(y, "surface", o.skin_surface, [&y](const SkinSurface& k, auto kv) {
+    kv("sebum_index", k.sebum_index), kv("roughness", k.roughness), kv("sebum", k.sebum);
+    kv("film_index", k.film_index), kv("film_roughness", k.film_roughness);
+    kv("melanin", k.melanin);
+    y << YAML::Key << "melanin_absorption_bgr" << YAML::Value << YAML::Flow
+      << seq(k.melanin_absorption);
+    kv("hair_per_cm2", k.hair_per_cm2), kv("hair_length_mm", k.hair_length_mm);
+    kv("hair_width_mm", k.hair_width_mm), kv("hair_opacity", k.hair_opacity);
+    y << YAML::Key << "hair_rgb" << YAML::Value << YAML::Flow << seq(k.hair_rgb);
+    kv("crease_depth", k.crease_depth), kv("crease_width_mm", k.crease_width_mm);
+    kv("wrinkle_spacing_mm", k.wrinkle_spacing_mm), kv("wrinkle_depth", k.wrinkle_depth);
   });
   y << YAML::EndMap;
 }
@@ -346,6 +360,11 @@ ClipSummary generateClip(const ClipOptions& o,
 
     SceneRenderer renderer;
     renderer.setProjector(rig.projector, &pattern);
+    if (o.skin_surface) {  // its hairs where the clip's seed grows them
+      SkinSurface surface = *o.skin_surface;
+      surface.seed = o.seed;
+      renderer.setSkinDetail(std::make_shared<const SkinDetail>(skin, surface));
+    }
     RenderOptions ropt;
     ropt.effects = o.effects;
     ropt.format = o.format;

@@ -70,13 +70,14 @@ void checkCameraOptions(int width, int height, int cameras);
 
 // The presets: "ideal" (the simple effects only: constant blurs, Gaussian noise) and
 // "realistic" (also the lens, the skin's scattering, the sensor, the projector, the room's
-// light, the motion during the exposure and the skin's deformation at a real hand's size, with
+// light, the motion during the exposure, the skin's surface (highlights, melanin, hair,
+// creases) and its deformation at a real hand's size, with
 // effects.h's values).
 // Throws std::invalid_argument naming --preset for another name.
 void applyPreset(ClipOptions& o, const std::string& preset);
 // Switches one effect on or off by its name: the simple ones (projector shadows
 // foreshortening ambient markers albedo subsurface defocus noise) and the models (lens scatter
-// sensor projection room motion_blur deformation; on: effects.h's values). Throws
+// sensor projection room motion_blur deformation surface; on: effects.h's values). Throws
 // std::invalid_argument naming `option` for another.
 void setEffect(ClipOptions& o, const std::string& name, bool on, const std::string& option);
 // The names setEffect takes, space-separated.

@@ -485,4 +485,19 @@ cv::Mat exposeElectrons(const cv::Mat& radiance, double exposure, const SensorMo
   return image;
 }
 
+double specularTerm(const Eigen::Vector3d& n, const Eigen::Vector3d& to_light,
+                    const Eigen::Vector3d& to_viewer, double m, double index) {
+  const double cos_i = n.dot(to_light), cos_o = n.dot(to_viewer);
+  if (cos_i <= 0 || cos_o <= 0) return 0;
+  const Eigen::Vector3d h = (to_light + to_viewer).normalized();
+  const double cos_h = n.dot(h), vh = to_viewer.dot(h);
+  if (cos_h <= 0 || vh <= 0) return 0;
+  const double tan2 = (1 - cos_h * cos_h) / (cos_h * cos_h);
+  const double D = std::exp(-tan2 / (m * m)) / (M_PI * m * m * std::pow(cos_h, 4));
+  const double G = std::min({1.0, 2 * cos_h * cos_o / vh, 2 * cos_h * cos_i / vh});
+  const double f0 = std::pow((index - 1) / (index + 1), 2);
+  const double F = f0 + (1 - f0) * std::pow(1 - vh, 5);
+  return M_PI * F * D * G / (4 * cos_o);
+}
+
 }  // namespace handscan::sim

@@ -162,6 +162,50 @@ struct SkinDeformation {
   double limit_mm = 8;
 };
 
+// The skin's surface, beyond the light scattered beneath it: the reflection off its sebum
+// layer, melanin over the hand, fine hair and creases at the joints (simulator/skin_detail.h
+// places the hair and the creases on the hand; docs/sim.md gives the sources).
+struct SkinSurface {
+  // Specular reflection of the projector's light off the skin's surface, not scattered and
+  // not coloured by the albedo: Torrance–Sparrow facets with Beckmann's distribution of RMS
+  // slope `roughness`, Schlick's Fresnel term for the layer's refractive index; `sebum` scales
+  // it (the layer's coverage: half of it on the palm, which has no sebaceous glands).
+  double sebum_index = 1.44;
+  double roughness = 0.35;
+  double sebum = 1;
+  // The markers' film: a smoother plastic.
+  double film_index = 1.5;
+  double film_roughness = 0.15;
+  // Melanin: albedo · exp(−d · absorption) per channel, its optical density d varying by
+  // ±melanin (smooth noise of 15 mm), half of it on the palm; absorption ∝ λ^−3.5 (BGR).
+  double melanin = 0.15;
+  std::array<double, 3> melanin_absorption = {1.0, 0.61, 0.35};
+  // Vellus hair on the back of the hand and the proximal phalanges, lying along the bone:
+  // hair_per_cm2 roots, each hair_length_mm long (±40 %) and hair_width_mm wide, covering the
+  // skin by hair_opacity with its own albedo (linear RGB, dark brown).
+  double hair_per_cm2 = 15;
+  double hair_length_mm = 4;
+  double hair_width_mm = 0.05;
+  double hair_opacity = 0.8;
+  std::array<double, 3> hair_rgb = {0.09, 0.06, 0.045};
+  // Creases: on the flexor side of every joint two lines 1.6 mm apart, each darkening the
+  // albedo by crease_depth at its centre with a Gaussian profile of FWHM crease_width_mm; on
+  // the extensor side wrinkles every wrinkle_spacing_mm within 4 mm of the joint, darkening by
+  // wrinkle_depth.
+  double crease_depth = 0.45;
+  double crease_width_mm = 0.35;
+  double wrinkle_spacing_mm = 1.3;
+  double wrinkle_depth = 0.2;
+  uint64_t seed = 1;  // where the hairs grow
+};
+
+// The specular term of SkinSurface as the renderer adds it, relative to the projector's
+// irradiance at normal incidence (the diffuse term is albedo · cos i on the same scale):
+// π F(v·h) D(h) G / (4 cos o), with unit normal n, unit directions to the light and to the
+// viewer, Beckmann roughness m and refractive index `index`.
+double specularTerm(const Eigen::Vector3d& n, const Eigen::Vector3d& to_light,
+                    const Eigen::Vector3d& to_viewer, double m, double index);
+
 struct PhysicalModels {
   std::optional<LensModel> lens;
   std::optional<SkinScatter> skin_scatter;
@@ -170,8 +214,10 @@ struct PhysicalModels {
   std::optional<RoomLight> room;
   std::optional<MotionBlur> motion_blur;
   std::optional<SkinDeformation> deformation;
+  std::optional<SkinSurface> skin_surface;
   bool any() const {
-    return lens || skin_scatter || sensor || projection || room || motion_blur || deformation;
+    return lens || skin_scatter || sensor || projection || room || motion_blur || deformation ||
+           skin_surface;
   }
 };
 

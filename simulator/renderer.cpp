@@ -12,6 +12,8 @@
 #include <random>
 #include <stdexcept>
 
+#include "simulator/skin_detail.h"
+
 namespace handscan::sim {
 namespace {
 
@@ -24,29 +26,6 @@ constexpr double kShadowBias = 0.02;      // mm off the surface along the normal
 
 void embreeError(void*, RTCError code, const char* message) {
   spdlog::error("embree error {}: {}", static_cast<int>(code), message ? message : "");
-}
-
-// Smooth value noise in [0, 1] (trilinear interpolation of hashed lattice values).
-float hash3(int x, int y, int z) {
-  uint32_t h = static_cast<uint32_t>(x) * 73856093u ^ static_cast<uint32_t>(y) * 19349663u ^
-               static_cast<uint32_t>(z) * 83492791u;
-  h ^= h >> 13;
-  h *= 0x5bd1e995u;
-  h ^= h >> 15;
-  return static_cast<float>(h & 0xffffff) / static_cast<float>(0xffffff);
-}
-float valueNoise(const Eigen::Vector3f& p) {
-  const Eigen::Vector3f f = p.array().floor();
-  const Eigen::Vector3f t = p - f;
-  const Eigen::Vector3f s = t.array() * t.array() * (3.f - 2.f * t.array());
-  const int x = static_cast<int>(f.x()), y = static_cast<int>(f.y()), z = static_cast<int>(f.z());
-  float acc = 0;
-  for (int c = 0; c < 8; ++c) {
-    const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
-    const float w = (dx ? s.x() : 1 - s.x()) * (dy ? s.y() : 1 - s.y()) * (dz ? s.z() : 1 - s.z());
-    acc += w * hash3(x + dx, y + dy, z + dz);
-  }
-  return acc;
 }
 
 }  // namespace
@@ -65,6 +44,7 @@ struct SceneRenderer::Impl {
   // Displacement over an exposure (setMotion): per vertex, per disk; empty without motion.
   std::vector<Eigen::Vector3f> vertex_motion;
   std::vector<Eigen::Vector3f> disk_motion;
+  std::shared_ptr<const SkinDetail> detail;  // the skin's surface detail (setSkinDetail)
   PinholeModel projector;
   const StripePattern* pattern = nullptr;
   Eigen::Vector3d projector_center = Eigen::Vector3d::Zero();
@@ -220,6 +200,10 @@ void SceneRenderer::setProjector(const PinholeModel& projector, const StripePatt
   impl_->projector_distance = impl_->projector_center.norm();
 }
 
+void SceneRenderer::setSkinDetail(std::shared_ptr<const SkinDetail> detail) {
+  impl_->detail = std::move(detail);
+}
+
 bool SceneRenderer::visible(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
   return !impl_->occluded(from, to);
 }
@@ -245,6 +229,12 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
            Eigen::Vector3d(o.room->bgr[2], o.room->bgr[1], o.room->bgr[0]).cast<float>();
   cv::Mat proj(H, W, CV_32FC3, cv::Scalar::all(0));  // projector light, before subsurface blur
   cv::Mat base(H, W, CV_32FC3, cv::Scalar::all(0));  // ambient and marker glow
+  // The projector's light reflected off the surface (SkinSurface): not scattered.
+  const SkinSurface* surface = o.skin_surface ? &*o.skin_surface : nullptr;
+  cv::Mat glint;
+  if (surface) glint = cv::Mat::zeros(H, W, CV_32FC3);
+  const SkinDetail* detail = surface && m.detail ? m.detail.get() : nullptr;
+  const float fx_px = static_cast<float>(camera.K(0, 0));
   RenderedView out;
   // Depth along the optical axis for the lens and the scattering models (NaN: no surface).
   cv::Mat depth;
@@ -266,6 +256,7 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
     uint64_t row_rays = 0;
     auto* prow = proj.ptr<cv::Vec3f>(y);
     auto* brow = base.ptr<cv::Vec3f>(y);
+    auto* grow = surface ? glint.ptr<cv::Vec3f>(y) : nullptr;
     for (int x = 0; x < W; ++x) {
       // The pixel of the five-coefficient model whose ray this pixel receives.
       const Eigen::Vector2d src =
@@ -277,6 +268,7 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       const Eigen::Vector3d p = org + static_cast<double>(rh.ray.tfar) * dir;
       const bool on_marker = rh.hit.geomID != kSkinGeometry;
       Eigen::Vector3f n, albedo = kSkin;
+      float sebum = surface ? static_cast<float>(surface->sebum) : 0.f;
       Eigen::Vector3d moved = Eigen::Vector3d::Zero();  // over the exposure (mm)
       if (on_marker) {
         n = m.disk_normals[rh.hit.primID];
@@ -289,12 +281,17 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
           moved = (bw * m.vertex_motion[tri[0]] + bu * m.vertex_motion[tri[1]] +
                    bv * m.vertex_motion[tri[2]])
                       .cast<double>();
+        const Eigen::Vector3f ref =
+            bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
         if (fx.albedo_variation) {
-          const Eigen::Vector3f ref =
-              bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
           const float v = 0.65f * valueNoise(ref / 7.f) +
                           0.35f * valueNoise(ref / 2.3f + Eigen::Vector3f::Constant(17.f));
           albedo *= 0.82f + 0.36f * v;
+        }
+        if (detail) {
+          const int t = static_cast<int>(rh.hit.primID);
+          albedo = detail->albedo(t, ref, albedo, rh.ray.tfar / fx_px);
+          sebum = detail->sebum(t, ref);
         }
       }
       if (n.cast<double>().dot(dir) > 0) n = -n;
@@ -359,6 +356,16 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       const Eigen::Vector3f l =
           static_cast<float>(e) * reflect.cwiseProduct(Eigen::Vector3f(rgb[0], rgb[1], rgb[2]));
       prow[x] = cv::Vec3f(l.z(), l.y(), l.x());
+      if (surface) {  // the surface's reflection: the light's colour, not the albedo's
+        const double spec = on_marker
+                                ? specularTerm(n.cast<double>(), to_light / dist, -dir,
+                                               surface->film_roughness, surface->film_index)
+                                : sebum * specularTerm(n.cast<double>(), to_light / dist, -dir,
+                                                       surface->roughness, surface->sebum_index);
+        const float g =
+            static_cast<float>(kProjectorPower * std::pow(m.projector_distance / dist, 2) * spec);
+        grow[x] = cv::Vec3f(g * rgb[2], g * rgb[1], g * rgb[0]);
+      }
     }
     rays += row_rays;
   });
@@ -382,8 +389,10 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
   } else if (fx.subsurface && o.subsurface_sigma_px > 0) {
     cv::GaussianBlur(proj, proj, cv::Size(), o.subsurface_sigma_px);
   }
+  cv::Mat radiance = proj + base;
+  if (surface) radiance += glint;
   out.image = exposeSensor(
-      fx.defocus && o.lens ? applyLens(proj + base, depth, camera, *o.lens) : proj + base, o);
+      fx.defocus && o.lens ? applyLens(radiance, depth, camera, *o.lens) : radiance, o);
   return out;
 }
 

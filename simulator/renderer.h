@@ -16,6 +16,8 @@
 
 namespace handscan::sim {
 
+class SkinDetail;
+
 struct RenderEffects {
   bool projector = true;         // the stripe pattern
   bool shadows = true;           // projector shadows (a ray to the projector per lit point)
@@ -88,6 +90,11 @@ class SceneRenderer {
   // clears it. Throws std::invalid_argument when a count differs from the scene's.
   void setMotion(const std::vector<Eigen::Vector3f>& vertex_displacement,
                  const std::vector<Eigen::Vector3f>& marker_displacement);
+  // The skin's surface detail (hair, creases, melanin, sebum) that RenderOptions::skin_surface
+  // draws, looked up by the reference positions setScene took: built from the same skin's
+  // reference mesh. Without it, skin_surface adds the specular reflection only, at its
+  // `sebum`. setScene keeps it.
+  void setSkinDetail(std::shared_ptr<const SkinDetail> detail);
   // The projector and its pattern (borrowed: must outlive the renderer's use of it).
   void setProjector(const PinholeModel& projector, const StripePattern* pattern);
 

@@ -57,7 +57,7 @@ void runCalibrationTarget(const GenerateArgs& a,
   // A printed board held still takes the lens, the sensor and the projector as built; the
   // skin's models, the room's light (the board clips light their own) and motion do not apply.
   for (const std::string& e : a.effects)
-    if (e == "scatter" || e == "deformation" || e == "room" || e == "motion_blur")
+    if (e == "scatter" || e == "deformation" || e == "room" || e == "motion_blur" || e == "surface")
       throw CLI::ValidationError("--effects", "--target charuco: '" + e +
                                                   "' does not apply to a calibration board (it "
                                                   "takes lens, sensor and projection)");
@@ -213,10 +213,11 @@ void addSimCommand(CLI::App& app) {
       ->capture_default_str();
   gen->add_option("--format", args->format, "Pixel format: bayer (BayerRG8) or rgb (RGB8)")
       ->capture_default_str();
-  gen->add_option("--preset", args->preset,
-                  "realistic (the default: the lens, the skin's scattering and deformation, the "
-                  "sensor, the projector, the room's light, motion; docs/sim.md) or ideal "
-                  "(constant blurs, Gaussian noise; the default for --target charuco)");
+  gen->add_option(
+      "--preset", args->preset,
+      "realistic (the default: the lens, the skin's scattering, surface and deformation, the "
+      "sensor, the projector, the room's light, motion; docs/sim.md) or ideal "
+      "(constant blurs, Gaussian noise; the default for --target charuco)");
   gen->add_option("--effects", args->effects,
                   "Switch effects on, after the preset: " + sim::effectNames())
       ->delimiter(',');

@@ -405,6 +405,76 @@ TEST(SimEffects, TheRoomsLightFallsAsTheSurfaceTurnsAwayFromTheCeiling) {
   EXPECT_EQ(mean(Eigen::Vector3d::UnitZ(), o)[1], 0) << "no light without the room's";
 }
 
+// The surface's reflection (SkinSurface): on a plane lit by a projector beside the camera, each
+// pixel's specular light against the diffuse light beside it is Torrance–Sparrow's with
+// Beckmann's facets over Lambert's, F D G / (4 cos i cos o) · π / albedo, written out here.
+TEST(SimEffects, TheSkinsHighlightIsTorranceSparrowsWithBeckmannFacets) {
+  const int W = 1200, H = 1200;
+  PlaneView v = planeFacing(Eigen::Vector3d::UnitZ(), W, H);  // the camera at z = 400
+  PinholeModel projector = camera(1280, 800);
+  projector.K(0, 0) = projector.K(1, 1) = 2000;
+  const Eigen::Vector3d pc(150, 0, 400);  // the mirror point at x = 75 mm, 500 px right
+  const Eigen::Vector3d z = (-pc).normalized(), x = z.cross(Eigen::Vector3d::UnitY()).normalized(),
+                        y = z.cross(x);
+  projector.R.row(0) = x.transpose();
+  projector.R.row(1) = y.transpose();
+  projector.R.row(2) = z.transpose();
+  projector.t = -projector.R * pc;
+  const StripePattern pattern;
+  SceneRenderer r;
+  r.setScene(v.mesh, std::vector<Eigen::Vector3f>(4, Eigen::Vector3f::UnitZ()), v.mesh.vertices,
+             {});
+  r.setProjector(projector, &pattern);
+  RenderOptions o;
+  o.effects = {.ambient = false,
+               .albedo_variation = false,
+               .subsurface = false,
+               .defocus = false,
+               .noise = false};
+  o.format = PixelFormat::kRGB8;
+  o.exposure = 0.6;  // the highlight's peak below full scale
+  const cv::Mat matte = r.render(v.cam, o, false).image;
+  SkinSurface surface;
+  surface.roughness = 0.1;  // a narrow lobe, so the image spans its fall-off
+  o.skin_surface = surface;
+  const cv::Mat glossy = r.render(v.cam, o, false).image;
+  const double red_albedo = 0.78;  // the renderer's skin (docs/sim.md, "The renderer")
+  const double f0 = std::pow((1.44 - 1) / (1.44 + 1), 2), m = surface.roughness;
+  const Eigen::Vector3d cam_center = v.cam.center();
+  int checked = 0;
+  double peak = 0, peak_mm = 0, least = 1e9;
+  for (double along = -80; along <= 80; along += 0.25) {  // the plane's line y = 0 through both
+    const auto px = v.cam.project(Eigen::Vector3d(along, 0, 0));
+    ASSERT_TRUE(px);
+    const int u = static_cast<int>(std::lround(px->x())),
+              row = static_cast<int>(std::lround(px->y()));
+    ASSERT_TRUE(u >= 0 && u < W && row >= 0 && row < H) << along;
+    const double lit = matte.at<cv::Vec3b>(row, u)[2];
+    if (lit < 80) continue;  // on a bright red stripe
+    const Eigen::Vector3d ray = v.cam.pixelRay(u, row);
+    const Eigen::Vector3d p = cam_center + (-cam_center.z() / ray.z()) * ray;
+    const Eigen::Vector3d l = (pc - p).normalized(), e = (cam_center - p).normalized();
+    const Eigen::Vector3d n = Eigen::Vector3d::UnitZ(), h = (l + e).normalized();
+    const double ci = n.dot(l), co = n.dot(e), ch = n.dot(h), eh = e.dot(h);
+    const double D =
+        std::exp(-(1 - ch * ch) / (ch * ch * m * m)) / (M_PI * m * m * std::pow(ch, 4));
+    const double G = std::min({1.0, 2 * ch * co / eh, 2 * ch * ci / eh});
+    const double F = f0 + (1 - f0) * std::pow(1 - eh, 5);
+    const double expect = M_PI * F * D * G / (4 * ci * co) / red_albedo;
+    const double got = (glossy.at<cv::Vec3b>(row, u)[2] - lit) / lit;
+    EXPECT_NEAR(got, expect, 0.015 + 0.03 * expect) << along << " mm, pixel " << u << ", " << row;
+    if (got > peak) peak = got, peak_mm = p.x();
+    least = std::min(least, expect);
+    ++checked;
+  }
+  EXPECT_GT(checked, 50);
+  EXPECT_LT(least, 0.25 * peak) << "the lobe's fall-off, not only its peak";
+  EXPECT_NEAR(peak_mm, 75, 3) << "the mirror direction";
+  EXPECT_GT(peak, 0.5);
+  std::printf("highlight: %d pixels as Torrance–Sparrow, peak %.2f of the diffuse at x = %.1f mm\n",
+              checked, peak, peak_mm);
+}
+
 TEST(SimEffects, AThinPrismMovesAPointByItsCoefficientTimesTheRadiusSquared) {
   const int W = 1600, H = 1200;
   const PinholeModel cam = camera(W, H);
@@ -496,11 +566,13 @@ TEST(SimEffects, TheHandsMotionSmearsAMarkerByItsTravelAndTheTriggerJitterShifts
 TEST(SimEffects, PresetsAndEffectsAreNamedAndTheClipRecordsThem) {
   ClipOptions o;
   applyPreset(o, "realistic");
-  EXPECT_TRUE(o.lens && o.skin_scatter && o.sensor && o.projection && o.room && o.motion_blur);
+  EXPECT_TRUE(o.lens && o.skin_scatter && o.sensor && o.projection && o.room && o.motion_blur &&
+              o.deformation && o.skin_surface);
   setEffect(o, "lens", false, "--disable");
   EXPECT_FALSE(o.lens);
   applyPreset(o, "ideal");
-  EXPECT_FALSE(o.lens || o.skin_scatter || o.sensor || o.projection || o.room || o.motion_blur);
+  EXPECT_FALSE(o.lens || o.skin_scatter || o.sensor || o.projection || o.room || o.motion_blur ||
+               o.deformation || o.skin_surface);
   setEffect(o, "sensor", true, "--effects");
   EXPECT_TRUE(o.sensor);
   try {
@@ -540,6 +612,7 @@ TEST(SimEffects, AClipRecordsItsPresetAndTheModelsValues) {
   EXPECT_NE(yaml.find("thin_prism: 0.0005"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("level: 0.03"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("speed_mm_s: 100"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("hair_per_cm2: 15"), std::string::npos) << yaml;
 }
 
 }  // namespace

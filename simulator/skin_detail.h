@@ -1,0 +1,77 @@
+// Where the skin's surface model (effects.h, SkinSurface) puts its detail on the synthetic hand:
+// hairs rooted on the reference skin's back of the hand and proximal phalanges, creases across
+// every joint's flexor side and wrinkles on its extensor side, melanin and sebum varying over the
+// hand and lighter on the palm. Looked up by the reference-pose point a ray hits, so the detail
+// moves with the skin. Formulae and sources: docs/sim.md, "Effects".
+#pragma once
+
+#include <Eigen/Geometry>
+#include <vector>
+
+#include "simulator/effects.h"
+#include "simulator/skin.h"
+
+namespace handscan::sim {
+
+// Smooth value noise in [0, 1] of a point (trilinear interpolation of hashed lattice values at
+// unit spacing): the renderer's albedo variation and this file's melanin and sebum.
+float valueNoise(const Eigen::Vector3f& p);
+
+// Immutable after construction; safe to share between threads.
+class SkinDetail {
+ public:
+  SkinDetail(const SkinModel& skin, const SkinSurface& surface);
+
+  const SkinSurface& surface() const { return surface_; }
+
+  // The albedo (linear RGB) at reference-pose point p of the reference mesh's triangle `tri`,
+  // from the renderer's `albedo` there: melanin, then the creases, then the hairs, each seen
+  // over a pixel whose footprint on the skin is footprint_mm (the hairs and the lines are
+  // averaged over it, so that one ray a pixel does not alias them).
+  Eigen::Vector3f albedo(int tri, const Eigen::Vector3f& p, const Eigen::Vector3f& albedo,
+                         float footprint_mm) const;
+  // The sebum layer's share at p: SkinSurface::sebum · (0.6 … 1), half of it on the palm.
+  float sebum(int tri, const Eigen::Vector3f& p) const;
+
+  // The parts of albedo(), for tests and for docs/sim.md's figures.
+  // The share of the pixel the hairs cover (before their opacity), in [0, 1].
+  float hairCoverage(int tri, const Eigen::Vector3f& p, float footprint_mm) const;
+  // The creases' darkening: the albedo is multiplied by 1 − this.
+  float creaseDarkening(int tri, const Eigen::Vector3f& p, float footprint_mm) const;
+  // Melanin's optical density (the albedo of channel c is multiplied by exp(−d · absorption_c)).
+  float melaninDensity(int tri, const Eigen::Vector3f& p) const;
+  // 0 on the back of the hand … 1 on the palm's side, by the reference normal of `tri`.
+  float palm(int tri) const { return palm_[tri]; }
+  bool hairy(int tri) const { return hairy_[tri]; }
+  size_t hairCount() const { return hairs_.size(); }
+  double hairyAreaMm2() const { return hairy_area_mm2_; }
+  double meanHairLengthMm() const;
+
+ private:
+  struct Hair {
+    Eigen::Vector3f root, dir, normal;  // reference pose; dir along the skin, unit
+    float length;
+  };
+  struct Joint {
+    Eigen::Isometry3f segment_from_world;  // the child segment's frame, reference pose
+    int child = -1, parent = -1;
+    float half_thickness = 0;
+    bool cone = false;
+  };
+  Eigen::Vector3i cellOf(const Eigen::Vector3f& p) const;
+
+  SkinSurface surface_;
+  std::vector<int> triangle_segment_;
+  std::vector<float> palm_;
+  std::vector<bool> hairy_;
+  std::vector<Joint> joints_;
+  std::vector<Hair> hairs_;
+  double hairy_area_mm2_ = 0;
+  // The hairs by the cell of their root (cells as large as the longest hair).
+  Eigen::Vector3f grid_origin_ = Eigen::Vector3f::Zero();
+  Eigen::Vector3i grid_size_ = Eigen::Vector3i::Zero();
+  float cell_mm_ = 1;
+  std::vector<std::vector<int>> cells_;
+};
+
+}  // namespace handscan::sim
