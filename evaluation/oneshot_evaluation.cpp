@@ -3,10 +3,12 @@
 #include <chrono>
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
+#include <unordered_map>
 
 #include "core/mesh.h"
 #include "core/npy.h"
 #include "evaluation/clip_truth.h"
+#include "processing/analysis/ppp.h"
 #include "processing/oneshot/cross_check.h"
 
 namespace handscan::sim {
@@ -90,6 +92,8 @@ void OneshotEvaluation::finishSet(uint64_t seq, int truth_pose) {
   }
   const FusedMesh fused = fuseMeshes(meshes, const_ranges, rig_.cameras, mesh_options_);
   writePly(mesh_dir / "fused.ply", fused.mesh, {}, {{"camera", fused.camera}});
+  if (!set_truth_.empty()) completeness(truth_pose, fused.mesh);
+  set_truth_.clear();
   fused_triangles_ += fused.mesh.triangles.size();
   ++sets_;
   cams_.clear();
@@ -104,8 +108,9 @@ void OneshotEvaluation::compare(int k, size_t camera, const CameraCalibration& c
   const fs::path tdepth = truthDepthPath(truth_clip_, k, cam.name);
   const fs::path tlit = truthLitPath(truth_clip_, k, cam.name);
   if (!fs::exists(tdepth) || !fs::exists(tlit)) return;
-  const FloatImage truth = readNpy(tdepth);
-  const cv::Mat lit = cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE);
+  set_truth_.push_back({camera, readNpy(tdepth), cv::imread(tlit.string(), cv::IMREAD_GRAYSCALE)});
+  const FloatImage& truth = set_truth_.back().depth;
+  const cv::Mat& lit = set_truth_.back().lit;
   auto& rays = rays_[camera];
   if (!rays) rays = std::make_unique<PixelRays>(cam);
   const TruthSurface surface(*rays, truth);
@@ -138,6 +143,71 @@ void OneshotEvaluation::compare(int k, size_t camera, const CameraCalibration& c
     }
 }
 
+void OneshotEvaluation::completeness(int pose, const TriangleMesh& fused) {
+  char name[32];
+  std::snprintf(name, sizeof name, "pose_%04d.ply", pose);
+  const fs::path ply = truth_clip_ / "truth" / "surface" / name;
+  if (!fs::exists(ply)) return;
+  const TriangleMesh skin = readPly(ply);
+  // The fused triangles by the cells (2 mm) their bounds overlap.
+  constexpr double kCell = 2 * kCoveredMm;
+  std::unordered_map<uint64_t, std::vector<int>> cells;
+  for (size_t t = 0; t < fused.triangles.size(); ++t) {
+    Eigen::AlignedBox3d box;
+    for (int k = 0; k < 3; ++k)
+      box.extend(fused.vertices[fused.triangles[t][k]].cast<double>());
+    const Eigen::Vector3i lo = cellOf(box.min(), kCell), hi = cellOf(box.max(), kCell);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int x = lo.x(); x <= hi.x(); ++x)
+          cells[cellKey(Eigen::Vector3i(x, y, z))].push_back(static_cast<int>(t));
+  }
+  auto covered = [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector3i lo = cellOf(p - Eigen::Vector3d::Constant(kCoveredMm), kCell),
+                          hi = cellOf(p + Eigen::Vector3d::Constant(kCoveredMm), kCell);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int x = lo.x(); x <= hi.x(); ++x) {
+          const auto it = cells.find(cellKey(Eigen::Vector3i(x, y, z)));
+          if (it == cells.end()) continue;
+          for (const int t : it->second) {
+            const auto& tri = fused.triangles[t];
+            if (pointTriangleDistance(p, fused.vertices[tri[0]].cast<double>(),
+                                      fused.vertices[tri[1]].cast<double>(),
+                                      fused.vertices[tri[2]].cast<double>()) <= kCoveredMm)
+              return true;
+          }
+        }
+    return false;
+  };
+  // A vertex is seen lit by a view when its depth there is the truth's (within 0.5 mm: not
+  // hidden) and the truth's lit mask says the projector reaches it.
+  auto seenLit = [&](const Eigen::Vector3d& p) {
+    for (const ViewTruth& v : set_truth_) {
+      const auto& cam = rig_.cameras[v.camera];
+      const Eigen::Vector3d pc = cam.toCamera(p);
+      const auto px = cam.project(p);
+      if (!px || pc.z() <= 0) continue;
+      const int u = static_cast<int>(std::lround(px->x())),
+                w = static_cast<int>(std::lround(px->y()));
+      if (u < 0 || w < 0 || u >= v.depth.cols || w >= v.depth.rows) continue;
+      const float t = v.depth.at(w, u);
+      if (std::isfinite(t) && std::abs(t - pc.z()) < 0.5 && v.lit.at<uint8_t>(w, u)) return true;
+    }
+    return false;
+  };
+  for (const auto& vertex : skin.vertices) {
+    const Eigen::Vector3d p = vertex.cast<double>();
+    const bool c = covered(p);
+    ++skin_vertices_;
+    covered_ += c;
+    if (seenLit(p)) {
+      ++seen_;
+      seen_covered_ += c;
+    }
+  }
+}
+
 OneshotSummary OneshotEvaluation::summary() const {
   OneshotSummary s;
   s.views = views_;
@@ -155,6 +225,11 @@ OneshotSummary OneshotEvaluation::summary() const {
                static_cast<double>(decoded_in_) / lit_visible_,
                static_cast<double>(off_) / decoded_, static_cast<double>(depth_off_) / decoded_,
                with_truth_ ? static_cast<double>(wrong_label_) / with_truth_ : NAN};
+  if (s.with_truth && seen_ > 0) {
+    s.truth.fused_complete = static_cast<double>(seen_covered_) / seen_;
+    s.truth.fused_skin_share = static_cast<double>(covered_) / skin_vertices_;
+    s.truth.fused_seen_vertices = seen_;
+  }
   return s;
 }
 

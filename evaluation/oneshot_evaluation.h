@@ -5,6 +5,7 @@
 // share of decoded pixels more than 2 mm off (wrong stripe labels).
 #pragma once
 
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "core/calibration.h"
+#include "core/mesh.h"
 #include "evaluation/truth_surface.h"
 #include "processing/oneshot/decode.h"
 #include "processing/oneshot/pattern/stripe_pattern.h"
@@ -25,6 +27,12 @@ struct OneshotTruthSummary {
   double decoded_off_surface_2mm = 0;  // share of decoded points > 2 mm from the truth surface
   double decoded_off_depth_2mm = 0;    // share with depth > 2 mm from the truth depth there
   double decoded_wrong_stripe = 0;     // share in another stripe than the truth's point there
+  // The fused mesh against the truth's skin (truth/surface/, when the clip has it): of the skin's
+  // vertices some decoded scanner view sees lit, the share within 1 mm of the fused mesh; and
+  // of all the skin's vertices.
+  double fused_complete = NAN;
+  double fused_skin_share = NAN;
+  size_t fused_seen_vertices = 0;
 };
 
 struct OneshotSummary {
@@ -55,6 +63,8 @@ class OneshotEvaluation {
 
  private:
   void compare(int pose, size_t camera, const CameraCalibration& cam, const RangeImage& r);
+  // The fused mesh's completeness against pose `pose`'s truth skin, seen through set_truth_.
+  void completeness(int pose, const TriangleMesh& fused);
 
   const RigCalibration& rig_;
   std::filesystem::path out_, truth_clip_;
@@ -70,6 +80,14 @@ class OneshotEvaluation {
   static constexpr double kOffMm = 2;
   std::map<size_t, std::unique_ptr<PixelRays>> rays_;  // per scanner camera, for the truth
   size_t lit_visible_ = 0, decoded_in_ = 0, decoded_ = 0, compared_ = 0;
+  struct ViewTruth {  // this set's views with a truth: for the fused mesh's completeness
+    size_t camera;
+    FloatImage depth;
+    cv::Mat lit;
+  };
+  std::vector<ViewTruth> set_truth_;
+  size_t skin_vertices_ = 0, seen_ = 0, seen_covered_ = 0, covered_ = 0;
+  static constexpr double kCoveredMm = 1;
   size_t off_ = 0;        // decoded points more than 2 mm from the truth surface
   size_t depth_off_ = 0;  // decoded pixels whose depth is more than 2 mm from the truth depth
   size_t with_truth_ = 0, wrong_label_ = 0;  // decoded where the truth sees the hand; of them,

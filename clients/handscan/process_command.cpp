@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -73,6 +74,11 @@ json toJson(const sim::OneshotSummary& o) {
                   {"decoded_off_surface_2mm", o.truth.decoded_off_surface_2mm},
                   {"decoded_off_depth_2mm", o.truth.decoded_off_depth_2mm},
                   {"decoded_wrong_stripe", o.truth.decoded_wrong_stripe}};
+  if (o.with_truth && std::isfinite(o.truth.fused_complete)) {
+    j["truth"]["fused_complete"] = o.truth.fused_complete;
+    j["truth"]["fused_skin_share"] = o.truth.fused_skin_share;
+    j["truth"]["fused_seen_vertices"] = o.truth.fused_seen_vertices;
+  }
   return j;
 }
 
@@ -123,6 +129,13 @@ void printSummary(const json& j, const ProcessArgs& a) {
           100 * o["truth"]["decoded_off_surface_2mm"].get<double>(),
           100 * o["truth"]["decoded_off_depth_2mm"].get<double>(),
           100 * o["truth"]["decoded_wrong_stripe"].get<double>());
+    if (o.contains("truth") && o["truth"].contains("fused_complete"))
+      std::printf(
+          "  fused mesh: within 1 mm of %.1f%% of the skin the decoded views see lit (%zu "
+          "vertices of the truth surface), %.1f%% of the whole skin\n",
+          100 * o["truth"]["fused_complete"].get<double>(),
+          o["truth"]["fused_seen_vertices"].get<size_t>(),
+          100 * o["truth"]["fused_skin_share"].get<double>());
   }
 }
 

@@ -18,7 +18,9 @@
 #include <string>
 
 #include "core/hand_model.h"
+#include "core/mesh.h"
 #include "core/npy.h"
+#include "processing/analysis/point_triangle.h"
 #include "processing/analysis/study.h"
 #include "tests/support/run_command.h"
 #include "tests/support/shared_inputs.h"
@@ -124,6 +126,50 @@ TEST_F(Analyze, TheMeasuredRunWritesEveryFileWithConsistentShapes) {
     EXPECT_TRUE(fs::exists(out / "segments" / (s["name"].get<std::string>() + ".ply")));
   EXPECT_TRUE(fs::exists(out / "r2.csv"));
   EXPECT_FALSE(fs::exists(out / "report.html"));  // --no-report
+}
+
+// `handscan process` scores its fused meshes against the truth's skin: the share of the skin's
+// vertices within 1 mm of the fused mesh, here against a brute-force distance to every fused
+// triangle (the analysis' own point-triangle distance) on every 97th vertex of each pose.
+TEST_F(Analyze, ProcessScoresTheFusedMeshsCompletenessAgainstTheTruthSkin) {
+  const json a = json::parse(readAll(processed / "accuracy.json"));
+  const json& t = a["oneshot"]["truth"];
+  ASSERT_TRUE(t.contains("fused_complete")) << t.dump();
+  const double complete = t["fused_complete"], share = t["fused_skin_share"];
+  std::printf("fused mesh: %.1f%% of the skin seen lit, %.1f%% of all of it\n", 100 * complete,
+              100 * share);
+  EXPECT_GT(complete, 0.8) << "the skin the scanners see lit";
+  EXPECT_LT(share, complete) << "the whole skin includes what no scanner sees";
+  EXPECT_GT(t["fused_seen_vertices"].get<size_t>(), 10000u);
+  size_t within = 0, count = 0;
+  for (int k = 0; k < 6; ++k) {
+    char name[40];
+    std::snprintf(name, sizeof name, "pose_%04d.ply", k);
+    const TriangleMesh skin = readPly(clip / "truth" / "surface" / name);
+    std::snprintf(name, sizeof name, "set_%06d", k);
+    const TriangleMesh fused = readPly(processed / "meshes" / name / "fused.ply");
+    ASSERT_GT(fused.triangles.size(), 1000u);
+    for (size_t i = 0; i < skin.vertices.size(); i += 97) {
+      const Eigen::Vector3d p = skin.vertices[i].cast<double>();
+      bool near = false;
+      for (const auto& tri : fused.triangles) {
+        const Eigen::Vector3d a0 = fused.vertices[tri[0]].cast<double>();
+        if ((a0 - p).squaredNorm() > 100) continue;  // triangles are far smaller than 10 mm
+        if (closestPointOnTriangle(p, a0, fused.vertices[tri[1]].cast<double>(),
+                                   fused.vertices[tri[2]].cast<double>())
+                .distance <= 1.0) {
+          near = true;
+          break;
+        }
+      }
+      within += near;
+      ++count;
+    }
+  }
+  const double brute = static_cast<double>(within) / static_cast<double>(count);
+  std::printf("brute force: %.1f%% of %zu skin vertices within 1 mm\n", 100 * brute, count);
+  EXPECT_NEAR(share, brute,
+              4 * std::sqrt(brute * (1 - brute) / static_cast<double>(count)) + 0.005);
 }
 
 TEST_F(Analyze, TheTruthRunDrawsTheReport) {

@@ -4,13 +4,27 @@
 Renders one clip per row with `handscan sim generate` (the `ideal` preset, the `realistic` one,
 and `ideal` with one physical model on), runs `handscan process --json` on it against its
 truth, and prints one row per clip: the marker stage (RMS, labels correct, segments' median
-rotation and translation error) and the one-shot scan (depth RMS, share of the lit and visible
-pixels decoded, share of the decoded more than 2 mm off the surface), with the rendering time
-per frame.
+rotation and translation error), the one-shot scan (depth RMS, share of the lit and visible
+pixels decoded, share of the decoded more than 2 mm off the surface) and the fused mesh's
+completeness (the share of the skin the decoded views see lit within 1 mm of it), with the
+rendering time per frame.
+
+With --analysis, each row also renders a survey clip (--motion survey, --survey-poses poses,
+detail 1), processes it, analyses it measured and --from-truth, and adds the shapes' Chamfer
+distance and the deformation's MAE between the two (`handscan analyze compare`) and the
+one-sided deformation against the truth's (the median and the worst over the segments of
+their correlation and MAE).
+
+With --calibration ROW=CLIP (a board clip of the same seed's rig, `sim generate --target
+charuco`), that row's clips are processed with the rig `handscan calibrate` estimates from
+CLIP (DIR/ROW.calibration/rig.yaml, kept and reused), and the row adds the calibration's
+reprojection RMS and its cameras' worst centre and orientation error against the board
+clip's truth (`handscan calibrate compare`).
 
   effects_table.py --handscan build/clients/handscan/handscan --out DIR
                    [--width 1600] [--height 1200] [--poses 3] [--cameras 39]
-                   [--rows ideal,realistic,lens,...] [--json]
+                   [--rows ideal,realistic,lens,...] [--analysis] [--survey-poses 6]
+                   [--calibration ROW=CLIP ...] [--json]
 
 Progress goes to stderr; stdout holds the table (Markdown), or with --json one JSON document.
 Each clip and its processed folder stay under DIR (DIR/<row>, DIR/<row>.processed).
@@ -22,7 +36,8 @@ import subprocess
 import sys
 import time
 
-MODELS = ["lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation"]
+MODELS = ["lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation",
+          "surface"]
 ROWS = ["ideal", "realistic"] + MODELS
 
 
@@ -55,6 +70,21 @@ COLUMNS = [  # (heading, its figure from process's JSON, format)
      lambda j: scaled(figure(j, "oneshot", "truth", "lit_visible_decoded"), 100), "{:.1f}"),
     ("beyond 2 mm (% of decoded)",
      lambda j: scaled(figure(j, "oneshot", "truth", "decoded_off_surface_2mm"), 100), "{:.3f}"),
+    ("fused mesh (% of lit skin within 1 mm)",
+     lambda j: scaled(figure(j, "oneshot", "truth", "fused_complete"), 100), "{:.1f}"),
+]
+
+CALIBRATION_COLUMNS = [  # (heading, its figure from the calibration's record and comparison)
+    ("calibration RMS (px)", lambda c, d: figure(c, "rms_px"), "{:.3f}"),
+    ("camera centres (mm, worst)", lambda c, d: figure(d, "worst_center_mm"), "{:.3f}"),
+    ("camera orientations (°, worst)", lambda c, d: figure(d, "worst_rotation_deg"), "{:.3f}"),
+]
+
+ANALYSIS_COLUMNS = [  # (heading, key of measure_analysis's result, format)
+    ("shapes' Chamfer vs --from-truth (mm)", "chamfer_mm", "{:.3f}"),
+    ("deformation MAE vs --from-truth (mm)", "mae_mm", "{:.3f}"),
+    ("one-sided r vs truth (median, worst)", "one_sided_r", "{}"),
+    ("one-sided MAE vs truth (mm, median, worst)", "one_sided_mae", "{}"),
 ]
 
 
@@ -71,30 +101,95 @@ def row_options(row):
     return ["--preset", "ideal", "--effects", row]
 
 
+def median(values):
+    v = sorted(values)
+    n = len(v)
+    return None if n == 0 else (v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2]))
+
+
+def calibrate(args, row, board_clip):
+    """The rig `handscan calibrate` estimates from board_clip, and its figures."""
+    out = os.path.join(args.out, row + ".calibration")
+    rig = os.path.join(out, "rig.yaml")
+    if not os.path.exists(rig):
+        print("effects_table: %s: calibrating from %s" % (row, board_clip), file=sys.stderr,
+              flush=True)
+        run_json([args.handscan, "calibrate", board_clip, "--out", rig, "--force", "--json"])
+    with open(os.path.join(out, "rig_calibration.json")) as f:
+        record = json.load(f)
+    compared = run_json([args.handscan, "calibrate", "compare", rig,
+                         os.path.join(board_clip, "truth", "rig.yaml"), "--json"])
+    return rig, {h: get(record, compared) for h, get, _ in CALIBRATION_COLUMNS}
+
+
+def measure_analysis(args, row, rig):
+    clip = os.path.join(args.out, row + ".survey")
+    run_json([args.handscan, "sim", "generate", "--out", clip, "--poses", str(args.survey_poses),
+              "--width", str(args.width), "--height", str(args.height), "--cameras",
+              str(args.cameras), "--detail", "1", "--motion", "survey", "--force", "--json"]
+             + row_options(row))
+    processed = clip + ".processed"
+    run_json([args.handscan, "process", clip, "--out", processed, "--force", "--json"]
+             + (["--rig", rig] if rig else []))
+    measured = run_json([args.handscan, "analyze", processed, "--out", clip + ".measured",
+                         "--force", "--no-report", "--json"])
+    run_json([args.handscan, "analyze", clip, "--from-truth", "--out", clip + ".truth", "--force",
+              "--no-report", "--json"])
+    compared = run_json([args.handscan, "analyze", "compare", clip + ".measured", clip + ".truth",
+                         "--json"])
+    r, mae = [], []
+    for seg in (measured.get("truth") or {}).get("segments", []):
+        o = seg.get("one_sided") or {}
+        if isinstance(o.get("correlation"), (int, float)) and o.get("values", 0) >= 100:
+            r.append(o["correlation"])
+            mae.append(o["mae_mm"])
+    return {"chamfer_mm": figure(compared, "chamfer_mm"), "mae_mm": figure(compared, "mae_mm"),
+            "one_sided_r": "%.2f, %.2f" % (median(r), min(r)) if r else None,
+            "one_sided_mae": "%.2f, %.2f" % (median(mae), max(mae)) if mae else None}
+
+
 def measure(args, row):
     clip = os.path.join(args.out, row)
+    result = {"row": row}
+    rig = None
+    if row in args.calibrations:
+        rig, figures = calibrate(args, row, args.calibrations[row])
+        result.update(figures)
+        result["rig"] = rig
     t0 = time.monotonic()
     gen = run_json([args.handscan, "sim", "generate", "--out", clip, "--poses", str(args.poses),
                     "--width", str(args.width), "--height", str(args.height), "--cameras",
                     str(args.cameras), "--force", "--json"] + row_options(row))
     render_s = time.monotonic() - t0
     proc = run_json([args.handscan, "process", clip, "--out", clip + ".processed", "--force",
-                     "--json"])
+                     "--json"] + (["--rig", rig] if rig else []))
     frames = args.poses * args.cameras
-    result = {"row": row, "render_ms_per_frame": 1000 * gen.get("seconds", render_s) / frames}
+    result["render_ms_per_frame"] = 1000 * gen.get("seconds", render_s) / frames
     for heading, get, _ in COLUMNS:
         result[heading] = get(proc)
+    if args.analysis:
+        figures = measure_analysis(args, row, rig)
+        for heading, key, _ in ANALYSIS_COLUMNS:
+            result[heading] = figures[key]
     return result
 
 
-def table(results):
-    headings = ["effects"] + [c[0] for c in COLUMNS] + ["render (ms a frame)"]
+def table(args, results):
+    columns = list(COLUMNS)
+    if args.calibrations:
+        columns = CALIBRATION_COLUMNS + columns
+    if args.analysis:
+        columns += ANALYSIS_COLUMNS
+    headings = ["effects"] + [c[0] for c in columns] + ["render (ms a frame)"]
     lines = ["| " + " | ".join(headings) + " |", "|" + "---|" * len(headings)]
     for r in results:
         name = r["row"] if r["row"] in ("ideal", "realistic") else "ideal + " + r["row"]
+        if "rig" in r:
+            name += " (estimated rig)"
         cells = [name]
-        for heading, _, fmt in COLUMNS:
-            cells.append("–" if r[heading] is None else fmt.format(r[heading]))
+        for heading, _, fmt in columns:
+            v = r.get(heading)
+            cells.append("–" if v is None else fmt.format(v))
         cells.append("{:.0f}".format(r["render_ms_per_frame"]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -110,14 +205,26 @@ def main(argv):
     p.add_argument("--cameras", type=int, default=39)
     p.add_argument("--rows", default=",".join(ROWS),
                    help="comma-separated, of: " + " ".join(ROWS))
+    p.add_argument("--analysis", action="store_true",
+                   help="also a survey clip per row, analysed measured and from the truth")
+    p.add_argument("--survey-poses", type=int, default=6)
+    p.add_argument("--calibration", action="append", default=[], metavar="ROW=CLIP",
+                   help="process ROW's clips with the rig calibrated from the board clip CLIP")
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     args = p.parse_args(argv)
+    args.calibrations = {}
+    for item in args.calibration:
+        row, sep, clip = item.partition("=")
+        if not sep or row not in ROWS or not os.path.isdir(clip):
+            p.error("--calibration: expected ROW=CLIP, ROW one of %s and CLIP a board clip's "
+                    "folder, got %r" % (" ".join(ROWS), item))
+        args.calibrations[row] = clip
     rows = [r for r in args.rows.split(",") if r]
     unknown = [r for r in rows if r not in ROWS]
     if unknown or not rows:
         p.error("--rows: unknown row %r (one of: %s)" % (unknown[0] if unknown else "",
                                                           " ".join(ROWS)))
-    for name in ("poses", "cameras", "width", "height"):
+    for name in ("poses", "cameras", "width", "height", "survey_poses"):
         if getattr(args, name) < 1:
             p.error("--%s: must be positive, got %d" % (name, getattr(args, name)))
     os.makedirs(args.out, exist_ok=True)
@@ -133,7 +240,7 @@ def main(argv):
         print(json.dumps({"width": args.width, "height": args.height, "poses": args.poses,
                           "cameras": args.cameras, "rows": results}, indent=2))
     else:
-        print(table(results))
+        print(table(args, results))
     return 0
 
 

@@ -33,7 +33,8 @@ class EffectsTable(unittest.TestCase):
         for row in doc["rows"]:
             self.assertGreater(row["render_ms_per_frame"], 0)
             for heading in ("marker RMS (mm)", "labels correct (%)", "one-shot RMS (mm)",
-                            "decoded (% of lit, visible)", "beyond 2 mm (% of decoded)"):
+                            "decoded (% of lit, visible)", "beyond 2 mm (% of decoded)",
+                            "fused mesh (% of lit skin within 1 mm)"):
                 self.assertIsNotNone(row[heading], (heading, row))
             self.assertLessEqual(row["labels correct (%)"], 100)
         self.assertTrue(os.path.isdir(os.path.join(self.dir.name, "room.processed")))
@@ -48,6 +49,16 @@ class EffectsTable(unittest.TestCase):
         self.assertTrue(lines[0].startswith("| effects | marker RMS (mm) |"), lines[0])
         self.assertTrue(lines[2].startswith("| ideal + sensor |"), lines[2])
 
+    def test_the_analysis_columns(self):
+        r = run("--out", self.dir.name, "--rows", "ideal", "--analysis", "--json", *TINY)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        row = json.loads(r.stdout)["rows"][0]
+        for heading in ("shapes' Chamfer vs --from-truth (mm)",
+                        "deformation MAE vs --from-truth (mm)"):
+            self.assertIsInstance(row[heading], float, (heading, row))
+            self.assertGreaterEqual(row[heading], 0)
+        self.assertTrue(os.path.isdir(os.path.join(self.dir.name, "ideal.survey.truth")))
+
     def test_a_wrong_row_or_size_is_named(self):
         r = run("--out", self.dir.name, "--rows", "ideal,fog")
         self.assertEqual(r.returncode, 2)
@@ -55,6 +66,12 @@ class EffectsTable(unittest.TestCase):
         r = run("--out", self.dir.name, "--poses", "0")
         self.assertEqual(r.returncode, 2)
         self.assertIn("--poses: must be positive, got 0", r.stderr)
+        r = run("--out", self.dir.name, "--calibration", "realistic")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("--calibration: expected ROW=CLIP", r.stderr)
+        r = run("--out", self.dir.name, "--calibration", "realistic=" + self.dir.name + "/none")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("--calibration: expected ROW=CLIP", r.stderr)
 
 
 if __name__ == "__main__":
