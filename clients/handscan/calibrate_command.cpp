@@ -226,23 +226,42 @@ void runCompare(const CompareArgs& a) {
                 {"center_across_mm", x.center_across_mm},
                 {"column_px", x.column_px}};
   };
+  // Each camera's errors in the σ a's calibration predicted for it, when a has the record.
+  const auto sigmas = calib::readCameraSigmas(a.a);
   json cams = json::array();
-  for (const auto& c : d.cameras)
+  std::vector<std::string> beyond;
+  size_t judged = 0;
+  for (const auto& c : d.cameras) {
     cams.push_back(dev(c));
+    const auto s = sigmas.find(c.name);
+    if (s == sigmas.end()) continue;
+    ++judged;
+    const double in_c = c.center_mm / s->second.center_mm,
+                 in_r = c.rotation_deg / s->second.rotation_deg;
+    cams.back()["sigma_center_mm"] = s->second.center_mm;
+    cams.back()["sigma_rotation_deg"] = s->second.rotation_deg;
+    cams.back()["center_in_sigma"] = in_c;
+    cams.back()["rotation_in_sigma"] = in_r;
+    if (in_c > 3 || in_r > 3) beyond.push_back(c.name);
+  }
   const Eigen::AngleAxisd align(d.b_from_a.linear());
-  const json j = {{"a", a.a},
-                  {"b", a.b},
-                  {"aligned", !a.no_align},
-                  {"alignment_mm", d.b_from_a.translation().norm()},
-                  {"alignment_deg", align.angle() * 180 / M_PI},
-                  {"worst_center_mm", d.worst_center_mm},
-                  {"median_center_mm", d.median_center_mm},
-                  {"worst_rotation_deg", d.worst_rotation_deg},
-                  {"median_rotation_deg", d.median_rotation_deg},
-                  {"worst_reprojection_px", d.worst_reprojection_px},
-                  {"missing", d.missing},
-                  {"projector", dev(d.projector)},
-                  {"cameras", cams}};
+  json j = {{"a", a.a},
+            {"b", a.b},
+            {"aligned", !a.no_align},
+            {"alignment_mm", d.b_from_a.translation().norm()},
+            {"alignment_deg", align.angle() * 180 / M_PI},
+            {"worst_center_mm", d.worst_center_mm},
+            {"median_center_mm", d.median_center_mm},
+            {"worst_rotation_deg", d.worst_rotation_deg},
+            {"median_rotation_deg", d.median_rotation_deg},
+            {"worst_reprojection_px", d.worst_reprojection_px},
+            {"missing", d.missing},
+            {"projector", dev(d.projector)},
+            {"cameras", cams}};
+  if (judged)  // two 3-D errors a camera: each beyond 3σ in at most kBeyond3SigmaShare of draws
+    j["sigma"] = {{"cameras", judged},
+                  {"beyond_3_sigma", beyond},
+                  {"expected_beyond_3_sigma", 2 * calib::kBeyond3SigmaShare * judged}};
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
@@ -269,6 +288,16 @@ void runCompare(const CompareArgs& a) {
       "%.5f), reprojection worst %.3f px\n",
       d.worst_center_mm, d.median_center_mm, d.worst_rotation_deg, d.median_rotation_deg,
       d.worst_reprojection_px);
+  if (judged) {
+    std::string names;
+    for (const auto& n : beyond)
+      names += (names.empty() ? "" : ", ") + n;
+    std::printf(
+        "  against the σ %s predicted: %zu of %zu cameras off by more than 3σ in centre or "
+        "orientation%s%s (a Gaussian error would be in about %.1f)\n",
+        a.a.c_str(), beyond.size(), judged, names.empty() ? "" : ": ", names.c_str(),
+        2 * calib::kBeyond3SigmaShare * static_cast<double>(judged));
+  }
   for (const auto& m : d.missing)
     std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
 }

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <ctime>
 #include <fstream>
+#include <opencv2/core.hpp>
 
 namespace handscan::calib {
 namespace fs = std::filesystem;
@@ -193,6 +194,23 @@ fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& proj
   f << record.dump(1) << "\n";
   if (!f) throw std::runtime_error(json_path.string() + ": cannot write");
   return json_path;
+}
+
+std::map<std::string, CameraSigma> readCameraSigmas(const fs::path& rig_yaml) {
+  cv::FileStorage f(rig_yaml.string(), cv::FileStorage::READ);
+  if (!f.isOpened()) throw std::runtime_error(rig_yaml.string() + ": cannot read");
+  std::map<std::string, CameraSigma> out;
+  const cv::FileNode cams = f["calibration"]["cameras"];
+  if (!cams.isSeq()) return out;
+  for (const auto& c : cams) {
+    const std::string name = c["name"].isString() ? std::string(c["name"]) : "";
+    CameraSigma s;
+    s.center_mm = c["sigma_center_mm"].isReal() ? static_cast<double>(c["sigma_center_mm"]) : -1;
+    s.rotation_deg =
+        c["sigma_rotation_deg"].isReal() ? static_cast<double>(c["sigma_rotation_deg"]) : -1;
+    if (!name.empty() && s.center_mm > 0 && s.rotation_deg > 0) out[name] = s;
+  }
+  return out;
 }
 
 }  // namespace handscan::calib

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -41,5 +42,19 @@ std::filesystem::path writeCalibratedRig(const CalibrationResult& result,
                                          const std::filesystem::path& rig_yaml);
 
 std::string utcNow();
+
+// The predicted standard deviations a calibrated rig.yaml's record holds per camera (the
+// largest of the centre's, mm, and of the orientation's, degrees); empty for a rig.yaml without
+// the record (the simulator's truth, a hand-made rig), without the cameras that have none (a
+// calibration run with --no-uncertainty). Throws std::runtime_error naming an unreadable file.
+struct CameraSigma {
+  double center_mm = 0;
+  double rotation_deg = 0;
+};
+std::map<std::string, CameraSigma> readCameraSigmas(const std::filesystem::path& rig_yaml);
+
+// A 3-D Gaussian error exceeds 3 times the largest of its axes' σ with at most this
+// probability: P(χ²₃ > 9).
+inline constexpr double kBeyond3SigmaShare = 0.0293;
 
 }  // namespace handscan::calib

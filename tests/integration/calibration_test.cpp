@@ -5,6 +5,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -134,6 +135,29 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
                      (boardClip() / "truth" / "rig.yaml").string() + " --no-align --json");
   ASSERT_EQ(c.status, 0) << c.err;
   EXPECT_NEAR(json::parse(c.out).at("worst_center_mm").get<double>(), d.worst_center_mm, 1e-9);
+  // The errors (after the alignment of the centres) in the σ the calibration predicted: a 3-D
+  // Gaussian error's norm is within 3 times its largest axis' σ in 97 % of draws and within 4σ
+  // in 99.9 %; its RMS over the cameras at most √3 of it.
+  const auto s = run(kTool + " calibrate compare " + out.string() + " " +
+                     (boardClip() / "truth" / "rig.yaml").string() + " --json");
+  ASSERT_EQ(s.status, 0) << s.err;
+  const json cj = json::parse(s.out);
+  ASSERT_TRUE(cj.contains("sigma")) << "the record's σ was read";
+  EXPECT_EQ(cj["sigma"]["cameras"].get<size_t>(), 8u);
+  double centre2 = 0, rotation2 = 0;
+  for (const auto& cam : cj["cameras"]) {
+    const double c_in = cam.at("center_in_sigma"), r_in = cam.at("rotation_in_sigma");
+    std::printf("%s: centre %.3f mm = %.2f σ, orientation %.4f° = %.2f σ\n",
+                cam["name"].get<std::string>().c_str(), cam["center_mm"].get<double>(), c_in,
+                cam["rotation_deg"].get<double>(), r_in);
+    EXPECT_LT(c_in, 4) << cam["name"];
+    EXPECT_LT(r_in, 4) << cam["name"];
+    centre2 += c_in * c_in / 8;
+    rotation2 += r_in * r_in / 8;
+  }
+  EXPECT_LT(std::sqrt(centre2), 1.25 * std::sqrt(3.0)) << "the centres' σ is not too small";
+  EXPECT_LT(std::sqrt(rotation2), 1.25 * std::sqrt(3.0)) << "the orientations' σ is not too small";
+  EXPECT_LE(cj["sigma"]["beyond_3_sigma"].size(), 2u) << cj["sigma"].dump();
 }
 
 TEST(Calibrate, ErrorsNameWhatIsWrong) {
