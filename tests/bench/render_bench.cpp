@@ -6,6 +6,7 @@
 #include <chrono>
 
 #include "simulator/clip.h"
+#include "simulator/skin_detail.h"
 #include "tests/bench/hand_scene.h"
 
 namespace handscan::sim {
@@ -63,6 +64,8 @@ void BM_RealisticAgainstIdeal1600x1200(benchmark::State& state) {
       exposureMotion(*preset.motion_blur, s.posed, s.skin.pose(next_pose),
                      s.skin.markerDisks(s.pose), s.skin.markerDisks(next_pose), false);
   renderer.setMotion(moved.vertices, moved.markers);
+  // The skin's surface detail, as a clip sets it up (once, not in the figure).
+  renderer.setSkinDetail(std::make_shared<const SkinDetail>(s.skin, *preset.skin_surface));
   size_t next = 0;  // a clip's order: each camera in turn
   const RenderOptions ideal;
   RenderOptions real;
