@@ -31,8 +31,9 @@ struct AnalysisOptions {
   std::optional<size_t> colour_pose;  // default: the middle of the range
   // The one-sided deformation's signed values averaged per pose over the shape points within
   // this radius (segment frame; 0: each point alone): the one-shot noise would otherwise enter
-  // twice, in each value and in the smallest it is measured from.
-  double one_sided_smoothing_mm = 1.0;
+  // twice, in each value and in the smallest it is measured from. 2 mm: docs/analysis.md
+  // ("Signed and one-sided") measures 0.5–3 mm.
+  double one_sided_smoothing_mm = 2.0;
   int r2_folds = 5;
   size_t r2_max_points = 200;  // points per segment the R² is computed on (evenly spread)
 };

@@ -197,10 +197,11 @@ TEST_F(Analyze, TheTruthRunDrawsTheReport) {
       EXPECT_LT(d["mae_mm"].get<double>(), 0.1) << name;
     }
     // The one-sided deformation from the truth's depths recovers the truth's one-sided
-    // deformation (0.96–1.00, MAE 0.016–0.066 mm here, smoothed over 1 mm) where 50 values deform.
+    // deformation (r 0.95–1.00, MAE 0.02–0.15 mm here where 50 values deform: the default
+    // smoothing over 2 mm blurs the wrist's bulge on P1 by 0.15 mm; over 1 mm 0.016–0.066 mm).
     if (o["values"].get<size_t>() < 50) continue;
     EXPECT_GT(o["correlation"].get<double>(), 0.9) << name;
-    EXPECT_LT(o["mae_mm"].get<double>(), 0.1) << name;
+    EXPECT_LT(o["mae_mm"].get<double>(), 0.2) << name;
   }
 }
 
