@@ -133,6 +133,15 @@ bool Triangulator::accept(std::vector<std::pair<int, int>> views,
       px.emplace_back(b.u, b.v);
     }
   };
+  // Edge-on views out, when enough others see the point.
+  const auto rounder = [&](const std::pair<int, int>& v) {
+    return det[static_cast<size_t>(v.first)][static_cast<size_t>(v.second)].roundness >=
+           options_.edge_on_roundness;
+  };
+  if (std::count_if(views.begin(), views.end(), rounder) >= options_.min_views)
+    views.erase(
+        std::remove_if(views.begin(), views.end(), [&](const auto& v) { return !rounder(v); }),
+        views.end());
   while (static_cast<int>(views.size()) >= options_.min_views) {
     gather();
     Eigen::Vector3d x = triangulateLinear(cams, px);

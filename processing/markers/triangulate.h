@@ -46,7 +46,11 @@ struct TriangulateOptions {
   double track_gate_px = 6.0;  // tracking: detection within this of the prediction
   int neighbours = 6;          // cameras paired with each camera in the search
   double merge_mm = 2.5;       // two points closer than this are one marker (disks are 4 mm)
-  double min_depth_mm = 100;   // a point must lie in front of every camera it uses, this far
+  // A disk seen nearly edge-on (its blob's minor / major axis below this) is often partly hidden
+  // by the curved skin it sits on, and its centroid slides along the line it has become: such
+  // views are left out of a point that min_views rounder views see.
+  double edge_on_roundness = 0.35;
+  double min_depth_mm = 100;  // a point must lie in front of every camera it uses, this far
   double max_depth_mm = 2000;
 };
 

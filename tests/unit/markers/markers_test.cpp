@@ -115,6 +115,42 @@ TEST(Triangulation, MatchesOpenCvTriangulatePointsAndRecoversTruePoints) {
   }
 }
 
+// A disk seen nearly edge-on is a line whose centroid slides along it (the skin it sits on hides
+// part of it): such views are left out of a point enough round views see, and kept where they
+// are needed.
+TEST(Triangulation, LeavesEdgeOnViewsOutWhereRoundViewsSuffice) {
+  const RigCalibration rig = ringRig(8);
+  const Eigen::Vector3d X(5, -8, 12);
+  auto views = [&](int round) {
+    std::vector<std::vector<Blob2D>> det(rig.cameras.size());
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      Blob2D b;
+      const Eigen::Vector2d p = cvProject(rig.cameras[c], X);
+      const bool edge_on = static_cast<int>(c) >= round;
+      // Edge-on: 1.2 px along the image's x, inside the 1.5 px outlier gate.
+      b.u = p.x() + (edge_on ? 1.2 : 0);
+      b.v = p.y();
+      b.roundness = edge_on ? 0.15f : 0.9f;
+      b.cells = 40;
+      det[c].push_back(b);
+    }
+    return det;
+  };
+  const Triangulator tri(rig);
+  // 5 round views of 8: the point from them alone, exact.
+  std::vector<Marker3D> m = tri.solve(views(5));
+  ASSERT_EQ(m.size(), 1u);
+  EXPECT_LT((m[0].position - X).norm(), 1e-3);
+  EXPECT_EQ(m[0].views.size(), 5u);
+  for (const auto& [c, i] : m[0].views)
+    EXPECT_LT(c, 5) << "an edge-on view was used";
+  // 2 round views: too few alone; the edge-on ones stay, and the point is found.
+  m = tri.solve(views(2));
+  ASSERT_EQ(m.size(), 1u);
+  EXPECT_EQ(m[0].views.size(), 8u);
+  EXPECT_LT((m[0].position - X).norm(), 1.0);
+}
+
 TEST(RigidFit, AgreesWithEigenUmeyamaAndRefusesDegenerateSets) {
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(-20, 20);
