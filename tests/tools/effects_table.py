@@ -24,10 +24,13 @@ clip's truth (`handscan calibrate compare`).
   effects_table.py --handscan build/clients/handscan/handscan --out DIR
                    [--width 1600] [--height 1200] [--poses 3] [--cameras 39]
                    [--rows ideal,realistic,lens,...] [--analysis] [--survey-poses 6]
-                   [--calibration ROW=CLIP ...] [--json]
+                   [--calibration ROW=CLIP ...] [--reuse] [--json]
 
 Progress goes to stderr; stdout holds the table (Markdown), or with --json one JSON document.
-Each clip and its processed folder stay under DIR (DIR/<row>, DIR/<row>.processed).
+Each clip and its processed folder stay under DIR (DIR/<row>, DIR/<row>.processed), and
+beside each clip what `sim generate --json` said (<clip>.generate.json). With --reuse a clip
+that has it is not rendered again (the rendering time is the first run's): the processing and
+the analyses run again, for a new pipeline on the same clips.
 """
 import argparse
 import json
@@ -95,6 +98,22 @@ def run_json(cmd):
     return json.loads(r.stdout)
 
 
+def generate(args, clip, options):
+    """`sim generate --json` into clip, or with --reuse what it said the first time."""
+    record = clip + ".generate.json"
+    if args.reuse and os.path.exists(record) and os.path.isdir(clip):
+        with open(record) as f:
+            return json.load(f)
+    t0 = time.monotonic()
+    gen = run_json([args.handscan, "sim", "generate", "--out", clip, "--width", str(args.width),
+                    "--height", str(args.height), "--cameras", str(args.cameras), "--force",
+                    "--json"] + options)
+    gen.setdefault("seconds", time.monotonic() - t0)
+    with open(record, "w") as f:
+        json.dump(gen, f)
+    return gen
+
+
 def row_options(row):
     if row in ("ideal", "realistic"):
         return ["--preset", row]
@@ -124,10 +143,8 @@ def calibrate(args, row, board_clip):
 
 def measure_analysis(args, row, rig):
     clip = os.path.join(args.out, row + ".survey")
-    run_json([args.handscan, "sim", "generate", "--out", clip, "--poses", str(args.survey_poses),
-              "--width", str(args.width), "--height", str(args.height), "--cameras",
-              str(args.cameras), "--detail", "1", "--motion", "survey", "--force", "--json"]
-             + row_options(row))
+    generate(args, clip, ["--poses", str(args.survey_poses), "--detail", "1", "--motion",
+                          "survey"] + row_options(row))
     processed = clip + ".processed"
     run_json([args.handscan, "process", clip, "--out", processed, "--force", "--json"]
              + (["--rig", rig] if rig else []))
@@ -156,15 +173,11 @@ def measure(args, row):
         rig, figures = calibrate(args, row, args.calibrations[row])
         result.update(figures)
         result["rig"] = rig
-    t0 = time.monotonic()
-    gen = run_json([args.handscan, "sim", "generate", "--out", clip, "--poses", str(args.poses),
-                    "--width", str(args.width), "--height", str(args.height), "--cameras",
-                    str(args.cameras), "--force", "--json"] + row_options(row))
-    render_s = time.monotonic() - t0
+    gen = generate(args, clip, ["--poses", str(args.poses)] + row_options(row))
     proc = run_json([args.handscan, "process", clip, "--out", clip + ".processed", "--force",
                      "--json"] + (["--rig", rig] if rig else []))
     frames = args.poses * args.cameras
-    result["render_ms_per_frame"] = 1000 * gen.get("seconds", render_s) / frames
+    result["render_ms_per_frame"] = 1000 * gen["seconds"] / frames
     for heading, get, _ in COLUMNS:
         result[heading] = get(proc)
     if args.analysis:
@@ -210,6 +223,8 @@ def main(argv):
     p.add_argument("--survey-poses", type=int, default=6)
     p.add_argument("--calibration", action="append", default=[], metavar="ROW=CLIP",
                    help="process ROW's clips with the rig calibrated from the board clip CLIP")
+    p.add_argument("--reuse", action="store_true",
+                   help="do not render again a clip an earlier run rendered")
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     args = p.parse_args(argv)
     args.calibrations = {}

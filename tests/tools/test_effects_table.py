@@ -41,6 +41,22 @@ class EffectsTable(unittest.TestCase):
         with open(os.path.join(self.dir.name, "room", "clip.yaml")) as f:
             self.assertIn("level: 0.03", f.read(), "the room's light was on in its row")
 
+    def test_reuse_keeps_the_clip_and_processes_it_again(self):
+        r = run("--out", self.dir.name, "--rows", "ideal", "--json", *TINY)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        first = json.loads(r.stdout)["rows"][0]
+        png = os.path.join(self.dir.name, "ideal", "frames", "pose_0000", "cam_00.png")
+        before = os.stat(png).st_mtime_ns
+        processed = os.path.join(self.dir.name, "ideal.processed", "accuracy.json")
+        os.remove(processed)
+        r = run("--out", self.dir.name, "--rows", "ideal", "--reuse", "--json", *TINY)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        again = json.loads(r.stdout)["rows"][0]
+        self.assertEqual(os.stat(png).st_mtime_ns, before, "not rendered again")
+        self.assertTrue(os.path.exists(processed), "processed again")
+        self.assertEqual(again["render_ms_per_frame"], first["render_ms_per_frame"])
+        self.assertEqual(again["marker RMS (mm)"], first["marker RMS (mm)"])
+
     def test_the_markdown_table(self):
         r = run("--out", self.dir.name, "--rows", "sensor", *TINY)
         self.assertEqual(r.returncode, 0, r.stderr)
