@@ -492,11 +492,12 @@ double specularTerm(const Eigen::Vector3d& n, const Eigen::Vector3d& to_light,
   const Eigen::Vector3d h = (to_light + to_viewer).normalized();
   const double cos_h = n.dot(h), vh = to_viewer.dot(h);
   if (cos_h <= 0 || vh <= 0) return 0;
-  const double tan2 = (1 - cos_h * cos_h) / (cos_h * cos_h);
-  const double D = std::exp(-tan2 / (m * m)) / (M_PI * m * m * std::pow(cos_h, 4));
+  const double c2 = cos_h * cos_h, tan2 = (1 - c2) / c2;
+  const double D = std::exp(-tan2 / (m * m)) / (M_PI * m * m * c2 * c2);
   const double G = std::min({1.0, 2 * cos_h * cos_o / vh, 2 * cos_h * cos_i / vh});
-  const double f0 = std::pow((index - 1) / (index + 1), 2);
-  const double F = f0 + (1 - f0) * std::pow(1 - vh, 5);
+  const double r = (index - 1) / (index + 1), f0 = r * r;
+  const double q = 1 - vh, q2 = q * q;
+  const double F = f0 + (1 - f0) * q2 * q2 * q;
   return M_PI * F * D * G / (4 * cos_o);
 }
 

@@ -290,8 +290,8 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
         }
         if (detail) {
           const int t = static_cast<int>(rh.hit.primID);
-          albedo = detail->albedo(t, ref, albedo, rh.ray.tfar / fx_px);
-          sebum = detail->sebum(t, ref);
+          albedo = detail->albedo(t, bu, bv, ref, albedo, rh.ray.tfar / fx_px);
+          sebum = detail->sebum(t, bu, bv);
         }
       }
       if (n.cast<double>().dot(dir) > 0) n = -n;

@@ -39,6 +39,9 @@ float lineProfile(float d, float width, float footprint) {
 constexpr float kCreaseOffsetMm = 0.8f;  // the flexor creases: two lines, ±this from the joint
 constexpr float kWrinkleReachMm = 4.f;   // the extensor wrinkles: within this of the joint
 constexpr float kHairLift = 1.5f;  // mm: a hair belongs to skin this close to its root's plane
+constexpr float kMaxFootprintMm = 0.5f;  // a pixel's footprint on the skin, at most, for the hairs
+constexpr float kHairReachMm = kHairLift + kMaxFootprintMm;
+constexpr float kHairCellMm = 2.f;
 
 }  // namespace
 
@@ -79,6 +82,27 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
     palm_[t] = smoothstep(0.1f, 0.6f, -up);
     hairy_[t] = hairySegment(segs[s].name) && up > 0.25f;
   }
+  // Melanin and sebum at the vertices: smooth noise (15 and 9 mm), less melanin and half the
+  // sebum on the palm (the vertex's triangles' mean).
+  triangles_ = mesh.triangles;
+  std::vector<float> vertex_palm(mesh.vertices.size(), 0), count(mesh.vertices.size(), 0);
+  for (size_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      vertex_palm[mesh.triangles[t][k]] += palm_[t];
+      count[mesh.triangles[t][k]] += 1;
+    }
+  vertex_melanin_.resize(mesh.vertices.size());
+  vertex_sebum_.resize(mesh.vertices.size());
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    const float palm = count[i] > 0 ? vertex_palm[i] / count[i] : 0;
+    const Eigen::Vector3f& p = mesh.vertices[i];
+    const float n = 2 * valueNoise(p / 15.f + Eigen::Vector3f::Constant(41.f)) - 1;
+    vertex_melanin_[i] =
+        static_cast<float>(surface.melanin) * (n * (1 - 0.5f * palm) - 0.5f * palm);
+    vertex_sebum_[i] = static_cast<float>(surface.sebum) *
+                       (0.6f + 0.4f * valueNoise(p / 9.f + Eigen::Vector3f::Constant(73.f))) *
+                       (1 - 0.5f * palm);
+  }
   for (size_t c = 0; c < segs.size(); ++c) {
     if (segs[c].parent < 0 || segs[c].flex_max <= 0) continue;
     Joint j;
@@ -88,6 +112,11 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
     j.half_thickness = static_cast<float>(segs[c].half_thickness);
     j.cone = segs[c].shape == ShapeType::kCone;
     joints_.push_back(j);
+  }
+  segment_joints_.resize(segs.size());
+  for (size_t k = 0; k < joints_.size(); ++k) {
+    segment_joints_[static_cast<size_t>(joints_[k].child)].push_back(static_cast<int>(k));
+    segment_joints_[static_cast<size_t>(joints_[k].parent)].push_back(static_cast<int>(k));
   }
 
   // The hairs: Poisson roots over the hairy triangles' area, each lying along its segment's
@@ -118,17 +147,24 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
       hairs_.push_back(h);
     }
   }
-  cell_mm_ = std::max(1.5f * L, 1.f);
+  cell_mm_ = kHairCellMm;
   Eigen::AlignedBox3f box;
   for (const auto& v : mesh.vertices)
     box.extend(v);
-  grid_origin_ = box.min() - Eigen::Vector3f::Constant(cell_mm_);
-  grid_size_ = ((box.max() - grid_origin_) / cell_mm_).array().floor().cast<int>() + 2;
+  const Eigen::Vector3f reach = Eigen::Vector3f::Constant(kHairReachMm);
+  grid_origin_ = box.min() - reach - Eigen::Vector3f::Constant(cell_mm_);
+  grid_size_ = ((box.max() + reach - grid_origin_) / cell_mm_).array().floor().cast<int>() + 2;
   cells_.resize(static_cast<size_t>(grid_size_.prod()));
   for (size_t i = 0; i < hairs_.size(); ++i) {
-    const Eigen::Vector3i c = cellOf(hairs_[i].root);
-    cells_[(static_cast<size_t>(c.z()) * grid_size_.y() + c.y()) * grid_size_.x() + c.x()]
-        .push_back(static_cast<int>(i));
+    const Hair& h = hairs_[i];
+    Eigen::AlignedBox3f bounds(h.root);
+    bounds.extend(h.root + h.length * h.dir);
+    const Eigen::Vector3i lo = cellOf(bounds.min() - reach), hi = cellOf(bounds.max() + reach);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int x = lo.x(); x <= hi.x(); ++x)
+          cells_[(static_cast<size_t>(z) * grid_size_.y() + y) * grid_size_.x() + x].push_back(
+              static_cast<int>(i));
   }
 }
 
@@ -145,41 +181,33 @@ double SkinDetail::meanHairLengthMm() const {
 }
 
 float SkinDetail::hairCoverage(int tri, const Eigen::Vector3f& p, float footprint_mm) const {
-  if (hairs_.empty() || surface_.hair_width_mm <= 0) return 0;
+  if (!hairy_[tri] || hairs_.empty() || surface_.hair_width_mm <= 0) return 0;
   const float w = static_cast<float>(surface_.hair_width_mm);
-  const float f = std::max(footprint_mm, 1e-3f);
+  const float f = std::clamp(footprint_mm, 1e-3f, kMaxFootprintMm);
   const Eigen::Vector3i c = cellOf(p);
   float clear = 1;  // the share of the pixel no hair covers
-  for (int dz = -1; dz <= 1; ++dz)
-    for (int dy = -1; dy <= 1; ++dy)
-      for (int dx = -1; dx <= 1; ++dx) {
-        const Eigen::Vector3i q = c + Eigen::Vector3i(dx, dy, dz);
-        if ((q.array() < 0).any() || (q.array() >= grid_size_.array()).any()) continue;
-        for (const int i :
-             cells_[(static_cast<size_t>(q.z()) * grid_size_.y() + q.y()) * grid_size_.x() +
-                    q.x()]) {
-          const Hair& h = hairs_[i];
-          const Eigen::Vector3f v = p - h.root;
-          const float lift = v.dot(h.normal);
-          if (std::abs(lift) > kHairLift) continue;
-          // The distance along the skin (the root's tangent plane) to the hair's segment.
-          const Eigen::Vector3f flat = v - lift * h.normal;
-          const float t = std::clamp(flat.dot(h.dir), 0.f, h.length);
-          const float d = (flat - t * h.dir).norm();
-          if (d > 0.5f * (w + f)) continue;
-          const float lo = std::max(d - 0.5f * f, -0.5f * w), hi = std::min(d + 0.5f * f, 0.5f * w);
-          clear *= 1 - std::clamp((hi - lo) / f, 0.f, 1.f);
-        }
-      }
-  (void)tri;
+  for (const int i :
+       cells_[(static_cast<size_t>(c.z()) * grid_size_.y() + c.y()) * grid_size_.x() + c.x()]) {
+    const Hair& h = hairs_[i];
+    const Eigen::Vector3f v = p - h.root;
+    const float lift = v.dot(h.normal);
+    if (std::abs(lift) > kHairLift) continue;
+    // The distance along the skin (the root's tangent plane) to the hair's segment.
+    const Eigen::Vector3f flat = v - lift * h.normal;
+    const float t = std::clamp(flat.dot(h.dir), 0.f, h.length);
+    const float d = (flat - t * h.dir).norm();
+    if (d > 0.5f * (w + f)) continue;
+    const float lo = std::max(d - 0.5f * f, -0.5f * w), hi = std::min(d + 0.5f * f, 0.5f * w);
+    clear *= 1 - std::clamp((hi - lo) / f, 0.f, 1.f);
+  }
+
   return 1 - clear;
 }
 
 float SkinDetail::creaseDarkening(int tri, const Eigen::Vector3f& p, float footprint_mm) const {
-  const int s = triangle_segment_[tri];
   float dark = 0;
-  for (const Joint& j : joints_) {
-    if (s != j.child && s != j.parent) continue;
+  for (const int k : segment_joints_[static_cast<size_t>(triangle_segment_[tri])]) {
+    const Joint& j = joints_[static_cast<size_t>(k)];
     const Eigen::Vector3f l = j.segment_from_world * p;
     if (std::abs(l.x()) > kWrinkleReachMm + 1) continue;
     // The flexor and extensor sides as the skin's deformation has them (skin.cpp).
@@ -208,33 +236,31 @@ float SkinDetail::creaseDarkening(int tri, const Eigen::Vector3f& p, float footp
   return std::min(dark, 0.9f);
 }
 
-float SkinDetail::melaninDensity(int tri, const Eigen::Vector3f& p) const {
-  const float palm = palm_[tri];
-  const float n = 2 * valueNoise(p / 15.f + Eigen::Vector3f::Constant(41.f)) - 1;
-  return static_cast<float>(surface_.melanin) * (n * (1 - 0.5f * palm) - 0.5f * palm);
+float SkinDetail::melaninDensity(int tri, float u, float v) const {
+  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
+  return (1 - u - v) * vertex_melanin_[t[0]] + u * vertex_melanin_[t[1]] +
+         v * vertex_melanin_[t[2]];
 }
 
-float SkinDetail::sebum(int tri, const Eigen::Vector3f& p) const {
-  const float n = valueNoise(p / 9.f + Eigen::Vector3f::Constant(73.f));
-  return static_cast<float>(surface_.sebum) * (0.6f + 0.4f * n) * (1 - 0.5f * palm_[tri]);
+float SkinDetail::sebum(int tri, float u, float v) const {
+  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
+  return (1 - u - v) * vertex_sebum_[t[0]] + u * vertex_sebum_[t[1]] + v * vertex_sebum_[t[2]];
 }
 
-Eigen::Vector3f SkinDetail::albedo(int tri, const Eigen::Vector3f& p, const Eigen::Vector3f& albedo,
-                                   float footprint_mm) const {
-  const float d = melaninDensity(tri, p);
+Eigen::Vector3f SkinDetail::albedo(int tri, float u, float v, const Eigen::Vector3f& p,
+                                   const Eigen::Vector3f& albedo, float footprint_mm) const {
+  const float d = melaninDensity(tri, u, v);
   Eigen::Vector3f a = albedo;
   for (int c = 0; c < 3; ++c)  // RGB here, the absorption BGR
     a[c] *= std::exp(-d * static_cast<float>(surface_.melanin_absorption[2 - c]));
   a *= 1 - creaseDarkening(tri, p, footprint_mm);
-  if (hairy_[tri]) {
-    const float cover =
-        static_cast<float>(surface_.hair_opacity) * hairCoverage(tri, p, footprint_mm);
-    const Eigen::Vector3f hair(static_cast<float>(surface_.hair_rgb[0]),
-                               static_cast<float>(surface_.hair_rgb[1]),
-                               static_cast<float>(surface_.hair_rgb[2]));
-    a = (1 - cover) * a + cover * hair;
-  }
-  return a;
+  const float cover =
+      static_cast<float>(surface_.hair_opacity) * hairCoverage(tri, p, footprint_mm);
+  if (cover == 0) return a;
+  const Eigen::Vector3f hair(static_cast<float>(surface_.hair_rgb[0]),
+                             static_cast<float>(surface_.hair_rgb[1]),
+                             static_cast<float>(surface_.hair_rgb[2]));
+  return (1 - cover) * a + cover * hair;
 }
 
 }  // namespace handscan::sim

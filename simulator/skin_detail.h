@@ -24,22 +24,25 @@ class SkinDetail {
 
   const SkinSurface& surface() const { return surface_; }
 
-  // The albedo (linear RGB) at reference-pose point p of the reference mesh's triangle `tri`,
-  // from the renderer's `albedo` there: melanin, then the creases, then the hairs, each seen
-  // over a pixel whose footprint on the skin is footprint_mm (the hairs and the lines are
-  // averaged over it, so that one ray a pixel does not alias them).
-  Eigen::Vector3f albedo(int tri, const Eigen::Vector3f& p, const Eigen::Vector3f& albedo,
-                         float footprint_mm) const;
-  // The sebum layer's share at p: SkinSurface::sebum · (0.6 … 1), half of it on the palm.
-  float sebum(int tri, const Eigen::Vector3f& p) const;
+  // The albedo (linear RGB) at reference-pose point p of the reference mesh's triangle `tri`
+  // (p = (1 − u − v) a + u b + v c of its corners), from the renderer's `albedo` there:
+  // melanin, then the creases, then the hairs, each seen over a pixel whose footprint on the
+  // skin is footprint_mm (the hairs and the lines are averaged over it, so that one ray a pixel
+  // does not alias them).
+  Eigen::Vector3f albedo(int tri, float u, float v, const Eigen::Vector3f& p,
+                         const Eigen::Vector3f& albedo, float footprint_mm) const;
+  // The sebum layer's share there: SkinSurface::sebum · (0.6 … 1), half of it on the palm.
+  float sebum(int tri, float u, float v) const;
 
   // The parts of albedo(), for tests and for docs/sim.md's figures.
-  // The share of the pixel the hairs cover (before their opacity), in [0, 1].
+  // The share of the pixel the hairs cover (before their opacity), in [0, 1]; 0 off the hairy
+  // skin. A footprint beyond 0.5 mm counts as 0.5 mm.
   float hairCoverage(int tri, const Eigen::Vector3f& p, float footprint_mm) const;
   // The creases' darkening: the albedo is multiplied by 1 − this.
   float creaseDarkening(int tri, const Eigen::Vector3f& p, float footprint_mm) const;
-  // Melanin's optical density (the albedo of channel c is multiplied by exp(−d · absorption_c)).
-  float melaninDensity(int tri, const Eigen::Vector3f& p) const;
+  // Melanin's optical density (the albedo of channel c is multiplied by exp(−d · absorption_c)):
+  // smooth fields, sampled at the vertices and interpolated.
+  float melaninDensity(int tri, float u, float v) const;
   // 0 on the back of the hand … 1 on the palm's side, by the reference normal of `tri`.
   float palm(int tri) const { return palm_[tri]; }
   bool hairy(int tri) const { return hairy_[tri]; }
@@ -61,13 +64,18 @@ class SkinDetail {
   Eigen::Vector3i cellOf(const Eigen::Vector3f& p) const;
 
   SkinSurface surface_;
+  std::vector<Eigen::Vector3i> triangles_;
+  std::vector<float> vertex_melanin_, vertex_sebum_;
   std::vector<int> triangle_segment_;
   std::vector<float> palm_;
   std::vector<bool> hairy_;
   std::vector<Joint> joints_;
+  std::vector<std::vector<int>>
+      segment_joints_;  // per segment, the joints it is child or parent of
   std::vector<Hair> hairs_;
   double hairy_area_mm2_ = 0;
-  // The hairs by the cell of their root (cells as large as the longest hair).
+  // The hairs by the cells they reach (the cells their bounds, grown by kHairReachMm, overlap):
+  // a point looks in its own cell only.
   Eigen::Vector3f grid_origin_ = Eigen::Vector3f::Zero();
   Eigen::Vector3i grid_size_ = Eigen::Vector3i::Zero();
   float cell_mm_ = 1;

@@ -156,12 +156,12 @@ TEST(SkinDetail, MelaninAbsorbsBlueMoreThanRedAndLessOfItIsOnThePalm) {
   for (size_t t = 0; t < mesh.triangles.size(); t += 7) {
     const int tri = static_cast<int>(t);
     const Eigen::Vector3f p = mesh.vertices[mesh.triangles[t][0]];
-    const float m = d.melaninDensity(tri, p);
+    const float m = d.melaninDensity(tri, 0, 0);  // at the triangle's first corner, p
     if (d.palm(tri) > 0.99f) palm += m, ++n_palm;
     if (d.palm(tri) < 0.01f) back += m, ++n_back;
     if (d.hairy(tri) || d.creaseDarkening(tri, p, 0.2f) > 0) continue;
     // Away from hair and creases the albedo is melanin's alone: exp(−d k) per channel.
-    const Eigen::Vector3f a = d.albedo(tri, p, Eigen::Vector3f::Ones(), 0.2f);
+    const Eigen::Vector3f a = d.albedo(tri, 0, 0, p, Eigen::Vector3f::Ones(), 0.2f);
     ASSERT_NEAR(std::log(a[0]), -m * s.melanin_absorption[2], 1e-4);  // red
     ASSERT_NEAR(std::log(a[2]), -m * s.melanin_absorption[0], 1e-4);  // blue
   }
