@@ -133,7 +133,8 @@ def calibrate(args, row, board_clip):
     if not os.path.exists(rig):
         print("effects_table: %s: calibrating from %s" % (row, board_clip), file=sys.stderr,
               flush=True)
-        run_json([args.handscan, "calibrate", board_clip, "--out", rig, "--force", "--json"])
+        run_json([args.handscan, "calibrate", board_clip, "--out", rig, "--projector", "--force",
+                  "--json"])
     with open(os.path.join(out, "rig_calibration.json")) as f:
         record = json.load(f)
     compared = run_json([args.handscan, "calibrate", "compare", rig,
