@@ -92,6 +92,7 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
       count[mesh.triangles[t][k]] += 1;
     }
   vertex_melanin_.resize(mesh.vertices.size());
+  vertex_absorbed_.resize(mesh.vertices.size());
   vertex_sebum_.resize(mesh.vertices.size());
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     const float palm = count[i] > 0 ? vertex_palm[i] / count[i] : 0;
@@ -99,6 +100,9 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
     const float n = 2 * valueNoise(p / 15.f + Eigen::Vector3f::Constant(41.f)) - 1;
     vertex_melanin_[i] =
         static_cast<float>(surface.melanin) * (n * (1 - 0.5f * palm) - 0.5f * palm);
+    for (int c = 0; c < 3; ++c)  // RGB here, the absorption BGR
+      vertex_absorbed_[i][c] =
+          std::exp(-vertex_melanin_[i] * static_cast<float>(surface.melanin_absorption[2 - c]));
     vertex_sebum_[i] = static_cast<float>(surface.sebum) *
                        (0.6f + 0.4f * valueNoise(p / 9.f + Eigen::Vector3f::Constant(73.f))) *
                        (1 - 0.5f * palm);
@@ -249,10 +253,9 @@ float SkinDetail::sebum(int tri, float u, float v) const {
 
 Eigen::Vector3f SkinDetail::albedo(int tri, float u, float v, const Eigen::Vector3f& p,
                                    const Eigen::Vector3f& albedo, float footprint_mm) const {
-  const float d = melaninDensity(tri, u, v);
-  Eigen::Vector3f a = albedo;
-  for (int c = 0; c < 3; ++c)  // RGB here, the absorption BGR
-    a[c] *= std::exp(-d * static_cast<float>(surface_.melanin_absorption[2 - c]));
+  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
+  Eigen::Vector3f a = albedo.cwiseProduct((1 - u - v) * vertex_absorbed_[t[0]] +
+                                          u * vertex_absorbed_[t[1]] + v * vertex_absorbed_[t[2]]);
   a *= 1 - creaseDarkening(tri, p, footprint_mm);
   const float cover =
       static_cast<float>(surface_.hair_opacity) * hairCoverage(tri, p, footprint_mm);

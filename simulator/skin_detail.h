@@ -66,6 +66,7 @@ class SkinDetail {
   SkinSurface surface_;
   std::vector<Eigen::Vector3i> triangles_;
   std::vector<float> vertex_melanin_, vertex_sebum_;
+  std::vector<Eigen::Vector3f> vertex_absorbed_;  // exp(−d · absorption) per channel, RGB
   std::vector<int> triangle_segment_;
   std::vector<float> palm_;
   std::vector<bool> hairy_;
