@@ -40,11 +40,8 @@ class EffectsTable(unittest.TestCase):
         self.assertTrue(os.path.isdir(os.path.join(self.dir.name, "room.processed")))
         with open(os.path.join(self.dir.name, "room", "clip.yaml")) as f:
             self.assertIn("level: 0.03", f.read(), "the room's light was on in its row")
-
-    def test_reuse_keeps_the_clip_and_processes_it_again(self):
-        r = run("--out", self.dir.name, "--rows", "ideal", "--json", *TINY)
-        self.assertEqual(r.returncode, 0, r.stderr)
-        first = json.loads(r.stdout)["rows"][0]
+        # --reuse: the clip kept, processed again.
+        first = doc["rows"][0]
         png = os.path.join(self.dir.name, "ideal", "frames", "pose_0000", "cam_00.png")
         before = os.stat(png).st_mtime_ns
         processed = os.path.join(self.dir.name, "ideal.processed", "accuracy.json")
@@ -66,7 +63,8 @@ class EffectsTable(unittest.TestCase):
         self.assertTrue(lines[2].startswith("| ideal + sensor |"), lines[2])
 
     def test_the_analysis_columns(self):
-        r = run("--out", self.dir.name, "--rows", "ideal", "--analysis", "--json", *TINY)
+        r = run("--out", self.dir.name, "--rows", "ideal", "--analysis", "--survey-poses", "4",
+                "--json", *TINY)
         self.assertEqual(r.returncode, 0, r.stderr)
         row = json.loads(r.stdout)["rows"][0]
         for heading in ("shapes' Chamfer vs --from-truth (mm)",
