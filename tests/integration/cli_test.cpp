@@ -98,6 +98,8 @@ TEST(CommandLine, SimGenerateNamesABadPresetOrEffectAndWritesNothing) {
       {" --disable ''", "--disable: unknown effect ''"},
       {" --target charuco --effects scatter",
        "--target charuco: 'scatter' does not apply to a calibration board"},
+      {" --target charuco --effects surface",
+       "--target charuco: 'surface' does not apply to a calibration board"},
   };
   for (const auto& c : cases) {
     const Outcome r = run(kTool + " sim generate" + out + c.args);
@@ -241,7 +243,7 @@ TEST(CommandLine, SimGenerateRecordsItsPresetAndACalibrationClipTheBoardsModels)
   const YAML::Node h = YAML::LoadFile((hand / "clip.yaml").string());
   EXPECT_EQ(h["preset"].as<std::string>(), "realistic");
   for (const char* m :
-       {"lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation"})
+       {"lens", "scatter", "sensor", "projection", "room", "motion_blur", "deformation", "surface"})
     EXPECT_TRUE(h["models"][m].IsMap()) << m;
   const std::string charuco =
       " sim generate --target charuco --cameras 2 --width 320 --height 240 "
@@ -250,7 +252,7 @@ TEST(CommandLine, SimGenerateRecordsItsPresetAndACalibrationClipTheBoardsModels)
   const YAML::Node b = YAML::LoadFile((board / "clip.yaml").string());
   for (const char* m : {"lens", "sensor", "projection"})
     EXPECT_TRUE(b["models"][m].IsMap()) << m;
-  for (const char* m : {"scatter", "room", "motion_blur", "deformation"})
+  for (const char* m : {"scatter", "room", "motion_blur", "deformation", "surface"})
     EXPECT_TRUE(b["models"][m].IsNull()) << m << ": not a board's";
   ASSERT_EQ(run(kTool + charuco + plain.string()).status, 0);
   const YAML::Node c = YAML::LoadFile((plain / "clip.yaml").string());
