@@ -242,7 +242,7 @@ def main(argv):
                                                           " ".join(ROWS)))
     for name in ("poses", "cameras", "width", "height", "survey_poses"):
         if getattr(args, name) < 1:
-            p.error("--%s: must be positive, got %d" % (name, getattr(args, name)))
+            p.error("--%s: must be positive, got %d" % (name.replace("_", "-"), getattr(args, name)))
     os.makedirs(args.out, exist_ok=True)
     results = []
     for i, row in enumerate(rows):
