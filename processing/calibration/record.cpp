@@ -197,18 +197,25 @@ fs::path writeCalibratedRig(const CalibrationResult& r, const PinholeModel& proj
 }
 
 std::map<std::string, CameraSigma> readCameraSigmas(const fs::path& rig_yaml) {
-  cv::FileStorage f(rig_yaml.string(), cv::FileStorage::READ);
-  if (!f.isOpened()) throw std::runtime_error(rig_yaml.string() + ": cannot read");
   std::map<std::string, CameraSigma> out;
-  const cv::FileNode cams = f["calibration"]["cameras"];
-  if (!cams.isSeq()) return out;
-  for (const auto& c : cams) {
-    const std::string name = c["name"].isString() ? std::string(c["name"]) : "";
-    CameraSigma s;
-    s.center_mm = c["sigma_center_mm"].isReal() ? static_cast<double>(c["sigma_center_mm"]) : -1;
-    s.rotation_deg =
-        c["sigma_rotation_deg"].isReal() ? static_cast<double>(c["sigma_rotation_deg"]) : -1;
-    if (!name.empty() && s.center_mm > 0 && s.rotation_deg > 0) out[name] = s;
+  try {
+    cv::FileStorage f(rig_yaml.string(), cv::FileStorage::READ);
+    if (!f.isOpened()) throw std::runtime_error(rig_yaml.string() + ": cannot read");
+    const cv::FileNode record = f["calibration"];
+    if (!record.isMap()) return out;
+    const cv::FileNode cams = record["cameras"];
+    if (!cams.isSeq()) return out;
+    for (const auto& c : cams) {
+      if (!c.isMap() || !c["name"].isString()) continue;  // not a camera's entry
+      const std::string name = c["name"];
+      CameraSigma s;
+      s.center_mm = c["sigma_center_mm"].isReal() ? static_cast<double>(c["sigma_center_mm"]) : -1;
+      s.rotation_deg =
+          c["sigma_rotation_deg"].isReal() ? static_cast<double>(c["sigma_rotation_deg"]) : -1;
+      if (!name.empty() && s.center_mm > 0 && s.rotation_deg > 0) out[name] = s;
+    }
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(rig_yaml.string() + ": cannot read its calibration record: " + e.msg);
   }
   return out;
 }

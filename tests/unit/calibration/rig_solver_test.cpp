@@ -6,12 +6,15 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <random>
 
+#include "processing/calibration/record.h"
 #include "processing/calibration/rig_compare.h"
 #include "simulator/calibration_clip.h"
 #include "simulator/rig_layout.h"
 #include "tests/support/opencv_projection.h"
+#include "tests/support/temp_dir.h"
 
 namespace handscan::calib {
 namespace {
@@ -192,6 +195,39 @@ TEST(RigSolver, TableBoardUnseenIsAnError) {
   } catch (const std::invalid_argument& e) {
     EXPECT_THAT(e.what(), HasSubstr("table frame set 0"));
   }
+}
+
+// The record's σ, read back for `calibrate compare`: a rig.yaml without the record, or with a
+// damaged one, gives none and no error; a camera's entry without positive σ is left out.
+TEST(CalibrationRecord, TheCamerasSigmasAreReadBackAndADamagedRecordGivesNone) {
+  const testing::TempDir dir("handscan_sigma_record");
+  auto write = [&](const std::string& name, const std::string& record) {
+    RigCalibration rig;
+    CameraCalibration c;
+    c.name = "cam_00";
+    c.width = 64;
+    c.height = 48;
+    rig.cameras.push_back(c);
+    const std::filesystem::path p = dir / name;
+    saveRig(rig, p);
+    std::ofstream(p, std::ios::app) << record;
+    return p;
+  };
+  const auto good = readCameraSigmas(
+      write("good.yaml",
+            "calibration:\n   cameras:\n      - { name: cam_00, sigma_center_mm: 0.05, "
+            "sigma_rotation_deg: 0.01 }\n      - { name: cam_01, sigma_center_mm: -1, "
+            "sigma_rotation_deg: 0.01 }\n"));
+  ASSERT_EQ(good.size(), 1u) << "cam_01's σ is not positive";
+  EXPECT_DOUBLE_EQ(good.at("cam_00").center_mm, 0.05);
+  EXPECT_DOUBLE_EQ(good.at("cam_00").rotation_deg, 0.01);
+  EXPECT_TRUE(readCameraSigmas(write("none.yaml", "")).empty());
+  EXPECT_TRUE(readCameraSigmas(write("scalar.yaml", "calibration: 5\n")).empty());
+  EXPECT_TRUE(readCameraSigmas(write("mixed.yaml",
+                                     "calibration:\n   cameras:\n      - 7\n      - { name: "
+                                     "cam_00, sigma_center_mm: abc }\n"))
+                  .empty());
+  EXPECT_THROW(readCameraSigmas(dir / "missing.yaml"), std::runtime_error);
 }
 
 }  // namespace
