@@ -123,8 +123,7 @@ std::vector<SegmentTruthScore> scoreAgainstTruth(const Analysis& a, const Study&
   std::vector<float> along(a.points * n, std::nanf(""));
   for (size_t j = 0; j < n; ++j) {
     const StudyPose& pose = study.poses.at(a.first_pose + j);
-    const fs::path ply =
-        clip / "truth" / "surface" / (poseDir(static_cast<int>(pose.seq)) + ".ply");
+    const fs::path ply = truthSurfacePath(clip, static_cast<int>(pose.seq));
     std::vector<std::vector<float>> props;
     TriangleMesh mesh;
     try {

@@ -106,6 +106,10 @@ fs::path truthLitPath(const fs::path& clip, int pose, const std::string& camera)
   return clip / "truth" / "lit" / poseDir(pose) / (camera + ".png");
 }
 
+fs::path truthSurfacePath(const fs::path& clip, int pose) {
+  return clip / "truth" / "surface" / (poseDir(pose) + ".ply");
+}
+
 void MarkerTruthScore::add(int k, const MarkerFrame& r, const std::vector<cv::Mat>& imgs) {
   const auto& segs = model_.segments();
   ++sets_;

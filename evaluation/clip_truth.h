@@ -34,6 +34,8 @@ std::filesystem::path truthDepthPath(const std::filesystem::path& clip, int pose
                                      const std::string& camera);
 std::filesystem::path truthLitPath(const std::filesystem::path& clip, int pose,
                                    const std::string& camera);
+// truth/surface/pose_NNNN.ply: the deformed skin of pose `pose`.
+std::filesystem::path truthSurfacePath(const std::filesystem::path& clip, int pose);
 
 struct MarkerTruthSummary {
   double marker_rms_mm = 0, marker_max_mm = 0;  // labelled points against their truth marker

@@ -3,12 +3,11 @@
 #include <chrono>
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
-#include <unordered_map>
 
 #include "core/mesh.h"
 #include "core/npy.h"
 #include "evaluation/clip_truth.h"
-#include "processing/analysis/ppp.h"
+#include "processing/analysis/deformation.h"
 #include "processing/oneshot/cross_check.h"
 
 namespace handscan::sim {
@@ -144,42 +143,14 @@ void OneshotEvaluation::compare(int k, size_t camera, const CameraCalibration& c
 }
 
 void OneshotEvaluation::completeness(int pose, const TriangleMesh& fused) {
-  char name[32];
-  std::snprintf(name, sizeof name, "pose_%04d.ply", pose);
-  const fs::path ply = truth_clip_ / "truth" / "surface" / name;
+  const fs::path ply = truthSurfacePath(truth_clip_, pose);
   if (!fs::exists(ply)) return;
   const TriangleMesh skin = readPly(ply);
-  // The fused triangles by the cells (2 mm) their bounds overlap.
-  constexpr double kCell = 2 * kCoveredMm;
-  std::unordered_map<uint64_t, std::vector<int>> cells;
-  for (size_t t = 0; t < fused.triangles.size(); ++t) {
-    Eigen::AlignedBox3d box;
-    for (int k = 0; k < 3; ++k)
-      box.extend(fused.vertices[fused.triangles[t][k]].cast<double>());
-    const Eigen::Vector3i lo = cellOf(box.min(), kCell), hi = cellOf(box.max(), kCell);
-    for (int z = lo.z(); z <= hi.z(); ++z)
-      for (int y = lo.y(); y <= hi.y(); ++y)
-        for (int x = lo.x(); x <= hi.x(); ++x)
-          cells[cellKey(Eigen::Vector3i(x, y, z))].push_back(static_cast<int>(t));
-  }
-  auto covered = [&](const Eigen::Vector3d& p) {
-    const Eigen::Vector3i lo = cellOf(p - Eigen::Vector3d::Constant(kCoveredMm), kCell),
-                          hi = cellOf(p + Eigen::Vector3d::Constant(kCoveredMm), kCell);
-    for (int z = lo.z(); z <= hi.z(); ++z)
-      for (int y = lo.y(); y <= hi.y(); ++y)
-        for (int x = lo.x(); x <= hi.x(); ++x) {
-          const auto it = cells.find(cellKey(Eigen::Vector3i(x, y, z)));
-          if (it == cells.end()) continue;
-          for (const int t : it->second) {
-            const auto& tri = fused.triangles[t];
-            if (pointTriangleDistance(p, fused.vertices[tri[0]].cast<double>(),
-                                      fused.vertices[tri[1]].cast<double>(),
-                                      fused.vertices[tri[2]].cast<double>()) <= kCoveredMm)
-              return true;
-          }
-        }
-    return false;
-  };
+  // Each skin vertex's distance to the fused mesh, where within kCoveredMm (NaN beyond).
+  std::vector<float> distance(skin.vertices.size(), std::nanf(""));
+  if (!fused.triangles.empty())
+    measureDeformation(ObservedSurface(fused), skin.vertices, static_cast<float>(kCoveredMm),
+                       distance.data(), nullptr);
   // A vertex is seen lit by a view when its depth there is the truth's (within 0.5 mm: not
   // hidden) and the truth's lit mask says the projector reaches it.
   auto seenLit = [&](const Eigen::Vector3d& p) {
@@ -196,12 +167,11 @@ void OneshotEvaluation::completeness(int pose, const TriangleMesh& fused) {
     }
     return false;
   };
-  for (const auto& vertex : skin.vertices) {
-    const Eigen::Vector3d p = vertex.cast<double>();
-    const bool c = covered(p);
+  for (size_t i = 0; i < skin.vertices.size(); ++i) {
+    const bool c = std::isfinite(distance[i]);
     ++skin_vertices_;
     covered_ += c;
-    if (seenLit(p)) {
+    if (seenLit(skin.vertices[i].cast<double>())) {
       ++seen_;
       seen_covered_ += c;
     }

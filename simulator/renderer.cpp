@@ -281,8 +281,12 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
           moved = (bw * m.vertex_motion[tri[0]] + bu * m.vertex_motion[tri[1]] +
                    bv * m.vertex_motion[tri[2]])
                       .cast<double>();
+        // Where the texture is looked up: the point in the reference pose.
         const Eigen::Vector3f ref =
-            bw * m.reference[tri[0]] + bu * m.reference[tri[1]] + bv * m.reference[tri[2]];
+            fx.albedo_variation || detail
+                ? Eigen::Vector3f(bw * m.reference[tri[0]] + bu * m.reference[tri[1]] +
+                                  bv * m.reference[tri[2]])
+                : Eigen::Vector3f::Zero();
         if (fx.albedo_variation) {
           const float v = 0.65f * valueNoise(ref / 7.f) +
                           0.35f * valueNoise(ref / 2.3f + Eigen::Vector3f::Constant(17.f));
@@ -351,8 +355,8 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
       } else {
         rgb = cast(uv->x(), pc.z());
       }
-      double e = kProjectorPower * std::pow(m.projector_distance / dist, 2);
-      if (fx.foreshortening) e *= cos_i;
+      const double irradiance = kProjectorPower * std::pow(m.projector_distance / dist, 2);
+      const double e = fx.foreshortening ? irradiance * cos_i : irradiance;
       const Eigen::Vector3f l =
           static_cast<float>(e) * reflect.cwiseProduct(Eigen::Vector3f(rgb[0], rgb[1], rgb[2]));
       prow[x] = cv::Vec3f(l.z(), l.y(), l.x());
@@ -362,8 +366,7 @@ RenderedView SceneRenderer::render(const PinholeModel& camera, const RenderOptio
                                                surface->film_roughness, surface->film_index)
                                 : sebum * specularTerm(n.cast<double>(), to_light / dist, -dir,
                                                        surface->roughness, surface->sebum_index);
-        const float g =
-            static_cast<float>(kProjectorPower * std::pow(m.projector_distance / dist, 2) * spec);
+        const auto g = static_cast<float>(irradiance * spec);
         grow[x] = cv::Vec3f(g * rgb[2], g * rgb[1], g * rgb[0]);
       }
     }

@@ -15,12 +15,27 @@ constexpr double kWrinkleWavelength = 4.0;  // mm, folds on the extensor side
 constexpr double kSkinBlend = 4.0;          // mm, widest distance-rule skinning blend
 constexpr double kJointBand = 3.0;          // mm, half width of the axial skinning band
 
+}  // namespace
+
 double smoothstep(double e0, double e1, double x) {
   const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
   return t * t * (3 - 2 * t);
 }
 
-}  // namespace
+JointSides jointSides(const SegmentGeometry& child, const Eigen::Vector3d& l) {
+  JointSides j;
+  double side;
+  if (child.shape == ShapeType::kCone) {
+    const double rho = std::hypot(l.y(), l.z());
+    j.lateral = 1 - smoothstep(1.3 * child.half_thickness, 2.0 * child.half_thickness, rho);
+    side = l.z() / std::max(rho, 1e-9);
+  } else {
+    side = std::clamp(l.z() / child.half_thickness, -1.0, 1.0);
+  }
+  j.flexor = smoothstep(0.1, 0.7, -side);
+  j.extensor = smoothstep(0.1, 0.7, side);
+  return j;
+}
 
 double voxelForDetail(int level) {
   switch (level) {
@@ -105,18 +120,10 @@ void SkinModel::jointTermsAt(const Eigen::Vector3d& x, int primary, int vertex,
     const double R = child.joint_support;
     if (std::abs(l.x()) >= R) continue;
     const double g = std::pow(1 - (l.x() / R) * (l.x() / R), 2);
-    double lateral = 1, side;
-    if (child.shape == ShapeType::kCone) {
-      const double rho = std::hypot(l.y(), l.z());
-      lateral = 1 - smoothstep(1.3 * child.half_thickness, 2.0 * child.half_thickness, rho);
-      side = l.z() / std::max(rho, 1e-9);
-    } else {
-      side = std::clamp(l.z() / child.half_thickness, -1.0, 1.0);
-    }
-    const double flexor = smoothstep(0.1, 0.7, -side);
+    const JointSides js = jointSides(child, l);
     const double extensor =
-        smoothstep(0.1, 0.7, side) * (0.6 + 0.4 * std::cos(2 * M_PI * l.x() / kWrinkleWavelength));
-    const double b = g * lateral * (child.bulge * flexor - child.fold * extensor);
+        js.extensor * (0.6 + 0.4 * std::cos(2 * M_PI * l.x() / kWrinkleWavelength));
+    const double b = g * js.lateral * (child.bulge * js.flexor - child.fold * extensor);
     if (std::abs(b) > 1e-6) out.push_back({vertex, static_cast<int>(c), static_cast<float>(b)});
   }
 }

@@ -27,6 +27,19 @@ struct SkinOptions {
 // Detail levels 1..4 → voxel size (mm): 1.5, 1.0, 0.7, 0.5.
 double voxelForDetail(int level);
 
+// 0 below e0, 1 above e1, Hermite's smooth step between.
+double smoothstep(double e0, double e1, double x);
+
+// Where a point lies about the joint of segment `child` (the point in the child's reference
+// frame, mm): `lateral` 1 within 1.3 half thicknesses of a cone's axis, falling to 0 at 2 (1 on
+// a box); `flexor` and `extensor` how far it is on the palm's and on the back's side (a smooth
+// step over 0.1–0.7 of the side). The skin bulges and folds there (docs/sim.md), and the surface
+// model draws its creases and wrinkles there (skin_detail.h).
+struct JointSides {
+  double lateral = 1, flexor = 0, extensor = 0;
+};
+JointSides jointSides(const SegmentGeometry& child, const Eigen::Vector3d& local);
+
 struct SimMarker {
   int segment = -1;
   std::string name;                    // e.g. "M2_3"

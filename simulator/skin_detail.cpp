@@ -16,11 +16,6 @@ float hash3(int x, int y, int z) {
   return static_cast<float>(h & 0xffffff) / static_cast<float>(0xffffff);
 }
 
-float smoothstep(float e0, float e1, float x) {
-  const float t = std::clamp((x - e0) / (e1 - e0), 0.f, 1.f);
-  return t * t * (3 - 2 * t);
-}
-
 // The back of the hand and the proximal phalanges carry hair: the wrist, the palm's two
 // segments, each finger's proximal phalanx (`?3`) and the thumb's (T2).
 bool hairySegment(const std::string& name) {
@@ -79,7 +74,7 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
     triangle_segment_[t] = s;
     const Eigen::Vector3f dorsal = segs[s].reference.linear().col(2).cast<float>();
     const float up = normal[t].dot(dorsal);
-    palm_[t] = smoothstep(0.1f, 0.6f, -up);
+    palm_[t] = static_cast<float>(smoothstep(0.1, 0.6, -up));
     hairy_[t] = hairySegment(segs[s].name) && up > 0.25f;
   }
   // Melanin and sebum at the vertices: smooth noise (15 and 9 mm), less melanin and half the
@@ -109,18 +104,12 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
   }
   for (size_t c = 0; c < segs.size(); ++c) {
     if (segs[c].parent < 0 || segs[c].flex_max <= 0) continue;
-    Joint j;
-    j.segment_from_world = segs[c].reference.inverse().cast<float>();
-    j.child = static_cast<int>(c);
-    j.parent = segs[c].parent;
-    j.half_thickness = static_cast<float>(segs[c].half_thickness);
-    j.cone = segs[c].shape == ShapeType::kCone;
-    joints_.push_back(j);
+    joints_.push_back({segs[c], segs[c].reference.inverse(), static_cast<int>(c)});
   }
   segment_joints_.resize(segs.size());
   for (size_t k = 0; k < joints_.size(); ++k) {
     segment_joints_[static_cast<size_t>(joints_[k].child)].push_back(static_cast<int>(k));
-    segment_joints_[static_cast<size_t>(joints_[k].parent)].push_back(static_cast<int>(k));
+    segment_joints_[static_cast<size_t>(joints_[k].geometry.parent)].push_back(static_cast<int>(k));
   }
 
   // The hairs: Poisson roots over the hairy triangles' area, each lying along its segment's
@@ -151,13 +140,12 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
       hairs_.push_back(h);
     }
   }
-  cell_mm_ = kHairCellMm;
   Eigen::AlignedBox3f box;
   for (const auto& v : mesh.vertices)
     box.extend(v);
   const Eigen::Vector3f reach = Eigen::Vector3f::Constant(kHairReachMm);
-  grid_origin_ = box.min() - reach - Eigen::Vector3f::Constant(cell_mm_);
-  grid_size_ = ((box.max() + reach - grid_origin_) / cell_mm_).array().floor().cast<int>() + 2;
+  grid_origin_ = box.min() - reach - Eigen::Vector3f::Constant(kHairCellMm);
+  grid_size_ = ((box.max() + reach - grid_origin_) / kHairCellMm).array().floor().cast<int>() + 2;
   cells_.resize(static_cast<size_t>(grid_size_.prod()));
   for (size_t i = 0; i < hairs_.size(); ++i) {
     const Hair& h = hairs_[i];
@@ -167,14 +155,23 @@ SkinDetail::SkinDetail(const SkinModel& skin, const SkinSurface& surface) : surf
     for (int z = lo.z(); z <= hi.z(); ++z)
       for (int y = lo.y(); y <= hi.y(); ++y)
         for (int x = lo.x(); x <= hi.x(); ++x)
-          cells_[(static_cast<size_t>(z) * grid_size_.y() + y) * grid_size_.x() + x].push_back(
-              static_cast<int>(i));
+          cells_[cellIndex({x, y, z})].push_back(static_cast<int>(i));
   }
 }
 
 Eigen::Vector3i SkinDetail::cellOf(const Eigen::Vector3f& p) const {
-  const Eigen::Vector3i c = ((p - grid_origin_) / cell_mm_).array().floor().cast<int>();
+  const Eigen::Vector3i c = ((p - grid_origin_) / kHairCellMm).array().floor().cast<int>();
   return c.cwiseMax(0).cwiseMin(grid_size_ - Eigen::Vector3i::Ones());
+}
+
+size_t SkinDetail::cellIndex(const Eigen::Vector3i& c) const {
+  return (static_cast<size_t>(c.z()) * grid_size_.y() + c.y()) * grid_size_.x() + c.x();
+}
+
+template <class T>
+T SkinDetail::interpolate(const std::vector<T>& at_vertices, int tri, float u, float v) const {
+  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
+  return (1 - u - v) * at_vertices[t[0]] + u * at_vertices[t[1]] + v * at_vertices[t[2]];
 }
 
 double SkinDetail::meanHairLengthMm() const {
@@ -188,10 +185,8 @@ float SkinDetail::hairCoverage(int tri, const Eigen::Vector3f& p, float footprin
   if (!hairy_[tri] || hairs_.empty() || surface_.hair_width_mm <= 0) return 0;
   const float w = static_cast<float>(surface_.hair_width_mm);
   const float f = std::clamp(footprint_mm, 1e-3f, kMaxFootprintMm);
-  const Eigen::Vector3i c = cellOf(p);
   float clear = 1;  // the share of the pixel no hair covers
-  for (const int i :
-       cells_[(static_cast<size_t>(c.z()) * grid_size_.y() + c.y()) * grid_size_.x() + c.x()]) {
+  for (const int i : cells_[cellIndex(cellOf(p))]) {
     const Hair& h = hairs_[i];
     const Eigen::Vector3f v = p - h.root;
     const float lift = v.dot(h.normal);
@@ -212,19 +207,12 @@ float SkinDetail::creaseDarkening(int tri, const Eigen::Vector3f& p, float footp
   float dark = 0;
   for (const int k : segment_joints_[static_cast<size_t>(triangle_segment_[tri])]) {
     const Joint& j = joints_[static_cast<size_t>(k)];
-    const Eigen::Vector3f l = j.segment_from_world * p;
+    const Eigen::Vector3f l = (j.segment_from_world * p.cast<double>()).cast<float>();
     if (std::abs(l.x()) > kWrinkleReachMm + 1) continue;
-    // The flexor and extensor sides as the skin's deformation has them (skin.cpp).
-    float lateral = 1, side;
-    if (j.cone) {
-      const float rho = std::hypot(l.y(), l.z());
-      lateral = 1 - smoothstep(1.3f * j.half_thickness, 2.0f * j.half_thickness, rho);
-      side = l.z() / std::max(rho, 1e-6f);
-    } else {
-      side = std::clamp(l.z() / j.half_thickness, -1.f, 1.f);
-    }
-    const float flexor = smoothstep(0.1f, 0.7f, -side) * lateral;
-    const float extensor = smoothstep(0.1f, 0.7f, side) * lateral;
+    // The flexor and extensor sides as the skin's deformation has them.
+    const JointSides sides = jointSides(j.geometry, l.cast<double>());
+    const auto flexor = static_cast<float>(sides.flexor * sides.lateral);
+    const auto extensor = static_cast<float>(sides.extensor * sides.lateral);
     const float width = static_cast<float>(surface_.crease_width_mm);
     if (flexor > 0)
       dark += static_cast<float>(surface_.crease_depth) * flexor *
@@ -241,21 +229,16 @@ float SkinDetail::creaseDarkening(int tri, const Eigen::Vector3f& p, float footp
 }
 
 float SkinDetail::melaninDensity(int tri, float u, float v) const {
-  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
-  return (1 - u - v) * vertex_melanin_[t[0]] + u * vertex_melanin_[t[1]] +
-         v * vertex_melanin_[t[2]];
+  return interpolate(vertex_melanin_, tri, u, v);
 }
 
 float SkinDetail::sebum(int tri, float u, float v) const {
-  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
-  return (1 - u - v) * vertex_sebum_[t[0]] + u * vertex_sebum_[t[1]] + v * vertex_sebum_[t[2]];
+  return interpolate(vertex_sebum_, tri, u, v);
 }
 
 Eigen::Vector3f SkinDetail::albedo(int tri, float u, float v, const Eigen::Vector3f& p,
                                    const Eigen::Vector3f& albedo, float footprint_mm) const {
-  const Eigen::Vector3i& t = triangles_[static_cast<size_t>(tri)];
-  Eigen::Vector3f a = albedo.cwiseProduct((1 - u - v) * vertex_absorbed_[t[0]] +
-                                          u * vertex_absorbed_[t[1]] + v * vertex_absorbed_[t[2]]);
+  Eigen::Vector3f a = albedo.cwiseProduct(interpolate(vertex_absorbed_, tri, u, v));
   a *= 1 - creaseDarkening(tri, p, footprint_mm);
   const float cover =
       static_cast<float>(surface_.hair_opacity) * hairCoverage(tri, p, footprint_mm);

@@ -56,12 +56,15 @@ class SkinDetail {
     float length;
   };
   struct Joint {
-    Eigen::Isometry3f segment_from_world;  // the child segment's frame, reference pose
-    int child = -1, parent = -1;
-    float half_thickness = 0;
-    bool cone = false;
+    SegmentGeometry geometry;              // the child segment's
+    Eigen::Isometry3d segment_from_world;  // its frame, reference pose
+    int child = -1;
   };
   Eigen::Vector3i cellOf(const Eigen::Vector3f& p) const;
+  size_t cellIndex(const Eigen::Vector3i& cell) const;
+  // A per-vertex value at (u, v) of triangle `tri`.
+  template <class T>
+  T interpolate(const std::vector<T>& at_vertices, int tri, float u, float v) const;
 
   SkinSurface surface_;
   std::vector<Eigen::Vector3i> triangles_;
@@ -79,7 +82,6 @@ class SkinDetail {
   // a point looks in its own cell only.
   Eigen::Vector3f grid_origin_ = Eigen::Vector3f::Zero();
   Eigen::Vector3i grid_size_ = Eigen::Vector3i::Zero();
-  float cell_mm_ = 1;
   std::vector<std::vector<int>> cells_;
 };
 

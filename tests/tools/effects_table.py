@@ -35,6 +35,7 @@ the analyses run again, for a new pipeline on the same clips.
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -114,16 +115,16 @@ def generate(args, clip, options):
     return gen
 
 
+def process(args, clip, rig):
+    """`handscan process --json` of clip into <clip>.processed, on `rig` when given."""
+    return run_json([args.handscan, "process", clip, "--out", clip + ".processed", "--force",
+                     "--json"] + (["--rig", rig] if rig else []))
+
+
 def row_options(row):
     if row in ("ideal", "realistic"):
         return ["--preset", row]
     return ["--preset", "ideal", "--effects", row]
-
-
-def median(values):
-    v = sorted(values)
-    n = len(v)
-    return None if n == 0 else (v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2]))
 
 
 def calibrate(args, row, board_clip):
@@ -146,11 +147,9 @@ def measure_analysis(args, row, rig):
     clip = os.path.join(args.out, row + ".survey")
     generate(args, clip, ["--poses", str(args.survey_poses), "--detail", "1", "--motion",
                           "survey"] + row_options(row))
-    processed = clip + ".processed"
-    run_json([args.handscan, "process", clip, "--out", processed, "--force", "--json"]
-             + (["--rig", rig] if rig else []))
-    measured = run_json([args.handscan, "analyze", processed, "--out", clip + ".measured",
-                         "--force", "--no-report", "--json"])
+    process(args, clip, rig)
+    measured = run_json([args.handscan, "analyze", clip + ".processed", "--out",
+                         clip + ".measured", "--force", "--no-report", "--json"])
     run_json([args.handscan, "analyze", clip, "--from-truth", "--out", clip + ".truth", "--force",
               "--no-report", "--json"])
     compared = run_json([args.handscan, "analyze", "compare", clip + ".measured", clip + ".truth",
@@ -162,8 +161,8 @@ def measure_analysis(args, row, rig):
             r.append(o["correlation"])
             mae.append(o["mae_mm"])
     return {"chamfer_mm": figure(compared, "chamfer_mm"), "mae_mm": figure(compared, "mae_mm"),
-            "one_sided_r": "%.2f, %.2f" % (median(r), min(r)) if r else None,
-            "one_sided_mae": "%.2f, %.2f" % (median(mae), max(mae)) if mae else None}
+            "one_sided_r": "%.2f, %.2f" % (statistics.median(r), min(r)) if r else None,
+            "one_sided_mae": "%.2f, %.2f" % (statistics.median(mae), max(mae)) if mae else None}
 
 
 def measure(args, row):
@@ -175,8 +174,7 @@ def measure(args, row):
         result.update(figures)
         result["rig"] = rig
     gen = generate(args, clip, ["--poses", str(args.poses)] + row_options(row))
-    proc = run_json([args.handscan, "process", clip, "--out", clip + ".processed", "--force",
-                     "--json"] + (["--rig", rig] if rig else []))
+    proc = process(args, clip, rig)
     frames = args.poses * args.cameras
     result["render_ms_per_frame"] = 1000 * gen["seconds"] / frames
     for heading, get, _ in COLUMNS:
@@ -241,8 +239,9 @@ def main(argv):
         p.error("--rows: unknown row %r (one of: %s)" % (unknown[0] if unknown else "",
                                                           " ".join(ROWS)))
     for name in ("poses", "cameras", "width", "height", "survey_poses"):
-        if getattr(args, name) < 1:
-            p.error("--%s: must be positive, got %d" % (name.replace("_", "-"), getattr(args, name)))
+        value = getattr(args, name)
+        if value < 1:
+            p.error("--%s: must be positive, got %d" % (name.replace("_", "-"), value))
     os.makedirs(args.out, exist_ok=True)
     results = []
     for i, row in enumerate(rows):

@@ -74,22 +74,16 @@ class EffectsTable(unittest.TestCase):
         self.assertTrue(os.path.isdir(os.path.join(self.dir.name, "ideal.survey.truth")))
 
     def test_a_wrong_row_or_size_is_named(self):
-        r = run("--out", self.dir.name, "--rows", "ideal,fog")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--rows: unknown row 'fog'", r.stderr)
-        r = run("--out", self.dir.name, "--poses", "0")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--poses: must be positive, got 0", r.stderr)
-        r = run("--out", self.dir.name, "--survey-poses", "-2")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--survey-poses: must be positive, got -2", r.stderr)
-        r = run("--out", self.dir.name, "--calibration", "realistic")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--calibration: expected ROW=CLIP", r.stderr)
-        r = run("--out", self.dir.name, "--calibration", "realistic=" + self.dir.name + "/none")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--calibration: expected ROW=CLIP", r.stderr)
-
+        for args, message in (
+                (("--rows", "ideal,fog"), "--rows: unknown row 'fog'"),
+                (("--poses", "0"), "--poses: must be positive, got 0"),
+                (("--survey-poses", "-2"), "--survey-poses: must be positive, got -2"),
+                (("--calibration", "realistic"), "--calibration: expected ROW=CLIP"),
+                (("--calibration", "realistic=" + self.dir.name + "/none"),
+                 "--calibration: expected ROW=CLIP")):
+            r = run("--out", self.dir.name, *args)
+            self.assertEqual(r.returncode, 2, args)
+            self.assertIn(message, r.stderr, args)
 
 if __name__ == "__main__":
     unittest.main()
