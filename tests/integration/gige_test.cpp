@@ -289,6 +289,12 @@ TEST_F(GigE, StockFakeCameraProcessesWithSoftwareTrigger) {
 // Binomial(packets sent, ratio), every frame that did not complete is counted under exactly one
 // cause, and the complete ones are Binomial(frames, (1 - ratio)^packets per frame). The stock
 // camera answers no resend request, so what Aravis asks for again never comes.
+//
+// What the camera sent is what its own log says it sent ("Send frame", at -d stream-thread),
+// not the pulses: it keeps a software trigger in one register that it polls every 40 ms, so
+// two triggers that come while it is held off the CPU give one frame. A loaded fresh clone's
+// make test saw 198 and 199 of 200 frames that way; which side lost them could not be told
+// until the camera said what it sent.
 TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   const auto addrs = sim::loopbackAddresses("127.0.0.40", 2);
   if (!addresses(addrs)) GTEST_SKIP() << reason_;
@@ -297,7 +303,8 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   std::vector<pid_t> cams;
   for (size_t i = 0; i < addrs.size(); ++i)
     cams.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
-                          std::to_string(static_cast<int>(ratios[i] * 1000))},
+                          std::to_string(static_cast<int>(ratios[i] * 1000)), "-d",
+                          "stream-thread"},
                          dir_ / ("lossy" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg = softwareTriggered(addrs, "lossy_");
@@ -321,10 +328,8 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   s.start(spec);
   s.waitTriggers(40000);
   s.stop();
-  // The cameras end before the counters are read, as since this test was written: read while
-  // they still ran, a fresh clone's loaded make test twice counted 198 of the 1 % camera's 200
-  // frames (the cause not found). The rig, closed after them, then waits out Aravis's
-  // timeouts (8 s).
+  // The cameras end before the counters and their logs are read. The rig, closed after them,
+  // then waits out Aravis's timeouts (8 s).
   for (pid_t p : cams)
     terminate(p);
   const uint64_t pulses = s.counts().pulses;
@@ -333,17 +338,26 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
     const double p = ratios[i];
     const CameraCounts k = read(rig->cameras[i]->counters());
     const uint64_t began = k.completed + k.framesLost();
-    const double sent = static_cast<double>(pulses * kPacketsPerFrame);
+    uint64_t frames = 0;  // what the camera says it sent
+    std::ifstream log(dir_ / ("lossy" + std::to_string(i) + ".log"));
+    for (std::string line; std::getline(log, line);)
+      frames += line.find("Send frame") != std::string::npos;
+    std::printf("%.0f%% camera: %llu pulses, %llu frames sent\n", 100 * ratios[i],
+                static_cast<unsigned long long>(pulses), static_cast<unsigned long long>(frames));
+    EXPECT_LE(frames, pulses);
+    // A trigger merged now and then; a camera that stopped answering them is another matter.
+    EXPECT_GE(frames, pulses * 95 / 100) << "the camera answered too few triggers";
+    const double sent = static_cast<double>(frames * kPacketsPerFrame);
     // Four standard deviations either side: a false alarm about once in 16,000 runs.
     const double mean = sent * p, sd = std::sqrt(sent * p * (1 - p));
     const double q = std::pow(1 - p, static_cast<double>(kPacketsPerFrame));
-    const double whole = static_cast<double>(pulses) * q,
-                 whole_sd = std::sqrt(static_cast<double>(pulses) * q * (1 - q));
+    const double whole = static_cast<double>(frames) * q,
+                 whole_sd = std::sqrt(static_cast<double>(frames) * q * (1 - q));
     std::printf(
         "%.0f%% packets lost: %llu frames, %llu complete (expected %.0f ± %.0f), %llu "
         "incomplete, %llu timed out; packets %llu received, %llu missing (expected %.0f ± %.0f), "
         "%llu asked for again, %llu resent\n",
-        100 * p, static_cast<unsigned long long>(pulses),
+        100 * p, static_cast<unsigned long long>(frames),
         static_cast<unsigned long long>(k.completed), whole, whole_sd,
         static_cast<unsigned long long>(k.incomplete), static_cast<unsigned long long>(k.timeouts),
         static_cast<unsigned long long>(k.packets_received),
@@ -352,8 +366,8 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
         static_cast<unsigned long long>(k.packets_resent));
     // Every frame the camera sent is complete or lost under one cause; the last may be cut
     // short by stopping the stream, which counts it under none.
-    EXPECT_LE(began, pulses);
-    EXPECT_GE(began + 1, pulses) << "frames the camera sent, not counted";
+    EXPECT_LE(began, frames);
+    EXPECT_GE(began + 1, frames) << "frames the camera sent, not counted";
     EXPECT_NEAR(static_cast<double>(k.packets_missing), mean, 4 * sd);
     EXPECT_NEAR(static_cast<double>(k.completed), whole, 4 * whole_sd + 1);
     // What the link carried plus what it lost is what the camera sent (the last frame aside).
