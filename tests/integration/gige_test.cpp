@@ -302,10 +302,10 @@ TEST_F(GigE, PacketLossAtOneAndFivePercentIsCountedWithinItsStatisticalBound) {
   const double ratios[] = {0.01, 0.05};
   std::vector<pid_t> cams;
   for (size_t i = 0; i < addrs.size(); ++i)
-    cams.push_back(spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
-                          std::to_string(static_cast<int>(ratios[i] * 1000)), "-d",
-                          "stream-thread"},
-                         dir_ / ("lossy" + std::to_string(i) + ".log")));
+    cams.push_back(
+        spawn({kStockCamera, "-i", addrs[i], "-s", "LOSSY" + std::to_string(i), "-r",
+               std::to_string(static_cast<int>(ratios[i] * 1000)), "-d", "stream-thread"},
+              dir_ / ("lossy" + std::to_string(i) + ".log")));
   std::this_thread::sleep_for(std::chrono::seconds(1));
   DaemonConfig cfg = softwareTriggered(addrs, "lossy_");
   // 160×120 Mono8 in 1500-byte packets: 19200 bytes in blocks of 1500 - 20 (IP) - 8 (UDP) -
