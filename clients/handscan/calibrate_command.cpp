@@ -8,8 +8,10 @@
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "clients/handscan/python_report.h"
+#include "evaluation/model_fit.h"
 #include "processing/calibration/bump_check.h"
 #include "processing/calibration/capture.h"
 #include "processing/calibration/record.h"
@@ -40,7 +42,7 @@ struct CheckArgs {
 };
 
 struct CompareArgs {
-  std::string a, b;
+  std::string a, b, clip;
   bool no_align = false, json = false;
 };
 
@@ -228,22 +230,51 @@ void runCompare(const CompareArgs& a) {
   };
   // Each camera's errors in the σ a's calibration predicted for it, when a has the record.
   const auto sigmas = calib::readCameraSigmas(a.a);
-  json cams = json::array();
-  std::vector<std::string> beyond;
-  size_t judged = 0;
-  for (const auto& c : d.cameras) {
-    cams.push_back(dev(c));
-    const auto s = sigmas.find(c.name);
-    if (s == sigmas.end()) continue;
-    ++judged;
-    const double in_c = c.center_mm / s->second.center_mm,
-                 in_r = c.rotation_deg / s->second.rotation_deg;
-    cams.back()["sigma_center_mm"] = s->second.center_mm;
-    cams.back()["sigma_rotation_deg"] = s->second.rotation_deg;
-    cams.back()["center_in_sigma"] = in_c;
-    cams.back()["rotation_in_sigma"] = in_r;
-    if (in_c > 3 || in_r > 3) beyond.push_back(c.name);
+  struct Judged {
+    json cameras = json::array(), sigma;
+    std::vector<std::string> beyond;
+  };
+  auto judge = [&](const calib::RigDifference& diff) {
+    Judged out;
+    size_t judged = 0;
+    for (const auto& c : diff.cameras) {
+      out.cameras.push_back(dev(c));
+      const auto s = sigmas.find(c.name);
+      if (s == sigmas.end()) continue;
+      ++judged;
+      const double in_c = c.center_mm / s->second.center_mm,
+                   in_r = c.rotation_deg / s->second.rotation_deg;
+      out.cameras.back()["sigma_center_mm"] = s->second.center_mm;
+      out.cameras.back()["sigma_rotation_deg"] = s->second.rotation_deg;
+      out.cameras.back()["center_in_sigma"] = in_c;
+      out.cameras.back()["rotation_in_sigma"] = in_r;
+      if (in_c > 3 || in_r > 3) out.beyond.push_back(c.name);
+    }
+    if (judged)  // two 3-D errors a camera: each beyond 3σ in at most kBeyond3SigmaShare of draws
+      out.sigma = {{"cameras", judged},
+                   {"beyond_3_sigma", out.beyond},
+                   {"expected_beyond_3_sigma", 2 * calib::kBeyond3SigmaShare * judged}};
+    return out;
+  };
+  const Judged truth = judge(d);
+  // Against what the model can hold of the clip's lens (evaluation/model_fit.h), and that fit's
+  // own difference from the truth: the statistical error and the model's bias apart.
+  std::optional<calib::RigDifference> fitted, bias;
+  Judged against_fit;
+  if (!a.clip.empty()) {
+    if (const auto fit = sim::fitFiveCoefficientModel(a.clip)) {
+      fitted = calib::compareRigs(ra, *fit, !a.no_align);
+      bias = calib::compareRigs(*fit, rb, !a.no_align);
+      against_fit = judge(*fitted);
+    }
   }
+  auto summary = [](const calib::RigDifference& x) {
+    return json{{"worst_center_mm", x.worst_center_mm},
+                {"median_center_mm", x.median_center_mm},
+                {"worst_rotation_deg", x.worst_rotation_deg},
+                {"median_rotation_deg", x.median_rotation_deg},
+                {"worst_reprojection_px", x.worst_reprojection_px}};
+  };
   const Eigen::AngleAxisd align(d.b_from_a.linear());
   json j = {{"a", a.a},
             {"b", a.b},
@@ -257,11 +288,19 @@ void runCompare(const CompareArgs& a) {
             {"worst_reprojection_px", d.worst_reprojection_px},
             {"missing", d.missing},
             {"projector", dev(d.projector)},
-            {"cameras", cams}};
-  if (judged)  // two 3-D errors a camera: each beyond 3σ in at most kBeyond3SigmaShare of draws
-    j["sigma"] = {{"cameras", judged},
-                  {"beyond_3_sigma", beyond},
-                  {"expected_beyond_3_sigma", 2 * calib::kBeyond3SigmaShare * judged}};
+            {"cameras", truth.cameras}};
+  if (!truth.sigma.is_null()) j["sigma"] = truth.sigma;
+  if (!a.clip.empty()) {
+    if (fitted) {
+      j["model_fit"] = summary(*fitted);
+      j["model_fit"]["cameras"] = against_fit.cameras;
+      j["model_fit"]["projector"] = dev(fitted->projector);
+      if (!against_fit.sigma.is_null()) j["model_fit"]["sigma"] = against_fit.sigma;
+      j["model_bias"] = summary(*bias);
+    } else {
+      j["model_fit"] = nullptr;  // the clip's lens is what the model holds
+    }
+  }
   if (a.json) {
     std::printf("%s\n", j.dump(2).c_str());
     return;
@@ -288,15 +327,34 @@ void runCompare(const CompareArgs& a) {
       "%.5f), reprojection worst %.3f px\n",
       d.worst_center_mm, d.median_center_mm, d.worst_rotation_deg, d.median_rotation_deg,
       d.worst_reprojection_px);
-  if (judged) {
+  auto printSigma = [&](const Judged& x, const char* what) {
+    if (x.sigma.is_null()) return;
     std::string names;
-    for (const auto& n : beyond)
+    for (const auto& n : x.beyond)
       names += (names.empty() ? "" : ", ") + n;
+    const size_t judged = x.sigma["cameras"].get<size_t>();
     std::printf(
-        "  against the σ %s predicted: %zu of %zu cameras off by more than 3σ in centre or "
+        "  %s: %zu of %zu cameras off by more than 3σ (the σ %s predicted) in centre or "
         "orientation%s%s (a Gaussian error would be in about %.1f)\n",
-        a.a.c_str(), beyond.size(), judged, names.empty() ? "" : ": ", names.c_str(),
+        what, x.beyond.size(), judged, a.a.c_str(), names.empty() ? "" : ": ", names.c_str(),
         2 * calib::kBeyond3SigmaShare * static_cast<double>(judged));
+  };
+  printSigma(truth, "against the truth");
+  if (!a.clip.empty() && !fitted)
+    std::printf("  %s's lens has no thin prism: the truth is what the model holds\n",
+                a.clip.c_str());
+  if (fitted) {
+    std::printf(
+        "  against the five-coefficient model's best fit of %s's lens: centre worst %.4f mm "
+        "(median %.4f), orientation worst %.5f deg (median %.5f)\n",
+        a.clip.c_str(), fitted->worst_center_mm, fitted->median_center_mm,
+        fitted->worst_rotation_deg, fitted->median_rotation_deg);
+    printSigma(against_fit, "against the best fit");
+    std::printf(
+        "  the model's bias (the best fit against the truth): centre worst %.4f mm (median "
+        "%.4f), orientation worst %.5f deg (median %.5f)\n",
+        bias->worst_center_mm, bias->median_center_mm, bias->worst_rotation_deg,
+        bias->median_rotation_deg);
   }
   for (const auto& m : d.missing)
     std::printf("  missing from %s: %s\n", a.a.c_str(), m.c_str());
@@ -406,6 +464,11 @@ void addCalibrateCommand(CLI::App& app) {
       ->required()
       ->check(CLI::ExistingFile);
   c->add_option("b", cmp->b, "rig.yaml (e.g. the truth)")->required()->check(CLI::ExistingFile);
+  c->add_option("--clip", cmp->clip,
+                "b is this simulated clip's truth: also compare a against the five-coefficient "
+                "model's best fit of the clip's lens (its thin prism), the error a's σ predicts, "
+                "and give that fit's own bias")
+      ->check(CLI::ExistingDirectory);
   c->add_flag("--no-align", cmp->no_align, "Compare in the files' own world frames");
   c->add_flag("--json", cmp->json, "Print the comparison as one JSON document");
   c->callback([cmp] { runCompare(*cmp); });

@@ -158,6 +158,41 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
   EXPECT_LT(std::sqrt(centre2), 1.25 * std::sqrt(3.0)) << "the centres' σ is not too small";
   EXPECT_LT(std::sqrt(rotation2), 1.25 * std::sqrt(3.0)) << "the orientations' σ is not too small";
   EXPECT_LE(cj["sigma"]["beyond_3_sigma"].size(), 2u) << cj["sigma"].dump();
+
+  // --clip: the board clip's lens has no thin prism, so the truth is what the model holds.
+  const std::string truth_yaml = (boardClip() / "truth" / "rig.yaml").string();
+  auto ideal = run(kTool + " calibrate compare " + out.string() + " " + truth_yaml + " --clip " +
+                   boardClip().string() + " --json");
+  ASSERT_EQ(ideal.status, 0) << ideal.err;
+  EXPECT_TRUE(json::parse(ideal.out).at("model_fit").is_null()) << ideal.out;
+  // The same truth as a clip whose lenses had a prism: the comparison against the model's best
+  // fit is judged by the same σ, and the fit's bias is the turn of 2 × 5e-4 rad it must make
+  // (model_fit_test).
+  const fs::path prism = scratch() / "prism_clip";
+  fs::create_directories(prism / "truth");
+  fs::copy_file(truth_yaml, prism / "truth" / "rig.yaml", fs::copy_options::overwrite_existing);
+  std::ofstream(prism / "clip.yaml")
+      << "format: handscan-clip/1\nseed: 1\nmodels:\n  lens:\n    thin_prism: 0.0005\n";
+  auto with = run(kTool + " calibrate compare " + out.string() + " " + truth_yaml + " --clip " +
+                  prism.string() + " --json");
+  ASSERT_EQ(with.status, 0) << with.err;
+  const json wj = json::parse(with.out);
+  ASSERT_TRUE(wj.at("model_fit").is_object()) << with.out;
+  EXPECT_EQ(wj["model_fit"]["sigma"]["cameras"].get<size_t>(), 8u);
+  EXPECT_EQ(wj["model_fit"]["cameras"].size(), 8u);
+  EXPECT_NEAR(wj["model_bias"]["median_rotation_deg"].get<double>(), 2 * 5e-4 * 180 / M_PI, 0.005);
+  EXPECT_LT(wj["model_bias"]["worst_center_mm"].get<double>(), 0.01);
+  const auto text = run(kTool + " calibrate compare " + out.string() + " " + truth_yaml +
+                        " --clip " + prism.string());
+  EXPECT_THAT(text.out, HasSubstr("against the best fit"));
+  EXPECT_THAT(text.out, HasSubstr("the model's bias"));
+  // A clip.yaml that cannot be read: exit status and the file named, nothing on stdout.
+  std::ofstream(prism / "clip.yaml") << "models: [\n";
+  auto bad = run(kTool + " calibrate compare " + out.string() + " " + truth_yaml + " --clip " +
+                 prism.string() + " --json");
+  EXPECT_NE(bad.status, 0);
+  EXPECT_THAT(bad.err, HasSubstr("clip.yaml"));
+  EXPECT_TRUE(bad.out.empty()) << bad.out;
 }
 
 TEST(Calibrate, ErrorsNameWhatIsWrong) {

@@ -1,0 +1,95 @@
+#include "evaluation/model_fit.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <stdexcept>
+
+#include "simulator/clip.h"
+
+namespace handscan::sim {
+
+namespace {
+
+CameraCalibration fitCamera(const CameraCalibration& truth, const LensModel& lens,
+                            const ModelFitOptions& o) {
+  std::vector<cv::Point3f> object;
+  std::vector<cv::Point2f> image;
+  for (int k = 0; k < o.depths; ++k) {
+    const double z = o.depths == 1 ? (o.near_mm + o.far_mm) / 2
+                                   : o.near_mm + (o.far_mm - o.near_mm) * k / (o.depths - 1);
+    for (int j = 0; j < o.rows; ++j)
+      for (int i = 0; i < o.columns; ++i) {
+        const double u = o.margin_px + (truth.width - 1 - 2 * o.margin_px) * i / (o.columns - 1),
+                     v = o.margin_px + (truth.height - 1 - 2 * o.margin_px) * j / (o.rows - 1);
+        // The ray that reaches pixel (u, v) through the true lens: the five-coefficient
+        // model's ray of the pixel the prism moves there (the renderer's thinPrismSource).
+        const Eigen::Vector2d s = thinPrismSource(lens, truth, u, v);
+        const Eigen::Vector2d n = truth.normalised(s.x(), s.y());
+        const Eigen::Vector3d world =
+            truth.R.transpose() * (Eigen::Vector3d(n.x(), n.y(), 1) * z - truth.t);
+        object.emplace_back(static_cast<float>(world.x()), static_cast<float>(world.y()),
+                            static_cast<float>(world.z()));
+        image.emplace_back(static_cast<float>(u), static_cast<float>(v));
+      }
+  }
+  cv::Mat K, dist(1, 5, CV_64F);
+  cv::eigen2cv(truth.K, K);
+  for (int i = 0; i < 5; ++i)
+    dist.at<double>(0, i) = truth.dist(i);
+  std::vector<cv::Mat> rvecs, tvecs;
+  const int flags = cv::CALIB_USE_INTRINSIC_GUESS | (o.fix_k3 ? cv::CALIB_FIX_K3 : 0);
+  cv::calibrateCamera(
+      std::vector<std::vector<cv::Point3f>>{object}, std::vector<std::vector<cv::Point2f>>{image},
+      cv::Size(truth.width, truth.height), K, dist, rvecs, tvecs, flags,
+      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
+  CameraCalibration fit = truth;
+  cv::cv2eigen(K, fit.K);
+  for (int i = 0; i < 5; ++i)
+    fit.dist(i) = dist.at<double>(0, i);
+  cv::Mat R;
+  cv::Rodrigues(rvecs[0], R);
+  cv::cv2eigen(R, fit.R);
+  for (int i = 0; i < 3; ++i)
+    fit.t(i) = tvecs[0].at<double>(i);
+  return fit;
+}
+
+}  // namespace
+
+RigCalibration fitFiveCoefficientModel(const RigCalibration& truth, const LensModel& lens,
+                                       uint64_t seed, const ModelFitOptions& options) {
+  RigCalibration fit = truth;
+  for (size_t c = 0; c < truth.cameras.size(); ++c) {
+    LensModel l = lens;
+    l.thin_prism_angle = thinPrismAngle(seed, c);  // as the clip rendered camera c
+    fit.cameras[c] = fitCamera(truth.cameras[c], l, options);
+  }
+  return fit;
+}
+
+std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::path& clip,
+                                                      const ModelFitOptions& options) {
+  const auto yaml = clip / "clip.yaml";
+  YAML::Node y;
+  try {
+    y = YAML::LoadFile(yaml.string());
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(yaml.string() + ": " + e.what());
+  }
+  const YAML::Node prism = y["models"]["lens"]["thin_prism"];
+  if (!prism) return std::nullopt;
+  LensModel lens;
+  uint64_t seed = 0;
+  try {
+    lens.thin_prism = prism.as<double>();
+    seed = y["seed"].as<uint64_t>();
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(yaml.string() + ": models.lens.thin_prism or seed: " + e.what());
+  }
+  if (lens.thin_prism == 0) return std::nullopt;
+  return fitFiveCoefficientModel(loadRig(clip / "truth" / "rig.yaml"), lens, seed, options);
+}
+
+}  // namespace handscan::sim
