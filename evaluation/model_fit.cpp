@@ -2,9 +2,13 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
+#include <cstdio>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <stdexcept>
+#include <string>
+#include <type_traits>
 
 #include "simulator/clip.h"
 
@@ -76,19 +80,38 @@ std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::pat
   try {
     y = YAML::LoadFile(yaml.string());
   } catch (const YAML::Exception& e) {
-    throw std::runtime_error(yaml.string() + ": " + e.what());
+    throw std::invalid_argument(yaml.string() + ": " + e.what());
   }
-  const YAML::Node prism = y["models"]["lens"]["thin_prism"];
-  if (!prism) return std::nullopt;
+  // A field as T, or an error naming it and what it holds.
+  auto field = [&yaml]<typename T>(const YAML::Node& node, const char* name, T*) {
+    try {
+      return node.as<T>();
+    } catch (const YAML::Exception&) {
+      std::string got = "nothing";
+      if (node.IsDefined()) {
+        YAML::Emitter e;
+        e << node;
+        got = std::string("'") + e.c_str() + "'";
+      }
+      throw std::invalid_argument(yaml.string() + ": " + name + ": expected " +
+                                  (std::is_same_v<T, double> ? "a number" : "a whole number ≥ 0") +
+                                  " (got " + got + ")");
+    }
+  };
+  const YAML::Node models = y.IsMap() ? y["models"] : YAML::Node();
+  const YAML::Node lens_node = models.IsMap() ? models["lens"] : YAML::Node();
+  if (!lens_node.IsMap() || !lens_node["thin_prism"]) return std::nullopt;
   LensModel lens;
-  uint64_t seed = 0;
-  try {
-    lens.thin_prism = prism.as<double>();
-    seed = y["seed"].as<uint64_t>();
-  } catch (const YAML::Exception& e) {
-    throw std::runtime_error(yaml.string() + ": models.lens.thin_prism or seed: " + e.what());
-  }
+  lens.thin_prism =
+      field(lens_node["thin_prism"], "models.lens.thin_prism", static_cast<double*>(nullptr));
   if (lens.thin_prism == 0) return std::nullopt;
+  if (!std::isfinite(lens.thin_prism) || std::abs(lens.thin_prism) > 0.1) {
+    char got[32];
+    std::snprintf(got, sizeof got, "%g", lens.thin_prism);
+    throw std::invalid_argument(yaml.string() + ": models.lens.thin_prism: " + got +
+                                " is no lens's (|s| ≤ 0.1)");
+  }
+  const uint64_t seed = field(y["seed"], "seed", static_cast<uint64_t*>(nullptr));
   return fitFiveCoefficientModel(loadRig(clip / "truth" / "rig.yaml"), lens, seed, options);
 }
 

@@ -31,7 +31,8 @@ RigCalibration fitFiveCoefficientModel(const RigCalibration& truth, const LensMo
 
 // For a simulated clip: its truth/rig.yaml fitted as above with clip.yaml's lens and seed;
 // nothing when the clip's lens has no thin prism (the truth is then what the model holds).
-// Throws std::runtime_error naming clip.yaml and the field when it cannot be read.
+// Throws std::invalid_argument naming clip.yaml, the field and its value when it cannot be read,
+// CalibrationError for truth/rig.yaml.
 std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::path& clip,
                                                       const ModelFitOptions& options = {});
 

@@ -1,10 +1,12 @@
 #include "clients/handscan/calibrate_command.h"
 
+#include <fmt/format.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -262,6 +264,18 @@ void runCompare(const CompareArgs& a) {
   std::optional<calib::RigDifference> fitted, bias;
   Judged against_fit;
   if (!a.clip.empty()) {
+    // The fit is of the clip's own truth: b must be it, or the two comparisons would be of
+    // different rigs.
+    const auto clip_truth = std::filesystem::path(a.clip) / "truth" / "rig.yaml";
+    const RigCalibration ct = loadRig(clip_truth);
+    const calib::RigDifference same = calib::compareRigs(ct, rb, false);
+    if (ct.cameras.size() != rb.cameras.size() || !same.missing.empty() ||
+        same.worst_center_mm > 1e-6 || same.worst_rotation_deg > 1e-6)
+      throw std::invalid_argument(fmt::format(
+          "--clip {}: {} is another rig than {} ({} cameras against {}; centres up to {:.3g} mm "
+          "apart): give the clip's truth as b",
+          a.clip, clip_truth.string(), a.b, ct.cameras.size(), rb.cameras.size(),
+          same.worst_center_mm));
     if (const auto fit = sim::fitFiveCoefficientModel(a.clip)) {
       fitted = calib::compareRigs(ra, *fit, !a.no_align);
       bias = calib::compareRigs(*fit, rb, !a.no_align);

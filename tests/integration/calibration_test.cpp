@@ -10,6 +10,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <tuple>
+#include <vector>
 
 #include "daemon/daemon_config.h"
 #include "daemon/rig_factory.h"
@@ -186,13 +188,22 @@ TEST(Calibrate, RecoversTheSimulatedRig) {
                         " --clip " + prism.string());
   EXPECT_THAT(text.out, HasSubstr("against the best fit"));
   EXPECT_THAT(text.out, HasSubstr("the model's bias"));
-  // A clip.yaml that cannot be read: exit status and the file named, nothing on stdout.
-  std::ofstream(prism / "clip.yaml") << "models: [\n";
-  auto bad = run(kTool + " calibrate compare " + out.string() + " " + truth_yaml + " --clip " +
-                 prism.string() + " --json");
-  EXPECT_NE(bad.status, 0);
-  EXPECT_THAT(bad.err, HasSubstr("clip.yaml"));
-  EXPECT_TRUE(bad.out.empty()) << bad.out;
+  // Bad input: exit status 2, the file, field and value named, nothing on stdout. A clip.yaml
+  // that is no YAML, a seed that is negative, a prism of no lens; and a b that is not the clip's
+  // truth (the two comparisons would be of different rigs).
+  for (const auto& [yaml, b, expect] :
+       std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"models: [\n", truth_yaml, "clip.yaml"},
+           {"seed: -4\nmodels:\n  lens:\n    thin_prism: 0.0005\n", truth_yaml, "seed"},
+           {"seed: 1\nmodels:\n  lens:\n    thin_prism: 1e300\n", truth_yaml, "1e+300"},
+           {"seed: 1\nmodels:\n  lens:\n    thin_prism: 0.0005\n", out.string(), "another rig"}}) {
+    std::ofstream(prism / "clip.yaml") << yaml;
+    auto bad = run(kTool + " calibrate compare " + out.string() + " " + b + " --clip " +
+                   prism.string() + " --json");
+    EXPECT_EQ(bad.status, 2) << yaml;
+    EXPECT_THAT(bad.err, HasSubstr(expect)) << yaml;
+    EXPECT_TRUE(bad.out.empty()) << bad.out;
+  }
 }
 
 TEST(Calibrate, ErrorsNameWhatIsWrong) {

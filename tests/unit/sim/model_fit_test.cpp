@@ -131,8 +131,9 @@ TEST(ModelFit, ReadsTheClipsLensAndSeed) {
   try {
     fitFiveCoefficientModel(dir);
     ADD_FAILURE() << "a thin_prism that is no number was taken";
-  } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("thin_prism"), std::string::npos) << e.what();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("models.lens.thin_prism"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("'wide'"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("clip.yaml"), std::string::npos) << e.what();
   }
 }
