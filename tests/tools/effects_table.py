@@ -82,6 +82,10 @@ CALIBRATION_COLUMNS = [  # (heading, its figure from the calibration's record an
     ("calibration RMS (px)", lambda c, d: figure(c, "rms_px"), "{:.3f}"),
     ("camera centres (mm, worst)", lambda c, d: figure(d, "worst_center_mm"), "{:.3f}"),
     ("camera orientations (°, worst)", lambda c, d: figure(d, "worst_rotation_deg"), "{:.3f}"),
+    # Against the five-coefficient model's best fit of the clip's lens (calibrate compare --clip;
+    # none without a thin prism): what the calibration's σ covers.
+    ("orientations vs the model's best fit (°, worst)",
+     lambda c, d: figure(d, "model_fit", "worst_rotation_deg"), "{:.3f}"),
 ]
 
 ANALYSIS_COLUMNS = [  # (heading, key of measure_analysis's result, format)
@@ -139,7 +143,8 @@ def calibrate(args, row, board_clip):
     with open(os.path.join(out, "rig_calibration.json")) as f:
         record = json.load(f)
     compared = run_json([args.handscan, "calibrate", "compare", rig,
-                         os.path.join(board_clip, "truth", "rig.yaml"), "--json"])
+                         os.path.join(board_clip, "truth", "rig.yaml"), "--clip", board_clip,
+                         "--json"])
     return rig, {h: get(record, compared) for h, get, _ in CALIBRATION_COLUMNS}
 
 
