@@ -53,9 +53,11 @@ def idle_connections_test(rig, cookie):
     return r
 
 
-def slow_bodies_test(rig, cookie, seconds):
+def slow_bodies_test(rig, cookie, seconds, probe_timeout=2.0):
     """WEB_THREADS connections each POST /login (no cookie) declaring a 10^14-byte body and
-    sending a byte of it every 2 s, for `seconds`: how often the page answered meanwhile."""
+    sending a byte of it every 2 s, for `seconds`: how often the page answered meanwhile, each
+    probe given probe_timeout as the idle connections' are (1 s missed once in a fresh clone's
+    make test with a render beside it, load 5 on 2 cores)."""
     head = (b"POST /login HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/x-www-form-urlencoded\r\n"
             b"Content-Length: 100000000000000\r\n\r\ntoken=")
     conns = []
@@ -73,14 +75,16 @@ def slow_bodies_test(rig, cookie, seconds):
                     s.sendall(b"a")
                 except OSError:
                     closed_by_server += 1
-        status, _, took = http_request(rig.port, "GET", "/api/status", headers={"Cookie": cookie}, timeout=1)
+        status, _, took = http_request(rig.port, "GET", "/api/status", headers={"Cookie": cookie},
+                                       timeout=probe_timeout)
         asked += 1
         answered += status == 200
         if status != 200:  # when, what and how long: a failure says which probe it was
             unanswered.append({"at_s": round(time.monotonic() - t0, 2), "status": status, "seconds": round(took, 3)})
         time.sleep(0.5)
     close_all(conns)
-    return {"connections": len(conns), "seconds": seconds, "probes": asked, "answered": answered,
+    return {"connections": len(conns), "seconds": seconds, "probe_timeout_s": probe_timeout,
+            "probes": asked, "answered": answered,
             "unanswered": unanswered, "send_failures": closed_by_server, "page_back_after_close_s": page_back_within(rig, cookie)}
 
 
@@ -224,7 +228,8 @@ def phase_stream_limit(rig, a, checks, cookies):
     sb = r["slow_bodies"]
     checks.add("phase4.page_served_despite_slow_bodies", sb["answered"] == sb["probes"],
                f"{sb['connections']} POST /login with a 10^14-byte Content-Length, a byte every 2 s, no cookie: "
-               f"/api/status answered {sb['answered']} of {sb['probes']} times in {sb['seconds']} s"
+               f"/api/status answered {sb['answered']} of {sb['probes']} times ({sb['probe_timeout_s']} s each) "
+               f"in {sb['seconds']} s"
                + (f"; unanswered: {sb['unanswered']}" if sb["unanswered"] else ""))
     checks.add("phase4.grpc_served_with_200_idle_connections",
                all_served(r["grpc_idle_connections"]["served"]) and r["grpc_idle_connections"]["new_stream_served"],
