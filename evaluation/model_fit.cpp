@@ -73,8 +73,7 @@ RigCalibration fitFiveCoefficientModel(const RigCalibration& truth, const LensMo
   return fit;
 }
 
-std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::path& clip,
-                                                      const ModelFitOptions& options) {
+std::optional<ClipPrism> readClipPrism(const std::filesystem::path& clip) {
   const auto yaml = clip / "clip.yaml";
   YAML::Node y;
   try {
@@ -101,18 +100,26 @@ std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::pat
   const YAML::Node models = y.IsMap() ? y["models"] : YAML::Node();
   const YAML::Node lens_node = models.IsMap() ? models["lens"] : YAML::Node();
   if (!lens_node.IsMap() || !lens_node["thin_prism"]) return std::nullopt;
-  LensModel lens;
-  lens.thin_prism =
-      field(lens_node["thin_prism"], "models.lens.thin_prism", static_cast<double*>(nullptr));
-  if (lens.thin_prism == 0) return std::nullopt;
-  if (!std::isfinite(lens.thin_prism) || std::abs(lens.thin_prism) > 0.1) {
+  ClipPrism prism;
+  double& s = prism.lens.thin_prism;
+  s = field(lens_node["thin_prism"], "models.lens.thin_prism", static_cast<double*>(nullptr));
+  if (s == 0) return std::nullopt;
+  if (!std::isfinite(s) || std::abs(s) > 0.1) {
     char got[32];
-    std::snprintf(got, sizeof got, "%g", lens.thin_prism);
+    std::snprintf(got, sizeof got, "%g", s);
     throw std::invalid_argument(yaml.string() + ": models.lens.thin_prism: " + got +
                                 " is no lens's (|s| ≤ 0.1)");
   }
-  const uint64_t seed = field(y["seed"], "seed", static_cast<uint64_t*>(nullptr));
-  return fitFiveCoefficientModel(loadRig(clip / "truth" / "rig.yaml"), lens, seed, options);
+  prism.seed = field(y["seed"], "seed", static_cast<uint64_t*>(nullptr));
+  return prism;
+}
+
+std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::path& clip,
+                                                      const ModelFitOptions& options) {
+  const auto prism = readClipPrism(clip);
+  if (!prism) return std::nullopt;
+  return fitFiveCoefficientModel(loadRig(clip / "truth" / "rig.yaml"), prism->lens, prism->seed,
+                                 options);
 }
 
 }  // namespace handscan::sim

@@ -29,10 +29,18 @@ struct ModelFitOptions {
 RigCalibration fitFiveCoefficientModel(const RigCalibration& truth, const LensModel& lens,
                                        uint64_t seed, const ModelFitOptions& options = {});
 
-// For a simulated clip: its truth/rig.yaml fitted as above with clip.yaml's lens and seed;
-// nothing when the clip's lens has no thin prism (the truth is then what the model holds).
-// Throws std::invalid_argument naming clip.yaml, the field and its value when it cannot be read,
-// CalibrationError for truth/rig.yaml.
+// A simulated clip's thin prism as clip.yaml records it: the lens's s and the seed its cameras'
+// directions come from; nothing when the clip's lens has no prism (the truth is then what the
+// model holds). Throws std::invalid_argument naming clip.yaml, the field and its value when it
+// cannot be read.
+struct ClipPrism {
+  LensModel lens;
+  uint64_t seed = 0;
+};
+std::optional<ClipPrism> readClipPrism(const std::filesystem::path& clip);
+
+// For a simulated clip: its truth/rig.yaml fitted as above with readClipPrism's lens and seed;
+// nothing without a prism. Throws as readClipPrism does, CalibrationError for truth/rig.yaml.
 std::optional<RigCalibration> fitFiveCoefficientModel(const std::filesystem::path& clip,
                                                       const ModelFitOptions& options = {});
 

@@ -199,7 +199,6 @@ float SkinDetail::hairCoverage(int tri, const Eigen::Vector3f& p, float footprin
     const float lo = std::max(d - 0.5f * f, -0.5f * w), hi = std::min(d + 0.5f * f, 0.5f * w);
     clear *= 1 - std::clamp((hi - lo) / f, 0.f, 1.f);
   }
-
   return 1 - clear;
 }
 

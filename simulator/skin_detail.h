@@ -74,8 +74,8 @@ class SkinDetail {
   std::vector<float> palm_;
   std::vector<bool> hairy_;
   std::vector<Joint> joints_;
-  std::vector<std::vector<int>>
-      segment_joints_;  // per segment, the joints it is child or parent of
+  // Per segment, the joints it is the child or the parent of.
+  std::vector<std::vector<int>> segment_joints_;
   std::vector<Hair> hairs_;
   double hairy_area_mm2_ = 0;
   // The hairs by the cells they reach (the cells their bounds, grown by kHairReachMm, overlap):

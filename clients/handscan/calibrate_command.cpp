@@ -276,9 +276,10 @@ void runCompare(const CompareArgs& a) {
           "apart): give the clip's truth as b",
           a.clip, clip_truth.string(), a.b, ct.cameras.size(), rb.cameras.size(),
           same.worst_center_mm));
-    if (const auto fit = sim::fitFiveCoefficientModel(a.clip)) {
-      fitted = calib::compareRigs(ra, *fit, !a.no_align);
-      bias = calib::compareRigs(*fit, rb, !a.no_align);
+    if (const auto prism = sim::readClipPrism(a.clip)) {
+      const RigCalibration fit = sim::fitFiveCoefficientModel(rb, prism->lens, prism->seed);
+      fitted = calib::compareRigs(ra, fit, !a.no_align);
+      bias = calib::compareRigs(fit, rb, !a.no_align);
       against_fit = judge(*fitted);
     }
   }
@@ -295,14 +296,10 @@ void runCompare(const CompareArgs& a) {
             {"aligned", !a.no_align},
             {"alignment_mm", d.b_from_a.translation().norm()},
             {"alignment_deg", align.angle() * 180 / M_PI},
-            {"worst_center_mm", d.worst_center_mm},
-            {"median_center_mm", d.median_center_mm},
-            {"worst_rotation_deg", d.worst_rotation_deg},
-            {"median_rotation_deg", d.median_rotation_deg},
-            {"worst_reprojection_px", d.worst_reprojection_px},
             {"missing", d.missing},
             {"projector", dev(d.projector)},
             {"cameras", truth.cameras}};
+  j.update(summary(d));
   if (!truth.sigma.is_null()) j["sigma"] = truth.sigma;
   if (!a.clip.empty()) {
     if (fitted) {
