@@ -176,8 +176,11 @@ TEST_F(RecordTest, ADaemonKilledMidSessionIsRepairedAtItsNextStartAndLosesNoComm
   const fs::path data = dir_ / "kill";
   const std::string config = std::string(HANDSCAN_SOURCE_DIR) + "/deploy/sim-rig.yaml";
   pid_t pid = 0;
+  // 300 sets (10 s at 30 Hz, five times the 2 s the 60 below take): the daemon refuses a session
+  // the disk cannot hold, and 300 raw sets need 5.7 GB, within the 8 GB asked for above (900
+  // needed 17 GB, and were refused on a disk with 16.6 GB free).
   runDaemon({"--config", config, "--clip", clip().string(), "--data", data.string(), "--session",
-             "killed", "--frames", "900", "--rate", "30", "--raw"},
+             "killed", "--frames", "300", "--rate", "30", "--raw"},
             nullptr, &pid);
   const fs::path session = data / "sessions" / "killed";
   // Kill it once it has committed a good number of sets.
